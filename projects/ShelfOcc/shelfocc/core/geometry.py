@@ -1,0 +1,131 @@
+"""Camera geometry: projection, unprojection and frame changes.
+
+Frame conventions (stated once, used everywhere in ShelfOcc):
+
+* **camera** (OpenCV): x right, y down, z forward along the optical axis. Depth maps hold z-depth
+  (``z`` of the point in this frame), not range along the ray.
+* **image**: pixel ``(u, v)``, u to the right, v down; the centre of the top-left pixel is
+  ``(0.5, 0.5)`` for unprojection of pixel centres ("pixel ``(c, r)`` covers ``[c, c+1) x [r, r+1)``").
+  ``cam2img`` is the 3x3 pinhole matrix ``K``: ``[u, v, 1]^T * z = K [x, y, z]^T``.
+* **ego** (nuScenes): origin on the ground under the rear axle, x forward, y left, z up.
+* **global**: the nuScenes map frame.
+
+Every rigid transform is a 4x4 matrix named ``a2b`` that maps homogeneous points of frame ``a``
+to frame ``b``: ``p_b = a2b @ p_a``; so ``cam2global = ego2global @ cam2ego``. A pixel with depth
+``D`` unprojects to ``P = cam2global @ [D * K^-1 [u, v, 1]^T; 1]``.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def check_rigid(mat, name: str = 'matrix', tol: float = 1e-3) -> np.ndarray:
+    """Validate a 4x4 rigid transform; returns it as ``(4, 4) float64``.
+
+    Raises ``ValueError`` naming ``name`` for a wrong shape, non-finite entries, a non-orthonormal
+    rotation, a reflection or a bottom row other than ``[0, 0, 0, 1]``.
+    """
+    m = np.asarray(mat, dtype=np.float64)
+    if m.shape != (4, 4):
+        raise ValueError(f'{name}: expected a 4x4 matrix, got shape {m.shape}')
+    if not np.all(np.isfinite(m)):
+        raise ValueError(f'{name}: non-finite entries')
+    if not np.allclose(m[3], [0, 0, 0, 1], atol=1e-6):
+        raise ValueError(f'{name}: bottom row is {m[3]}, not [0, 0, 0, 1]')
+    r = m[:3, :3]
+    if not np.allclose(r @ r.T, np.eye(3), atol=tol) or np.linalg.det(r) < 0:
+        raise ValueError(f'{name}: rotation part is not a proper rotation (det={np.linalg.det(r):.4f})')
+    return m
+
+
+def check_intrinsics(mat, name: str = 'cam2img') -> np.ndarray:
+    """Validate a pinhole matrix (3x3, or the 3x3 block of a 4x4); returns ``(3, 3) float64``."""
+    k = np.asarray(mat, dtype=np.float64)
+    if k.shape == (4, 4):
+        k = k[:3, :3]
+    if k.shape != (3, 3):
+        raise ValueError(f'{name}: expected a 3x3 matrix, got shape {k.shape}')
+    if not np.all(np.isfinite(k)):
+        raise ValueError(f'{name}: non-finite entries')
+    if abs(np.linalg.det(k)) < 1e-9 or k[0, 0] <= 0 or k[1, 1] <= 0:
+        raise ValueError(f'{name}: singular or non-positive focal lengths ({k[0, 0]}, {k[1, 1]})')
+    if not np.allclose(k[2], [0, 0, 1], atol=1e-6):
+        raise ValueError(f'{name}: last row is {k[2]}, not [0, 0, 1]')
+    return k
+
+
+def scale_intrinsics(cam2img: np.ndarray, sx: float, sy: float) -> np.ndarray:
+    """Intrinsics of an image resized by ``(sx, sy)`` (new size = old size * s).
+
+    Pixel edges scale, so with pixel-centre coordinates ``u' = sx * u`` holds for the continuous
+    image plane: ``fx' = sx fx``, ``cx' = sx cx`` (likewise for y). ``(3, 3) float64``.
+    """
+    k = check_intrinsics(cam2img).copy()
+    k[0] *= sx
+    k[1] *= sy
+    return k
+
+
+def transform_points(a2b: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Apply a 4x4 transform to ``(N, 3)`` points; returns ``(N, 3)`` of ``points.dtype`` (float)."""
+    points = np.asarray(points)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise ValueError(f'points must be (N, 3), got {points.shape}')
+    a2b = np.asarray(a2b)
+    out = points @ a2b[:3, :3].T.astype(points.dtype) + a2b[:3, 3].astype(points.dtype)
+    return out
+
+
+def pixel_rays(cam2img: np.ndarray, height: int, width: int) -> np.ndarray:
+    """``(H, W, 3) float64`` camera-frame rays ``K^-1 [u, v, 1]`` through pixel centres (z = 1)."""
+    k_inv = np.linalg.inv(check_intrinsics(cam2img))
+    u = np.arange(width, dtype=np.float64) + 0.5
+    v = np.arange(height, dtype=np.float64) + 0.5
+    uu, vv = np.meshgrid(u, v)
+    pix = np.stack([uu, vv, np.ones_like(uu)], axis=-1)
+    return pix @ k_inv.T
+
+
+def unproject_depth(depth: np.ndarray, cam2img: np.ndarray, cam2world: np.ndarray,
+                    valid: np.ndarray | None = None, dtype=np.float32):
+    """Unproject a z-depth map to 3D points.
+
+    Args:
+        depth: ``(H, W)`` z-depth in metres.
+        cam2img: ``(3, 3)`` intrinsics at the depth map's resolution.
+        cam2world: ``(4, 4)`` camera-to-target-frame transform (e.g. ``cam2global``).
+        valid: optional ``(H, W) bool``; default: finite and > 0.
+
+    Returns:
+        ``(points, pix)``: ``(N, 3)`` points in the target frame (``dtype``) and ``(N,) int64``
+        flat pixel indices ``row * W + col`` of the valid pixels, in raster order.
+    """
+    depth = np.asarray(depth)
+    if depth.ndim != 2:
+        raise ValueError(f'depth must be (H, W), got {depth.shape}')
+    if valid is None:
+        valid = np.isfinite(depth) & (depth > 0)
+    pix = np.flatnonzero(valid)
+    h, w = depth.shape
+    k_inv = np.linalg.inv(check_intrinsics(cam2img))
+    rows, cols = np.divmod(pix, w)
+    d = depth.reshape(-1)[pix].astype(np.float64)
+    uvw = np.stack([cols + 0.5, rows + 0.5, np.ones_like(d)], axis=1)
+    cam = (uvw @ k_inv.T) * d[:, None]
+    pts = transform_points(np.asarray(cam2world, dtype=np.float64), cam)
+    return pts.astype(dtype, copy=False), pix
+
+
+def project_points(points: np.ndarray, cam2img: np.ndarray, world2cam: np.ndarray):
+    """Project ``(N, 3)`` points; returns ``(uv (N, 2) float64, z (N,) float64)`` (z-depth)."""
+    cam = transform_points(np.asarray(world2cam, dtype=np.float64), np.asarray(points, dtype=np.float64))
+    k = check_intrinsics(cam2img)
+    z = cam[:, 2]
+    with np.errstate(divide='ignore', invalid='ignore'):
+        uv = (cam @ k.T)[:, :2] / z[:, None]
+    return uv, z
+
+
+def camera_center(cam2world: np.ndarray) -> np.ndarray:
+    """``(3,) float64`` optical centre of a camera in the target frame."""
+    return np.asarray(cam2world, dtype=np.float64)[:3, 3].copy()
