@@ -1,0 +1,211 @@
+"""Typed configuration of the label engine (steps 3 to 7 of the ShelfOcc pipeline).
+
+Every parameter lives in a dataclass field with its documentation; config files under
+``configs/labelgen/`` set them as plain Python (``temporal = True``, ``conf_filter = dict(...)``),
+``--cfg-options key.sub=value`` overrides them, and the resolved config is logged at start and
+recorded in every output's ``meta.json``.
+"""
+from __future__ import annotations
+
+import ast
+import copy
+import dataclasses
+import json
+import os
+from dataclasses import dataclass, field
+from typing import Optional
+
+from ..core.classes import DYNAMIC_CLASSES, OCC3D_CLASSES
+from ..core.grid import OCC3D_RANGE, OCC3D_VOXEL_SIZE
+
+
+@dataclass
+class InputConfig:
+    """Where the engine reads from (relative to the data root unless absolute)."""
+    #: Per-camera image folder prefix used when ``img_path`` is a bare file name.
+    img_prefix: str = 'samples/{cam}'
+    #: Minimum and maximum z-depth (m) of a pixel that yields a point. Pixels beyond ``max_depth``
+    #: still carve free space up to ``max_depth`` when ``carve_beyond_max_depth`` is set.
+    min_depth: float = 0.5
+    max_depth: float = 60.0
+    carve_beyond_max_depth: bool = True
+    #: Pixels whose confidence (``conf`` in the depth file) is below this give no point (0 = off).
+    min_conf: float = 0.0
+
+
+@dataclass
+class DepthEdgeConfig:
+    """Flying-pixel rejection at depth discontinuities."""
+    #: Reject a pixel when ``max |d - d_nb| / d`` over its 3x3 neighbourhood exceeds this.
+    rel_threshold: float = 0.1
+    #: Which points the rejection applies to: ``'all'``, ``'dynamic'`` or ``'none'``.
+    apply_to: str = 'dynamic'
+
+
+@dataclass
+class ConfFilterConfig:
+    """Step 4: the ray-counting confidence filter on accumulated static points."""
+    enabled: bool = True
+    #: Tolerance band before each ray's end point (m): ``band = band_abs + band_rel * range``;
+    #: voxels the ray leaves within the band get no pass (protects ground under grazing rays).
+    band_abs: float = 0.4
+    band_rel: float = 0.04
+    #: Keep points in voxels with ``passes <= pass_ratio * hits`` (1.0 is the paper's literal rule).
+    pass_ratio: float = 1.0
+    #: Voxels with fewer surviving static points are pruned.
+    min_points: int = 4
+    #: Rays of dynamic-class pixels carve free space for the static map (their ends are not hits).
+    dynamic_rays_carve: bool = True
+
+
+@dataclass
+class DynamicConfig:
+    """Step 5: per-frame dynamic points and their single-frame cleaning."""
+    enabled: bool = True
+    #: Classes treated as dynamic (re-introduced per frame from that frame's cameras only).
+    classes: tuple = DYNAMIC_CLASSES
+    #: Drop dynamic-class pixels within this many pixels of a different label (label bleeding).
+    erode_px: int = 1
+    #: Use the frame's own rays: drop dynamic points in voxels the frame's rays pass through more
+    #: often than they end there (same band as the static filter).
+    ray_evidence: bool = True
+    #: Subsample the frame's rays by this stride per image axis for the ray evidence.
+    ray_stride: int = 2
+    #: Voxels with fewer dynamic points of one frame are dropped.
+    min_points: int = 3
+
+
+@dataclass
+class VotingConfig:
+    """Step 6: per-voxel majority vote with minority-class priority.
+
+    The winner of a voxel is ``argmax_c (count_c * weight_c)``; ties go to the higher weight, then
+    the lower class id. Weights above 1 give rare, small classes priority over the bulk classes
+    that surround them (a cone on the road, a pole in a wall). A voxel needs ``min_points`` points.
+    """
+    #: Per-class weights by name; classes not listed weigh 1.
+    class_weights: dict = field(default_factory=lambda: {
+        'barrier': 2.0, 'bicycle': 3.0, 'motorcycle': 3.0, 'pedestrian': 3.0, 'traffic_cone': 3.0,
+        'car': 1.5, 'bus': 1.5, 'construction_vehicle': 1.5, 'trailer': 1.5, 'truck': 1.5,
+        'others': 1.0, 'manmade': 1.0})
+    min_points: int = 1
+
+
+@dataclass
+class VisibilityConfig:
+    """Step 7: camera visibility by casting from the frame's cameras to every voxel centre."""
+    enabled: bool = True
+
+
+@dataclass
+class EngineConfig:
+    """The whole label engine."""
+    #: Output grid in each keyframe's ego frame: Occ3D-nuScenes.
+    pc_range: tuple = OCC3D_RANGE
+    voxel_size: float = OCC3D_VOXEL_SIZE
+    #: Accumulate static points over all frames of a scene (False: each frame on its own).
+    temporal: bool = True
+    inputs: InputConfig = field(default_factory=InputConfig)
+    depth_edges: DepthEdgeConfig = field(default_factory=DepthEdgeConfig)
+    conf_filter: ConfFilterConfig = field(default_factory=ConfFilterConfig)
+    dynamic: DynamicConfig = field(default_factory=DynamicConfig)
+    voting: VotingConfig = field(default_factory=VotingConfig)
+    visibility: VisibilityConfig = field(default_factory=VisibilityConfig)
+    #: What ``mask_lidar`` holds: ``'camera'`` (a copy of the camera mask) or ``'observed'`` (every
+    #: voxel some ray of the frame passed or ended in).
+    mask_lidar: str = 'camera'
+
+    def validate(self) -> 'EngineConfig':
+        unknown = set(self.dynamic.classes) - set(OCC3D_CLASSES[:17])
+        if unknown:
+            raise ValueError(f'dynamic.classes: unknown classes {sorted(unknown)}')
+        unknown = set(self.voting.class_weights) - set(OCC3D_CLASSES[:17])
+        if unknown:
+            raise ValueError(f'voting.class_weights: unknown classes {sorted(unknown)}')
+        if any(w <= 0 for w in self.voting.class_weights.values()):
+            raise ValueError('voting.class_weights must be positive')
+        if self.depth_edges.apply_to not in ('all', 'dynamic', 'none'):
+            raise ValueError(f'depth_edges.apply_to must be all|dynamic|none, got {self.depth_edges.apply_to!r}')
+        if self.mask_lidar not in ('camera', 'observed'):
+            raise ValueError(f'mask_lidar must be camera|observed, got {self.mask_lidar!r}')
+        if not 0 < self.inputs.min_depth < self.inputs.max_depth:
+            raise ValueError('inputs: need 0 < min_depth < max_depth')
+        for name in ('min_points',):
+            if getattr(self.conf_filter, name) < 0 or getattr(self.dynamic, name) < 0:
+                raise ValueError(f'{name} must be >= 0')
+        self.dynamic.classes = tuple(self.dynamic.classes)
+        self.pc_range = tuple(float(v) for v in self.pc_range)
+        return self
+
+    def to_dict(self) -> dict:
+        return json.loads(json.dumps(dataclasses.asdict(self)))
+
+
+def _merge(dc, values: dict, path: str):
+    """Set dataclass fields from a nested dict, refusing unknown keys."""
+    names = {f.name: f for f in dataclasses.fields(dc)}
+    for key, val in values.items():
+        if key not in names:
+            raise KeyError(f'unknown config key {path}{key!r}; known: {", ".join(names)}')
+        cur = getattr(dc, key)
+        if dataclasses.is_dataclass(cur):
+            if not isinstance(val, dict):
+                raise TypeError(f'config key {path}{key} needs a dict, got {type(val).__name__}')
+            _merge(cur, val, f'{path}{key}.')
+        elif isinstance(cur, dict) and isinstance(val, dict):
+            cur.update(val)
+        else:
+            setattr(dc, key, copy.deepcopy(val))
+
+
+def parse_cfg_options(options) -> dict:
+    """``['a.b=1', 'c=[1,2]']`` -> nested dict; values are Python literals, else strings."""
+    out: dict = {}
+    for opt in options or []:
+        if '=' not in opt:
+            raise ValueError(f'--cfg-options entry {opt!r} is not key=value')
+        key, raw = opt.split('=', 1)
+        try:
+            val = ast.literal_eval(raw)
+        except (ValueError, SyntaxError):
+            val = {'true': True, 'false': False, 'none': None}.get(raw.lower(), raw)
+        node = out
+        parts = key.strip().split('.')
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+        node[parts[-1]] = val
+    return out
+
+
+def read_config_file(path: str) -> dict:
+    """Read a plain-Python config file (top-level ``name = value``); ``_base_`` files are merged first."""
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f'config file not found: {path}')
+    ns: dict = {}
+    with open(path) as f:
+        code = compile(f.read(), path, 'exec')
+    exec(code, {'__file__': path}, ns)  # noqa: S102 - trusted user config, as in mmengine
+    base = ns.pop('_base_', None)
+    values: dict = {}
+    for b in ([base] if isinstance(base, str) else (base or [])):
+        values = _deep_update(values, read_config_file(os.path.join(os.path.dirname(path), b)))
+    own = {k: v for k, v in ns.items() if not k.startswith('_') and not callable(v)
+           and not isinstance(v, type(os))}
+    return _deep_update(values, own)
+
+
+def _deep_update(a: dict, b: dict) -> dict:
+    out = copy.deepcopy(a)
+    for k, v in b.items():
+        out[k] = _deep_update(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def build_config(config_file: Optional[str] = None, overrides: Optional[dict] = None) -> EngineConfig:
+    """An :class:`EngineConfig` from defaults, an optional file and override dicts (in that order)."""
+    cfg = EngineConfig()
+    if config_file:
+        _merge(cfg, read_config_file(config_file), '')
+    if overrides:
+        _merge(cfg, overrides, '')
+    return cfg.validate()

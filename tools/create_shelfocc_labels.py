@@ -1,0 +1,67 @@
+#!/usr/bin/env python
+"""Generate ShelfOcc voxel labels from depth and semantic caches (label engine, steps 3 to 7).
+
+Example::
+
+    python tools/create_shelfocc_labels.py --data-root data/nuscenes \
+        --info-file data/nuscenes/shelfocc_infos_val.pkl --depth-root data/cache/depth \
+        --semantic-root data/cache/semantics --out-dir data/shelfocc/v1
+"""
+import argparse
+import logging
+import sys
+
+from shelfocc.io import InputError
+from shelfocc.labelgen.config import build_config, parse_cfg_options
+from shelfocc.labelgen.runner import run_labels
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('--data-root', required=True, help='root that image paths in the infos are relative to')
+    p.add_argument('--info-file', required=True, help='v2-style info pickle (metainfo + data_list)')
+    p.add_argument('--depth-root', required=True, help='depth cache root (<rel>/<stem>.npz)')
+    p.add_argument('--semantic-root', required=True, help='semantic cache root (<rel>/<stem>.png)')
+    p.add_argument('--out-dir', required=True, help='output root (gts/<scene>/<token>/labels.npz)')
+    p.add_argument('--config', default=None, help='engine config file (default: built-in defaults, '
+                   'the same as configs/labelgen/shelfocc_nus.py)')
+    p.add_argument('--cfg-options', nargs='+', default=[], metavar='KEY=VALUE',
+                   help='override config keys, e.g. conf_filter.min_points=2')
+    p.add_argument('--no-temporal', action='store_true', help='ablation: every frame on its own')
+    p.add_argument('--no-dynamic', action='store_true', help='ablation: all points treated as static')
+    p.add_argument('--no-conf-filter', action='store_true', help='ablation: no ray-counting filter or pruning')
+    p.add_argument('--scenes', nargs='+', default=None, help='only these scene names')
+    p.add_argument('--workers', type=int, default=1, help='scenes processed in parallel')
+    p.add_argument('--overwrite', action='store_true', help='redo finished scenes')
+    p.add_argument('--quiet', action='store_true', help='no progress bar, warnings only')
+    return p.parse_args(argv)
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
+                        format='%(asctime)s %(levelname)s %(name)s: %(message)s')
+    try:
+        overrides = parse_cfg_options(args.cfg_options)
+        if args.no_temporal:
+            overrides['temporal'] = False
+        if args.no_dynamic:
+            overrides.setdefault('dynamic', {})['enabled'] = False
+        if args.no_conf_filter:
+            overrides.setdefault('conf_filter', {})['enabled'] = False
+        cfg = build_config(args.config, overrides)
+        summary = run_labels(args.data_root, args.info_file, args.depth_root, args.semantic_root,
+                             args.out_dir, cfg, scenes=args.scenes, workers=args.workers,
+                             overwrite=args.overwrite, progress=not args.quiet)
+    except (InputError, KeyError, ValueError, TypeError, FileNotFoundError) as e:
+        print(f'error: {e}', file=sys.stderr)
+        return 2
+    print(f"scenes finished: {len(summary['finished'])}, skipped (complete): {len(summary['skipped'])}, "
+          f"failed: {len(summary['failed'])}")
+    for scene, err in summary['failed'].items():
+        print(f'  FAILED {scene}: {err}', file=sys.stderr)
+    return 1 if summary['failed'] else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
