@@ -1,0 +1,36 @@
+# ShelfOcc: `make demo` runs the label engine on the embedded synthetic sequence; `make test` runs the tests.
+# Both set up what they need on a fresh machine (idempotent: re-running skips what is installed).
+PYTHON ?= python3
+PIP ?= $(PYTHON) -m pip
+# Prebuilt wheels (e.g. mmcv 2.1.0 built with CPU ops) are taken from here when the folder exists.
+WHEELS ?= $(wildcard ../shared/wheels)
+FIND_LINKS := $(if $(WHEELS),--find-links $(WHEELS),)
+# The torch build to install when none is importable (CPU here; bring your CUDA build on GPUs).
+TORCH_SPEC ?= torch==2.13.0
+DEMO_DIR ?= work_dirs/demo
+
+.PHONY: demo test train-demo bench setup-light setup-full lint clean
+
+setup-light:
+	$(PIP) install -q "numpy>=1.23,<2" -e .
+
+setup-full: setup-light
+	@$(PYTHON) -c "import torch" 2>/dev/null || $(PIP) install -q "$(TORCH_SPEC)" "numpy<2"
+	@$(PYTHON) -c "import mmcv.ops" 2>/dev/null || bash tools/install_mmcv.sh "$(WHEELS)"
+	$(PIP) install -q $(FIND_LINKS) "numpy<2" -e ".[mm,tests]"
+
+demo: setup-light
+	$(PYTHON) tools/demo.py --out-dir $(DEMO_DIR)
+
+test: setup-full
+	$(PYTHON) -m pytest tests -q -p no:cacheprovider
+
+train-demo: setup-full
+	$(PYTHON) tools/train_demo.py
+
+bench: setup-light
+	$(PYTHON) benchmarks/bench_raycast.py
+	$(PYTHON) benchmarks/bench_engine.py
+
+clean:
+	rm -rf work_dirs build *.egg-info
