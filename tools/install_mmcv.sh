@@ -8,8 +8,7 @@ set -euo pipefail
 PY=${PYTHON:-python3}
 WHEELS=${1:-}
 if [ -n "$WHEELS" ] && ls "$WHEELS"/mmcv-2.1.0-*.whl >/dev/null 2>&1; then
-  $PY -m pip install -q --find-links "$WHEELS" --no-index mmcv==2.1.0 || \
-    $PY -m pip install -q --find-links "$WHEELS" mmcv==2.1.0
+  $PY -m pip install -q --find-links "$WHEELS" mmcv==2.1.0
 else
   echo "Building mmcv 2.1.0 from source with ops (15-35 minutes on 2 cores)..."
   $PY -m pip install -q "setuptools<70" ninja psutil
