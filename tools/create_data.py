@@ -1,0 +1,53 @@
+"""Convert a raw dataset into ShelfOcc info files (mm-style ``create_data.py``).
+
+    python tools/create_data.py nuscenes --root-path data/nuscenes --version v1.0-trainval \\
+        --out-dir data/nuscenes [--max-sweeps 10 [--cam-sweeps]] [--scenes scene-0916 ...]
+
+Writes ``<out-dir>/<extra-tag>_infos_{all,train,val}.pkl`` (``test`` for v1.0-test).
+"""
+import argparse
+import logging
+import sys
+
+from shelfocc.converters import NuScenesConverterConfig, create_nuscenes_infos
+from shelfocc.io import InputError
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest='dataset', required=True)
+    n = sub.add_parser('nuscenes', help='raw nuScenes (nuscenes-devkit layout)')
+    n.add_argument('--root-path', required=True, help='nuScenes data root (samples/, sweeps/, <version>/)')
+    n.add_argument('--version', default='v1.0-trainval', choices=['v1.0-trainval', 'v1.0-mini', 'v1.0-test'])
+    n.add_argument('--out-dir', required=True, help='folder for the info files')
+    n.add_argument('--extra-tag', default='shelfocc_nuscenes', help='info file name prefix')
+    n.add_argument('--table-dir', default=None, help='folder of the JSON tables if not <root-path>/<version>')
+    n.add_argument('--max-sweeps', type=int, default=0, help='LiDAR sweeps to list per keyframe')
+    n.add_argument('--cam-sweeps', action='store_true', help='also list camera sweeps')
+    n.add_argument('--occ-dir', default='gts', help='Occ3D GT folder relative to the root')
+    n.add_argument('--check-files', action='store_true', help='fail on missing image/LiDAR files')
+    n.add_argument('--scenes', nargs='+', default=None, help='convert only these scene names')
+    n.add_argument('--reader', choices=['auto', 'devkit', 'builtin'], default='auto',
+                   help='table reader: devkit needs all 13 tables')
+    return p.parse_args(argv)
+
+
+def main(argv=None):
+    logging.basicConfig(level=logging.INFO, format='%(levelname)s %(name)s: %(message)s')
+    args = parse_args(argv)
+    cfg = NuScenesConverterConfig(max_sweeps=args.max_sweeps, cam_sweeps=args.cam_sweeps,
+                                  occ_dir=args.occ_dir, check_files=args.check_files)
+    use_devkit = {'auto': None, 'devkit': True, 'builtin': False}[args.reader]
+    try:
+        written = create_nuscenes_infos(args.root_path, args.version, args.out_dir, args.extra_tag, cfg,
+                                        scenes=args.scenes, table_dir=args.table_dir, use_devkit=use_devkit)
+    except InputError as e:
+        print(f'error: {e}', file=sys.stderr)
+        return 2
+    for split, path in written.items():
+        print(f'{split:6s} {path}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
