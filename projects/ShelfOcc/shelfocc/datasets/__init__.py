@@ -1,0 +1,7 @@
+"""Registered datasets and transforms of the ShelfOcc plugin."""
+from .shelfocc_dataset import ShelfOccDataset
+from .transforms import (LoadShelfOccLabels, PackShelfOccInputs, ShelfOccImageAug,
+                         ShelfOccVisibilityMask)
+
+__all__ = ['ShelfOccDataset', 'LoadShelfOccLabels', 'ShelfOccVisibilityMask', 'ShelfOccImageAug',
+           'PackShelfOccInputs']

@@ -1,0 +1,7 @@
+"""Registered pipeline transforms (``mmdet3d.registry.TRANSFORMS``)."""
+from .formatting import PackShelfOccInputs
+from .image_aug import ShelfOccImageAug
+from .loading import LoadShelfOccLabels
+from .visibility import ShelfOccVisibilityMask
+
+__all__ = ['LoadShelfOccLabels', 'ShelfOccVisibilityMask', 'ShelfOccImageAug', 'PackShelfOccInputs']
