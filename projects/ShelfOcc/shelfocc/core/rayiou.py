@@ -271,7 +271,8 @@ def format_rayiou_table(scores: dict) -> str:
     def pct(v):
         return '   nan' if v != v else f'{100.0 * v:6.2f}'
 
-    head = f'{"class":<22}' + ''.join(f'{"@" + format(t, "g") + "m":>8}' for t in ts)
+    head = f'{"class":<22}' + ''.join(f'{"@" + (t if isinstance(t, str) else format(t, "g")) + "m":>8}'
+                                      for t in ts)
     lines = ['RayIoU', head, '-' * len(head)]
     for name in scores['iou'][ts[0]]:
         lines.append(f'{name:<22}' + ''.join(f'{pct(scores["iou"][t][name]):>8}' for t in ts))
@@ -282,3 +283,43 @@ def format_rayiou_table(scores: dict) -> str:
                  + f'   mRayIoU {pct(scores["mrayiou_15"])}')
     lines.append(f'{"rays":<22}{scores["num_rays"]:>8d}')
     return '\n'.join(lines)
+
+
+def ray_origins_from_infos(infos, xy_limit: float = ORIGIN_XY_LIMIT,
+                           max_origins: int = MAX_ORIGINS) -> dict:
+    """RayIoU origins of every keyframe of a set of v2 info dicts.
+
+    Args:
+        infos: iterable of info dicts with ``token``, ``scene_name``, ``timestamp``, ``ego2global``
+            ``(4, 4)`` and ``lidar_points['lidar2ego']`` ``(4, 4)``. Each scene's keyframes are
+            ordered by timestamp; all keyframes of a scene present in ``infos`` are candidates.
+
+    Returns:
+        ``{token: (K, 3) float64 origins in that keyframe's ego frame}``.
+
+    Raises:
+        KeyError naming the token and the missing key; ValueError on a duplicate token.
+    """
+    scenes = {}
+    seen = set()
+    for i, info in enumerate(infos):
+        tok = info.get('token', f'data_list[{i}]') if isinstance(info, dict) else f'data_list[{i}]'
+        if not isinstance(info, dict):
+            raise ValueError(f'info {tok}: not a dict')
+        for key in ('token', 'scene_name', 'timestamp', 'ego2global', 'lidar_points'):
+            if key not in info:
+                raise KeyError(f'info {tok}: missing key {key!r} (needed for RayIoU origins)')
+        if 'lidar2ego' not in info['lidar_points']:
+            raise KeyError(f'info {tok}: missing key lidar_points.lidar2ego (needed for RayIoU origins)')
+        if tok in seen:
+            raise ValueError(f'duplicate token {tok!r} in infos')
+        seen.add(tok)
+        scenes.setdefault(info['scene_name'], []).append(info)
+    out = {}
+    for frames in scenes.values():
+        frames = sorted(frames, key=lambda f: f['timestamp'])
+        e2g = np.stack([np.asarray(f['ego2global'], dtype=np.float64) for f in frames])
+        l2e = np.stack([np.asarray(f['lidar_points']['lidar2ego'], dtype=np.float64) for f in frames])
+        for k, f in enumerate(frames):
+            out[f['token']] = select_ray_origins(e2g, l2e, k, xy_limit, max_origins)
+    return out
