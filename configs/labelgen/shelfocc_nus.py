@@ -6,7 +6,7 @@ temporal = True
 inputs = dict(img_prefix='samples/{cam}', min_depth=0.5, max_depth=60.0, carve_beyond_max_depth=True,
               min_conf=0.0)
 depth_edges = dict(rel_threshold=0.1, apply_to='dynamic')
-conf_filter = dict(enabled=True, band_abs=0.4, band_rel=0.04, pass_ratio=1.0, min_points=4,
+conf_filter = dict(enabled=True, band_abs=0.4, band_rel=0.04, grazing_max_rel=0.25, pass_ratio=1.0, min_points=4,
                    dynamic_rays_carve=True)
 dynamic = dict(enabled=True,
                classes=('bicycle', 'bus', 'car', 'construction_vehicle', 'motorcycle', 'pedestrian',

@@ -127,3 +127,45 @@ def dense_voxel_mask(flat_idx: np.ndarray, num_voxels: int, min_points: int) -> 
         out[flat_idx] = True
         return out
     return np.bincount(flat_idx, minlength=num_voxels) >= min_points
+
+
+def grazing_band(depth: np.ndarray, cam2img: np.ndarray, thickness: float, max_rel: float) -> np.ndarray:
+    """Per-pixel extra tolerance band (m) from the local surface orientation.
+
+    A ray meeting a surface at angle ``theta`` to its normal travels ``thickness / cos(theta)``
+    inside the slab of that thickness around the surface before it ends: the voxels it crosses there
+    hold the surface itself (road under a grazing ray). Normals come from central differences of
+    the unprojected depth map; pixels without valid, continuous neighbours get 0.
+
+    Args:
+        depth: ``(H, W)`` z-depth (<= 0 or non-finite invalid).
+        cam2img: ``(3, 3)`` intrinsics at the map's resolution.
+        thickness: slab thickness (m), e.g. one voxel.
+        max_rel: cap, as a fraction of the pixel's range.
+
+    Returns:
+        ``(H, W) float32`` band in metres, ``<= max_rel * range``.
+    """
+    d = np.asarray(depth, dtype=np.float64)
+    h, w = d.shape
+    k_inv = np.linalg.inv(np.asarray(cam2img, dtype=np.float64))
+    u, v = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+    rays = np.stack([u, v, np.ones_like(u)], -1) @ k_inv.T
+    valid = np.isfinite(d) & (d > 0)
+    p = rays * np.where(valid, d, 0)[..., None]
+    band = np.zeros((h, w), dtype=np.float32)
+    if h < 3 or w < 3:
+        return band
+    du = p[1:-1, 2:] - p[1:-1, :-2]
+    dv = p[2:, 1:-1] - p[:-2, 1:-1]
+    n = np.cross(du, dv)
+    c = p[1:-1, 1:-1]
+    rng = np.linalg.norm(c, axis=-1)
+    ok = valid[1:-1, 1:-1] & valid[1:-1, 2:] & valid[1:-1, :-2] & valid[2:, 1:-1] & valid[:-2, 1:-1]
+    # neighbours must be continuous: each difference shorter than a quarter of the range
+    ok &= (np.linalg.norm(du, axis=-1) < 0.25 * rng) & (np.linalg.norm(dv, axis=-1) < 0.25 * rng)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        cos = np.abs(np.sum(n * c, -1)) / (np.linalg.norm(n, axis=-1) * rng)
+        b = np.minimum(thickness / cos, max_rel * rng)
+    band[1:-1, 1:-1] = np.where(ok & np.isfinite(b), b, 0.0)
+    return band

@@ -50,6 +50,9 @@ class ConfFilterConfig:
     #: voxels the ray leaves within the band get no pass (protects ground under grazing rays).
     band_abs: float = 0.4
     band_rel: float = 0.04
+    #: Grazing band: each ray also gets ``voxel_size / cos(angle to the surface normal)`` of band,
+    #: capped at this fraction of its range (0 disables); normals from the depth map.
+    grazing_max_rel: float = 0.25
     #: Keep points in voxels with ``passes <= pass_ratio * hits`` (1.0 is the paper's literal rule).
     pass_ratio: float = 1.0
     #: Voxels with fewer surviving static points are pruned.

@@ -52,6 +52,7 @@ class ViewPoints:
     strided: np.ndarray     #: (N,) bool pixel on the ray-evidence subsampling lattice
     carve: np.ndarray       #: (K, 3) float32 ends of rays truncated at max_depth (no hit)
     carve_strided: np.ndarray  #: (K,) bool
+    band: np.ndarray        #: (N,) float32 per-ray grazing band (m) of the points
     cam2img: np.ndarray     #: (3, 3) intrinsics at depth-map resolution
     cam2global: np.ndarray  #: (4, 4)
     hw: tuple               #: depth-map (H, W)
@@ -118,7 +119,12 @@ class LabelEngine:
         else:
             carve, cpix = np.zeros((0, 3), np.float32), np.zeros(0, np.int64)
         labels = sem.reshape(-1)[pix]
-        return ViewPoints(origin=cam2global[:3, 3].copy(), points=pts, labels=labels,
+        cf = self.cfg.conf_filter
+        if cf.enabled and cf.grazing_max_rel > 0:
+            band = fusion.grazing_band(depth, cam2img, self.grid.voxel_size, cf.grazing_max_rel).reshape(-1)[pix]
+        else:
+            band = np.zeros(len(pix), np.float32)
+        return ViewPoints(band=band, origin=cam2global[:3, 3].copy(), points=pts, labels=labels,
                           dynamic=self.dyn_lut[labels], strided=lattice.reshape(-1)[pix],
                           carve=carve, carve_strided=lattice.reshape(-1)[cpix], cam2img=cam2img,
                           cam2global=cam2global, hw=(h, w))
@@ -153,16 +159,17 @@ class LabelEngine:
             stats['static_kept'] = int(len(points))
             return points, labels, stats
         ggrid = self.scene_grid(frames)
-        ends, ids, hit = [], [], []
+        ends, ids, hit, bands = [], [], [], []
         for i, v in enumerate(flat_views):
             sel = np.ones(len(v.points), bool) if cf.dynamic_rays_carve else ~v.dynamic
             ends += [v.points[sel], v.carve]
             ids += [np.full(int(sel.sum()) + len(v.carve), i, np.int32)]
             hit += [~v.dynamic[sel], np.zeros(len(v.carve), bool)]
+            bands += [v.band[sel], np.zeros(len(v.carve), np.float32)]
         t0 = time.perf_counter()
         passes, hits = count_ray_traversals(origins, np.concatenate(ids), np.concatenate(ends), ggrid,
                                             end_is_hit=np.concatenate(hit), band_abs=cf.band_abs,
-                                            band_rel=cf.band_rel)
+                                            band_rel=cf.band_rel, ray_band=np.concatenate(bands))
         stats['ray_count_s'] = round(time.perf_counter() - t0, 3)
         stats['rays'] = int(sum(len(e) for e in ends))
         confirmed = fusion.confirmed_voxels(passes, hits, cf.pass_ratio).reshape(-1)
