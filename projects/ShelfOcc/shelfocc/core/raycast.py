@@ -1,18 +1,281 @@
 """Exact voxel ray traversal (Amanatides & Woo) kernels: ray counting, visibility, first hits.
 
-PLACEHOLDER: the API below is the contract; the numba implementation is being written.
+All three kernels walk the voxels a straight segment crosses with the 3D DDA of Amanatides & Woo
+("A fast voxel traversal algorithm for ray tracing", 1987), compiled with numba.
+
+Traversal rules (shared by every kernel):
+
+* Voxel indices are ``floor((p - lower) / voxel_size)`` as in :meth:`VoxelGrid.points_to_indices`
+  (half-open voxels, the grid's upper faces are outside).
+* A segment is clipped to the grid box. An origin outside the grid starts at the voxel where the
+  segment enters; an end outside the grid ends at the voxel where it leaves.
+* The walk from the start voxel ``s`` to the end voxel ``e`` takes exactly ``|e - s|`` unit steps
+  per axis (sum of the three). Which axis steps next is the one whose next voxel boundary is
+  nearest along the ray; on an exact tie the higher axis steps first (z before y before x, the
+  order of OctoMap's ``computeRayKeys``). The step counts make the walk end in ``floor()``'s end
+  voxel by construction, whatever the rounding, so ties at voxel boundaries are deterministic and
+  agree with ``floor`` indexing of both end points.
+* An axis along which the ray does not move is never stepped.
 """
 from __future__ import annotations
 
+import logging
+
+import numba
+import numpy as np
+from numba import njit, prange
+
+from .geometry import check_intrinsics, check_rigid
+from .grid import VoxelGrid
+
+logger = logging.getLogger(__name__)
+
+_INF = np.inf
+_BLOCK = 2048  # rays per work block in count_ray_traversals
+
+
+@njit(cache=True, inline='always')
+def _axis_index(x, lower, vs, n):
+    """Unclamped floor index of coordinate ``x`` and whether it lies in ``[0, n)``."""
+    i = np.floor((x - lower) / vs)
+    if i >= 0.0 and i < n:
+        return np.int64(i), True
+    return np.int64(0), False
+
+
+@njit(cache=True, inline='always')
+def _clamp_index(x, lower, vs, n):
+    """Floor index of ``x`` clamped into ``[0, n - 1]`` (for points on or near the grid box)."""
+    i = np.floor((x - lower) / vs)
+    if not i >= 0.0:  # also catches NaN
+        return np.int64(0)
+    if i > n - 1:
+        return np.int64(n - 1)
+    return np.int64(i)
+
+
+@njit(cache=True, inline='always')
+def _clip(o, d, lo, up, inside_axis, s0, s1):
+    """Slab-clip the parameter interval ``[s0, s1]`` of ``o + s d`` to ``[lo, up]`` on one axis."""
+    if d == 0.0:
+        if not inside_axis:
+            return 1.0, 0.0  # empty
+        return s0, s1
+    a = (lo - o) / d
+    b = (up - o) / d
+    if a > b:
+        a, b = b, a
+    if a > s0:
+        s0 = a
+    if b < s1:
+        s1 = b
+    return s0, s1
+
+
+@njit(cache=True, inline='always')
+def _first_tmax(o, d, i, step, lower, vs):
+    """Ray parameter of the first voxel boundary crossed along one axis, and the spacing."""
+    if step == 0:
+        return _INF, _INF
+    if d == 0.0:  # unreachable in exact arithmetic; step at once rather than never
+        return 0.0, 0.0
+    if step > 0:
+        bound = lower + (i + 1) * vs
+    else:
+        bound = lower + i * vs
+    return (bound - o) / d, vs / abs(d)
+
+
+@njit(cache=True, inline='always')
+def _sign(v):
+    if v > 0:
+        return np.int64(1)
+    if v < 0:
+        return np.int64(-1)
+    return np.int64(0)
+
+
+@njit(cache=True, inline='always')
+def _setup(ox, oy, oz, dx, dy, dz, s_max, lower, vs, nx, ny, nz):
+    """Clip ``o + s d`` (``0 <= s <= s_max``) to the grid and find its start voxel.
+
+    Returns ``(ok, sx, sy, sz, s_exit)``: ``ok`` False when the (half-open) grid box is missed;
+    start voxel indices; the parameter where the segment leaves the box (<= ``s_max``).
+    """
+    ix, inx = _axis_index(ox, lower[0], vs, nx)
+    iy, iny = _axis_index(oy, lower[1], vs, ny)
+    iz, inz = _axis_index(oz, lower[2], vs, nz)
+    s0 = 0.0
+    s1 = s_max
+    s0, s1 = _clip(ox, dx, lower[0], lower[0] + nx * vs, inx, s0, s1)
+    s0, s1 = _clip(oy, dy, lower[1], lower[1] + ny * vs, iny, s0, s1)
+    s0, s1 = _clip(oz, dz, lower[2], lower[2] + nz * vs, inz, s0, s1)
+    if inx and iny and inz:
+        return True, ix, iy, iz, max(s1, 0.0)
+    if not s0 < s1:
+        return False, ix, iy, iz, s1
+    ix = _clamp_index(ox + s0 * dx, lower[0], vs, nx)
+    iy = _clamp_index(oy + s0 * dy, lower[1], vs, ny)
+    iz = _clamp_index(oz + s0 * dz, lower[2], vs, nz)
+    return True, ix, iy, iz, s1
+
+
+@njit(cache=True, parallel=True, fastmath=False)
+def _count_kernel(origins, origin_ids, ends, end_is_hit, use_hit_mask, band_abs, band_rel, lower, vs,
+                  shape, out_p, out_h, extra, num_parts, ray_band, use_ray_band):
+    nx, ny, nz = shape[0], shape[1], shape[2]
+    stride_x = np.int64(ny) * nz
+    stride_y = np.int64(nz)
+    n_rays = ends.shape[0]
+    n_blocks = (n_rays + _BLOCK - 1) // _BLOCK
+    bad = np.zeros(num_parts, dtype=np.int64)
+    steps = np.zeros(num_parts, dtype=np.int64)
+    for part in prange(num_parts):
+        if part == 0:
+            cp = out_p
+            ch = out_h
+        else:
+            cp = extra[part - 1, 0]
+            ch = extra[part - 1, 1]
+        n_bad = 0
+        n_steps = 0
+        for blk in range(part, n_blocks, num_parts):
+            r_end = min((blk + 1) * _BLOCK, n_rays)
+            for r in range(blk * _BLOCK, r_end):
+                oid = origin_ids[r]
+                ox = origins[oid, 0]
+                oy = origins[oid, 1]
+                oz = origins[oid, 2]
+                ex = np.float64(ends[r, 0])
+                ey = np.float64(ends[r, 1])
+                ez = np.float64(ends[r, 2])
+                dx = ex - ox
+                dy = ey - oy
+                dz = ez - oz
+                length = np.sqrt(dx * dx + dy * dy + dz * dz)
+                if not np.isfinite(length):
+                    n_bad += 1
+                    continue
+                hit_here = True
+                if use_hit_mask:
+                    hit_here = end_is_hit[r]
+                band = band_abs + band_rel * length
+                if use_ray_band:
+                    band += ray_band[r]
+                s_lim = _INF
+                if band > 0.0:
+                    s_lim = 1.0 - band / length if length > 0.0 else -_INF
+                jx, e_in_x = _axis_index(ex, lower[0], vs, nx)
+                jy, e_in_y = _axis_index(ey, lower[1], vs, ny)
+                jz, e_in_z = _axis_index(ez, lower[2], vs, nz)
+                end_inside = e_in_x and e_in_y and e_in_z
+                ok, ix, iy, iz, s_exit = _setup(ox, oy, oz, dx, dy, dz, 1.0, lower, vs, nx, ny, nz)
+                if not ok and not end_inside:
+                    continue
+                if not end_inside:  # passes up to the voxel where the segment leaves the grid
+                    jx = _clamp_index(ox + s_exit * dx, lower[0], vs, nx)
+                    jy = _clamp_index(oy + s_exit * dy, lower[1], vs, ny)
+                    jz = _clamp_index(oz + s_exit * dz, lower[2], vs, nz)
+                stx = _sign(jx - ix)
+                sty = _sign(jy - iy)
+                stz = _sign(jz - iz)
+                tx, dtx = _first_tmax(ox, dx, ix, stx, lower[0], vs)
+                ty, dty = _first_tmax(oy, dy, iy, sty, lower[1], vs)
+                tz, dtz = _first_tmax(oz, dz, iz, stz, lower[2], vs)
+                rx = abs(jx - ix)
+                ry = abs(jy - iy)
+                rz = abs(jz - iz)
+                n = rx + ry + rz
+                f = ix * stride_x + iy * stride_y + iz
+                fsx = stx * stride_x
+                fsy = sty * stride_y
+                done = True
+                for _ in range(n):
+                    # the current voxel is left at min(tx, ty, tz); ties step the higher axis
+                    if tx < ty:
+                        if tx < tz:
+                            if tx > s_lim:
+                                done = False
+                                break
+                            cp[f] += 1
+                            f += fsx
+                            rx -= 1
+                            tx = tx + dtx if rx > 0 else _INF
+                            continue
+                    elif ty < tz:
+                        if ty > s_lim:
+                            done = False
+                            break
+                        cp[f] += 1
+                        f += fsy
+                        ry -= 1
+                        ty = ty + dty if ry > 0 else _INF
+                        continue
+                    if tz > s_lim:
+                        done = False
+                        break
+                    cp[f] += 1
+                    f += stz
+                    rz -= 1
+                    tz = tz + dtz if rz > 0 else _INF
+                n_steps += n
+                if end_inside:
+                    # the end voxel gets its hit even when the band stopped the passes early
+                    if hit_here:
+                        ch[jx * stride_x + jy * stride_y + jz] += 1
+                elif done and s_exit <= s_lim:
+                    cp[f] += 1
+        bad[part] = n_bad
+        steps[part] = n_steps
+    return bad.sum(), steps.sum()
+
+
+@njit(cache=True, parallel=True, fastmath=False)
+def _merge_kernel(out, extra, which):
+    n = out.shape[0]
+    for v in prange(n):
+        acc = out[v]
+        for t in range(extra.shape[0]):
+            acc += extra[t, which, v]
+        out[v] = acc
+
+
+def _check_points(name, arr, dtypes):
+    arr = np.asarray(arr)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise ValueError(f'{name} must be (N, 3), got shape {arr.shape}')
+    if arr.dtype not in dtypes:
+        arr = arr.astype(dtypes[0])
+    return np.ascontiguousarray(arr)
+
+
+def _resolve_threads(num_threads):
+    if num_threads is None:
+        return numba.get_num_threads()
+    num_threads = int(num_threads)
+    if num_threads < 1:
+        raise ValueError(f'num_threads must be >= 1, got {num_threads}')
+    return min(num_threads, numba.config.NUMBA_NUM_THREADS)
+
 
 def count_ray_traversals(origins, origin_ids, ends, grid, *, end_is_hit=None, band_abs=0.0,
-                         band_rel=0.0, num_threads=None):
+                         band_rel=0.0, ray_band=None, num_threads=None, return_steps=False):
     """Count per voxel the rays that pass through it and the rays that end in it.
+
+    Per ray, every voxel from the origin's voxel up to but excluding the end voxel gets a pass and
+    the end voxel gets a hit (OctoMap's ``computeRayKeys`` plus the end key; a ray whose origin
+    and end share a voxel only hits). Each segment is clipped to the grid box: an origin outside
+    starts where the segment enters; an end outside gives no hit and passes up to the voxel where
+    the segment leaves. See the module docstring for the traversal and tie rules.
+
+    Memory: besides the two ``int32`` outputs (``8 * X * Y * Z`` bytes), each thread beyond the
+    first accumulates into its own pair of count buffers (another ``8 * X * Y * Z`` bytes per
+    extra thread: 288 MB per thread for a 1500 x 1500 x 16 grid); they are summed at the end.
 
     Args:
         origins: ``(M, 3) float64`` ray origins (camera centres) in the grid's frame.
-        origin_ids: ``(N,) int32`` index into ``origins`` of each ray.
-        ends: ``(N, 3) float32`` ray end points (unprojected pixels) in the grid's frame.
+        origin_ids: ``(N,) int32`` (or int64) index into ``origins`` of each ray.
+        ends: ``(N, 3) float32`` (or float64) ray end points (unprojected pixels) in the grid's frame.
         grid: :class:`~shelfocc.core.grid.VoxelGrid` (any range; the traversal clips each segment
             to the grid box).
         end_is_hit: optional ``(N,) bool``; False for rays truncated by a range limit, whose end
@@ -20,41 +283,314 @@ def count_ray_traversals(origins, origin_ids, ends, grid, *, end_is_hit=None, ba
         band_abs, band_rel: tolerance band before the end point, ``band = band_abs + band_rel * L``
             with ``L = |end - origin|``: a voxel the ray leaves at distance greater than ``L - band``
             gets no pass. 0, 0 reproduces OctoMap's computeRayKeys + end key exactly.
+        ray_band: optional ``(N,) float32`` per-ray band (m) added to the above, e.g. from the
+            local surface orientation (a grazing ray travels far inside its surface's voxels).
+        num_threads: numba threads to use (default: numba's current setting).
+        return_steps: also return the number of voxel steps walked (for benchmarks).
 
     Returns:
-        ``(passes, hits)``, two ``int32`` arrays of ``grid.shape``.
+        ``(passes, hits)``, two ``int32`` arrays of ``grid.shape`` (``+ (steps,)`` with
+        ``return_steps``).
+
+    Raises:
+        ValueError: wrong shapes, ``origin_ids`` out of range, negative bands, or non-finite
+            coordinates (the message gives the number of bad rays).
     """
-    raise NotImplementedError
+    if not isinstance(grid, VoxelGrid):
+        raise TypeError(f'grid must be a VoxelGrid, got {type(grid).__name__}')
+    origins = _check_points('origins', origins, (np.float64,))
+    ends = _check_points('ends', ends, (np.float32, np.float64))
+    origin_ids = np.asarray(origin_ids)
+    if origin_ids.shape != (ends.shape[0],):
+        raise ValueError(f'origin_ids must be ({ends.shape[0]},) like ends, got {origin_ids.shape}')
+    if origin_ids.dtype not in (np.int32, np.int64):
+        if not np.issubdtype(origin_ids.dtype, np.integer):
+            raise ValueError(f'origin_ids must be integers, got {origin_ids.dtype}')
+        origin_ids = origin_ids.astype(np.int64)
+    origin_ids = np.ascontiguousarray(origin_ids)
+    if len(origin_ids) and (origin_ids.min() < 0 or origin_ids.max() >= len(origins)):
+        raise ValueError(f'origin_ids must lie in [0, {len(origins)}), got '
+                         f'[{origin_ids.min()}, {origin_ids.max()}]')
+    if not np.all(np.isfinite(origins)):
+        raise ValueError('origins: non-finite coordinates')
+    if end_is_hit is None:
+        hit_mask = np.ones(1, dtype=np.bool_)
+        use_hit_mask = False
+    else:
+        hit_mask = np.ascontiguousarray(end_is_hit, dtype=np.bool_)
+        if hit_mask.shape != (ends.shape[0],):
+            raise ValueError(f'end_is_hit must be ({ends.shape[0]},), got {hit_mask.shape}')
+        use_hit_mask = True
+    band_abs = float(band_abs)
+    band_rel = float(band_rel)
+    if not (band_abs >= 0 and band_rel >= 0):
+        raise ValueError(f'bands must be >= 0, got band_abs={band_abs}, band_rel={band_rel}')
+
+    if ray_band is None:
+        band_arr = np.zeros(1, dtype=np.float32)
+        use_ray_band = False
+    else:
+        band_arr = np.ascontiguousarray(ray_band, dtype=np.float32)
+        if band_arr.shape != (ends.shape[0],):
+            raise ValueError(f'ray_band must be ({ends.shape[0]},), got {band_arr.shape}')
+        if not np.all(band_arr >= 0):
+            raise ValueError('ray_band must be finite and >= 0')
+        use_ray_band = True
+
+    threads = _resolve_threads(num_threads)
+    shape = np.array(grid.shape, dtype=np.int64)
+    nvox = grid.num_voxels
+    parts = max(1, min(threads, (len(ends) + _BLOCK - 1) // _BLOCK))
+    out_p = np.zeros(nvox, dtype=np.int32)
+    out_h = np.zeros(nvox, dtype=np.int32)
+    extra = np.zeros((parts - 1, 2, nvox), dtype=np.int32)
+    prev = numba.get_num_threads()
+    numba.set_num_threads(threads)
+    try:
+        n_bad, steps = _count_kernel(origins, origin_ids, ends, hit_mask, use_hit_mask, band_abs,
+                                     band_rel, grid.lower, grid.voxel_size, shape, out_p, out_h,
+                                     extra, parts, band_arr, use_ray_band)
+        if parts > 1:
+            _merge_kernel(out_p, extra, 0)
+            _merge_kernel(out_h, extra, 1)
+    finally:
+        numba.set_num_threads(prev)
+    if n_bad:
+        raise ValueError(f'ends: {n_bad} of {len(ends)} rays have non-finite coordinates')
+    out = (out_p.reshape(grid.shape), out_h.reshape(grid.shape))
+    if return_steps:
+        return out + (int(steps),)
+    return out
 
 
-def camera_visibility(occupied, grid, cam2grid, cam2img, image_hw, *, max_range=None):
+@njit(cache=True, inline='always')
+def _segment_blocked(occ, ox, oy, oz, tx_, ty_, tz_, jx, jy, jz, lower, vs, nx, ny, nz):
+    """Whether ``o -> target centre`` meets an occupied voxel strictly between the start voxel
+    (the camera's own voxel, or the entry voxel when the camera is outside) and the target."""
+    dx = tx_ - ox
+    dy = ty_ - oy
+    dz = tz_ - oz
+    ok, ix, iy, iz, _ = _setup(ox, oy, oz, dx, dy, dz, 1.0, lower, vs, nx, ny, nz)
+    if not ok:
+        return False
+    cam_inside = (_axis_index(ox, lower[0], vs, nx)[1] and _axis_index(oy, lower[1], vs, ny)[1]
+                  and _axis_index(oz, lower[2], vs, nz)[1])
+    stx = _sign(jx - ix)
+    sty = _sign(jy - iy)
+    stz = _sign(jz - iz)
+    tx, dtx = _first_tmax(ox, dx, ix, stx, lower[0], vs)
+    ty, dty = _first_tmax(oy, dy, iy, sty, lower[1], vs)
+    tz, dtz = _first_tmax(oz, dz, iz, stz, lower[2], vs)
+    rx = abs(jx - ix)
+    ry = abs(jy - iy)
+    rz = abs(jz - iz)
+    n = rx + ry + rz
+    first = cam_inside  # the camera's own voxel is skipped; an entry voxel is not
+    for _ in range(n):
+        if not first and occ[ix, iy, iz]:
+            return True
+        first = False
+        if tx < ty:
+            if tx < tz:
+                ix += stx
+                rx -= 1
+                tx = tx + dtx if rx > 0 else _INF
+                continue
+        elif ty < tz:
+            iy += sty
+            ry -= 1
+            ty = ty + dty if ry > 0 else _INF
+            continue
+        iz += stz
+        rz -= 1
+        tz = tz + dtz if rz > 0 else _INF
+    return False
+
+
+@njit(cache=True, parallel=True, fastmath=False)
+def _visibility_kernel(occ, lower, vs, grid2cam, cam_centres, cam2img, image_hw, max_range, out):
+    nx, ny, nz = occ.shape
+    n_cams = grid2cam.shape[0]
+    for i in prange(nx):
+        cx = lower[0] + (i + 0.5) * vs
+        for j in range(ny):
+            cy = lower[1] + (j + 0.5) * vs
+            for k in range(nz):
+                cz = lower[2] + (k + 0.5) * vs
+                for c in range(n_cams):
+                    m = grid2cam[c]
+                    px = m[0, 0] * cx + m[0, 1] * cy + m[0, 2] * cz + m[0, 3]
+                    py = m[1, 0] * cx + m[1, 1] * cy + m[1, 2] * cz + m[1, 3]
+                    pz = m[2, 0] * cx + m[2, 1] * cy + m[2, 2] * cz + m[2, 3]
+                    if not pz > 0.0:
+                        continue
+                    kk = cam2img[c]
+                    u = (kk[0, 0] * px + kk[0, 1] * py + kk[0, 2] * pz) / pz
+                    v = (kk[1, 0] * px + kk[1, 1] * py + kk[1, 2] * pz) / pz
+                    if not (u >= 0.0 and u < image_hw[c, 1] and v >= 0.0 and v < image_hw[c, 0]):
+                        continue
+                    if max_range > 0.0 and px * px + py * py + pz * pz > max_range * max_range:
+                        continue
+                    if not _segment_blocked(occ, cam_centres[c, 0], cam_centres[c, 1],
+                                            cam_centres[c, 2], cx, cy, cz, i, j, k, lower, vs,
+                                            nx, ny, nz):
+                        out[i, j, k] = True
+                        break
+
+
+def camera_visibility(occupied, grid, cam2grid, cam2img, image_hw, *, max_range=None, num_threads=None):
     """Camera visibility of every voxel of a label grid (voxel-centre sampling).
 
-    A voxel is visible when its centre projects inside the image of at least one camera (z > 0)
-    and the segment from that camera's centre to the voxel centre crosses no occupied voxel
-    before the voxel itself (the first occupied voxel on a ray is visible).
+    A voxel is visible when its centre projects inside the image of at least one camera
+    (``z > 0``, ``0 <= u < W``, ``0 <= v < H`` in the pixel-centre convention of
+    :mod:`shelfocc.core.geometry`; within ``max_range`` metres of the camera centre if given) and
+    the traversal from that camera's centre to the voxel centre meets no occupied voxel strictly
+    before the voxel itself: the first occupied voxel on a ray is visible. The camera's own voxel
+    is skipped (a camera inside an occupied voxel, e.g. an ego-vehicle voxel, still sees out);
+    for a camera outside the grid the voxel where the segment enters counts like any other.
 
     Args:
         occupied: ``(X, Y, Z) bool`` occupancy of ``grid``.
-        cam2grid: ``(C, 4, 4)`` camera-to-grid-frame transforms.
+        grid: :class:`~shelfocc.core.grid.VoxelGrid`.
+        cam2grid: ``(C, 4, 4)`` camera-to-grid-frame transforms (OpenCV camera frame).
         cam2img: ``(C, 3, 3)`` intrinsics; image_hw: ``(C, 2) int`` image height and width.
+        max_range: optional range limit in metres.
+        num_threads: numba threads to use (default: numba's current setting).
 
     Returns:
         ``(X, Y, Z) bool``.
     """
-    raise NotImplementedError
+    if not isinstance(grid, VoxelGrid):
+        raise TypeError(f'grid must be a VoxelGrid, got {type(grid).__name__}')
+    occ = np.ascontiguousarray(occupied, dtype=np.bool_)
+    if occ.shape != grid.shape:
+        raise ValueError(f'occupied must have the grid shape {grid.shape}, got {occ.shape}')
+    cam2grid = np.asarray(cam2grid, dtype=np.float64)
+    cam2img = np.asarray(cam2img, dtype=np.float64)
+    image_hw = np.asarray(image_hw)
+    if cam2grid.ndim != 3 or cam2grid.shape[1:] != (4, 4):
+        raise ValueError(f'cam2grid must be (C, 4, 4), got {cam2grid.shape}')
+    n_cams = cam2grid.shape[0]
+    if cam2img.shape != (n_cams, 3, 3):
+        raise ValueError(f'cam2img must be ({n_cams}, 3, 3), got {cam2img.shape}')
+    if image_hw.shape != (n_cams, 2):
+        raise ValueError(f'image_hw must be ({n_cams}, 2), got {image_hw.shape}')
+    grid2cam = np.stack([np.linalg.inv(check_rigid(m, f'cam2grid[{c}]')) for c, m in enumerate(cam2grid)]) \
+        if n_cams else np.zeros((0, 4, 4))
+    ks = np.stack([check_intrinsics(k, f'cam2img[{c}]') for c, k in enumerate(cam2img)]) \
+        if n_cams else np.zeros((0, 3, 3))
+    centres = np.ascontiguousarray(cam2grid[:, :3, 3])
+    rng = -1.0 if max_range is None else float(max_range)
+    if max_range is not None and not rng > 0:
+        raise ValueError(f'max_range must be positive, got {max_range}')
+    out = np.zeros(grid.shape, dtype=np.bool_)
+    prev = numba.get_num_threads()
+    numba.set_num_threads(_resolve_threads(num_threads))
+    try:
+        _visibility_kernel(occ, grid.lower, grid.voxel_size, np.ascontiguousarray(grid2cam), centres,
+                           np.ascontiguousarray(ks), image_hw.astype(np.float64), rng, out)
+    finally:
+        numba.set_num_threads(prev)
+    return out
 
 
-def cast_first_hit(occupied, grid, origins, directions):
+@njit(cache=True, parallel=True, fastmath=False)
+def _first_hit_kernel(occ_flat, shape, lower, vs, origins, dirs, hit, dist):
+    nx, ny, nz = shape[0], shape[1], shape[2]
+    stride_x = np.int64(ny) * nz
+    stride_y = np.int64(nz)
+    for r in prange(origins.shape[0]):
+        ox = origins[r, 0]
+        oy = origins[r, 1]
+        oz = origins[r, 2]
+        dx = dirs[r, 0]
+        dy = dirs[r, 1]
+        dz = dirs[r, 2]
+        hit[r] = -1
+        ok, ix, iy, iz, s_exit = _setup(ox, oy, oz, dx, dy, dz, _INF, lower, vs, nx, ny, nz)
+        if not ok:
+            dist[r] = np.nan
+            continue
+        dist[r] = s_exit
+        jx = _clamp_index(ox + s_exit * dx, lower[0], vs, nx)
+        jy = _clamp_index(oy + s_exit * dy, lower[1], vs, ny)
+        jz = _clamp_index(oz + s_exit * dz, lower[2], vs, nz)
+        stx = _sign(jx - ix)
+        sty = _sign(jy - iy)
+        stz = _sign(jz - iz)
+        tx, dtx = _first_tmax(ox, dx, ix, stx, lower[0], vs)
+        ty, dty = _first_tmax(oy, dy, iy, sty, lower[1], vs)
+        tz, dtz = _first_tmax(oz, dz, iz, stz, lower[2], vs)
+        rx = abs(jx - ix)
+        ry = abs(jy - iy)
+        rz = abs(jz - iz)
+        n = rx + ry + rz
+        f = ix * stride_x + iy * stride_y + iz
+        fsx = stx * stride_x
+        fsy = sty * stride_y
+        found = False
+        for _ in range(n):
+            t = min(tx, min(ty, tz))
+            if occ_flat[f]:
+                hit[r] = f
+                dist[r] = t
+                found = True
+                break
+            if tx < ty:
+                if tx < tz:
+                    f += fsx
+                    rx -= 1
+                    tx = tx + dtx if rx > 0 else _INF
+                    continue
+            elif ty < tz:
+                f += fsy
+                ry -= 1
+                ty = ty + dty if ry > 0 else _INF
+                continue
+            f += stz
+            rz -= 1
+            tz = tz + dtz if rz > 0 else _INF
+        if not found and occ_flat[f]:
+            hit[r] = f  # the exit voxel; dist stays at the grid exit
+
+
+def cast_first_hit(occupied, grid, origins, directions, *, num_threads=None):
     """First occupied voxel along each ray.
 
     Args:
-        occupied: ``(X, Y, Z) bool``; origins ``(R, 3)`` and unit directions ``(R, 3)`` float64 in
-            the grid's frame.
+        occupied: ``(X, Y, Z) bool`` occupancy of ``grid``.
+        grid: :class:`~shelfocc.core.grid.VoxelGrid`.
+        origins: ``(R, 3) float64`` ray origins in the grid's frame (may lie outside the grid: the
+            ray then starts where it enters).
+        directions: ``(R, 3) float64`` directions (normalised here; must be non-zero).
+        num_threads: numba threads to use (default: numba's current setting).
 
     Returns:
         ``(hit_index (R,) int64`` C-order flat index of the first occupied voxel or -1,
-        ``distance (R,) float64``: where the ray exits that voxel, or where it leaves the grid
-        when nothing is hit).
+        ``distance (R,) float64``: distance in metres from the origin to where the ray exits
+        that voxel, or to where it leaves the grid when nothing is hit; NaN for rays that miss
+        the grid entirely).
     """
-    raise NotImplementedError
+    if not isinstance(grid, VoxelGrid):
+        raise TypeError(f'grid must be a VoxelGrid, got {type(grid).__name__}')
+    occ = np.ascontiguousarray(occupied, dtype=np.bool_)
+    if occ.shape != grid.shape:
+        raise ValueError(f'occupied must have the grid shape {grid.shape}, got {occ.shape}')
+    origins = _check_points('origins', origins, (np.float64,))
+    dirs = _check_points('directions', directions, (np.float64,))
+    if dirs.shape != origins.shape:
+        raise ValueError(f'directions {dirs.shape} and origins {origins.shape} differ in shape')
+    norm = np.linalg.norm(dirs, axis=1)
+    if not np.all(np.isfinite(origins)) or not np.all(np.isfinite(norm)) or np.any(norm == 0):
+        raise ValueError('origins/directions: non-finite values or zero-length directions')
+    dirs = dirs / norm[:, None]
+    hit = np.empty(len(origins), dtype=np.int64)
+    dist = np.empty(len(origins), dtype=np.float64)
+    prev = numba.get_num_threads()
+    numba.set_num_threads(_resolve_threads(num_threads))
+    try:
+        _first_hit_kernel(occ.reshape(-1), np.array(grid.shape, dtype=np.int64), grid.lower,
+                          grid.voxel_size, origins, dirs, hit, dist)
+    finally:
+        numba.set_num_threads(prev)
+    return hit, dist
