@@ -1,0 +1,132 @@
+"""Writing the depth and semantic caches (resumable: finished files are skipped).
+
+Every file is written atomically (``shelfocc.io``), so an interrupted run leaves only complete
+files and the next run resumes where it stopped. A ``meta.json`` at the cache root records the
+model settings and map resolution; a run with different settings into the same root is refused
+unless ``overwrite`` is set (mixing models in one cache would be silent corruption).
+"""
+from __future__ import annotations
+
+import json
+import logging
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..io import InputError, save_depth, save_semantics, write_json
+from ..version import __version__
+from .records import cache_path, map_hw, map_intrinsics, read_rgb
+
+logger = logging.getLogger(__name__)
+
+SEMANTIC_EXT = 'png'
+DEPTH_EXT = 'npz'
+
+
+@dataclass
+class CacheConfig:
+    """Where and at which resolution a cache is written.
+
+    Attributes:
+        data_root: root the images' ``img_path`` is relative to.
+        out_root: cache root.
+        map_size: ``(h, w)`` of every map; None: ``map_scale`` times the image size.
+        map_scale: map size / image size when ``map_size`` is None (0.5: 1600x900 -> 800x450).
+        overwrite: recompute existing files (and accept a different ``meta.json``).
+        progress: show tqdm bars.
+    """
+
+    data_root: str
+    out_root: str
+    map_size: tuple | None = None
+    map_scale: float = 0.5
+    overwrite: bool = False
+    progress: bool = True
+
+
+def missing(records, root: str, ext: str) -> list:
+    """Records whose cache file under ``root`` does not exist yet."""
+    return [r for r in records if not os.path.isfile(cache_path(root, r.rel, ext))]
+
+
+def check_meta(cfg: CacheConfig, meta: dict) -> None:
+    """Write ``<out_root>/meta.json``, or check that an existing one describes the same settings."""
+    path = os.path.join(cfg.out_root, 'meta.json')
+    meta = json.loads(json.dumps(dict(meta, map_size=cfg.map_size, map_scale=cfg.map_scale)))
+    if os.path.isfile(path) and not cfg.overwrite:
+        with open(path) as f:
+            old = json.load(f)
+        old_settings = {k: v for k, v in old.items() if k not in ('shelfocc_version',)}
+        if old_settings != meta:
+            diff = sorted(k for k in set(old_settings) | set(meta) if old_settings.get(k) != meta.get(k))
+            raise InputError(f'{path}: cache was written with other settings ({", ".join(diff)}); '
+                             f'use another --out-root or --overwrite')
+        return
+    write_json(path, dict(meta, shelfocc_version=__version__))
+
+
+def write_semantic_cache(records, segmenter, cfg: CacheConfig) -> dict:
+    """Segment every image of ``records`` not yet cached; returns ``{'done', 'skipped'}`` counts."""
+    from tqdm import tqdm
+    check_meta(cfg, segmenter.describe())
+    todo = list(records) if cfg.overwrite else missing(records, cfg.out_root, SEMANTIC_EXT)
+    for rec in tqdm(todo, desc='semantics', unit='img', disable=not cfg.progress):
+        hw = map_hw(rec.height, rec.width, cfg.map_size, cfg.map_scale)
+        res = segmenter.segment(read_rgb(cfg.data_root, rec), hw)
+        if res.labels.shape != hw or res.labels.dtype != np.uint8:
+            raise RuntimeError(f'{rec.rel}: segmenter returned {res.labels.shape} {res.labels.dtype}, '
+                               f'expected {hw} uint8')
+        save_semantics(cache_path(cfg.out_root, rec.rel, SEMANTIC_EXT), res.labels)
+    return dict(done=len(todo), skipped=len(records) - len(todo))
+
+
+def depth_windows(records, window: int) -> list:
+    """Consecutive windows of at most ``window`` records; a window never spans two scenes or sizes."""
+    out, cur = [], []
+    for r in records:
+        if cur and (len(cur) == window or r.scene != cur[0].scene
+                    or (r.height, r.width) != (cur[0].height, cur[0].width)):
+            out.append(cur)
+            cur = []
+        cur.append(r)
+    if cur:
+        out.append(cur)
+    return out
+
+
+def write_depth_cache(records, estimator, cfg: CacheConfig) -> dict:
+    """Run ``estimator`` on windows of views with missing depth files; returns counts.
+
+    A window is recomputed whole when any of its files is missing (multi-view models need the
+    same neighbours to give the same answer); files that exist are rewritten only with
+    ``overwrite``.
+    """
+    from tqdm import tqdm
+    check_meta(cfg, estimator.describe())
+    windows = depth_windows(records, max(1, int(estimator.window)))
+    done = skipped = 0
+    for win in tqdm(windows, desc='depth', unit='window', disable=not cfg.progress):
+        todo = win if cfg.overwrite else missing(win, cfg.out_root, DEPTH_EXT)
+        if not todo:
+            skipped += len(win)
+            continue
+        hw = map_hw(win[0].height, win[0].width, cfg.map_size, cfg.map_scale)
+        images = [read_rgb(cfg.data_root, r) for r in win]
+        depth, conf = estimator.predict(images, np.stack([r.cam2img for r in win]),
+                                        np.stack([r.cam2global for r in win]), hw)
+        if depth.shape != (len(win),) + tuple(hw):
+            raise RuntimeError(f'depth model returned {depth.shape}, expected {(len(win),) + tuple(hw)}')
+        write = set(id(r) for r in todo)
+        for i, r in enumerate(win):
+            if id(r) in write:
+                save_depth(cache_path(cfg.out_root, r.rel, DEPTH_EXT), depth[i],
+                           None if conf is None else conf[i])
+                done += 1
+            else:
+                skipped += 1
+    return dict(done=done, skipped=skipped)
+
+
+__all__ = ['CacheConfig', 'depth_windows', 'map_intrinsics', 'missing', 'write_depth_cache',
+           'write_semantic_cache']

@@ -1,0 +1,40 @@
+"""Loading Hugging Face models from a hub id or a ``save_pretrained`` folder (lazy imports)."""
+from __future__ import annotations
+
+import logging
+import os
+
+logger = logging.getLogger(__name__)
+
+
+def require_transformers():
+    try:
+        import transformers
+    except ImportError:
+        raise ImportError('the foundation-model stages need transformers: '
+                          'pip install -r requirements/labelgen.txt') from None
+    return transformers
+
+
+def from_pretrained(cls, name_or_dir: str, **kwargs):
+    """``cls.from_pretrained`` that never touches the network for a local folder.
+
+    A folder (model plus processor written by ``save_pretrained``) loads with
+    ``local_files_only=True``; anything else is a hub id, resolved by ``huggingface_hub`` (its
+    cache, or a download unless ``HF_HUB_OFFLINE=1``).
+    """
+    if os.path.isdir(name_or_dir):
+        kwargs.setdefault('local_files_only', True)
+    elif os.path.sep in name_or_dir and not name_or_dir.count('/') == 1:
+        raise FileNotFoundError(f'{name_or_dir}: not a folder and not a hub id (owner/name)')
+    logger.info('loading %s from %s', cls.__name__, name_or_dir)
+    return cls.from_pretrained(name_or_dir, **kwargs)
+
+
+def resolve_device(device: str | None) -> str:
+    import torch
+    if device in (None, '', 'auto'):
+        return 'cuda' if torch.cuda.is_available() else 'cpu'
+    if device.startswith('cuda') and not torch.cuda.is_available():
+        raise RuntimeError(f'device {device!r} requested but CUDA is not available')
+    return device

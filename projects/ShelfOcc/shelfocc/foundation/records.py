@@ -1,0 +1,103 @@
+"""Enumerating the images of an info file, and the cache layout.
+
+Cache contract (read by the label engine): image ``<rel>/<stem>.<ext>`` under the data root ->
+``<depth_root>/<rel>/<stem>.npz`` (``depth`` float32 z-depth metres, 0 invalid; optional ``conf``)
+and ``<semantic_root>/<rel>/<stem>.png`` (uint8 Occ3D ids, 255 = no class). Both caches hold maps
+at one resolution ``(h, w)`` = :func:`map_hw`; their intrinsics are
+``core.geometry.scale_intrinsics(cam2img, w / W, h / H)`` for an image of ``(H, W)``.
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from ..io import InputError
+from .base import ImageRecord
+
+
+def load_info_list(info_file: str) -> list:
+    """``data_list`` of an info pickle (read by the label engine's own loader)."""
+    from ..labelgen.infos import load_infos
+    return load_infos(info_file)[1]
+
+
+def image_records(infos: list, data_root: str = '', scenes=None, cameras=None, where: str = '',
+                  img_prefix: str = 'samples/{cam}') -> list:
+    """:class:`ImageRecord` of every camera of every frame: scene order, then timestamp, then camera.
+
+    Infos are parsed by the label engine's own parser (``labelgen.infos.group_scenes``), so the
+    caches and the engine agree on paths and camera parameters by construction.
+
+    Args:
+        infos: info dicts (see ``converters.nuscenes_converter``).
+        data_root: root of the relative image paths (read only for images without height/width).
+        scenes: optional scene names to keep.
+        cameras: optional camera names to keep.
+        where: file name for error messages.
+        img_prefix: folder of bare image file names (as the engine's ``inputs.img_prefix``).
+    """
+    from ..labelgen.infos import group_scenes
+    out = []
+    for scene, frames in group_scenes(infos, data_root, img_prefix, where=where, scenes=scenes).items():
+        for frame in frames:
+            for cam in frame.cameras:
+                if cameras is not None and cam.name not in cameras:
+                    continue
+                h, w = cam.image_hw()
+                ext = os.path.splitext(cam.img_path)[1]
+                ci = frame.info['images'][cam.name]
+                out.append(ImageRecord(
+                    rel=(cam.rel_stem + ext).replace(os.sep, '/'), scene=scene, token=frame.token,
+                    camera=cam.name, timestamp=int(ci.get('timestamp', frame.timestamp)),
+                    cam2img=np.asarray(cam.cam2img, dtype=np.float64),
+                    cam2global=np.asarray(cam.cam2global, dtype=np.float64), height=int(h), width=int(w)))
+    return out
+
+
+def scenes_of(infos: list) -> list:
+    """Scene names in first-appearance order."""
+    seen = {}
+    for info in infos:
+        seen.setdefault(info['scene_name'], None)
+    return list(seen)
+
+
+def map_hw(height: int, width: int, map_size=None, map_scale: float = 0.5) -> tuple:
+    """Cache map size ``(h, w)`` for an image of ``(height, width)``.
+
+    ``map_size = (h, w)`` wins; otherwise ``round(height * map_scale), round(width * map_scale)``.
+    """
+    if map_size is not None:
+        h, w = (int(v) for v in map_size)
+    else:
+        if not 0 < map_scale <= 4:
+            raise ValueError(f'map_scale must be in (0, 4], got {map_scale}')
+        h, w = int(round(height * map_scale)), int(round(width * map_scale))
+    if h < 1 or w < 1:
+        raise ValueError(f'map size must be positive, got {(h, w)}')
+    return h, w
+
+
+def map_intrinsics(rec: ImageRecord, out_hw: tuple) -> np.ndarray:
+    """``(3, 3)`` intrinsics of ``rec`` at the cache resolution ``out_hw``."""
+    from ..core.geometry import scale_intrinsics
+    return scale_intrinsics(rec.cam2img, out_hw[1] / rec.width, out_hw[0] / rec.height)
+
+
+def cache_path(root: str, rel: str, ext: str) -> str:
+    """``<root>/<rel without extension>.<ext>``."""
+    return os.path.join(root, os.path.splitext(rel)[0] + '.' + ext)
+
+
+def read_rgb(data_root: str, rec: ImageRecord) -> np.ndarray:
+    """``(H, W, 3) uint8`` RGB image of ``rec``; checks its size against the info."""
+    import cv2
+    path = os.path.join(data_root, rec.rel)
+    img = cv2.imread(path, cv2.IMREAD_COLOR)
+    if img is None:
+        raise InputError(f'{path}: image not found or unreadable (frame {rec.token} {rec.camera})')
+    if img.shape[:2] != (rec.height, rec.width):
+        raise InputError(f'{path}: image is {img.shape[1]}x{img.shape[0]}, info says '
+                         f'{rec.width}x{rec.height} (frame {rec.token} {rec.camera})')
+    return np.ascontiguousarray(img[:, :, ::-1])

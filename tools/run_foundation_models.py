@@ -1,0 +1,91 @@
+"""Foundation-model caches for the label engine: GroundedSAM semantics and metric depth.
+
+    python tools/run_foundation_models.py semantics --data-root D --info-file F --out-root SR \\
+        --grounding-dino IDEA-Research/grounding-dino-base --sam facebook/sam-vit-huge \\
+        [--no-sky-grounding] [--device cuda|cpu] [--map-scale 0.5 | --map-size H W]
+    python tools/run_foundation_models.py depth --data-root D --info-file F --out-root DR \\
+        --model mapanything|depth-anything|depth-pro --checkpoint NAME_OR_DIR
+    python tools/run_foundation_models.py make-tiny --out-dir T    # random tiny models (smoke tests)
+
+NAME_OR_DIR is a Hugging Face id or a folder written by ``save_pretrained`` (model + processor);
+a folder loads fully offline. Finished images are skipped (resumable); ``--overwrite`` redoes them.
+"""
+import argparse
+import json
+import logging
+import sys
+
+from shelfocc.io import InputError
+
+
+def _common(p):
+    p.add_argument('--data-root', required=True, help='root of the image paths in the infos')
+    p.add_argument('--info-file', required=True, help='v2 info pickle')
+    p.add_argument('--out-root', required=True, help='cache root')
+    p.add_argument('--scenes', nargs='+', default=None, help='only these scenes')
+    p.add_argument('--map-scale', type=float, default=0.5, help='cache map size / image size')
+    p.add_argument('--map-size', type=int, nargs=2, default=None, metavar=('H', 'W'),
+                   help='cache map size (overrides --map-scale); same for depth and semantics')
+    p.add_argument('--device', default='auto', help='cuda, cpu or auto')
+    p.add_argument('--overwrite', action='store_true', help='recompute existing files')
+    p.add_argument('--quiet', action='store_true', help='no progress bars')
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest='cmd', required=True)
+    s = sub.add_parser('semantics', help='GroundedSAM semantic cache (PNG per image)')
+    _common(s)
+    s.add_argument('--grounding-dino', default='IDEA-Research/grounding-dino-base', metavar='NAME_OR_DIR')
+    s.add_argument('--sam', default='facebook/sam-vit-huge', metavar='NAME_OR_DIR')
+    s.add_argument('--vocabulary', default=None, help='prompt vocabulary JSON (default: the paper\'s)')
+    s.add_argument('--no-sky-grounding', action='store_true', help='ablation: all prompts at once, no sky')
+    s.add_argument('--box-threshold', type=float, default=0.2)
+    s.add_argument('--prompt-batch', type=int, default=8, help='prompts per Grounding DINO pass')
+    d = sub.add_parser('depth', help='metric depth cache (npz per image)')
+    _common(d)
+    d.add_argument('--model', default='mapanything', choices=['mapanything', 'depth-anything', 'depth-pro'])
+    d.add_argument('--checkpoint', default=None, metavar='NAME_OR_DIR', help='default: the model\'s own')
+    d.add_argument('--window', type=int, default=None, help='MapAnything views per call')
+    t = sub.add_parser('make-tiny', help='write tiny random-weight models (plumbing checks only)')
+    t.add_argument('--out-dir', required=True)
+    t.add_argument('--seed', type=int, default=0)
+    return p.parse_args(argv)
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    logging.basicConfig(level=logging.WARNING if getattr(args, 'quiet', False) else logging.INFO,
+                        format='%(asctime)s %(levelname)s %(name)s: %(message)s')
+    if args.cmd == 'make-tiny':
+        from shelfocc.foundation.tiny import make_tiny_models
+        print(json.dumps(make_tiny_models(args.out_dir, args.seed), indent=1))
+        return 0
+    from shelfocc.foundation import (CacheConfig, build_depth_estimator, image_records, load_info_list,
+                                     write_depth_cache, write_semantic_cache)
+    try:
+        records = image_records(load_info_list(args.info_file), args.data_root, scenes=args.scenes,
+                                where=args.info_file)
+        cache = CacheConfig(data_root=args.data_root, out_root=args.out_root,
+                            map_size=tuple(args.map_size) if args.map_size else None,
+                            map_scale=args.map_scale, overwrite=args.overwrite, progress=not args.quiet)
+        if args.cmd == 'semantics':
+            from shelfocc.foundation.grounded_sam import GroundedSAM, GroundedSAMConfig
+            seg = GroundedSAM(GroundedSAMConfig(
+                grounding_dino=args.grounding_dino, sam=args.sam, vocabulary=args.vocabulary,
+                sky_grounding=not args.no_sky_grounding, box_threshold=args.box_threshold,
+                prompt_batch=args.prompt_batch, device=args.device))
+            counts = write_semantic_cache(records, seg, cache)
+        else:
+            kw = {'window': args.window} if args.window and args.model == 'mapanything' else {}
+            est = build_depth_estimator(args.model, args.checkpoint, device=args.device, **kw)
+            counts = write_depth_cache(records, est, cache)
+    except (InputError, ImportError, FileNotFoundError, ValueError) as e:
+        print(f'error: {e}', file=sys.stderr)
+        return 2
+    print(f'{args.cmd}: {counts["done"]} images written, {counts["skipped"]} already done -> {args.out_root}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
