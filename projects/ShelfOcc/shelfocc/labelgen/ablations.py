@@ -1,0 +1,30 @@
+"""The label-engine variants compared by the demo and the paper's ablations.
+
+Each variant is a set of config overrides on top of the full configuration.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..core.classes import DYNAMIC_CLASSES, FREE, class_ids
+from .config import VotingConfig
+
+#: name -> (description, overrides of the full configuration)
+VARIANTS = {
+    'full': ('ShelfOcc, full configuration', {}),
+    'no_temporal': ('--no-temporal: each frame on its own', {'temporal': False}),
+    'no_dynamic': ('--no-dynamic: all points static', {'dynamic': {'enabled': False}}),
+    'no_conf_filter': ('--no-conf-filter: no ray counting, no pruning', {'conf_filter': {'enabled': False}}),
+    'literal_rule': ('filter without tolerance band (literal rule)',
+                     {'conf_filter': {'band_abs': 0.0, 'band_rel': 0.0, 'grazing_max_rel': 0.0}}),
+    'naive': ('naive: per frame, no filter, plain majority', {
+        'temporal': False, 'depth_edges': {'apply_to': 'none'}, 'conf_filter': {'enabled': False},
+        'dynamic': {'enabled': False},
+        'voting': {'class_weights': {c: 1.0 for c in VotingConfig().class_weights}}}),
+}
+
+
+def dynamic_in_free_share(pred_sem: np.ndarray, gt_sem: np.ndarray) -> tuple:
+    """``(n_dynamic_pred_in_gt_free, n_dynamic_pred)``: predicted dynamic-class voxels whose GT is free."""
+    dyn = np.isin(pred_sem, class_ids(DYNAMIC_CLASSES))
+    return int((dyn & (gt_sem == FREE)).sum()), int(dyn.sum())

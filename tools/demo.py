@@ -1,0 +1,121 @@
+#!/usr/bin/env python
+"""`make demo`: the label engine on the embedded synthetic sequence, full configuration vs ablations.
+
+1. generates (or reuses) the synthetic sequence with the simulated foundation model;
+2. runs the engine in the full configuration, the three ablations (--no-temporal, --no-dynamic,
+   --no-conf-filter), the literal filter rule (no tolerance band) and a naive baseline;
+3. evaluates each against the synthetic Occ3D GT (official protocol over GT mask_camera) and
+   counts dynamic-class voxels that land in GT-free space;
+4. prints one comparison table and writes table.md, results.json and PNG renders to --out-dir.
+"""
+import argparse
+import json
+import logging
+import os
+import subprocess
+import sys
+import time
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('--out-dir', default='work_dirs/demo')
+    p.add_argument('--frames', type=int, default=None, help='synthetic frames (default: the generator default)')
+    p.add_argument('--variants', nargs='+', default=None, help='subset of variants to run')
+    p.add_argument('--overwrite', action='store_true', help='regenerate the sequence and every label set')
+    p.add_argument('--vis-frames', type=int, default=3, help='frames to render per variant')
+    return p.parse_args(argv)
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format='%(levelname)s %(name)s: %(message)s')
+    import numpy as np
+
+    from shelfocc.core.classes import EVAL15_CLASSES
+    from shelfocc.evaluation_tools import evaluate_label_dirs, find_label_files
+    from shelfocc.io import load_labels, write_bytes, write_json
+    from shelfocc.labelgen.ablations import VARIANTS, dynamic_in_free_share
+    from shelfocc.labelgen.config import build_config
+    from shelfocc.labelgen.runner import label_path, run_labels
+    from shelfocc.vis.runner import visualize_label_dirs
+
+    out = os.path.abspath(args.out_dir)
+    seq = os.path.join(out, 'synthetic')
+    t0 = time.perf_counter()
+    cmd = [sys.executable, os.path.join(REPO, 'tools', 'make_synthetic.py'), '--out-dir', seq]
+    if args.frames:
+        cmd += ['--frames', str(args.frames)]
+    if args.overwrite:
+        cmd += ['--overwrite']
+    print(f'[1/4] synthetic sequence -> {seq}', flush=True)
+    subprocess.run(cmd, check=True)
+    info_file = os.path.join(seq, 'infos', 'shelfocc_synthetic_infos.pkl')
+    gt_root = os.path.join(seq, 'gts')
+    t_gen = time.perf_counter() - t0
+
+    names = args.variants or list(VARIANTS)
+    rows, results = [], {}
+    print(f'[2/4] label engine: {", ".join(names)}', flush=True)
+    for name in names:
+        desc, overrides = VARIANTS[name]
+        dst = os.path.join(out, 'labels', name)
+        t1 = time.perf_counter()
+        summary = run_labels(seq, info_file, os.path.join(seq, 'depth', 'sim'), os.path.join(seq, 'semantics', 'sim'),
+                             dst, build_config(None, overrides), overwrite=args.overwrite, progress=False)
+        if summary['failed']:
+            raise SystemExit(f'variant {name} failed: {summary["failed"]}')
+        secs = time.perf_counter() - t1
+        res = evaluate_label_dirs(os.path.join(dst, 'gts'), gt_root, progress=False)
+        n_free = n_dyn = 0
+        for key, gt_path in find_label_files(gt_root).items():
+            scene, token = key
+            pred = load_labels(label_path(dst, scene, token))['semantics']
+            a, b = dynamic_in_free_share(pred, load_labels(gt_path)['semantics'])
+            n_free, n_dyn = n_free + a, n_dyn + b
+        res['dynamic_in_free'] = n_free / n_dyn if n_dyn else float('nan')
+        res['seconds'] = secs
+        res['description'] = desc
+        results[name] = res
+        print(f'      {name:15s} {secs:6.1f} s  mIoU15 {100 * res["occ3d"]["miou_15"]:5.2f}', flush=True)
+
+    print('[3/4] comparison', flush=True)
+    table = format_table(results, EVAL15_CLASSES)
+    print(table)
+    full = results.get('full')
+    verdict = ''
+    if full is not None:
+        worse = [n for n, r in results.items() if n != 'full' and not (
+            full['occ3d']['miou_15'] > r['occ3d']['miou_15'] and full['occ3d']['geo_iou'] > r['occ3d']['geo_iou'])]
+        verdict = ('full configuration beats every other variant on mIoU and IoU' if not worse else
+                   f'full configuration does NOT beat: {", ".join(worse)}')
+        print(verdict)
+    os.makedirs(out, exist_ok=True)
+    write_bytes(os.path.join(out, 'table.md'), (table + '\n\n' + verdict + '\n').encode())
+    write_json(os.path.join(out, 'results.json'), {'variants': results, 'verdict': verdict,
+                                                   'generation_s': t_gen})
+    print(f'[4/4] renders -> {out}/renders', flush=True)
+    for name in names:
+        visualize_label_dirs(os.path.join(out, 'labels', name, 'gts'), os.path.join(out, 'renders', name),
+                             gt_root=gt_root, max_frames=args.vis_frames, progress=False,
+                             with_3d=(name == 'full'))
+    print(f'done in {time.perf_counter() - t0:.0f} s: {out}/table.md, results.json, renders/')
+    return 0
+
+
+def format_table(results, classes):
+    pct = lambda v: ' n/a' if v is None or v != v else f'{100 * v:5.2f}'  # noqa: E731
+    head = ['variant', 'mIoU15', 'mIoU17', 'IoU', 'dyn-in-free', 's'] + [c[:6] for c in classes]
+    lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
+    for name, r in results.items():
+        o = r['occ3d']
+        cells = [name, pct(o['miou_15']), pct(o['miou_17']), pct(o['geo_iou']), pct(r['dynamic_in_free']),
+                 f'{r["seconds"]:.1f}'] + [pct(o['iou_15'].get(c)) for c in classes]
+        lines.append('| ' + ' | '.join(cells) + ' |')
+    return '\n'.join(lines)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
