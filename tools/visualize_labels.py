@@ -1,0 +1,49 @@
+"""Render Occ3D-layout label folders to PNG: BEV, camera-mask overlay, 3D voxels, and GT comparison.
+
+    python tools/visualize_labels.py --labels outputs/shelfocc/v1 [--gt data/occ3d] --out-dir vis \
+        [--tokens T1 T2 | --max-frames 4] [--scale 2] [--no-3d]
+
+Writes ``<out-dir>/<scene>/<token>_{bev,mask,3d,compare}.png`` (``compare`` only with ``--gt``).
+BEV images: x forward is up, y left is left.
+"""
+import argparse
+import logging
+import sys
+
+from shelfocc.io import InputError
+from shelfocc.vis.runner import visualize_label_dirs
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    p.add_argument('--labels', required=True, help='label folder (<root>/<scene>/<token>/labels.npz)')
+    p.add_argument('--gt', help='GT folder of the same layout: adds the comparison figure')
+    p.add_argument('--out-dir', required=True, help='where the PNGs go')
+    sel = p.add_mutually_exclusive_group()
+    sel.add_argument('--tokens', nargs='+', help='render only these sample tokens')
+    sel.add_argument('--max-frames', type=int, help='render at most this many frames')
+    p.add_argument('--scale', type=int, default=2, help='BEV pixels per voxel column (default 2)')
+    p.add_argument('--no-3d', action='store_true', help='skip the (slower) 3D view')
+    p.add_argument('--no-progress', action='store_true', help='no progress bar')
+    return p.parse_args(argv)
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format='%(levelname)s %(name)s: %(message)s')
+    if args.scale < 1 or (args.max_frames is not None and args.max_frames < 1):
+        print('error: --scale and --max-frames must be positive', file=sys.stderr)
+        return 2
+    try:
+        paths = visualize_label_dirs(args.labels, args.out_dir, gt_root=args.gt, tokens=args.tokens,
+                                     max_frames=args.max_frames, scale=args.scale,
+                                     with_3d=not args.no_3d, progress=not args.no_progress)
+    except InputError as e:
+        print(f'error: {e}', file=sys.stderr)
+        return 2
+    print(f'wrote {len(paths)} images under {args.out_dir}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
