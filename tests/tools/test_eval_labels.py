@@ -132,3 +132,39 @@ def test_cli_writes_json(roots, tmp_path):
     with open(out) as f:
         res = json.load(f)
     assert res['occ3d']['iou']['car'] == pytest.approx(0.75)
+
+
+def test_semantics_only_predictions(roots, tmp_path):
+    gt_root, _, _ = roots
+    sem, _ = _gt()
+    pred_root = tmp_path / 'net'
+    for tok, key in (('tok0', 'semantics'), ('tok1', 'pred'), ('tok2', 'semantics')):
+        (pred_root / 'scene-a' / tok).mkdir(parents=True)
+        np.savez(pred_root / 'scene-a' / tok / 'labels.npz', **{key: sem})
+    res = evaluate_label_dirs(str(pred_root), gt_root, progress=False)
+    assert res['num_frames'] == 3 and res['occ3d']['miou_17'] == 1.0
+    np.savez(pred_root / 'scene-a' / 'tok2' / 'labels.npz', occ=sem)
+    with pytest.raises(InputError, match='tok2.*no "semantics"'):
+        evaluate_label_dirs(str(pred_root), gt_root, progress=False)
+    np.savez(pred_root / 'scene-a' / 'tok2' / 'labels.npz', semantics=sem.astype(np.int32) + 1)
+    with pytest.raises(InputError, match='tok2.*outside'):
+        evaluate_label_dirs(str(pred_root), gt_root, progress=False)
+
+
+def test_infos_without_poses_named(roots, tmp_path):
+    gt_root, pred_root, info_file = roots
+    with open(info_file, 'rb') as f:
+        infos = pickle.load(f)
+    del infos['data_list'][1]['lidar_points']
+    bad = str(tmp_path / 'bad.pkl')
+    with open(bad, 'wb') as f:
+        pickle.dump(infos, f)
+    with pytest.raises(InputError, match='tok1.*lidar_points'):
+        evaluate_label_dirs(pred_root, gt_root, info_file=bad, rayiou=True, allow_missing=True,
+                            progress=False)
+    infos['data_list'] = infos['data_list'][:1]
+    with open(bad, 'wb') as f:
+        pickle.dump(infos, f)
+    with pytest.raises(InputError, match='no info for 1 evaluated frames'):
+        evaluate_label_dirs(pred_root, gt_root, info_file=bad, rayiou=True, allow_missing=True,
+                            progress=False)

@@ -21,11 +21,14 @@ from tqdm import tqdm
 from .core.metrics import format_occ3d_table, occ3d_confusion, occ3d_scores, sum_confusions
 from .core.rayiou import (format_rayiou_table, ray_origins_from_infos, rayiou_counts, rayiou_scores,
                           sum_ray_counts)
+from .core.classes import FREE
+from .core.occ3d_io import LABEL_KEYS, OCC3D_SHAPE
 from .io import InputError, load_labels, load_pickle, write_json
 
 logger = logging.getLogger(__name__)
 
 LABEL_FILE = 'labels.npz'
+LABEL_KEYS_SET = set(LABEL_KEYS)
 
 
 def resolve_label_root(root: str) -> str:
@@ -54,6 +57,34 @@ def find_label_files(root: str) -> dict:
     if not out:
         raise InputError(f'{root}: no <scene>/<token>/{LABEL_FILE} files found (looked in {base})')
     return out
+
+
+def load_prediction(path: str) -> np.ndarray:
+    """``(200, 200, 16) uint8`` predicted labels of a ``labels.npz``.
+
+    A full Occ3D file (``semantics``, ``mask_lidar``, ``mask_camera``) is read with
+    :func:`shelfocc.io.load_labels`; a network prediction holding only ``semantics`` (or ``pred``,
+    as SparseOcc/FlashOcc save them) is accepted too and checked for shape, dtype and range.
+    Raises :class:`InputError` naming the file.
+    """
+    try:
+        with np.load(path) as z:
+            keys = set(z.files)
+            key = 'semantics' if 'semantics' in keys else 'pred' if 'pred' in keys else None
+            sem = z[key] if key is not None and not LABEL_KEYS_SET <= keys else None
+    except FileNotFoundError:
+        raise InputError(f'{path}: prediction file not found') from None
+    except (OSError, ValueError) as e:
+        raise InputError(f'{path}: unreadable prediction file ({e})') from None
+    if LABEL_KEYS_SET <= keys:
+        return load_labels(path)['semantics']
+    if key is None:
+        raise InputError(f'{path}: no "semantics" (or "pred") array (has {sorted(keys)})')
+    if sem.shape != OCC3D_SHAPE or not np.issubdtype(sem.dtype, np.integer):
+        raise InputError(f'{path}: {key} must be integer {OCC3D_SHAPE}, got {sem.dtype} {sem.shape}')
+    if sem.size and (sem.min() < 0 or sem.max() > FREE):
+        raise InputError(f'{path}: {key} has labels outside 0..{FREE} (max {sem.max()})')
+    return sem.astype(np.uint8)
 
 
 def _load_infos(path: str) -> list:
@@ -136,10 +167,10 @@ def evaluate_label_dirs(pred_root: str, gt_root: str, *, info_file: str | None =
     confusions, ray_records = [], []
     for scene, token in tqdm(keys, desc='eval', disable=not progress, unit='frame'):
         gt = load_labels(gt_files[(scene, token)])
-        pred = load_labels(pred_files[(scene, token)])
-        confusions.append(occ3d_confusion(gt['semantics'], pred['semantics'], gt['mask_camera']))
+        pred = load_prediction(pred_files[(scene, token)])
+        confusions.append(occ3d_confusion(gt['semantics'], pred, gt['mask_camera']))
         if origins is not None:
-            ray_records.append(rayiou_counts(pred['semantics'], gt['semantics'], origins[token]))
+            ray_records.append(rayiou_counts(pred, gt['semantics'], origins[token]))
 
     hist = sum_confusions(confusions)
     result = {
