@@ -31,6 +31,7 @@ from .grid import VoxelGrid
 logger = logging.getLogger(__name__)
 
 _INF = np.inf
+_BIG = 1e30  # cap of the ray parameters of moving axes
 _BLOCK = 2048  # rays per work block in count_ray_traversals
 
 
@@ -83,7 +84,15 @@ def _first_tmax(o, d, i, step, lower, vs):
         bound = lower + (i + 1) * vs
     else:
         bound = lower + i * vs
-    return (bound - o) / d, vs / abs(d)
+    t = (bound - o) / d
+    dt = vs / abs(d)
+    # keep the parameters of a moving axis finite, so that an axis whose steps are used up (set to
+    # inf) is never chosen over it, whatever the input (huge or subnormal coordinates)
+    if not t < _BIG:
+        t = _BIG if t > 0.0 else 0.0
+    if not dt < _BIG:
+        dt = _BIG
+    return t, dt
 
 
 @njit(cache=True, inline='always')
@@ -99,8 +108,9 @@ def _sign(v):
 def _setup(ox, oy, oz, dx, dy, dz, s_max, lower, vs, nx, ny, nz):
     """Clip ``o + s d`` (``0 <= s <= s_max``) to the grid and find its start voxel.
 
-    Returns ``(ok, sx, sy, sz, s_exit)``: ``ok`` False when the (half-open) grid box is missed;
-    start voxel indices; the parameter where the segment leaves the box (<= ``s_max``).
+    Returns ``(ok, sx, sy, sz, s_exit)``: ``ok`` False when the (half-open) grid box is missed or
+    only touched; start voxel indices (in range even then); the parameter where the segment
+    leaves the box (<= ``s_max``).
     """
     ix, inx = _axis_index(ox, lower[0], vs, nx)
     iy, iny = _axis_index(oy, lower[1], vs, ny)
@@ -112,12 +122,13 @@ def _setup(ox, oy, oz, dx, dy, dz, s_max, lower, vs, nx, ny, nz):
     s0, s1 = _clip(oz, dz, lower[2], lower[2] + nz * vs, inz, s0, s1)
     if inx and iny and inz:
         return True, ix, iy, iz, max(s1, 0.0)
-    if not s0 < s1:
-        return False, ix, iy, iz, s1
+    # the start voxel is always valid (clamped), so that a caller that knows the end is inside
+    # can walk even if rounding made the clipped interval empty
+    s0 = min(s0, s_max)
     ix = _clamp_index(ox + s0 * dx, lower[0], vs, nx)
     iy = _clamp_index(oy + s0 * dy, lower[1], vs, ny)
     iz = _clamp_index(oz + s0 * dz, lower[2], vs, nz)
-    return True, ix, iy, iz, s1
+    return s0 < s1, ix, iy, iz, s1
 
 
 @njit(cache=True, parallel=True, fastmath=False)
@@ -370,9 +381,8 @@ def _segment_blocked(occ, ox, oy, oz, tx_, ty_, tz_, jx, jy, jz, lower, vs, nx, 
     dx = tx_ - ox
     dy = ty_ - oy
     dz = tz_ - oz
-    ok, ix, iy, iz, _ = _setup(ox, oy, oz, dx, dy, dz, 1.0, lower, vs, nx, ny, nz)
-    if not ok:
-        return False
+    # the target is inside the grid: walk from the (clamped) start voxel in any case
+    _, ix, iy, iz, _ = _setup(ox, oy, oz, dx, dy, dz, 1.0, lower, vs, nx, ny, nz)
     cam_inside = (_axis_index(ox, lower[0], vs, nx)[1] and _axis_index(oy, lower[1], vs, ny)[1]
                   and _axis_index(oz, lower[2], vs, nz)[1])
     stx = _sign(jx - ix)

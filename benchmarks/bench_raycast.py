@@ -1,0 +1,180 @@
+"""Benchmark the ray kernels of shelfocc.core.raycast on a synthetic driving-scene workload.
+
+Workload: a vehicle drives along a straight global-frame road; per frame 6 nuScenes-like cameras
+(400 x 225 depth maps, 70 degree field of view, 1.5 m high) see a ground plane (z = 0) below the
+horizon and walls/objects at random depths above it; depths are clipped to 2..60 m. Rays go into
+a global-frame grid covering the whole drive (0.4 m voxels, 16 layers).
+
+    python benchmarks/bench_raycast.py                 # 10 frames (5.4 M rays), 1 and 2 threads
+    python benchmarks/bench_raycast.py --frames 40 --threads 1 2 4
+
+Prints voxel steps/s and rays/s of count_ray_traversals, then camera_visibility on the Occ3D
+grid (200 x 200 x 16, 6 cameras) and cast_first_hit on a RayIoU-sized ray set (14,040 x 8).
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numba
+import numpy as np
+
+from shelfocc.core.grid import OCC3D_GRID, VoxelGrid
+from shelfocc.core.raycast import camera_visibility, cast_first_hit, count_ray_traversals
+
+H, W = 225, 400
+YAWS_DEG = (0.0, -55.0, 55.0, -110.0, 110.0, 180.0)
+
+
+def intrinsics(h=H, w=W, fov_deg=70.0):
+    """``(3, 3)`` pinhole matrix with a horizontal field of view of ``fov_deg``."""
+    f = 0.5 * w / np.tan(np.radians(fov_deg) / 2)
+    return np.array([[f, 0, w / 2], [0, f, h / 2], [0, 0, 1.0]])
+
+
+def cam2ego(yaw_deg, height=1.5, forward=1.0):
+    """OpenCV camera (x right, y down, z forward) looking along ego yaw ``yaw_deg``, level."""
+    yaw = np.radians(yaw_deg)
+    fwd = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+    left = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
+    m = np.eye(4)
+    m[:3, 0] = -left          # camera x: right
+    m[:3, 1] = [0, 0, -1.0]   # camera y: down
+    m[:3, 2] = fwd            # camera z: forward
+    m[:3, 3] = forward * fwd + [0, 0, height]
+    return m
+
+
+def synthetic_depth(rng, k, cam_height=1.5, h=H, w=W):
+    """``(H, W)`` z-depth: ground plane below the horizon, random 2..60 m walls above (by column)."""
+    v = np.arange(h) + 0.5
+    below = v > k[1, 2] + 1e-6
+    ground = np.full(h, np.inf)
+    ground[below] = cam_height * k[1, 1] / (v[below] - k[1, 2])  # z-depth of the ground plane
+    walls = rng.uniform(4.0, 60.0, size=w)  # one wall depth per column
+    depth = np.minimum(ground[:, None], walls[None, :])
+    return np.clip(depth, 2.0, 60.0)
+
+
+def make_workload(frames, seed=0, speed=10.0, voxel_size=0.4):
+    """Rays of ``frames`` frames (2 Hz, ``speed`` m/s), global frame, and a grid covering them."""
+    rng = np.random.default_rng(seed)
+    k = intrinsics()
+    k_inv = np.linalg.inv(k)
+    u, v = np.meshgrid(np.arange(W) + 0.5, np.arange(H) + 0.5)
+    pix = np.stack([u, v, np.ones_like(u)], -1).reshape(-1, 3) @ k_inv.T
+    start = np.array([612.3, 1604.9, 0.0])
+    heading = np.radians(23.0)
+    origins, ends, ids = [], [], []
+    for f in range(frames):
+        ego2global = np.eye(4)
+        c, s = np.cos(heading), np.sin(heading)
+        ego2global[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
+        ego2global[:3, 3] = start + f * speed * 0.5 * np.array([c, s, 0])
+        for yaw in YAWS_DEG:
+            cam2global = ego2global @ cam2ego(yaw)
+            d = synthetic_depth(rng, k).reshape(-1, 1)
+            pts = (pix * d) @ cam2global[:3, :3].T + cam2global[:3, 3]
+            ids.append(np.full(len(pts), len(origins), dtype=np.int32))
+            origins.append(cam2global[:3, 3])
+            ends.append(pts.astype(np.float32))
+    origins = np.array(origins)
+    ends = np.concatenate(ends)
+    ids = np.concatenate(ids)
+    lo = np.floor((np.minimum(ends.min(0), origins.min(0)) - 1) / voxel_size) * voxel_size
+    hi = np.ceil((np.maximum(ends.max(0), origins.max(0)) + 1) / voxel_size) * voxel_size
+    lo[2], hi[2] = -1.0, -1.0 + 16 * voxel_size  # 16 layers: rays above 5.4 m leave the grid
+    grid = VoxelGrid(tuple(lo) + tuple(hi), voxel_size)
+    return origins, ids, ends, grid
+
+
+def occ3d_cameras():
+    """6 cameras in the Occ3D ego frame: ``(cam2ego (6, 4, 4), cam2img (6, 3, 3), hw (6, 2))``."""
+    cams = np.stack([cam2ego(y) for y in YAWS_DEG])
+    ks = np.stack([intrinsics(900, 1600)] * 6)
+    return cams, ks, np.array([[900, 1600]] * 6)
+
+
+def occ3d_scene(rng):
+    """``(200, 200, 16) bool``: ground at z index 2, random boxes (cars/buildings)."""
+    occ = np.zeros(OCC3D_GRID.shape, dtype=bool)
+    occ[:, :, 2] = True
+    for _ in range(150):
+        x, y = rng.integers(0, 196, 2)
+        if 95 <= x <= 105 and 95 <= y <= 105:
+            continue  # keep the ego vehicle's surroundings free
+        sx, sy, sz = rng.integers(2, 8), rng.integers(2, 8), rng.integers(2, 12)
+        occ[x:x + sx, y:y + sy, 3:3 + sz] = True
+    return occ
+
+
+def rayiou_rays(n_origins=8):
+    """SparseOcc's 14,040 ray directions from ``n_origins`` origins in the ego frame."""
+    pitches = [-(np.pi / 2 - np.arctan(k + 1)) for k in range(10)]
+    step = pitches[-1] - pitches[-2]
+    while pitches[-1] < 0.21:
+        pitches.append(pitches[-1] + step)
+    pitches = np.array(pitches)
+    az = np.radians(np.arange(360))
+    pp, aa = np.meshgrid(pitches, az, indexing='ij')
+    dirs = np.stack([np.cos(pp) * np.cos(aa), np.cos(pp) * np.sin(aa), np.sin(pp)], -1).reshape(-1, 3)
+    xs = np.linspace(-30, 30, n_origins)
+    origins = np.stack([xs, 0.3 * xs, np.full_like(xs, 1.84)], -1)
+    o = np.repeat(origins, len(dirs), axis=0)
+    d = np.tile(dirs, (n_origins, 1))
+    return o, d, len(dirs)
+
+
+def timed(fn, repeat=3):
+    best = np.inf
+    out = None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--frames', type=int, default=10, help='frames of 6 x 400 x 225 rays')
+    parser.add_argument('--threads', type=int, nargs='+', default=[1, 2])
+    parser.add_argument('--repeat', type=int, default=3)
+    args = parser.parse_args()
+    threads = [t for t in args.threads if t <= numba.config.NUMBA_NUM_THREADS]
+
+    origins, ids, ends, grid = make_workload(args.frames)
+    print(f'workload: {args.frames} frames, {len(ends) / 1e6:.2f} M rays, global grid {grid.shape} '
+          f'({grid.num_voxels / 1e6:.1f} M voxels), numba threads available {numba.config.NUMBA_NUM_THREADS}')
+    count_ray_traversals(origins[:1], ids[:10], ends[:10], grid, num_threads=1)  # compile / load cache
+    print('| kernel | threads | time (s) | rays/s | voxel steps/s |')
+    print('|---|---|---|---|---|')
+    for t in threads:
+        sec, (_, _, steps) = timed(lambda: count_ray_traversals(origins, ids, ends, grid, num_threads=t,
+                                                               return_steps=True), args.repeat)
+        print(f'| count_ray_traversals | {t} | {sec:.3f} | {len(ends) / sec / 1e6:.2f} M | '
+              f'{steps / sec / 1e6:.0f} M ({steps / len(ends):.0f} steps/ray) |')
+    for t in threads:
+        sec, _ = timed(lambda: count_ray_traversals(origins, ids, ends, grid, num_threads=t, band_abs=0.2,
+                                                    band_rel=0.02), args.repeat)
+        print(f'| count_ray_traversals band 0.2 m + 2 % | {t} | {sec:.3f} | {len(ends) / sec / 1e6:.2f} M | |')
+
+    rng = np.random.default_rng(1)
+    occ = occ3d_scene(rng)
+    cams, ks, hw = occ3d_cameras()
+    camera_visibility(occ[:2, :2, :2].copy(), VoxelGrid((0, 0, 0, .8, .8, .8), 0.4), cams[:1], ks[:1], hw[:1])
+    for t in threads:
+        sec, vis = timed(lambda: camera_visibility(occ, OCC3D_GRID, cams, ks, hw, num_threads=t), args.repeat)
+        print(f'| camera_visibility 200x200x16, 6 cams | {t} | {sec:.3f} | | '
+              f'({vis.mean() * 100:.1f} % visible) |')
+
+    o, d, per = rayiou_rays()
+    cast_first_hit(occ, OCC3D_GRID, o[:2], d[:2])
+    for t in threads:
+        sec, (hit, _) = timed(lambda: cast_first_hit(occ, OCC3D_GRID, o, d, num_threads=t), args.repeat)
+        print(f'| cast_first_hit {len(o)} rays ({per} x {len(o) // per}) | {t} | {sec:.4f} | '
+              f'{len(o) / sec / 1e6:.2f} M | ({(hit >= 0).mean() * 100:.0f} % hit) |')
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,344 @@
+"""Tests of shelfocc.core.raycast against brute-force slab intersection and hand-made cases."""
+import numpy as np
+import pytest
+
+from shelfocc.core.grid import VoxelGrid
+from shelfocc.core.raycast import camera_visibility, cast_first_hit, count_ray_traversals
+
+UNIT = VoxelGrid((0, 0, 0, 6, 5, 4), 1.0)
+ODD = VoxelGrid((-1.3, 0.2, -0.7, 2.2, 3.2, 1.8), 0.5)  # 7 x 6 x 5, not aligned with 0
+
+
+# ----------------------------------------------------------------------------- brute force
+def slab_intervals(o, d, grid, s_max):
+    """Exact parameter interval ``[t0, t1]`` of ``o + s d``, ``0 <= s <= s_max``, inside every
+    voxel box of ``grid`` (all voxels, vectorised). Returns ``(idx (V, 3), t0 (V,), t1 (V,))``."""
+    idx = np.stack(np.meshgrid(*[np.arange(n) for n in grid.shape], indexing='ij'), -1).reshape(-1, 3)
+    lo = grid.lower + idx * grid.voxel_size
+    hi = lo + grid.voxel_size
+    t0 = np.zeros(len(idx))
+    t1 = np.full(len(idx), float(s_max))
+    for a in range(3):
+        if d[a] == 0:
+            inside = (lo[:, a] <= o[a]) & (o[a] < hi[:, a])
+            t1[~inside] = -1.0
+            continue
+        a0 = (lo[:, a] - o[a]) / d[a]
+        a1 = (hi[:, a] - o[a]) / d[a]
+        t0 = np.maximum(t0, np.minimum(a0, a1))
+        t1 = np.minimum(t1, np.maximum(a0, a1))
+    return idx, t0, t1
+
+
+def brute_counts(origins, ids, ends, grid, end_is_hit=None, band_abs=0.0, band_rel=0.0):
+    """Reference passes/hits: voxels the segment crosses over a positive length, minus the end
+    voxel; a pass only if the voxel is left at ``s <= 1 - band / L``."""
+    passes = np.zeros(grid.shape, np.int64)
+    hits = np.zeros(grid.shape, np.int64)
+    for r in range(len(ends)):
+        o = origins[ids[r]].astype(np.float64)
+        e = ends[r].astype(np.float64)
+        d = e - o
+        length = np.linalg.norm(d)
+        idx, t0, t1 = slab_intervals(o, d, grid, 1.0)
+        crossed = t1 - t0 > 1e-9
+        end_idx, end_in = grid.points_to_indices(e[None])
+        keep = crossed & ~np.all(idx == end_idx[0], axis=1)
+        band = band_abs + band_rel * length
+        if band > 0:
+            keep &= t1 <= 1 - band / length
+        passes[tuple(idx[keep].T)] += 1
+        if end_in[0] and (end_is_hit is None or end_is_hit[r]):
+            hits[tuple(end_idx[0])] += 1
+    return passes, hits
+
+
+def brute_first_hit(occ, grid, o, d):
+    d = d / np.linalg.norm(d)
+    idx, t0, t1 = slab_intervals(o, d, grid, 1e9)
+    crossed = t1 - t0 > 1e-9
+    if not crossed.any():
+        return -1, np.nan
+    order = np.flatnonzero(crossed)[np.argsort(t0[crossed])]
+    for v in order:
+        if occ[tuple(idx[v])]:
+            return grid.flat_index(idx[v][None])[0], t1[v]
+    return -1, t1[crossed].max()
+
+
+def random_points(rng, grid, n, margin):
+    return rng.uniform(grid.lower - margin, grid.upper + margin, size=(n, 3))
+
+
+# ----------------------------------------------------------------------------- count_ray_traversals
+def count(origins, ends, grid, ids=None, **kw):
+    origins = np.atleast_2d(np.asarray(origins, np.float64))
+    ends = np.atleast_2d(np.asarray(ends, np.float32))
+    ids = np.zeros(len(ends), np.int32) if ids is None else ids
+    return count_ray_traversals(origins, ids, ends, grid, **kw)
+
+
+def voxels(arr):
+    """Sorted list of (index tuple, count) of the non-zero entries."""
+    return [(tuple(int(v) for v in i), int(arr[tuple(i)])) for i in np.argwhere(arr)]
+
+
+def test_smoke_shapes_dtypes():
+    p, h = count([[0.5, 0.5, 0.5]], [[3.5, 0.5, 0.5]], UNIT)
+    assert p.shape == h.shape == UNIT.shape and p.dtype == h.dtype == np.int32
+
+
+@pytest.mark.parametrize('grid,margin', [(UNIT, 0.0), (UNIT, 2.5), (ODD, 1.3)])
+def test_random_rays_match_brute_force(grid, margin):
+    rng = np.random.default_rng(7)
+    origins = random_points(rng, grid, 5, margin)
+    ends = random_points(rng, grid, 400, margin).astype(np.float32)
+    ids = rng.integers(0, 5, 400).astype(np.int32)
+    p, h = count_ray_traversals(origins, ids, ends, grid)
+    rp, rh = brute_counts(origins, ids, ends, grid)
+    np.testing.assert_array_equal(p, rp)
+    np.testing.assert_array_equal(h, rh)
+    assert p.sum() > 0 and h.sum() > 0
+
+
+def test_random_rays_band_and_end_is_hit_match_brute_force():
+    rng = np.random.default_rng(11)
+    origins = random_points(rng, ODD, 3, 1.0)
+    ends = random_points(rng, ODD, 300, 1.0).astype(np.float32)
+    ids = rng.integers(0, 3, 300)  # int64 ids accepted as well
+    hit_mask = rng.random(300) < 0.6
+    p, h = count_ray_traversals(origins, ids, ends, ODD, end_is_hit=hit_mask, band_abs=0.3, band_rel=0.1)
+    rp, rh = brute_counts(origins, ids, ends, ODD, hit_mask, 0.3, 0.1)
+    np.testing.assert_array_equal(p, rp)
+    np.testing.assert_array_equal(h, rh)
+    p0, _ = count_ray_traversals(origins, ids, ends, ODD, end_is_hit=hit_mask)
+    assert p.sum() < p0.sum()  # the band removed passes
+
+
+def test_threads_and_dtypes_agree():
+    rng = np.random.default_rng(3)
+    grid = VoxelGrid((0, 0, 0, 8, 8, 4), 0.5)
+    origins = random_points(rng, grid, 4, 1.0)
+    ends = random_points(rng, grid, 9000, 1.0).astype(np.float32)  # several work blocks
+    ids = rng.integers(0, 4, 9000).astype(np.int32)
+    p1, h1 = count_ray_traversals(origins, ids, ends, grid, num_threads=1)
+    p2, h2 = count_ray_traversals(origins, ids, ends, grid, num_threads=2)
+    p3, h3 = count_ray_traversals(origins, ids, ends.astype(np.float64), grid)
+    for a, b in ((p1, p2), (h1, h2), (p1, p3), (h1, h3)):
+        np.testing.assert_array_equal(a, b)
+    assert h1.sum() == np.count_nonzero(grid.points_to_indices(ends)[1])
+
+
+def test_axis_aligned_rays():
+    p, h = count([[0.5, 1.5, 2.5]], [[4.5, 1.5, 2.5]], UNIT)
+    assert voxels(p) == [((i, 1, 2), 1) for i in range(4)]
+    assert voxels(h) == [((4, 1, 2), 1)]
+    p, h = count([[2.5, 4.5, 3.5]], [[2.5, 4.5, 0.5]], UNIT)  # straight down
+    assert voxels(p) == [((2, 4, k), 1) for k in (1, 2, 3)]
+    assert voxels(h) == [((2, 4, 0), 1)]
+
+
+def test_same_voxel_only_hits():
+    p, h = count([[0.1, 0.1, 0.1]], [[0.9, 0.8, 0.7]], UNIT)
+    assert p.sum() == 0 and voxels(h) == [((0, 0, 0), 1)]
+
+
+def test_rays_on_voxel_boundaries_follow_floor():
+    # along the plane y = 1 (a voxel boundary): floor puts the whole ray in row y = 1, both ways
+    for o, e, passed, hit in [((0.5, 1.0, 0.5), (3.5, 1.0, 0.5), (0, 1, 2), 3),
+                              ((3.5, 1.0, 0.5), (0.5, 1.0, 0.5), (3, 2, 1), 0)]:
+        p, h = count([o], [e], UNIT)
+        assert voxels(p) == sorted(((i, 1, 0), 1) for i in passed)
+        assert voxels(h) == [((hit, 1, 0), 1)]
+    # end exactly on a boundary: the end voxel is floor(end), from either side
+    p, h = count([[0.5, 0.5, 0.5]], [[2.0, 0.5, 0.5]], UNIT)
+    assert voxels(p) == [((0, 0, 0), 1), ((1, 0, 0), 1)] and voxels(h) == [((2, 0, 0), 1)]
+    p, h = count([[3.5, 0.5, 0.5]], [[2.0, 0.5, 0.5]], UNIT)
+    assert voxels(p) == [((3, 0, 0), 1)] and voxels(h) == [((2, 0, 0), 1)]
+    # origin exactly on a boundary, moving down: its floor voxel still gets the pass
+    p, h = count([[2.0, 0.5, 0.5]], [[0.5, 0.5, 0.5]], UNIT)
+    assert voxels(p) == [((1, 0, 0), 1), ((2, 0, 0), 1)] and voxels(h) == [((0, 0, 0), 1)]
+
+
+def test_ray_through_voxel_corners_is_deterministic():
+    # through the edges at (1, 1) and (2, 2): a 4-connected path that steps y before x on ties
+    p, h = count([[0.5, 0.5, 0.5]], [[2.5, 2.5, 0.5]], UNIT)
+    assert voxels(p) == [((0, 0, 0), 1), ((0, 1, 0), 1), ((1, 1, 0), 1), ((1, 2, 0), 1)]
+    assert voxels(h) == [((2, 2, 0), 1)]
+
+
+def test_rays_starting_and_ending_outside():
+    # origin outside, end inside: passes start at the entry voxel
+    p, h = count([[-3.0, 0.5, 0.5]], [[2.5, 0.5, 0.5]], UNIT)
+    assert voxels(p) == [((0, 0, 0), 1), ((1, 0, 0), 1)] and voxels(h) == [((2, 0, 0), 1)]
+    # end outside: no hit, passes up to the exit voxel
+    p, h = count([[3.5, 2.5, 1.5]], [[3.5, 2.5, 9.0]], UNIT)
+    assert voxels(p) == [((3, 2, 1), 1), ((3, 2, 2), 1), ((3, 2, 3), 1)] and h.sum() == 0
+    # both outside, crossing the grid
+    p, h = count([[-1.0, 0.5, 3.5]], [[7.0, 0.5, 3.5]], UNIT)
+    assert voxels(p) == [((i, 0, 3), 1) for i in range(6)] and h.sum() == 0
+    # both outside, missing the grid; and an end exactly on the upper face (outside)
+    p, h = count([[-1.0, -1.0, 0.5], [0.5, 0.5, 0.5]], [[7.0, -0.5, 0.5], [6.0, 0.5, 0.5]], UNIT,
+                 ids=np.array([0, 1], np.int32))
+    assert voxels(p) == [((i, 0, 0), 1) for i in range(6)] and h.sum() == 0
+
+
+def test_band_on_grazing_ray_onto_ground():
+    # camera 1.5 m up, end on the ground surface (z = 0.2, the middle of ground layer 0) 30 m away;
+    # the ray dips into layer 0 at s = (1.5 - 0.4) / 1.3 of its length (25.4 m)
+    grid = VoxelGrid((-0.4, -2.0, 0.0, 32.0, 2.0, 2.0), 0.4)
+    o = np.array([0.0, 0.1, 1.5])
+    e = np.array([30.0, 0.1, 0.2])
+    length = np.linalg.norm(e - o)
+    s_layer0 = (1.5 - 0.4) / 1.3
+    p0, h0 = count([o], [e], grid)
+    assert p0[:, :, 0].sum() > 8  # without a band the ground under the ray is carved
+    p5, h5 = count([o], [e], grid, band_abs=length * (1 - s_layer0) + 1e-6)
+    assert p5[:, :, 0].sum() == 0  # every layer-0 voxel is left within the band
+    assert np.array_equal(h0, h5) and h5.sum() == 1
+    np.testing.assert_array_equal(p5[:, :, 1:], p0[:, :, 1:] * (p5[:, :, 1:] > 0))
+    rp, _ = brute_counts(o[None], [0], e[None].astype(np.float32), grid, band_abs=2.0, band_rel=0.05)
+    np.testing.assert_array_equal(count([o], [e], grid, band_abs=2.0, band_rel=0.05)[0], rp)
+
+
+def test_end_is_hit_false():
+    o, e = [[0.5, 0.5, 0.5]], [[3.5, 2.5, 0.5], [3.5, 0.5, 0.5]]
+    p_t, h_t = count(o, e, UNIT)
+    p_f, h_f = count(o, e, UNIT, end_is_hit=np.array([False, True]))
+    assert voxels(h_f) == [((3, 0, 0), 1)]
+    assert h_t[3, 2, 0] == 1 and h_f[3, 2, 0] == 0 and p_f[3, 2, 0] == 0
+    np.testing.assert_array_equal(p_t, p_f)
+
+
+def test_bad_input():
+    with pytest.raises(ValueError, match='origin_ids'):
+        count_ray_traversals(np.zeros((1, 3)), np.array([1]), np.zeros((1, 3), np.float32), UNIT)
+    with pytest.raises(ValueError, match='ends'):
+        count_ray_traversals(np.zeros((1, 3)), np.array([0]), np.zeros((1, 2), np.float32), UNIT)
+    with pytest.raises(ValueError, match='non-finite'):
+        count_ray_traversals(np.zeros((1, 3)), np.array([0]), np.full((1, 3), np.nan, np.float32), UNIT)
+    with pytest.raises(ValueError, match='band'):
+        count_ray_traversals(np.zeros((1, 3)), np.array([0]), np.ones((1, 3), np.float32), UNIT, band_abs=-1)
+
+
+# ----------------------------------------------------------------------------- camera_visibility
+def look_along_x(pos):
+    """OpenCV camera at ``pos`` looking along +x (camera x = -y, camera y = -z)."""
+    m = np.eye(4)
+    m[:3, :3] = [[0, 0, 1], [-1, 0, 0], [0, -1, 0]]
+    m[:3, 3] = pos
+    return m
+
+
+K = np.array([[50.0, 0, 50], [0, 50, 40], [0, 0, 1]])  # 100 x 80 image, wide field of view
+HW = np.array([[80, 100]])
+
+
+def brute_visibility(occ, grid, cam2grid, k, hw):
+    vis = np.zeros(grid.shape, bool)
+    for c in range(len(cam2grid)):
+        centre = cam2grid[c, :3, 3]
+        cam_idx, cam_in = grid.points_to_indices(centre[None])
+        world2cam = np.linalg.inv(cam2grid[c])
+        for v in np.argwhere(~vis):
+            target = grid.lower + (v + 0.5) * grid.voxel_size
+            pc = world2cam[:3, :3] @ target + world2cam[:3, 3]
+            if pc[2] <= 0:
+                continue
+            u, w = (k[c] @ pc)[:2] / pc[2]
+            if not (0 <= u < hw[c, 1] and 0 <= w < hw[c, 0]):
+                continue
+            idx, t0, t1 = slab_intervals(centre, target - centre, grid, 1.0)
+            crossed = (t1 - t0 > 1e-9) & ~np.all(idx == v, axis=1)
+            if cam_in[0]:
+                crossed &= ~np.all(idx == cam_idx[0], axis=1)
+            if not occ[tuple(idx[crossed].T)].any():
+                vis[tuple(v)] = True
+    return vis
+
+
+def test_wall_hides_what_is_behind():
+    grid = VoxelGrid((0, -4, -2, 10, 4, 2), 1.0)
+    occ = np.zeros(grid.shape, bool)
+    occ[6] = True  # a full wall at x index 6
+    vis = camera_visibility(occ, grid, look_along_x([0.3, 0.1, 0.2])[None], K[None], HW)
+    assert vis[6].any() and not vis[7:].any()   # the first occupied layer is visible, behind it not
+    assert vis[3, 4, 2] and vis[6, 4, 2]        # straight ahead
+    # voxels whose centres project outside the image (steep angles near the camera) are not visible
+    assert not vis[0].any() and not vis[1, 0, 0]
+
+
+def test_visibility_outside_every_frustum_and_range():
+    grid = VoxelGrid((-5, -5, -1, 5, 5, 1), 1.0)
+    occ = np.zeros(grid.shape, bool)
+    vis = camera_visibility(occ, grid, look_along_x([0.2, 0.3, 0.1])[None], K[None], HW)
+    assert not vis[:5].any() and vis[6:, 5, 1].all()  # behind the camera: never visible
+    vis_r = camera_visibility(occ, grid, look_along_x([0.2, 0.3, 0.1])[None], K[None], HW, max_range=2.5)
+    centres = grid.centers() - np.array([0.2, 0.3, 0.1])
+    assert not vis_r[np.linalg.norm(centres, axis=-1) > 2.5].any() and vis_r.sum() > 0
+
+
+def test_camera_own_voxel_is_skipped():
+    grid = VoxelGrid((0, -2, -1, 6, 2, 1), 1.0)
+    occ = np.zeros(grid.shape, bool)
+    occ[0, 2, 1] = True  # the camera's own voxel
+    vis = camera_visibility(occ, grid, look_along_x([0.6, 0.4, 0.3])[None], K[None], HW)
+    assert vis[3:, 2, 1].all()
+
+
+@pytest.mark.parametrize('outside', [False, True])
+def test_random_visibility_matches_brute_force(outside):
+    rng = np.random.default_rng(5)
+    grid = VoxelGrid((0, -3, -1, 8, 3, 2), 1.0)
+    occ = rng.random(grid.shape) < 0.15
+    cams = [look_along_x([-2.37, 0.31, 0.13] if outside else [0.37, 0.31, 0.13])]
+    turn = look_along_x([7.63, -0.29, 0.41])
+    turn[:3, :3] = np.diag([-1, -1, 1]) @ turn[:3, :3]  # looking along -x
+    cams.append(turn)
+    cams = np.stack(cams)
+    ks = np.stack([K, K * [[0.5], [0.5], [1]]])
+    hw = np.array([[80, 100], [40, 50]])
+    vis = camera_visibility(occ, grid, cams, ks, hw)
+    np.testing.assert_array_equal(vis, brute_visibility(occ, grid, cams, ks, hw))
+    assert 0 < vis.sum() < vis.size
+
+
+# ----------------------------------------------------------------------------- cast_first_hit
+def test_first_hit_closed_forms():
+    grid = VoxelGrid((0, 0, 0, 10, 10, 4), 1.0)
+    occ = np.zeros(grid.shape, bool)
+    occ[7, 2, 1] = True
+    occ[3, 3, 0] = True
+    origins = np.array([[0.3, 2.5, 1.5],     # along +x onto (7, 2, 1): exits it at x = 8
+                        [-4.0, 2.5, 1.5],    # same from outside the grid
+                        [0.5, 0.5, 0.5],     # 45 degrees through voxel corners onto (3, 3, 0)
+                        [5.5, 5.5, 1.2],     # straight up, no hit: leaves at z = 4
+                        [5.5, 5.5, 1.2],     # (2, 1, 0) direction, no hit: leaves at x = 10
+                        [20.0, 20.0, 20.0]])  # misses the grid
+    dirs = np.array([[1.0, 0, 0], [2.0, 0, 0], [1, 1, 0], [0, 0, 1], [2, 1, 0], [1, 0, 0]])
+    hit, dist = cast_first_hit(occ, grid, origins, dirs)
+    flat = lambda *i: grid.flat_index(np.array([i]))[0]  # noqa: E731
+    np.testing.assert_array_equal(hit, [flat(7, 2, 1), flat(7, 2, 1), flat(3, 3, 0), -1, -1, -1])
+    expected = [7.7, 12.0, 3.5 * np.sqrt(2), 2.8, 4.5 * np.sqrt(5) / 2]
+    np.testing.assert_allclose(dist[:5], expected, rtol=1e-12)
+    assert np.isnan(dist[5])
+
+
+def test_first_hit_random_matches_brute_force():
+    rng = np.random.default_rng(2)
+    occ = rng.random(ODD.shape) < 0.15
+    origins = random_points(rng, ODD, 200, 1.5)
+    dirs = rng.normal(size=(200, 3))
+    hit, dist = cast_first_hit(occ, ODD, origins, dirs)
+    ref = [brute_first_hit(occ, ODD, o, d) for o, d in zip(origins, dirs)]
+    np.testing.assert_array_equal(hit, [r[0] for r in ref])
+    np.testing.assert_allclose(dist, [r[1] for r in ref], rtol=1e-9, atol=1e-9)
+    assert (hit >= 0).sum() > 20 and (hit < 0).sum() > 20
+
+
+def test_first_hit_bad_input():
+    occ = np.zeros(UNIT.shape, bool)
+    with pytest.raises(ValueError, match='zero-length'):
+        cast_first_hit(occ, UNIT, np.zeros((1, 3)), np.zeros((1, 3)))
+    with pytest.raises(ValueError, match='grid shape'):
+        cast_first_hit(occ[:2], UNIT, np.zeros((1, 3)), np.ones((1, 3)))
