@@ -1,0 +1,149 @@
+"""A simulated foundation model: corrupt perfect depth and semantic maps the way real models err.
+
+Depth (in this order): per-image scale bias, spatially correlated multiplicative noise, flying
+pixels at depth discontinuities, outliers, a large bogus depth on the sky. Semantics: missed small
+objects, label bleeding of objects onto the background, confusion of similar classes in blobs,
+spurious manmade/vegetation blobs in the sky. Parameters: :class:`~.config.FMConfig`.
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from ..core.classes import CLASS_TO_ID, IGNORE
+from .config import FMConfig
+
+OBJECT_MAX = 10  # classes 0..10 are objects (things)
+CONFUSION_PAIRS = ((CLASS_TO_ID['sidewalk'], CLASS_TO_ID['driveable_surface']),
+                   (CLASS_TO_ID['terrain'], CLASS_TO_ID['vegetation']))
+SKY_CLASSES = (CLASS_TO_ID['manmade'], CLASS_TO_ID['vegetation'])
+
+
+def smooth_field(rng: np.random.Generator, hw, sigma: float) -> np.ndarray:
+    """``(H, W) float32`` zero-mean, unit-std Gaussian random field of correlation length ``sigma`` px.
+
+    Drawn on a grid coarser by ``sigma // 3`` and bilinearly upsampled (same statistics, less work).
+    """
+    h, w = int(hw[0]), int(hw[1])
+    f = int(max(1, sigma // 3))
+    small = (-(-h // f), -(-w // f))
+    field = rng.standard_normal(small, dtype=np.float32)
+    if sigma > 0:
+        field = cv2.GaussianBlur(field, (0, 0), sigmaX=float(sigma) / f, borderType=cv2.BORDER_REFLECT)
+    if f > 1:
+        field = cv2.resize(field, (small[1] * f, small[0] * f), interpolation=cv2.INTER_LINEAR)[:h, :w]
+    std = float(field.std())
+    return (field - field.mean()) / (std if std > 0 else 1.0)
+
+
+def _blobs(rng, hw, frac: float, sigma: float, where: np.ndarray) -> np.ndarray:
+    """Bool mask of smooth blobs covering about ``frac`` of the pixels in ``where``."""
+    if frac <= 0 or not where.any():
+        return np.zeros(hw, dtype=bool)
+    f = smooth_field(rng, hw, sigma)
+    thr = np.quantile(f[where], 1.0 - min(frac, 1.0))
+    return where & (f >= thr)
+
+
+def corrupt_depth(depth: np.ndarray, cfg: FMConfig, rng: np.random.Generator):
+    """Simulated depth prediction.
+
+    Args:
+        depth: ``(H, W) float32`` perfect z-depth (0 = sky / invalid).
+
+    Returns:
+        ``depth_sim (H, W) float32``, ``conf (H, W) float32`` in (0, 1], and a dict of the
+        per-image draws (``scale``, ``sky_depth``, ``outlier_mask``, ``flying_mask``) for tests.
+    """
+    depth = np.asarray(depth, dtype=np.float32)
+    hw = depth.shape
+    valid = depth > 0
+    scale = float(rng.normal(1.0, cfg.scale_sigma)) if cfg.scale_sigma > 0 else 1.0
+    out = depth * scale
+    conf = np.ones(hw, dtype=np.float32)
+    if cfg.rel_noise > 0:
+        field = smooth_field(rng, hw, cfg.noise_corr_px)
+        out = out * np.clip(1.0 + cfg.rel_noise * field, 0.5, 1.5)
+        conf -= np.clip(0.2 * np.abs(field), 0, 0.3).astype(np.float32)
+    flying = np.zeros(hw, dtype=bool)
+    if cfg.flying_px > 0:
+        k = np.ones((2 * cfg.flying_px + 1,) * 2, np.uint8)
+        far = cv2.dilate(np.where(valid, depth, 0).astype(np.float32), k)
+        near = cv2.erode(np.where(valid, depth, 1e9).astype(np.float32), k)
+        flying = valid & (near < 1e8) & (far > cfg.edge_ratio * near)
+        a = rng.uniform(0, 1, size=int(flying.sum())).astype(np.float32)
+        out[flying] = scale * (a * near[flying] + (1 - a) * far[flying])
+        conf[flying] *= 0.4
+    sky = ~valid
+    sky_depth = 0.0
+    if cfg.sky_depth_range is not None and sky.any():
+        lo, hi = cfg.sky_depth_range
+        sky_depth = float(rng.uniform(lo, hi))
+        f = smooth_field(rng, hw, 20.0)
+        out[sky] = sky_depth * np.clip(1.0 + 0.1 * f[sky], 0.5, 1.5)
+        conf[sky] = 0.1
+    outliers = np.zeros(hw, dtype=bool)
+    if cfg.outlier_frac > 0 and valid.any():
+        idx = np.flatnonzero(valid)
+        n = int(round(cfg.outlier_frac * idx.size))
+        pick = rng.choice(idx, size=n, replace=False)
+        outliers.flat[pick] = True
+        out.flat[pick] = rng.uniform(cfg.outlier_range[0], cfg.outlier_range[1], size=n)
+        conf.flat[pick] = rng.uniform(0.2, 1.0, size=n)
+    conf = np.clip(conf, 0.05, 1.0)
+    draws = dict(scale=scale, sky_depth=sky_depth, outlier_mask=outliers, flying_mask=flying)
+    return out.astype(np.float32), conf.astype(np.float32), draws
+
+
+def _drop_small_objects(sem, cfg, rng):
+    out = sem.copy()
+    for c in range(OBJECT_MAX + 1):
+        mask = (sem == c).astype(np.uint8)
+        if not mask.any():
+            continue
+        n, lab, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        for i in range(1, n):
+            if stats[i, cv2.CC_STAT_AREA] >= cfg.small_object_px or rng.random() >= cfg.small_object_drop:
+                continue
+            x, y, w, h = (int(stats[i, k]) for k in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP,
+                                                     cv2.CC_STAT_WIDTH, cv2.CC_STAT_HEIGHT))
+            y0, y1 = max(y - 2, 0), min(y + h + 2, sem.shape[0])
+            x0, x1 = max(x - 2, 0), min(x + w + 2, sem.shape[1])
+            ring = sem[y0:y1, x0:x1]
+            bg = ring[(ring > OBJECT_MAX) & (ring != IGNORE)]
+            fill = np.bincount(bg).argmax() if bg.size else IGNORE
+            out[lab == i] = fill
+    return out
+
+
+def corrupt_semantics(sem: np.ndarray, cfg: FMConfig, rng: np.random.Generator) -> np.ndarray:
+    """Simulated segmentation: ``(H, W) uint8`` Occ3D ids (255 = sky) from the perfect map."""
+    sem = np.asarray(sem, dtype=np.uint8)
+    hw = sem.shape
+    out = sem.copy()
+    if cfg.small_object_px > 0 and cfg.small_object_drop > 0:
+        out = _drop_small_objects(out, cfg, rng)
+    if cfg.bleed_px > 0:
+        obj = np.where(out <= OBJECT_MAX, out.astype(np.int32) + 1, 0).astype(np.uint8)
+        dil = cv2.dilate(obj, np.ones((2 * cfg.bleed_px + 1,) * 2, np.uint8))
+        bleed = (obj == 0) & (dil > 0)
+        out[bleed] = dil[bleed] - 1
+    if cfg.confusion_frac > 0:
+        for a, b in CONFUSION_PAIRS:
+            where = (out == a) | (out == b)
+            blob = _blobs(rng, hw, cfg.confusion_frac, 8.0, where)
+            sa, sb = blob & (out == a), blob & (out == b)
+            out[sa], out[sb] = b, a
+    if cfg.sky_label_frac > 0:
+        sky = out == IGNORE
+        blob = _blobs(rng, hw, cfg.sky_label_frac, 6.0, sky)
+        pick = smooth_field(rng, hw, 10.0) > 0
+        out[blob & pick] = SKY_CLASSES[0]
+        out[blob & ~pick] = SKY_CLASSES[1]
+    return out
+
+
+def simulate_fm(depth: np.ndarray, sem: np.ndarray, cfg: FMConfig, rng: np.random.Generator):
+    """``(depth_sim, conf, sem_sim)`` from perfect ``(H, W)`` depth and semantics (see module doc)."""
+    d, conf, _ = corrupt_depth(depth, cfg, rng)
+    return d, conf, corrupt_semantics(sem, cfg, rng)

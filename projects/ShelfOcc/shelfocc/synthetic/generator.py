@@ -1,0 +1,240 @@
+"""Write a synthetic nuScenes-like data root (images, infos, depth/semantic caches, Occ3D GT).
+
+Layout under ``out_dir``::
+
+    samples/CAM_*/<scene>__<CAM>__<timestamp>.jpg     rendered RGB (image_hw)
+    infos/shelfocc_synthetic_infos{,_train,_val}.pkl  mmdet3d v2 style infos (all / split)
+    depth/gt/samples/CAM_*/<stem>.npz                 perfect z-depth (map_hw), 0 = sky
+    semantics/gt/samples/CAM_*/<stem>.png             perfect semantics, 255 = sky
+    depth/sim/..., semantics/sim/...                  simulated foundation model (simulate_fm)
+    gts/<scene>/<token>/labels.npz                    Occ3D GT in the keyframe's ego frame
+    meta.json                                         config, seed, versions, timings (written last)
+
+Splits: frame ``i`` of a scene is val when ``i % val_every == val_every - 1``, else train.
+Rendering happens at ``map_hw``; images are bilinearly upsampled to ``image_hw`` (their intrinsics
+scale with :func:`shelfocc.core.geometry.scale_intrinsics`). Every file is written atomically and
+skipped when present (unless ``overwrite``), so an interrupted run resumes; output is a
+deterministic function of the config (seed included).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import time
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from .. import io as sio
+from ..core.classes import OCC3D_CLASSES
+from ..core.geometry import scale_intrinsics
+from ..core.grid import OCC3D_GRID
+from ..version import __version__
+from .cameras import LIDAR2EGO, cam2ego, cam2img, get_cameras
+from .config import SyntheticConfig
+from .fm import simulate_fm
+from .labels import frame_labels
+from .scene import SyntheticScene
+from .views import SceneSnapshot
+
+logger = logging.getLogger(__name__)
+
+GENERATOR_VERSION = '1.0'
+INFO_STEM = 'shelfocc_synthetic_infos'
+BASE_TIMESTAMP_US = 1_533_000_000_000_000
+
+
+def scene_name(index: int) -> str:
+    return f'synth-{index:04d}'
+
+
+def frame_token(seed: int, scene: str, frame: int) -> str:
+    """Deterministic 32-hex sample token."""
+    return hashlib.md5(f'shelfocc-synthetic/{seed}/{scene}/{frame}'.encode()).hexdigest()
+
+
+def _jsonable(obj):
+    return json.loads(json.dumps(obj, default=sio._json_default))
+
+
+def _mat(m) -> list:
+    return np.asarray(m, dtype=np.float64).tolist()
+
+
+class _Timer(dict):
+    def add(self, key, t0):
+        self[key] = self.get(key, 0.0) + time.perf_counter() - t0
+
+
+def build_frame_info(cfg: SyntheticConfig, scene: SyntheticScene, scene_idx: int, frame: int,
+                     sample_idx: int) -> dict:
+    """The info dict of one keyframe (see the module docstring of :mod:`shelfocc.synthetic`)."""
+    name = scene_name(scene_idx)
+    t = frame * cfg.frame_interval_us * 1e-6
+    ts = BASE_TIMESTAMP_US + scene_idx * 1_000_000_000 + frame * cfg.frame_interval_us
+    ego2global = scene.ego_pose(t)
+    token = frame_token(cfg.seed, name, frame)
+    images = {}
+    for spec in get_cameras(cfg.cameras):
+        cts = ts + spec.time_offset_us
+        c2e = cam2ego(spec)
+        e2g_cam = scene.ego_pose(t + spec.time_offset_us * 1e-6)
+        lidar2cam = np.linalg.inv(c2e) @ np.linalg.inv(e2g_cam) @ ego2global @ LIDAR2EGO
+        images[spec.name] = dict(
+            img_path=f'samples/{spec.name}/{name}__{spec.name}__{cts}.jpg',
+            cam2img=_mat(cam2img(spec, cfg.image_hw)), cam2ego=_mat(c2e), ego2global=_mat(e2g_cam),
+            lidar2cam=_mat(lidar2cam), height=cfg.image_hw[0], width=cfg.image_hw[1], timestamp=int(cts),
+            sample_data_token=frame_token(cfg.seed, name, f'{frame}/{spec.name}'))
+    return dict(token=token, sample_idx=sample_idx, scene_name=name, frame_idx=frame, timestamp=int(ts),
+                ego2global=_mat(ego2global), images=images, lidar_points=dict(lidar2ego=_mat(LIDAR2EGO)),
+                occ_path=f'gts/{name}/{token}', prev='', next='', instances=[])
+
+
+def _stem(rel_img: str) -> str:
+    return os.path.splitext(rel_img)[0]
+
+
+def _write_view(out_dir, cfg, rel_img, snapshot, ci, scene_idx, frame, cam_idx, overwrite, timer):
+    """Render and write one camera's image, depth/semantic caches (gt and sim) if missing."""
+    stem = _stem(rel_img)
+    paths = dict(img=os.path.join(out_dir, rel_img),
+                 depth=os.path.join(out_dir, 'depth', 'gt', stem + '.npz'),
+                 sem=os.path.join(out_dir, 'semantics', 'gt', stem + '.png'))
+    if cfg.simulate_fm:
+        paths['depth_sim'] = os.path.join(out_dir, 'depth', 'sim', stem + '.npz')
+        paths['sem_sim'] = os.path.join(out_dir, 'semantics', 'sim', stem + '.png')
+    if not overwrite and all(os.path.isfile(p) for p in paths.values()):
+        return 0
+    t0 = time.perf_counter()
+    k_img = np.asarray(ci['cam2img'])
+    mh, mw = cfg.map_hw
+    k_map = scale_intrinsics(k_img, mw / ci['width'], mh / ci['height'])
+    cam2global = np.asarray(ci['ego2global']) @ np.asarray(ci['cam2ego'])
+    depth, sem, rgb = snapshot.render(cam2global, k_map, cfg.map_hw, cfg.max_depth)
+    timer.add('render', t0)
+    t0 = time.perf_counter()
+    if (mh, mw) != tuple(cfg.image_hw):
+        rgb = cv2.resize(rgb, (cfg.image_hw[1], cfg.image_hw[0]), interpolation=cv2.INTER_LINEAR)
+    ok, buf = cv2.imencode('.jpg', rgb[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, int(cfg.jpeg_quality)])
+    if not ok:
+        raise OSError(f'{paths["img"]}: JPEG encoding failed')
+    sio.write_bytes(paths['img'], buf.tobytes())
+    sio.save_depth(paths['depth'], depth)
+    sio.save_semantics(paths['sem'], sem)
+    timer.add('write', t0)
+    if cfg.simulate_fm:
+        t0 = time.perf_counter()
+        rng = np.random.default_rng([cfg.seed, scene_idx, frame, cam_idx, 7])
+        d_sim, conf, s_sim = simulate_fm(depth, sem, cfg.fm, rng)
+        sio.save_depth(paths['depth_sim'], d_sim, conf)
+        sio.save_semantics(paths['sem_sim'], s_sim)
+        timer.add('fm', t0)
+    return 1
+
+
+def _check_existing(meta_path: str, cfg_json: dict, overwrite: bool):
+    """True when a complete root with the same config exists; raises on a different config."""
+    if overwrite or not os.path.isfile(meta_path):
+        return False
+    try:
+        with open(meta_path) as f:
+            meta = json.load(f)
+    except (OSError, ValueError) as e:
+        raise sio.InputError(f'{meta_path}: unreadable ({e}); pass overwrite=True to regenerate') from None
+    if meta.get('config') != cfg_json:
+        diff = sorted(k for k in cfg_json if meta.get('config', {}).get(k) != cfg_json[k])
+        raise sio.InputError(f'{meta_path}: the existing root was generated with a different config '
+                             f'(keys {diff}); pass overwrite=True or use another out_dir')
+    return bool(meta.get('complete'))
+
+
+def generate(cfg: SyntheticConfig, out_dir: str, overwrite: bool = False, progress: bool = True) -> dict:
+    """Generate (or complete) a synthetic data root.
+
+    Args:
+        cfg: the config (seed included).
+        out_dir: data root to write.
+        overwrite: rewrite every file; otherwise existing files are kept and a complete root with
+            the same config is skipped entirely.
+        progress: show a tqdm bar.
+
+    Returns:
+        summary dict: ``out_dir``, ``frames``, ``views_rendered``, ``skipped``, ``seconds`` and
+        per-stage ``timings`` (s).
+    """
+    t_start = time.perf_counter()
+    cfg_json = _jsonable(cfg.to_dict())
+    meta_path = os.path.join(out_dir, 'meta.json')
+    n_frames = cfg.num_scenes * cfg.num_frames
+    if _check_existing(meta_path, cfg_json, overwrite):
+        logger.info('%s is complete with this config; nothing to do', out_dir)
+        return dict(out_dir=out_dir, frames=n_frames, views_rendered=0, skipped=True,
+                    seconds=time.perf_counter() - t_start, timings={})
+    timer = _Timer()
+    infos, rendered = [], 0
+    bar = tqdm(total=n_frames, desc='synthetic frames', disable=not progress)
+    for si in range(cfg.num_scenes):
+        t0 = time.perf_counter()
+        scene = SyntheticScene(cfg, si)
+        timer.add('layout', t0)
+        scene_infos = []
+        for fi in range(cfg.num_frames):
+            info = build_frame_info(cfg, scene, si, fi, sample_idx=len(infos) + len(scene_infos))
+            t_frame = fi * cfg.frame_interval_us * 1e-6
+            specs = get_cameras(cfg.cameras)
+            for ci_idx, spec in enumerate(specs):
+                ci = info['images'][spec.name]
+                t0 = time.perf_counter()
+                snap = SceneSnapshot(scene, t_frame + spec.time_offset_us * 1e-6)
+                timer.add('render', t0)
+                rendered += _write_view(out_dir, cfg, ci['img_path'], snap, ci, si, fi, ci_idx, overwrite, timer)
+            gt_path = os.path.join(out_dir, info['occ_path'], 'labels.npz')
+            if overwrite or not os.path.isfile(gt_path):
+                t0 = time.perf_counter()
+                snap = SceneSnapshot(scene, t_frame)
+                e2g = np.asarray(info['ego2global'])
+                g2e = np.linalg.inv(e2g)
+                cams = [info['images'][s.name] for s in specs]
+                cam2grid = np.stack([g2e @ np.asarray(c['ego2global']) @ np.asarray(c['cam2ego']) for c in cams])
+                k = np.stack([np.asarray(c['cam2img']) for c in cams])
+                hw = np.array([[c['height'], c['width']] for c in cams])
+                labels = frame_labels(scene, snap, e2g, cam2grid, k, hw, OCC3D_GRID, cfg)
+                timer.add('labels', t0)
+                t0 = time.perf_counter()
+                sio.save_labels(gt_path, labels['semantics'], labels['mask_camera'], labels['mask_lidar'])
+                timer.add('write', t0)
+            scene_infos.append(info)
+            bar.update(1)
+        for a, b in zip(scene_infos[:-1], scene_infos[1:]):
+            a['next'], b['prev'] = b['token'], a['token']
+        infos.extend(scene_infos)
+    bar.close()
+    _write_infos(out_dir, cfg, infos)
+    seconds = time.perf_counter() - t_start
+    timings = {k: round(v, 3) for k, v in timer.items()}
+    sio.write_json(meta_path, dict(
+        dataset='shelfocc-synthetic', generator_version=GENERATOR_VERSION, shelfocc_version=__version__,
+        seed=cfg.seed, config=cfg_json, frames=n_frames, scenes=[scene_name(i) for i in range(cfg.num_scenes)],
+        grid=dict(pc_range=OCC3D_GRID.pc_range, voxel_size=OCC3D_GRID.voxel_size),
+        splits=dict(rule=f'frame_idx % {cfg.val_every} == {cfg.val_every - 1} -> val'),
+        last_run=dict(seconds=round(seconds, 2), views_rendered=rendered, timings=timings), complete=True))
+    logger.info('wrote %d frames (%d views rendered) to %s in %.1f s', n_frames, rendered, out_dir, seconds)
+    return dict(out_dir=out_dir, frames=n_frames, views_rendered=rendered, skipped=False, seconds=seconds,
+                timings=timings)
+
+
+def _write_infos(out_dir: str, cfg: SyntheticConfig, infos: list):
+    def meta(split):
+        return dict(dataset='shelfocc-synthetic', version=GENERATOR_VERSION, classes=OCC3D_CLASSES,
+                    split=split, seed=cfg.seed, info_version='1.1')
+    ve = max(int(cfg.val_every), 1)
+    val = [i for i in infos if ve > 1 and i['frame_idx'] % ve == ve - 1]
+    train = [i for i in infos if not (ve > 1 and i['frame_idx'] % ve == ve - 1)]
+    folder = os.path.join(out_dir, 'infos')
+    for split, items in (('all', infos), ('train', train), ('val', val)):
+        suffix = '' if split == 'all' else f'_{split}'
+        sio.write_pickle(os.path.join(folder, f'{INFO_STEM}{suffix}.pkl'),
+                         dict(metainfo=meta(split), data_list=items))
