@@ -13,8 +13,9 @@ import pytest
 
 from shelfocc.core import raycast
 from shelfocc.core.grid import OCC3D_GRID, VoxelGrid
-from shelfocc.core.rayiou import (cast_labels, pitch_angles, ray_counts_from_casts, ray_directions,
-                                  rayiou_counts, rayiou_scores, select_ray_origins, sum_ray_counts)
+from shelfocc.core.rayiou import (cast_labels, lidar_positions, pitch_angles, ray_counts_from_casts,
+                                  ray_directions, ray_origins_from_infos, rayiou_counts, rayiou_scores,
+                                  select_ray_origins, sum_ray_counts)
 
 FREE = 17
 MANMADE = 15
@@ -292,3 +293,36 @@ def test_real_frame_against_itself():
     origins = np.array([[0.94, 0.0, 1.84], [-10.0, 0.3, 1.84], [12.0, -0.5, 1.84]])
     s = rayiou_scores(rayiou_counts(sem, sem, origins, OCC3D_GRID))
     assert s['mrayiou'] == 1.0 and s['num_rays'] > 0.5 * 3 * 14040
+
+
+def test_real_scene_origins_follow_the_ego_trajectory():
+    """scene-0916 (BEVDet-style infos): the next keyframe's LiDAR sits where the recorded ego
+    trajectory (``gt_ego_fut_trajs``: per-step (right, forward) displacement in the LiDAR frame)
+    puts it, plus the LiDAR mounting offset."""
+    import pickle
+    path = os.path.join(REALDATA, 'Occupancy-Vis', 'demo_data', 'world-nuscenes_mini_infos_val.pkl')
+    if not os.path.isfile(path):
+        pytest.skip('real nuScenes infos not available')
+    with open(path, 'rb') as f:
+        infos = pickle.load(f)['infos']
+    v2 = [dict(token=i['token'], scene_name=i['occ_path'].rstrip('/').split('/')[-2], timestamp=i['timestamp'],
+               ego2global=i['global_from_ego'], lidar_points=dict(lidar2ego=i['ego_from_sensor']))
+          for i in infos]
+    scene = sorted((i for i in infos if 'scene-0916' in i['occ_path']), key=lambda i: i['timestamp'])
+    k = 5
+    cand = lidar_positions_of(scene, k)
+    right, fwd = scene[k]['gt_ego_fut_trajs'][0]
+    l2e = np.asarray(scene[k]['ego_from_sensor'])[:3, 3]
+    np.testing.assert_allclose(cand[k], l2e, atol=1e-9)                 # own LiDAR
+    np.testing.assert_allclose(cand[k + 1, :2], [l2e[0] + fwd, -right], atol=0.1)
+    assert abs(cand[k + 1, 2] - l2e[2]) < 0.1
+    origins = ray_origins_from_infos(v2)
+    assert set(origins) == {i['token'] for i in infos}
+    for o in origins.values():
+        assert 1 <= len(o) <= 8 and np.all(np.abs(o[:, :2]) < 39)
+        assert np.all((o[:, 2] > -1.0) & (o[:, 2] < 5.4))  # inside the grid's height (hilly scene)
+
+
+def lidar_positions_of(frames, k):
+    return lidar_positions(np.stack([f['global_from_ego'] for f in frames]),
+                           np.stack([f['ego_from_sensor'] for f in frames]), k)
