@@ -305,8 +305,9 @@ def test_real_scene_origins_follow_the_ego_trajectory():
         pytest.skip('real nuScenes infos not available')
     with open(path, 'rb') as f:
         infos = pickle.load(f)['infos']
-    v2 = [dict(token=i['token'], scene_name=i['occ_path'].rstrip('/').split('/')[-2], timestamp=i['timestamp'],
-               ego2global=i['global_from_ego'], lidar_points=dict(lidar2ego=i['ego_from_sensor']))
+    v2 = [dict(token=i['token'], scene_name=i['occ_path'].rstrip('/').split('/')[-2],
+               timestamp=i['timestamp'], ego2global=i['global_from_ego'],
+               lidar_points=dict(lidar2ego=i['ego_from_sensor']))
           for i in infos]
     scene = sorted((i for i in infos if 'scene-0916' in i['occ_path']), key=lambda i: i['timestamp'])
     k = 5

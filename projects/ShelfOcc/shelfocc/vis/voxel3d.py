@@ -106,8 +106,8 @@ def render_voxels_3d(semantics: np.ndarray, grid: VoxelGrid = OCC3D_GRID, mask=N
     img[:] = BACKGROUND_BGR
     d = view.to_camera
     faces = [n for n in _FACES if np.dot(n, d) > 1e-9]
-    side_rank = {n: i for i, n in enumerate(sorted((n for n in faces if n[2] == 0),
-                                                  key=lambda n: -abs(np.dot(n, d))))}
+    sides = sorted((n for n in faces if n[2] == 0), key=lambda n: -abs(np.dot(n, d)))
+    side_rank = {n: i for i, n in enumerate(sides)}
     padded = np.pad(occ, 1, constant_values=False)
     idx = np.argwhere(occ)
     if not len(idx):
