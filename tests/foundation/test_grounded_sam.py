@@ -1,0 +1,151 @@
+"""GroundedSAM plumbing with tiny random models, and its pure helpers against brute force."""
+import numpy as np
+import pytest
+
+from shelfocc.foundation.grounded_sam import (cxcywh_to_xyxy, overlay_masks, phrase_scores, phrase_spans,
+                                              select_boxes)
+
+
+def test_phrase_spans():
+    # [CLS] traffic - cone . sky . [SEP] [PAD]
+    ids = [101, 7, 8, 9, 5, 11, 5, 102, 0]
+    assert phrase_spans(ids, dot_id=5, special_ids=[101, 102, 0]) == [(1, 4), (5, 6)]
+    assert phrase_spans([101, 7, 102], 5, [101, 102]) == [(1, 2)]
+
+
+def test_select_boxes_sky_and_threshold():
+    scores = np.array([[0.5, 0.4],    # query wins, above threshold -> kept
+                       [0.5, 0.6],    # sky wins -> dropped
+                       [0.15, 0.1],   # query wins but below 0.2 -> dropped
+                       [0.3, 0.3],    # tie -> not a query box
+                       [0.2, 0.0]])   # exactly the threshold -> kept
+    keep, phrase, score = select_boxes(scores, 0.2, background=1)
+    assert keep.tolist() == [True, False, False, False, True]
+    assert phrase.tolist() == [0] * 5 and np.allclose(score, scores[:, 0])
+
+
+def test_select_boxes_without_sky():
+    scores = np.array([[0.1, 0.5, 0.3], [0.1, 0.15, 0.05]])
+    keep, phrase, score = select_boxes(scores, 0.2, background=None)
+    assert keep.tolist() == [True, False] and phrase.tolist() == [1, 1]
+    assert np.allclose(score, [0.5, 0.15])
+
+
+def _overlay_brute(masks, scores, classes):
+    n, h, w = masks.shape
+    lab = np.full((h, w), 255, np.uint8)
+    sc = np.zeros((h, w), np.float32)
+    for r in range(h):
+        for c in range(w):
+            best = None
+            for i in range(n):
+                if masks[i, r, c] and (best is None or scores[i] > scores[best]):
+                    best = i
+            if best is not None:
+                lab[r, c], sc[r, c] = classes[best], scores[best]
+    return lab, sc
+
+
+def test_overlay_highest_wins_matches_brute_force():
+    rng = np.random.default_rng(1)
+    masks = rng.random((5, 7, 9)) > 0.6
+    scores = np.array([0.3, 0.9, 0.3, 0.5, 0.25], np.float32)   # a tie between boxes 0 and 2
+    classes = np.array([4, 16, 8, 11, 4])
+    lab, sc = overlay_masks(masks, scores, classes)
+    ref_lab, ref_sc = _overlay_brute(masks, scores, classes)
+    np.testing.assert_array_equal(lab, ref_lab)
+    np.testing.assert_array_equal(sc, ref_sc)
+    lab0, sc0 = overlay_masks(np.zeros((0, 3, 4), bool), np.zeros(0), np.zeros(0, int))
+    assert lab0.shape == (3, 4) and (lab0 == 255).all() and (sc0 == 0).all()
+
+
+def test_cxcywh_to_xyxy():
+    b = cxcywh_to_xyxy(np.array([[0.5, 0.5, 0.2, 0.4], [0.95, 0.1, 0.2, 0.4]]), height=100, width=200)
+    np.testing.assert_allclose(b, [[80, 30, 120, 70], [170, 0, 200, 30]])
+
+
+@pytest.fixture
+def image():
+    return (np.random.default_rng(0).random((90, 160, 3)) * 255).astype(np.uint8)
+
+
+def _build(tiny_models, small_vocab, **kw):
+    from shelfocc.foundation.grounded_sam import GroundedSAM, GroundedSAMConfig
+    return GroundedSAM(GroundedSAMConfig(grounding_dino=tiny_models['grounding_dino'], sam=tiny_models['sam'],
+                                         vocabulary=small_vocab, device='cpu', **kw))
+
+
+def _capture(seg):
+    calls = []
+
+    def hook(module, args, kwargs, output):
+        calls.append((kwargs['input_ids'].clone(), output.logits.sigmoid().numpy().copy(),
+                      output.pred_boxes.numpy().copy()))
+    seg.gd.register_forward_hook(hook, with_kwargs=True)
+    return calls
+
+
+def test_sky_grounding_plumbing(tiny_models, small_vocab, image, monkeypatch):
+    monkeypatch.setenv('HF_HUB_OFFLINE', '1')
+    seg = _build(tiny_models, small_vocab, prompt_batch=2)
+    calls = _capture(seg)
+    n_emb = []
+    orig_emb = seg.sam.get_image_embeddings
+    seg.sam.get_image_embeddings = lambda *a, **k: n_emb.append(1) or orig_emb(*a, **k)
+    got_masks = []
+    orig_masks = seg.masks
+    seg.masks = lambda *a: got_masks.append(orig_masks(*a)) or got_masks[-1]
+    res = seg.segment(image, (45, 80))
+    tok = seg.gd_processor.tokenizer
+    sent = [ids[ids != tok.pad_token_id].tolist() for ids, _, _ in calls for ids in ids]
+    assert sent == [tok(t)['input_ids'] for t in ('car . sky .', 'traffic-cone . sky .', 'tree . sky .')]
+    assert len(calls) == 2                                   # prompt_batch=2: batches of 2 and 1
+    # independent reference: per text, query = tokens before the first '.', sky = the 'sky' token
+    ref, n_sky = [], 0
+    cls_of = {'car': 4, 'traffic-cone': 8, 'tree': 16}
+    for ids, probs, _ in calls:
+        for j in range(len(ids)):
+            toks = tok.convert_ids_to_tokens(ids[j].tolist())
+            dot = toks.index('.')
+            q = probs[j][:, 1:dot].max(axis=1)
+            s = probs[j][:, toks.index('sky')]
+            prompt = tok.convert_tokens_to_string(toks[1:dot]).replace(' - ', '-')
+            n_sky += int(((s >= q) & (s >= 0.2)).sum())
+            for k in np.flatnonzero((q > s) & (q >= 0.2)):
+                ref.append((cls_of[prompt], float(q[k])))
+    got = sorted(zip(res.box_classes.tolist(), res.box_scores.astype(float).tolist()))
+    ref = sorted(ref)
+    assert [c for c, _ in got] == [c for c, _ in ref]
+    np.testing.assert_allclose([v for _, v in got], [v for _, v in ref], rtol=1e-6)
+    assert len(ref) > 0 and n_sky > 0          # both kept and sky-discarded boxes occur
+    assert len(n_emb) == 1                     # one SAM image embedding per image
+    # output format and overlay
+    assert res.labels.shape == (45, 80) and res.labels.dtype == np.uint8
+    assert set(np.unique(res.labels).tolist()) <= {4, 8, 16, 255}
+    assert res.scores.dtype == np.float32 and (res.scores[res.labels == 255] == 0).all()
+    ref_lab, ref_sc = _overlay_brute(got_masks[0], res.box_scores, res.box_classes)
+    np.testing.assert_array_equal(res.labels, ref_lab)
+    assert np.all((res.boxes[:, 2] >= res.boxes[:, 0]) & (res.boxes[:, 2] <= 160) & (res.boxes[:, 3] <= 90))
+
+
+def test_threshold_applies(tiny_models, small_vocab, image):
+    lo = _build(tiny_models, small_vocab, box_threshold=0.0).detect(image)
+    hi = _build(tiny_models, small_vocab, box_threshold=float(np.median(lo[1]))).detect(image)
+    assert 0 < len(hi[1]) < len(lo[1]) and hi[1].min() >= np.median(lo[1])
+
+
+def test_no_sky_grounding_queries_all_at_once(tiny_models, small_vocab, image):
+    seg = _build(tiny_models, small_vocab, sky_grounding=False)
+    calls = _capture(seg)
+    res = seg.segment(image, (45, 80))
+    tok = seg.gd_processor.tokenizer
+    assert len(calls) == 1 and len(calls[0][0]) == 1
+    assert calls[0][0][0].tolist() == tok('car . traffic-cone . tree .')['input_ids']
+    assert tok.convert_tokens_to_ids('sky') not in calls[0][0][0].tolist()
+    assert set(res.box_classes.tolist()) <= {4, 8, 16}
+
+
+def test_bad_image(tiny_models, small_vocab):
+    seg = _build(tiny_models, small_vocab)
+    with pytest.raises(ValueError, match='uint8'):
+        seg.segment(np.zeros((10, 10, 3), np.float32), (5, 5))
