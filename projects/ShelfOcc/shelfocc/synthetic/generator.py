@@ -147,7 +147,7 @@ def _check_existing(meta_path: str, cfg_json: dict, overwrite: bool):
     if meta.get('config') != cfg_json:
         diff = sorted(k for k in cfg_json if meta.get('config', {}).get(k) != cfg_json[k])
         raise sio.InputError(f'{meta_path}: the existing root was generated with a different config '
-                             f'(keys {diff}); pass overwrite=True or use another out_dir')
+                             f'(keys {diff}); pass overwrite=True (--overwrite) or use another out_dir')
     return bool(meta.get('complete'))
 
 

@@ -73,14 +73,17 @@ def _trace(ox, oy, oz, dx, dy, dz, t_max, prims, meta, start, items, road, bands
         bnx, bny, bnz = gnx, gny, gnz
     t_end = min(best_t, t_max)
     z_top = meta[5]
-    if dz > 0.0:
+    t_lo = 0.0
+    if oz > z_top:  # above every solid: only the part of a descending ray below z_top matters
+        if dz >= 0.0:
+            return best_t, best_c, best_p, bnx, bny, bnz
+        t_lo = (z_top - oz) / dz
+    elif dz > 0.0:
         t_end = min(t_end, (z_top - oz) / dz)
-    elif oz > z_top:
-        return best_t, best_c, best_p, bnx, bny, bnz
     x0, y0, cell = meta[0], meta[1], meta[2]
     nx, ny = int(meta[3]), int(meta[4])
     # clip the ray to the grid box in xy
-    t_lo, t_hi = 0.0, t_end
+    t_hi = t_end
     for a in range(2):
         o = ox if a == 0 else oy
         d = dx if a == 0 else dy
