@@ -25,7 +25,7 @@ def _rot_z(yaw):
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]], dtype=np.float64)
 
 
-def cam2ego_matrix(yaw: float, height: float = 1.6) -> np.ndarray:
+def _cam2ego_matrix(yaw: float, height: float = 1.6) -> np.ndarray:
     """OpenCV camera looking along ego direction ``yaw`` (x forward, y left, z up)."""
     # camera axes in ego: z_cam = forward, x_cam = right (-y_ego), y_cam = down (-z_ego)
     base = np.array([[0, 0, 1], [-1, 0, 0], [0, -1, 0]], dtype=np.float64).T
@@ -72,7 +72,7 @@ def tiny_root(tmp_path_factory):
                 cv2.imwrite(str(root / rel), img)
                 cam_e2g = ego2global.copy()
                 cam_e2g[0, 3] += 0.05
-                images[cam] = dict(img_path=rel, cam2img=k.tolist(), cam2ego=cam2ego_matrix(yaw),
+                images[cam] = dict(img_path=rel, cam2img=k.tolist(), cam2ego=_cam2ego_matrix(yaw),
                                    ego2global=cam_e2g, height=IMG_HW[0], width=IMG_HW[1],
                                    timestamp=ts)
             sem, mc, ml = make_labels(rng)
@@ -103,3 +103,9 @@ def plugin():
     import shelfocc.plugin as plugin
     register_all_modules(init_default_scope=True)
     return plugin
+
+
+@pytest.fixture(scope='session')
+def cam2ego_matrix():
+    """``f(yaw, height) -> (4, 4)`` cam2ego of an OpenCV camera looking along ego yaw."""
+    return _cam2ego_matrix

@@ -1,4 +1,5 @@
-"""Engine extensions: hooks."""
+"""Engine extensions: hooks and the trusted-checkpoint loader."""
+from .checkpoint import allow_trusted_checkpoints
 from .hooks import ShelfOccBEVVisHook, ShelfOccLabelQualityHook, ShelfOccSavePredictionsHook
 
-__all__ = ['ShelfOccBEVVisHook', 'ShelfOccLabelQualityHook', 'ShelfOccSavePredictionsHook']
+__all__ = ['allow_trusted_checkpoints', 'ShelfOccBEVVisHook', 'ShelfOccLabelQualityHook', 'ShelfOccSavePredictionsHook']

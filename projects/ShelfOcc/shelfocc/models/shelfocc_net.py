@@ -84,11 +84,12 @@ class ShelfOccNet(BaseModel):
         if target.numel() and (target.min() < 0 or target.max() >= k):
             raise ValueError(f'voxel labels outside 0..{k - 1} in batch '
                              f'{[ds.metainfo.get("token") for ds in data_samples]}')
-        mask = None
-        if self.use_mask:
-            mask = torch.stack([ds.gt_occ.mask_train for ds in data_samples]).bool().reshape(-1)
         flat = logits.reshape(-1, k)
-        return {f'loss_{name}': fn(flat, target, mask) for name, fn in self.losses.items()}
+        if self.use_mask:
+            # gather the supervised voxels once: every loss then works on (M, K), M << B*X*Y*Z
+            mask = torch.stack([ds.gt_occ.mask_train for ds in data_samples]).bool().reshape(-1)
+            flat, target = flat[mask], target[mask]
+        return {f'loss_{name}': fn(flat, target) for name, fn in self.losses.items()}
 
     def predict(self, logits: torch.Tensor, data_samples):
         pred = logits.argmax(dim=-1).to(torch.uint8)

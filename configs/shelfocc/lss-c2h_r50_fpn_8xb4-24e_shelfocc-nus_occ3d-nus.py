@@ -1,0 +1,11 @@
+# The paper's setting: train on ShelfOcc pseudo-labels, validate on the official Occ3D GT.
+# Retargeting an existing config is only this: inherit it and point the training label root at
+# ShelfOcc's labels (an Occ3D layout <occ>/<scene>/<token>/labels.npz under data_root).
+_base_ = ['./lss-c2h_r50_fpn_8xb4-24e_occ3d-nus.py']
+
+train_dataloader = dict(dataset=dict(data_prefix=dict(occ='shelfocc/v1/gts')))
+
+# log how good the pseudo-labels themselves are on the validation frames (needs both roots)
+custom_hooks = [
+    dict(type='ShelfOccBEVVisHook', num_samples=4, label_root='shelfocc/v1/gts'),
+    dict(type='ShelfOccLabelQualityHook', label_root='shelfocc/v1/gts', gt_root='gts', split='val')]

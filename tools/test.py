@@ -1,0 +1,65 @@
+#!/usr/bin/env python
+"""Test an occupancy model with mmengine; optionally save predictions in the Occ3D layout.
+
+Example::
+
+    python tools/test.py configs/shelfocc/lss-c2h_r18-tiny_1xb1-8e_shelfocc-synth_synth.py \
+        work_dirs/tiny/epoch_8.pth --out-dir work_dirs/tiny/pred
+    python tools/eval_labels.py --pred-root work_dirs/tiny/pred --gt-root work_dirs/synthetic/gts
+"""
+import argparse
+import os
+import os.path as osp
+
+from mmengine.config import Config, DictAction
+from mmengine.runner import Runner
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('config', help='test config file path')
+    p.add_argument('checkpoint', help='checkpoint file')
+    p.add_argument('--work-dir', help='the dir to save logs and metrics')
+    p.add_argument('--out-dir', help='save predictions as <out-dir>/<scene>/<token>/labels.npz')
+    p.add_argument('--json', help='also write the metrics to this JSON file')
+    p.add_argument('--cfg-options', nargs='+', action=DictAction,
+                   help='override config keys, e.g. test_dataloader.dataset.data_prefix.occ=gts')
+    p.add_argument('--launcher', choices=['none', 'pytorch', 'slurm', 'mpi'], default='none')
+    p.add_argument('--local_rank', '--local-rank', type=int, default=0)
+    args = p.parse_args(argv)
+    os.environ.setdefault('LOCAL_RANK', str(args.local_rank))
+    return args
+
+
+def build_cfg(args) -> Config:
+    cfg = Config.fromfile(args.config)
+    cfg.launcher = args.launcher
+    if args.cfg_options is not None:
+        cfg.merge_from_dict(args.cfg_options)
+    if args.work_dir is not None:
+        cfg.work_dir = args.work_dir
+    elif cfg.get('work_dir') is None:
+        cfg.work_dir = osp.join('./work_dirs', osp.splitext(osp.basename(args.config))[0])
+    cfg.load_from = args.checkpoint
+    if args.out_dir:
+        hooks = list(cfg.get('custom_hooks', []))
+        hooks.append(dict(type='ShelfOccSavePredictionsHook', out_dir=osp.abspath(args.out_dir)))
+        cfg.custom_hooks = hooks
+    return cfg
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    import shelfocc.plugin  # noqa: F401
+    from shelfocc.engine import allow_trusted_checkpoints
+    from shelfocc.io import write_json
+    allow_trusted_checkpoints()
+    runner = Runner.from_cfg(build_cfg(args))
+    metrics = runner.test()
+    if args.json:
+        write_json(args.json, {k: float(v) for k, v in metrics.items()})
+    return metrics
+
+
+if __name__ == '__main__':
+    main()
