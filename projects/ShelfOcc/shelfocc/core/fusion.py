@@ -113,6 +113,141 @@ def bin_points(points: np.ndarray, labels: np.ndarray, src2grid: np.ndarray, gri
     return hist
 
 
+@nb.njit(cache=True)
+def _tile_sort(points, labels, tile):
+    n = points.shape[0]
+    lo_x, lo_y, hi_x, hi_y = np.inf, np.inf, -np.inf, -np.inf
+    for i in range(n):
+        lo_x = min(lo_x, points[i, 0])
+        hi_x = max(hi_x, points[i, 0])
+        lo_y = min(lo_y, points[i, 1])
+        hi_y = max(hi_y, points[i, 1])
+    if n == 0:
+        lo_x = lo_y = hi_x = hi_y = 0.0
+    ntx = int(np.floor((hi_x - lo_x) / tile)) + 1
+    nty = int(np.floor((hi_y - lo_y) / tile)) + 1
+    keys = np.empty(n, dtype=np.int64)
+    start = np.zeros(ntx * nty + 1, dtype=np.int64)
+    for i in range(n):
+        tx = min(max(int((points[i, 0] - lo_x) / tile), 0), ntx - 1)
+        ty = min(max(int((points[i, 1] - lo_y) / tile), 0), nty - 1)
+        k = tx * nty + ty
+        keys[i] = k
+        start[k + 1] += 1
+    for k in range(ntx * nty):
+        start[k + 1] += start[k]
+    fill = start[:-1].copy()
+    out_p = np.empty_like(points)
+    out_l = np.empty_like(labels)
+    for i in range(n):
+        j = fill[keys[i]]
+        fill[keys[i]] += 1
+        out_p[j, 0] = points[i, 0]
+        out_p[j, 1] = points[i, 1]
+        out_p[j, 2] = points[i, 2]
+        out_l[j] = labels[i]
+    return out_p, out_l, start, np.array([lo_x, lo_y]), ntx, nty
+
+
+class TiledPoints:
+    """Points sorted into square x-y tiles of the source frame, for frame-by-frame re-binning.
+
+    Sorting makes the histogram writes of :func:`bin_points_batch` nearly sequential, and the tiles
+    let each frame visit only the points whose tiles overlap its grid.
+
+    Args:
+        points: ``(N, 3) float32`` in the source frame (e.g. global); labels ``(N,) uint8``.
+        tile: tile edge in metres.
+    """
+
+    def __init__(self, points: np.ndarray, labels: np.ndarray, tile: float = 3.2):
+        points = np.ascontiguousarray(points, dtype=np.float32)
+        labels = np.ascontiguousarray(labels, dtype=np.uint8)
+        if points.ndim != 2 or points.shape[1] != 3 or labels.shape != (points.shape[0],):
+            raise ValueError(f'points (N, 3) and labels (N,) expected, got {points.shape}, {labels.shape}')
+        if labels.size and labels.max() >= NUM_SEMANTIC:
+            raise ValueError('labels must be class ids 0..16')
+        self.tile = float(tile)
+        self.points, self.labels, self.start, self.lo, self.ntx, self.nty = _tile_sort(points, labels, self.tile)
+
+    def __len__(self):
+        return len(self.points)
+
+
+@nb.njit(cache=True, parallel=True)
+def _bin_tiled_batch(points, labels, start, lo, tile, ntx, nty, rots, transs, corners, lower, inv_vs,
+                     nx, ny, nz, hist):
+    for f in nb.prange(rots.shape[0]):
+        # source-frame x-y bounds of this frame's grid box -> tile range
+        x0 = corners[f, :, 0].min()
+        x1 = corners[f, :, 0].max()
+        y0 = corners[f, :, 1].min()
+        y1 = corners[f, :, 1].max()
+        tx0 = max(int(np.floor((x0 - lo[0]) / tile)), 0)
+        tx1 = min(int(np.floor((x1 - lo[0]) / tile)), ntx - 1)
+        ty0 = max(int(np.floor((y0 - lo[1]) / tile)), 0)
+        ty1 = min(int(np.floor((y1 - lo[1]) / tile)), nty - 1)
+        if tx0 > tx1 or ty0 > ty1:
+            continue
+        for tx in range(tx0, tx1 + 1):
+            a = start[tx * nty + ty0]
+            b = start[tx * nty + ty1 + 1]
+            _bin_points(points[a:b], labels[a:b], rots[f], transs[f], lower, inv_vs, nx, ny, nz, hist[f])
+
+
+def bin_points_batch(tiled: TiledPoints, src2grids: np.ndarray, grid: VoxelGrid) -> np.ndarray:
+    """:func:`bin_points` of one point set into several frames' grids at once, a thread a frame.
+
+    Exact: every point is transformed into every frame whose grid box its tile overlaps.
+
+    Args:
+        tiled: the points, see :class:`TiledPoints`.
+        src2grids: ``(F, 4, 4)`` source-to-grid transforms, one per frame.
+
+    Returns:
+        ``(F, V, 17) int32`` histograms (``F * V * 68`` bytes: batch frames by the thread count).
+    """
+    m = np.asarray(src2grids, dtype=np.float64).reshape(-1, 4, 4)
+    hist = np.zeros((len(m), grid.num_voxels, NUM_SEMANTIC), dtype=np.int32)
+    if len(tiled) == 0:
+        return hist
+    lo, hi = grid.lower, grid.upper
+    box = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    inv = np.linalg.inv(m)
+    corners = np.einsum('fij,kj->fki', inv[:, :3, :3], box) + inv[:, None, :3, 3]
+    nx, ny, nz = grid.shape
+    _bin_tiled_batch(tiled.points, tiled.labels, tiled.start, tiled.lo, tiled.tile, tiled.ntx, tiled.nty,
+                     np.ascontiguousarray(m[:, :3, :3]), np.ascontiguousarray(m[:, :3, 3]),
+                     np.ascontiguousarray(corners), grid.lower, 1.0 / grid.voxel_size, nx, ny, nz, hist)
+    return hist
+
+
+@nb.njit(cache=True, parallel=True)
+def _flat_index(points, lower, inv_vs, nx, ny, nz, out):
+    for i in nb.prange(points.shape[0]):
+        ix = int(np.floor((points[i, 0] - lower[0]) * inv_vs))
+        iy = int(np.floor((points[i, 1] - lower[1]) * inv_vs))
+        iz = int(np.floor((points[i, 2] - lower[2]) * inv_vs))
+        if ix < 0 or iy < 0 or iz < 0 or ix >= nx or iy >= ny or iz >= nz:
+            out[i] = -1
+        else:
+            out[i] = (ix * ny + iy) * nz + iz
+
+
+def flat_voxel_index(points: np.ndarray, grid: VoxelGrid) -> np.ndarray:
+    """``(N,) int64`` C-order flat voxel index of ``(N, 3)`` points in ``grid``'s frame, -1 outside.
+
+    Same rule as :meth:`VoxelGrid.points_to_indices` (half-open voxels), in one pass.
+    """
+    points = np.ascontiguousarray(points)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise ValueError(f'points must be (N, 3), got {points.shape}')
+    out = np.empty(len(points), dtype=np.int64)
+    nx, ny, nz = grid.shape
+    _flat_index(points, grid.lower, 1.0 / grid.voxel_size, nx, ny, nz, out)
+    return out
+
+
 def confirmed_voxels(passes: np.ndarray, hits: np.ndarray, pass_ratio: float = 1.0) -> np.ndarray:
     """Voxels whose evidence confirms them: ``hits > 0`` and ``passes <= pass_ratio * hits``."""
     passes = np.asarray(passes)
@@ -129,13 +264,54 @@ def dense_voxel_mask(flat_idx: np.ndarray, num_voxels: int, min_points: int) -> 
     return np.bincount(flat_idx, minlength=num_voxels) >= min_points
 
 
+@nb.njit(cache=True, parallel=True)
+def _grazing_band(d, k_inv, thickness, max_rel, out):
+    h, w = d.shape
+    for r in nb.prange(1, h - 1):
+        for c in range(1, w - 1):
+            ok = True
+            pts = np.empty((5, 3))
+            for m in range(5):
+                rr = r + (0, 0, 0, 1, -1)[m]
+                cc = c + (0, 1, -1, 0, 0)[m]
+                z = d[rr, cc]
+                if not (z > 0.0 and np.isfinite(z)):
+                    ok = False
+                    break
+                u = cc + 0.5
+                v = rr + 0.5
+                for a in range(3):
+                    pts[m, a] = (k_inv[a, 0] * u + k_inv[a, 1] * v + k_inv[a, 2]) * z
+            if not ok:
+                continue
+            cx, cy, cz = pts[0, 0], pts[0, 1], pts[0, 2]
+            rng = np.sqrt(cx * cx + cy * cy + cz * cz)
+            ux, uy, uz = pts[1, 0] - pts[2, 0], pts[1, 1] - pts[2, 1], pts[1, 2] - pts[2, 2]
+            vx, vy, vz = pts[3, 0] - pts[4, 0], pts[3, 1] - pts[4, 1], pts[3, 2] - pts[4, 2]
+            lim = (0.25 * rng) ** 2
+            if ux * ux + uy * uy + uz * uz >= lim or vx * vx + vy * vy + vz * vz >= lim:
+                continue  # neighbours not continuous: no reliable normal
+            nx = uy * vz - uz * vy
+            ny = uz * vx - ux * vz
+            nz = ux * vy - uy * vx
+            nn = np.sqrt(nx * nx + ny * ny + nz * nz)
+            if nn == 0.0 or rng == 0.0:
+                continue
+            cos = abs(nx * cx + ny * cy + nz * cz) / (nn * rng)
+            b = max_rel * rng
+            if cos > 0.0 and thickness / cos < b:
+                b = thickness / cos
+            out[r, c] = b
+
+
 def grazing_band(depth: np.ndarray, cam2img: np.ndarray, thickness: float, max_rel: float) -> np.ndarray:
     """Per-pixel extra tolerance band (m) from the local surface orientation.
 
     A ray meeting a surface at angle ``theta`` to its normal travels ``thickness / cos(theta)``
     inside the slab of that thickness around the surface before it ends: the voxels it crosses there
     hold the surface itself (road under a grazing ray). Normals come from central differences of
-    the unprojected depth map; pixels without valid, continuous neighbours get 0.
+    the unprojected depth map; pixels without valid, continuous neighbours (each neighbour closer
+    than a quarter of the range) and border pixels get 0.
 
     Args:
         depth: ``(H, W)`` z-depth (<= 0 or non-finite invalid).
@@ -146,26 +322,9 @@ def grazing_band(depth: np.ndarray, cam2img: np.ndarray, thickness: float, max_r
     Returns:
         ``(H, W) float32`` band in metres, ``<= max_rel * range``.
     """
-    d = np.asarray(depth, dtype=np.float64)
-    h, w = d.shape
-    k_inv = np.linalg.inv(np.asarray(cam2img, dtype=np.float64))
-    u, v = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
-    rays = np.stack([u, v, np.ones_like(u)], -1) @ k_inv.T
-    valid = np.isfinite(d) & (d > 0)
-    p = rays * np.where(valid, d, 0)[..., None]
-    band = np.zeros((h, w), dtype=np.float32)
-    if h < 3 or w < 3:
-        return band
-    du = p[1:-1, 2:] - p[1:-1, :-2]
-    dv = p[2:, 1:-1] - p[:-2, 1:-1]
-    n = np.cross(du, dv)
-    c = p[1:-1, 1:-1]
-    rng = np.linalg.norm(c, axis=-1)
-    ok = valid[1:-1, 1:-1] & valid[1:-1, 2:] & valid[1:-1, :-2] & valid[2:, 1:-1] & valid[:-2, 1:-1]
-    # neighbours must be continuous: each difference shorter than a quarter of the range
-    ok &= (np.linalg.norm(du, axis=-1) < 0.25 * rng) & (np.linalg.norm(dv, axis=-1) < 0.25 * rng)
-    with np.errstate(divide='ignore', invalid='ignore'):
-        cos = np.abs(np.sum(n * c, -1)) / (np.linalg.norm(n, axis=-1) * rng)
-        b = np.minimum(thickness / cos, max_rel * rng)
-    band[1:-1, 1:-1] = np.where(ok & np.isfinite(b), b, 0.0)
-    return band
+    d = np.ascontiguousarray(depth, dtype=np.float64)
+    if d.ndim != 2:
+        raise ValueError(f'depth must be (H, W), got {d.shape}')
+    out = np.zeros(d.shape, dtype=np.float32)
+    _grazing_band(d, np.linalg.inv(np.asarray(cam2img, dtype=np.float64)), float(thickness), float(max_rel), out)
+    return out

@@ -24,6 +24,7 @@ import logging
 import time
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from ..core import fusion
@@ -174,9 +175,9 @@ class LabelEngine:
         stats['rays'] = int(sum(len(e) for e in ends))
         confirmed = fusion.confirmed_voxels(passes, hits, cf.pass_ratio).reshape(-1)
         del passes, hits
-        idx, inside = ggrid.points_to_indices(points)
-        flat = np.zeros(len(points), np.int64)
-        flat[inside] = ggrid.flat_index(idx[inside])
+        flat = fusion.flat_voxel_index(points, ggrid)
+        inside = flat >= 0
+        flat[~inside] = 0
         keep = inside & confirmed[flat]
         dense = fusion.dense_voxel_mask(flat[keep], ggrid.num_voxels, cf.min_points)
         keep &= dense[flat]
@@ -195,10 +196,9 @@ class LabelEngine:
             return points, labels, None
         grid = self.grid
         ego_pts = fusion_transform(global2ego, points)
-        idx, inside = grid.points_to_indices(ego_pts)
-        flat = np.zeros(len(points), np.int64)
-        flat[inside] = grid.flat_index(idx[inside])
-        keep = inside
+        flat = fusion.flat_voxel_index(ego_pts, grid)
+        keep = flat >= 0
+        flat[~keep] = 0
         observed = None
         if dc.ray_evidence:
             origins = np.stack([fusion_transform(global2ego, v.origin[None].astype(np.float32))[0]
@@ -239,21 +239,30 @@ class LabelEngine:
                 progress(1)
         t_load = time.perf_counter() - t0
         groups = [list(range(len(frames)))] if self.cfg.temporal else [[i] for i in range(len(frames))]
+        batch = max(1, numba.get_num_threads())
         for group in groups:
-            gframes = [frames[i] for i in group]
-            sp, sl, stats = self.static_points(gframes, [views[i] for i in group])
-            for i in group:
-                yield self._label_frame(frames[i], views[i], sp, sl, dict(stats, load_s=round(t_load, 3)))
+            sp, sl, stats = self.static_points([frames[i] for i in group], [views[i] for i in group])
+            stats['load_s'] = round(t_load, 3)
+            tiled = fusion.TiledPoints(sp, sl)
+            del sp, sl
+            for b in range(0, len(group), batch):
+                ids = group[b:b + batch]
+                t1 = time.perf_counter()
+                g2e = [np.linalg.inv(frames[i].ego2global) for i in ids]
+                hists = fusion.bin_points_batch(tiled, np.stack(g2e), self.grid)
+                t_bin = (time.perf_counter() - t1) / len(ids)
+                for i, hist, m in zip(ids, hists, g2e):
+                    yield self._label_frame(frames[i], views[i], hist, m, dict(stats, static_bin_s=round(t_bin, 3)))
 
-    def _label_frame(self, frame: Frame, fviews, static_pts, static_lab, stats):
+    def _label_frame(self, frame: Frame, fviews, hist, global2ego, stats):
+        """Add the frame's dynamic points to its static histogram, vote, cast visibility."""
         t0 = time.perf_counter()
-        global2ego = np.linalg.inv(frame.ego2global)
         grid = self.grid
-        hist = fusion.bin_points(static_pts, static_lab, global2ego, grid)
         dpts, dlab, observed = self.dynamic_points(frame, fviews, global2ego)
         fusion.bin_points(dpts, dlab, global2ego, grid, hist=hist)
         sem = vote(hist, self.weights, self.cfg.voting.min_points).reshape(grid.shape)
         occupied = sem != FREE
+        t1 = time.perf_counter()
         if self.cfg.visibility.enabled:
             cam2ego = np.stack([global2ego @ v.cam2global for v in fviews])
             vis = camera_visibility(occupied, grid, cam2ego, np.stack([v.cam2img for v in fviews]),
@@ -265,7 +274,8 @@ class LabelEngine:
         else:
             mask_lidar = vis
         stats = dict(stats, dynamic_kept=int(len(dpts)), occupied=int(occupied.sum()),
-                     visible=int(vis.sum()), frame_s=round(time.perf_counter() - t0, 3))
+                     visible=int(vis.sum()), visibility_s=round(time.perf_counter() - t1, 3),
+                     frame_s=round(time.perf_counter() - t0, 3))
         labels = {'semantics': sem.astype(np.uint8), 'mask_camera': vis.astype(np.uint8),
                   'mask_lidar': mask_lidar.astype(np.uint8)}
         return frame, labels, stats

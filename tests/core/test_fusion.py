@@ -1,0 +1,111 @@
+import numpy as np
+import pytest
+
+from shelfocc.core import fusion
+from shelfocc.core.classes import CLASS_TO_ID, NUM_SEMANTIC
+from shelfocc.core.grid import OCC3D_GRID, VoxelGrid
+
+
+def test_depth_edge_mask_on_a_step():
+    d = np.full((6, 8), 10.0, np.float32)
+    d[:, 4:] = 20.0
+    d[0, 0] = 0  # invalid pixel: its valid neighbours see an edge
+    m = fusion.depth_edge_mask(d, 0.1)
+    assert m[:, 3].all() and m[:, 4].all()          # both sides of the step
+    assert not m[2:, :3].any() and not m[:, 5:].any()
+    assert m[0, 1] and m[1, 0] and not m[0, 0]       # next to the hole; the hole itself is not valid
+
+
+def test_label_border_mask():
+    car, road = CLASS_TO_ID['car'], CLASS_TO_ID['driveable_surface']
+    sem = np.full((9, 9), road, np.uint8)
+    sem[2:7, 2:7] = car
+    lut = np.zeros(256, bool)
+    lut[car] = True
+    m = fusion.label_border_mask(sem, lut, 1)
+    expect = np.zeros((9, 9), bool)
+    expect[2:7, 2:7] = True
+    expect[3:6, 3:6] = False                      # ring of width 1 inside the car
+    assert np.array_equal(m, expect)
+    assert not fusion.label_border_mask(sem, lut, 0).any()
+
+
+def _grazing_reference(d, k, thickness, max_rel):
+    """Plain-numpy reference: central-difference normals of the unprojected map."""
+    h, w = d.shape
+    u, v = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+    p = (np.stack([u, v, np.ones_like(u)], -1) @ np.linalg.inv(k).T) * d[..., None]
+    out = np.zeros((h, w))
+    for r in range(1, h - 1):
+        for c in range(1, w - 1):
+            du, dv, q = p[r, c + 1] - p[r, c - 1], p[r + 1, c] - p[r - 1, c], p[r, c]
+            rng = np.linalg.norm(q)
+            if min(d[r, c], d[r, c + 1], d[r, c - 1], d[r + 1, c], d[r - 1, c]) <= 0:
+                continue
+            if max(np.linalg.norm(du), np.linalg.norm(dv)) >= 0.25 * rng:
+                continue
+            n = np.cross(du, dv)
+            cos = abs(n @ q) / (np.linalg.norm(n) * rng)
+            out[r, c] = min(thickness / cos, max_rel * rng)
+    return out
+
+
+def test_grazing_band_closed_form_ground_plane():
+    # camera 1.6 m above a flat ground, looking horizontally (OpenCV: y down)
+    k = np.array([[100.0, 0, 40], [0, 100.0, 20], [0, 0, 1]])
+    h, w = 40, 80
+    v = np.arange(h) + 0.5
+    depth = np.zeros((h, w), np.float32)
+    below = v > 20
+    depth[below] = (1.6 * 100.0 / (v[below] - 20))[:, None]   # z-depth of the ground row
+    band = fusion.grazing_band(depth, k, 0.4, 0.25)
+    u = np.arange(w) + 0.5
+    for r in range(30, h - 1):  # rows nearer the horizon fail the continuity test by design
+        for c in (10, 40, 70):
+            ray = np.array([(u[c] - 40) / 100, (v[r] - 20) / 100, 1.0]) * depth[r, c]
+            rng = np.linalg.norm(ray)
+            cos = 1.6 / rng                      # normal is vertical: cos = height / range
+            assert band[r, c] == pytest.approx(min(0.4 / cos, 0.25 * rng), rel=2e-3)
+    rng_ = np.random.default_rng(0)
+    noisy = depth * rng_.uniform(0.97, 1.03, depth.shape).astype(np.float32)
+    noisy[rng_.random(depth.shape) < 0.1] = 0
+    np.testing.assert_allclose(fusion.grazing_band(noisy, k, 0.4, 0.25),
+                               _grazing_reference(noisy.astype(np.float64), k, 0.4, 0.25), rtol=1e-5, atol=1e-6)
+
+
+def test_bin_points_and_batch_match_brute_force():
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(-50, 60, (20000, 3)).astype(np.float32)
+    pts[:, 2] = rng.uniform(-2, 7, 20000)
+    lab = rng.integers(0, NUM_SEMANTIC, 20000).astype(np.uint8)
+    mats = []
+    for yaw, t in [(0.0, [0, 0, 0]), (0.7, [-8, 3, 0.2]), (-2.0, [30, -1, -0.3])]:
+        m = np.eye(4)
+        m[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
+        m[:3, 3] = t
+        mats.append(m)
+    batch = fusion.bin_points_batch(fusion.TiledPoints(pts, lab, tile=3.2), np.stack(mats), OCC3D_GRID)
+    for m, hist in zip(mats, batch):
+        q = pts.astype(np.float64) @ m[:3, :3].T + m[:3, 3]
+        idx = np.floor((q - OCC3D_GRID.lower) / 0.4).astype(int)
+        ok = np.all((idx >= 0) & (idx < [200, 200, 16]), 1)
+        ref = np.zeros((200 * 200 * 16, NUM_SEMANTIC), int)
+        np.add.at(ref, (np.ravel_multi_index(idx[ok].T, (200, 200, 16)), lab[ok]), 1)
+        assert np.array_equal(hist, ref)
+        assert np.array_equal(fusion.bin_points(pts, lab, m, OCC3D_GRID), ref)
+
+
+def test_flat_voxel_index_matches_grid_rule():
+    g = VoxelGrid((-2, -2, -1, 2, 2, 1), 0.5)
+    pts = np.array([[-2, -2, -1], [1.999, 1.999, 0.999], [2, 0, 0], [0, 0, 0], [-2.001, 0, 0]], np.float32)
+    idx, inside = g.points_to_indices(pts)
+    flat = fusion.flat_voxel_index(pts, g)
+    assert np.array_equal(flat >= 0, inside)
+    assert np.array_equal(flat[inside], g.flat_index(idx[inside]))
+
+
+def test_confirmed_and_dense():
+    passes = np.array([0, 3, 3, 5, 0])
+    hits = np.array([0, 3, 2, 5, 1])
+    assert fusion.confirmed_voxels(passes, hits).tolist() == [False, True, False, True, True]
+    assert fusion.dense_voxel_mask(np.array([0, 0, 0, 2, 2, 4]), 5, 2).tolist() == [True, False, True, False, False]
