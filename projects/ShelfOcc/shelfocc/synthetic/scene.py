@@ -8,6 +8,9 @@ the road at constant speed: cars in the ego lane and oncoming, a bus, a cyclist,
 the sidewalks. The ego drives in its lane at ``ego_speed``; its pose is a yaw-only rigid
 transform (flat world), so the ego frame's ground is ``z = 0``.
 
+Thin parts are at least 0.2 m thick (pole radius 0.15 m): the voxel sub-sample lattice
+(:mod:`.voxelize`, spacing ~0.2 m) then always catches them, so their pixels land in their voxels.
+
 Times ``t`` are seconds since the scene's first keyframe.
 """
 from __future__ import annotations
@@ -72,7 +75,7 @@ def _car_rows(kind, x, y, z0, yaw, size, color):
         r = width / 2
         body = height - 0.25
         rows.append(make_prim(CYL, C['pedestrian'], (x, y, z0 + body / 2), (r, r, body / 2), yaw, color))
-        rows.append(make_prim(ELL, C['pedestrian'], (x, y, z0 + body + 0.12), (0.11, 0.11, 0.13), yaw,
+        rows.append(make_prim(ELL, C['pedestrian'], (x, y, z0 + body + 0.13), (0.14, 0.14, 0.14), yaw,
                               (0.8, 0.65, 0.55)))
     elif kind == 'bicycle':
         rows.append(make_prim(BOX, C['bicycle'], (x, y, z0 + 0.5), (length / 2, 0.2, 0.5), yaw, (0.15, 0.15, 0.2)))
@@ -170,7 +173,7 @@ class SyntheticScene:
         while s < self.s_hi:
             x, y, h = road_pose(self.road, s, d)
             if self._free(x, y, 1.3):
-                self._rows.append(make_prim(BOX, C['manmade'], (x, y, 0.6), (1.25, 0.04, 0.6), h, (0.35, 0.3, 0.25)))
+                self._rows.append(make_prim(BOX, C['manmade'], (x, y, 0.6), (1.25, 0.1, 0.6), h, (0.35, 0.3, 0.25)))
             s += 2.5
         for side in (-1.0, 1.0):
             for lo, hi, top in self.sidewalk[side]:
@@ -236,14 +239,14 @@ class SyntheticScene:
                 x, y, h = road_pose(self.road, s, d)
                 if self._free(x, y, 0.3):
                     height = rng.uniform(5.0, 8.0)
-                    rows = [make_prim(CYL, C['manmade'], (x, y, top + height / 2), (0.12, 0.12, height / 2),
+                    rows = [make_prim(CYL, C['manmade'], (x, y, top + height / 2), (0.15, 0.15, height / 2),
                                       0.0, (0.45, 0.45, 0.47))]
                     nx, ny = -math.sin(h) * -side, math.cos(h) * -side  # towards the road
                     if rng.random() < 0.6:
                         rows.append(make_prim(BOX, C['manmade'], (x + 0.8 * nx, y + 0.8 * ny, top + height - 0.1),
-                                              (0.8, 0.08, 0.08), h + math.pi / 2, (0.45, 0.45, 0.47)))
+                                              (0.8, 0.1, 0.1), h + math.pi / 2, (0.45, 0.45, 0.47)))
                     else:
-                        rows.append(make_prim(BOX, C['manmade'], (x, y, top + 2.6), (0.05, 0.4, 0.4), h,
+                        rows.append(make_prim(BOX, C['manmade'], (x, y, top + 2.6), (0.1, 0.4, 0.4), h,
                                               (0.1, 0.3, 0.7)))
                     self._add(rows, x, y, 0.3)
                 s += cfg.pole_spacing * rng.uniform(0.8, 1.2)

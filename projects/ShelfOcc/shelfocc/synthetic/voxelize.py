@@ -1,6 +1,6 @@
 """Ground-truth voxel semantics of a synthetic scene on an ego-frame grid (numba).
 
-Rule (documented choice): each voxel holds ``n^3`` sub-samples on a lattice that reaches to 5 %
+Rule (documented choice): each voxel holds ``n^3`` sub-samples on a lattice that reaches to 1 %
 of the voxel edge from its faces (``n = samples_per_axis``, default 3). A sample takes the class
 of the solid that contains it (objects over manmade/vegetation over ground when solids overlap).
 The voxel is occupied when any sample is inside a solid, and takes the class with most samples
@@ -9,7 +9,9 @@ noticeably mark it, like LiDAR points do in Occ3D, so rendered pixels land in vo
 
 The ground is a slab ``(top - ground_slab, top]`` under the height field of :mod:`.road`; with the
 default 0.2 m both the road (top 0) and the sidewalk (top 0.15) fill z index 2 only
-(``[-0.2, 0.2)`` on the Occ3D grid) when the ego stands on the ground.
+(``[-0.2, 0.2)`` on the Occ3D grid) when the ego stands on the ground. Each xy sample of a column
+votes for the ground once (its highest sample inside the slab), so a voxel that straddles a curb
+goes to the class covering most of its footprint, whatever the slab thickness.
 """
 from __future__ import annotations
 
@@ -32,7 +34,7 @@ def sample_offsets(n: int, voxel_size: float) -> np.ndarray:
         raise ValueError(f'samples_per_axis must be >= 1, got {n}')
     if n == 1:
         return np.zeros(1)
-    return (np.linspace(0.05, 0.95, n) - 0.5) * voxel_size
+    return (np.linspace(0.01, 0.99, n) - 0.5) * voxel_size
 
 
 @numba.njit(cache=True)
@@ -137,13 +139,18 @@ def _mark_ground(road, bands, rot, trans, lower, vs, shape, offs, slab, prio, sa
                         wx0 = rot[0, 0] * px + rot[0, 1] * py + trans[0]
                         wy0 = rot[1, 0] * px + rot[1, 1] * py + trans[1]
                         cls0, top0, s0, d0 = ground_at(road, bands, wx0, wy0)
-                    for k in range(nz):
+                    voted = False
+                    for k in range(nz - 1, -1, -1):
+                        if voted:
+                            break
                         cz = lower[2] + k * vs + half
                         # yaw-only pose: world z = ego z + trans z, skip layers far from the ground
                         if yaw_only and (cz + half + trans[2] <= top_min - slab or
                                          cz - half + trans[2] > top_max):
                             continue
-                        for c in range(n):
+                        for c in range(n - 1, -1, -1):  # top down: one vote per xy sample
+                            if voted:
+                                break
                             pz = cz + offs[c]
                             wx = rot[0, 0] * px + rot[0, 1] * py + rot[0, 2] * pz + trans[0]
                             wy = rot[1, 0] * px + rot[1, 1] * py + rot[1, 2] * pz + trans[1]
@@ -155,6 +162,7 @@ def _mark_ground(road, bands, rot, trans, lower, vs, shape, offs, slab, prio, sa
                             else:
                                 cls, top, s1, d1 = ground_at(road, bands, wx, wy)
                             if top - slab < wz <= top:
+                                voted = True
                                 q = (a * n + b) * n + c
                                 old = sample_cls[i, j, k, q]
                                 if old == 255 or prio[old] < prio[cls]:
