@@ -1,0 +1,57 @@
+"""Every shipped config loads, builds its datasets on the tiny fixture, and builds its model."""
+import glob
+import os
+import os.path as osp
+
+import pytest
+
+pytest.importorskip('mmdet3d')
+
+REPO = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
+CONFIGS = sorted(glob.glob(osp.join(REPO, 'configs', 'shelfocc', '*.py')))
+
+
+def _retarget(ds_cfg, root):
+    """Point a dataset config at the fixture, keeping its label prefix (linked into the fixture)."""
+    occ = ds_cfg.data_prefix['occ']
+    link = root / occ
+    if not link.exists():
+        os.makedirs(link.parent, exist_ok=True)
+        os.symlink(root / 'shelfocc' / 'gts' if 'shelfocc' in occ else root / 'gts', link)
+    ds_cfg.data_root = str(root)
+    ds_cfg.ann_file = 'infos/tiny_infos.pkl'
+    ds_cfg.cameras = ['CAM_FRONT', 'CAM_BACK']
+    for t in ds_cfg.pipeline:
+        if t['type'] == 'LoadMultiViewImageFromFiles':
+            t['num_views'] = 2
+        if t['type'] == 'ShelfOccImageAug':
+            t['final_dim'] = (32, 64)
+
+
+def test_configs_exist():
+    names = [osp.basename(c) for c in CONFIGS]
+    assert any('tiny' in n and 'synth' in n for n in names)
+    assert any('r50' in n and 'shelfocc-nus_occ3d-nus' in n for n in names)
+
+
+@pytest.mark.parametrize('path', CONFIGS, ids=osp.basename)
+def test_config_builds(path, tiny_root, plugin):
+    from mmdet3d.registry import DATASETS, MODELS
+    from mmengine.config import Config
+    cfg = Config.fromfile(path)
+    assert cfg.custom_imports['imports'] == ['shelfocc.plugin']
+    for split in ('train_dataloader', 'val_dataloader', 'test_dataloader'):
+        ds_cfg = cfg[split].dataset
+        _retarget(ds_cfg, tiny_root)
+        ds = DATASETS.build(ds_cfg)
+        item = ds[0]
+        assert tuple(item['inputs']['img'].shape) == (2, 3, 32, 64)
+        assert tuple(item['data_samples'].gt_occ.voxel_semantics.shape) == (200, 200, 16)
+    if 'shelfocc-nus' in path or 'shelfocc-synth' in path:
+        # trains on pseudo-labels, validates on GT
+        assert 'shelfocc' in cfg.train_dataloader.dataset.data_prefix['occ']
+        assert cfg.val_dataloader.dataset.data_prefix['occ'] == 'gts'
+    model_cfg = cfg.model.copy()
+    model_cfg.img_backbone.init_cfg = None          # no weight download in tests
+    model = MODELS.build(model_cfg)
+    assert sum(p.numel() for p in model.parameters()) > 0

@@ -1,0 +1,81 @@
+"""tools/train.py (loss, checkpoints, --resume with torch>=2.6) and tools/test.py (--out-dir)."""
+import json
+import os.path as osp
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip('mmdet3d')
+
+REPO = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
+TINY = osp.join(REPO, 'configs', 'shelfocc', 'lss-c2h_r18-tiny_1xb1-8e_shelfocc-synth_synth.py')
+
+CFG = '''
+_base_ = [{tiny!r}]
+data_root = {root!r}
+cameras = ['CAM_FRONT', 'CAM_BACK']
+pipe = [dict(type='LoadMultiViewImageFromFiles', to_float32=True, num_views=2),
+        dict(type='ShelfOccImageAug', final_dim=(32, 64), test_mode=True),
+        dict(type='LoadShelfOccLabels'), dict(type='PackShelfOccInputs', keys=['img'])]
+train_dataloader = dict(dataset=dict(data_root=data_root, ann_file={ann!r},
+                                     cameras=cameras, pipeline=pipe))
+val_dataloader = dict(dataset=dict(data_root=data_root, ann_file={ann!r},
+                                   cameras=cameras, pipeline=pipe))
+test_dataloader = val_dataloader
+model = dict(img_backbone=dict(base_channels=8), img_neck=dict(in_channels=[32, 64], out_channels=16),
+             view_transform=dict(in_channels=16, out_channels=8, bev_size=(50, 50)),
+             bev_encoder=dict(in_channels=8, out_channels=16, mid_channels=(16, 16)),
+             occ_head=dict(in_channels=16, mid_channels=16),
+             losses=dict(_delete_=True, ce=dict(type='ShelfOccCrossEntropyLoss')))
+train_cfg = dict(max_epochs=1, val_interval=10)
+default_hooks = dict(logger=dict(interval=1), checkpoint=dict(interval=1, max_keep_ckpts=3))
+custom_hooks = [dict(type='ShelfOccLabelQualityHook', label_root='shelfocc/gts', gt_root='gts',
+                     split='val')]
+'''
+
+
+def _tool(name):
+    sys.path.insert(0, osp.join(REPO, 'tools'))
+    try:
+        return __import__(name)
+    finally:
+        sys.path.pop(0)
+
+
+def test_train_resume_test(tiny_root, tmp_path, plugin):
+    import torch
+    import pickle
+    infos = pickle.load(open(tiny_root / 'infos' / 'tiny_infos.pkl', 'rb'))
+    infos['data_list'] = [d for d in infos['data_list'] if d['scene_name'] == 'scene-0000']
+    ann = tmp_path / 'one_scene.pkl'
+    pickle.dump(infos, open(ann, 'wb'))
+    cfg = tmp_path / 'cfg.py'
+    cfg.write_text(CFG.format(tiny=TINY, root=str(tiny_root), ann=str(ann)))
+    work = tmp_path / 'work'
+    train = _tool('train')
+    train.main([str(cfg), '--work-dir', str(work)])
+    assert (work / 'epoch_1.pth').is_file() and (work / 'label_quality_val.json').is_file()
+    q = json.loads((work / 'label_quality_val.json').read_text())
+    # the fixture's pseudo-labels differ from GT only where x < 8 m on the ground (13 vs 11)
+    assert 0.0 < q['scores']['miou_17'] < 1.0
+    # torch >= 2.6: a plain weights_only load of an mmengine checkpoint fails, ours resumes
+    if 'weights_only' in str(torch.load.__doc__):
+        with pytest.raises(Exception):
+            torch.load(work / 'epoch_1.pth', weights_only=True)
+    train.main([str(cfg), '--work-dir', str(work), '--resume',
+                '--cfg-options', 'train_cfg.max_epochs=2'])
+    ck = torch.load(work / 'epoch_2.pth', weights_only=False, map_location='cpu')
+    assert ck['meta']['epoch'] == 2 and ck['meta']['iter'] == 6         # 3 frames x 2 epochs
+    test = _tool('test')
+    out = tmp_path / 'pred'
+    metrics = test.main([str(cfg), str(work / 'epoch_2.pth'), '--work-dir', str(tmp_path / 'tw'),
+                         '--out-dir', str(out), '--json', str(tmp_path / 'm.json')])
+    assert 'occ/mIoU' in metrics and 'ray/RayIoU' in metrics
+    from shelfocc.io import load_labels
+    files = sorted(out.glob('*/*/labels.npz'))
+    assert len(files) == 3
+    pred = load_labels(str(files[0]))['semantics']
+    assert pred.shape == (200, 200, 16) and pred.max() <= 17
+    assert json.loads((tmp_path / 'm.json').read_text())['occ/mIoU'] == pytest.approx(metrics['occ/mIoU'])
+    assert np.isfinite(metrics['occ/IoU'])
