@@ -30,7 +30,7 @@ def slab_intervals(o, d, grid, s_max):
     return idx, t0, t1
 
 
-def brute_counts(origins, ids, ends, grid, end_is_hit=None, band_abs=0.0, band_rel=0.0):
+def brute_counts(origins, ids, ends, grid, end_is_hit=None, band_abs=0.0, band_rel=0.0, ray_band=None):
     """Reference passes/hits: voxels the segment crosses over a positive length, minus the end
     voxel; a pass only if the voxel is left at ``s <= 1 - band / L``."""
     passes = np.zeros(grid.shape, np.int64)
@@ -44,7 +44,7 @@ def brute_counts(origins, ids, ends, grid, end_is_hit=None, band_abs=0.0, band_r
         crossed = t1 - t0 > 1e-9
         end_idx, end_in = grid.points_to_indices(e[None])
         keep = crossed & ~np.all(idx == end_idx[0], axis=1)
-        band = band_abs + band_rel * length
+        band = band_abs + band_rel * length + (0.0 if ray_band is None else ray_band[r])
         if band > 0:
             keep &= t1 <= 1 - band / length
         passes[tuple(idx[keep].T)] += 1
@@ -105,7 +105,7 @@ def test_random_rays_band_and_end_is_hit_match_brute_force():
     rng = np.random.default_rng(11)
     origins = random_points(rng, ODD, 3, 1.0)
     ends = random_points(rng, ODD, 300, 1.0).astype(np.float32)
-    ids = rng.integers(0, 3, 300)  # int64 ids accepted as well
+    ids = rng.integers(0, 3, 300)  # int64 ids are converted
     hit_mask = rng.random(300) < 0.6
     p, h = count_ray_traversals(origins, ids, ends, ODD, end_is_hit=hit_mask, band_abs=0.3, band_rel=0.1)
     rp, rh = brute_counts(origins, ids, ends, ODD, hit_mask, 0.3, 0.1)
@@ -113,6 +113,11 @@ def test_random_rays_band_and_end_is_hit_match_brute_force():
     np.testing.assert_array_equal(h, rh)
     p0, _ = count_ray_traversals(origins, ids, ends, ODD, end_is_hit=hit_mask)
     assert p.sum() < p0.sum()  # the band removed passes
+    ray_band = rng.uniform(0, 1.0, 300).astype(np.float32)
+    p, h = count_ray_traversals(origins, ids, ends, ODD, end_is_hit=hit_mask, band_rel=0.05, ray_band=ray_band)
+    rp, rh = brute_counts(origins, ids, ends, ODD, hit_mask, 0.0, 0.05, ray_band.astype(np.float64))
+    np.testing.assert_array_equal(p, rp)
+    np.testing.assert_array_equal(h, rh)
 
 
 def test_threads_and_dtypes_agree():
@@ -219,6 +224,9 @@ def test_bad_input():
         count_ray_traversals(np.zeros((1, 3)), np.array([0]), np.full((1, 3), np.nan, np.float32), UNIT)
     with pytest.raises(ValueError, match='band'):
         count_ray_traversals(np.zeros((1, 3)), np.array([0]), np.ones((1, 3), np.float32), UNIT, band_abs=-1)
+    with pytest.raises(ValueError, match='ray_band'):
+        count_ray_traversals(np.zeros((1, 3)), np.array([0]), np.ones((1, 3), np.float32), UNIT,
+                             ray_band=np.array([np.nan]))
 
 
 # ----------------------------------------------------------------------------- camera_visibility

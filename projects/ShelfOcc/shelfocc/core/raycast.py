@@ -35,7 +35,7 @@ _BIG = 1e30  # cap of the ray parameters of moving axes
 _BLOCK = 2048  # rays per work block in count_ray_traversals
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def _axis_index(x, lower, vs, n):
     """Unclamped floor index of coordinate ``x`` and whether it lies in ``[0, n)``."""
     i = np.floor((x - lower) / vs)
@@ -44,7 +44,7 @@ def _axis_index(x, lower, vs, n):
     return np.int64(0), False
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def _clamp_index(x, lower, vs, n):
     """Floor index of ``x`` clamped into ``[0, n - 1]`` (for points on or near the grid box)."""
     i = np.floor((x - lower) / vs)
@@ -55,7 +55,7 @@ def _clamp_index(x, lower, vs, n):
     return np.int64(i)
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def _clip(o, d, lo, up, inside_axis, s0, s1):
     """Slab-clip the parameter interval ``[s0, s1]`` of ``o + s d`` to ``[lo, up]`` on one axis."""
     if d == 0.0:
@@ -73,7 +73,7 @@ def _clip(o, d, lo, up, inside_axis, s0, s1):
     return s0, s1
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def _first_tmax(o, d, i, step, lower, vs):
     """Ray parameter of the first voxel boundary crossed along one axis, and the spacing."""
     if step == 0:
@@ -95,7 +95,7 @@ def _first_tmax(o, d, i, step, lower, vs):
     return t, dt
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def _sign(v):
     if v > 0:
         return np.int64(1)
@@ -104,7 +104,7 @@ def _sign(v):
     return np.int64(0)
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def _setup(ox, oy, oz, dx, dy, dz, s_max, lower, vs, nx, ny, nz):
     """Clip ``o + s d`` (``0 <= s <= s_max``) to the grid and find its start voxel.
 
@@ -131,113 +131,123 @@ def _setup(ox, oy, oz, dx, dy, dz, s_max, lower, vs, nx, ny, nz):
     return s0 < s1, ix, iy, iz, s1
 
 
-@njit(cache=True, parallel=True, fastmath=False)
-def _count_kernel(origins, origin_ids, ends, end_is_hit, use_hit_mask, band_abs, band_rel, lower, vs,
-                  shape, out_p, out_h, extra, num_parts, ray_band, use_ray_band):
+@njit(cache=True, fastmath=False)
+def _count_part(part, num_parts, origins, origin_ids, ends, end_is_hit, use_hit_mask, band_abs,
+                band_rel, ray_band, use_ray_band, lower, vs, shape, cp, ch):
+    """Serial work of one part: blocks ``part, part + num_parts, ...`` of ``_BLOCK`` rays."""
     nx, ny, nz = shape[0], shape[1], shape[2]
     stride_x = np.int64(ny) * nz
     stride_y = np.int64(nz)
     n_rays = ends.shape[0]
     n_blocks = (n_rays + _BLOCK - 1) // _BLOCK
+    n_bad = 0
+    n_steps = 0
+    for blk in range(part, n_blocks, num_parts):
+        r_end = min((blk + 1) * _BLOCK, n_rays)
+        for r in range(blk * _BLOCK, r_end):
+            oid = origin_ids[r]
+            ox = origins[oid, 0]
+            oy = origins[oid, 1]
+            oz = origins[oid, 2]
+            ex = np.float64(ends[r, 0])
+            ey = np.float64(ends[r, 1])
+            ez = np.float64(ends[r, 2])
+            dx = ex - ox
+            dy = ey - oy
+            dz = ez - oz
+            length = np.sqrt(dx * dx + dy * dy + dz * dz)
+            if not np.isfinite(length):
+                n_bad += 1
+                continue
+            hit_here = True
+            if use_hit_mask:
+                hit_here = end_is_hit[r]
+            band = band_abs + band_rel * length
+            if use_ray_band:
+                band += ray_band[r]
+            s_lim = _INF
+            if band > 0.0:
+                s_lim = 1.0 - band / length if length > 0.0 else -_INF
+            jx, e_in_x = _axis_index(ex, lower[0], vs, nx)
+            jy, e_in_y = _axis_index(ey, lower[1], vs, ny)
+            jz, e_in_z = _axis_index(ez, lower[2], vs, nz)
+            end_inside = e_in_x and e_in_y and e_in_z
+            ok, ix, iy, iz, s_exit = _setup(ox, oy, oz, dx, dy, dz, 1.0, lower, vs, nx, ny, nz)
+            if not ok and not end_inside:
+                continue
+            if not end_inside:  # passes up to the voxel where the segment leaves the grid
+                jx = _clamp_index(ox + s_exit * dx, lower[0], vs, nx)
+                jy = _clamp_index(oy + s_exit * dy, lower[1], vs, ny)
+                jz = _clamp_index(oz + s_exit * dz, lower[2], vs, nz)
+            stx = _sign(jx - ix)
+            sty = _sign(jy - iy)
+            stz = _sign(jz - iz)
+            tx, dtx = _first_tmax(ox, dx, ix, stx, lower[0], vs)
+            ty, dty = _first_tmax(oy, dy, iy, sty, lower[1], vs)
+            tz, dtz = _first_tmax(oz, dz, iz, stz, lower[2], vs)
+            rx = abs(jx - ix)
+            ry = abs(jy - iy)
+            rz = abs(jz - iz)
+            n = rx + ry + rz
+            f = ix * stride_x + iy * stride_y + iz
+            fsx = stx * stride_x
+            fsy = sty * stride_y
+            done = True
+            for _ in range(n):
+                # the current voxel is left at min(tx, ty, tz); ties step the higher axis
+                if tx < ty:
+                    if tx < tz:
+                        if tx > s_lim:
+                            done = False
+                            break
+                        cp[f] += 1
+                        f += fsx
+                        rx -= 1
+                        tx = tx + dtx if rx > 0 else _INF
+                        continue
+                elif ty < tz:
+                    if ty > s_lim:
+                        done = False
+                        break
+                    cp[f] += 1
+                    f += fsy
+                    ry -= 1
+                    ty = ty + dty if ry > 0 else _INF
+                    continue
+                if tz > s_lim:
+                    done = False
+                    break
+                cp[f] += 1
+                f += stz
+                rz -= 1
+                tz = tz + dtz if rz > 0 else _INF
+            n_steps += n
+            if end_inside:
+                # the end voxel gets its hit even when the band stopped the passes early
+                if hit_here:
+                    ch[jx * stride_x + jy * stride_y + jz] += 1
+            elif done and s_exit <= s_lim:
+                cp[f] += 1
+    return n_bad, n_steps
+
+
+@njit(cache=True, parallel=True, fastmath=False)
+def _count_kernel(origins, origin_ids, ends, end_is_hit, use_hit_mask, band_abs, band_rel, lower, vs,
+                  shape, out_p, out_h, extra, num_parts, ray_band, use_ray_band):
+    """Parallel over parts; part 0 counts into the outputs, part ``p`` into ``extra[p - 1]``.
+    (The parallel function is kept tiny: numba's parfor passes compile slowly on big bodies.)"""
     bad = np.zeros(num_parts, dtype=np.int64)
     steps = np.zeros(num_parts, dtype=np.int64)
     for part in prange(num_parts):
         if part == 0:
-            cp = out_p
-            ch = out_h
+            b, n = _count_part(part, num_parts, origins, origin_ids, ends, end_is_hit, use_hit_mask,
+                               band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape, out_p, out_h)
         else:
-            cp = extra[part - 1, 0]
-            ch = extra[part - 1, 1]
-        n_bad = 0
-        n_steps = 0
-        for blk in range(part, n_blocks, num_parts):
-            r_end = min((blk + 1) * _BLOCK, n_rays)
-            for r in range(blk * _BLOCK, r_end):
-                oid = origin_ids[r]
-                ox = origins[oid, 0]
-                oy = origins[oid, 1]
-                oz = origins[oid, 2]
-                ex = np.float64(ends[r, 0])
-                ey = np.float64(ends[r, 1])
-                ez = np.float64(ends[r, 2])
-                dx = ex - ox
-                dy = ey - oy
-                dz = ez - oz
-                length = np.sqrt(dx * dx + dy * dy + dz * dz)
-                if not np.isfinite(length):
-                    n_bad += 1
-                    continue
-                hit_here = True
-                if use_hit_mask:
-                    hit_here = end_is_hit[r]
-                band = band_abs + band_rel * length
-                if use_ray_band:
-                    band += ray_band[r]
-                s_lim = _INF
-                if band > 0.0:
-                    s_lim = 1.0 - band / length if length > 0.0 else -_INF
-                jx, e_in_x = _axis_index(ex, lower[0], vs, nx)
-                jy, e_in_y = _axis_index(ey, lower[1], vs, ny)
-                jz, e_in_z = _axis_index(ez, lower[2], vs, nz)
-                end_inside = e_in_x and e_in_y and e_in_z
-                ok, ix, iy, iz, s_exit = _setup(ox, oy, oz, dx, dy, dz, 1.0, lower, vs, nx, ny, nz)
-                if not ok and not end_inside:
-                    continue
-                if not end_inside:  # passes up to the voxel where the segment leaves the grid
-                    jx = _clamp_index(ox + s_exit * dx, lower[0], vs, nx)
-                    jy = _clamp_index(oy + s_exit * dy, lower[1], vs, ny)
-                    jz = _clamp_index(oz + s_exit * dz, lower[2], vs, nz)
-                stx = _sign(jx - ix)
-                sty = _sign(jy - iy)
-                stz = _sign(jz - iz)
-                tx, dtx = _first_tmax(ox, dx, ix, stx, lower[0], vs)
-                ty, dty = _first_tmax(oy, dy, iy, sty, lower[1], vs)
-                tz, dtz = _first_tmax(oz, dz, iz, stz, lower[2], vs)
-                rx = abs(jx - ix)
-                ry = abs(jy - iy)
-                rz = abs(jz - iz)
-                n = rx + ry + rz
-                f = ix * stride_x + iy * stride_y + iz
-                fsx = stx * stride_x
-                fsy = sty * stride_y
-                done = True
-                for _ in range(n):
-                    # the current voxel is left at min(tx, ty, tz); ties step the higher axis
-                    if tx < ty:
-                        if tx < tz:
-                            if tx > s_lim:
-                                done = False
-                                break
-                            cp[f] += 1
-                            f += fsx
-                            rx -= 1
-                            tx = tx + dtx if rx > 0 else _INF
-                            continue
-                    elif ty < tz:
-                        if ty > s_lim:
-                            done = False
-                            break
-                        cp[f] += 1
-                        f += fsy
-                        ry -= 1
-                        ty = ty + dty if ry > 0 else _INF
-                        continue
-                    if tz > s_lim:
-                        done = False
-                        break
-                    cp[f] += 1
-                    f += stz
-                    rz -= 1
-                    tz = tz + dtz if rz > 0 else _INF
-                n_steps += n
-                if end_inside:
-                    # the end voxel gets its hit even when the band stopped the passes early
-                    if hit_here:
-                        ch[jx * stride_x + jy * stride_y + jz] += 1
-                elif done and s_exit <= s_lim:
-                    cp[f] += 1
-        bad[part] = n_bad
-        steps[part] = n_steps
+            b, n = _count_part(part, num_parts, origins, origin_ids, ends, end_is_hit, use_hit_mask,
+                               band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape,
+                               extra[part - 1, 0], extra[part - 1, 1])
+        bad[part] = b
+        steps[part] = n
     return bad.sum(), steps.sum()
 
 
@@ -285,8 +295,11 @@ def count_ray_traversals(origins, origin_ids, ends, grid, *, end_is_hit=None, ba
 
     Args:
         origins: ``(M, 3) float64`` ray origins (camera centres) in the grid's frame.
-        origin_ids: ``(N,) int32`` (or int64) index into ``origins`` of each ray.
-        ends: ``(N, 3) float32`` (or float64) ray end points (unprojected pixels) in the grid's frame.
+        origin_ids: ``(N,) int32`` index into ``origins`` of each ray (other integer types are
+            converted, which costs a copy).
+        ends: ``(N, 3) float32`` ray end points (unprojected pixels) in the grid's frame; other
+            dtypes are converted to float32 (a copy; float64 ends are rounded to float32, so the
+            kernel compiles once).
         grid: :class:`~shelfocc.core.grid.VoxelGrid` (any range; the traversal clips each segment
             to the grid box).
         end_is_hit: optional ``(N,) bool``; False for rays truncated by a range limit, whose end
@@ -310,18 +323,16 @@ def count_ray_traversals(origins, origin_ids, ends, grid, *, end_is_hit=None, ba
     if not isinstance(grid, VoxelGrid):
         raise TypeError(f'grid must be a VoxelGrid, got {type(grid).__name__}')
     origins = _check_points('origins', origins, (np.float64,))
-    ends = _check_points('ends', ends, (np.float32, np.float64))
+    ends = _check_points('ends', ends, (np.float32,))
     origin_ids = np.asarray(origin_ids)
     if origin_ids.shape != (ends.shape[0],):
         raise ValueError(f'origin_ids must be ({ends.shape[0]},) like ends, got {origin_ids.shape}')
-    if origin_ids.dtype not in (np.int32, np.int64):
-        if not np.issubdtype(origin_ids.dtype, np.integer):
-            raise ValueError(f'origin_ids must be integers, got {origin_ids.dtype}')
-        origin_ids = origin_ids.astype(np.int64)
-    origin_ids = np.ascontiguousarray(origin_ids)
+    if not np.issubdtype(origin_ids.dtype, np.integer):
+        raise ValueError(f'origin_ids must be integers, got {origin_ids.dtype}')
     if len(origin_ids) and (origin_ids.min() < 0 or origin_ids.max() >= len(origins)):
         raise ValueError(f'origin_ids must lie in [0, {len(origins)}), got '
                          f'[{origin_ids.min()}, {origin_ids.max()}]')
+    origin_ids = np.ascontiguousarray(origin_ids, dtype=np.int32)
     if not np.all(np.isfinite(origins)):
         raise ValueError('origins: non-finite coordinates')
     if end_is_hit is None:
@@ -374,7 +385,7 @@ def count_ray_traversals(origins, origin_ids, ends, grid, *, end_is_hit=None, ba
     return out
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def _segment_blocked(occ, ox, oy, oz, tx_, ty_, tz_, jx, jy, jz, lower, vs, nx, ny, nz):
     """Whether ``o -> target centre`` meets an occupied voxel strictly between the start voxel
     (the camera's own voxel, or the entry voxel when the camera is outside) and the target."""
@@ -419,33 +430,39 @@ def _segment_blocked(occ, ox, oy, oz, tx_, ty_, tz_, jx, jy, jz, lower, vs, nx, 
 
 @njit(cache=True, parallel=True, fastmath=False)
 def _visibility_kernel(occ, lower, vs, grid2cam, cam_centres, cam2img, image_hw, max_range, out):
+    for i in prange(occ.shape[0]):
+        _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam2img, image_hw, max_range, out)
+
+
+@njit(cache=True, fastmath=False)
+def _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam2img, image_hw, max_range, out):
+    """Visibility of the voxels ``out[i]`` (one x slice)."""
     nx, ny, nz = occ.shape
     n_cams = grid2cam.shape[0]
-    for i in prange(nx):
-        cx = lower[0] + (i + 0.5) * vs
-        for j in range(ny):
-            cy = lower[1] + (j + 0.5) * vs
-            for k in range(nz):
-                cz = lower[2] + (k + 0.5) * vs
-                for c in range(n_cams):
-                    m = grid2cam[c]
-                    px = m[0, 0] * cx + m[0, 1] * cy + m[0, 2] * cz + m[0, 3]
-                    py = m[1, 0] * cx + m[1, 1] * cy + m[1, 2] * cz + m[1, 3]
-                    pz = m[2, 0] * cx + m[2, 1] * cy + m[2, 2] * cz + m[2, 3]
-                    if not pz > 0.0:
-                        continue
-                    kk = cam2img[c]
-                    u = (kk[0, 0] * px + kk[0, 1] * py + kk[0, 2] * pz) / pz
-                    v = (kk[1, 0] * px + kk[1, 1] * py + kk[1, 2] * pz) / pz
-                    if not (u >= 0.0 and u < image_hw[c, 1] and v >= 0.0 and v < image_hw[c, 0]):
-                        continue
-                    if max_range > 0.0 and px * px + py * py + pz * pz > max_range * max_range:
-                        continue
-                    if not _segment_blocked(occ, cam_centres[c, 0], cam_centres[c, 1],
-                                            cam_centres[c, 2], cx, cy, cz, i, j, k, lower, vs,
-                                            nx, ny, nz):
-                        out[i, j, k] = True
-                        break
+    cx = lower[0] + (i + 0.5) * vs
+    for j in range(ny):
+        cy = lower[1] + (j + 0.5) * vs
+        for k in range(nz):
+            cz = lower[2] + (k + 0.5) * vs
+            for c in range(n_cams):
+                m = grid2cam[c]
+                px = m[0, 0] * cx + m[0, 1] * cy + m[0, 2] * cz + m[0, 3]
+                py = m[1, 0] * cx + m[1, 1] * cy + m[1, 2] * cz + m[1, 3]
+                pz = m[2, 0] * cx + m[2, 1] * cy + m[2, 2] * cz + m[2, 3]
+                if not pz > 0.0:
+                    continue
+                kk = cam2img[c]
+                u = (kk[0, 0] * px + kk[0, 1] * py + kk[0, 2] * pz) / pz
+                v = (kk[1, 0] * px + kk[1, 1] * py + kk[1, 2] * pz) / pz
+                if not (u >= 0.0 and u < image_hw[c, 1] and v >= 0.0 and v < image_hw[c, 0]):
+                    continue
+                if max_range > 0.0 and px * px + py * py + pz * pz > max_range * max_range:
+                    continue
+                if not _segment_blocked(occ, cam_centres[c, 0], cam_centres[c, 1],
+                                        cam_centres[c, 2], cx, cy, cz, i, j, k, lower, vs,
+                                        nx, ny, nz):
+                    out[i, j, k] = True
+                    break
 
 
 def camera_visibility(occupied, grid, cam2grid, cam2img, image_hw, *, max_range=None, num_threads=None):
@@ -506,10 +523,19 @@ def camera_visibility(occupied, grid, cam2grid, cam2img, image_hw, *, max_range=
 
 @njit(cache=True, parallel=True, fastmath=False)
 def _first_hit_kernel(occ_flat, shape, lower, vs, origins, dirs, hit, dist):
+    n_blocks = (origins.shape[0] + _BLOCK - 1) // _BLOCK
+    for b in prange(n_blocks):
+        _first_hit_block(b * _BLOCK, min((b + 1) * _BLOCK, origins.shape[0]), occ_flat, shape, lower,
+                         vs, origins, dirs, hit, dist)
+
+
+@njit(cache=True, fastmath=False)
+def _first_hit_block(r0, r1, occ_flat, shape, lower, vs, origins, dirs, hit, dist):
+    """First hits of rays ``r0 .. r1 - 1``."""
     nx, ny, nz = shape[0], shape[1], shape[2]
     stride_x = np.int64(ny) * nz
     stride_y = np.int64(nz)
-    for r in prange(origins.shape[0]):
+    for r in range(r0, r1):
         ox = origins[r, 0]
         oy = origins[r, 1]
         oz = origins[r, 2]
