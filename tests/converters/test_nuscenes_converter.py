@@ -192,3 +192,27 @@ def test_quaternion_closed_form():
     np.testing.assert_allclose(r, [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-12)
     with pytest.raises(ValueError, match='unit'):
         quaternion_to_matrix([1, 1, 0, 0])
+
+
+def test_devkit_and_builtin_reader_agree(tmp_path):
+    """With the four missing tables stubbed (in tmp), nuscenes-devkit loads; both give the same infos."""
+    pytest.importorskip('nuscenes')
+    import shutil
+    tables = tmp_path / 'v1.0-mini'
+    shutil.copytree(TABLES, tables)
+    scenes = json.loads((tables / 'scene.json').read_text())
+    logs = [dict(token=s['log_token'], logfile='', vehicle='', date_captured='', location='unknown') for s in scenes]
+    (tables / 'log.json').write_text(json.dumps(logs))
+    (tables / 'map.json').write_text(json.dumps([dict(token='m', log_tokens=[lg['token'] for lg in logs],
+                                                      category='semantic_prior', filename='')]))
+    for t in ('attribute', 'visibility'):
+        (tables / f'{t}.json').write_text('[]')
+    from shelfocc.converters import load_tables
+    dev = load_tables(str(tmp_path), 'v1.0-mini')
+    assert type(dev).__name__ == 'NuScenes'
+    own = load_tables(str(tmp_path), 'v1.0-mini', use_devkit=False)
+    assert isinstance(own, TableReader)
+    cfg = NuScenesConverterConfig(max_sweeps=1)
+    a = build_infos(dev, str(tmp_path), 'v1.0-mini', cfg, scenes=[SCENE], progress=False)
+    b = build_infos(own, str(tmp_path), 'v1.0-mini', cfg, scenes=[SCENE], progress=False)
+    assert pickle.dumps(a) == pickle.dumps(b)
