@@ -185,3 +185,32 @@ def test_bad_config_key_names_it(tmp_path):
     p.write_text('num_frame = 3\n')
     with pytest.raises(KeyError, match='num_frame'):
         load_config(str(p))
+
+
+def test_resimulate_fm_reproduces_generate(root, tmp_path):
+    out, _ = root
+    d_out, s_out = str(tmp_path / 'd'), str(tmp_path / 's')
+    from shelfocc.synthetic import resimulate_fm
+    assert resimulate_fm(out, TINY.fm, d_out, s_out, seed=TINY.seed) == 6
+    _, infos = _infos(out)
+    stem = os.path.splitext(infos[1]['images']['CAM_FRONT']['img_path'])[0]
+    a, ca = sio.load_depth(os.path.join(out, 'depth', 'sim', stem + '.npz'))
+    b, cb = sio.load_depth(os.path.join(d_out, stem + '.npz'))
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(ca, cb)
+    np.testing.assert_array_equal(sio.load_semantics(os.path.join(out, 'semantics', 'sim', stem + '.png')),
+                                  sio.load_semantics(os.path.join(s_out, stem + '.png')))
+
+
+def test_two_scenes(tmp_path):
+    cfg = dataclasses.replace(TINY, num_scenes=2, num_frames=2, cameras=('CAM_FRONT',), simulate_fm=False)
+    out = str(tmp_path / 'two')
+    generate(cfg, out, progress=False)
+    _, infos = _infos(out)
+    assert [i['scene_name'] for i in infos] == ['synth-0000', 'synth-0000', 'synth-0001', 'synth-0001']
+    assert len({i['token'] for i in infos}) == 4
+    assert infos[1]['next'] == '' and infos[2]['prev'] == ''  # links stay within a scene
+    assert infos[2]['timestamp'] > infos[1]['timestamp']
+    imgs = [open(os.path.join(out, i['images']['CAM_FRONT']['img_path']), 'rb').read() for i in (infos[0], infos[2])]
+    assert imgs[0] != imgs[1]  # each scene has its own layout
+    assert not os.path.isdir(os.path.join(out, 'depth', 'sim'))

@@ -10,10 +10,10 @@ foundation-model depth/semantic caches and Occ3D GT all come from one set of ana
 """
 from .config import FMConfig, SyntheticConfig, config_from_dict, load_config
 from .fm import corrupt_depth, corrupt_semantics, simulate_fm
-from .generator import GENERATOR_VERSION, INFO_STEM, build_frame_info, generate
+from .generator import GENERATOR_VERSION, INFO_STEM, build_frame_info, generate, resimulate_fm
 from .scene import SyntheticScene
 from .views import SceneSnapshot
 
 __all__ = ['FMConfig', 'SyntheticConfig', 'config_from_dict', 'load_config', 'corrupt_depth',
            'corrupt_semantics', 'simulate_fm', 'GENERATOR_VERSION', 'INFO_STEM', 'build_frame_info',
-           'generate', 'SyntheticScene', 'SceneSnapshot']
+           'generate', 'resimulate_fm', 'SyntheticScene', 'SceneSnapshot']

@@ -34,7 +34,7 @@ from ..core.geometry import scale_intrinsics
 from ..core.grid import OCC3D_GRID
 from ..version import __version__
 from .cameras import LIDAR2EGO, cam2ego, cam2img, get_cameras
-from .config import SyntheticConfig
+from .config import FMConfig, SyntheticConfig
 from .fm import simulate_fm
 from .labels import frame_labels
 from .scene import SyntheticScene
@@ -224,6 +224,37 @@ def generate(cfg: SyntheticConfig, out_dir: str, overwrite: bool = False, progre
     logger.info('wrote %d frames (%d views rendered) to %s in %.1f s', n_frames, rendered, out_dir, seconds)
     return dict(out_dir=out_dir, frames=n_frames, views_rendered=rendered, skipped=False, seconds=seconds,
                 timings=timings)
+
+
+def resimulate_fm(data_root: str, fm: FMConfig, depth_out: str, semantic_out: str, seed: int = 0,
+                  overwrite: bool = False, progress: bool = False) -> int:
+    """Write simulated foundation-model caches from a root's perfect caches, with other parameters.
+
+    Reads ``depth/gt`` and ``semantics/gt`` of every image in the root's info file and writes
+    ``<depth_out>/<rel>/<stem>.npz`` (with ``conf``) and ``<semantic_out>/<rel>/<stem>.png``; the
+    per-image random streams are those of :func:`generate` for the same seed. Returns the number of
+    images written.
+    """
+    infos = sio.load_pickle(os.path.join(data_root, 'infos', f'{INFO_STEM}.pkl'))['data_list']
+    scene_ids = {}
+    n = 0
+    for info in tqdm(infos, desc='simulated FM', disable=not progress):
+        si = scene_ids.setdefault(info['scene_name'], int(info['scene_name'].rsplit('-', 1)[-1]))
+        for ci_idx, ci in enumerate(info['images'].values()):
+            stem = _stem(ci['img_path'])
+            d_path = os.path.join(depth_out, stem + '.npz')
+            s_path = os.path.join(semantic_out, stem + '.png')
+            if not overwrite and os.path.isfile(d_path) and os.path.isfile(s_path):
+                continue
+            where = f'scene {info["scene_name"]}, frame {info["token"]}'
+            depth, _ = sio.load_depth(os.path.join(data_root, 'depth', 'gt', stem + '.npz'), where)
+            sem = sio.load_semantics(os.path.join(data_root, 'semantics', 'gt', stem + '.png'), where)
+            rng = np.random.default_rng([seed, si, int(info['frame_idx']), ci_idx, 7])
+            d_sim, conf, s_sim = simulate_fm(depth, sem, fm, rng)
+            sio.save_depth(d_path, d_sim, conf)
+            sio.save_semantics(s_path, s_sim)
+            n += 1
+    return n
 
 
 def _write_infos(out_dir: str, cfg: SyntheticConfig, infos: list):
