@@ -134,6 +134,22 @@ def test_threads_and_dtypes_agree():
     assert h1.sum() == np.count_nonzero(grid.points_to_indices(ends)[1])
 
 
+def test_out_accumulates():
+    rng = np.random.default_rng(4)
+    origins = random_points(rng, ODD, 2, 0.5)
+    ends = random_points(rng, ODD, 50, 0.5).astype(np.float32)
+    ids = rng.integers(0, 2, 50).astype(np.int32)
+    rp, rh = brute_counts(origins, ids, ends, ODD)
+    out = (np.zeros(ODD.shape, np.int32), np.zeros(ODD.shape, np.int32))
+    for sl in (slice(0, 20), slice(20, 50)):
+        res = count_ray_traversals(origins, ids[sl], ends[sl], ODD, out=out)
+    assert res[0] is out[0] and res[1] is out[1]
+    np.testing.assert_array_equal(out[0], rp)
+    np.testing.assert_array_equal(out[1], rh)
+    with pytest.raises(ValueError, match='out'):
+        count_ray_traversals(origins, ids, ends, ODD, out=(out[0], out[1].astype(np.int64)))
+
+
 def test_axis_aligned_rays():
     p, h = count([[0.5, 1.5, 2.5]], [[4.5, 1.5, 2.5]], UNIT)
     assert voxels(p) == [((i, 1, 2), 1) for i in range(4)]
@@ -256,13 +272,37 @@ def brute_visibility(occ, grid, cam2grid, k, hw):
             u, w = (k[c] @ pc)[:2] / pc[2]
             if not (0 <= u < hw[c, 1] and 0 <= w < hw[c, 0]):
                 continue
-            idx, t0, t1 = slab_intervals(centre, target - centre, grid, 1.0)
-            crossed = (t1 - t0 > 1e-9) & ~np.all(idx == v, axis=1)
-            if cam_in[0]:
-                crossed &= ~np.all(idx == cam_idx[0], axis=1)
-            if not occ[tuple(idx[crossed].T)].any():
-                vis[tuple(v)] = True
+            # targets: the centres of the faces turned to the camera (just inside), then the centre
+            half = 0.5 * grid.voxel_size * (1 - 1e-6)
+            targets = []
+            for a in range(3):
+                if abs(centre[a] - target[a]) > half:
+                    t = target.copy()
+                    t[a] += half if centre[a] > target[a] else -half
+                    targets.append(t)
+            for t in targets + [target]:
+                idx, t0, t1 = slab_intervals(centre, t - centre, grid, 1.0)
+                crossed = (t1 - t0 > 1e-9) & ~np.all(idx == v, axis=1)
+                if cam_in[0]:
+                    crossed &= ~np.all(idx == cam_idx[0], axis=1)
+                if not occ[tuple(idx[crossed].T)].any():
+                    vis[tuple(v)] = True
+                    break
     return vis
+
+
+def test_grazing_ground_surface_is_visible():
+    # a flat floor seen from 1.6 m: the segment to each floor voxel's centre runs through the floor
+    # voxels before it, the one to its top face does not, so the whole floor in view is visible
+    grid = VoxelGrid((0, -4, 0, 20, 4, 3.2), 0.4)
+    occ = np.zeros(grid.shape, bool)
+    occ[:, :, 0] = True
+    vis = camera_visibility(occ, grid, look_along_x([0.1, 0.1, 1.6])[None], K[None], HW)
+    centres = grid.centers()[:, :, 0]
+    u_ok = np.abs(centres[..., 1] - 0.1) < 0.95 * (centres[..., 0] - 0.1)  # inside the 90 degree fov
+    in_view = (centres[..., 0] > 2.0) & u_ok
+    assert vis[:, :, 0][in_view].all()
+    assert not vis[:, :, 1:][occ[:, :, 1:]].any()
 
 
 def test_wall_hides_what_is_behind():
@@ -309,6 +349,9 @@ def test_random_visibility_matches_brute_force(outside):
     vis = camera_visibility(occ, grid, cams, ks, hw)
     np.testing.assert_array_equal(vis, brute_visibility(occ, grid, cams, ks, hw))
     assert 0 < vis.sum() < vis.size
+    ks4 = np.tile(np.eye(4), (2, 1, 1))
+    ks4[:, :3, :3] = ks
+    np.testing.assert_array_equal(camera_visibility(occ, grid, cams, ks4, hw), vis)  # 4x4 cam2img
 
 
 # ----------------------------------------------------------------------------- cast_first_hit

@@ -280,7 +280,7 @@ def _resolve_threads(num_threads):
 
 
 def count_ray_traversals(origins, origin_ids, ends, grid, *, end_is_hit=None, band_abs=0.0,
-                         band_rel=0.0, ray_band=None, num_threads=None, return_steps=False):
+                         band_rel=0.0, ray_band=None, num_threads=None, out=None, return_steps=False):
     """Count per voxel the rays that pass through it and the rays that end in it.
 
     Per ray, every voxel from the origin's voxel up to but excluding the end voxel gets a pass and
@@ -310,11 +310,13 @@ def count_ray_traversals(origins, origin_ids, ends, grid, *, end_is_hit=None, ba
         ray_band: optional ``(N,) float32`` per-ray band (m) added to the above, e.g. from the
             local surface orientation (a grazing ray travels far inside its surface's voxels).
         num_threads: numba threads to use (default: numba's current setting).
+        out: optional ``(passes, hits)`` C-contiguous ``int32`` arrays of ``grid.shape`` to add
+            the counts into (accumulating over several calls without new output buffers).
         return_steps: also return the number of voxel steps walked (for benchmarks).
 
     Returns:
-        ``(passes, hits)``, two ``int32`` arrays of ``grid.shape`` (``+ (steps,)`` with
-        ``return_steps``).
+        ``(passes, hits)``, two ``int32`` arrays of ``grid.shape`` (``out`` itself when given;
+        ``+ (steps,)`` with ``return_steps``).
 
     Raises:
         ValueError: wrong shapes, ``origin_ids`` out of range, negative bands, or non-finite
@@ -363,8 +365,15 @@ def count_ray_traversals(origins, origin_ids, ends, grid, *, end_is_hit=None, ba
     shape = np.array(grid.shape, dtype=np.int64)
     nvox = grid.num_voxels
     parts = max(1, min(threads, (len(ends) + _BLOCK - 1) // _BLOCK))
-    out_p = np.zeros(nvox, dtype=np.int32)
-    out_h = np.zeros(nvox, dtype=np.int32)
+    if out is None:
+        out = (np.zeros(grid.shape, dtype=np.int32), np.zeros(grid.shape, dtype=np.int32))
+    else:
+        out = tuple(out)
+        if len(out) != 2 or any(not isinstance(a, np.ndarray) or a.shape != grid.shape or a.dtype != np.int32
+                                or not a.flags.c_contiguous for a in out):
+            raise ValueError(f'out must be two C-contiguous int32 arrays of shape {grid.shape}')
+    out_p = out[0].reshape(-1)  # views: the kernels add into the caller's arrays
+    out_h = out[1].reshape(-1)
     extra = np.zeros((parts - 1, 2, nvox), dtype=np.int32)
     prev = numba.get_num_threads()
     numba.set_num_threads(threads)
@@ -379,7 +388,6 @@ def count_ray_traversals(origins, origin_ids, ends, grid, *, end_is_hit=None, ba
         numba.set_num_threads(prev)
     if n_bad:
         raise ValueError(f'ends: {n_bad} of {len(ends)} rays have non-finite coordinates')
-    out = (out_p.reshape(grid.shape), out_h.reshape(grid.shape))
     if return_steps:
         return out + (int(steps),)
     return out
@@ -458,21 +466,49 @@ def _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam2img, image_h
                     continue
                 if max_range > 0.0 and px * px + py * py + pz * pz > max_range * max_range:
                     continue
-                if not _segment_blocked(occ, cam_centres[c, 0], cam_centres[c, 1],
-                                        cam_centres[c, 2], cx, cy, cz, i, j, k, lower, vs,
-                                        nx, ny, nz):
+                if _voxel_seen(occ, cam_centres[c, 0], cam_centres[c, 1], cam_centres[c, 2],
+                               cx, cy, cz, i, j, k, lower, vs, nx, ny, nz):
                     out[i, j, k] = True
                     break
 
 
+@njit(cache=True, fastmath=False)
+def _voxel_seen(occ, ox, oy, oz, cx, cy, cz, i, j, k, lower, vs, nx, ny, nz):
+    """Whether the camera at ``o`` sees voxel ``(i, j, k)``: the segment to the centre of one of
+    the voxel's faces that face the camera (just inside the voxel), or to its centre, crosses no
+    occupied voxel before it. Face targets matter for surfaces: the segment to the centre of a road
+    voxel under a grazing view runs through the neighbouring road voxels, the one to its top face
+    does not."""
+    h = 0.5 * vs * (1.0 - 1e-6)
+    for a in range(3):
+        fx, fy, fz = cx, cy, cz
+        if a == 0:
+            if abs(ox - cx) <= h:
+                continue
+            fx = cx + h if ox > cx else cx - h
+        elif a == 1:
+            if abs(oy - cy) <= h:
+                continue
+            fy = cy + h if oy > cy else cy - h
+        else:
+            if abs(oz - cz) <= h:
+                continue
+            fz = cz + h if oz > cz else cz - h
+        if not _segment_blocked(occ, ox, oy, oz, fx, fy, fz, i, j, k, lower, vs, nx, ny, nz):
+            return True
+    return not _segment_blocked(occ, ox, oy, oz, cx, cy, cz, i, j, k, lower, vs, nx, ny, nz)
+
+
 def camera_visibility(occupied, grid, cam2grid, cam2img, image_hw, *, max_range=None, num_threads=None):
-    """Camera visibility of every voxel of a label grid (voxel-centre sampling).
+    """Camera visibility of every voxel of a label grid (sampled at each voxel, not per pixel).
 
     A voxel is visible when its centre projects inside the image of at least one camera
     (``z > 0``, ``0 <= u < W``, ``0 <= v < H`` in the pixel-centre convention of
     :mod:`shelfocc.core.geometry`; within ``max_range`` metres of the camera centre if given) and
-    the traversal from that camera's centre to the voxel centre meets no occupied voxel strictly
-    before the voxel itself: the first occupied voxel on a ray is visible. The camera's own voxel
+    the traversal from that camera's centre to the centre of one of the voxel's faces that face
+    the camera (or to the voxel centre) meets no occupied voxel strictly before the voxel itself:
+    the first occupied voxel on a ray is visible, including surface voxels seen at grazing angles
+    (the segment to a road voxel's centre crosses its neighbours, the one to its top face does not). The camera's own voxel
     is skipped (a camera inside an occupied voxel, e.g. an ego-vehicle voxel, still sees out);
     for a camera outside the grid the voxel where the segment enters counts like any other.
 
@@ -480,7 +516,8 @@ def camera_visibility(occupied, grid, cam2grid, cam2img, image_hw, *, max_range=
         occupied: ``(X, Y, Z) bool`` occupancy of ``grid``.
         grid: :class:`~shelfocc.core.grid.VoxelGrid`.
         cam2grid: ``(C, 4, 4)`` camera-to-grid-frame transforms (OpenCV camera frame).
-        cam2img: ``(C, 3, 3)`` intrinsics; image_hw: ``(C, 2) int`` image height and width.
+        cam2img: ``(C, 3, 3)`` (or ``(C, 4, 4)``) intrinsics; image_hw: ``(C, 2) int`` image
+            height and width.
         max_range: optional range limit in metres.
         num_threads: numba threads to use (default: numba's current setting).
 
@@ -498,8 +535,10 @@ def camera_visibility(occupied, grid, cam2grid, cam2img, image_hw, *, max_range=
     if cam2grid.ndim != 3 or cam2grid.shape[1:] != (4, 4):
         raise ValueError(f'cam2grid must be (C, 4, 4), got {cam2grid.shape}')
     n_cams = cam2grid.shape[0]
+    if cam2img.shape == (n_cams, 4, 4):
+        cam2img = cam2img[:, :3, :3]
     if cam2img.shape != (n_cams, 3, 3):
-        raise ValueError(f'cam2img must be ({n_cams}, 3, 3), got {cam2img.shape}')
+        raise ValueError(f'cam2img must be ({n_cams}, 3, 3) or ({n_cams}, 4, 4), got {cam2img.shape}')
     if image_hw.shape != (n_cams, 2):
         raise ValueError(f'image_hw must be ({n_cams}, 2), got {image_hw.shape}')
     grid2cam = np.stack([np.linalg.inv(check_rigid(m, f'cam2grid[{c}]')) for c, m in enumerate(cam2grid)]) \
