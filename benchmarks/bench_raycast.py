@@ -6,7 +6,7 @@ horizon and walls/objects at random depths above it; depths are clipped to 2..60
 a global-frame grid covering the whole drive (0.4 m voxels, 16 layers).
 
     python benchmarks/bench_raycast.py                 # 10 frames (5.4 M rays), 1 and 2 threads
-    python benchmarks/bench_raycast.py --frames 40 --threads 1 2 4
+    python benchmarks/bench_raycast.py --frames 40 --grid-xy 1500 --threads 1 2 4
 
 Prints voxel steps/s and rays/s of count_ray_traversals, then camera_visibility on the Occ3D
 grid (200 x 200 x 16, 6 cameras) and cast_first_hit on a RayIoU-sized ray set (14,040 x 8).
@@ -56,7 +56,7 @@ def synthetic_depth(rng, k, cam_height=1.5, h=H, w=W):
     return np.clip(depth, 2.0, 60.0)
 
 
-def make_workload(frames, seed=0, speed=10.0, voxel_size=0.4):
+def make_workload(frames, seed=0, speed=10.0, voxel_size=0.4, grid_xy=None):
     """Rays of ``frames`` frames (2 Hz, ``speed`` m/s), global frame, and a grid covering them."""
     rng = np.random.default_rng(seed)
     k = intrinsics()
@@ -84,6 +84,9 @@ def make_workload(frames, seed=0, speed=10.0, voxel_size=0.4):
     lo = np.floor((np.minimum(ends.min(0), origins.min(0)) - 1) / voxel_size) * voxel_size
     hi = np.ceil((np.maximum(ends.max(0), origins.max(0)) + 1) / voxel_size) * voxel_size
     lo[2], hi[2] = -1.0, -1.0 + 16 * voxel_size  # 16 layers: rays above 5.4 m leave the grid
+    if grid_xy is not None:  # a grid_xy x grid_xy grid centred on the drive (a long scene's size)
+        mid = np.round((lo[:2] + hi[:2]) / 2 / voxel_size) * voxel_size
+        lo[:2], hi[:2] = mid - grid_xy // 2 * voxel_size, mid + (grid_xy - grid_xy // 2) * voxel_size
     grid = VoxelGrid(tuple(lo) + tuple(hi), voxel_size)
     return origins, ids, ends, grid
 
@@ -126,55 +129,60 @@ def rayiou_rays(n_origins=8):
 
 
 def timed(fn, repeat=3):
-    best = np.inf
+    """Best wall-clock and best process CPU time (s) of ``repeat`` calls, and the last result.
+
+    On a shared, loaded machine the CPU time is the better measure of one core's throughput."""
+    best = cpu = np.inf
     out = None
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn()
         best = min(best, time.perf_counter() - t0)
-    return best, out
+        cpu = min(cpu, time.process_time() - c0)
+    return best, cpu, out
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--frames', type=int, default=10, help='frames of 6 x 400 x 225 rays')
+    parser.add_argument('--grid-xy', type=int, default=None,
+                        help='force an N x N x 16 global grid (e.g. 1500) instead of the drive\'s bounding box')
     parser.add_argument('--threads', type=int, nargs='+', default=[1, 2])
     parser.add_argument('--repeat', type=int, default=3)
     args = parser.parse_args()
     threads = [t for t in args.threads if t <= numba.config.NUMBA_NUM_THREADS]
 
-    origins, ids, ends, grid = make_workload(args.frames)
+    origins, ids, ends, grid = make_workload(args.frames, grid_xy=args.grid_xy)
     print(f'workload: {args.frames} frames, {len(ends) / 1e6:.2f} M rays, global grid {grid.shape} '
           f'({grid.num_voxels / 1e6:.1f} M voxels), numba threads available {numba.config.NUMBA_NUM_THREADS}')
     count_ray_traversals(origins[:1], ids[:10], ends[:10], grid, num_threads=1)  # compile / load cache
-    print('| kernel | threads | time (s) | rays/s | voxel steps/s |')
-    print('|---|---|---|---|---|')
-    for t in threads:
-        sec, (_, _, steps) = timed(lambda: count_ray_traversals(origins, ids, ends, grid, num_threads=t,
-                                                               return_steps=True), args.repeat)
-        print(f'| count_ray_traversals | {t} | {sec:.3f} | {len(ends) / sec / 1e6:.2f} M | '
-              f'{steps / sec / 1e6:.0f} M ({steps / len(ends):.0f} steps/ray) |')
-    for t in threads:
-        sec, _ = timed(lambda: count_ray_traversals(origins, ids, ends, grid, num_threads=t, band_abs=0.2,
-                                                    band_rel=0.02), args.repeat)
-        print(f'| count_ray_traversals band 0.2 m + 2 % | {t} | {sec:.3f} | {len(ends) / sec / 1e6:.2f} M | |')
+    print('| kernel | threads | wall (s) | CPU (s) | rays/s (wall) | voxel steps/s (wall) | steps/s per CPU-s |')
+    print('|---|---|---|---|---|---|---|')
+    for band in ((0.0, 0.0), (0.2, 0.02)):
+        for t in threads:
+            sec, cpu, (_, _, steps) = timed(lambda: count_ray_traversals(
+                origins, ids, ends, grid, num_threads=t, band_abs=band[0], band_rel=band[1],
+                return_steps=True), args.repeat)
+            name = 'count_ray_traversals' + (f' band {band[0]} m + {band[1]:.0%}' if band[0] else '')
+            print(f'| {name} | {t} | {sec:.3f} | {cpu:.3f} | {len(ends) / sec / 1e6:.2f} M | '
+                  f'{steps / sec / 1e6:.0f} M | {steps / cpu / 1e6:.0f} M ({steps / len(ends):.0f} steps/ray) |')
 
     rng = np.random.default_rng(1)
     occ = occ3d_scene(rng)
     cams, ks, hw = occ3d_cameras()
     camera_visibility(occ[:2, :2, :2].copy(), VoxelGrid((0, 0, 0, .8, .8, .8), 0.4), cams[:1], ks[:1], hw[:1])
     for t in threads:
-        sec, vis = timed(lambda: camera_visibility(occ, OCC3D_GRID, cams, ks, hw, num_threads=t), args.repeat)
-        print(f'| camera_visibility 200x200x16, 6 cams | {t} | {sec:.3f} | | '
-              f'({vis.mean() * 100:.1f} % visible) |')
+        sec, cpu, vis = timed(lambda: camera_visibility(occ, OCC3D_GRID, cams, ks, hw, num_threads=t),
+                              args.repeat)
+        print(f'| camera_visibility 200x200x16, 6 cams ({vis.mean() * 100:.1f} % visible) | {t} | {sec:.3f} '
+              f'| {cpu:.3f} | | | |')
 
     o, d, per = rayiou_rays()
     cast_first_hit(occ, OCC3D_GRID, o[:2], d[:2])
     for t in threads:
-        sec, (hit, _) = timed(lambda: cast_first_hit(occ, OCC3D_GRID, o, d, num_threads=t), args.repeat)
-        print(f'| cast_first_hit {len(o)} rays ({per} x {len(o) // per}) | {t} | {sec:.4f} | '
-              f'{len(o) / sec / 1e6:.2f} M | ({(hit >= 0).mean() * 100:.0f} % hit) |')
-
+        sec, cpu, (hit, _) = timed(lambda: cast_first_hit(occ, OCC3D_GRID, o, d, num_threads=t), args.repeat)
+        print(f'| cast_first_hit {len(o)} rays ({per} x {len(o) // per} origins, {(hit >= 0).mean() * 100:.0f} % '
+              f'hit) | {t} | {sec:.4f} | {cpu:.4f} | {len(o) / sec / 1e6:.2f} M | | |')
 
 if __name__ == '__main__':
     main()
