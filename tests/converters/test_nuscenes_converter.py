@@ -216,3 +216,10 @@ def test_devkit_and_builtin_reader_agree(tmp_path):
     a = build_infos(dev, str(tmp_path), 'v1.0-mini', cfg, scenes=[SCENE], progress=False)
     b = build_infos(own, str(tmp_path), 'v1.0-mini', cfg, scenes=[SCENE], progress=False)
     assert pickle.dumps(a) == pickle.dumps(b)
+
+
+def test_check_files_names_the_missing_file():
+    nusc = TableReader(TABLES)
+    with pytest.raises(InputError, match=r'file .*samples/.* not found'):
+        build_infos(nusc, NUS, 'v1.0-mini', NuScenesConverterConfig(check_files=True), scenes=[SCENE],
+                    progress=False)

@@ -1,5 +1,7 @@
 """Cache writers: layout, resolution, resume, meta guard; image enumeration from infos."""
+import json
 import os
+import sys
 
 import cv2
 import numpy as np
@@ -136,3 +138,40 @@ def test_wrong_image_size_is_reported(root, tmp_path):
     recs = image_records(infos, data_root)
     with pytest.raises(InputError, match='s0f0_CAM_FRONT.jpg.*info says 40x30'):
         write_semantic_cache(recs, StubSegmenter(), CacheConfig(data_root, str(tmp_path / 'x'), progress=False))
+
+
+def _tool():
+    import importlib.util
+    path = os.path.join(os.path.dirname(__file__), '..', '..', 'tools', 'run_foundation_models.py')
+    spec = importlib.util.spec_from_file_location('run_foundation_models_cli', path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_cli_semantics_and_depth_with_tiny_models(root, tmp_path, tiny_models, small_vocab, monkeypatch, capsys):
+    from shelfocc.io import write_pickle
+    monkeypatch.setenv('HF_HUB_OFFLINE', '1')
+    data_root, infos = root
+    info_file = str(tmp_path / 'infos.pkl')
+    write_pickle(info_file, {'metainfo': {}, 'data_list': infos})
+    tool = _tool()
+    common = ['--data-root', data_root, '--info-file', info_file, '--scenes', 'scene-0', '--device', 'cpu',
+              '--map-size', '12', '16', '--quiet']
+    sem = str(tmp_path / 'sem')
+    assert tool.main(['semantics', '--out-root', sem, '--vocabulary', small_vocab, '--no-sky-grounding',
+                      '--grounding-dino', tiny_models['grounding_dino'], '--sam', tiny_models['sam']] + common) == 0
+    assert '6 images written, 0 already done' in capsys.readouterr().out
+    dep = str(tmp_path / 'dep')
+    assert tool.main(['depth', '--out-root', dep, '--model', 'depth-anything',
+                      '--checkpoint', tiny_models['depth_anything']] + common) == 0
+    for rec in image_records(infos, data_root, scenes=['scene-0']):
+        stem = os.path.splitext(rec.rel)[0]
+        assert load_semantics(os.path.join(sem, stem + '.png')).shape == (12, 16)
+        assert load_depth(os.path.join(dep, stem + '.npz'))[0].shape == (12, 16)
+    with open(os.path.join(sem, 'meta.json')) as f:
+        meta = json.load(f)
+    assert meta['sky_grounding'] is False and meta['map_size'] == [12, 16]
+    monkeypatch.setitem(sys.modules, 'mapanything', None)
+    assert tool.main(['depth', '--out-root', dep, '--model', 'mapanything'] + common) == 2
+    assert 'git clone' in capsys.readouterr().err
