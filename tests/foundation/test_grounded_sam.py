@@ -13,6 +13,11 @@ def test_phrase_spans():
     assert phrase_spans([101, 7, 102], 5, [101, 102]) == [(1, 2)]
 
 
+def test_phrase_scores_is_span_max():
+    probs = np.array([[0.1, 0.7, 0.2, 0.9, 0.3], [0.5, 0.1, 0.4, 0.0, 0.8]])
+    np.testing.assert_array_equal(phrase_scores(probs, [(1, 3), (3, 4)]), [[0.7, 0.9], [0.4, 0.0]])
+
+
 def test_select_boxes_sky_and_threshold():
     scores = np.array([[0.5, 0.4],    # query wins, above threshold -> kept
                        [0.5, 0.6],    # sky wins -> dropped

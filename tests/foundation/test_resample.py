@@ -25,7 +25,8 @@ def test_model_to_map_undoes_resize_and_crop():
     vv = (np.arange(hm) + 0.5) / s
     out_hw = (450, 800)
     mu = model_to_map(np.broadcast_to(uu, (hm, wm)).astype(np.float32), K, k_model, (900, 1600), out_hw, fill=-1)
-    mv = model_to_map(np.broadcast_to(vv[:, None], (hm, wm)).astype(np.float32), K, k_model, (900, 1600), out_hw, fill=-1)
+    mv = model_to_map(np.broadcast_to(vv[:, None], (hm, wm)).astype(np.float32), K, k_model, (900, 1600),
+                      out_hw, fill=-1)
     u_out = (np.arange(800) + 0.5) * 2.0          # cache pixel centres in image coordinates
     v_out = (np.arange(450) + 0.5) * 2.0
     inside = mu[0] >= 0
