@@ -56,8 +56,8 @@ def main():
     import pyoctomap  # optional dependency, only for this benchmark
 
     rng = np.random.default_rng(0)
-    t_octo = 0.0
-    t_ours = {t: 0.0 for t in args.threads}
+    t_octo = np.zeros(2)  # wall, process CPU time
+    t_ours = {t: np.zeros(2) for t in args.threads}
     n_rays = 0
     agree = True
     for _ in range(args.scans):
@@ -68,23 +68,24 @@ def main():
         ids = np.zeros(len(ends), np.int32)
         count_ray_traversals(origin[None], ids[:1], ends[:1], grid)  # compile / load the cache
         for t in args.threads:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             passes, hits = count_ray_traversals(origin[None], ids, ends, grid, num_threads=t)
-            t_ours[t] += time.perf_counter() - t0
+            t_ours[t] += [time.perf_counter() - t0, time.process_time() - c0]
         tree = pyoctomap.OcTree(RES)
         ends64 = ends.astype(np.float64)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         tree.insertPointCloud(ends64, origin, max_range=-1.0, lazy_eval=False, discretize=False)
-        t_octo += time.perf_counter() - t0
+        t_octo += [time.perf_counter() - t0, time.process_time() - c0]
         occ, free = octomap_sets(tree, grid)
         agree &= bool(np.array_equal(occ, hits > 0) and np.array_equal(free, (passes > 0) & (hits == 0)))
     print(f'{args.scans} scans x {n_rays // args.scans} rays, resolution {RES} m; voxel sets equal: {agree}')
-    print('| implementation | threads | rays/s | speed-up vs OctoMap |')
-    print('|---|---|---|---|')
-    print(f'| OctoMap insertPointCloud (pyoctomap) | - | {n_rays / t_octo / 1e6:.3f} M | 1.0 |')
-    for t, sec in t_ours.items():
-        print(f'| count_ray_traversals | {t} | {n_rays / sec / 1e6:.2f} M | {t_octo / sec:.0f} x |')
-
+    print('| implementation | threads | rays/s (wall) | rays/s per CPU-s | speed-up (wall) | speed-up (CPU) |')
+    print('|---|---|---|---|---|---|')
+    print(f'| OctoMap insertPointCloud (pyoctomap) | - | {n_rays / t_octo[0] / 1e6:.3f} M | '
+          f'{n_rays / t_octo[1] / 1e6:.3f} M | 1 | 1 |')
+    for t, (sec, cpu) in t_ours.items():
+        print(f'| count_ray_traversals | {t} | {n_rays / sec / 1e6:.2f} M | {n_rays / cpu / 1e6:.2f} M | '
+              f'{t_octo[0] / sec:.0f} x | {t_octo[1] / cpu:.0f} x |')
 
 if __name__ == '__main__':
     main()
