@@ -127,12 +127,30 @@ def test_local_retry(synth_root, tmp_path):
     assert read_status(str(tmp_path), 'synth-0001')['attempt'] == 2
 
 
+def test_stale_temporaries_of_a_killed_attempt_are_removed(synth_root, tmp_path):
+    import shutil
+    sem = tmp_path / 'sem'
+    shutil.copytree(os.path.join(synth_root, 'semantics', 'sim'), sem)
+    mine = glob.glob(str(sem / 'samples' / 'CAM_FRONT' / 'synth-0001__*.png'))[0]
+    other = glob.glob(str(sem / 'samples' / 'CAM_FRONT' / 'synth-0000__*.png'))[0]
+    stale = [os.path.join(os.path.dirname(p), f'.{os.path.basename(p)}.abc123.tmp') for p in (mine, other)]
+    for p in stale:
+        open(p, 'wb').close()
+    cfg = PipelineConfig(data_root=synth_root, info_file=os.path.join(synth_root, INFO), work_dir=str(tmp_path),
+                         semantic_root=str(sem), depth_root=os.path.join(synth_root, 'depth', 'sim'),
+                         stages=('semantics',), progress=False)
+    run_pipeline(cfg, scenes=['synth-0001'])
+    assert not os.path.exists(stale[0]) and os.path.exists(stale[1])   # only that scene's own
+
+
 def test_ray_two_workers_retry(synth_root, tmp_path):
     pytest.importorskip('ray')
     sem, dep = os.path.join(synth_root, 'semantics', 'sim'), os.path.join(synth_root, 'depth', 'sim')
+    # synth-0000's worker process dies on the first attempt (as on a node failure): the actor is
+    # replaced and the scene retried
     cfg = PipelineConfig(data_root=synth_root, info_file=os.path.join(synth_root, INFO),
                          work_dir=str(tmp_path / 'ray'), semantic_root=sem, depth_root=dep,
-                         inject_failures={'synth-0000': 1}, max_retries=1, progress=False)
+                         inject_failures={'synth-0000': 1}, inject_kind='exit', max_retries=1, progress=False)
     summary = run_pipeline(cfg, launcher='ray', num_workers=2)
     assert sorted(summary['finished']) == ['synth-0000', 'synth-0001'] and summary['failed'] == {}
     st = read_status(cfg.work_dir, 'synth-0000')

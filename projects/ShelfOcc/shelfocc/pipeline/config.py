@@ -33,8 +33,10 @@ class PipelineConfig:
         overwrite: recompute finished stages.
         max_retries: extra attempts for a failed scene.
         progress: tqdm bars.
-        inject_failures: testing aid, ``{scene: n}``: the depth stage of that scene raises on its
+        inject_failures: testing aid, ``{scene: n}``: the depth stage of that scene fails on its
             first ``n`` attempts (exercises retries and the no-half-written-output guarantee).
+        inject_kind: how an injected failure fails: ``raise`` (an exception) or ``exit`` (the
+            worker process dies, as on a node failure; use with the Ray launcher only).
     """
 
     data_root: str
@@ -57,6 +59,7 @@ class PipelineConfig:
     max_retries: int = 1
     progress: bool = True
     inject_failures: dict = field(default_factory=dict)
+    inject_kind: str = 'raise'
 
     def __post_init__(self):
         self.semantic_root = self.semantic_root or os.path.join(self.work_dir, 'cache', 'semantics')

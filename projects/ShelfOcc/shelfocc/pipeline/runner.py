@@ -14,7 +14,7 @@ import traceback
 
 from ..io import InputError
 from .config import PipelineConfig
-from .stages import Models, run_stage, scene_records
+from .stages import Models, remove_stale_temporaries, run_stage, scene_records
 from .status import SceneStatus
 
 logger = logging.getLogger(__name__)
@@ -26,6 +26,7 @@ def run_scene(cfg: PipelineConfig, scene: str, models: Models) -> dict:
     stage = 'records'
     try:
         records = scene_records(cfg, scene)
+        remove_stale_temporaries(cfg, scene, records)
         for stage in cfg.stages:
             status.stage(stage, 'running')
             status.stage(stage, **run_stage(stage, cfg, scene, models, records, status.attempt))

@@ -14,6 +14,7 @@ from ..foundation import build_depth_estimator, image_records, load_info_list
 from ..foundation.caches import (DEPTH_EXT, SEMANTIC_EXT, CacheConfig, missing, write_depth_cache,
                                  write_semantic_cache)
 from ..foundation.grounded_sam import GroundedSAM
+from ..foundation.records import cache_path
 from .config import PipelineConfig
 
 logger = logging.getLogger(__name__)
@@ -64,6 +65,9 @@ def semantics_stage(cfg: PipelineConfig, scene: str, models: Models, records=Non
 def depth_stage(cfg: PipelineConfig, scene: str, models: Models, records=None, attempt: int = 1) -> dict:
     records = records if records is not None else scene_records(cfg, scene)
     if attempt <= int(cfg.inject_failures.get(scene, 0)):
+        if cfg.inject_kind == 'exit':
+            logger.error('scene %s: injected worker exit (attempt %d)', scene, attempt)
+            os._exit(17)
         raise RuntimeError(f'scene {scene}: injected failure (attempt {attempt})')
     if not cfg.overwrite and not missing(records, cfg.depth_root, DEPTH_EXT):
         return dict(state='skipped', images=len(records))
@@ -101,5 +105,24 @@ def run_stage(name: str, cfg: PipelineConfig, scene: str, models: Models, record
     return out
 
 
-def output_roots(cfg: PipelineConfig) -> list:
-    return [os.path.abspath(p) for p in (cfg.semantic_root, cfg.depth_root, cfg.label_dir)]
+def remove_stale_temporaries(cfg: PipelineConfig, scene: str, records) -> int:
+    """Delete temporary files a killed attempt of ``scene`` left beside its outputs.
+
+    ``shelfocc.io`` writes ``.<name>.<random>.tmp`` and renames it; only a process killed between the
+    two leaves one. A scene runs on one worker at a time, so its own temporaries are safe to remove.
+    """
+    import glob
+    n = 0
+    pats = []
+    for root, ext in ((cfg.semantic_root, SEMANTIC_EXT), (cfg.depth_root, DEPTH_EXT)):
+        for r in records:
+            path = cache_path(root, r.rel, ext)
+            pats.append(os.path.join(os.path.dirname(path), f'.{os.path.basename(path)}.*.tmp'))
+    pats.append(os.path.join(cfg.label_dir, 'gts', glob.escape(scene), '*', '.*.tmp'))
+    for pat in pats:
+        for p in glob.glob(pat):
+            os.remove(p)
+            n += 1
+    if n:
+        logger.warning('scene %s: removed %d temporary files of an interrupted attempt', scene, n)
+    return n
