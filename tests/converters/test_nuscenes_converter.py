@@ -223,3 +223,16 @@ def test_check_files_names_the_missing_file():
     with pytest.raises(InputError, match=r'file .*samples/.* not found'):
         build_infos(nusc, NUS, 'v1.0-mini', NuScenesConverterConfig(check_files=True), scenes=[SCENE],
                     progress=False)
+
+
+def test_occ_path_only_where_gt_exists(tmp_path):
+    nusc = TableReader(TABLES)
+    scene = next(s for s in nusc.scene if s['name'] == SCENE)
+    token = scene['first_sample_token']
+    gt = tmp_path / 'gts' / SCENE / token
+    gt.mkdir(parents=True)
+    (gt / 'labels.npz').write_bytes(b'')
+    infos = build_infos(nusc, str(tmp_path), 'v1.0-mini', scenes=[SCENE], progress=False)['val']
+    with_occ = [i for i in infos if 'occ_path' in i]
+    assert len(with_occ) == 1 and with_occ[0]['token'] == token
+    assert with_occ[0]['occ_path'] == f'gts/{SCENE}/{token}'
