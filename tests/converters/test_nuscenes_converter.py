@@ -236,3 +236,16 @@ def test_occ_path_only_where_gt_exists(tmp_path):
     with_occ = [i for i in infos if 'occ_path' in i]
     assert len(with_occ) == 1 and with_occ[0]['token'] == token
     assert with_occ[0]['occ_path'] == f'gts/{SCENE}/{token}'
+
+
+def test_infos_parse_with_the_engine_and_cache_enumeration(infos):
+    from shelfocc.foundation import image_records
+    from shelfocc.labelgen.infos import group_scenes
+    _, val = infos
+    frames = group_scenes(val['data_list'], NUS, where='val.pkl')[SCENE]
+    assert len(frames) == 41 and all(len(f.cameras) == 6 for f in frames)
+    recs = image_records(val['data_list'], NUS)
+    assert len(recs) == 246 and recs[0].rel.startswith('samples/CAM_')
+    info = val['data_list'][0]
+    cam = info['images'][recs[0].camera]
+    np.testing.assert_allclose(recs[0].cam2global, np.array(cam['ego2global']) @ np.array(cam['cam2ego']))
