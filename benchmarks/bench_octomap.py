@@ -87,5 +87,6 @@ def main():
         print(f'| count_ray_traversals | {t} | {n_rays / sec / 1e6:.2f} M | {n_rays / cpu / 1e6:.2f} M | '
               f'{t_octo[0] / sec:.0f} x | {t_octo[1] / cpu:.0f} x |')
 
+
 if __name__ == '__main__':
     main()

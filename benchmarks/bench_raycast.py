@@ -184,5 +184,6 @@ def main():
         print(f'| cast_first_hit {len(o)} rays ({per} x {len(o) // per} origins, {(hit >= 0).mean() * 100:.0f} % '
               f'hit) | {t} | {sec:.4f} | {cpu:.4f} | {len(o) / sec / 1e6:.2f} M | | |')
 
+
 if __name__ == '__main__':
     main()

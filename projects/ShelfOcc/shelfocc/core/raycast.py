@@ -508,9 +508,10 @@ def camera_visibility(occupied, grid, cam2grid, cam2img, image_hw, *, max_range=
     the traversal from that camera's centre to the centre of one of the voxel's faces that face
     the camera (or to the voxel centre) meets no occupied voxel strictly before the voxel itself:
     the first occupied voxel on a ray is visible, including surface voxels seen at grazing angles
-    (the segment to a road voxel's centre crosses its neighbours, the one to its top face does not). The camera's own voxel
-    is skipped (a camera inside an occupied voxel, e.g. an ego-vehicle voxel, still sees out);
-    for a camera outside the grid the voxel where the segment enters counts like any other.
+    (the segment to a road voxel's centre crosses its neighbours, the one to its top face does
+    not). The camera's own voxel is skipped (a camera inside an occupied voxel, e.g. an
+    ego-vehicle voxel, still sees out); for a camera outside the grid the voxel where the segment
+    enters counts like any other.
 
     Args:
         occupied: ``(X, Y, Z) bool`` occupancy of ``grid``.
