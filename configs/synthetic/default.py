@@ -42,4 +42,5 @@ simulate_fm = True
 fm = dict(
     scale_sigma=0.03, rel_noise=0.03, noise_corr_px=6.0, flying_px=2, edge_ratio=1.25,
     outlier_frac=0.005, outlier_range=(1.0, 80.0), sky_depth_range=(200.0, 1000.0),
-    sky_label_frac=0.05, bleed_px=2, confusion_frac=0.08, small_object_px=40, small_object_drop=0.7)
+    sky_label_frac=0.05, sky_label_reach=12, bleed_px=2, confusion_frac=0.08, small_object_px=150,
+    small_object_drop=0.7)

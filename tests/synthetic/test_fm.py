@@ -138,15 +138,21 @@ def test_missing_small_objects():
     np.testing.assert_array_equal(out2, sem2)  # big objects are never dropped
 
 
-def test_sky_labels():
+def test_sky_labels_near_structures_get_their_depth():
     sem = np.full((80, 100), ROAD, np.uint8)
     sem[:40] = 255
-    out = corrupt_semantics(sem, only(sky_label_frac=0.1), np.random.default_rng(8))
+    depth = np.where(sem == 255, 0.0, 30.0).astype(np.float32)
+    ds, _, out = simulate_fm(depth, sem, only(sky_label_frac=0.1, sky_label_reach=12), np.random.default_rng(8))
     sky = sem == 255
-    labelled = out[sky] != 255
-    assert labelled.mean() == pytest.approx(0.1, abs=0.02)
-    assert set(np.unique(out[sky][labelled])) <= {MANMADE, VEG}
+    reach = sky.copy()
+    reach[:28] = False  # the 12 sky rows next to the road
+    labelled = sky & (out != 255)
+    assert labelled.sum() / reach.sum() == pytest.approx(0.1, abs=0.02)
+    assert not (labelled & ~reach).any()
+    assert set(np.unique(out[labelled])) <= {MANMADE, VEG}
     np.testing.assert_array_equal(out[~sky], sem[~sky])
+    np.testing.assert_allclose(ds[labelled], 30.0)  # the structure's depth, extended into the sky
+    assert (ds[sky & ~labelled] == 0).all()
 
 
 def test_deterministic_per_seed():

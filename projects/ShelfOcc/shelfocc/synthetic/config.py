@@ -48,14 +48,19 @@ class FMConfig:
     sky_depth_range: tuple = (200.0, 1000.0)
     """Sky pixels (no hit) get a bogus smooth depth drawn in this range (m); None keeps 0."""
     sky_label_frac: float = 0.05
-    """Share of sky pixels that get a manmade/vegetation label (blobs) instead of 255."""
+    """Share of the sky pixels within ``sky_label_reach`` of a structure that get a manmade or
+    vegetation label (blobs) instead of 255; their depth becomes the nearby structure's depth
+    (a hallucinated extension of buildings and crowns: floaters in labels built from them)."""
+    sky_label_reach: int = 12
+    """Only sky pixels within this many pixels of a non-sky pixel can get a label."""
     bleed_px: int = 2
     """Object labels (classes 0..10) are dilated by this many pixels onto the background."""
     confusion_frac: float = 0.08
     """Share (blobs) of pixels of a confusable class relabelled to its partner
     (sidewalk<->driveable_surface, terrain<->vegetation)."""
-    small_object_px: int = 40
-    """Object segments (classes 0..10) smaller than this many pixels may be missed."""
+    small_object_px: int = 150
+    """Object segments (classes 0..10) smaller than this many pixels may be missed (at 225x400:
+    pedestrians beyond ~25 m, traffic cones beyond ~12 m)."""
     small_object_drop: float = 0.7
     """Probability that a small object segment is missed (relabelled as the surrounding class)."""
 

@@ -3,7 +3,8 @@
 Depth (in this order): per-image scale bias, spatially correlated multiplicative noise, flying
 pixels at depth discontinuities, outliers, a large bogus depth on the sky. Semantics: missed small
 objects, label bleeding of objects onto the background, confusion of similar classes in blobs,
-spurious manmade/vegetation blobs in the sky. Parameters: :class:`~.config.FMConfig`.
+spurious manmade/vegetation blobs in the sky next to structures, which :func:`simulate_fm` also
+gives the depth of that structure. Parameters: :class:`~.config.FMConfig`.
 """
 from __future__ import annotations
 
@@ -136,14 +137,33 @@ def corrupt_semantics(sem: np.ndarray, cfg: FMConfig, rng: np.random.Generator) 
             out[sa], out[sb] = b, a
     if cfg.sky_label_frac > 0:
         sky = out == IGNORE
-        blob = _blobs(rng, hw, cfg.sky_label_frac, 6.0, sky)
+        near = cv2.dilate((~sky).astype(np.uint8), np.ones((2 * cfg.sky_label_reach + 1,) * 2, np.uint8)) > 0
+        blob = _blobs(rng, hw, cfg.sky_label_frac, 4.0, sky & near)
         pick = smooth_field(rng, hw, 10.0) > 0
         out[blob & pick] = SKY_CLASSES[0]
         out[blob & ~pick] = SKY_CLASSES[1]
     return out
 
 
+def _sky_label_depth(depth_gt, sem_sim, depth_sim, reach):
+    """Sky pixels (perfect depth 0) that the simulated segmentation labels take the depth of the
+    farthest structure within ``reach`` px (the model extends that structure into the sky)."""
+    sky = depth_gt <= 0
+    labelled = sky & (sem_sim != IGNORE)
+    if not labelled.any():
+        return depth_sim
+    far = cv2.dilate(np.where(sky, 0, depth_sim).astype(np.float32),
+                     np.ones((2 * reach + 1,) * 2, np.uint8))
+    out = depth_sim.copy()
+    ok = labelled & (far > 0)
+    out[ok] = far[ok]
+    return out
+
+
 def simulate_fm(depth: np.ndarray, sem: np.ndarray, cfg: FMConfig, rng: np.random.Generator):
     """``(depth_sim, conf, sem_sim)`` from perfect ``(H, W)`` depth and semantics (see module doc)."""
     d, conf, _ = corrupt_depth(depth, cfg, rng)
-    return d, conf, corrupt_semantics(sem, cfg, rng)
+    s = corrupt_semantics(sem, cfg, rng)
+    if cfg.sky_label_frac > 0:
+        d = _sky_label_depth(np.asarray(depth), s, d, cfg.sky_label_reach)
+    return d, conf, s

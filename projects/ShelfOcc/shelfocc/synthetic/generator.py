@@ -18,10 +18,12 @@ deterministic function of the config (seed included).
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import logging
 import os
+import shutil
 import time
 
 import cv2
@@ -157,8 +159,9 @@ def generate(cfg: SyntheticConfig, out_dir: str, overwrite: bool = False, progre
     Args:
         cfg: the config (seed included).
         out_dir: data root to write.
-        overwrite: rewrite every file; otherwise existing files are kept and a complete root with
-            the same config is skipped entirely.
+        overwrite: rewrite every file (and first delete ``gts/<scene>`` of the scenes generated,
+            so no stale frames of an earlier config remain there); otherwise existing files are
+            kept and a complete root with the same config is skipped entirely.
         progress: show a tqdm bar.
 
     Returns:
@@ -175,6 +178,11 @@ def generate(cfg: SyntheticConfig, out_dir: str, overwrite: bool = False, progre
                     seconds=time.perf_counter() - t_start, timings={})
     timer = _Timer()
     infos, rendered = [], 0
+    if overwrite:  # GT folders are scanned by evaluators: drop stale frames of a previous config
+        for si in range(cfg.num_scenes):
+            shutil.rmtree(os.path.join(out_dir, 'gts', scene_name(si)), ignore_errors=True)
+        with contextlib.suppress(FileNotFoundError):
+            os.remove(meta_path)
     bar = tqdm(total=n_frames, desc='synthetic frames', disable=not progress)
     for si in range(cfg.num_scenes):
         t0 = time.perf_counter()
