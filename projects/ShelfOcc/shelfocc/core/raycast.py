@@ -394,56 +394,73 @@ def count_ray_traversals(origins, origin_ids, ends, grid, *, end_is_hit=None, ba
 
 
 @njit(cache=True)
-def _segment_blocked(occ, ox, oy, oz, tx_, ty_, tz_, jx, jy, jz, lower, vs, nx, ny, nz):
-    """Whether ``o -> target centre`` meets an occupied voxel strictly between the start voxel
-    (the camera's own voxel, or the entry voxel when the camera is outside) and the target."""
-    dx = tx_ - ox
-    dy = ty_ - oy
-    dz = tz_ - oz
-    # the target is inside the grid: walk from the (clamped) start voxel in any case
-    _, ix, iy, iz, _ = _setup(ox, oy, oz, dx, dy, dz, 1.0, lower, vs, nx, ny, nz)
-    cam_inside = (_axis_index(ox, lower[0], vs, nx)[1] and _axis_index(oy, lower[1], vs, ny)[1]
-                  and _axis_index(oz, lower[2], vs, nz)[1])
+def _segment_blocked(occ, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_, cy_, cz_, lower, vs, nx, ny, nz):
+    """Whether the segment from the camera ``o`` to the point ``p`` inside voxel ``(i, j, k)``
+    meets an occupied voxel strictly between the start voxel (the camera's own voxel
+    ``(cx_, cy_, cz_)`` when ``cam_inside``, else the voxel where the segment enters the grid, which
+    counts) and the target voxel.
+
+    The walk goes backwards, from the target towards the camera: the voxels crossed are the same,
+    and occluded voxels (under the ground, inside or behind objects) meet their occluder after a
+    few steps instead of after the whole free stretch in front of the camera.
+    """
+    dx = ox - px
+    dy = oy - py
+    dz = oz - pz
+    if cam_inside:
+        jx, jy, jz = cx_, cy_, cz_
+    else:  # walk up to the voxel where the segment (seen from the target) leaves the grid
+        _, _, _, _, s_exit = _setup(px, py, pz, dx, dy, dz, 1.0, lower, vs, nx, ny, nz)
+        jx = _clamp_index(px + s_exit * dx, lower[0], vs, nx)
+        jy = _clamp_index(py + s_exit * dy, lower[1], vs, ny)
+        jz = _clamp_index(pz + s_exit * dz, lower[2], vs, nz)
+    ix, iy, iz = np.int64(i), np.int64(j), np.int64(k)
     stx = _sign(jx - ix)
     sty = _sign(jy - iy)
     stz = _sign(jz - iz)
-    tx, dtx = _first_tmax(ox, dx, ix, stx, lower[0], vs)
-    ty, dty = _first_tmax(oy, dy, iy, sty, lower[1], vs)
-    tz, dtz = _first_tmax(oz, dz, iz, stz, lower[2], vs)
+    tx, dtx = _first_tmax(px, dx, ix, stx, lower[0], vs)
+    ty, dty = _first_tmax(py, dy, iy, sty, lower[1], vs)
+    tz, dtz = _first_tmax(pz, dz, iz, stz, lower[2], vs)
     rx = abs(jx - ix)
     ry = abs(jy - iy)
     rz = abs(jz - iz)
     n = rx + ry + rz
-    first = cam_inside  # the camera's own voxel is skipped; an entry voxel is not
-    for _ in range(n):
-        if not first and occ[ix, iy, iz]:
-            return True
-        first = False
+    last = n - 1 if cam_inside else n  # the camera's own voxel is not checked
+    for step in range(last):
         if tx < ty:
             if tx < tz:
                 ix += stx
                 rx -= 1
                 tx = tx + dtx if rx > 0 else _INF
+                if occ[ix, iy, iz]:
+                    return True
                 continue
         elif ty < tz:
             iy += sty
             ry -= 1
             ty = ty + dty if ry > 0 else _INF
+            if occ[ix, iy, iz]:
+                return True
             continue
         iz += stz
         rz -= 1
         tz = tz + dtz if rz > 0 else _INF
+        if occ[ix, iy, iz]:
+            return True
     return False
 
 
 @njit(cache=True, parallel=True, fastmath=False)
-def _visibility_kernel(occ, lower, vs, grid2cam, cam_centres, cam2img, image_hw, max_range, out):
+def _visibility_kernel(occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in, cam2img, image_hw, max_range,
+                       out):
     for i in prange(occ.shape[0]):
-        _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam2img, image_hw, max_range, out)
+        _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in, cam2img, image_hw,
+                          max_range, out)
 
 
 @njit(cache=True, fastmath=False)
-def _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam2img, image_hw, max_range, out):
+def _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in, cam2img, image_hw,
+                      max_range, out):
     """Visibility of the voxels ``out[i]`` (one x slice)."""
     nx, ny, nz = occ.shape
     n_cams = grid2cam.shape[0]
@@ -466,14 +483,15 @@ def _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam2img, image_h
                     continue
                 if max_range > 0.0 and px * px + py * py + pz * pz > max_range * max_range:
                     continue
-                if _voxel_seen(occ, cam_centres[c, 0], cam_centres[c, 1], cam_centres[c, 2],
-                               cx, cy, cz, i, j, k, lower, vs, nx, ny, nz):
+                if _voxel_seen(occ, cam_centres[c, 0], cam_centres[c, 1], cam_centres[c, 2], cam_in[c],
+                               cam_vox[c, 0], cam_vox[c, 1], cam_vox[c, 2], cx, cy, cz, i, j, k, lower,
+                               vs, nx, ny, nz):
                     out[i, j, k] = True
                     break
 
 
 @njit(cache=True, fastmath=False)
-def _voxel_seen(occ, ox, oy, oz, cx, cy, cz, i, j, k, lower, vs, nx, ny, nz):
+def _voxel_seen(occ, ox, oy, oz, cam_inside, cix, ciy, ciz, cx, cy, cz, i, j, k, lower, vs, nx, ny, nz):
     """Whether the camera at ``o`` sees voxel ``(i, j, k)``: the segment to the centre of one of
     the voxel's faces that face the camera (just inside the voxel), or to its centre, crosses no
     occupied voxel before it. Face targets matter for surfaces: the segment to the centre of a road
@@ -494,9 +512,11 @@ def _voxel_seen(occ, ox, oy, oz, cx, cy, cz, i, j, k, lower, vs, nx, ny, nz):
             if abs(oz - cz) <= h:
                 continue
             fz = cz + h if oz > cz else cz - h
-        if not _segment_blocked(occ, ox, oy, oz, fx, fy, fz, i, j, k, lower, vs, nx, ny, nz):
+        if not _segment_blocked(occ, fx, fy, fz, i, j, k, ox, oy, oz, cam_inside, cix, ciy, ciz,
+                                lower, vs, nx, ny, nz):
             return True
-    return not _segment_blocked(occ, ox, oy, oz, cx, cy, cz, i, j, k, lower, vs, nx, ny, nz)
+    return not _segment_blocked(occ, cx, cy, cz, i, j, k, ox, oy, oz, cam_inside, cix, ciy, ciz,
+                                lower, vs, nx, ny, nz)
 
 
 def camera_visibility(occupied, grid, cam2grid, cam2img, image_hw, *, max_range=None, num_threads=None):
@@ -547,6 +567,8 @@ def camera_visibility(occupied, grid, cam2grid, cam2img, image_hw, *, max_range=
     ks = np.stack([check_intrinsics(k, f'cam2img[{c}]') for c, k in enumerate(cam2img)]) \
         if n_cams else np.zeros((0, 3, 3))
     centres = np.ascontiguousarray(cam2grid[:, :3, 3])
+    cam_vox, cam_in = grid.points_to_indices(centres)
+    cam_vox = np.ascontiguousarray(np.where(cam_in[:, None], cam_vox, 0))
     rng = -1.0 if max_range is None else float(max_range)
     if max_range is not None and not rng > 0:
         raise ValueError(f'max_range must be positive, got {max_range}')
@@ -555,7 +577,7 @@ def camera_visibility(occupied, grid, cam2grid, cam2img, image_hw, *, max_range=
     numba.set_num_threads(_resolve_threads(num_threads))
     try:
         _visibility_kernel(occ, grid.lower, grid.voxel_size, np.ascontiguousarray(grid2cam), centres,
-                           np.ascontiguousarray(ks), image_hw.astype(np.float64), rng, out)
+                           cam_vox, cam_in, np.ascontiguousarray(ks), image_hw.astype(np.float64), rng, out)
     finally:
         numba.set_num_threads(prev)
     return out
