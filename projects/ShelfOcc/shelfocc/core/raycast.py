@@ -628,10 +628,9 @@ def _first_hit_block(r0, r1, occ_flat, shape, lower, vs, origins, dirs, hit, dis
         fsy = sty * stride_y
         found = False
         for _ in range(n):
-            t = min(tx, min(ty, tz))
             if occ_flat[f]:
                 hit[r] = f
-                dist[r] = t
+                dist[r] = min(tx, min(ty, tz))  # where the ray leaves this voxel
                 found = True
                 break
             if tx < ty:
