@@ -204,6 +204,29 @@ def test_rays_starting_and_ending_outside():
     assert voxels(p) == [((i, 0, 0), 1) for i in range(6)] and h.sum() == 0
 
 
+def test_segments_on_grid_faces_and_far_away():
+    # in the lower face plane x = 0: inside (half-open voxels), counted in column x = 0
+    p, h = count([[0.0, 0.5, 0.5]], [[0.0, 3.5, 0.5]], UNIT)
+    assert voxels(p) == [((0, j, 0), 1) for j in range(3)] and voxels(h) == [((0, 3, 0), 1)]
+    # in the upper face plane x = 6: outside, nothing is counted
+    p, h = count([[6.0, 0.5, 0.5]], [[6.0, 3.5, 0.5]], UNIT)
+    assert p.sum() == 0 and h.sum() == 0
+    # touching the grid in a corner only
+    p, h = count([[-1.0, 1.0, 0.5]], [[1.0, -1.0, 0.5]], UNIT)
+    assert p.sum() == 0 and h.sum() == 0
+    # an origin 100 km away
+    p, h = count([[-1e5, 0.5, 0.5]], [[2.5, 0.5, 0.5]], UNIT)
+    assert voxels(p) == [((0, 0, 0), 1), ((1, 0, 0), 1)] and voxels(h) == [((2, 0, 0), 1)]
+    rng = np.random.default_rng(9)
+    origins = rng.normal(size=(4, 3)) * 1e4
+    ends = random_points(rng, ODD, 200, 0.5).astype(np.float32)
+    ids = rng.integers(0, 4, 200).astype(np.int32)
+    rp, rh = brute_counts(origins, ids, ends, ODD)
+    p, h = count_ray_traversals(origins, ids, ends, ODD)
+    np.testing.assert_array_equal(p, rp)
+    np.testing.assert_array_equal(h, rh)
+
+
 def test_band_on_grazing_ray_onto_ground():
     # camera 1.5 m up, end on the ground surface (z = 0.2, the middle of ground layer 0) 30 m away;
     # the ray dips into layer 0 at s = (1.5 - 0.4) / 1.3 of its length (25.4 m)
