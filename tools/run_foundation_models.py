@@ -80,7 +80,7 @@ def main(argv=None):
             kw = {'window': args.window} if args.window and args.model == 'mapanything' else {}
             est = build_depth_estimator(args.model, args.checkpoint, device=args.device, **kw)
             counts = write_depth_cache(records, est, cache)
-    except (InputError, ImportError, FileNotFoundError, ValueError) as e:
+    except (InputError, ImportError, OSError, ValueError) as e:  # OSError: model folder or hub id not found
         print(f'error: {e}', file=sys.stderr)
         return 2
     print(f'{args.cmd}: {counts["done"]} images written, {counts["skipped"]} already done -> {args.out_root}')
