@@ -132,9 +132,11 @@ def _setup(ox, oy, oz, dx, dy, dz, s_max, lower, vs, nx, ny, nz):
 
 
 @njit(cache=True, fastmath=False)
-def _count_part(part, num_parts, origins, origin_ids, ends, end_is_hit, use_hit_mask, band_abs,
-                band_rel, ray_band, use_ray_band, lower, vs, shape, cp, ch):
-    """Serial work of one part: blocks ``part, part + num_parts, ...`` of ``_BLOCK`` rays."""
+def _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_hit, use_hit_mask,
+                band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape, cp, ch):
+    """Serial work of one part: blocks ``part, part + num_parts, ...`` of ``_BLOCK`` rays.
+    ``o_vox``, ``o_in``: ``(M, 3)`` floor voxel indices of the origins and whether they are inside."""
+    need_band = band_abs > 0.0 or band_rel > 0.0 or use_ray_band
     nx, ny, nz = shape[0], shape[1], shape[2]
     stride_x = np.int64(ny) * nz
     stride_y = np.int64(nz)
@@ -155,30 +157,37 @@ def _count_part(part, num_parts, origins, origin_ids, ends, end_is_hit, use_hit_
             dx = ex - ox
             dy = ey - oy
             dz = ez - oz
-            length = np.sqrt(dx * dx + dy * dy + dz * dz)
-            if not np.isfinite(length):
+            if not (abs(dx) < _INF and abs(dy) < _INF and abs(dz) < _INF):  # NaN fails too
                 n_bad += 1
                 continue
             hit_here = True
             if use_hit_mask:
                 hit_here = end_is_hit[r]
-            band = band_abs + band_rel * length
-            if use_ray_band:
-                band += ray_band[r]
             s_lim = _INF
-            if band > 0.0:
-                s_lim = 1.0 - band / length if length > 0.0 else -_INF
+            if need_band:
+                length = np.sqrt(dx * dx + dy * dy + dz * dz)
+                band = band_abs + band_rel * length
+                if use_ray_band:
+                    band += ray_band[r]
+                if band > 0.0:
+                    s_lim = 1.0 - band / length if length > 0.0 else -_INF
             jx, e_in_x = _axis_index(ex, lower[0], vs, nx)
             jy, e_in_y = _axis_index(ey, lower[1], vs, ny)
             jz, e_in_z = _axis_index(ez, lower[2], vs, nz)
             end_inside = e_in_x and e_in_y and e_in_z
-            ok, ix, iy, iz, s_exit = _setup(ox, oy, oz, dx, dy, dz, 1.0, lower, vs, nx, ny, nz)
-            if not ok and not end_inside:
-                continue
-            if not end_inside:  # passes up to the voxel where the segment leaves the grid
-                jx = _clamp_index(ox + s_exit * dx, lower[0], vs, nx)
-                jy = _clamp_index(oy + s_exit * dy, lower[1], vs, ny)
-                jz = _clamp_index(oz + s_exit * dz, lower[2], vs, nz)
+            s_exit = 1.0
+            if end_inside and o_in[oid]:  # the common case needs no clipping
+                ix = o_vox[oid, 0]
+                iy = o_vox[oid, 1]
+                iz = o_vox[oid, 2]
+            else:
+                ok, ix, iy, iz, s_exit = _setup(ox, oy, oz, dx, dy, dz, 1.0, lower, vs, nx, ny, nz)
+                if not ok and not end_inside:
+                    continue
+                if not end_inside:  # passes up to the voxel where the segment leaves the grid
+                    jx = _clamp_index(ox + s_exit * dx, lower[0], vs, nx)
+                    jy = _clamp_index(oy + s_exit * dy, lower[1], vs, ny)
+                    jz = _clamp_index(oz + s_exit * dz, lower[2], vs, nz)
             stx = _sign(jx - ix)
             sty = _sign(jy - iy)
             stz = _sign(jz - iz)
@@ -232,19 +241,20 @@ def _count_part(part, num_parts, origins, origin_ids, ends, end_is_hit, use_hit_
 
 
 @njit(cache=True, parallel=True, fastmath=False)
-def _count_kernel(origins, origin_ids, ends, end_is_hit, use_hit_mask, band_abs, band_rel, lower, vs,
-                  shape, out_p, out_h, extra, num_parts, ray_band, use_ray_band):
+def _count_kernel(origins, o_vox, o_in, origin_ids, ends, end_is_hit, use_hit_mask, band_abs, band_rel,
+                  lower, vs, shape, out_p, out_h, extra, num_parts, ray_band, use_ray_band):
     """Parallel over parts; part 0 counts into the outputs, part ``p`` into ``extra[p - 1]``.
     (The parallel function is kept tiny: numba's parfor passes compile slowly on big bodies.)"""
     bad = np.zeros(num_parts, dtype=np.int64)
     steps = np.zeros(num_parts, dtype=np.int64)
     for part in prange(num_parts):
         if part == 0:
-            b, n = _count_part(part, num_parts, origins, origin_ids, ends, end_is_hit, use_hit_mask,
-                               band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape, out_p, out_h)
+            b, n = _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_hit,
+                               use_hit_mask, band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape,
+                               out_p, out_h)
         else:
-            b, n = _count_part(part, num_parts, origins, origin_ids, ends, end_is_hit, use_hit_mask,
-                               band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape,
+            b, n = _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_hit,
+                               use_hit_mask, band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape,
                                extra[part - 1, 0], extra[part - 1, 1])
         bad[part] = b
         steps[part] = n
@@ -375,12 +385,14 @@ def count_ray_traversals(origins, origin_ids, ends, grid, *, end_is_hit=None, ba
     out_p = out[0].reshape(-1)  # views: the kernels add into the caller's arrays
     out_h = out[1].reshape(-1)
     extra = np.zeros((parts - 1, 2, nvox), dtype=np.int32)
+    o_vox, o_in = grid.points_to_indices(origins)  # same floor() as the kernel's end voxels
+    o_vox = np.ascontiguousarray(np.where(o_in[:, None], o_vox, 0))
     prev = numba.get_num_threads()
     numba.set_num_threads(threads)
     try:
-        n_bad, steps = _count_kernel(origins, origin_ids, ends, hit_mask, use_hit_mask, band_abs,
-                                     band_rel, grid.lower, grid.voxel_size, shape, out_p, out_h,
-                                     extra, parts, band_arr, use_ray_band)
+        n_bad, steps = _count_kernel(origins, o_vox, o_in, origin_ids, ends, hit_mask, use_hit_mask,
+                                     band_abs, band_rel, grid.lower, grid.voxel_size, shape, out_p,
+                                     out_h, extra, parts, band_arr, use_ray_band)
         if parts > 1:
             _merge_kernel(out_p, extra, 0)
             _merge_kernel(out_h, extra, 1)
