@@ -50,9 +50,9 @@ def main(argv=None):
     print(f'\n{"out_dir":<16}{os.path.abspath(s["out_dir"])}')
     print(f'{"frames":<16}{s["frames"]} ({cfg.num_scenes} scene(s) x {cfg.num_frames}, {len(cfg.cameras)} cameras)')
     print(f'{"views rendered":<16}{s["views_rendered"]}{"  (complete root, skipped)" if s["skipped"] else ""}')
-    print(f'{"seconds":<16}{s["seconds"]:.1f}')
+    print(f'{"seconds":<16}{s["seconds"]:.1f} wall, {s["cpu_seconds"]:.1f} CPU (all threads)')
     for k, v in sorted(s['timings'].items()):
-        print(f'  {k:<14}{v:.1f} s')
+        print(f'  {k:<14}{v:6.1f} s wall {s["cpu_timings"].get(k, 0.0):6.1f} s CPU')
     return 0
 
 

@@ -67,8 +67,22 @@ def _mat(m) -> list:
 
 
 class _Timer(dict):
+    """Wall seconds per stage; ``cpu`` holds the process CPU seconds (all threads) per stage."""
+
+    def __init__(self):
+        super().__init__()
+        self.cpu = {}
+        self._c0 = time.process_time()
+
     def add(self, key, t0):
         self[key] = self.get(key, 0.0) + time.perf_counter() - t0
+        c = time.process_time()
+        self.cpu[key] = self.cpu.get(key, 0.0) + c - self._c0
+        self._c0 = c
+
+    def mark(self):
+        """Start CPU accounting for the next stage."""
+        self._c0 = time.process_time()
 
 
 def build_frame_info(cfg: SyntheticConfig, scene: SyntheticScene, scene_idx: int, frame: int,
@@ -111,6 +125,7 @@ def _write_view(out_dir, cfg, rel_img, snapshot, ci, scene_idx, frame, cam_idx, 
     if not overwrite and all(os.path.isfile(p) for p in paths.values()):
         return 0
     t0 = time.perf_counter()
+    timer.mark()
     k_img = np.asarray(ci['cam2img'])
     mh, mw = cfg.map_hw
     k_map = scale_intrinsics(k_img, mw / ci['width'], mh / ci['height'])
@@ -129,6 +144,7 @@ def _write_view(out_dir, cfg, rel_img, snapshot, ci, scene_idx, frame, cam_idx, 
     timer.add('write', t0)
     if cfg.simulate_fm:
         t0 = time.perf_counter()
+        timer.mark()
         rng = np.random.default_rng([cfg.seed, scene_idx, frame, cam_idx, 7])
         d_sim, conf, s_sim = simulate_fm(depth, sem, cfg.fm, rng)
         sio.save_depth(paths['depth_sim'], d_sim, conf)
@@ -165,17 +181,19 @@ def generate(cfg: SyntheticConfig, out_dir: str, overwrite: bool = False, progre
         progress: show a tqdm bar.
 
     Returns:
-        summary dict: ``out_dir``, ``frames``, ``views_rendered``, ``skipped``, ``seconds`` and
-        per-stage ``timings`` (s).
+        summary dict: ``out_dir``, ``frames``, ``views_rendered``, ``skipped``, ``seconds`` (wall),
+        ``cpu_seconds`` (process CPU, all threads) and per-stage ``timings`` / ``cpu_timings`` (s).
     """
     t_start = time.perf_counter()
+    c_start = time.process_time()
     cfg_json = _jsonable(cfg.to_dict())
     meta_path = os.path.join(out_dir, 'meta.json')
     n_frames = cfg.num_scenes * cfg.num_frames
     if _check_existing(meta_path, cfg_json, overwrite):
         logger.info('%s is complete with this config; nothing to do', out_dir)
         return dict(out_dir=out_dir, frames=n_frames, views_rendered=0, skipped=True,
-                    seconds=time.perf_counter() - t_start, timings={})
+                    seconds=time.perf_counter() - t_start, cpu_seconds=time.process_time() - c_start,
+                    timings={}, cpu_timings={})
     timer = _Timer()
     infos, rendered = [], 0
     if overwrite:  # GT folders are scanned by evaluators: drop stale frames of a previous config
@@ -186,6 +204,7 @@ def generate(cfg: SyntheticConfig, out_dir: str, overwrite: bool = False, progre
     bar = tqdm(total=n_frames, desc='synthetic frames', disable=not progress)
     for si in range(cfg.num_scenes):
         t0 = time.perf_counter()
+        timer.mark()
         scene = SyntheticScene(cfg, si)
         timer.add('layout', t0)
         scene_infos = []
@@ -196,12 +215,14 @@ def generate(cfg: SyntheticConfig, out_dir: str, overwrite: bool = False, progre
             for ci_idx, spec in enumerate(specs):
                 ci = info['images'][spec.name]
                 t0 = time.perf_counter()
+                timer.mark()
                 snap = SceneSnapshot(scene, t_frame + spec.time_offset_us * 1e-6)
                 timer.add('render', t0)
                 rendered += _write_view(out_dir, cfg, ci['img_path'], snap, ci, si, fi, ci_idx, overwrite, timer)
             gt_path = os.path.join(out_dir, info['occ_path'], 'labels.npz')
             if overwrite or not os.path.isfile(gt_path):
                 t0 = time.perf_counter()
+                timer.mark()
                 snap = SceneSnapshot(scene, t_frame)
                 e2g = np.asarray(info['ego2global'])
                 g2e = np.linalg.inv(e2g)
@@ -212,6 +233,7 @@ def generate(cfg: SyntheticConfig, out_dir: str, overwrite: bool = False, progre
                 labels = frame_labels(scene, snap, e2g, cam2grid, k, hw, OCC3D_GRID, cfg)
                 timer.add('labels', t0)
                 t0 = time.perf_counter()
+                timer.mark()
                 sio.save_labels(gt_path, labels['semantics'], labels['mask_camera'], labels['mask_lidar'])
                 timer.add('write', t0)
             scene_infos.append(info)
@@ -222,16 +244,19 @@ def generate(cfg: SyntheticConfig, out_dir: str, overwrite: bool = False, progre
     bar.close()
     _write_infos(out_dir, cfg, infos)
     seconds = time.perf_counter() - t_start
+    cpu_seconds = time.process_time() - c_start
     timings = {k: round(v, 3) for k, v in timer.items()}
+    cpu_timings = {k: round(v, 3) for k, v in timer.cpu.items()}
     sio.write_json(meta_path, dict(
         dataset='shelfocc-synthetic', generator_version=GENERATOR_VERSION, shelfocc_version=__version__,
         seed=cfg.seed, config=cfg_json, frames=n_frames, scenes=[scene_name(i) for i in range(cfg.num_scenes)],
         grid=dict(pc_range=OCC3D_GRID.pc_range, voxel_size=OCC3D_GRID.voxel_size),
         splits=dict(rule=f'frame_idx % {cfg.val_every} == {cfg.val_every - 1} -> val'),
-        last_run=dict(seconds=round(seconds, 2), views_rendered=rendered, timings=timings), complete=True))
+        last_run=dict(seconds=round(seconds, 2), cpu_seconds=round(cpu_seconds, 2), views_rendered=rendered,
+                      timings=timings, cpu_timings=cpu_timings), complete=True))
     logger.info('wrote %d frames (%d views rendered) to %s in %.1f s', n_frames, rendered, out_dir, seconds)
     return dict(out_dir=out_dir, frames=n_frames, views_rendered=rendered, skipped=False, seconds=seconds,
-                timings=timings)
+                cpu_seconds=cpu_seconds, timings=timings, cpu_timings=cpu_timings)
 
 
 def resimulate_fm(data_root: str, fm: FMConfig, depth_out: str, semantic_out: str, seed: int = 0,
