@@ -28,7 +28,7 @@ def _rot_z(yaw):
 def _cam2ego_matrix(yaw: float, height: float = 1.6) -> np.ndarray:
     """OpenCV camera looking along ego direction ``yaw`` (x forward, y left, z up)."""
     # camera axes in ego: z_cam = forward, x_cam = right (-y_ego), y_cam = down (-z_ego)
-    base = np.array([[0, 0, 1], [-1, 0, 0], [0, -1, 0]], dtype=np.float64).T
+    base = np.array([[0, 0, 1], [-1, 0, 0], [0, -1, 0]], dtype=np.float64)
     m = np.eye(4)
     m[:3, :3] = _rot_z(yaw) @ base
     m[:3, 3] = [1.0, 0.0, height]

@@ -20,6 +20,7 @@ def _retarget(ds_cfg, root):
         os.symlink(root / 'shelfocc' / 'gts' if 'shelfocc' in occ else root / 'gts', link)
     ds_cfg.data_root = str(root)
     ds_cfg.ann_file = 'infos/tiny_infos.pkl'
+    ds_cfg.sequence_file = None
     ds_cfg.cameras = ['CAM_FRONT', 'CAM_BACK']
     for t in ds_cfg.pipeline:
         if t['type'] == 'LoadMultiViewImageFromFiles':

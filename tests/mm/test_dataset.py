@@ -148,3 +148,21 @@ def test_mask_choices(tiny_root, plugin):
     assert r['eval_ann_info']['mask_eval'].all()
     with pytest.raises(ValueError, match='train_mask'):
         LoadShelfOccLabels(train_mask='mask_cam')
+
+
+def test_sequence_file_gives_scene_order_of_a_split(tiny_root, tmp_path, plugin):
+    """A split holding frames 0 and 2 of a scene keeps the true order, neighbours and poses."""
+    infos = pickle.load(open(tiny_root / 'infos/tiny_infos.pkl', 'rb'))
+    infos['data_list'] = [d for d in infos['data_list'] if d['token'] in ('tok00', 'tok02')]
+    split = tmp_path / 'split.pkl'
+    pickle.dump(infos, open(split, 'wb'))
+    ds = _dataset(tiny_root, ann_file=str(split), sequence_file='infos/tiny_infos.pkl',
+                  load_scene_poses=True)
+    by_tok = {ds.get_data_info(i)['token']: ds.get_data_info(i) for i in range(len(ds))}
+    assert by_tok['tok02']['frame_idx'] == 2 and by_tok['tok02']['prev'] == 'tok01'
+    assert by_tok['tok00']['next'] == 'tok01' and by_tok['tok00']['num_frames'] == 3
+    assert by_tok['tok02']['scene_ego2global'].shape == (3, 4, 4)
+    # without it, the split is its own sequence
+    ds = _dataset(tiny_root, ann_file=str(split))
+    by_tok = {ds.get_data_info(i)['token']: ds.get_data_info(i) for i in range(len(ds))}
+    assert by_tok['tok02']['frame_idx'] == 1 and by_tok['tok02']['prev'] == 'tok00'

@@ -19,9 +19,9 @@ pipe = [dict(type='LoadMultiViewImageFromFiles', to_float32=True, num_views=2),
         dict(type='ShelfOccImageAug', final_dim=(32, 64), test_mode=True),
         dict(type='LoadShelfOccLabels'), dict(type='PackShelfOccInputs', keys=['img'])]
 train_dataloader = dict(dataset=dict(data_root=data_root, ann_file={ann!r},
-                                     cameras=cameras, pipeline=pipe))
+                                     cameras=cameras, pipeline=pipe, sequence_file=None))
 val_dataloader = dict(dataset=dict(data_root=data_root, ann_file={ann!r},
-                                   cameras=cameras, pipeline=pipe))
+                                   cameras=cameras, pipeline=pipe, sequence_file=None))
 test_dataloader = val_dataloader
 model = dict(img_backbone=dict(base_channels=8), img_neck=dict(in_channels=[32, 64], out_channels=16),
              view_transform=dict(in_channels=16, out_channels=8, bev_size=(50, 50)),

@@ -5,7 +5,7 @@
 #   <data_root>/shelfocc/gts/<scene>/<token>/labels.npz   ShelfOcc labels from the simulated FMs
 # Train on the ShelfOcc labels of the train frames; validate on the GT of the held-out frames.
 dataset_type = 'ShelfOccDataset'
-data_root = 'work_dirs/synthetic/'
+data_root = 'work_dirs/demo/synthetic/'  # where make demo and make train-demo put it
 cameras = ['CAM_FRONT_LEFT', 'CAM_FRONT', 'CAM_FRONT_RIGHT', 'CAM_BACK_LEFT', 'CAM_BACK',
            'CAM_BACK_RIGHT']
 final_dim = (128, 224)
@@ -25,15 +25,20 @@ test_pipeline = [
 train_dataloader = dict(
     batch_size=1, num_workers=0, persistent_workers=False,
     sampler=dict(type='DefaultSampler', shuffle=True),
-    dataset=dict(type=dataset_type, data_root=data_root, ann_file='infos/shelfocc_synthetic_infos_train.pkl',
+    dataset=dict(type=dataset_type, data_root=data_root,
+                 ann_file='infos/shelfocc_synthetic_infos_train.pkl',
                  data_prefix=dict(img='', occ='shelfocc/gts'), cameras=cameras,
-                 pipeline=train_pipeline))
+                 pipeline=train_pipeline, sequence_file='infos/shelfocc_synthetic_infos.pkl'))
 val_dataloader = dict(
     batch_size=1, num_workers=0, persistent_workers=False, drop_last=False,
     sampler=dict(type='DefaultSampler', shuffle=False),
-    dataset=dict(type=dataset_type, data_root=data_root, ann_file='infos/shelfocc_synthetic_infos_val.pkl',
-                 data_prefix=dict(img='', occ='gts'), cameras=cameras, pipeline=test_pipeline, test_mode=True,
-                 load_scene_poses=True))
+    dataset=dict(type=dataset_type, data_root=data_root,
+                 ann_file='infos/shelfocc_synthetic_infos_val.pkl',
+                 data_prefix=dict(img='', occ='gts'), cameras=cameras, pipeline=test_pipeline,
+                 test_mode=True,
+                 load_scene_poses=True,
+                 # the scene order and RayIoU origins span all frames, train and val
+                 sequence_file='infos/shelfocc_synthetic_infos.pkl'))
 test_dataloader = val_dataloader
 
 val_evaluator = [dict(type='OccupancyMetric'), dict(type='RayIoUMetric')]

@@ -46,22 +46,28 @@ class ShelfOccDataset(Det3DDataset):
         load_scene_poses: add ``scene_ego2global`` and ``scene_lidar2ego`` ``(F, 4, 4) float64``
             (the poses of all keyframes of the frame's scene, in time order; ``frame_idx`` indexes
             them) to every frame, for the RayIoU origins.
+        sequence_file: info file listing **all** keyframes of the scenes (e.g. the all-frames
+            file when ``ann_file`` is a split of frames of the same scenes): the scene order,
+            ``prev``/``next`` and scene poses come from it. Default: ``ann_file`` itself.
         filter_empty_gt: kept for the mmdet3d signature; occupancy frames are never filtered.
 
     Every item of ``data_list`` gains: ``label_path`` (str), ``scene_name``, ``token``,
     ``frame_idx`` (int, order in the scene by ``timestamp``), ``num_frames`` (frames in the scene),
-    ``prev``/``next`` (tokens, ``''`` at the ends, recomputed from the order), ``cam_names``,
+    ``prev``/``next`` (tokens of the neighbouring keyframes, ``''`` at the ends, recomputed from
+    the order), ``cam_names``,
     ``cam2grid`` ``(C, 4, 4) float64``, ``lidar2ego`` ``(4, 4)``, ``ego2global`` ``(4, 4)``.
     """
 
     METAINFO = dict(classes=OCC3D_CLASSES)
 
     def __init__(self, data_root=None, ann_file='', data_prefix=None, cameras=None,
-                 load_scene_poses=False, modality=None, filter_empty_gt=False, **kwargs):
+                 load_scene_poses=False, sequence_file=None, modality=None, filter_empty_gt=False,
+                 **kwargs):
         prefix = dict(img='', occ='gts')
         prefix.update(data_prefix or {})
         self.cameras = tuple(cameras) if cameras else None
         self.load_scene_poses = load_scene_poses
+        self.sequence_file = sequence_file
         super().__init__(data_root=data_root, ann_file=ann_file, data_prefix=prefix,
                          modality=modality or dict(use_camera=True, use_lidar=False),
                          filter_empty_gt=False, **kwargs)
@@ -71,24 +77,50 @@ class ShelfOccDataset(Det3DDataset):
     def load_data_list(self):
         """Parse every frame, then add the per-scene order (``frame_idx``, ``prev``/``next``)."""
         data_list = super().load_data_list()
+        frames = data_list
+        if self.sequence_file:
+            from mmengine.fileio import load
+            path = self.sequence_file
+            if not osp.isabs(path) and self.data_root:
+                path = osp.join(self.data_root, path)
+            raw = load(path)
+            frames = []
+            for info in raw['data_list'] if isinstance(raw, dict) else raw:
+                for key in ('token', 'scene_name', 'ego2global'):
+                    if key not in info:
+                        raise InputError(f'{path}: sample {info.get("token", "?")!r} lacks {key!r}')
+                frames.append(dict(
+                    token=info['token'], scene_name=info['scene_name'],
+                    timestamp=info.get('timestamp', 0),
+                    ego2global=self._matrix(info, info['ego2global'], (4, 4), 'ego2global'),
+                    lidar2ego=self._matrix(info, info.get('lidar_points', {}).get(
+                        'lidar2ego', np.eye(4)), (4, 4), 'lidar_points.lidar2ego')))
         by_scene = defaultdict(list)
-        for i, info in enumerate(data_list):
+        for i, info in enumerate(frames):
             by_scene[info['scene_name']].append(i)
+        order = {}
         for scene, idxs in by_scene.items():
-            idxs.sort(key=lambda i: (data_list[i]['timestamp'], i))
-            e2g = np.stack([data_list[i]['ego2global'] for i in idxs])
-            l2e = np.stack([data_list[i]['lidar2ego'] for i in idxs])
+            idxs.sort(key=lambda i: (frames[i]['timestamp'], i))
+            e2g = np.stack([frames[i]['ego2global'] for i in idxs])
+            l2e = np.stack([frames[i]['lidar2ego'] for i in idxs])
             for k, i in enumerate(idxs):
-                info = data_list[i]
-                info['frame_idx'] = k
-                info['num_frames'] = len(idxs)
-                info['prev'] = data_list[idxs[k - 1]]['token'] if k > 0 else ''
-                info['next'] = data_list[idxs[k + 1]]['token'] if k + 1 < len(idxs) else ''
-                if self.load_scene_poses:
-                    info['scene_ego2global'] = e2g
-                    info['scene_lidar2ego'] = l2e
-        print_log(f'ShelfOccDataset: {len(data_list)} frames in {len(by_scene)} scenes from '
-                  f'{self.ann_file}; labels from {self.data_prefix["occ"]}', 'current')
+                order[frames[i]['token']] = dict(
+                    frame_idx=k, num_frames=len(idxs),
+                    prev=frames[idxs[k - 1]]['token'] if k > 0 else '',
+                    next=frames[idxs[k + 1]]['token'] if k + 1 < len(idxs) else '',
+                    poses=(e2g, l2e))
+        for info in data_list:
+            if info['token'] not in order:
+                raise InputError(f'{self.sequence_file}: no frame {info["token"]!r} of '
+                                 f'{self.ann_file}')
+            o = order[info['token']]
+            info.update(frame_idx=o['frame_idx'], num_frames=o['num_frames'], prev=o['prev'],
+                        next=o['next'])
+            if self.load_scene_poses:
+                info['scene_ego2global'], info['scene_lidar2ego'] = o['poses']
+        print_log(f'ShelfOccDataset: {len(data_list)} frames in '
+                  f'{len({i["scene_name"] for i in data_list})} scenes from {self.ann_file}; '
+                  f'labels from {self.data_prefix["occ"]}', 'current')
         return data_list
 
     def _where(self, info) -> str:

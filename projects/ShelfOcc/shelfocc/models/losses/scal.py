@@ -34,6 +34,24 @@ def _affinity_terms(p: torch.Tensor, t: torch.Tensor, eps: float = 1e-7) -> torc
     return loss
 
 
+def _semantic_terms(prob: torch.Tensor, target: torch.Tensor, eps: float = 1e-7) -> torch.Tensor:
+    """Per present class ``-log`` precision, recall and specificity, vectorised over classes.
+
+    Args: ``prob (N, K)``, ``target (N,) int64``. Returns ``(C,)`` for the C classes in ``target``.
+    """
+    classes = torch.unique(target)
+    p = prob[:, classes]                                                 # (N, C)
+    t = (target[:, None] == classes[None]).to(prob.dtype)                # (N, C)
+    tp = (p * t).sum(0)
+    psum, tsum = p.sum(0), t.sum(0)
+    neg = (1.0 - t).sum(0)
+    zero = torch.zeros_like(tp)
+    loss = torch.where(psum > 0, -torch.log((tp / psum.clamp_min(eps)).clamp(eps, 1.0)), zero)
+    loss = loss - torch.log((tp / tsum).clamp(eps, 1.0))                 # tsum > 0: class present
+    spec = ((1.0 - p) * (1.0 - t)).sum(0) / neg.clamp_min(eps)
+    return loss + torch.where(neg > 0, -torch.log(spec.clamp(eps, 1.0)), zero)
+
+
 @MODELS.register_module()
 class ShelfOccSceneClassAffinityLoss(nn.Module):
     """MonoScene's scene-class affinity loss, geometric (``'geo'``) or semantic (``'sem'``).
@@ -64,6 +82,4 @@ class ShelfOccSceneClassAffinityLoss(nn.Module):
             p = 1.0 - prob[:, self.free_index]
             t = (target != self.free_index).to(prob.dtype)
             return self.loss_weight * _affinity_terms(p, t)
-        terms = [_affinity_terms(prob[:, c], (target == c).to(prob.dtype))
-                 for c in torch.unique(target).tolist()]
-        return self.loss_weight * torch.stack(terms).mean()
+        return self.loss_weight * _semantic_terms(prob, target).mean()

@@ -1,0 +1,101 @@
+"""Visibility transform on a hand-made grid; hooks with a Mock runner."""
+import os.path as osp
+from unittest.mock import MagicMock
+
+import numpy as np
+import pytest
+
+pytest.importorskip('mmdet3d')
+import torch  # noqa: E402
+
+
+def test_visibility_wall_hides_what_is_behind(plugin, cam2ego_matrix):
+    from shelfocc.datasets.transforms import ShelfOccVisibilityMask
+    sem = np.full((200, 200, 16), 17, np.uint8)
+    sem[125, 90:110, 0:14] = 15                   # wall at x in [10, 10.4) m, |y| < 4 m, up to 4.6 m
+    sem[140, 98:102, 3] = 4                       # a car part behind the wall
+    cam = cam2ego_matrix(0.0, 1.6)
+    cam[:3, 3] = [0.0, 0.0, 1.6]
+    k = np.array([[200.0, 0, 200], [0, 200.0, 100], [0, 0, 1]])
+    res = dict(voxel_semantics=sem, cam2grid=cam[None], cam2img=[k],
+               img=[np.zeros((200, 400, 3), np.float32)])
+    out = ShelfOccVisibilityMask().transform(res)
+    vis = out['mask_visible']
+    assert vis[125, 100, 5]                       # the wall's face is seen
+    assert not vis[140, 100, 3]                   # the car behind it is not
+    assert not vis[130, 100, 5]                   # nor the free space behind the wall
+    assert vis[110, 100, 5]                       # free space in front of it is
+    assert not vis[60, 100, 5]                    # behind the camera: outside the frustum
+    assert out['mask_train'] is vis and out['mask_camera'].dtype == np.uint8
+
+
+def _runner(tmp_path, data_root):
+    runner = MagicMock()
+    runner.work_dir = str(tmp_path)
+    runner.epoch, runner.iter = 3, 30
+    runner.val_dataloader.dataset.data_root = str(data_root)
+    return runner
+
+
+def _output(sem, gt, token, scene):
+    from mmdet3d.structures import Det3DDataSample
+    from mmengine.structures import BaseDataElement
+    ds = Det3DDataSample(metainfo=dict(token=token, scene_name=scene))
+    ds.pred_occ = BaseDataElement(semantics=torch.as_tensor(sem))
+    ds.eval_ann_info = dict(voxel_semantics=gt, mask_eval=np.ones(gt.shape, bool))
+    return ds
+
+
+def test_bev_vis_hook_writes_panels(tiny_root, tmp_path, plugin):
+    from shelfocc.engine import ShelfOccBEVVisHook
+    from shelfocc.engine.hooks import bev_image
+    sem = np.full((200, 200, 16), 17, np.uint8)
+    sem[190, 10, 4] = 4                           # far ahead (x = +36 m), to the right (y = -36 m)
+    img = bev_image(sem, scale=1)
+    assert img.shape == (200, 200, 3)
+    # x forward is up, y left is left: ahead-right lands top-right
+    assert img[199 - 190, 199 - 10].any() and not img[190, 10].any()
+    runner = _runner(tmp_path, tiny_root)
+    hook = ShelfOccBEVVisHook(num_samples=1, label_root='shelfocc/gts', scale=1)
+    hook.before_val_epoch(runner)
+    outs = [_output(sem, sem, 'tok00', 'scene-0000'), _output(sem, sem, 'tok01', 'scene-0000')]
+    hook.after_val_iter(runner, 0, None, outs)
+    files = list((tmp_path / 'bev_vis').glob('*/*.png'))
+    assert [f.name for f in files] == ['tok00.png']            # only num_samples samples
+    import cv2
+    panel = cv2.imread(str(files[0]))
+    assert panel.shape == (200, 3 * 200 + 2 * 4, 3)            # prediction | label | GT
+    runner.visualizer.add_image.assert_called_once()
+
+
+def test_save_predictions_hook(tmp_path, plugin):
+    from shelfocc.engine import ShelfOccSavePredictionsHook
+    from shelfocc.io import load_labels
+    sem = np.random.default_rng(0).integers(0, 18, (200, 200, 16)).astype(np.uint8)
+    runner = _runner(tmp_path, tmp_path)
+    ShelfOccSavePredictionsHook('pred').after_test_iter(runner, 0, None, [_output(sem, sem, 't', 's')])
+    got = load_labels(osp.join(tmp_path, 'pred', 's', 't', 'labels.npz'))
+    assert (got['semantics'] == sem).all() and got['mask_camera'].all()
+
+
+def test_label_quality_hook(tiny_root, tmp_path, plugin):
+    from shelfocc.core.metrics import occ3d_confusion, occ3d_scores
+    from shelfocc.engine import ShelfOccLabelQualityHook
+    from shelfocc.io import load_labels
+    runner = _runner(tmp_path, tiny_root)
+    infos = [dict(scene_name='scene-0000', token=f'tok0{i}') for i in range(3)]
+    runner.val_dataloader.dataset.__len__ = lambda self: 3
+    runner.val_dataloader.dataset.get_data_info = lambda i: infos[i]
+    hook = ShelfOccLabelQualityHook(label_root='shelfocc/gts', gt_root='gts')
+    hook.before_train(runner)
+    # independent: one frame at a time, summed by hand
+    hist = 0
+    for info in infos:
+        rel = osp.join(info['scene_name'], info['token'], 'labels.npz')
+        g = load_labels(str(tiny_root / 'gts' / rel))
+        lab = load_labels(str(tiny_root / 'shelfocc' / 'gts' / rel))
+        hist = hist + occ3d_confusion(g['semantics'], lab['semantics'], g['mask_camera'])
+    assert hook.scores['miou_17'] == pytest.approx(occ3d_scores(hist)['miou_17'])
+    assert (tmp_path / 'label_quality_val.json').is_file()
+    # unset roots: nothing happens
+    ShelfOccLabelQualityHook().before_train(runner)
