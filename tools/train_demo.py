@@ -39,7 +39,9 @@ def parse_args(argv=None):
 
 def run(cmd, log=None):
     """Run a command from the repo root; stream to the console, or to ``log`` if given."""
-    print('  $ ' + ' '.join(os.path.relpath(c, REPO) if os.path.isabs(c) else c for c in cmd), flush=True)
+    shown = ['python' if c == sys.executable else os.path.relpath(c, REPO) if os.path.isabs(c) else c
+             for c in cmd]
+    print('  $ ' + ' '.join(shown), flush=True)
     if log is None:
         subprocess.run(cmd, check=True, cwd=REPO)
         return

@@ -103,7 +103,7 @@ class ShelfOccBEVVisHook(Hook):
                                         scale=self.scale))
             sep = np.full((panels[0].shape[0], 4, 3), 255, np.uint8)
             img = np.concatenate(sum([[p, sep] for p in panels], [])[:-1], axis=1)
-            step = runner.epoch if runner.train_loop is not None and mode == 'val' else runner.iter
+            step = runner.epoch if mode == 'val' else runner.iter
             name = f'{mode}_{meta.get("token", self._count)}'
             folder = osp.join(runner.work_dir, self.out_dir, f'{mode}_{step}')
             os.makedirs(folder, exist_ok=True)
