@@ -16,6 +16,12 @@ Traversal rules (shared by every kernel):
   voxel by construction, whatever the rounding, so ties at voxel boundaries are deterministic and
   agree with ``floor`` indexing of both end points.
 * An axis along which the ray does not move is never stepped.
+
+Performance notes (numba, ``cache=True``; the first call in a fresh checkout compiles for ~15 s):
+``count_ray_traversals`` walks ~300 M voxel steps per second per core, parallel over interleaved
+blocks of rays, one pair of count buffers per extra thread; ``camera_visibility`` walks each
+voxel-to-camera segment backwards from the voxel, so occluded voxels stop at their occluder after a
+few steps; ``cast_first_hit`` is parallel over blocks of rays. See ``benchmarks/README.md``.
 """
 from __future__ import annotations
 
