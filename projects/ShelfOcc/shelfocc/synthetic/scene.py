@@ -166,7 +166,7 @@ class SyntheticScene:
             x, y, h = road_pose(self.road, s, d)
             if self._free(x, y, 4.5):
                 self._add(_car_rows('truck', x, y, 0.0, h, (8.5, 2.5, 3.6), (0.2, 0.3, 0.6)), x, y, 4.5)
-        # a fence along the first building-free stretch of the right side
+        # a fence behind the right terrain strip, wherever no building stands
         side = -1.0
         d = -(self.edge[side] + 0.3)
         s = self.s_lo + 10.0
@@ -307,7 +307,7 @@ class SyntheticScene:
         walk = [(side, lo, hi) for side in (-1.0, 1.0) for lo, hi, _ in self.sidewalk[side]]
         for k in range(cfg.num_pedestrians if walk else 0):
             side, lo, hi = walk[k % len(walk)]
-            d = side * rng.uniform(lo + 0.9, hi - 0.5)
+            d = side * rng.uniform(lo + 0.9, max(hi - 1.0, lo + 0.9))  # clear of poles and bins
             s0 = cfg.ego_start_s + rng.uniform(-10.0, v * T + 30.0)
             speed = rng.uniform(1.0, 1.6) * (1 if rng.random() < 0.5 else -1)
             col = (rng.random() * 0.8, rng.random() * 0.8, rng.random() * 0.8)
