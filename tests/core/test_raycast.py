@@ -375,6 +375,7 @@ def test_random_visibility_matches_brute_force(outside):
     ks4 = np.tile(np.eye(4), (2, 1, 1))
     ks4[:, :3, :3] = ks
     np.testing.assert_array_equal(camera_visibility(occ, grid, cams, ks4, hw), vis)  # 4x4 cam2img
+    np.testing.assert_array_equal(camera_visibility(occ, grid, cams, ks, hw, num_threads=1), vis)
 
 
 # ----------------------------------------------------------------------------- cast_first_hit
@@ -408,6 +409,12 @@ def test_first_hit_random_matches_brute_force():
     np.testing.assert_array_equal(hit, [r[0] for r in ref])
     np.testing.assert_allclose(dist, [r[1] for r in ref], rtol=1e-9, atol=1e-9)
     assert (hit >= 0).sum() > 20 and (hit < 0).sum() > 20
+    many = np.repeat(origins, 30, axis=0), np.repeat(dirs, 30, axis=0)  # several blocks of rays
+    h1, d1 = cast_first_hit(occ, ODD, *many, num_threads=1)
+    h2, d2 = cast_first_hit(occ, ODD, *many, num_threads=2)
+    np.testing.assert_array_equal(h1, np.repeat(hit, 30))
+    np.testing.assert_array_equal(h2, h1)
+    np.testing.assert_array_equal(d2, d1)
 
 
 def test_first_hit_bad_input():
