@@ -113,7 +113,8 @@ def _drop_small_objects(sem, cfg, rng):
             ring = sem[y0:y1, x0:x1]
             bg = ring[(ring > OBJECT_MAX) & (ring != IGNORE)]
             fill = np.bincount(bg).argmax() if bg.size else IGNORE
-            out[lab == i] = fill
+            box = out[y:y + h, x:x + w]
+            box[lab[y:y + h, x:x + w] == i] = fill
     return out
 
 
