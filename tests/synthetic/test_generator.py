@@ -1,5 +1,6 @@
 """The generated synthetic root: info contract, GT/geometry consistency, determinism, resume."""
 import dataclasses
+import json
 import os
 
 import numpy as np
@@ -171,6 +172,15 @@ def test_deterministic_and_resumable(root, tmp_path):
     assert other['frames'] == 3
     with pytest.raises(sio.InputError, match='different config'):
         generate(dataclasses.replace(TINY, seed=5), again, progress=False)
+    # an interrupted root (incomplete marker) resumes with its config and refuses another one
+    meta_path = os.path.join(again, 'meta.json')
+    meta = json.load(open(meta_path))
+    meta['complete'] = False
+    sio.write_json(meta_path, meta)
+    with pytest.raises(sio.InputError, match='different config'):
+        generate(dataclasses.replace(TINY, seed=5), again, progress=False)
+    s = generate(TINY, again, progress=False)
+    assert not s['skipped'] and s['views_rendered'] == 0 and json.load(open(meta_path))['complete']
 
 
 def test_config_files_load():

@@ -18,7 +18,6 @@ deterministic function of the config (seed included).
 """
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 import logging
@@ -199,8 +198,9 @@ def generate(cfg: SyntheticConfig, out_dir: str, overwrite: bool = False, progre
     if overwrite:  # GT folders are scanned by evaluators: drop stale frames of a previous config
         for si in range(cfg.num_scenes):
             shutil.rmtree(os.path.join(out_dir, 'gts', scene_name(si)), ignore_errors=True)
-        with contextlib.suppress(FileNotFoundError):
-            os.remove(meta_path)
+    # an incomplete marker first: a resumed run with another config is refused by _check_existing
+    sio.write_json(meta_path, dict(dataset='shelfocc-synthetic', generator_version=GENERATOR_VERSION,
+                                   seed=cfg.seed, config=cfg_json, complete=False))
     bar = tqdm(total=n_frames, desc='synthetic frames', disable=not progress)
     for si in range(cfg.num_scenes):
         t0 = time.perf_counter()
