@@ -136,3 +136,22 @@ def test_rig_is_nuscenes_like():
     back = [c.focal for c in RIG if c.name == 'CAM_BACK'][0]
     assert back < min(c.focal for c in RIG if c.name != 'CAM_BACK')  # wider field of view
     check_rigid(LIDAR2EGO)
+
+
+def test_rig_close_to_real_nuscenes_calibration():
+    import os
+    import pickle
+    path = os.path.join(os.path.dirname(__file__), '..', '..', '..', 'shared', 'realdata', 'mmdetection3d', 'demo',
+                        'data', 'nuscenes', 'n015-2018-07-24-11-22-45+0800.pkl')
+    if not os.path.isfile(path):
+        pytest.skip('real nuScenes demo info not available')
+    with open(path, 'rb') as f:
+        real = pickle.load(f)['data_list'][0]['images']
+    for spec in RIG:
+        r = real[spec.name]
+        m, mr = cam2ego(spec), np.asarray(r['cam2ego'])
+        assert np.linalg.norm(m[:3, 3] - mr[:3, 3]) < 0.1
+        cos = np.clip(np.trace(m[:3, :3].T @ mr[:3, :3]) / 2 - 0.5, -1, 1)
+        assert math.degrees(math.acos(cos)) < 3.0  # rotation within 3 degrees
+        k = cam2img(spec, (900, 1600))
+        np.testing.assert_allclose(k, np.asarray(r['cam2img'])[:3, :3], rtol=0.02, atol=15)
