@@ -6,14 +6,14 @@ temporal = True
 inputs = dict(img_prefix='samples/{cam}', min_depth=0.5, max_depth=60.0, carve_beyond_max_depth=True,
               min_conf=0.0)
 depth_edges = dict(rel_threshold=0.1, apply_to='dynamic')
-conf_filter = dict(enabled=True, band_abs=0.4, band_rel=0.04, grazing_max_rel=0.25, pass_ratio=1.0, min_points=4,
+conf_filter = dict(enabled=True, band_abs=0.4, band_rel=0.04, grazing_max_rel=0.25, pass_ratio=1.0,
+                   class_pass_ratio=dict(traffic_cone=10.0, barrier=3.0), min_points=4,
                    dynamic_rays_carve=True)
 dynamic = dict(enabled=True,
                classes=('bicycle', 'bus', 'car', 'construction_vehicle', 'motorcycle', 'pedestrian',
                         'trailer', 'truck'),
-               erode_px=1, ray_evidence=True, ray_stride=2, min_points=3)
-voting = dict(class_weights=dict(barrier=2.0, bicycle=3.0, motorcycle=3.0, pedestrian=3.0, traffic_cone=3.0,
-                                 car=1.5, bus=1.5, construction_vehicle=1.5, trailer=1.5, truck=1.5),
-              min_points=1)
+               erode_px=1, ray_evidence=False, pass_ratio=3.0, ray_stride=2, min_points=2)
+voting = dict(priority=('pedestrian', 'bicycle', 'motorcycle', 'traffic_cone', 'barrier'),
+              priority_min_share=0.2, class_weights=dict(), min_points=1)
 visibility = dict(enabled=True)
 mask_lidar = 'camera'

@@ -49,3 +49,17 @@ def test_bad_input():
         class_histogram(np.array([0]), np.array([17]), 1)
     with pytest.raises(ValueError):
         vote(np.zeros((3, 17), int), np.zeros(17))
+
+
+def test_priority_rule_on_hand_made_cloud():
+    ped = CLASS_TO_ID['pedestrian']
+    # voxel 0: 8 road + 2 cone (20 %); voxel 1: 9 road + 1 cone (10 %); voxel 2: 6 wall, 2 ped, 2 cone
+    flat = np.array([0] * 10 + [1] * 10 + [2] * 10)
+    lab = np.array([ROAD] * 8 + [CONE] * 2 + [ROAD] * 9 + [CONE] + [WALL] * 6 + [ped] * 2 + [CONE] * 2)
+    hist = class_histogram(flat, lab, 3)
+    out = vote(hist, priority=[ped, CONE], min_share=0.2)
+    assert out.tolist() == [CONE, ROAD, ped]      # share reached / not reached / first in priority order
+    assert vote(hist, priority=[CONE, ped], min_share=0.2).tolist() == [CONE, ROAD, CONE]
+    assert vote(hist).tolist() == [ROAD, ROAD, WALL]  # no priority: plain majority
+    with pytest.raises(ValueError):
+        vote(hist, priority=[17])

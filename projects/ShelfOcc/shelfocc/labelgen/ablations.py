@@ -20,7 +20,7 @@ VARIANTS = {
     'naive': ('naive: per frame, no filter, plain majority', {
         'temporal': False, 'depth_edges': {'apply_to': 'none'}, 'conf_filter': {'enabled': False},
         'dynamic': {'enabled': False},
-        'voting': {'class_weights': {c: 1.0 for c in VotingConfig().class_weights}}}),
+        'voting': {'priority': (), 'class_weights': {c: 1.0 for c in VotingConfig().class_weights}}}),
 }
 
 

@@ -55,6 +55,9 @@ class ConfFilterConfig:
     grazing_max_rel: float = 0.25
     #: Keep points in voxels with ``passes <= pass_ratio * hits`` (1.0 is the paper's literal rule).
     pass_ratio: float = 1.0
+    #: Per-class factors on ``pass_ratio`` (others 1): thin or small objects (a cone, a pole) fill
+    #: a fraction of their voxel, so rays that graze past them pass their voxel without ending there.
+    class_pass_ratio: dict = field(default_factory=lambda: {'traffic_cone': 10.0, 'barrier': 3.0})
     #: Voxels with fewer surviving static points are pruned.
     min_points: int = 4
     #: Rays of dynamic-class pixels carve free space for the static map (their ends are not hits).
@@ -70,27 +73,32 @@ class DynamicConfig:
     #: Drop dynamic-class pixels within this many pixels of a different label (label bleeding).
     erode_px: int = 1
     #: Use the frame's own rays: drop dynamic points in voxels the frame's rays pass through more
-    #: often than they end there (same band as the static filter).
-    ray_evidence: bool = True
+    #: than ``pass_ratio`` times as often as they end there (same bands as the static filter).
+    #: Off by default: on the synthetic sequence it removes few flying points but many true
+    #: object-border voxels, which the objects only partly fill (see README, "Dynamic points").
+    ray_evidence: bool = False
+    #: Keep dynamic points in voxels with ``passes <= pass_ratio * hits`` of the frame's rays
+    #: (bands as in ``conf_filter``); above 1 since object borders only partly fill their voxels.
+    pass_ratio: float = 3.0
     #: Subsample the frame's rays by this stride per image axis for the ray evidence.
     ray_stride: int = 2
     #: Voxels with fewer dynamic points of one frame are dropped.
-    min_points: int = 3
+    min_points: int = 2
 
 
 @dataclass
 class VotingConfig:
-    """Step 6: per-voxel majority vote with minority-class priority.
+    """Step 6: per-voxel majority vote with minority-class priority (rule in core/voting.py).
 
-    The winner of a voxel is ``argmax_c (count_c * weight_c)``; ties go to the higher weight, then
-    the lower class id. Weights above 1 give rare, small classes priority over the bulk classes
-    that surround them (a cone on the road, a pole in a wall). A voxel needs ``min_points`` points.
+    The first class of ``priority`` holding at least ``priority_min_share`` of a voxel's points
+    wins; otherwise the weighted majority ``argmax_c (count_c * weight_c)`` does (ties: larger
+    weight, then lower id). A voxel needs ``min_points`` points.
     """
-    #: Per-class weights by name; classes not listed weigh 1.
-    class_weights: dict = field(default_factory=lambda: {
-        'barrier': 2.0, 'bicycle': 3.0, 'motorcycle': 3.0, 'pedestrian': 3.0, 'traffic_cone': 3.0,
-        'car': 1.5, 'bus': 1.5, 'construction_vehicle': 1.5, 'trailer': 1.5, 'truck': 1.5,
-        'others': 1.0, 'manmade': 1.0})
+    #: Minority classes, highest priority first.
+    priority: tuple = ('pedestrian', 'bicycle', 'motorcycle', 'traffic_cone', 'barrier')
+    priority_min_share: float = 0.2
+    #: Per-class weights of the majority step by name; classes not listed weigh 1.
+    class_weights: dict = field(default_factory=dict)
     min_points: int = 1
 
 
@@ -119,14 +127,18 @@ class EngineConfig:
     mask_lidar: str = 'camera'
 
     def validate(self) -> 'EngineConfig':
-        unknown = set(self.dynamic.classes) - set(OCC3D_CLASSES[:17])
-        if unknown:
-            raise ValueError(f'dynamic.classes: unknown classes {sorted(unknown)}')
-        unknown = set(self.voting.class_weights) - set(OCC3D_CLASSES[:17])
-        if unknown:
-            raise ValueError(f'voting.class_weights: unknown classes {sorted(unknown)}')
-        if any(w <= 0 for w in self.voting.class_weights.values()):
-            raise ValueError('voting.class_weights must be positive')
+        for key, names in (('dynamic.classes', self.dynamic.classes), ('voting.priority', self.voting.priority)):
+            unknown = set(names) - set(OCC3D_CLASSES[:17])
+            if unknown:
+                raise ValueError(f'{key}: unknown classes {sorted(unknown)}')
+        self.voting.priority = tuple(self.voting.priority)
+        for key, table in (('voting.class_weights', self.voting.class_weights),
+                           ('conf_filter.class_pass_ratio', self.conf_filter.class_pass_ratio)):
+            unknown = set(table) - set(OCC3D_CLASSES[:17])
+            if unknown:
+                raise ValueError(f'{key}: unknown classes {sorted(unknown)}')
+            if any(not w > 0 for w in table.values()):
+                raise ValueError(f'{key}: values must be positive')
         if self.depth_edges.apply_to not in ('all', 'dynamic', 'none'):
             raise ValueError(f'depth_edges.apply_to must be all|dynamic|none, got {self.depth_edges.apply_to!r}')
         if self.mask_lidar not in ('camera', 'observed'):

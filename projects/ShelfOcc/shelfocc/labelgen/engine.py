@@ -28,7 +28,7 @@ import numba
 import numpy as np
 
 from ..core import fusion
-from ..core.classes import FREE, IGNORE, class_mask
+from ..core.classes import FREE, IGNORE, class_ids, class_mask
 from ..core.geometry import scale_intrinsics, transform_points, unproject_depth
 from ..core.grid import VoxelGrid, covering_grid
 from ..core.raycast import camera_visibility, count_ray_traversals
@@ -77,6 +77,8 @@ class LabelEngine:
             lut[:18] = class_mask(cfg.dynamic.classes)
         self.dyn_lut = lut
         self.weights = weight_vector(cfg.voting.class_weights)
+        self.priority = class_ids(cfg.voting.priority)
+        self.pass_ratio = (cfg.conf_filter.pass_ratio * weight_vector(cfg.conf_filter.class_pass_ratio)).astype(np.float32)
 
     # ------------------------------------------------------------------ loading
     def load_view(self, frame: Frame, cam) -> ViewPoints:
@@ -121,7 +123,7 @@ class LabelEngine:
             carve, cpix = np.zeros((0, 3), np.float32), np.zeros(0, np.int64)
         labels = sem.reshape(-1)[pix]
         cf = self.cfg.conf_filter
-        if cf.enabled and cf.grazing_max_rel > 0:
+        if (cf.enabled or self.cfg.dynamic.ray_evidence) and cf.grazing_max_rel > 0:
             band = fusion.grazing_band(depth, cam2img, self.grid.voxel_size, cf.grazing_max_rel).reshape(-1)[pix]
         else:
             band = np.zeros(len(pix), np.float32)
@@ -173,12 +175,11 @@ class LabelEngine:
                                             band_rel=cf.band_rel, ray_band=np.concatenate(bands))
         stats['ray_count_s'] = round(time.perf_counter() - t0, 3)
         stats['rays'] = int(sum(len(e) for e in ends))
-        confirmed = fusion.confirmed_voxels(passes, hits, cf.pass_ratio).reshape(-1)
-        del passes, hits
         flat = fusion.flat_voxel_index(points, ggrid)
         inside = flat >= 0
         flat[~inside] = 0
-        keep = inside & confirmed[flat]
+        passes, hits = passes.reshape(-1)[flat], hits.reshape(-1)[flat]
+        keep = inside & (hits > 0) & (passes <= self.pass_ratio[labels] * hits)
         dense = fusion.dense_voxel_mask(flat[keep], ggrid.num_voxels, cf.min_points)
         keep &= dense[flat]
         stats['static_kept'] = int(keep.sum())
@@ -203,18 +204,19 @@ class LabelEngine:
         if dc.ray_evidence:
             origins = np.stack([fusion_transform(global2ego, v.origin[None].astype(np.float32))[0]
                                 for v in fviews]).astype(np.float64)
-            ends, ids, hit = [], [], []
+            ends, ids, hit, bands = [], [], [], []
             for i, v in enumerate(fviews):
                 e = np.concatenate([v.points[v.strided], v.carve[v.carve_strided]])
                 ends.append(fusion_transform(global2ego, e))
                 ids.append(np.full(len(e), i, np.int32))
-                hit.append(np.concatenate([np.ones(int(v.strided.sum()), bool),
-                                           np.zeros(int(v.carve_strided.sum()), bool)]))
+                n_c = int(v.carve_strided.sum())
+                hit.append(np.concatenate([np.ones(int(v.strided.sum()), bool), np.zeros(n_c, bool)]))
+                bands.append(np.concatenate([v.band[v.strided], np.zeros(n_c, np.float32)]))
             cf = self.cfg.conf_filter
             passes, hits = count_ray_traversals(origins, np.concatenate(ids), np.concatenate(ends), grid,
                                                 end_is_hit=np.concatenate(hit), band_abs=cf.band_abs,
-                                                band_rel=cf.band_rel)
-            confirmed = fusion.confirmed_voxels(passes, hits, cf.pass_ratio).reshape(-1)
+                                                band_rel=cf.band_rel, ray_band=np.concatenate(bands))
+            confirmed = fusion.confirmed_voxels(passes, hits, dc.pass_ratio).reshape(-1)
             # a dynamic voxel hit by no strided ray has no evidence either way: keep it
             no_evidence = (hits.reshape(-1) == 0) & (passes.reshape(-1) == 0)
             keep = keep & (confirmed[flat] | no_evidence[flat])
@@ -260,7 +262,8 @@ class LabelEngine:
         grid = self.grid
         dpts, dlab, observed = self.dynamic_points(frame, fviews, global2ego)
         fusion.bin_points(dpts, dlab, global2ego, grid, hist=hist)
-        sem = vote(hist, self.weights, self.cfg.voting.min_points).reshape(grid.shape)
+        vc = self.cfg.voting
+        sem = vote(hist, self.weights, vc.min_points, self.priority, vc.priority_min_share).reshape(grid.shape)
         occupied = sem != FREE
         t1 = time.perf_counter()
         if self.cfg.visibility.enabled:
