@@ -17,7 +17,7 @@ setup-light:
 setup-full: setup-light
 	@$(PYTHON) -c "import torch" 2>/dev/null || $(PIP) install -q "$(TORCH_SPEC)" "numpy<2"
 	@$(PYTHON) -c "import mmcv.ops" 2>/dev/null || bash tools/install_mmcv.sh "$(WHEELS)"
-	$(PIP) install -q $(FIND_LINKS) "numpy<2" -e ".[mm,tests]"
+	$(PIP) install -q $(FIND_LINKS) "numpy<2" -e ".[mm,tests,labelgen]"
 
 demo: setup-light
 	$(PYTHON) tools/demo.py --out-dir $(DEMO_DIR)

@@ -2,6 +2,7 @@
 
 ``pip install -e .``        label generation (numpy, numba, OpenCV)
 ``pip install -e .[mm]``    + the mmdetection3d plugin stack (torch, mmengine, mmcv, mmdet, mmdet3d)
+``pip install -e .[labelgen]`` + the foundation-model stages and orchestration (transformers, ray, nuscenes-devkit)
 """
 import os
 
@@ -38,6 +39,7 @@ setup(
     extras_require={
         'mm': read_requirements('mminstall.txt'),
         'tests': read_requirements('tests.txt'),
+        'labelgen': read_requirements('labelgen.txt'),
     },
     zip_safe=False,
 )
