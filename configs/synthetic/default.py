@@ -20,6 +20,7 @@ ground_profile = (
     ('left', 6.0, 7.5, 'terrain', 0.0),
     ('left', 7.5, 10.5, 'sidewalk', 0.15),
     ('left', 10.5, 14.0, 'terrain', 0.0),
+    ('left', 14.0, 16.0, 'other_flat', 0.0),
 )
 building_spacing = 14.0
 tree_spacing = 9.0

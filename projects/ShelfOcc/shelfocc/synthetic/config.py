@@ -20,6 +20,7 @@ DEFAULT_PROFILE = (
     ('left', 6.0, 7.5, 'terrain', 0.0),
     ('left', 7.5, 10.5, 'sidewalk', 0.15),
     ('left', 10.5, 14.0, 'terrain', 0.0),
+    ('left', 14.0, 16.0, 'other_flat', 0.0),
 )
 
 
@@ -112,11 +113,11 @@ class SyntheticConfig:
     num_pedestrians: int = 10
     """Walking pedestrians on the sidewalks."""
     with_bus: bool = True
-    """Add an oncoming bus and a parked truck."""
+    """Add an oncoming bus and a parked truck with a trailer."""
     with_bicycle: bool = True
-    """Add a cyclist on the right road edge."""
+    """Add a cyclist on the right road edge and an oncoming motorcycle."""
     with_works: bool = True
-    """Add a road-works zone (barriers and traffic cones) on the left road edge."""
+    """Add a road-works zone (barriers, traffic cones, a construction vehicle) on the left road edge."""
     lidar_beams: int = 32
     """Simulated LiDAR beams (elevations from -30.67 to 10.67 degrees, HDL-32E-like)."""
     lidar_azimuths: int = 1800

@@ -3,9 +3,9 @@
 Everything is placed in road coordinates ``(s, d)`` (see :mod:`.road`) and converted to global
 primitive rows (:mod:`.primitives`). Static solids: buildings (manmade boxes), trees (cylinder
 trunk + ellipsoid crown), bushes, poles with lamp arms or signs, a fence, trash bins (others),
-parked cars and a parked truck, a road-works zone (barriers, traffic cones). Agents move along
-the road at constant speed: cars in the ego lane and oncoming, a bus, a cyclist, pedestrians on
-the sidewalks. The ego drives in its lane at ``ego_speed``; its pose is a yaw-only rigid
+parked cars, a parked truck with a trailer, a road-works zone (barriers, traffic cones, a
+construction vehicle). Agents move along the road at constant speed: cars in the ego lane and
+oncoming, a bus, a motorcycle, a cyclist, pedestrians on the sidewalks. The ego drives in its lane at ``ego_speed``; its pose is a yaw-only rigid
 transform (flat world), so the ego frame's ground is ``z = 0``.
 
 Thin parts are at least 0.2 m thick (pole radius 0.15 m): the voxel sub-sample lattice
@@ -77,7 +77,25 @@ def _car_rows(kind, x, y, z0, yaw, size, color):
         rows.append(make_prim(CYL, C['pedestrian'], (x, y, z0 + body / 2), (r, r, body / 2), yaw, color))
         rows.append(make_prim(ELL, C['pedestrian'], (x, y, z0 + body + 0.13), (0.14, 0.14, 0.14), yaw,
                               (0.8, 0.65, 0.55)))
-    elif kind == 'bicycle':
+    elif kind == 'trailer':
+        rows.append(make_prim(BOX, C['trailer'], (x, y, z0 + 0.5 + (height - 0.5) / 2),
+                              (length / 2, width / 2, (height - 0.5) / 2), yaw, color, TEX_PLAIN))
+    elif kind == 'construction_vehicle':
+        cls = C['construction_vehicle']
+        rows.append(make_prim(BOX, cls, (x, y, z0 + 1.0), (length / 2, width / 2, 1.0), yaw, color, TEX_PLAIN))
+        rows.append(make_prim(BOX, cls, (x - 0.2 * length * c, y - 0.2 * length * s, z0 + 2.6),
+                              (0.25 * length, width / 2 - 0.2, 0.6), yaw, color, TEX_CAR))
+        off = 0.5 * length + 0.8
+        rows.append(make_prim(BOX, cls, (x + off * c, y + off * s, z0 + 2.2), (1.2, 0.2, 0.2), yaw,
+                              (0.3, 0.3, 0.3)))
+    elif kind in ('bicycle', 'motorcycle'):
+        if kind == 'motorcycle':
+            rows.append(make_prim(BOX, C['motorcycle'], (x, y, z0 + 0.55), (length / 2, 0.3, 0.45), yaw,
+                                  (0.1, 0.1, 0.12)))
+            rows.append(make_prim(CYL, C['motorcycle'], (x - 0.15 * c, y - 0.15 * s, z0 + 1.3),
+                                  (0.24, 0.24, 0.35), yaw, color))
+            return rows
+
         rows.append(make_prim(BOX, C['bicycle'], (x, y, z0 + 0.5), (length / 2, 0.2, 0.5), yaw, (0.15, 0.15, 0.2)))
         rows.append(make_prim(CYL, C['bicycle'], (x - 0.1 * c, y - 0.1 * s, z0 + 1.35), (0.22, 0.22, 0.35),
                               yaw, color))
@@ -153,11 +171,7 @@ class SyntheticScene:
     # ----------------------------------------------------------------------------- static solids
     def _place_static(self):
         cfg, rng = self.cfg, self.rng
-        for side in (-1.0, 1.0):
-            self._place_buildings(side)
-            self._place_vegetation(side)
-            self._place_poles(side)
-            self._place_parked(side)
+        # large road-side items first, so parked cars and street furniture keep clear of them
         if cfg.with_works:
             self._place_works()
         if cfg.with_bus:
@@ -166,6 +180,14 @@ class SyntheticScene:
             x, y, h = road_pose(self.road, s, d)
             if self._free(x, y, 4.5):
                 self._add(_car_rows('truck', x, y, 0.0, h, (8.5, 2.5, 3.6), (0.2, 0.3, 0.6)), x, y, 4.5)
+                x, y, h = road_pose(self.road, s - 8.5, d)
+                if self._free(x, y, 3.6):
+                    self._add(_car_rows('trailer', x, y, 0.0, h, (6.5, 2.5, 3.4), (0.75, 0.75, 0.7)), x, y, 3.6)
+        for side in (-1.0, 1.0):
+            self._place_buildings(side)
+            self._place_vegetation(side)
+            self._place_poles(side)
+            self._place_parked(side)
         # a fence behind the right terrain strip, wherever no building stands
         side = -1.0
         d = -(self.edge[side] + 0.3)
@@ -274,6 +296,10 @@ class SyntheticScene:
             self._rows.append(make_prim(BOX, C['barrier'], (x, y, 0.45), (1.0, 0.2, 0.45), h, (0.9, 0.9, 0.88),
                                         TEX_STRIPES))
             self._discs.append((x, y, 1.0))
+        x, y, h = road_pose(self.road, s0 + 2.1 * 6 + 4.0, side * (self.road_hw - 1.4))
+        if self._free(x, y, 2.8):
+            self._add(_car_rows('construction_vehicle', x, y, 0.0, h, (4.5, 2.4, 3.2), (0.95, 0.75, 0.1)),
+                      x, y, 2.8)
         for k in range(6):
             x, y, _ = road_pose(self.road, s0 - 3.0 - 2.5 * k, d + side * 0.3 * (k % 2))
             self._rows.append(make_prim(CYL, C['traffic_cone'], (x, y, 0.35), (0.16, 0.16, 0.35), 0.0,
@@ -304,6 +330,8 @@ class SyntheticScene:
         if cfg.with_bicycle:
             agents.append(Agent('bicycle', cfg.ego_start_s + 25.0, lane - 1.6, 4.0, (1.75, 0.6, 1.7),
                                 (0.7, 0.2, 0.2)))
+            agents.append(Agent('motorcycle', cfg.ego_start_s + 0.5 * (v + 9.0) * T + 5.0, -lane + 0.8, -9.0,
+                                (2.1, 0.8, 1.6), (0.2, 0.2, 0.6)))
         walk = [(side, lo, hi) for side in (-1.0, 1.0) for lo, hi, _ in self.sidewalk[side]]
         for k in range(cfg.num_pedestrians if walk else 0):
             side, lo, hi = walk[k % len(walk)]
