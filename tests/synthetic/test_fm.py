@@ -166,3 +166,17 @@ def test_deterministic_per_seed():
     for x, y in zip(a, b):
         np.testing.assert_array_equal(x, y)
     assert not np.array_equal(a[0], c[0])
+
+
+def test_flying_pixels_towards_the_bogus_sky():
+    d = np.full((40, 60), 20.0, np.float32)
+    d[:20] = 0.0  # sky above an object at 20 m
+    cfg = only(flying_px=2, sky_depth_range=(500.0, 500.0))
+    ds, _, draws = corrupt_depth(d, cfg, np.random.default_rng(9))
+    border = np.zeros_like(d, bool)
+    border[20:22] = True  # object rows within 2 px of the sky
+    np.testing.assert_array_equal(draws['flying_mask'], border)
+    assert (ds[border] > 20.0).all() and (ds[border] < 550.0).all() and (ds[border] > 100).mean() > 0.5
+    # without the bogus sky depth the same border stays put
+    ds0, _, draws0 = corrupt_depth(d, only(flying_px=2), np.random.default_rng(9))
+    assert not draws0['flying_mask'].any() and (ds0[d > 0] == 20.0).all()

@@ -39,7 +39,8 @@ class FMConfig:
     """Correlation length (Gaussian blur sigma, map pixels) of the relative depth noise."""
     flying_px: int = 2
     """Half-width (map pixels) of the band around depth discontinuities whose depths are blended
-    between the fore- and background depth (flying pixels); 0 disables."""
+    between the fore- and background depth (flying pixels; against the sky too when
+    ``sky_depth_range`` is set); 0 disables."""
     edge_ratio: float = 1.25
     """A pixel is at a depth discontinuity when max/min depth in its window exceeds this ratio."""
     outlier_frac: float = 0.005

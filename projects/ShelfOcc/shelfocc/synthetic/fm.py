@@ -1,7 +1,8 @@
 """A simulated foundation model: corrupt perfect depth and semantic maps the way real models err.
 
-Depth (in this order): per-image scale bias, spatially correlated multiplicative noise, flying
-pixels at depth discontinuities, outliers, a large bogus depth on the sky. Semantics: missed small
+Depth (in this order): per-image scale bias, spatially correlated multiplicative noise, a large
+bogus depth on the sky, flying pixels at depth discontinuities (object borders against the sky
+included when the sky has its bogus depth), outliers. Semantics: missed small
 objects, label bleeding of objects onto the background, confusion of similar classes in blobs,
 spurious manmade/vegetation blobs in the sky next to structures, which :func:`simulate_fm` also
 gives the depth of that structure. Parameters: :class:`~.config.FMConfig`.
@@ -66,22 +67,28 @@ def corrupt_depth(depth: np.ndarray, cfg: FMConfig, rng: np.random.Generator):
         field = smooth_field(rng, hw, cfg.noise_corr_px)
         out = out * np.clip(1.0 + cfg.rel_noise * field, 0.5, 1.5)
         conf -= np.clip(0.2 * np.abs(field), 0, 0.3).astype(np.float32)
-    flying = np.zeros(hw, dtype=bool)
-    if cfg.flying_px > 0:
-        k = np.ones((2 * cfg.flying_px + 1,) * 2, np.uint8)
-        far = cv2.dilate(np.where(valid, depth, 0).astype(np.float32), k)
-        near = cv2.erode(np.where(valid, depth, 1e9).astype(np.float32), k)
-        flying = valid & (near < 1e8) & (far > cfg.edge_ratio * near)
-        a = rng.uniform(0, 1, size=int(flying.sum())).astype(np.float32)
-        out[flying] = scale * (a * near[flying] + (1 - a) * far[flying])
-        conf[flying] *= 0.4
     sky = ~valid
     sky_depth = 0.0
+    sky_fill = np.zeros(hw, dtype=np.float32)
     if cfg.sky_depth_range is not None and sky.any():
         lo, hi = cfg.sky_depth_range
         sky_depth = float(rng.uniform(lo, hi))
         f = smooth_field(rng, hw, 20.0)
-        out[sky] = sky_depth * np.clip(1.0 + 0.1 * f[sky], 0.5, 1.5)
+        sky_fill[sky] = sky_depth * np.clip(1.0 + 0.1 * f[sky], 0.5, 1.5)
+    flying = np.zeros(hw, dtype=bool)
+    if cfg.flying_px > 0:
+        # blend across discontinuities of the predicted scene: with a bogus sky depth, object
+        # borders against the sky fly towards it too (streaks behind crowns and roofs)
+        ref = np.where(valid, depth * scale, sky_fill).astype(np.float32)
+        k = np.ones((2 * cfg.flying_px + 1,) * 2, np.uint8)
+        far = cv2.dilate(ref, k)
+        near = cv2.erode(np.where(ref > 0, ref, 1e9).astype(np.float32), k)
+        flying = valid & (near < 1e8) & (far > cfg.edge_ratio * near)
+        a = rng.uniform(0, 1, size=int(flying.sum())).astype(np.float32)
+        out[flying] = a * near[flying] + (1 - a) * far[flying]
+        conf[flying] *= 0.4
+    if sky_depth > 0:
+        out[sky] = sky_fill[sky]
         conf[sky] = 0.1
     outliers = np.zeros(hw, dtype=bool)
     if cfg.outlier_frac > 0 and valid.any():

@@ -23,7 +23,9 @@ logger = logging.getLogger(__name__)
 FM_OFF = FMConfig(scale_sigma=0.0, rel_noise=0.0, flying_px=0, outlier_frac=0.0, sky_depth_range=None,
                   sky_label_frac=0.0, bleed_px=0, confusion_frac=0.0, small_object_px=0, small_object_drop=0.0)
 _D = FMConfig()
-#: name -> the FMConfig fields switched on (at their default strength) on top of ``FM_OFF``.
+#: name -> the FMConfig fields switched on (at their default strength) on top of ``FM_OFF``. The
+#: bogus sky depth alone cannot change labels of an engine that drops 255 pixels (as ours does):
+#: it acts through the flying pixels at sky borders, so it is measured as ``flying+sky_depth``.
 VARIANTS = {
     'off': {},
     'scale': dict(scale_sigma=_D.scale_sigma),
@@ -32,7 +34,7 @@ VARIANTS = {
     'outliers': dict(outlier_frac=_D.outlier_frac),
     'sky_labels': dict(sky_label_frac=_D.sky_label_frac),
     'bleed': dict(bleed_px=_D.bleed_px),
-    'bleed+sky_depth': dict(bleed_px=_D.bleed_px, sky_depth_range=_D.sky_depth_range),
+    'flying+sky_depth': dict(flying_px=_D.flying_px, sky_depth_range=_D.sky_depth_range),
     'confusion': dict(confusion_frac=_D.confusion_frac),
     'small_objects': dict(small_object_px=_D.small_object_px, small_object_drop=_D.small_object_drop),
     'all': dataclasses.asdict(_D),
