@@ -41,18 +41,22 @@ def main():
     p.add_argument('--cases', nargs='+', default=['10x225x400', '20x225x400', '40x225x400', '40x450x800'],
                    help='FRAMESxHxW of the depth/semantic maps')
     p.add_argument('--threads', type=int, default=None, help='NUMBA_NUM_THREADS for the label run')
+    p.add_argument('--no-octomap', action='store_true', help='skip the OctoMap comparison')
     args = p.parse_args()
     env = dict(os.environ)
     if args.threads:
         env['NUMBA_NUM_THREADS'] = str(args.threads)
     print(f'cpus: {os.cpu_count()}  threads: {env.get("NUMBA_NUM_THREADS", "all")}')
-    print(f'{"frames":>6} {"map":>9} {"rays (M)":>9} {"seconds":>8} {"peak RSS (GiB)":>15}')
+    print(f'{"frames":>6} {"map":>9} {"rays (M)":>9} {"seconds":>8} {"peak RSS (GiB)":>15} {"OctoMap static (s)":>18}')
     for case in args.cases:
         frames, h, w = (int(v) for v in case.split('x'))
         seq = os.path.join(args.work_dir, f'seq_{frames}_{h}x{w}')
+        os.makedirs(args.work_dir, exist_ok=True)
+        cfg = os.path.join(args.work_dir, f'synthetic_{frames}_{h}x{w}.py')
+        with open(cfg, 'w') as f:
+            f.write(f'num_frames = {frames}\nmap_hw = ({h}, {w})\nimage_hw = ({2 * h}, {2 * w})\n')
         subprocess.run([sys.executable, os.path.join(REPO, 'tools', 'make_synthetic.py'), '--out-dir', seq,
-                        '--frames', str(frames), '--map-hw', str(h), str(w), '--image-hw', str(2 * h), str(2 * w),
-                        '--quiet'], check=True, stdout=subprocess.DEVNULL)
+                        '--config', cfg, '--quiet'], check=True, stdout=subprocess.DEVNULL)
         out = os.path.join(args.work_dir, f'labels_{frames}_{h}x{w}')
         cmd = [sys.executable, os.path.join(REPO, 'tools', 'create_shelfocc_labels.py'), '--data-root', seq,
                '--info-file', os.path.join(seq, 'infos', 'shelfocc_synthetic_infos.pkl'),
@@ -63,7 +67,47 @@ def main():
         shutil.rmtree(out, ignore_errors=True)
         secs, peak = run(cmd, env)
         rays = frames * 6 * h * w / 1e6
-        print(f'{frames:>6} {h:>4}x{w:<4} {rays:>9.1f} {secs:>8.2f} {peak / 2**20:>15.2f}', flush=True)
+        octo = '' if args.no_octomap else octomap_seconds(seq, out)
+        print(f'{frames:>6} {h:>4}x{w:<4} {rays:>9.1f} {secs:>8.2f} {peak / 2**20:>15.2f} {octo:>18}', flush=True)
+
+
+def octomap_seconds(seq, out):
+    """Seconds OctoMap's insertPointCloud would need for the run's static rays (pyoctomap).
+
+    Inserts the static rays of the first frame's cameras, one scan per camera, into an OcTree of the
+    same resolution and extrapolates its rate to all static rays of the sequence.
+    """
+    try:
+        import pyoctomap
+    except ImportError:
+        return 'n/a (no pyoctomap)'
+    import json
+
+    import numpy as np
+
+    from shelfocc.labelgen.config import build_config
+    from shelfocc.labelgen.engine import LabelEngine
+    from shelfocc.labelgen.infos import group_scenes, load_infos
+    _, infos = load_infos(os.path.join(seq, 'infos', 'shelfocc_synthetic_infos.pkl'))
+    scenes = group_scenes(infos, seq)
+    engine = LabelEngine(build_config(), os.path.join(seq, 'depth', 'sim'), os.path.join(seq, 'semantics', 'sim'))
+    frame = next(iter(scenes.values()))[0]
+    n = 0
+    secs = 0.0
+    tree = pyoctomap.OcTree(0.4)
+    for cam in frame.cameras:
+        v = engine.load_view(frame, cam)
+        pts = v.points[~v.dynamic].astype(np.float64)
+        t0 = time.perf_counter()
+        tree.insertPointCloud(pts, v.origin, max_range=-1.0, lazy_eval=False, discretize=False)
+        secs += time.perf_counter() - t0
+        n += len(pts)
+    total = 0
+    for name in scenes:
+        with open(os.path.join(out, 'status', f'{name}.json')) as f:
+            total += next(iter(json.load(f)['frame_stats'].values()))['static_points']
+    return f'{total / (n / secs):.1f}'
+
 
 
 if __name__ == '__main__':
