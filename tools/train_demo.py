@@ -22,7 +22,7 @@ import sys
 import time
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-TINY = os.path.join(REPO, 'configs', 'shelfocc', 'lss-c2h_r18-tiny_1xb1-8e_shelfocc-synth_synth.py')
+TINY = os.path.join(REPO, 'configs', 'shelfocc', 'lss-c2h_r18-tiny_1xb1-16e_shelfocc-synth_synth.py')
 
 
 def parse_args(argv=None):
@@ -147,9 +147,15 @@ def main(argv=None):
     row('geometric IoU', lambda r: r['occ3d']['geo_iou'])
     row('mRayIoU (17)', lambda r: r['rayiou']['mrayiou'])
     row('mRayIoU (15)', lambda r: r['rayiou']['mrayiou_15'])
+
+    def at(scores, th):
+        for key in (th, f'{th:g}', str(th)):
+            if key in scores:
+                return scores[key]
+        return None
+
     for th in (1.0, 2.0, 4.0):
-        row(f'RayIoU@{th:g} (17)', lambda r, th=th: r['rayiou']['rayiou'][str(th)]
-            if str(th) in r['rayiou']['rayiou'] else r['rayiou']['rayiou'].get(th))
+        row(f'RayIoU@{th:g} (17)', lambda r, th=th: at(r['rayiou']['rayiou'], th))
     for c in OCC3D_CLASSES[:17]:
         row(f'IoU {c}', lambda r, c=c: r['occ3d']['iou'][c])
     table = '\n'.join(lines)

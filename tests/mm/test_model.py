@@ -46,6 +46,14 @@ def test_head_shape_and_layout(plugin):
     head = ShelfOccChannelToHeightHead(8, grid_shape=(20, 20, 4), num_classes=3)
     out = head(torch.randn(2, 8, 10, 10))
     assert out.shape == (2, 20, 20, 4, 3)
+    # channel c of the last layer is height c // K, class c % K
+    head = ShelfOccChannelToHeightHead(8, grid_shape=(10, 10, 4), num_classes=3)
+    last = head.predicter[-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.copy_(torch.arange(12, dtype=torch.float32))
+    out = head(torch.randn(1, 8, 10, 10))
+    assert out[0, 3, 5, 2, 1].item() == 2 * 3 + 1
 
 
 def _model():
@@ -57,10 +65,11 @@ def _model():
         img_backbone=dict(type='mmdet.ResNet', depth=18, base_channels=8, out_indices=(2, 3)),
         img_neck=dict(type='mmdet.FPN', in_channels=[32, 64], out_channels=16, num_outs=2),
         view_transform=dict(type='ShelfOccLSSViewTransform', in_channels=16, out_channels=8,
-                            depth_bins=(1.0, 41.0, 2.0), bev_size=(50, 50)),
+                            depth_bins=(1.0, 41.0, 2.0), bev_size=(25, 25)),
         bev_encoder=dict(type='ShelfOccBEVEncoder', in_channels=8, out_channels=16,
                          mid_channels=(16, 16), num_blocks=(1, 1)),
-        occ_head=dict(type='ShelfOccChannelToHeightHead', in_channels=16, mid_channels=16),
+        occ_head=dict(type='ShelfOccChannelToHeightHead', in_channels=16, mid_channels=8,
+                      upsample_logits=True),
         losses=dict(ce=dict(type='ShelfOccCrossEntropyLoss'),
                     geo=dict(type='ShelfOccSceneClassAffinityLoss', mode='geo', loss_weight=0.5)))
     return MODELS.build(cfg)

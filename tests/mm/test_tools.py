@@ -9,7 +9,7 @@ import pytest
 pytest.importorskip('mmdet3d')
 
 REPO = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
-TINY = osp.join(REPO, 'configs', 'shelfocc', 'lss-c2h_r18-tiny_1xb1-8e_shelfocc-synth_synth.py')
+TINY = osp.join(REPO, 'configs', 'shelfocc', 'lss-c2h_r18-tiny_1xb1-16e_shelfocc-synth_synth.py')
 
 CFG = '''
 _base_ = [{tiny!r}]

@@ -41,7 +41,8 @@ class ShelfOccBEVEncoder(BaseModule):
                  init_cfg=None):
         super().__init__(init_cfg=init_cfg)
         c1, c2 = mid_channels
-        self.stage1 = nn.Sequential(_Block(in_channels, c1), *[_Block(c1, c1) for _ in range(num_blocks[0] - 1)])
+        self.stage1 = nn.Sequential(_Block(in_channels, c1),
+                                    *[_Block(c1, c1) for _ in range(num_blocks[0] - 1)])
         self.stage2 = nn.Sequential(_Block(c1, c2, 2), *[_Block(c2, c2) for _ in range(num_blocks[1] - 1)])
         self.fuse = nn.Sequential(nn.Conv2d(c1 + c2, out_channels, 3, 1, 1, bias=False),
                                   nn.BatchNorm2d(out_channels), nn.ReLU(inplace=True))

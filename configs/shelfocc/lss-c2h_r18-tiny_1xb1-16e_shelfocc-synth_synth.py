@@ -5,14 +5,18 @@
 _base_ = ['../_base_/datasets/shelfocc-synthetic.py', '../_base_/models/lss-c2h_r50-fpn.py',
           '../_base_/schedules/adamw-cosine_24e.py', '../_base_/default_runtime.py']
 
-max_epochs = 8
+max_epochs = 16
 model = dict(
     img_backbone=dict(depth=18, base_channels=16, out_indices=(2, 3), init_cfg=None),
     img_neck=dict(in_channels=[64, 128], out_channels=64),
     view_transform=dict(in_channels=64, out_channels=32, depth_bins=(1.0, 45.0, 1.0),
                         bev_size=(100, 100)),
     bev_encoder=dict(in_channels=32, out_channels=64, mid_channels=(32, 64), num_blocks=(1, 1)),
-    occ_head=dict(in_channels=64, mid_channels=32))
+    occ_head=dict(in_channels=64, mid_channels=32, upsample_logits=True),
+    # free is ~96% of the supervised voxels of the synthetic labels: weight it down, and the rare
+    # object classes up (roughly inverse square-root frequency, clipped)
+    losses=dict(ce=dict(class_weight=[2.0, 2.0, 3.0, 3.0, 2.0, 1.0, 1.0, 3.0, 2.0, 1.0, 2.0, 1.0,
+                                      1.0, 1.0, 1.0, 1.0, 1.0, 0.25])))
 
 optim_wrapper = dict(optimizer=dict(lr=2e-3, weight_decay=1e-2))
 param_scheduler = [
@@ -21,7 +25,7 @@ param_scheduler = [
          begin=0, end=max_epochs, convert_to_iter_based=True)]
 train_cfg = dict(max_epochs=max_epochs, val_interval=max_epochs)
 
-default_hooks = dict(logger=dict(interval=10), checkpoint=dict(interval=2, max_keep_ckpts=2))
+default_hooks = dict(logger=dict(interval=10), checkpoint=dict(interval=4, max_keep_ckpts=2))
 custom_hooks = [
     dict(type='ShelfOccBEVVisHook', num_samples=2, label_root='shelfocc/gts'),
     dict(type='ShelfOccLabelQualityHook', label_root='shelfocc/gts', gt_root='gts', split='val')]
