@@ -3,9 +3,9 @@
 
 Example::
 
-    python tools/test.py configs/shelfocc/lss-c2h_r18-tiny_1xb1-8e_shelfocc-synth_synth.py \
-        work_dirs/tiny/epoch_8.pth --out-dir work_dirs/tiny/pred
-    python tools/eval_labels.py --pred-root work_dirs/tiny/pred --gt-root work_dirs/synthetic/gts
+    python tools/test.py configs/shelfocc/lss-c2h_r18-tiny_1xb1-16e_shelfocc-synth_synth.py \
+        work_dirs/tiny/epoch_16.pth --out-dir work_dirs/tiny/pred
+    python tools/eval_labels.py --pred-root work_dirs/tiny/pred --gt-root work_dirs/demo/synthetic/gts
 """
 import argparse
 import os

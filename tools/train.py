@@ -3,7 +3,7 @@
 
 Example::
 
-    python tools/train.py configs/shelfocc/lss-c2h_r18-tiny_1xb1-8e_shelfocc-synth_synth.py \
+    python tools/train.py configs/shelfocc/lss-c2h_r18-tiny_1xb1-16e_shelfocc-synth_synth.py \
         --work-dir work_dirs/tiny [--resume] [--cfg-options train_cfg.max_epochs=2]
 """
 import argparse
