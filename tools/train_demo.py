@@ -86,13 +86,20 @@ def main(argv=None):
     t = time.perf_counter()
     print(f'[1/4] synthetic sequence and ShelfOcc labels -> {seq}', flush=True)
     cmd = [sys.executable, os.path.join(REPO, 'tools', 'make_synthetic.py'), '--out-dir', seq, '--quiet']
-    run(cmd + (['--overwrite'] if args.overwrite else []))
+    regenerated = args.overwrite
+    try:
+        run(cmd + (['--overwrite'] if args.overwrite else []))
+    except subprocess.CalledProcessError:
+        # e.g. a root made by an older generator config: make it again, and its labels
+        print('  the existing sequence does not match the generator config: regenerating', flush=True)
+        run(cmd + ['--overwrite'])
+        regenerated = True
     info_all = os.path.join(seq, 'infos', 'shelfocc_synthetic_infos.pkl')
     labels = os.path.join(seq, 'shelfocc')
     cmd = [sys.executable, os.path.join(REPO, 'tools', 'create_shelfocc_labels.py'), '--data-root', seq,
            '--info-file', info_all, '--depth-root', os.path.join(seq, 'depth', 'sim'),
            '--semantic-root', os.path.join(seq, 'semantics', 'sim'), '--out-dir', labels, '--quiet']
-    run(cmd + (['--overwrite'] if args.overwrite else []))
+    run(cmd + (['--overwrite'] if regenerated else []))
     times['data'] = time.perf_counter() - t
 
     cfg = Config.fromfile(args.config)
@@ -100,7 +107,7 @@ def main(argv=None):
     resume_at = args.resume_at or max(1, epochs // 2)
     root_opts = [f'{split}.dataset.data_root={seq}/' for split in
                  ('train_dataloader', 'val_dataloader', 'test_dataloader')]
-    if args.overwrite and os.path.isdir(work):
+    if (args.overwrite or regenerated) and os.path.isdir(work):
         import shutil
         shutil.rmtree(work)
     last = os.path.join(work, f'epoch_{epochs}.pth')
