@@ -51,7 +51,7 @@ def make_labels(rng, shape=(200, 200, 16)):
 def tiny_root(tmp_path_factory):
     import cv2
 
-    from shelfocc.io import save_labels
+    from shelfocc.io import save_depth, save_labels
     root = tmp_path_factory.mktemp('shelfocc_tiny')
     rng = np.random.default_rng(0)
     k = np.array([[60.0, 0, 40.0], [0, 60.0, 24.0], [0, 0, 1]])
@@ -70,6 +70,10 @@ def tiny_root(tmp_path_factory):
                 os.makedirs(root / 'samples' / cam, exist_ok=True)
                 img = rng.integers(0, 255, size=(*IMG_HW, 3), dtype=np.uint8)
                 cv2.imwrite(str(root / rel), img)
+                depth = np.full((IMG_HW[0] // 2, IMG_HW[1] // 2), 10.0, np.float32)
+                depth[15, 30] = 5.0               # one near pixel
+                depth[:2] = 0.0                   # invalid rows (sky)
+                save_depth(str(root / 'depth' / 'sim' / rel.replace('.jpg', '.npz')), depth)
                 cam_e2g = ego2global.copy()
                 cam_e2g[0, 3] += 0.05
                 images[cam] = dict(img_path=rel, cam2img=k.tolist(), cam2ego=_cam2ego_matrix(yaw),

@@ -99,3 +99,37 @@ def test_label_quality_hook(tiny_root, tmp_path, plugin):
     assert (tmp_path / 'label_quality_val.json').is_file()
     # unset roots: nothing happens
     ShelfOccLabelQualityHook().before_train(runner)
+
+
+def test_depth_targets(tiny_root, plugin):
+    """Depth pixels land in the feature cells of the augmented image; the nearest one wins."""
+    from mmdet3d.registry import DATASETS
+    ds = DATASETS.build(dict(
+        type='ShelfOccDataset', data_root=str(tiny_root), ann_file='infos/tiny_infos.pkl',
+        pipeline=[dict(type='LoadMultiViewImageFromFiles', to_float32=True, num_views=2),
+                  dict(type='ShelfOccImageAug', final_dim=(32, 64), test_mode=True),
+                  dict(type='LoadShelfOccDepth', depth_root='depth/sim', downsample=16),
+                  dict(type='PackShelfOccInputs')]))
+    d = ds[0]['data_samples'].gt_occ.gt_depth.numpy()
+    assert d.shape == (2, 2, 4)
+    # 48x80 image -> x0.8 -> 38x64, crop rows 6..38. Depth map 24x40: pixel (r, c) has its centre
+    # at image ((c + .5) * 2, (r + .5) * 2) -> augmented (0.8 u, 38/48 v - 6).
+    # the 5 m pixel (15, 30): u = 61 * 0.8 = 48.8 -> column 3; v = 31 * 38/48 - 6 = 18.5 -> row 1
+    expect = np.full((2, 4), 10.0)
+    expect[1, 3] = 5.0
+    assert np.allclose(d[0], expect) and np.allclose(d[1], expect)
+
+
+def test_depth_loss(plugin):
+    from mmdet3d.structures import Det3DDataSample
+    from mmengine.structures import BaseDataElement
+    from shelfocc.models import ShelfOccLSSViewTransform
+    model = MagicMock()
+    model.view_transform = ShelfOccLSSViewTransform(4, 2, depth_bins=(1.0, 5.0, 1.0))
+    model.depth_loss_weight = 2.0
+    from shelfocc.models.shelfocc_net import ShelfOccNet
+    probs = torch.softmax(torch.randn(1, 1, 4, 1, 2), dim=2)         # bins centred 1.5 .. 4.5
+    ds = Det3DDataSample()
+    ds.gt_occ = BaseDataElement(gt_depth=torch.tensor([[[3.2, 0.0]]]))  # bin 2; 0 = no target
+    got = ShelfOccNet.depth_loss(model, probs, [ds])
+    assert got.item() == pytest.approx(-2.0 * np.log(probs[0, 0, 2, 0, 0].item()), rel=1e-5)

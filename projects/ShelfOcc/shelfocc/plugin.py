@@ -9,7 +9,7 @@ mismatched stack fails here with one clear message rather than deep inside a reg
 Registered names (all in ``mmdet3d.registry``):
 
 * DATASETS: ``ShelfOccDataset``
-* TRANSFORMS: ``LoadShelfOccLabels``, ``ShelfOccVisibilityMask``, ``ShelfOccImageAug``,
+* TRANSFORMS: ``LoadShelfOccLabels``, ``LoadShelfOccDepth``, ``ShelfOccVisibilityMask``, ``ShelfOccImageAug``,
   ``PackShelfOccInputs``
 * MODELS: ``ShelfOccNet``, ``ShelfOccLSSViewTransform``, ``ShelfOccBEVEncoder``,
   ``ShelfOccChannelToHeightHead``, ``ShelfOccCrossEntropyLoss``, ``ShelfOccSceneClassAffinityLoss``,
@@ -44,7 +44,7 @@ def check_mm_versions() -> None:
 check_mm_versions()
 
 from . import datasets, engine, evaluation, models  # noqa: E402,F401  (registration)
-from .datasets import (LoadShelfOccLabels, PackShelfOccInputs, ShelfOccDataset,  # noqa: E402
+from .datasets import (LoadShelfOccDepth, LoadShelfOccLabels, PackShelfOccInputs, ShelfOccDataset,  # noqa: E402
                        ShelfOccImageAug, ShelfOccVisibilityMask)
 from .engine import (ShelfOccBEVVisHook, ShelfOccLabelQualityHook,  # noqa: E402
                      ShelfOccSavePredictionsHook)
@@ -54,7 +54,7 @@ from .models import (ShelfOccBEVEncoder, ShelfOccChannelToHeightHead,  # noqa: E
                      ShelfOccNet, ShelfOccSceneClassAffinityLoss)
 
 __all__ = [
-    'check_mm_versions', 'ShelfOccDataset', 'LoadShelfOccLabels', 'ShelfOccVisibilityMask',
+    'check_mm_versions', 'ShelfOccDataset', 'LoadShelfOccLabels', 'LoadShelfOccDepth', 'ShelfOccVisibilityMask',
     'ShelfOccImageAug', 'PackShelfOccInputs', 'ShelfOccNet', 'ShelfOccLSSViewTransform',
     'ShelfOccBEVEncoder', 'ShelfOccChannelToHeightHead', 'ShelfOccCrossEntropyLoss',
     'ShelfOccSceneClassAffinityLoss', 'ShelfOccLovaszLoss', 'OccupancyMetric', 'RayIoUMetric',

@@ -162,10 +162,12 @@ class ShelfOccDataset(Det3DDataset):
             rel = str(src['img_path'])
             if osp.dirname(rel):
                 img['img_path'] = osp.join(self.data_prefix.get('img', ''), rel)
+                img['img_rel_path'] = rel
             else:
                 cam_dir = self.data_prefix.get(cam, osp.join(self.data_prefix.get('img', ''),
                                                              'samples', cam))
                 img['img_path'] = osp.join(cam_dir, rel)
+                img['img_rel_path'] = osp.join('samples', cam, rel)
             k = self._matrix(info, src['cam2img'], (3, 3), f'images[{cam}].cam2img')
             cam2ego = self._matrix(info, src['cam2ego'], (4, 4), f'images[{cam}].cam2ego')
             img['cam2img'] = k
@@ -184,7 +186,7 @@ class ShelfOccDataset(Det3DDataset):
         out.update(
             images=images, cam_names=list(cams), cam2grid=np.stack(cam2grid),
             ego2global=ego2global, lidar2ego=lidar2ego,
-            timestamp=info.get('timestamp', 0),
+            timestamp=info.get('timestamp', 0), data_root=self.data_root,
             label_path=osp.join(self.data_prefix['occ'], info['scene_name'], info['token'],
                                 'labels.npz'))
         if not self.test_mode:

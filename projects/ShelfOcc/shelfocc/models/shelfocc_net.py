@@ -37,11 +37,15 @@ class ShelfOccNet(BaseModel):
         losses: ``{name: loss cfg}``; each loss gets ``(logits (M, K), target (M,), mask (M,))`` and
             is reported as ``loss_<name>``.
         use_mask: supervise only ``gt_occ.mask_train`` voxels (False: all voxels).
+        depth_loss_weight: weight of the optional auxiliary depth loss: cross-entropy of the lift's
+            depth distribution against the bin of ``gt_occ.gt_depth`` (``LoadShelfOccDepth``,
+            from the foundation-model depth caches) on cells with a target; 0 disables it.
         data_preprocessor: usually ``Det3DDataPreprocessor`` with the image mean/std.
     """
 
     def __init__(self, img_backbone, img_neck, view_transform, bev_encoder, occ_head, losses,
-                 neck_out_index=0, use_mask=True, data_preprocessor=None, init_cfg=None):
+                 neck_out_index=0, use_mask=True, depth_loss_weight=0.0, data_preprocessor=None,
+                 init_cfg=None):
         super().__init__(data_preprocessor=data_preprocessor, init_cfg=init_cfg)
         self.img_backbone = MODELS.build(img_backbone)
         self.img_neck = MODELS.build(img_neck)
@@ -51,6 +55,7 @@ class ShelfOccNet(BaseModel):
         self.losses = torch.nn.ModuleDict({k: MODELS.build(v) for k, v in losses.items()})
         self.neck_out_index = neck_out_index
         self.use_mask = use_mask
+        self.depth_loss_weight = depth_loss_weight
 
     def extract_img_feat(self, imgs: torch.Tensor) -> torch.Tensor:
         """``(B, N, 3, H, W) -> (B, N, C, h, w)``."""
@@ -61,19 +66,24 @@ class ShelfOccNet(BaseModel):
             x = x[self.neck_out_index]
         return x.view(b, n, *x.shape[1:])
 
-    def occ_logits(self, imgs: torch.Tensor, data_samples) -> torch.Tensor:
-        """Voxel logits ``(B, X, Y, Z, K)``."""
+    def occ_logits(self, imgs: torch.Tensor, data_samples, return_depth: bool = False):
+        """Voxel logits ``(B, X, Y, Z, K)`` (and the depth distribution ``(B, N, D, h, w)``)."""
         feats = self.extract_img_feat(imgs)
         cam2img = _stack_meta(data_samples, 'cam2img', (3, 3), imgs.device)
         cam2grid = _stack_meta(data_samples, 'cam2grid', (4, 4), imgs.device)
-        bev, _ = self.view_transform(feats, cam2img, cam2grid)
-        return self.occ_head(self.bev_encoder(bev))
+        bev, depth = self.view_transform(feats, cam2img, cam2grid)
+        logits = self.occ_head(self.bev_encoder(bev))
+        return (logits, depth) if return_depth else logits
 
     def forward(self, inputs: dict, data_samples=None, mode: str = 'tensor'):
         imgs = inputs['imgs']
-        logits = self.occ_logits(imgs, data_samples)
         if mode == 'loss':
-            return self.loss(logits, data_samples)
+            logits, depth = self.occ_logits(imgs, data_samples, return_depth=True)
+            losses = self.loss(logits, data_samples)
+            if self.depth_loss_weight > 0:
+                losses['loss_depth'] = self.depth_loss(depth, data_samples)
+            return losses
+        logits = self.occ_logits(imgs, data_samples)
         if mode == 'predict':
             return self.predict(logits, data_samples)
         return logits
@@ -90,6 +100,25 @@ class ShelfOccNet(BaseModel):
             mask = torch.stack([ds.gt_occ.mask_train for ds in data_samples]).bool().reshape(-1)
             flat, target = flat[mask], target[mask]
         return {f'loss_{name}': fn(flat, target) for name, fn in self.losses.items()}
+
+    def depth_loss(self, depth: torch.Tensor, data_samples) -> torch.Tensor:
+        """``depth_loss_weight`` x mean ``-log p(bin of the target depth)`` over cells with one."""
+        if not all('gt_depth' in ds.gt_occ for ds in data_samples):
+            raise KeyError('depth_loss_weight > 0 needs gt_occ.gt_depth: add LoadShelfOccDepth '
+                           'to the training pipeline')
+        target = torch.stack([ds.gt_occ.gt_depth for ds in data_samples]).to(depth)  # (B,N,h,w)
+        if target.shape[-2:] != depth.shape[-2:]:
+            raise ValueError(f'gt_depth cells {tuple(target.shape[-2:])} != depth map '
+                             f'{tuple(depth.shape[-2:])}: LoadShelfOccDepth.downsample must match')
+        values = self.view_transform.depth_values
+        step = float(values[1] - values[0]) if len(values) > 1 else 1.0
+        bins = torch.floor((target - (float(values[0]) - step / 2)) / step).long()
+        valid = (target > 0) & (bins >= 0) & (bins < len(values))
+        if not valid.any():
+            return depth.sum() * 0.0
+        p = depth.permute(0, 1, 3, 4, 2)[valid]                                      # (M, D)
+        nll = -torch.log(p.gather(1, bins[valid][:, None]).clamp_min(1e-6))
+        return self.depth_loss_weight * nll.mean()
 
     def predict(self, logits: torch.Tensor, data_samples):
         pred = logits.argmax(dim=-1).to(torch.uint8)

@@ -7,7 +7,7 @@ from mmdet3d.datasets.transforms import Pack3DDetInputs
 from mmdet3d.registry import TRANSFORMS
 from mmengine.structures import BaseDataElement
 
-OCC_KEYS = ('voxel_semantics', 'mask_camera', 'mask_lidar', 'mask_train')
+OCC_KEYS = ('voxel_semantics', 'mask_camera', 'mask_lidar', 'mask_train', 'gt_depth')
 META_KEYS = ('img_path', 'ori_shape', 'img_shape', 'pad_shape', 'scale_factor', 'num_views',
              'cam2img', 'ori_cam2img', 'cam2grid', 'cam2ego', 'lidar2cam', 'img_aug_matrix',
              'ego2global', 'lidar2ego', 'scene_name', 'token', 'sample_idx', 'timestamp',
@@ -23,7 +23,8 @@ class PackShelfOccInputs(Pack3DDetInputs):
 
     The packed ``Det3DDataSample`` gets ``gt_occ`` (``BaseDataElement``) with, for each present
     occupancy key, a tensor of shape ``(X, Y, Z)``: ``voxel_semantics`` (uint8 -> int64),
-    ``mask_camera``/``mask_lidar`` (uint8), ``mask_train`` (bool); ``eval_ann_info`` stays a dict of
+    ``mask_camera``/``mask_lidar`` (uint8), ``mask_train`` (bool), and ``gt_depth`` ``(C, h, w)``
+    float32 when ``LoadShelfOccDepth`` ran; ``eval_ann_info`` stays a dict of
     numpy arrays (see ``LoadShelfOccLabels``); the frame's metadata (``meta_keys``) is metainfo.
 
     Args:
