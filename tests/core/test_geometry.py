@@ -102,3 +102,13 @@ def test_real_nuscenes_calibration_projects_lidar_into_images(realdata):
         err = np.linalg.norm(pts - ego[sel][order], axis=1)
         assert np.all(err <= z[sel][order] * 0.71 / k[0, 0] + 1e-4)
     assert total > 20000
+
+
+def test_closed_form_inverses():
+    m = np.eye(4)
+    m[:3, :3] = _rot(1.1, -0.3)
+    m[:3, 3] = [3, -2, 0.5]
+    from shelfocc.core.geometry import invert_intrinsics, invert_rigid
+    np.testing.assert_allclose(invert_rigid(m) @ m, np.eye(4), atol=1e-12)
+    k = np.array([[1266.4, 0.7, 816.3], [0, 1260.1, 491.5], [0, 0, 1]])
+    np.testing.assert_allclose(invert_intrinsics(k) @ k, np.eye(3), atol=1e-12)

@@ -130,11 +130,16 @@ def load_depth(path: str, where: str = ''):
     return depth.astype(np.float32, copy=False), (None if conf is None else conf.astype(np.float32))
 
 
-def save_depth(path: str, depth, conf=None) -> None:
+def save_depth(path: str, depth, conf=None, compress: bool = False) -> None:
+    """Write a depth cache file (float32 ``depth`` and optional ``conf``), atomically.
+
+    Uncompressed by default: float maps shrink little under zlib, and decompression would dominate
+    the label engine's loading time.
+    """
     arrays = {'depth': np.asarray(depth, dtype=np.float32)}
     if conf is not None:
         arrays['conf'] = np.asarray(conf, dtype=np.float32)
-    save_npz(path, **arrays)
+    save_npz(path, compress=compress, **arrays)
 
 
 def load_semantics(path: str, where: str = '') -> np.ndarray:

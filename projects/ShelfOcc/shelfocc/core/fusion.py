@@ -9,6 +9,7 @@ import numba as nb
 import numpy as np
 
 from .classes import NUM_SEMANTIC
+from .geometry import invert_intrinsics, invert_rigid
 from .grid import VoxelGrid
 
 
@@ -213,7 +214,7 @@ def bin_points_batch(tiled: TiledPoints, src2grids: np.ndarray, grid: VoxelGrid)
         return hist
     lo, hi = grid.lower, grid.upper
     box = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    inv = np.linalg.inv(m)
+    inv = np.stack([invert_rigid(a) for a in m])
     corners = np.einsum('fij,kj->fki', inv[:, :3, :3], box) + inv[:, None, :3, 3]
     nx, ny, nz = grid.shape
     _bin_tiled_batch(tiled.points, tiled.labels, tiled.start, tiled.lo, tiled.tile, tiled.ntx, tiled.nty,
@@ -326,5 +327,5 @@ def grazing_band(depth: np.ndarray, cam2img: np.ndarray, thickness: float, max_r
     if d.ndim != 2:
         raise ValueError(f'depth must be (H, W), got {d.shape}')
     out = np.zeros(d.shape, dtype=np.float32)
-    _grazing_band(d, np.linalg.inv(np.asarray(cam2img, dtype=np.float64)), float(thickness), float(max_rel), out)
+    _grazing_band(d, invert_intrinsics(cam2img), float(thickness), float(max_rel), out)
     return out

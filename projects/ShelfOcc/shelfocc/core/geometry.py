@@ -16,6 +16,7 @@ to frame ``b``: ``p_b = a2b @ p_a``; so ``cam2global = ego2global @ cam2ego``. A
 """
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 
 
@@ -33,8 +34,9 @@ def check_rigid(mat, name: str = 'matrix', tol: float = 1e-3) -> np.ndarray:
     if not np.allclose(m[3], [0, 0, 0, 1], atol=1e-6):
         raise ValueError(f'{name}: bottom row is {m[3]}, not [0, 0, 0, 1]')
     r = m[:3, :3]
-    if not np.allclose(r @ r.T, np.eye(3), atol=tol) or np.linalg.det(r) < 0:
-        raise ValueError(f'{name}: rotation part is not a proper rotation (det={np.linalg.det(r):.4f})')
+    det = float(np.dot(np.cross(r[0], r[1]), r[2]))
+    if not np.allclose(r @ r.T, np.eye(3), atol=tol) or det < 0:
+        raise ValueError(f'{name}: rotation part is not a proper rotation (det={det:.4f})')
     return m
 
 
@@ -47,11 +49,31 @@ def check_intrinsics(mat, name: str = 'cam2img') -> np.ndarray:
         raise ValueError(f'{name}: expected a 3x3 matrix, got shape {k.shape}')
     if not np.all(np.isfinite(k)):
         raise ValueError(f'{name}: non-finite entries')
-    if abs(np.linalg.det(k)) < 1e-9 or k[0, 0] <= 0 or k[1, 1] <= 0:
+    if abs(float(np.dot(np.cross(k[0], k[1]), k[2]))) < 1e-9 or k[0, 0] <= 0 or k[1, 1] <= 0:
         raise ValueError(f'{name}: singular or non-positive focal lengths ({k[0, 0]}, {k[1, 1]})')
     if not np.allclose(k[2], [0, 0, 1], atol=1e-6):
         raise ValueError(f'{name}: last row is {k[2]}, not [0, 0, 1]')
     return k
+
+
+def invert_rigid(a2b: np.ndarray) -> np.ndarray:
+    """``b2a`` of a 4x4 rigid transform, ``[R^T, -R^T t]`` (no LAPACK call; ``(4, 4) float64``)."""
+    m = np.asarray(a2b, dtype=np.float64)
+    out = np.eye(4)
+    out[:3, :3] = m[:3, :3].T
+    out[:3, 3] = -m[:3, :3].T @ m[:3, 3]
+    return out
+
+
+def invert_intrinsics(cam2img: np.ndarray) -> np.ndarray:
+    """``K^-1`` of an upper-triangular pinhole matrix in closed form (``(3, 3) float64``)."""
+    k = np.asarray(cam2img, dtype=np.float64)
+    fx, s, cx, fy, cy = k[0, 0], k[0, 1], k[0, 2], k[1, 1], k[1, 2]
+    if k[1, 0] != 0 or k[2, 0] != 0 or k[2, 1] != 0:
+        return np.linalg.inv(k)
+    return np.array([[1 / fx, -s / (fx * fy), (s * cy - cx * fy) / (fx * fy)],
+                     [0.0, 1 / fy, -cy / fy],
+                     [0.0, 0.0, 1.0]])
 
 
 def scale_intrinsics(cam2img: np.ndarray, sx: float, sy: float) -> np.ndarray:
@@ -78,7 +100,7 @@ def transform_points(a2b: np.ndarray, points: np.ndarray) -> np.ndarray:
 
 def pixel_rays(cam2img: np.ndarray, height: int, width: int) -> np.ndarray:
     """``(H, W, 3) float64`` camera-frame rays ``K^-1 [u, v, 1]`` through pixel centres (z = 1)."""
-    k_inv = np.linalg.inv(check_intrinsics(cam2img))
+    k_inv = invert_intrinsics(check_intrinsics(cam2img))
     u = np.arange(width, dtype=np.float64) + 0.5
     v = np.arange(height, dtype=np.float64) + 0.5
     uu, vv = np.meshgrid(u, v)
@@ -107,13 +129,25 @@ def unproject_depth(depth: np.ndarray, cam2img: np.ndarray, cam2world: np.ndarra
         valid = np.isfinite(depth) & (depth > 0)
     pix = np.flatnonzero(valid)
     h, w = depth.shape
-    k_inv = np.linalg.inv(check_intrinsics(cam2img))
-    rows, cols = np.divmod(pix, w)
-    d = depth.reshape(-1)[pix].astype(np.float64)
-    uvw = np.stack([cols + 0.5, rows + 0.5, np.ones_like(d)], axis=1)
-    cam = (uvw @ k_inv.T) * d[:, None]
-    pts = transform_points(np.asarray(cam2world, dtype=np.float64), cam)
-    return pts.astype(dtype, copy=False), pix
+    k_inv = invert_intrinsics(check_intrinsics(cam2img))
+    out = np.empty((len(pix), 3), dtype=dtype)
+    _unproject(np.ascontiguousarray(depth).reshape(-1), pix, w, k_inv,
+               np.asarray(cam2world, dtype=np.float64), out)
+    return out, pix
+
+
+@nb.njit(cache=True)
+def _unproject(depth, pix, w, k_inv, c2w, out):
+    for n in range(pix.shape[0]):
+        p = pix[n]
+        u = (p % w) + 0.5
+        v = (p // w) + 0.5
+        d = np.float64(depth[p])
+        x = (k_inv[0, 0] * u + k_inv[0, 1] * v + k_inv[0, 2]) * d
+        y = (k_inv[1, 0] * u + k_inv[1, 1] * v + k_inv[1, 2]) * d
+        z = (k_inv[2, 0] * u + k_inv[2, 1] * v + k_inv[2, 2]) * d
+        for a in range(3):
+            out[n, a] = c2w[a, 0] * x + c2w[a, 1] * y + c2w[a, 2] * z + c2w[a, 3]
 
 
 def project_points(points: np.ndarray, cam2img: np.ndarray, world2cam: np.ndarray):

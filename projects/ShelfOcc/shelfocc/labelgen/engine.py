@@ -29,7 +29,7 @@ import numpy as np
 
 from ..core import fusion
 from ..core.classes import FREE, IGNORE, class_ids, class_mask
-from ..core.geometry import scale_intrinsics, transform_points, unproject_depth
+from ..core.geometry import invert_rigid, scale_intrinsics, transform_points, unproject_depth
 from ..core.grid import VoxelGrid, covering_grid
 from ..core.raycast import camera_visibility, count_ray_traversals
 from ..core.voting import vote, weight_vector
@@ -250,7 +250,7 @@ class LabelEngine:
             for b in range(0, len(group), batch):
                 ids = group[b:b + batch]
                 t1 = time.perf_counter()
-                g2e = [np.linalg.inv(frames[i].ego2global) for i in ids]
+                g2e = [invert_rigid(frames[i].ego2global) for i in ids]
                 hists = fusion.bin_points_batch(tiled, np.stack(g2e), self.grid)
                 t_bin = (time.perf_counter() - t1) / len(ids)
                 for i, hist, m in zip(ids, hists, g2e):
