@@ -67,6 +67,17 @@ def label_border_mask(sem: np.ndarray, class_lut: np.ndarray, radius: int) -> np
     return sel & ((lo != s16) | (hi != s16))
 
 
+def _labelled_points(points, labels):
+    """Checked ``(N, 3) float32`` points and ``(N,) uint8`` class ids 0..16, C-contiguous."""
+    points = np.ascontiguousarray(points, dtype=np.float32)
+    labels = np.ascontiguousarray(labels, dtype=np.uint8)
+    if points.ndim != 2 or points.shape[1] != 3 or labels.shape != (points.shape[0],):
+        raise ValueError(f'points (N, 3) and labels (N,) expected, got {points.shape}, {labels.shape}')
+    if labels.size and labels.max() >= NUM_SEMANTIC:
+        raise ValueError('labels must be class ids 0..16')
+    return points, labels
+
+
 @nb.njit(cache=True)
 def _bin_points(points, labels, rot, trans, lower, inv_vs, nx, ny, nz, hist):
     n = points.shape[0]
@@ -99,12 +110,7 @@ def bin_points(points: np.ndarray, labels: np.ndarray, src2grid: np.ndarray, gri
     Returns:
         ``(V, 17) int32`` histogram, ``V = grid.num_voxels`` in C order of ``grid.shape``.
     """
-    points = np.ascontiguousarray(points, dtype=np.float32)
-    labels = np.ascontiguousarray(labels, dtype=np.uint8)
-    if points.ndim != 2 or points.shape[1] != 3 or labels.shape != (points.shape[0],):
-        raise ValueError(f'points (N, 3) and labels (N,) expected, got {points.shape}, {labels.shape}')
-    if labels.size and labels.max() >= NUM_SEMANTIC:
-        raise ValueError('labels must be class ids 0..16')
+    points, labels = _labelled_points(points, labels)
     if hist is None:
         hist = np.zeros((grid.num_voxels, NUM_SEMANTIC), dtype=np.int32)
     m = np.asarray(src2grid, dtype=np.float64)
@@ -162,12 +168,7 @@ class TiledPoints:
     """
 
     def __init__(self, points: np.ndarray, labels: np.ndarray, tile: float = 3.2):
-        points = np.ascontiguousarray(points, dtype=np.float32)
-        labels = np.ascontiguousarray(labels, dtype=np.uint8)
-        if points.ndim != 2 or points.shape[1] != 3 or labels.shape != (points.shape[0],):
-            raise ValueError(f'points (N, 3) and labels (N,) expected, got {points.shape}, {labels.shape}')
-        if labels.size and labels.max() >= NUM_SEMANTIC:
-            raise ValueError('labels must be class ids 0..16')
+        points, labels = _labelled_points(points, labels)
         self.tile = float(tile)
         self.points, self.labels, self.start, self.lo, self.ntx, self.nty = _tile_sort(points, labels, self.tile)
 
