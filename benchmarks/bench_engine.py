@@ -24,15 +24,17 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 _WRAP = ("import resource, runpy, sys; tool = sys.argv[1]; sys.argv = sys.argv[1:]\n"
          "try:\n    runpy.run_path(tool, run_name='__main__')\nexcept SystemExit as e:\n"
          "    assert not e.code, e.code\n"
-         "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr)")
+         "r = resource.getrusage(resource.RUSAGE_SELF)\n"
+         "print(r.ru_utime + r.ru_stime, r.ru_maxrss, file=sys.stderr)")
 
 
 def run(cmd, env=None):
-    """``(seconds, peak RSS in KiB)`` of ``python tool args...`` in a fresh process."""
+    """``(wall seconds, CPU seconds, peak RSS in KiB)`` of ``python tool args...`` in a fresh process."""
     t0 = time.perf_counter()
     r = subprocess.run([cmd[0], '-c', _WRAP] + cmd[1:], check=True, env=env, stdout=subprocess.DEVNULL,
                        stderr=subprocess.PIPE, text=True)
-    return time.perf_counter() - t0, int(r.stderr.strip().splitlines()[-1])
+    cpu, rss = r.stderr.strip().splitlines()[-1].split()
+    return time.perf_counter() - t0, float(cpu), int(rss)
 
 
 def main():
@@ -47,7 +49,7 @@ def main():
     if args.threads:
         env['NUMBA_NUM_THREADS'] = str(args.threads)
     print(f'cpus: {os.cpu_count()}  threads: {env.get("NUMBA_NUM_THREADS", "all")}')
-    print(f'{"frames":>6} {"map":>9} {"rays (M)":>9} {"seconds":>8} {"peak RSS (GiB)":>15} {"OctoMap static (s)":>18}')
+    print(f'{"frames":>6} {"map":>9} {"rays (M)":>9} {"wall (s)":>8} {"CPU (s)":>8} {"peak RSS (GiB)":>15} {"OctoMap static (s)":>18}')
     for case in args.cases:
         frames, h, w = (int(v) for v in case.split('x'))
         seq = os.path.join(args.work_dir, f'seq_{frames}_{h}x{w}')
@@ -65,10 +67,10 @@ def main():
                '--overwrite']
         run(cmd, env)  # warm numba's cache
         shutil.rmtree(out, ignore_errors=True)
-        secs, peak = run(cmd, env)
+        secs, cpu, peak = run(cmd, env)
         rays = frames * 6 * h * w / 1e6
         octo = '' if args.no_octomap else octomap_seconds(seq, out)
-        print(f'{frames:>6} {h:>4}x{w:<4} {rays:>9.1f} {secs:>8.2f} {peak / 2**20:>15.2f} {octo:>18}', flush=True)
+        print(f'{frames:>6} {h:>4}x{w:<4} {rays:>9.1f} {secs:>8.2f} {cpu:>8.2f} {peak / 2**20:>15.2f} {octo:>18}', flush=True)
 
 
 def octomap_seconds(seq, out):
