@@ -109,3 +109,19 @@ def test_confirmed_and_dense():
     hits = np.array([0, 3, 2, 5, 1])
     assert fusion.confirmed_voxels(passes, hits).tolist() == [False, True, False, True, True]
     assert fusion.dense_voxel_mask(np.array([0, 0, 0, 2, 2, 4]), 5, 2).tolist() == [True, False, True, False, False]
+
+
+def test_confirmed_points_matches_numpy_rule():
+    rng = np.random.default_rng(7)
+    nv = 50
+    passes = rng.integers(0, 6, nv).astype(np.int32)
+    hits = rng.integers(0, 4, nv).astype(np.int32)
+    flat = rng.integers(-1, nv, 3000)
+    labels = rng.integers(0, NUM_SEMANTIC, 3000).astype(np.uint8)
+    ratio = rng.uniform(0.5, 3, NUM_SEMANTIC)
+    keep = fusion.confirmed_points(flat, labels, passes, hits, ratio, 4)
+    f = np.where(flat < 0, 0, flat)
+    ref = (flat >= 0) & (hits[f] > 0) & (passes[f] <= ratio[labels] * hits[f])
+    counts = np.bincount(f[ref], minlength=nv)
+    ref &= counts[f] >= 4
+    assert np.array_equal(keep, ref) and 0 < keep.sum() < len(keep)

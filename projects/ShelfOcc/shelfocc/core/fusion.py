@@ -250,6 +250,47 @@ def flat_voxel_index(points: np.ndarray, grid: VoxelGrid) -> np.ndarray:
     return out
 
 
+@nb.njit(cache=True)
+def _confirmed_points(flat, labels, passes, hits, ratio, min_points, keep):
+    count = np.zeros(passes.shape[0], dtype=np.int32)
+    for i in range(flat.shape[0]):
+        f = flat[i]
+        if f < 0:
+            continue
+        h = hits[f]
+        if h > 0 and passes[f] <= ratio[labels[i]] * h:
+            keep[i] = True
+            count[f] += 1
+    if min_points > 1:
+        for i in range(flat.shape[0]):
+            if keep[i] and count[flat[i]] < min_points:
+                keep[i] = False
+
+
+def confirmed_points(flat: np.ndarray, labels: np.ndarray, passes: np.ndarray, hits: np.ndarray,
+                     pass_ratio: np.ndarray, min_points: int) -> np.ndarray:
+    """The confidence filter's keep rule, per point.
+
+    A point is kept when its voxel was hit (``hits > 0``) and passed no more than
+    ``pass_ratio[label] * hits`` times, and its voxel holds at least ``min_points`` kept points.
+
+    Args:
+        flat: ``(N,) int64`` flat voxel index of each point, -1 outside the grid (dropped).
+        labels: ``(N,) uint8`` class ids; passes, hits: per-voxel counts (any shape, C order).
+        pass_ratio: ``(17,)`` per-class ratio.
+        min_points: pruning threshold.
+
+    Returns:
+        ``(N,) bool``.
+    """
+    keep = np.zeros(len(flat), dtype=bool)
+    _confirmed_points(np.ascontiguousarray(flat, dtype=np.int64), np.ascontiguousarray(labels, dtype=np.uint8),
+                      np.ascontiguousarray(passes, dtype=np.int32).reshape(-1),
+                      np.ascontiguousarray(hits, dtype=np.int32).reshape(-1),
+                      np.ascontiguousarray(pass_ratio, dtype=np.float64), int(min_points), keep)
+    return keep
+
+
 def confirmed_voxels(passes: np.ndarray, hits: np.ndarray, pass_ratio: float = 1.0) -> np.ndarray:
     """Voxels whose evidence confirms them: ``hits > 0`` and ``passes <= pass_ratio * hits``."""
     passes = np.asarray(passes)

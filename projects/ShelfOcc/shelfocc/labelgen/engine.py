@@ -164,11 +164,14 @@ class LabelEngine:
         ggrid = self.scene_grid(frames)
         ends, ids, hit, bands = [], [], [], []
         for i, v in enumerate(flat_views):
-            sel = np.ones(len(v.points), bool) if cf.dynamic_rays_carve else ~v.dynamic
-            ends += [v.points[sel], v.carve]
-            ids += [np.full(int(sel.sum()) + len(v.carve), i, np.int32)]
-            hit += [~v.dynamic[sel], np.zeros(len(v.carve), bool)]
-            bands += [v.band[sel], np.zeros(len(v.carve), np.float32)]
+            if cf.dynamic_rays_carve:   # every ray carves; only static ends confirm
+                e, h, b = v.points, ~v.dynamic, v.band
+            else:
+                e, h, b = v.points[~v.dynamic], np.ones(int((~v.dynamic).sum()), bool), v.band[~v.dynamic]
+            ends += [e, v.carve]
+            ids += [np.full(len(e) + len(v.carve), i, np.int32)]
+            hit += [h, np.zeros(len(v.carve), bool)]
+            bands += [b, np.zeros(len(v.carve), np.float32)]
         t0 = time.perf_counter()
         passes, hits = count_ray_traversals(origins, np.concatenate(ids), np.concatenate(ends), ggrid,
                                             end_is_hit=np.concatenate(hit), band_abs=cf.band_abs,
@@ -176,12 +179,8 @@ class LabelEngine:
         stats['ray_count_s'] = round(time.perf_counter() - t0, 3)
         stats['rays'] = int(sum(len(e) for e in ends))
         flat = fusion.flat_voxel_index(points, ggrid)
-        inside = flat >= 0
-        flat[~inside] = 0
-        passes, hits = passes.reshape(-1)[flat], hits.reshape(-1)[flat]
-        keep = inside & (hits > 0) & (passes <= self.pass_ratio[labels] * hits)
-        dense = fusion.dense_voxel_mask(flat[keep], ggrid.num_voxels, cf.min_points)
-        keep &= dense[flat]
+        keep = fusion.confirmed_points(flat, labels, passes, hits, self.pass_ratio, cf.min_points)
+        del passes, hits
         stats['static_kept'] = int(keep.sum())
         return points[keep], labels[keep], stats
 
