@@ -1,9 +1,11 @@
 """Tests of shelfocc.core.raycast against brute-force slab intersection and hand-made cases."""
 import numpy as np
 import pytest
+from numba import njit
 
 from shelfocc.core.grid import VoxelGrid
-from shelfocc.core.raycast import camera_visibility, cast_first_hit, count_ray_traversals
+from shelfocc.core.raycast import (_INF, _clamp_index, _first_tmax, _passes_deep, _setup, _sign, camera_visibility,
+                                   cast_first_hit, count_ray_traversals)
 
 UNIT = VoxelGrid((0, 0, 0, 6, 5, 4), 1.0)
 ODD = VoxelGrid((-1.3, 0.2, -0.7, 2.2, 3.2, 1.8), 0.5)  # 7 x 6 x 5, not aligned with 0
@@ -314,6 +316,135 @@ def brute_visibility(occ, grid, cam2grid, k, hw):
     return vis
 
 
+# ----------------------------------------------------------------------------- previous visibility kernel
+# The walk-every-segment camera_visibility kernel as of commit 5ae19aa, copied verbatim (docstrings
+# dropped, names prefixed ref_) as the regression reference of the faster kernel, which must give
+# bit-identical answers. It reuses the traversal helpers of shelfocc.core.raycast, unchanged since.
+
+@njit(cache=True)
+def ref_segment_blocked(occ, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_, cy_, cz_, lower, vs, nx, ny, nz):
+    dx = ox - px
+    dy = oy - py
+    dz = oz - pz
+    if cam_inside:
+        jx, jy, jz = cx_, cy_, cz_
+    else:  # walk up to the voxel where the segment (seen from the target) leaves the grid
+        _, _, _, _, s_exit = _setup(px, py, pz, dx, dy, dz, 1.0, lower, vs, nx, ny, nz)
+        jx = _clamp_index(px + s_exit * dx, lower[0], vs, nx)
+        jy = _clamp_index(py + s_exit * dy, lower[1], vs, ny)
+        jz = _clamp_index(pz + s_exit * dz, lower[2], vs, nz)
+    ix, iy, iz = np.int64(i), np.int64(j), np.int64(k)
+    stx = _sign(jx - ix)
+    sty = _sign(jy - iy)
+    stz = _sign(jz - iz)
+    tx, dtx = _first_tmax(px, dx, ix, stx, lower[0], vs)
+    ty, dty = _first_tmax(py, dy, iy, sty, lower[1], vs)
+    tz, dtz = _first_tmax(pz, dz, iz, stz, lower[2], vs)
+    rx = abs(jx - ix)
+    ry = abs(jy - iy)
+    rz = abs(jz - iz)
+    n = rx + ry + rz
+    last = n - 1 if cam_inside else n  # the camera's own voxel is not checked
+    for step in range(last):
+        if tx < ty:
+            if tx < tz:
+                ix += stx
+                rx -= 1
+                tx = tx + dtx if rx > 0 else _INF
+                if occ[np.uint64(ix), np.uint64(iy), np.uint64(iz)]:
+                    return True
+                continue
+        elif ty < tz:
+            iy += sty
+            ry -= 1
+            ty = ty + dty if ry > 0 else _INF
+            if occ[np.uint64(ix), np.uint64(iy), np.uint64(iz)]:
+                return True
+            continue
+        iz += stz
+        rz -= 1
+        tz = tz + dtz if rz > 0 else _INF
+        if occ[np.uint64(ix), np.uint64(iy), np.uint64(iz)]:
+            return True
+    return False
+
+
+@njit(cache=True)
+def ref_visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in, cam2img, image_hw,
+                         max_range, out):
+    nx, ny, nz = occ.shape
+    n_cams = grid2cam.shape[0]
+    cx = lower[0] + (i + 0.5) * vs
+    for j in range(ny):
+        cy = lower[1] + (j + 0.5) * vs
+        for k in range(nz):
+            cz = lower[2] + (k + 0.5) * vs
+            for c in range(n_cams):
+                m = grid2cam[c]
+                px = m[0, 0] * cx + m[0, 1] * cy + m[0, 2] * cz + m[0, 3]
+                py = m[1, 0] * cx + m[1, 1] * cy + m[1, 2] * cz + m[1, 3]
+                pz = m[2, 0] * cx + m[2, 1] * cy + m[2, 2] * cz + m[2, 3]
+                if not pz > 0.0:
+                    continue
+                kk = cam2img[c]
+                u = (kk[0, 0] * px + kk[0, 1] * py + kk[0, 2] * pz) / pz
+                v = (kk[1, 0] * px + kk[1, 1] * py + kk[1, 2] * pz) / pz
+                if not (u >= 0.0 and u < image_hw[c, 1] and v >= 0.0 and v < image_hw[c, 0]):
+                    continue
+                if max_range > 0.0 and px * px + py * py + pz * pz > max_range * max_range:
+                    continue
+                if ref_voxel_seen(occ, cam_centres[c, 0], cam_centres[c, 1], cam_centres[c, 2], cam_in[c],
+                                  cam_vox[c, 0], cam_vox[c, 1], cam_vox[c, 2], cx, cy, cz, i, j, k, lower,
+                                  vs, nx, ny, nz):
+                    out[i, j, k] = True
+                    break
+
+
+@njit(cache=True)
+def ref_voxel_seen(occ, ox, oy, oz, cam_inside, cix, ciy, ciz, cx, cy, cz, i, j, k, lower, vs, nx, ny, nz):
+    h = 0.5 * vs * (1.0 - 1e-6)
+    for a in range(3):
+        fx, fy, fz = cx, cy, cz
+        if a == 0:
+            if abs(ox - cx) <= h:
+                continue
+            fx = cx + h if ox > cx else cx - h
+        elif a == 1:
+            if abs(oy - cy) <= h:
+                continue
+            fy = cy + h if oy > cy else cy - h
+        else:
+            if abs(oz - cz) <= h:
+                continue
+            fz = cz + h if oz > cz else cz - h
+        if not ref_segment_blocked(occ, fx, fy, fz, i, j, k, ox, oy, oz, cam_inside, cix, ciy, ciz,
+                                   lower, vs, nx, ny, nz):
+            return True
+    return not ref_segment_blocked(occ, cx, cy, cz, i, j, k, ox, oy, oz, cam_inside, cix, ciy, ciz,
+                                   lower, vs, nx, ny, nz)
+
+
+@njit(cache=True)
+def ref_visibility_kernel(occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in, cam2img, image_hw, max_range,
+                          out):
+    for i in range(occ.shape[0]):
+        ref_visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in, cam2img, image_hw,
+                             max_range, out)
+
+
+def ref_visibility(occ, grid, cam2grid, ks, hw, max_range=None):
+    """The previous kernel, set up as camera_visibility does."""
+    grid2cam = np.stack([np.linalg.inv(m) for m in cam2grid])
+    centres = np.ascontiguousarray(cam2grid[:, :3, 3])
+    cam_vox, cam_in = grid.points_to_indices(centres)
+    cam_vox = np.ascontiguousarray(np.where(cam_in[:, None], cam_vox, 0))
+    out = np.zeros(grid.shape, bool)
+    ref_visibility_kernel(np.ascontiguousarray(occ), grid.lower, grid.voxel_size, grid2cam, centres, cam_vox, cam_in,
+                          np.ascontiguousarray(ks, dtype=np.float64), hw.astype(np.float64),
+                          -1.0 if max_range is None else float(max_range), out)
+    return out
+
+
 def test_grazing_ground_surface_is_visible():
     # a flat floor seen from 1.6 m: the segment to each floor voxel's centre runs through the floor
     # voxels before it, the one to its top face does not, so the whole floor in view is visible
@@ -376,6 +507,90 @@ def test_random_visibility_matches_brute_force(outside):
     ks4[:, :3, :3] = ks
     np.testing.assert_array_equal(camera_visibility(occ, grid, cams, ks4, hw), vis)  # 4x4 cam2img
     np.testing.assert_array_equal(camera_visibility(occ, grid, cams, ks, hw, num_threads=1), vis)
+
+
+def street_scene(rng, grid, n_boxes):
+    """Ground layer at z index 1, boxes standing on it, sparse clutter (poles, leaves) above."""
+    occ = np.zeros(grid.shape, bool)
+    occ[:, :, 1] = True
+    nx, ny, nz = grid.shape
+    for _ in range(n_boxes):
+        x, y = rng.integers(0, nx - 2), rng.integers(0, ny - 2)
+        sx, sy, sz = rng.integers(1, max(nx // 6, 2)), rng.integers(1, max(ny // 6, 2)), rng.integers(1, nz - 1)
+        occ[x:x + sx, y:y + sy, 2:2 + sz] = True
+    occ |= rng.random(grid.shape) < 0.01
+    return occ
+
+
+def yawed(pos, yaw_deg):
+    """OpenCV camera at ``pos`` looking along ego yaw ``yaw_deg``, level."""
+    m = look_along_x(pos)
+    c, s = np.cos(np.radians(yaw_deg)), np.sin(np.radians(yaw_deg))
+    m[:3, :3] = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ m[:3, :3]
+    return m
+
+
+@pytest.mark.parametrize('aligned', [False, True])
+def test_visibility_matches_previous_kernel(aligned):
+    # a street-like grid big enough for long hidden and free stretches; 'aligned' puts the cameras on
+    # voxel corners and edges, where the walks meet exact ties
+    rng = np.random.default_rng(11 + aligned)
+    grid = VoxelGrid((-12.0, -10.0, -0.8, 12.0, 10.0, 4.0), 0.4)  # 60 x 50 x 12
+    occ = street_scene(rng, grid, 40)
+    ctr = [0.0, 0.0, 1.2] if aligned else [0.13, -0.27, 1.37]
+    occ[tuple(grid.points_to_indices(np.array([ctr]))[0][0])] = True  # the cameras' voxel is occupied
+    cams = np.stack([yawed(np.add(ctr, [0.0, 0.0, 0.0]), yaw) for yaw in (0, 60, 120, 180, 240, 300)]
+                    + [yawed([-14.0 if aligned else -14.13, 0.4 if aligned else 0.51, 2.0], 0)])  # outside
+    ks = np.stack([K] * 7)
+    hw = np.array([[80, 100]] * 7)
+    vis = camera_visibility(occ, grid, cams, ks, hw, num_threads=2)
+    np.testing.assert_array_equal(vis, ref_visibility(occ, grid, cams, ks, hw))
+    assert 0.05 < vis.mean() < 0.95 and (vis & occ).any() and (~vis & ~occ).any()
+    np.testing.assert_array_equal(camera_visibility(occ, grid, cams, ks, hw, num_threads=1), vis)
+    vis_r = camera_visibility(occ, grid, cams, ks, hw, max_range=6.0)
+    np.testing.assert_array_equal(vis_r, ref_visibility(occ, grid, cams, ks, hw, max_range=6.0))
+
+
+def test_scene_visibility_matches_brute_force():
+    # walls and boxes hide whole regions: most hidden voxels are decided by occluders met before
+    rng = np.random.default_rng(3)
+    grid = VoxelGrid((0, -4, -1, 12, 4, 3), 1.0)  # 12 x 8 x 4
+    occ = street_scene(rng, grid, 6)
+    occ[7, 1:6, 2:4] = True  # a wall
+    cams = np.stack([look_along_x([0.41, 0.23, 0.62]), yawed([0.41, 0.23, 0.62], 35)])
+    ks = np.stack([K, K])
+    hw = np.array([[80, 100], [80, 100]])
+    vis = camera_visibility(occ, grid, cams, ks, hw)
+    np.testing.assert_array_equal(vis, brute_visibility(occ, grid, cams, ks, hw))
+    assert 0 < vis.sum() < vis.size and not vis[8:, 2:5, 2:4].any()
+
+
+def test_passes_deep_means_the_segment_crosses_the_voxel():
+    # the shortcut's premise: a segment reported to run deep through voxel w crosses w over a
+    # positive length (so the walk visits it), checked against the exact slab intervals
+    rng = np.random.default_rng(8)
+    grid = ODD
+    n_true = 0
+    for _ in range(400):
+        p, o = random_points(rng, grid, 2, 0.3)
+        w = rng.integers(0, grid.shape)
+        d = o - p
+        iv = [1.0 / v if v != 0 else _INF for v in d]
+        deep = _passes_deep(p[0], p[1], p[2], iv[0], iv[1], iv[2], w[0], w[1], w[2], grid.lower, grid.voxel_size)
+        idx, t0, t1 = slab_intervals(p, d, grid, 1.0)
+        sel = np.all(idx == w, axis=1)
+        crossed = (t1 - t0)[sel][0] * np.linalg.norm(d)
+        if deep:
+            n_true += 1
+            assert crossed > 1e-7
+        elif crossed > 1e-3:
+            raise AssertionError(f'segment crossing {crossed} m of voxel {w} not reported deep')
+    axis = np.array([grid.lower[0] - 1.0, grid.lower[1] + 0.75, grid.lower[2] + 0.25])  # along x, inside row 1, 0
+    end = axis + [10.0, 0, 0]
+    iv = (1.0 / (end - axis)[0], _INF, _INF)
+    assert _passes_deep(*axis, *iv, 3, 1, 0, grid.lower, grid.voxel_size)
+    assert not _passes_deep(*axis, *iv, 3, 2, 0, grid.lower, grid.voxel_size)
+    assert n_true > 5
 
 
 # ----------------------------------------------------------------------------- cast_first_hit

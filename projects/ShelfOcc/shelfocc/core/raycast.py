@@ -39,6 +39,8 @@ logger = logging.getLogger(__name__)
 _INF = np.inf
 _BIG = 1e30  # cap of the ray parameters of moving axes
 _BLOCK = 2048  # rays per work block in count_ray_traversals
+_OCC_MAP_BINS = 256  # max image bins per side of camera_visibility's occluder cache
+_DEEP = 1e-6  # depth (in voxels) of a segment inside a known occluder for camera_visibility to skip its walk
 # Hot array accesses index with np.uint64(...): numba then skips its negative-index wraparound
 # test (indices are in range by construction), ~5 % faster walks.
 
@@ -423,6 +425,8 @@ def _segment_blocked(occ, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_, cy_,
     The walk goes backwards, from the target towards the camera: the voxels crossed are the same,
     and occluded voxels (under the ground, inside or behind objects) meet their occluder after a
     few steps instead of after the whole free stretch in front of the camera.
+
+    Returns ``(blocked, wx, wy, wz)``: the occupied voxel met first (from the target) when blocked.
     """
     dx = ox - px
     dy = oy - py
@@ -453,37 +457,43 @@ def _segment_blocked(occ, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_, cy_,
                 rx -= 1
                 tx = tx + dtx if rx > 0 else _INF
                 if occ[np.uint64(ix), np.uint64(iy), np.uint64(iz)]:
-                    return True
+                    return True, ix, iy, iz
                 continue
         elif ty < tz:
             iy += sty
             ry -= 1
             ty = ty + dty if ry > 0 else _INF
             if occ[np.uint64(ix), np.uint64(iy), np.uint64(iz)]:
-                return True
+                return True, ix, iy, iz
             continue
         iz += stz
         rz -= 1
         tz = tz + dtz if rz > 0 else _INF
         if occ[np.uint64(ix), np.uint64(iy), np.uint64(iz)]:
-            return True
-    return False
+            return True, ix, iy, iz
+    return False, ix, iy, iz
 
 
 @njit(cache=True, parallel=True, fastmath=False)
 def _visibility_kernel(occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in, cam2img, image_hw, max_range,
-                       out):
+                       occ_map, bin_scale, out):
     for i in prange(occ.shape[0]):
         _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in, cam2img, image_hw,
-                          max_range, out)
+                          max_range, occ_map, bin_scale, out)
 
 
 @njit(cache=True, fastmath=False)
 def _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in, cam2img, image_hw,
-                      max_range, out):
-    """Visibility of the voxels ``out[i]`` (one x slice)."""
+                      max_range, occ_map, bin_scale, out):
+    """Visibility of the voxels ``out[i]`` (one x slice). ``occ_map (T, C, Hb, Wb, 3) int32``: per
+    thread slot and camera, the last occluder found for a target seen in each image bin of
+    ``1 / bin_scale`` pixels (-1: none); a thread may read a slot another writes: every use is
+    checked (:func:`_voxel_seen`), so any value gives the same answer."""
     nx, ny, nz = occ.shape
     n_cams = grid2cam.shape[0]
+    tid = numba.get_thread_id() % occ_map.shape[0]
+    hb = occ_map.shape[2]
+    wb = occ_map.shape[3]
     cx = lower[0] + (i + 0.5) * vs
     for j in range(ny):
         cy = lower[1] + (j + 0.5) * vs
@@ -503,40 +513,127 @@ def _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in,
                     continue
                 if max_range > 0.0 and px * px + py * py + pz * pz > max_range * max_range:
                     continue
-                if _voxel_seen(occ, cam_centres[c, 0], cam_centres[c, 1], cam_centres[c, 2], cam_in[c],
-                               cam_vox[c, 0], cam_vox[c, 1], cam_vox[c, 2], cx, cy, cz, i, j, k, lower,
-                               vs, nx, ny, nz):
+                bu = min(np.int64(u * bin_scale), wb - 1)
+                bv = min(np.int64(v * bin_scale), hb - 1)
+                cell = occ_map[tid, c, bv, bu]
+                seen, wx, wy, wz = _voxel_seen(occ, np.int64(cell[0]), np.int64(cell[1]), np.int64(cell[2]),
+                                               cam_centres[c, 0], cam_centres[c, 1], cam_centres[c, 2], cam_in[c],
+                                               cam_vox[c, 0], cam_vox[c, 1], cam_vox[c, 2], cx, cy, cz, i, j, k,
+                                               lower, vs, nx, ny, nz)
+                if wx >= 0:
+                    cell[0] = wx
+                    cell[1] = wy
+                    cell[2] = wz
+                if seen:
                     out[i, j, k] = True
                     break
 
 
 @njit(cache=True, fastmath=False)
-def _voxel_seen(occ, ox, oy, oz, cam_inside, cix, ciy, ciz, cx, cy, cz, i, j, k, lower, vs, nx, ny, nz):
+def _passes_deep(px, py, pz, ivx, ivy, ivz, wx, wy, wz, lower, vs):
+    """Whether the segment ``p + s d``, ``0 <= s <= 1`` (``iv = 1 / d`` per axis, inf where
+    ``d == 0``) crosses voxel ``w`` shrunk by ``_DEEP * vs`` on every side over a positive length.
+    Such a segment runs at least ``_DEEP * vs`` (4e-7 m for 0.4 m voxels) inside ``w``, far beyond
+    the walk's rounding (relative 1e-13 of the segment parameter), so the walk of that segment
+    certainly visits ``w``."""
+    m = _DEEP * vs
+    s0 = 0.0
+    s1 = 1.0
+    for a in range(3):
+        if a == 0:
+            p, iv, w = px, ivx, wx
+        elif a == 1:
+            p, iv, w = py, ivy, wy
+        else:
+            p, iv, w = pz, ivz, wz
+        lo = lower[a] + w * vs + m
+        hi = lower[a] + (w + 1) * vs - m
+        if iv == _INF:  # not moving along this axis
+            if not (p > lo and p < hi):
+                return False
+            continue
+        u0 = (lo - p) * iv
+        u1 = (hi - p) * iv
+        if u0 > u1:
+            u0, u1 = u1, u0
+        if u0 > s0:
+            s0 = u0
+        if u1 < s1:
+            s1 = u1
+    return s1 > s0
+
+
+@njit(cache=True, fastmath=False)
+def _voxel_seen(occ, kx, ky, kz, ox, oy, oz, cam_inside, cix, ciy, ciz, cx, cy, cz, i, j, k, lower, vs, nx, ny, nz):
     """Whether the camera at ``o`` sees voxel ``(i, j, k)``: the segment to the centre of one of
     the voxel's faces that face the camera (just inside the voxel), or to its centre, crosses no
     occupied voxel before it. Face targets matter for surfaces: the segment to the centre of a road
     voxel under a grazing view runs through the neighbouring road voxels, the one to its top face
-    does not."""
+    does not.
+
+    Shortcut with the same answer as walking every segment: a segment that runs deep through a
+    known occupied voxel (:func:`_passes_deep`) other than the target is blocked without a walk
+    (an occluder is never the camera's own voxel, which is not checked). Known are ``k`` (an
+    occluder found for a nearby direction of this camera, ``kx < 0`` if none; checked to be
+    occupied) and the occluders of this voxel's earlier walks; the centre goes first. A hidden
+    voxel then mostly costs no walk or one instead of up to four.
+
+    Returns ``(seen, wx, wy, wz)``: ``w`` the occluder of the last walk that was blocked
+    (``wx = -1`` if none).
+    """
+    use_k = kx >= 0
+    if use_k:
+        use_k = occ[np.uint64(kx), np.uint64(ky), np.uint64(kz)] and not (kx == i and ky == j and kz == k)
+    n_occ = 0
+    w0x = w0y = w0z = w1x = w1y = w1z = w2x = w2y = w2z = np.int64(-1)
     h = 0.5 * vs * (1.0 - 1e-6)
-    for a in range(3):
+    for a in range(4):  # the centre, then the faces turned to the camera
         fx, fy, fz = cx, cy, cz
-        if a == 0:
+        if a == 1:
             if abs(ox - cx) <= h:
                 continue
             fx = cx + h if ox > cx else cx - h
-        elif a == 1:
+        elif a == 2:
             if abs(oy - cy) <= h:
                 continue
             fy = cy + h if oy > cy else cy - h
-        else:
+        elif a == 3:
             if abs(oz - cz) <= h:
                 continue
             fz = cz + h if oz > cz else cz - h
-        if not _segment_blocked(occ, fx, fy, fz, i, j, k, ox, oy, oz, cam_inside, cix, ciy, ciz,
-                                lower, vs, nx, ny, nz):
-            return True
-    return not _segment_blocked(occ, cx, cy, cz, i, j, k, ox, oy, oz, cam_inside, cix, ciy, ciz,
-                                lower, vs, nx, ny, nz)
+        if use_k or n_occ > 0:
+            dx = ox - fx
+            dy = oy - fy
+            dz = oz - fz
+            ivx = 1.0 / dx if dx != 0.0 else _INF
+            ivy = 1.0 / dy if dy != 0.0 else _INF
+            ivz = 1.0 / dz if dz != 0.0 else _INF
+            if use_k and _passes_deep(fx, fy, fz, ivx, ivy, ivz, kx, ky, kz, lower, vs):
+                continue
+            if n_occ > 0 and _passes_deep(fx, fy, fz, ivx, ivy, ivz, w0x, w0y, w0z, lower, vs):
+                continue
+            if n_occ > 1 and _passes_deep(fx, fy, fz, ivx, ivy, ivz, w1x, w1y, w1z, lower, vs):
+                continue
+            if n_occ > 2 and _passes_deep(fx, fy, fz, ivx, ivy, ivz, w2x, w2y, w2z, lower, vs):
+                continue
+        blocked, wx, wy, wz = _segment_blocked(occ, fx, fy, fz, i, j, k, ox, oy, oz, cam_inside, cix, ciy, ciz,
+                                               lower, vs, nx, ny, nz)
+        if not blocked:
+            return True, w0x, w0y, w0z
+        if n_occ == 0:
+            w0x, w0y, w0z = wx, wy, wz
+        elif n_occ == 1:
+            w1x, w1y, w1z = wx, wy, wz
+        else:
+            w2x, w2y, w2z = wx, wy, wz
+        n_occ += 1
+    if n_occ == 0:
+        return False, np.int64(-1), np.int64(-1), np.int64(-1)
+    if n_occ == 1:
+        return False, w0x, w0y, w0z
+    if n_occ == 2:
+        return False, w1x, w1y, w1z
+    return False, w2x, w2y, w2z
 
 
 def camera_visibility(occupied, grid, cam2grid, cam2img, image_hw, *, max_range=None, num_threads=None):
@@ -593,11 +690,19 @@ def camera_visibility(occupied, grid, cam2grid, cam2img, image_hw, *, max_range=
     if max_range is not None and not rng > 0:
         raise ValueError(f'max_range must be positive, got {max_range}')
     out = np.zeros(grid.shape, dtype=np.bool_)
+    threads = _resolve_threads(num_threads)
+    # occluder cache: image bins of >= 2 pixels, at most _OCC_MAP_BINS per side
+    side = int(image_hw.max()) if n_cams else 1
+    bin_px = max(2.0, side / _OCC_MAP_BINS)
+    shape_b = (threads, n_cams, int(np.ceil(image_hw[:, 0].max() / bin_px)) if n_cams else 1,
+               int(np.ceil(image_hw[:, 1].max() / bin_px)) if n_cams else 1, 3)
+    occ_map = np.full(shape_b, -1, dtype=np.int32)
     prev = numba.get_num_threads()
-    numba.set_num_threads(_resolve_threads(num_threads))
+    numba.set_num_threads(threads)
     try:
         _visibility_kernel(occ, grid.lower, grid.voxel_size, np.ascontiguousarray(grid2cam), centres,
-                           cam_vox, cam_in, np.ascontiguousarray(ks), image_hw.astype(np.float64), rng, out)
+                           cam_vox, cam_in, np.ascontiguousarray(ks), image_hw.astype(np.float64), rng,
+                           occ_map, 1.0 / bin_px, out)
     finally:
         numba.set_num_threads(prev)
     return out
