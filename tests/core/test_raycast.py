@@ -4,8 +4,8 @@ import pytest
 from numba import njit
 
 from shelfocc.core.grid import VoxelGrid
-from shelfocc.core.raycast import (_INF, _clamp_index, _first_tmax, _passes_deep, _setup, _sign, camera_visibility,
-                                   cast_first_hit, count_ray_traversals)
+from shelfocc.core.raycast import (_INF, _clamp_index, _first_tmax, _free_box, _passes_deep, _setup, _sign,
+                                   camera_visibility, cast_first_hit, count_ray_traversals)
 
 UNIT = VoxelGrid((0, 0, 0, 6, 5, 4), 1.0)
 ODD = VoxelGrid((-1.3, 0.2, -0.7, 2.2, 3.2, 1.8), 0.5)  # 7 x 6 x 5, not aligned with 0
@@ -591,6 +591,24 @@ def test_passes_deep_means_the_segment_crosses_the_voxel():
     assert _passes_deep(*axis, *iv, 3, 1, 0, grid.lower, grid.voxel_size)
     assert not _passes_deep(*axis, *iv, 3, 2, 0, grid.lower, grid.voxel_size)
     assert n_true > 5
+
+
+def test_free_box_is_free_and_maximal():
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        occ = rng.random((9, 7, 5)) < 0.12
+        c = rng.integers(0, occ.shape)
+        occ[tuple(c)] = rng.random() < 0.5  # the camera's own voxel may be occupied
+        x0, x1, y0, y1, z0, z1 = _free_box(occ, *c)
+        assert x0 <= c[0] <= x1 and y0 <= c[1] <= y1 and z0 <= c[2] <= z1
+        inner = occ[x0:x1 + 1, y0:y1 + 1, z0:z1 + 1].copy()
+        inner[tuple(c - [x0, y0, z0])] = False
+        assert not inner.any()
+        for lo, hi, n, sl in ((x0, x1, 9, lambda a, b: occ[a:b, y0:y1 + 1, z0:z1 + 1]),
+                              (y0, y1, 7, lambda a, b: occ[x0:x1 + 1, a:b, z0:z1 + 1]),
+                              (z0, z1, 5, lambda a, b: occ[x0:x1 + 1, y0:y1 + 1, a:b])):
+            assert lo == 0 or sl(lo - 1, lo).any()  # no side can grow
+            assert hi == n - 1 or sl(hi + 1, hi + 2).any()
 
 
 # ----------------------------------------------------------------------------- cast_first_hit

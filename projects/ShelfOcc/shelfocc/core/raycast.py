@@ -416,7 +416,8 @@ def count_ray_traversals(origins, origin_ids, ends, grid, *, end_is_hit=None, ba
 
 
 @njit(cache=True)
-def _segment_blocked(occ, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_, cy_, cz_, lower, vs, nx, ny, nz):
+def _segment_blocked(occ, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_, cy_, cz_, box, lower, vs, nx, ny,
+                     nz):
     """Whether the segment from the camera ``o`` to the point ``p`` inside voxel ``(i, j, k)``
     meets an occupied voxel strictly between the start voxel (the camera's own voxel
     ``(cx_, cy_, cz_)`` when ``cam_inside``, else the voxel where the segment enters the grid, which
@@ -425,6 +426,11 @@ def _segment_blocked(occ, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_, cy_,
     The walk goes backwards, from the target towards the camera: the voxels crossed are the same,
     and occluded voxels (under the ground, inside or behind objects) meet their occluder after a
     few steps instead of after the whole free stretch in front of the camera.
+
+    ``box (6,) int64``: ``x0, x1, y0, y1, z0, z1``, inclusive index ranges of a box around the
+    camera's voxel whose other voxels are all free (all -5 for none): once the walk, whose indices
+    move monotonically towards the camera's voxel, is inside it on all axes, it stays there, and the
+    segment is not blocked.
 
     Returns ``(blocked, wx, wy, wz)``: the occupied voxel met first (from the target) when blocked.
     """
@@ -450,6 +456,12 @@ def _segment_blocked(occ, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_, cy_,
     rz = abs(jz - iz)
     n = rx + ry + rz
     last = n - 1 if cam_inside else n  # the camera's own voxel is not checked
+    inside = ((box[0] <= ix) & (ix <= box[1])) + ((box[2] <= iy) & (iy <= box[3])) + ((box[4] <= iz) & (iz <= box[5]))
+    if inside == 3:
+        return False, ix, iy, iz
+    ex = box[0] if stx > 0 else box[1]  # the index at which an axis enters the box
+    ey = box[2] if sty > 0 else box[3]
+    ez = box[4] if stz > 0 else box[5]
     for step in range(last):
         if tx < ty:
             if tx < tz:
@@ -458,6 +470,10 @@ def _segment_blocked(occ, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_, cy_,
                 tx = tx + dtx if rx > 0 else _INF
                 if occ[np.uint64(ix), np.uint64(iy), np.uint64(iz)]:
                     return True, ix, iy, iz
+                if ix == ex:
+                    inside += 1
+                    if inside == 3:
+                        return False, ix, iy, iz
                 continue
         elif ty < tz:
             iy += sty
@@ -465,26 +481,34 @@ def _segment_blocked(occ, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_, cy_,
             ty = ty + dty if ry > 0 else _INF
             if occ[np.uint64(ix), np.uint64(iy), np.uint64(iz)]:
                 return True, ix, iy, iz
+            if iy == ey:
+                inside += 1
+                if inside == 3:
+                    return False, ix, iy, iz
             continue
         iz += stz
         rz -= 1
         tz = tz + dtz if rz > 0 else _INF
         if occ[np.uint64(ix), np.uint64(iy), np.uint64(iz)]:
             return True, ix, iy, iz
+        if iz == ez:
+            inside += 1
+            if inside == 3:
+                return False, ix, iy, iz
     return False, ix, iy, iz
 
 
 @njit(cache=True, parallel=True, fastmath=False)
 def _visibility_kernel(occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in, cam2img, image_hw, max_range,
-                       occ_map, bin_scale, out):
+                       boxes, occ_map, bin_scale, out):
     for i in prange(occ.shape[0]):
         _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in, cam2img, image_hw,
-                          max_range, occ_map, bin_scale, out)
+                          max_range, boxes, occ_map, bin_scale, out)
 
 
 @njit(cache=True, fastmath=False)
 def _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in, cam2img, image_hw,
-                      max_range, occ_map, bin_scale, out):
+                      max_range, boxes, occ_map, bin_scale, out):
     """Visibility of the voxels ``out[i]`` (one x slice). ``occ_map (T, C, Hb, Wb, 3) int32``: per
     thread slot and camera, the last occluder found for a target seen in each image bin of
     ``1 / bin_scale`` pixels (-1: none); a thread may read a slot another writes: every use is
@@ -494,18 +518,23 @@ def _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in,
     tid = numba.get_thread_id() % occ_map.shape[0]
     hb = occ_map.shape[2]
     wb = occ_map.shape[3]
+    col = np.empty((n_cams, 3))  # m[r, 0] * cx + m[r, 1] * cy of the column, the same rounding as the full sum
     cx = lower[0] + (i + 0.5) * vs
     for j in range(ny):
         cy = lower[1] + (j + 0.5) * vs
+        for c in range(n_cams):
+            m = grid2cam[c]
+            for r in range(3):
+                col[c, r] = m[r, 0] * cx + m[r, 1] * cy
         for k in range(nz):
             cz = lower[2] + (k + 0.5) * vs
             for c in range(n_cams):
                 m = grid2cam[c]
-                px = m[0, 0] * cx + m[0, 1] * cy + m[0, 2] * cz + m[0, 3]
-                py = m[1, 0] * cx + m[1, 1] * cy + m[1, 2] * cz + m[1, 3]
-                pz = m[2, 0] * cx + m[2, 1] * cy + m[2, 2] * cz + m[2, 3]
+                pz = col[c, 2] + m[2, 2] * cz + m[2, 3]
                 if not pz > 0.0:
                     continue
+                px = col[c, 0] + m[0, 2] * cz + m[0, 3]
+                py = col[c, 1] + m[1, 2] * cz + m[1, 3]
                 kk = cam2img[c]
                 u = (kk[0, 0] * px + kk[0, 1] * py + kk[0, 2] * pz) / pz
                 v = (kk[1, 0] * px + kk[1, 1] * py + kk[1, 2] * pz) / pz
@@ -518,8 +547,8 @@ def _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in,
                 cell = occ_map[tid, c, bv, bu]
                 seen, wx, wy, wz = _voxel_seen(occ, np.int64(cell[0]), np.int64(cell[1]), np.int64(cell[2]),
                                                cam_centres[c, 0], cam_centres[c, 1], cam_centres[c, 2], cam_in[c],
-                                               cam_vox[c, 0], cam_vox[c, 1], cam_vox[c, 2], cx, cy, cz, i, j, k,
-                                               lower, vs, nx, ny, nz)
+                                               cam_vox[c, 0], cam_vox[c, 1], cam_vox[c, 2], boxes[c], cx, cy, cz, i,
+                                               j, k, lower, vs, nx, ny, nz)
                 if wx >= 0:
                     cell[0] = wx
                     cell[1] = wy
@@ -527,6 +556,42 @@ def _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in,
                 if seen:
                     out[i, j, k] = True
                     break
+
+
+@njit(cache=True)
+def _free_box(occ, cix, ciy, ciz):
+    """``(6,) int64`` inclusive index ranges ``x0, x1, y0, y1, z0, z1`` of a box around voxel
+    ``c`` whose other voxels are all free: grown one layer at a time, each side in turn, while the
+    new layer is free (a maximal box, not the largest)."""
+    nx, ny, nz = occ.shape
+    b = np.array([cix, cix, ciy, ciy, ciz, ciz], dtype=np.int64)
+    grow = True
+    while grow:
+        grow = False
+        for side in range(6):
+            a = side // 2
+            n = nx if a == 0 else (ny if a == 1 else nz)
+            layer = b[side] - 1 if side % 2 == 0 else b[side] + 1
+            if layer < 0 or layer >= n:
+                continue
+            lo = b.copy()
+            lo[2 * a] = layer
+            lo[2 * a + 1] = layer
+            free = True
+            for x in range(lo[0], lo[1] + 1):
+                for y in range(lo[2], lo[3] + 1):
+                    for z in range(lo[4], lo[5] + 1):
+                        if occ[x, y, z]:
+                            free = False
+                            break
+                    if not free:
+                        break
+                if not free:
+                    break
+            if free:
+                b[side] = layer
+                grow = True
+    return b
 
 
 @njit(cache=True, fastmath=False)
@@ -564,7 +629,8 @@ def _passes_deep(px, py, pz, ivx, ivy, ivz, wx, wy, wz, lower, vs):
 
 
 @njit(cache=True, fastmath=False)
-def _voxel_seen(occ, kx, ky, kz, ox, oy, oz, cam_inside, cix, ciy, ciz, cx, cy, cz, i, j, k, lower, vs, nx, ny, nz):
+def _voxel_seen(occ, kx, ky, kz, ox, oy, oz, cam_inside, cix, ciy, ciz, box, cx, cy, cz, i, j, k, lower, vs,
+                nx, ny, nz):
     """Whether the camera at ``o`` sees voxel ``(i, j, k)``: the segment to the centre of one of
     the voxel's faces that face the camera (just inside the voxel), or to its centre, crosses no
     occupied voxel before it. Face targets matter for surfaces: the segment to the centre of a road
@@ -617,7 +683,7 @@ def _voxel_seen(occ, kx, ky, kz, ox, oy, oz, cam_inside, cix, ciy, ciz, cx, cy, 
             if n_occ > 2 and _passes_deep(fx, fy, fz, ivx, ivy, ivz, w2x, w2y, w2z, lower, vs):
                 continue
         blocked, wx, wy, wz = _segment_blocked(occ, fx, fy, fz, i, j, k, ox, oy, oz, cam_inside, cix, ciy, ciz,
-                                               lower, vs, nx, ny, nz)
+                                               box, lower, vs, nx, ny, nz)
         if not blocked:
             return True, w0x, w0y, w0z
         if n_occ == 0:
@@ -697,12 +763,16 @@ def camera_visibility(occupied, grid, cam2grid, cam2img, image_hw, *, max_range=
     shape_b = (threads, n_cams, int(np.ceil(image_hw[:, 0].max() / bin_px)) if n_cams else 1,
                int(np.ceil(image_hw[:, 1].max() / bin_px)) if n_cams else 1, 3)
     occ_map = np.full(shape_b, -1, dtype=np.int32)
+    boxes = np.full((n_cams, 6), -5, dtype=np.int64)
+    for c in range(n_cams):
+        if cam_in[c]:
+            boxes[c] = _free_box(occ, *cam_vox[c])
     prev = numba.get_num_threads()
     numba.set_num_threads(threads)
     try:
         _visibility_kernel(occ, grid.lower, grid.voxel_size, np.ascontiguousarray(grid2cam), centres,
                            cam_vox, cam_in, np.ascontiguousarray(ks), image_hw.astype(np.float64), rng,
-                           occ_map, 1.0 / bin_px, out)
+                           boxes, occ_map, 1.0 / bin_px, out)
     finally:
         numba.set_num_threads(prev)
     return out
