@@ -416,8 +416,8 @@ def count_ray_traversals(origins, origin_ids, ends, grid, *, end_is_hit=None, ba
 
 
 @njit(cache=True)
-def _segment_blocked(occ, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_, cy_, cz_, box, lower, vs, nx, ny,
-                     nz):
+def _segment_blocked(occ, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_, cy_, cz_, boxes, cam, lower, vs, nx,
+                     ny, nz):
     """Whether the segment from the camera ``o`` to the point ``p`` inside voxel ``(i, j, k)``
     meets an occupied voxel strictly between the start voxel (the camera's own voxel
     ``(cx_, cy_, cz_)`` when ``cam_inside``, else the voxel where the segment enters the grid, which
@@ -427,7 +427,7 @@ def _segment_blocked(occ, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_, cy_,
     and occluded voxels (under the ground, inside or behind objects) meet their occluder after a
     few steps instead of after the whole free stretch in front of the camera.
 
-    ``box (6,) int64``: ``x0, x1, y0, y1, z0, z1``, inclusive index ranges of a box around the
+    ``boxes[cam] (6,) int64``: ``x0, x1, y0, y1, z0, z1``, inclusive index ranges of a box around the
     camera's voxel whose other voxels are all free (all -5 for none): once the walk, whose indices
     move monotonically towards the camera's voxel, is inside it on all axes, it stays there, and the
     segment is not blocked.
@@ -456,12 +456,13 @@ def _segment_blocked(occ, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_, cy_,
     rz = abs(jz - iz)
     n = rx + ry + rz
     last = n - 1 if cam_inside else n  # the camera's own voxel is not checked
-    inside = ((box[0] <= ix) & (ix <= box[1])) + ((box[2] <= iy) & (iy <= box[3])) + ((box[4] <= iz) & (iz <= box[5]))
+    x0, x1, y0, y1, z0, z1 = boxes[cam, 0], boxes[cam, 1], boxes[cam, 2], boxes[cam, 3], boxes[cam, 4], boxes[cam, 5]
+    inside = ((x0 <= ix) & (ix <= x1)) + ((y0 <= iy) & (iy <= y1)) + ((z0 <= iz) & (iz <= z1))
     if inside == 3:
         return False, ix, iy, iz
-    ex = box[0] if stx > 0 else box[1]  # the index at which an axis enters the box
-    ey = box[2] if sty > 0 else box[3]
-    ez = box[4] if stz > 0 else box[5]
+    ex = x0 if stx > 0 else x1  # the index at which an axis enters the box
+    ey = y0 if sty > 0 else y1
+    ez = z0 if stz > 0 else z1
     for step in range(last):
         if tx < ty:
             if tx < tz:
@@ -523,36 +524,34 @@ def _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in,
     for j in range(ny):
         cy = lower[1] + (j + 0.5) * vs
         for c in range(n_cams):
-            m = grid2cam[c]
             for r in range(3):
-                col[c, r] = m[r, 0] * cx + m[r, 1] * cy
+                col[c, r] = grid2cam[c, r, 0] * cx + grid2cam[c, r, 1] * cy
         for k in range(nz):
             cz = lower[2] + (k + 0.5) * vs
             for c in range(n_cams):
-                m = grid2cam[c]
-                pz = col[c, 2] + m[2, 2] * cz + m[2, 3]
+                pz = col[c, 2] + grid2cam[c, 2, 2] * cz + grid2cam[c, 2, 3]
                 if not pz > 0.0:
                     continue
-                px = col[c, 0] + m[0, 2] * cz + m[0, 3]
-                py = col[c, 1] + m[1, 2] * cz + m[1, 3]
-                kk = cam2img[c]
-                u = (kk[0, 0] * px + kk[0, 1] * py + kk[0, 2] * pz) / pz
-                v = (kk[1, 0] * px + kk[1, 1] * py + kk[1, 2] * pz) / pz
+                px = col[c, 0] + grid2cam[c, 0, 2] * cz + grid2cam[c, 0, 3]
+                py = col[c, 1] + grid2cam[c, 1, 2] * cz + grid2cam[c, 1, 3]
+                u = (cam2img[c, 0, 0] * px + cam2img[c, 0, 1] * py + cam2img[c, 0, 2] * pz) / pz
+                v = (cam2img[c, 1, 0] * px + cam2img[c, 1, 1] * py + cam2img[c, 1, 2] * pz) / pz
                 if not (u >= 0.0 and u < image_hw[c, 1] and v >= 0.0 and v < image_hw[c, 0]):
                     continue
                 if max_range > 0.0 and px * px + py * py + pz * pz > max_range * max_range:
                     continue
                 bu = min(np.int64(u * bin_scale), wb - 1)
                 bv = min(np.int64(v * bin_scale), hb - 1)
-                cell = occ_map[tid, c, bv, bu]
-                seen, wx, wy, wz = _voxel_seen(occ, np.int64(cell[0]), np.int64(cell[1]), np.int64(cell[2]),
-                                               cam_centres[c, 0], cam_centres[c, 1], cam_centres[c, 2], cam_in[c],
-                                               cam_vox[c, 0], cam_vox[c, 1], cam_vox[c, 2], boxes[c], cx, cy, cz, i,
-                                               j, k, lower, vs, nx, ny, nz)
+                seen, wx, wy, wz = _voxel_seen(occ, np.int64(occ_map[tid, c, bv, bu, 0]),
+                                               np.int64(occ_map[tid, c, bv, bu, 1]),
+                                               np.int64(occ_map[tid, c, bv, bu, 2]), cam_centres[c, 0],
+                                               cam_centres[c, 1], cam_centres[c, 2], cam_in[c], cam_vox[c, 0],
+                                               cam_vox[c, 1], cam_vox[c, 2], boxes, c, cx, cy, cz, i, j, k, lower, vs,
+                                               nx, ny, nz)
                 if wx >= 0:
-                    cell[0] = wx
-                    cell[1] = wy
-                    cell[2] = wz
+                    occ_map[tid, c, bv, bu, 0] = wx
+                    occ_map[tid, c, bv, bu, 1] = wy
+                    occ_map[tid, c, bv, bu, 2] = wz
                 if seen:
                     out[i, j, k] = True
                     break
@@ -629,7 +628,7 @@ def _passes_deep(px, py, pz, ivx, ivy, ivz, wx, wy, wz, lower, vs):
 
 
 @njit(cache=True, fastmath=False)
-def _voxel_seen(occ, kx, ky, kz, ox, oy, oz, cam_inside, cix, ciy, ciz, box, cx, cy, cz, i, j, k, lower, vs,
+def _voxel_seen(occ, kx, ky, kz, ox, oy, oz, cam_inside, cix, ciy, ciz, boxes, cam, cx, cy, cz, i, j, k, lower, vs,
                 nx, ny, nz):
     """Whether the camera at ``o`` sees voxel ``(i, j, k)``: the segment to the centre of one of
     the voxel's faces that face the camera (just inside the voxel), or to its centre, crosses no
@@ -683,7 +682,7 @@ def _voxel_seen(occ, kx, ky, kz, ox, oy, oz, cam_inside, cix, ciy, ciz, box, cx,
             if n_occ > 2 and _passes_deep(fx, fy, fz, ivx, ivy, ivz, w2x, w2y, w2z, lower, vs):
                 continue
         blocked, wx, wy, wz = _segment_blocked(occ, fx, fy, fz, i, j, k, ox, oy, oz, cam_inside, cix, ciy, ciz,
-                                               box, lower, vs, nx, ny, nz)
+                                               boxes, cam, lower, vs, nx, ny, nz)
         if not blocked:
             return True, w0x, w0y, w0z
         if n_occ == 0:
