@@ -7,18 +7,28 @@ a global-frame grid covering the whole drive (0.4 m voxels, 16 layers).
 
     python benchmarks/bench_raycast.py                 # 10 frames (5.4 M rays), 1 and 2 threads
     python benchmarks/bench_raycast.py --frames 40 --grid-xy 1500 --threads 1 2 4
+    python benchmarks/bench_raycast.py --frames 0 --labels '/tmp/demo40/labels/full/gts/*/*/labels.npz' \
+        --infos /tmp/demo40/synthetic/infos/shelfocc_synthetic_infos.pkl   # camera_visibility on real labels
 
 Prints voxel steps/s and rays/s of count_ray_traversals, then camera_visibility on the Occ3D
 grid (200 x 200 x 16, 6 cameras) and cast_first_hit on a RayIoU-sized ray set (14,040 x 8).
+With ``--labels``/``--infos`` it also times camera_visibility on label frames as the label engine
+calls it: occupancy ``semantics != 17``, the info's cameras (``cam2ego``, ``cam2img`` scaled to
+the half-resolution maps). ``--frames 0`` skips the ray-counting workload.
 """
 from __future__ import annotations
 
 import argparse
+import glob
+import os
+import pickle
 import time
 
 import numba
 import numpy as np
 
+from shelfocc.core.classes import FREE
+from shelfocc.core.geometry import scale_intrinsics
 from shelfocc.core.grid import OCC3D_GRID, VoxelGrid
 from shelfocc.core.raycast import camera_visibility, cast_first_hit, count_ray_traversals
 
@@ -128,6 +138,24 @@ def rayiou_rays(n_origins=8):
     return o, d, len(dirs)
 
 
+def label_frames(labels_glob, infos_path, n, scale=0.5):
+    """Up to ``n`` ``(occupied, cam2ego, cam2img, hw)`` frames: labels matched to the info samples
+    by token (``.../<token>/labels.npz``), spread over the infos; intrinsics scaled by ``scale``."""
+    files = {os.path.basename(os.path.dirname(f)): f for f in glob.glob(labels_glob)}
+    with open(infos_path, 'rb') as f:
+        samples = [s for s in pickle.load(f)['data_list'] if s['token'] in files]
+    if not samples:
+        raise SystemExit(f'no labels under {labels_glob} match the samples of {infos_path}')
+    frames = []
+    for s in samples[::max(1, len(samples) // n)][:n]:
+        occ = np.load(files[s['token']])['semantics'] != FREE
+        cams = list(s['images'].values())
+        frames.append((occ, np.array([c['cam2ego'] for c in cams], dtype=np.float64),
+                       np.stack([scale_intrinsics(np.array(c['cam2img']), scale, scale) for c in cams]),
+                       np.array([[round(c['height'] * scale), round(c['width'] * scale)] for c in cams])))
+    return frames
+
+
 def timed(fn, repeat=3):
     """Best wall-clock and best process CPU time (s) of ``repeat`` calls, and the last result.
 
@@ -149,8 +177,14 @@ def main():
                         help='force an N x N x 16 global grid (e.g. 1500) instead of the drive\'s bounding box')
     parser.add_argument('--threads', type=int, nargs='+', default=[1, 2])
     parser.add_argument('--repeat', type=int, default=3)
+    parser.add_argument('--labels', help='glob of labels.npz files (.../<token>/labels.npz) for camera_visibility')
+    parser.add_argument('--infos', help='info .pkl with the cameras of those labels')
+    parser.add_argument('--label-frames', type=int, default=8, help='label frames to time')
     args = parser.parse_args()
     threads = [t for t in args.threads if t <= numba.config.NUMBA_NUM_THREADS]
+    if args.frames == 0:
+        bench_label_visibility(args, threads)
+        return
 
     origins, ids, ends, grid = make_workload(args.frames, grid_xy=args.grid_xy)
     print(f'workload: {args.frames} frames, {len(ends) / 1e6:.2f} M rays, global grid {grid.shape} '
@@ -183,6 +217,21 @@ def main():
         sec, cpu, (hit, _) = timed(lambda: cast_first_hit(occ, OCC3D_GRID, o, d, num_threads=t), args.repeat)
         print(f'| cast_first_hit {len(o)} rays ({per} x {len(o) // per} origins, {(hit >= 0).mean() * 100:.0f} % '
               f'hit) | {t} | {sec:.4f} | {cpu:.4f} | {len(o) / sec / 1e6:.2f} M | | |')
+
+
+def bench_label_visibility(args, threads):
+    """camera_visibility on label frames (``--labels``, ``--infos``): CPU and wall s per frame."""
+    if not (args.labels and args.infos):
+        raise SystemExit('--frames 0 needs --labels and --infos')
+    frames = label_frames(args.labels, args.infos, args.label_frames)
+    camera_visibility(*frames[0][:1], OCC3D_GRID, *frames[0][1:], num_threads=1)  # compile / load cache
+    print('| kernel | threads | wall (s / frame) | CPU (s / frame) | visible |')
+    print('|---|---|---|---|---|')
+    for t in threads:
+        sec, cpu, vis = timed(lambda: [camera_visibility(o, OCC3D_GRID, c, k, h, num_threads=t)
+                                       for o, c, k, h in frames], args.repeat)
+        print(f'| camera_visibility, {len(frames)} label frames, 6 cams {frames[0][3][0][1]}x{frames[0][3][0][0]} '
+              f'| {t} | {sec / len(frames):.3f} | {cpu / len(frames):.3f} | {np.mean(vis) * 100:.1f} % |')
 
 
 if __name__ == '__main__':

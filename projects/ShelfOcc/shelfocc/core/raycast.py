@@ -21,7 +21,11 @@ Performance notes (numba, ``cache=True``; the first call in a fresh checkout com
 ``count_ray_traversals`` walks ~300 M voxel steps per second per core, parallel over interleaved
 blocks of rays, one pair of count buffers per extra thread; ``camera_visibility`` walks each
 voxel-to-camera segment backwards from the voxel, so occluded voxels stop at their occluder after a
-few steps; ``cast_first_hit`` is parallel over blocks of rays. See ``benchmarks/README.md``.
+few steps, skips the walk of a segment that runs deep through an occluder already met (the same
+voxel's earlier walks, or a per-camera cache of occluders by image bin), and stops a walk once it is
+inside a free box around the camera (~1.9 x fewer CPU-s than walking every segment on label
+frames, same answers); ``cast_first_hit`` is parallel over blocks of rays. See
+``benchmarks/README.md``.
 """
 from __future__ import annotations
 
@@ -726,6 +730,11 @@ def camera_visibility(occupied, grid, cam2grid, cam2img, image_hw, *, max_range=
 
     Returns:
         ``(X, Y, Z) bool``.
+
+    The answer is that of walking every target segment; walks are skipped only where the result is
+    certain (see :func:`_voxel_seen`, :func:`_segment_blocked`). Extra memory: an occluder cache of
+    ``12 * C * Hb * Wb`` bytes per thread (image bins of ``max(2, max(H, W) / 256)`` pixels: 1.6 MB
+    for 6 cameras of 400 x 225).
     """
     if not isinstance(grid, VoxelGrid):
         raise TypeError(f'grid must be a VoxelGrid, got {type(grid).__name__}')
