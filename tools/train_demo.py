@@ -22,7 +22,7 @@ import sys
 import time
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-TINY = os.path.join(REPO, 'configs', 'shelfocc', 'lss-c2h_r18-tiny_1xb1-16e_shelfocc-synth_synth.py')
+TINY = os.path.join(REPO, 'configs', 'shelfocc', 'lss-c2h_r18-tiny-depth_1xb1-16e_shelfocc-synth_synth.py')
 
 
 def parse_args(argv=None):
