@@ -3,7 +3,8 @@
 # data_root holds the nuScenes images (samples/CAM_*/...), the info files and the label roots:
 #   data/nuscenes/gts/<scene>/<token>/labels.npz            official Occ3D-nuScenes GT
 #   data/nuscenes/shelfocc/v1/gts/<scene>/<token>/...       ShelfOcc pseudo-labels
-# Infos are mmdet3d v2 infos plus scene_name/occ_path (tools/create_data.py writes them).
+# Infos: mmdet3d v2 infos plus scene_name/occ_path (tools/create_data.py writes
+# shelfocc_nuscenes_infos_{train,val}.pkl).
 # The label root of each split is data_prefix['occ']; retarget a config by overriding it.
 dataset_type = 'ShelfOccDataset'
 data_root = 'data/nuscenes/'
@@ -34,14 +35,14 @@ train_dataloader = dict(
     batch_size=4, num_workers=4, persistent_workers=True,
     sampler=dict(type='DefaultSampler', shuffle=True),
     dataset=dict(type=dataset_type, data_root=data_root,
-                 ann_file='shelfocc_infos_train.pkl', data_prefix=dict(img='', occ='gts'),
+                 ann_file='shelfocc_nuscenes_infos_train.pkl', data_prefix=dict(img='', occ='gts'),
                  cameras=cameras, pipeline=train_pipeline, test_mode=False,
                  backend_args=backend_args))
 val_dataloader = dict(
     batch_size=1, num_workers=4, persistent_workers=True, drop_last=False,
     sampler=dict(type='DefaultSampler', shuffle=False),
     dataset=dict(type=dataset_type, data_root=data_root,
-                 ann_file='shelfocc_infos_val.pkl', data_prefix=dict(img='', occ='gts'),
+                 ann_file='shelfocc_nuscenes_infos_val.pkl', data_prefix=dict(img='', occ='gts'),
                  cameras=cameras, pipeline=test_pipeline, test_mode=True,
                  load_scene_poses=True, backend_args=backend_args))
 test_dataloader = val_dataloader
