@@ -107,9 +107,12 @@ def main(argv=None):
     resume_at = args.resume_at or max(1, epochs // 2)
     root_opts = [f'{split}.dataset.data_root={seq}/' for split in
                  ('train_dataloader', 'val_dataloader', 'test_dataloader')]
-    if (args.overwrite or regenerated) and os.path.isdir(work):
+    marker = os.path.join(out, 'config.txt')
+    same_cfg = os.path.isfile(marker) and open(marker).read().strip() == os.path.abspath(args.config)
+    if (args.overwrite or regenerated or not same_cfg) and os.path.isdir(work):
         import shutil
-        shutil.rmtree(work)
+        shutil.rmtree(work)                     # checkpoints of another config or older data
+    write_bytes(marker, (os.path.abspath(args.config) + '\n').encode())
     last = os.path.join(work, f'epoch_{epochs}.pth')
     t = time.perf_counter()
     print(f'[2/4] train {os.path.relpath(args.config, REPO)}: epochs 1-{resume_at}, then --resume '
