@@ -119,6 +119,19 @@ def _sign(v):
 
 
 @njit(cache=True)
+def _walk_start(ox, oy, oz, dx, dy, dz, ix, iy, iz, jx, jy, jz, lower, vs):
+    """DDA state of a walk from voxel ``i`` to voxel ``j`` along ``o + s d``: per axis the step sign,
+    the ray parameter of the first boundary, the parameter per voxel, and the steps to go."""
+    stx = _sign(jx - ix)
+    sty = _sign(jy - iy)
+    stz = _sign(jz - iz)
+    tx, dtx = _first_tmax(ox, dx, ix, stx, lower[0], vs)
+    ty, dty = _first_tmax(oy, dy, iy, sty, lower[1], vs)
+    tz, dtz = _first_tmax(oz, dz, iz, stz, lower[2], vs)
+    return stx, sty, stz, tx, ty, tz, dtx, dty, dtz, abs(jx - ix), abs(jy - iy), abs(jz - iz)
+
+
+@njit(cache=True)
 def _setup(ox, oy, oz, dx, dy, dz, s_max, lower, vs, nx, ny, nz):
     """Clip ``o + s d`` (``0 <= s <= s_max``) to the grid and find its start voxel.
 
@@ -202,15 +215,8 @@ def _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_
                     jx = _clamp_index(ox + s_exit * dx, lower[0], vs, nx)
                     jy = _clamp_index(oy + s_exit * dy, lower[1], vs, ny)
                     jz = _clamp_index(oz + s_exit * dz, lower[2], vs, nz)
-            stx = _sign(jx - ix)
-            sty = _sign(jy - iy)
-            stz = _sign(jz - iz)
-            tx, dtx = _first_tmax(ox, dx, ix, stx, lower[0], vs)
-            ty, dty = _first_tmax(oy, dy, iy, sty, lower[1], vs)
-            tz, dtz = _first_tmax(oz, dz, iz, stz, lower[2], vs)
-            rx = abs(jx - ix)
-            ry = abs(jy - iy)
-            rz = abs(jz - iz)
+            stx, sty, stz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz = _walk_start(
+                ox, oy, oz, dx, dy, dz, ix, iy, iz, jx, jy, jz, lower, vs)
             n = rx + ry + rz
             f = ix * stride_x + iy * stride_y + iz
             fsx = stx * stride_x
@@ -449,15 +455,8 @@ def _segment_blocked(occ, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_, cy_,
         jy = _clamp_index(py + s_exit * dy, lower[1], vs, ny)
         jz = _clamp_index(pz + s_exit * dz, lower[2], vs, nz)
     ix, iy, iz = np.int64(i), np.int64(j), np.int64(k)
-    stx = _sign(jx - ix)
-    sty = _sign(jy - iy)
-    stz = _sign(jz - iz)
-    tx, dtx = _first_tmax(px, dx, ix, stx, lower[0], vs)
-    ty, dty = _first_tmax(py, dy, iy, sty, lower[1], vs)
-    tz, dtz = _first_tmax(pz, dz, iz, stz, lower[2], vs)
-    rx = abs(jx - ix)
-    ry = abs(jy - iy)
-    rz = abs(jz - iz)
+    stx, sty, stz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz = _walk_start(
+        px, py, pz, dx, dy, dz, ix, iy, iz, jx, jy, jz, lower, vs)
     n = rx + ry + rz
     last = n - 1 if cam_inside else n  # the camera's own voxel is not checked
     x0, x1, y0, y1, z0, z1 = boxes[cam, 0], boxes[cam, 1], boxes[cam, 2], boxes[cam, 3], boxes[cam, 4], boxes[cam, 5]
@@ -816,15 +815,8 @@ def _first_hit_block(r0, r1, occ_flat, shape, lower, vs, origins, dirs, hit, dis
         jx = _clamp_index(ox + s_exit * dx, lower[0], vs, nx)
         jy = _clamp_index(oy + s_exit * dy, lower[1], vs, ny)
         jz = _clamp_index(oz + s_exit * dz, lower[2], vs, nz)
-        stx = _sign(jx - ix)
-        sty = _sign(jy - iy)
-        stz = _sign(jz - iz)
-        tx, dtx = _first_tmax(ox, dx, ix, stx, lower[0], vs)
-        ty, dty = _first_tmax(oy, dy, iy, sty, lower[1], vs)
-        tz, dtz = _first_tmax(oz, dz, iz, stz, lower[2], vs)
-        rx = abs(jx - ix)
-        ry = abs(jy - iy)
-        rz = abs(jz - iz)
+        stx, sty, stz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz = _walk_start(
+            ox, oy, oz, dx, dy, dz, ix, iy, iz, jx, jy, jz, lower, vs)
         n = rx + ry + rz
         f = ix * stride_x + iy * stride_y + iz
         fsx = stx * stride_x
