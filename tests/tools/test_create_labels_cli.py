@@ -156,3 +156,17 @@ def test_nan_and_inf_depth_are_invalid_pixels(two_scenes, tmp_path):
     root = _broken_copy(two_scenes, tmp_path / 'in', edit)
     r = _cli(root, tmp_path / 'out', '--scenes', 'sa')
     assert r.returncode == 0, r.stderr
+
+
+def test_workers_give_the_same_labels(two_scenes, tmp_path):
+    serial, parallel = tmp_path / 'serial', tmp_path / 'parallel'
+    assert _cli(two_scenes, serial).returncode == 0
+    r = _cli(two_scenes, parallel, '--workers', '2')
+    assert r.returncode == 0 and 'finished: 2' in r.stdout, r.stderr
+    for scene, n in (('sa', 2), ('sb', 2)):
+        for f in range(n):
+            a = load_labels(str(serial / 'gts' / scene / f'{scene}-{f:03d}' / 'labels.npz'))
+            b = load_labels(str(parallel / 'gts' / scene / f'{scene}-{f:03d}' / 'labels.npz'))
+            assert all(np.array_equal(a[k], b[k]) for k in a)
+    assert pickle.load(open(serial / 'shelfocc_infos.pkl', 'rb'))['data_list'] == \
+        pickle.load(open(parallel / 'shelfocc_infos.pkl', 'rb'))['data_list']
