@@ -12,3 +12,11 @@ def realdata():
     if not os.path.isdir(REALDATA):
         pytest.skip('../shared/realdata is not present')
     return REALDATA
+
+
+@pytest.fixture(scope='session')
+def tiny_models(tmp_path_factory):
+    """Tiny random Grounding DINO / SAM / Depth Anything folders, built once per test session."""
+    pytest.importorskip('transformers')
+    from shelfocc.foundation.tiny import make_tiny_models
+    return make_tiny_models(str(tmp_path_factory.mktemp('tiny_models')))

@@ -8,11 +8,12 @@ Example::
     python tools/eval_labels.py --pred-root work_dirs/tiny/pred --gt-root work_dirs/demo/synthetic/gts
 """
 import argparse
-import os
 import os.path as osp
 
-from mmengine.config import Config, DictAction
+from mmengine.config import Config
 from mmengine.runner import Runner
+
+from shelfocc.engine.cli import add_launcher_args, load_config, parse_with_launcher
 
 
 def parse_args(argv=None):
@@ -22,24 +23,12 @@ def parse_args(argv=None):
     p.add_argument('--work-dir', help='the dir to save logs and metrics')
     p.add_argument('--out-dir', help='save predictions as <out-dir>/<scene>/<token>/labels.npz')
     p.add_argument('--json', help='also write the metrics to this JSON file')
-    p.add_argument('--cfg-options', nargs='+', action=DictAction,
-                   help='override config keys, e.g. test_dataloader.dataset.data_prefix.occ=gts')
-    p.add_argument('--launcher', choices=['none', 'pytorch', 'slurm', 'mpi'], default='none')
-    p.add_argument('--local_rank', '--local-rank', type=int, default=0)
-    args = p.parse_args(argv)
-    os.environ.setdefault('LOCAL_RANK', str(args.local_rank))
-    return args
+    add_launcher_args(p, 'test_dataloader.dataset.data_prefix.occ=gts')
+    return parse_with_launcher(p, argv)
 
 
 def build_cfg(args) -> Config:
-    cfg = Config.fromfile(args.config)
-    cfg.launcher = args.launcher
-    if args.cfg_options is not None:
-        cfg.merge_from_dict(args.cfg_options)
-    if args.work_dir is not None:
-        cfg.work_dir = args.work_dir
-    elif cfg.get('work_dir') is None:
-        cfg.work_dir = osp.join('./work_dirs', osp.splitext(osp.basename(args.config))[0])
+    cfg = load_config(args)
     cfg.load_from = args.checkpoint
     if args.out_dir:
         hooks = list(cfg.get('custom_hooks', []))

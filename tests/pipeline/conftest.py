@@ -22,13 +22,6 @@ def synth_root(tmp_path_factory):
 
 
 @pytest.fixture(scope='session')
-def tiny_models(tmp_path_factory):
-    pytest.importorskip('transformers')
-    from shelfocc.foundation.tiny import make_tiny_models
-    return make_tiny_models(str(tmp_path_factory.mktemp('tiny_models')))
-
-
-@pytest.fixture(scope='session')
 def small_vocab(tmp_path_factory):
     path = tmp_path_factory.mktemp('vocab') / 'vocab.json'
     path.write_text(json.dumps({'background': ['sky'], 'classes': {

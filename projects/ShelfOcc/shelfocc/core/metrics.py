@@ -33,6 +33,18 @@ MIOU15_CLASSES = tuple(c for c in range(17) if c not in (0, 12))
 MIOU15_DROPPED_GT = (0, 12)
 
 
+def label_pair(gt, pred):
+    """``(gt, pred)`` as arrays after checking they have one shape and integer labels."""
+    gt = np.asarray(gt)
+    pred = np.asarray(pred)
+    if gt.shape != pred.shape:
+        raise ValueError(f'gt shape {gt.shape} != pred shape {pred.shape}')
+    for name, arr in (('gt', gt), ('pred', pred)):
+        if not np.issubdtype(arr.dtype, np.integer):
+            raise ValueError(f'{name} labels must be integers, got dtype {arr.dtype}')
+    return gt, pred
+
+
 def occ3d_confusion(gt: np.ndarray, pred: np.ndarray, mask=None,
                     num_classes: int = NUM_CLASSES) -> np.ndarray:
     """Confusion matrix of one sample over the masked voxels.
@@ -52,13 +64,7 @@ def occ3d_confusion(gt: np.ndarray, pred: np.ndarray, mask=None,
     Raises:
         ValueError: on a shape mismatch or labels outside ``0 .. num_classes - 1``.
     """
-    gt = np.asarray(gt)
-    pred = np.asarray(pred)
-    if gt.shape != pred.shape:
-        raise ValueError(f'gt shape {gt.shape} != pred shape {pred.shape}')
-    for name, arr in (('gt', gt), ('pred', pred)):
-        if not np.issubdtype(arr.dtype, np.integer):
-            raise ValueError(f'{name} labels must be integers, got dtype {arr.dtype}')
+    gt, pred = label_pair(gt, pred)
     if mask is not None:
         mask = np.asarray(mask)
         if mask.shape != gt.shape:

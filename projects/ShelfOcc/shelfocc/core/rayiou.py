@@ -33,7 +33,7 @@ import numpy as np
 from . import raycast
 from .classes import FREE, NUM_CLASSES, OCC3D_CLASSES
 from .grid import OCC3D_GRID, VoxelGrid
-from .metrics import MIOU15_CLASSES, MIOU17_CLASSES
+from .metrics import MIOU15_CLASSES, MIOU17_CLASSES, label_pair
 
 RAYIOU_THRESHOLDS = (1.0, 2.0, 4.0)
 NUM_AZIMUTHS = 360
@@ -195,13 +195,8 @@ def rayiou_counts(pred: np.ndarray, gt: np.ndarray, origins: np.ndarray,
     Returns:
         ``(2 + T, 18) int64`` counts (see :func:`ray_counts_from_casts`); sum these over the set.
     """
-    pred = np.asarray(pred)
-    gt = np.asarray(gt)
-    if pred.shape != gt.shape:
-        raise ValueError(f'pred shape {pred.shape} != gt shape {gt.shape}')
+    gt, pred = label_pair(gt, pred)
     for name, arr in (('pred', pred), ('gt', gt)):
-        if not np.issubdtype(arr.dtype, np.integer):
-            raise ValueError(f'{name} labels must be integers, got dtype {arr.dtype}')
         if arr.size and (arr.min() < 0 or arr.max() >= NUM_CLASSES):
             raise ValueError(f'{name} labels outside 0..{NUM_CLASSES - 1}')
     origins = np.asarray(origins, dtype=np.float64).reshape(-1, 3)

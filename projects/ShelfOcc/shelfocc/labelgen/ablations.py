@@ -7,7 +7,6 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.classes import DYNAMIC_CLASSES, FREE, class_ids
-from .config import VotingConfig
 
 #: name -> (description, overrides of the full configuration)
 VARIANTS = {
@@ -20,7 +19,7 @@ VARIANTS = {
     'naive': ('naive: per frame, no filter, plain majority', {
         'temporal': False, 'depth_edges': {'apply_to': 'none'}, 'conf_filter': {'enabled': False},
         'dynamic': {'enabled': False},
-        'voting': {'priority': (), 'class_weights': {c: 1.0 for c in VotingConfig().class_weights}}}),
+        'voting': {'priority': ()}}),
 }
 
 

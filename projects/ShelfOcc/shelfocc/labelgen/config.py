@@ -145,9 +145,8 @@ class EngineConfig:
             raise ValueError(f'mask_lidar must be camera|observed, got {self.mask_lidar!r}')
         if not 0 < self.inputs.min_depth < self.inputs.max_depth:
             raise ValueError('inputs: need 0 < min_depth < max_depth')
-        for name in ('min_points',):
-            if getattr(self.conf_filter, name) < 0 or getattr(self.dynamic, name) < 0:
-                raise ValueError(f'{name} must be >= 0')
+        if self.conf_filter.min_points < 0 or self.dynamic.min_points < 0:
+            raise ValueError('conf_filter.min_points and dynamic.min_points must be >= 0')
         self.dynamic.classes = tuple(self.dynamic.classes)
         self.pc_range = tuple(float(v) for v in self.pc_range)
         return self

@@ -18,7 +18,7 @@ import time
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
-from ..io import InputError, load_pickle, save_labels, write_json, write_pickle
+from ..io import InputError, save_labels, write_json, write_pickle
 from ..version import __version__
 from .config import EngineConfig
 from .engine import LabelEngine
