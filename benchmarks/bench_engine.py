@@ -88,11 +88,11 @@ def octomap_seconds(seq, out):
     import numpy as np
 
     from shelfocc.labelgen.config import build_config
-    from shelfocc.labelgen.engine import LabelEngine
-    from shelfocc.labelgen.infos import group_scenes, load_infos
+    from shelfocc.labelgen.labeler import SceneLabeler
+    from shelfocc.fileio.infos import group_scenes, load_infos
     _, infos = load_infos(os.path.join(seq, 'infos', 'shelfocc_synthetic_infos.pkl'))
     scenes = group_scenes(infos, seq)
-    engine = LabelEngine(build_config(), os.path.join(seq, 'depth', 'sim'), os.path.join(seq, 'semantics', 'sim'))
+    engine = SceneLabeler(build_config(), os.path.join(seq, 'depth', 'sim'), os.path.join(seq, 'semantics', 'sim'))
     frame = next(iter(scenes.values()))[0]
     n = 0
     secs = 0.0

@@ -10,7 +10,7 @@ import logging
 import sys
 
 from shelfocc.converters import NuScenesConverterConfig, create_nuscenes_infos
-from shelfocc.io import InputError
+from shelfocc.fileio import InputError
 
 
 def parse_args(argv=None):

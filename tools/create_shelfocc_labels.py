@@ -11,7 +11,7 @@ import argparse
 import logging
 import sys
 
-from shelfocc.io import InputError
+from shelfocc.fileio import InputError
 from shelfocc.labelgen.config import build_config, parse_cfg_options
 from shelfocc.labelgen.runner import run_labels
 

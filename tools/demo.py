@@ -35,8 +35,8 @@ def main(argv=None):
     import numpy as np
 
     from shelfocc.core.classes import EVAL15_CLASSES
-    from shelfocc.evaluation_tools import evaluate_label_dirs, find_label_files
-    from shelfocc.io import load_labels, write_bytes, write_json
+    from shelfocc.scoring import evaluate_label_dirs, find_label_files
+    from shelfocc.fileio import load_labels, write_bytes, write_json
     from shelfocc.labelgen.ablations import VARIANTS, dynamic_in_free_share
     from shelfocc.labelgen.config import build_config
     from shelfocc.labelgen.runner import label_path, run_labels

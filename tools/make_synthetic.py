@@ -12,7 +12,7 @@ import logging
 import os
 import sys
 
-from shelfocc.io import InputError
+from shelfocc.fileio import InputError
 from shelfocc.synthetic import SyntheticConfig, generate, load_config
 
 

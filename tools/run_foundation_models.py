@@ -15,7 +15,7 @@ import json
 import logging
 import sys
 
-from shelfocc.io import InputError
+from shelfocc.fileio import InputError
 
 
 def _common(p):

@@ -15,7 +15,7 @@ import json
 import logging
 import sys
 
-from shelfocc.io import InputError
+from shelfocc.fileio import InputError
 
 
 def parse_args(argv=None):
@@ -54,7 +54,7 @@ def parse_args(argv=None):
 def build_cfg(args):
     from shelfocc.foundation.grounded_sam import GroundedSAMConfig
     from shelfocc.labelgen.config import parse_cfg_options
-    from shelfocc.pipeline import PipelineConfig
+    from shelfocc.runs import PipelineConfig
     return PipelineConfig(
         data_root=args.data_root, info_file=args.info_file, work_dir=args.work_dir,
         semantic_root=args.semantic_root, depth_root=args.depth_root, label_dir=args.label_dir,
@@ -71,7 +71,7 @@ def main(argv=None):
     args = parse_args(argv)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
                         format='%(asctime)s %(levelname)s %(name)s: %(message)s')
-    from shelfocc.pipeline import run_pipeline
+    from shelfocc.runs import run_pipeline
     try:
         cfg = build_cfg(args)
         logging.getLogger('shelfocc').info('pipeline config:\n%s', json.dumps(cfg.to_dict(), indent=1, default=str))

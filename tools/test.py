@@ -13,7 +13,7 @@ import os.path as osp
 from mmengine.config import Config
 from mmengine.runner import Runner
 
-from shelfocc.engine.cli import add_launcher_args, load_config, parse_with_launcher
+from shelfocc.mm.engine.cli import add_launcher_args, load_config, parse_with_launcher
 
 
 def parse_args(argv=None):
@@ -39,9 +39,9 @@ def build_cfg(args) -> Config:
 
 def main(argv=None):
     args = parse_args(argv)
-    import shelfocc.plugin  # noqa: F401
-    from shelfocc.engine import allow_trusted_checkpoints
-    from shelfocc.io import write_json
+    import shelfocc.mm  # noqa: F401
+    from shelfocc.mm.engine import allow_trusted_checkpoints
+    from shelfocc.fileio import write_json
     allow_trusted_checkpoints()
     runner = Runner.from_cfg(build_cfg(args))
     metrics = runner.test()

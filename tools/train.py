@@ -11,7 +11,7 @@ import argparse
 from mmengine.config import Config
 from mmengine.runner import Runner
 
-from shelfocc.engine.cli import add_launcher_args, load_config, parse_with_launcher
+from shelfocc.mm.engine.cli import add_launcher_args, load_config, parse_with_launcher
 
 
 def parse_args(argv=None):
@@ -42,8 +42,8 @@ def build_cfg(args) -> Config:
 
 def main(argv=None):
     args = parse_args(argv)
-    import shelfocc.plugin  # noqa: F401  registers the modules even if the config omits custom_imports
-    from shelfocc.engine import allow_trusted_checkpoints
+    import shelfocc.mm  # noqa: F401  registers the modules even if the config omits custom_imports
+    from shelfocc.mm.engine import allow_trusted_checkpoints
     allow_trusted_checkpoints()   # our own checkpoints: torch>=2.6 weights_only default breaks resume
     cfg = build_cfg(args)
     runner = Runner.from_cfg(cfg)

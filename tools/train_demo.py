@@ -9,7 +9,7 @@
 3. tests the last checkpoint with tools/test.py against the synthetic GT of the held-out frames
    (every 4th frame of the scene), saving predictions in the Occ3D layout;
 4. scores the labels and the predictions on those held-out frames with the same code
-   (shelfocc.evaluation_tools: Occ3D protocol over the GT mask_camera, RayIoU) and prints the
+   (shelfocc.scoring: Occ3D protocol over the GT mask_camera, RayIoU) and prints the
    labels-versus-model table; writes table.md and results.json to --out-dir.
 """
 import argparse
@@ -73,8 +73,8 @@ def main(argv=None):
     from mmengine.config import Config
 
     from shelfocc.core.classes import OCC3D_CLASSES
-    from shelfocc.evaluation_tools import evaluate_label_dirs
-    from shelfocc.io import write_bytes, write_json
+    from shelfocc.scoring import evaluate_label_dirs
+    from shelfocc.fileio import write_bytes, write_json
 
     seq = os.path.abspath(args.seq_dir)
     out = os.path.abspath(args.out_dir)

@@ -10,7 +10,7 @@ import argparse
 import logging
 import sys
 
-from shelfocc.io import InputError
+from shelfocc.fileio import InputError
 from shelfocc.vis.runner import visualize_label_dirs
 
 

@@ -2,7 +2,7 @@
 # bases through pkg_resources, which setuptools >= 81 no longer ships), plus the plugin import,
 # visualizer backends and BEV renders.
 default_scope = 'mmdet3d'
-custom_imports = dict(imports=['shelfocc.plugin'], allow_failed_imports=False)
+custom_imports = dict(imports=['shelfocc.mm'], allow_failed_imports=False)
 
 default_hooks = dict(
     timer=dict(type='IterTimerHook'),

@@ -13,7 +13,7 @@ import pytest
 
 from shelfocc.converters import NuScenesConverterConfig, TableReader, build_infos, create_nuscenes_infos
 from shelfocc.converters.nuscenes_converter import quaternion_to_matrix
-from shelfocc.io import InputError
+from shelfocc.fileio import InputError
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 REAL = os.path.join(os.path.dirname(REPO), 'shared', 'realdata')
@@ -240,7 +240,7 @@ def test_occ_path_only_where_gt_exists(tmp_path):
 
 def test_infos_parse_with_the_engine_and_cache_enumeration(infos):
     from shelfocc.foundation import image_records
-    from shelfocc.labelgen.infos import group_scenes
+    from shelfocc.fileio.infos import group_scenes
     _, val = infos
     frames = group_scenes(val['data_list'], NUS, where='val.pkl')[SCENE]
     assert len(frames) == 41 and all(len(f.cameras) == 6 for f in frames)

@@ -11,7 +11,7 @@ from shelfocc.core.classes import IGNORE
 from shelfocc.foundation import CacheConfig, image_records, write_depth_cache, write_semantic_cache
 from shelfocc.foundation.base import SegmentationResult
 from shelfocc.foundation.caches import depth_windows
-from shelfocc.io import InputError, load_depth, load_semantics
+from shelfocc.fileio import InputError, load_depth, load_semantics
 
 CAMS = ('CAM_FRONT', 'CAM_BACK')
 
@@ -150,7 +150,7 @@ def _tool():
 
 
 def test_cli_semantics_and_depth_with_tiny_models(root, tmp_path, tiny_models, small_vocab, monkeypatch, capsys):
-    from shelfocc.io import write_pickle
+    from shelfocc.fileio import write_pickle
     monkeypatch.setenv('HF_HUB_OFFLINE', '1')
     data_root, infos = root
     info_file = str(tmp_path / 'infos.pkl')

@@ -5,7 +5,7 @@ import pytest
 
 from shelfocc.core.classes import CLASS_TO_ID
 from shelfocc.foundation.vocabulary import load_vocabulary, vocabulary_from_dict
-from shelfocc.io import InputError
+from shelfocc.fileio import InputError
 
 # Paper vocabulary, written out by hand from the paper's table (conventions.md section 4).
 PAPER = {

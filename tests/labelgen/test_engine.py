@@ -7,7 +7,7 @@ import pytest
 
 from shelfocc.core.classes import FREE
 from shelfocc.core.grid import OCC3D_GRID
-from shelfocc.io import load_labels
+from shelfocc.fileio import load_labels
 from shelfocc.labelgen.config import build_config
 from shelfocc.labelgen.runner import label_path, run_labels
 

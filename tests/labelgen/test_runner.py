@@ -5,7 +5,7 @@ import os
 import pytest
 
 import shelfocc.labelgen.runner as runner
-from shelfocc.io import atomic_path
+from shelfocc.fileio import atomic_path
 from shelfocc.labelgen.config import build_config
 
 from . import toy_scene as ts

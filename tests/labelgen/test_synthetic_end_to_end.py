@@ -9,7 +9,7 @@ import os
 
 import pytest
 
-from shelfocc.evaluation_tools import evaluate_label_dirs
+from shelfocc.scoring import evaluate_label_dirs
 from shelfocc.labelgen.ablations import VARIANTS
 from shelfocc.labelgen.config import build_config
 from shelfocc.labelgen.runner import run_labels

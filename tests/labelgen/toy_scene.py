@@ -10,7 +10,7 @@ import os
 import numpy as np
 
 from shelfocc.core.classes import CLASS_TO_ID
-from shelfocc.io import save_depth, save_semantics, write_pickle
+from shelfocc.fileio import save_depth, save_semantics, write_pickle
 
 ROAD, WALL, CAR = CLASS_TO_ID['driveable_surface'], CLASS_TO_ID['manmade'], CLASS_TO_ID['car']
 WALL_X = 36.1            # wall plane in global x, spanning y in [-15, 15], z in [0, 4]

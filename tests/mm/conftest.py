@@ -51,7 +51,7 @@ def make_labels(rng, shape=(200, 200, 16)):
 def tiny_root(tmp_path_factory):
     import cv2
 
-    from shelfocc.io import save_depth, save_labels
+    from shelfocc.fileio import save_depth, save_labels
     root = tmp_path_factory.mktemp('shelfocc_tiny')
     rng = np.random.default_rng(0)
     k = np.array([[60.0, 0, 40.0], [0, 60.0, 24.0], [0, 0, 1]])
@@ -104,7 +104,7 @@ def tiny_root(tmp_path_factory):
 def plugin():
     from mmdet3d.utils import register_all_modules
 
-    import shelfocc.plugin as plugin
+    import shelfocc.mm as plugin
     register_all_modules(init_default_scope=True)
     return plugin
 

@@ -40,7 +40,7 @@ def test_config_builds(path, tiny_root, plugin):
     from mmdet3d.registry import DATASETS, MODELS
     from mmengine.config import Config
     cfg = Config.fromfile(path)
-    assert cfg.custom_imports['imports'] == ['shelfocc.plugin']
+    assert cfg.custom_imports['imports'] == ['shelfocc.mm']
     for split in ('train_dataloader', 'val_dataloader', 'test_dataloader'):
         ds_cfg = cfg[split].dataset
         _retarget(ds_cfg, tiny_root)

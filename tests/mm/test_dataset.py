@@ -59,7 +59,7 @@ def test_label_root_is_a_setting(tiny_root, plugin):
     ds = _dataset(tiny_root, data_prefix=dict(occ='shelfocc/gts'))
     item = ds[0]
     tok = item['data_samples'].metainfo['token']
-    from shelfocc.io import load_labels
+    from shelfocc.fileio import load_labels
     scene = item['data_samples'].metainfo['scene_name']
     ref = load_labels(str(tiny_root / 'shelfocc' / 'gts' / scene / tok / 'labels.npz'))
     got = item['data_samples'].gt_occ.voxel_semantics.numpy()
@@ -84,7 +84,7 @@ def test_pipeline_shapes_and_intrinsics(tiny_root, plugin):
 
 def test_image_aug_keeps_projection(tiny_root, plugin):
     """A 3D point projects onto the same image content before and after resize+crop."""
-    from shelfocc.datasets.transforms import ShelfOccImageAug
+    from shelfocc.mm.datasets.transforms import ShelfOccImageAug
     rng = np.random.default_rng(1)
     img = np.zeros((90, 160, 3), np.float32)
     img[40:50, 100:110] = 1.0                       # a bright square centred at (105, 45)
@@ -105,7 +105,7 @@ def test_image_aug_keeps_projection(tiny_root, plugin):
 
 
 def test_bad_infos(tiny_root, tmp_path, plugin):
-    from shelfocc.io import InputError
+    from shelfocc.fileio import InputError
     infos = pickle.load(open(tiny_root / 'infos/tiny_infos.pkl', 'rb'))
     del infos['data_list'][1]['scene_name']
     bad = tmp_path / 'bad.pkl'
@@ -120,8 +120,8 @@ def test_bad_infos(tiny_root, tmp_path, plugin):
 
 
 def test_missing_and_bad_label_files(tiny_root, tmp_path, plugin):
-    from shelfocc.datasets.transforms import LoadShelfOccLabels
-    from shelfocc.io import InputError
+    from shelfocc.mm.datasets.transforms import LoadShelfOccLabels
+    from shelfocc.fileio import InputError
     t = LoadShelfOccLabels()
     with pytest.raises(InputError, match=r"sample 'x'.*nope.*not found"):
         t.transform(dict(label_path=str(tmp_path / 'nope' / 'labels.npz'), token='x'))
@@ -141,7 +141,7 @@ def test_missing_and_bad_label_files(tiny_root, tmp_path, plugin):
 
 
 def test_mask_choices(tiny_root, plugin):
-    from shelfocc.datasets.transforms import LoadShelfOccLabels
+    from shelfocc.mm.datasets.transforms import LoadShelfOccLabels
     path = str(tiny_root / 'gts' / 'scene-0000' / 'tok00' / 'labels.npz')
     r = LoadShelfOccLabels(train_mask='mask_lidar', eval_mask='none').transform(dict(label_path=path))
     assert (r['mask_train'] == r['mask_lidar'].astype(bool)).all()

@@ -10,7 +10,7 @@ import torch  # noqa: E402
 
 
 def test_visibility_wall_hides_what_is_behind(plugin, cam2ego_matrix):
-    from shelfocc.datasets.transforms import ShelfOccVisibilityMask
+    from shelfocc.mm.datasets.transforms import ShelfOccVisibilityMask
     sem = np.full((200, 200, 16), 17, np.uint8)
     sem[125, 90:110, 0:14] = 15                   # wall at x in [10, 10.4) m, |y| < 4 m, up to 4.6 m
     sem[140, 98:102, 3] = 4                       # a car part behind the wall
@@ -47,8 +47,8 @@ def _output(sem, gt, token, scene):
 
 
 def test_bev_vis_hook_writes_panels(tiny_root, tmp_path, plugin):
-    from shelfocc.engine import ShelfOccBEVVisHook
-    from shelfocc.engine.hooks import bev_image
+    from shelfocc.mm.engine import ShelfOccBEVVisHook
+    from shelfocc.mm.engine.hooks import bev_image
     sem = np.full((200, 200, 16), 17, np.uint8)
     sem[190, 10, 4] = 4                           # far ahead (x = +36 m), to the right (y = -36 m)
     img = bev_image(sem, scale=1)
@@ -69,8 +69,8 @@ def test_bev_vis_hook_writes_panels(tiny_root, tmp_path, plugin):
 
 
 def test_save_predictions_hook(tmp_path, plugin):
-    from shelfocc.engine import ShelfOccSavePredictionsHook
-    from shelfocc.io import load_labels
+    from shelfocc.mm.engine import ShelfOccSavePredictionsHook
+    from shelfocc.fileio import load_labels
     sem = np.random.default_rng(0).integers(0, 18, (200, 200, 16)).astype(np.uint8)
     runner = _runner(tmp_path, tmp_path)
     ShelfOccSavePredictionsHook('pred').after_test_iter(runner, 0, None, [_output(sem, sem, 't', 's')])
@@ -80,8 +80,8 @@ def test_save_predictions_hook(tmp_path, plugin):
 
 def test_label_quality_hook(tiny_root, tmp_path, plugin):
     from shelfocc.core.metrics import occ3d_confusion, occ3d_scores
-    from shelfocc.engine import ShelfOccLabelQualityHook
-    from shelfocc.io import load_labels
+    from shelfocc.mm.engine import ShelfOccLabelQualityHook
+    from shelfocc.fileio import load_labels
     runner = _runner(tmp_path, tiny_root)
     infos = [dict(scene_name='scene-0000', token=f'tok0{i}') for i in range(3)]
     runner.val_dataloader.dataset.__len__ = lambda self: 3
@@ -123,11 +123,11 @@ def test_depth_targets(tiny_root, plugin):
 def test_depth_loss(plugin):
     from mmdet3d.structures import Det3DDataSample
     from mmengine.structures import BaseDataElement
-    from shelfocc.models import ShelfOccLSSViewTransform
+    from shelfocc.mm.models import ShelfOccLSSViewTransform
     model = MagicMock()
     model.view_transform = ShelfOccLSSViewTransform(4, 2, depth_bins=(1.0, 5.0, 1.0))
     model.depth_loss_weight = 2.0
-    from shelfocc.models.shelfocc_net import ShelfOccNet
+    from shelfocc.mm.models.shelfocc_net import ShelfOccNet
     probs = torch.softmax(torch.randn(1, 1, 4, 1, 2), dim=2)         # bins centred 1.5 .. 4.5
     ds = Det3DDataSample()
     ds.gt_occ = BaseDataElement(gt_depth=torch.tensor([[[3.2, 0.0]]]))  # bin 2; 0 = no target

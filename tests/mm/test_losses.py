@@ -7,7 +7,7 @@ import torch  # noqa: E402
 
 
 def test_masked_ce_matches_naive(plugin):
-    from shelfocc.models.losses import ShelfOccCrossEntropyLoss
+    from shelfocc.mm.models.losses import ShelfOccCrossEntropyLoss
     g = torch.Generator().manual_seed(0)
     logits = torch.randn(50, 4, generator=g)
     target = torch.randint(0, 4, (50,), generator=g)
@@ -30,7 +30,7 @@ def test_masked_ce_matches_naive(plugin):
 
 def test_lovasz_hard_predictions_equal_jaccard(plugin):
     """For one-hot predictions the Lovasz-softmax equals mean over present classes of 1 - IoU."""
-    from shelfocc.models.losses.lovasz import lovasz_softmax_flat
+    from shelfocc.mm.models.losses.lovasz import lovasz_softmax_flat
     rng = np.random.default_rng(0)
     for _ in range(5):
         y = rng.integers(0, 3, 40)
@@ -47,7 +47,7 @@ def test_lovasz_hard_predictions_equal_jaccard(plugin):
 
 def test_lovasz_extension_brute_force(plugin):
     """Soft case: the Lovasz extension as the expectation over thresholds of the set function."""
-    from shelfocc.models.losses.lovasz import lovasz_softmax_flat
+    from shelfocc.mm.models.losses.lovasz import lovasz_softmax_flat
     rng = np.random.default_rng(1)
     y = np.array([0, 0, 1, 0, 1, 1])
     pc = rng.random(6)
@@ -76,7 +76,7 @@ def test_lovasz_extension_brute_force(plugin):
 
 
 def test_scene_class_affinity_naive(plugin):
-    from shelfocc.models.losses import ShelfOccSceneClassAffinityLoss
+    from shelfocc.mm.models.losses import ShelfOccSceneClassAffinityLoss
     g = torch.Generator().manual_seed(3)
     logits = torch.randn(30, 3, generator=g, dtype=torch.float64)
     target = torch.tensor([0, 1, 2] * 10)

@@ -39,7 +39,7 @@ def _hand_case():
 
 
 def test_occupancy_hand_counts(plugin):
-    from shelfocc.evaluation import OccupancyMetric
+    from shelfocc.mm.evaluation import OccupancyMetric
     metric = OccupancyMetric(log_table=False)
     metric.process({}, [_sample(p, g, m, f't{i}') for i, (p, g, m) in enumerate(_hand_case())])
     out = metric.compute_metrics(metric.results)
@@ -59,7 +59,7 @@ def test_occupancy_hand_counts(plugin):
 
 def test_split_evaluation_is_exact(plugin):
     """Two 'ranks' each processing half the set give the same result as one process."""
-    from shelfocc.evaluation import OccupancyMetric
+    from shelfocc.mm.evaluation import OccupancyMetric
     rng = np.random.default_rng(0)
     samples = []
     for i in range(4):
@@ -81,7 +81,7 @@ def test_split_evaluation_is_exact(plugin):
 
 def test_rayiou_shifted_wall(plugin):
     """A wall predicted 1.6 m too far scores 0 at 1 m and 100 at 2 and 4 m."""
-    from shelfocc.evaluation import RayIoUMetric
+    from shelfocc.mm.evaluation import RayIoUMetric
     gt = np.full(SHAPE, 17, np.uint8)
     gt[150, 95:105, 2:12] = 15                   # wall at x in [20, 20.4) m, |y| < 2, z < 3.8 m
     pred = np.full(SHAPE, 17, np.uint8)
@@ -106,7 +106,7 @@ def test_rayiou_shifted_wall(plugin):
 
 
 def test_rayiou_needs_scene_poses(plugin):
-    from shelfocc.evaluation import RayIoUMetric
+    from shelfocc.mm.evaluation import RayIoUMetric
     gt = np.full(SHAPE, 17, np.uint8)
     with pytest.raises(KeyError, match='load_scene_poses'):
         RayIoUMetric().process({}, [_sample(gt, gt, gt == 17)])

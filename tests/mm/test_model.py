@@ -7,7 +7,7 @@ import torch  # noqa: E402
 
 
 def _vt(**kw):
-    from shelfocc.models import ShelfOccLSSViewTransform
+    from shelfocc.mm.models import ShelfOccLSSViewTransform
     args = dict(in_channels=8, out_channels=4, depth_bins=(1.0, 41.0, 2.0), downsample=8,
                 bev_size=(100, 100))
     args.update(kw)
@@ -42,7 +42,7 @@ def test_splat_matches_histogram(plugin):
 
 
 def test_head_shape_and_layout(plugin):
-    from shelfocc.models import ShelfOccChannelToHeightHead
+    from shelfocc.mm.models import ShelfOccChannelToHeightHead
     head = ShelfOccChannelToHeightHead(8, grid_shape=(20, 20, 4), num_classes=3)
     out = head(torch.randn(2, 8, 10, 10))
     assert out.shape == (2, 20, 20, 4, 3)

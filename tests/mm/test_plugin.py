@@ -1,4 +1,4 @@
-"""The plugin boundary: `import shelfocc` stays mm-free; `shelfocc.plugin` checks the versions."""
+"""The plugin boundary: `import shelfocc` stays mm-free; `shelfocc.mm` checks the versions."""
 import subprocess
 import sys
 
@@ -8,7 +8,7 @@ pytest.importorskip('mmdet3d')
 
 
 def test_import_shelfocc_imports_no_mm_package():
-    code = ('import sys, shelfocc, shelfocc.io, shelfocc.core.metrics, shelfocc.core.rayiou; '
+    code = ('import sys, shelfocc, shelfocc.fileio, shelfocc.core.metrics, shelfocc.core.rayiou; '
             'bad = [m for m in sys.modules if m.split(".")[0] in '
             '("mmcv", "mmdet", "mmdet3d", "mmengine")]; print(bad); assert not bad')
     res = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=120)

@@ -72,7 +72,7 @@ def test_train_resume_test(tiny_root, tmp_path, plugin):
     metrics = test.main([str(cfg), str(work / 'epoch_2.pth'), '--work-dir', str(tmp_path / 'tw'),
                          '--out-dir', str(out), '--json', str(tmp_path / 'm.json')])
     assert 'occ/mIoU' in metrics and 'ray/RayIoU' in metrics
-    from shelfocc.io import load_labels
+    from shelfocc.fileio import load_labels
     files = sorted(out.glob('*/*/labels.npz'))
     assert len(files) == 3
     pred = load_labels(str(files[0]))['semantics']

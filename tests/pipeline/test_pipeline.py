@@ -12,8 +12,8 @@ import sys
 import numpy as np
 import pytest
 
-from shelfocc.io import load_depth, load_labels, load_semantics
-from shelfocc.pipeline import PipelineConfig, read_status, run_pipeline
+from shelfocc.fileio import load_depth, load_labels, load_semantics
+from shelfocc.runs import PipelineConfig, read_status, run_pipeline
 
 from .conftest import REPO
 

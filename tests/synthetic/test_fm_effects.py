@@ -4,7 +4,7 @@ import os
 import numpy as np
 import pytest
 
-from shelfocc import io as sio
+from shelfocc import fileio as sio
 from shelfocc.synthetic import SyntheticConfig, generate
 
 CFG = SyntheticConfig(num_frames=2, cameras=('CAM_FRONT', 'CAM_FRONT_LEFT'), image_hw=(120, 200),

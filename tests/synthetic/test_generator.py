@@ -6,7 +6,7 @@ import os
 import numpy as np
 import pytest
 
-from shelfocc import io as sio
+from shelfocc import fileio as sio
 from shelfocc.core.classes import CLASS_TO_ID, FREE, OCC3D_CLASSES
 from shelfocc.core.geometry import check_intrinsics, check_rigid, scale_intrinsics, unproject_depth
 from shelfocc.core.grid import OCC3D_GRID

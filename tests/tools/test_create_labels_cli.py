@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from shelfocc.io import load_labels, save_depth, save_semantics, write_pickle
+from shelfocc.fileio import load_labels, save_depth, save_semantics, write_pickle
 
 from ..labelgen import toy_scene as ts
 

@@ -1,4 +1,4 @@
-"""tools/eval_labels.py and shelfocc.evaluation_tools on hand-made label folders."""
+"""tools/eval_labels.py and shelfocc.scoring on hand-made label folders."""
 import json
 import os
 import pickle
@@ -10,8 +10,8 @@ import pytest
 
 from shelfocc.core import raycast
 from shelfocc.core.grid import VoxelGrid
-from shelfocc.evaluation_tools import evaluate_label_dirs, find_label_files, format_results
-from shelfocc.io import InputError, save_labels
+from shelfocc.scoring import evaluate_label_dirs, find_label_files, format_results
+from shelfocc.fileio import InputError, save_labels
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), '..', '..'))
 CAR, TRUCK, ROAD, FREE = 4, 10, 11, 17

@@ -6,7 +6,7 @@ import sys
 import cv2
 import numpy as np
 
-from shelfocc.io import save_labels
+from shelfocc.fileio import save_labels
 from shelfocc.vis.runner import visualize_label_dirs
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), '..', '..'))

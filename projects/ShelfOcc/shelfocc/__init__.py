@@ -2,8 +2,8 @@
 
 ``import shelfocc`` is light (numpy, numba, OpenCV): it is all that label generation needs. The
 mmdetection3d plugin (datasets, transforms, models, metrics, hooks) registers itself on
-``import shelfocc.plugin``, which configs name in ``custom_imports``.
+``import shelfocc.mm``, which configs name in ``custom_imports``.
 """
-from .version import __version__
+from shelfocc.version import __version__
 
 __all__ = ['__version__']

@@ -1,62 +1,10 @@
-"""The ShelfOcc mmdetection3d 1.x plugin: importing this module registers every ShelfOcc module.
-
-Configs name it in ``custom_imports``::
-
-    custom_imports = dict(imports=['shelfocc.plugin'], allow_failed_imports=False)
-
-It checks the installed OpenMMLab versions against the ranges in :mod:`shelfocc.version` first, so a
-mismatched stack fails here with one clear message rather than deep inside a registry build.
-Registered names (all in ``mmdet3d.registry``):
-
-* DATASETS: ``ShelfOccDataset``
-* TRANSFORMS: ``LoadShelfOccLabels``, ``LoadShelfOccDepth``, ``ShelfOccVisibilityMask``, ``ShelfOccImageAug``,
-  ``PackShelfOccInputs``
-* MODELS: ``ShelfOccNet``, ``ShelfOccLSSViewTransform``, ``ShelfOccBEVEncoder``,
-  ``ShelfOccChannelToHeightHead``, ``ShelfOccCrossEntropyLoss``, ``ShelfOccSceneClassAffinityLoss``,
-  ``ShelfOccLovaszLoss``
-* METRICS: ``OccupancyMetric``, ``RayIoUMetric``
-* HOOKS: ``ShelfOccBEVVisHook``, ``ShelfOccLabelQualityHook``, ``ShelfOccSavePredictionsHook``
+"""Deprecated alias of :mod:`shelfocc.mm`, kept so that configs naming ``shelfocc.plugin`` in
+``custom_imports`` keep working. New configs name ``shelfocc.mm``.
 """
-from __future__ import annotations
+import warnings
 
-from .version import MMCV_RANGE, MMDET3D_RANGE, MMDET_RANGE, MMENGINE_RANGE
+from shelfocc.mm import *  # noqa: F401,F403  (registration)
+from shelfocc.mm import __all__  # noqa: F401
 
-
-def _parse(v: str):
-    from packaging.version import parse
-    return parse(v)
-
-
-def check_mm_versions() -> None:
-    """Raise ``ImportError`` naming the package when an installed mm package is outside its range."""
-    import mmcv
-    import mmdet
-    import mmdet3d
-    import mmengine
-    for mod, (lo, hi) in ((mmcv, MMCV_RANGE), (mmdet, MMDET_RANGE), (mmdet3d, MMDET3D_RANGE),
-                          (mmengine, MMENGINE_RANGE)):
-        v = _parse(mod.__version__)
-        if not (_parse(lo) <= v < _parse(hi)):
-            raise ImportError(f'shelfocc.plugin needs {mod.__name__}>={lo},<{hi}; '
-                              f'found {mod.__version__}')
-
-
-check_mm_versions()
-
-from . import datasets, engine, evaluation, models  # noqa: E402,F401  (registration)
-from .datasets import (LoadShelfOccDepth, LoadShelfOccLabels, PackShelfOccInputs, ShelfOccDataset,  # noqa: E402
-                       ShelfOccImageAug, ShelfOccVisibilityMask)
-from .engine import (ShelfOccBEVVisHook, ShelfOccLabelQualityHook,  # noqa: E402
-                     ShelfOccSavePredictionsHook)
-from .evaluation import OccupancyMetric, RayIoUMetric  # noqa: E402
-from .models import (ShelfOccBEVEncoder, ShelfOccChannelToHeightHead,  # noqa: E402
-                     ShelfOccCrossEntropyLoss, ShelfOccLovaszLoss, ShelfOccLSSViewTransform,
-                     ShelfOccNet, ShelfOccSceneClassAffinityLoss)
-
-__all__ = [
-    'check_mm_versions', 'ShelfOccDataset', 'LoadShelfOccLabels', 'LoadShelfOccDepth', 'ShelfOccVisibilityMask',
-    'ShelfOccImageAug', 'PackShelfOccInputs', 'ShelfOccNet', 'ShelfOccLSSViewTransform',
-    'ShelfOccBEVEncoder', 'ShelfOccChannelToHeightHead', 'ShelfOccCrossEntropyLoss',
-    'ShelfOccSceneClassAffinityLoss', 'ShelfOccLovaszLoss', 'OccupancyMetric', 'RayIoUMetric',
-    'ShelfOccBEVVisHook', 'ShelfOccLabelQualityHook', 'ShelfOccSavePredictionsHook',
-]
+warnings.warn('shelfocc.plugin is deprecated; name shelfocc.mm in custom_imports', DeprecationWarning,
+              stacklevel=2)

@@ -25,8 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.classes import OCC3D_CLASSES
-from ..io import InputError
+from shelfocc.core.classes import OCC3D_CLASSES
+from shelfocc.fileio import InputError
 
 logger = logging.getLogger(__name__)
 
@@ -257,8 +257,8 @@ def create_nuscenes_infos(root_path: str, version: str, out_dir: str, extra_tag:
     Returns ``{split: path}`` of the files written (``all`` always; ``train``/``val``/``test``/
     ``other`` where they have frames).
     """
-    from ..io import write_pickle
-    from .nuscenes_tables import load_tables
+    from shelfocc.fileio import write_pickle
+    from shelfocc.converters.nuscenes_tables import load_tables
     cfg = cfg or NuScenesConverterConfig()
     nusc = load_tables(root_path, version, table_dir=table_dir, use_devkit=use_devkit)
     by_split = build_infos(nusc, root_path, version, cfg, scenes=scenes)

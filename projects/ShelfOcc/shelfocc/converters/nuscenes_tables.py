@@ -13,7 +13,7 @@ import json
 import logging
 import os
 
-from ..io import InputError
+from shelfocc.fileio import InputError
 
 logger = logging.getLogger(__name__)
 

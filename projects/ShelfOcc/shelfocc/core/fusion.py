@@ -8,9 +8,9 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .classes import NUM_SEMANTIC
-from .geometry import invert_intrinsics, invert_rigid
-from .grid import VoxelGrid
+from shelfocc.core.classes import NUM_SEMANTIC
+from shelfocc.core.geometry import invert_intrinsics, invert_rigid
+from shelfocc.core.grid import VoxelGrid
 
 
 def depth_edge_mask(depth: np.ndarray, rel_threshold: float) -> np.ndarray:

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .classes import FREE, NUM_CLASSES, OCC3D_CLASSES
+from shelfocc.core.classes import FREE, NUM_CLASSES, OCC3D_CLASSES
 
 #: Classes averaged by the 17-class mIoU (all but free).
 MIOU17_CLASSES = tuple(range(17))

@@ -1,12 +1,12 @@
 """Validation of Occ3D-format label arrays (``semantics``, ``mask_lidar``, ``mask_camera``).
 
-Pure: arrays in, arrays out. File reading and writing live in :mod:`shelfocc.io`.
+Pure: arrays in, arrays out. File reading and writing live in :mod:`shelfocc.fileio`.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from .classes import FREE
+from shelfocc.core.classes import FREE
 
 LABEL_KEYS = ('semantics', 'mask_lidar', 'mask_camera')
 OCC3D_SHAPE = (200, 200, 16)

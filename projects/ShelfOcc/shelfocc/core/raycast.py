@@ -35,8 +35,8 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from .geometry import check_intrinsics, check_rigid
-from .grid import VoxelGrid
+from shelfocc.core.geometry import check_intrinsics, check_rigid
+from shelfocc.core.grid import VoxelGrid
 
 logger = logging.getLogger(__name__)
 

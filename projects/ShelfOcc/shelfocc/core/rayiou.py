@@ -30,10 +30,10 @@ import math
 
 import numpy as np
 
-from . import raycast
-from .classes import FREE, NUM_CLASSES, OCC3D_CLASSES
-from .grid import OCC3D_GRID, VoxelGrid
-from .metrics import MIOU15_CLASSES, MIOU17_CLASSES, label_pair
+from shelfocc.core import raycast
+from shelfocc.core.classes import FREE, NUM_CLASSES, OCC3D_CLASSES
+from shelfocc.core.grid import OCC3D_GRID, VoxelGrid
+from shelfocc.core.metrics import MIOU15_CLASSES, MIOU17_CLASSES, label_pair
 
 RAYIOU_THRESHOLDS = (1.0, 2.0, 4.0)
 NUM_AZIMUTHS = 360

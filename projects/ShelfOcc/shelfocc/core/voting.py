@@ -16,7 +16,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .classes import FREE, NUM_SEMANTIC, OCC3D_CLASSES
+from shelfocc.core.classes import FREE, NUM_SEMANTIC, OCC3D_CLASSES
 
 
 def weight_vector(class_weights: dict | None) -> np.ndarray:

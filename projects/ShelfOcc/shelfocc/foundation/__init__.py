@@ -2,10 +2,10 @@
 
 Heavy dependencies (torch, transformers, MapAnything) are imported only when a model is built.
 """
-from .base import DepthEstimator, ImageRecord, SegmentationResult, Segmenter
-from .caches import CacheConfig, write_depth_cache, write_semantic_cache
-from .records import cache_path, image_records, load_info_list, map_hw, map_intrinsics
-from .vocabulary import Vocabulary, load_vocabulary
+from shelfocc.foundation.base import DepthEstimator, ImageRecord, SegmentationResult, Segmenter
+from shelfocc.foundation.caches import CacheConfig, write_depth_cache, write_semantic_cache
+from shelfocc.foundation.records import cache_path, image_records, load_info_list, map_hw, map_intrinsics
+from shelfocc.foundation.vocabulary import Vocabulary, load_vocabulary
 
 __all__ = ['CacheConfig', 'DepthEstimator', 'ImageRecord', 'SegmentationResult', 'Segmenter', 'Vocabulary',
            'build_depth_estimator', 'build_segmenter', 'cache_path', 'image_records', 'load_info_list',
@@ -16,20 +16,20 @@ DEPTH_MODELS = ('mapanything', 'depth-anything', 'depth-pro')
 
 def build_segmenter(cfg):
     """A :class:`~shelfocc.foundation.grounded_sam.GroundedSAM` from its config."""
-    from .grounded_sam import GroundedSAM
+    from shelfocc.foundation.grounded_sam import GroundedSAM
     return GroundedSAM(cfg)
 
 
 def build_depth_estimator(model: str, checkpoint: str | None = None, device: str = 'auto', **kwargs):
     """Depth estimator by name: ``mapanything``, ``depth-anything`` or ``depth-pro``."""
     if model == 'mapanything':
-        from .mapanything import MapAnythingConfig, MapAnythingDepth
+        from shelfocc.foundation.mapanything import MapAnythingConfig, MapAnythingDepth
         cfg = MapAnythingConfig(device=device, **kwargs)
         if checkpoint:
             cfg.checkpoint = checkpoint
         return MapAnythingDepth(cfg)
     if model in ('depth-anything', 'depth-pro'):
-        from .mono_depth import MonoDepth, MonoDepthConfig
+        from shelfocc.foundation.mono_depth import MonoDepth, MonoDepthConfig
         cfg = MonoDepthConfig(device=device, **kwargs)
         if checkpoint:
             cfg.checkpoint = checkpoint

@@ -1,6 +1,6 @@
 """Writing the depth and semantic caches (resumable: finished files are skipped).
 
-Every file is written atomically (``shelfocc.io``), so an interrupted run leaves only complete
+Every file is written atomically (``shelfocc.fileio``), so an interrupted run leaves only complete
 files and the next run resumes where it stopped. A ``meta.json`` at the cache root records the
 model settings and map resolution; a run with different settings into the same root is refused
 unless ``overwrite`` is set (mixing models in one cache would be silent corruption).
@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..io import InputError, save_depth, save_semantics, write_json
-from ..version import __version__
-from .records import cache_path, map_hw, map_intrinsics, read_rgb
+from shelfocc.fileio import InputError, save_depth, save_semantics, write_json
+from shelfocc.version import __version__
+from shelfocc.foundation.records import cache_path, map_hw, map_intrinsics, read_rgb
 
 logger = logging.getLogger(__name__)
 

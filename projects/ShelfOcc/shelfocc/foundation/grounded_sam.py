@@ -18,10 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.classes import IGNORE
-from .base import SegmentationResult
-from .hf import from_pretrained, require_transformers, resolve_device
-from .vocabulary import Vocabulary, load_vocabulary
+from shelfocc.core.classes import IGNORE
+from shelfocc.foundation.base import SegmentationResult
+from shelfocc.foundation.hf import from_pretrained, require_transformers, resolve_device
+from shelfocc.foundation.vocabulary import Vocabulary, load_vocabulary
 
 logger = logging.getLogger(__name__)
 

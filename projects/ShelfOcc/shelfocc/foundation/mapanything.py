@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .resample import model_to_map
+from shelfocc.foundation.resample import model_to_map
 
 logger = logging.getLogger(__name__)
 
@@ -75,7 +75,7 @@ class MapAnythingDepth:
     def __init__(self, cfg: MapAnythingConfig):
         import torch
 
-        from .hf import resolve_device
+        from shelfocc.foundation.hf import resolve_device
         self.torch = torch
         self.cfg = cfg
         self.window = int(cfg.window)

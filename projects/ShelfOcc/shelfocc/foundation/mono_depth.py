@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .hf import from_pretrained, require_transformers, resolve_device
-from .resample import resize_nearest
+from shelfocc.foundation.hf import from_pretrained, require_transformers, resolve_device
+from shelfocc.foundation.resample import resize_nearest
 
 logger = logging.getLogger(__name__)
 

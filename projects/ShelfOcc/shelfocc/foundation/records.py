@@ -12,13 +12,13 @@ import os
 
 import numpy as np
 
-from ..io import InputError
-from .base import ImageRecord
+from shelfocc.fileio import InputError
+from shelfocc.foundation.base import ImageRecord
 
 
 def load_info_list(info_file: str) -> list:
     """``data_list`` of an info pickle (read by the label engine's own loader)."""
-    from ..labelgen.infos import load_infos
+    from shelfocc.fileio.infos import load_infos
     return load_infos(info_file)[1]
 
 
@@ -37,7 +37,7 @@ def image_records(infos: list, data_root: str = '', scenes=None, cameras=None, w
         where: file name for error messages.
         img_prefix: folder of bare image file names (as the engine's ``inputs.img_prefix``).
     """
-    from ..labelgen.infos import group_scenes
+    from shelfocc.fileio.infos import group_scenes
     out = []
     for scene, frames in group_scenes(infos, data_root, img_prefix, where=where, scenes=scenes).items():
         for frame in frames:
@@ -81,7 +81,7 @@ def map_hw(height: int, width: int, map_size=None, map_scale: float = 0.5) -> tu
 
 def map_intrinsics(rec: ImageRecord, out_hw: tuple) -> np.ndarray:
     """``(3, 3)`` intrinsics of ``rec`` at the cache resolution ``out_hw``."""
-    from ..core.geometry import scale_intrinsics
+    from shelfocc.core.geometry import scale_intrinsics
     return scale_intrinsics(rec.cam2img, out_hw[1] / rec.width, out_hw[0] / rec.height)
 
 

@@ -10,8 +10,8 @@ import os
 import re
 import tempfile
 
-from .hf import require_transformers
-from .vocabulary import load_vocabulary
+from shelfocc.foundation.hf import require_transformers
+from shelfocc.foundation.vocabulary import load_vocabulary
 
 
 def _word_vocab(extra=()) -> list:

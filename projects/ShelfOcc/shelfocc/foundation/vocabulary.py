@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.classes import CLASS_TO_ID, FREE, OCC3D_CLASSES
-from ..io import InputError
+from shelfocc.core.classes import CLASS_TO_ID, FREE, OCC3D_CLASSES
+from shelfocc.fileio import InputError
 
 DEFAULT_VOCABULARY = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                                   'data', 'vocabulary.json')

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.classes import DYNAMIC_CLASSES, FREE, class_ids
+from shelfocc.core.classes import DYNAMIC_CLASSES, FREE, class_ids
 
 #: name -> (description, overrides of the full configuration)
 VARIANTS = {

@@ -15,8 +15,8 @@ import os
 from dataclasses import dataclass, field
 from typing import Optional
 
-from ..core.classes import DYNAMIC_CLASSES, OCC3D_CLASSES
-from ..core.grid import OCC3D_RANGE, OCC3D_VOXEL_SIZE
+from shelfocc.core.classes import DYNAMIC_CLASSES, OCC3D_CLASSES
+from shelfocc.core.grid import OCC3D_RANGE, OCC3D_VOXEL_SIZE
 
 
 @dataclass

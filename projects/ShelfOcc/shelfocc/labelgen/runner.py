@@ -18,11 +18,11 @@ import time
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
-from ..io import InputError, save_labels, write_json, write_pickle
-from ..version import __version__
-from .config import EngineConfig
-from .engine import LabelEngine
-from .infos import group_scenes, load_infos
+from shelfocc.fileio import InputError, save_labels, write_json, write_pickle
+from shelfocc.version import __version__
+from shelfocc.labelgen.config import EngineConfig
+from shelfocc.labelgen.labeler import SceneLabeler
+from shelfocc.fileio.infos import group_scenes, load_infos
 
 logger = logging.getLogger(__name__)
 
@@ -68,7 +68,7 @@ def _process_scene(cfg, depth_root, semantic_root, out_dir, scene, frames, chash
               'started': datetime.datetime.now().isoformat(timespec='seconds')}
     write_json(_status_path(out_dir, scene), status)
     try:
-        engine = LabelEngine(cfg, depth_root, semantic_root)
+        engine = SceneLabeler(cfg, depth_root, semantic_root)
         per_frame = {}
         for frame, labels, stats in engine.label_scene(frames):
             save_labels(label_path(out_dir, scene, frame.token), **labels)

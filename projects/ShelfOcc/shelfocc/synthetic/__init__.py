@@ -8,11 +8,11 @@ foundation-model depth/semantic caches and Occ3D GT all come from one set of ana
 (numba ray casting and voxel sampling). Entry point: :func:`generate` (CLI:
 ``tools/make_synthetic.py``).
 """
-from .config import FMConfig, SyntheticConfig, config_from_dict, load_config
-from .fm import corrupt_depth, corrupt_semantics, simulate_fm
-from .generator import GENERATOR_VERSION, INFO_STEM, build_frame_info, generate, resimulate_fm
-from .scene import SyntheticScene
-from .views import SceneSnapshot
+from shelfocc.synthetic.config import FMConfig, SyntheticConfig, config_from_dict, load_config
+from shelfocc.synthetic.fm import corrupt_depth, corrupt_semantics, simulate_fm
+from shelfocc.synthetic.generator import GENERATOR_VERSION, INFO_STEM, build_frame_info, generate, resimulate_fm
+from shelfocc.synthetic.scene import SyntheticScene
+from shelfocc.synthetic.views import SceneSnapshot
 
 __all__ = ['FMConfig', 'SyntheticConfig', 'config_from_dict', 'load_config', 'corrupt_depth',
            'corrupt_semantics', 'simulate_fm', 'GENERATOR_VERSION', 'INFO_STEM', 'build_frame_info',

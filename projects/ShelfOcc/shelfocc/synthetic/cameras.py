@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.geometry import scale_intrinsics
+from shelfocc.core.geometry import scale_intrinsics
 
 FULL_HW = (900, 1600)
 

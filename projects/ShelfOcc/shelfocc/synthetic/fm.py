@@ -12,8 +12,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from ..core.classes import CLASS_TO_ID, IGNORE
-from .config import FMConfig
+from shelfocc.core.classes import CLASS_TO_ID, IGNORE
+from shelfocc.synthetic.config import FMConfig
 
 OBJECT_MAX = 10  # classes 0..10 are objects (things)
 CONFUSION_PAIRS = ((CLASS_TO_ID['sidewalk'], CLASS_TO_ID['driveable_surface']),

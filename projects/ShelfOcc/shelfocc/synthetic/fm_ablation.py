@@ -14,8 +14,8 @@ import logging
 import os
 import sys
 
-from .config import FMConfig
-from .generator import INFO_STEM, resimulate_fm
+from shelfocc.synthetic.config import FMConfig
+from shelfocc.synthetic.generator import INFO_STEM, resimulate_fm
 
 logger = logging.getLogger(__name__)
 
@@ -52,11 +52,11 @@ def fm_ablation(data_root: str, work_dir: str, variants=None, seed: int = 0, eng
         engine_cfg: label-engine config (default: the engine defaults).
 
     Returns:
-        ``{variant: evaluation dict}`` (see :func:`shelfocc.evaluation_tools.evaluate_label_dirs`).
+        ``{variant: evaluation dict}`` (see :func:`shelfocc.scoring.evaluate_label_dirs`).
     """
-    from ..evaluation_tools import evaluate_label_dirs
-    from ..labelgen.config import build_config
-    from ..labelgen.runner import run_labels
+    from shelfocc.scoring import evaluate_label_dirs
+    from shelfocc.labelgen.config import build_config
+    from shelfocc.labelgen.runner import run_labels
     info = os.path.join(data_root, 'infos', f'{INFO_STEM}.pkl')
     names = list(VARIANTS) if variants is None else list(variants)
     bad = [n for n in names if n not in VARIANTS]

@@ -29,17 +29,17 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from .. import io as sio
-from ..core.classes import OCC3D_CLASSES
-from ..core.geometry import scale_intrinsics
-from ..core.grid import OCC3D_GRID
-from ..version import __version__
-from .cameras import LIDAR2EGO, cam2ego, cam2img, get_cameras
-from .config import FMConfig, SyntheticConfig
-from .fm import simulate_fm
-from .labels import frame_labels
-from .scene import SyntheticScene
-from .views import SceneSnapshot
+from shelfocc import fileio as sio
+from shelfocc.core.classes import OCC3D_CLASSES
+from shelfocc.core.geometry import scale_intrinsics
+from shelfocc.core.grid import OCC3D_GRID
+from shelfocc.version import __version__
+from shelfocc.synthetic.cameras import LIDAR2EGO, cam2ego, cam2img, get_cameras
+from shelfocc.synthetic.config import FMConfig, SyntheticConfig
+from shelfocc.synthetic.fm import simulate_fm
+from shelfocc.synthetic.labels import frame_labels
+from shelfocc.synthetic.scene import SyntheticScene
+from shelfocc.synthetic.views import SceneSnapshot
 
 logger = logging.getLogger(__name__)
 

@@ -17,11 +17,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core import raycast
-from ..core.classes import FREE
-from ..core.grid import VoxelGrid
-from .cameras import LIDAR2EGO
-from .voxelize import voxelize
+from shelfocc.core import raycast
+from shelfocc.core.classes import FREE
+from shelfocc.core.grid import VoxelGrid
+from shelfocc.synthetic.cameras import LIDAR2EGO
+from shelfocc.synthetic.voxelize import voxelize
 
 
 def lidar_rays(beams: int = 32, azimuths: int = 1800, elev_deg=(-30.67, 10.67)) -> np.ndarray:

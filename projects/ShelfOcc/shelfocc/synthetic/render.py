@@ -15,8 +15,8 @@ import numba
 import numpy as np
 from numba import prange
 
-from .primitives import BR, CLS, CX, CY, CZ, HZ, NCOL, intersect
-from .road import ground_hit
+from shelfocc.synthetic.primitives import BR, CLS, CX, CY, CZ, HZ, NCOL, intersect
+from shelfocc.synthetic.road import ground_hit
 
 SKY = 255
 #: ``prim_id`` of ground hits and of rays that hit nothing.

@@ -19,7 +19,7 @@ import math
 import numba
 import numpy as np
 
-from ..core.classes import CLASS_TO_ID
+from shelfocc.core.classes import CLASS_TO_ID
 
 TERRAIN = CLASS_TO_ID['terrain']
 _SIDES = {'both': 0.0, 'left': 1.0, 'right': -1.0}

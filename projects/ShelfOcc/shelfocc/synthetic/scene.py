@@ -20,11 +20,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.classes import CLASS_TO_ID as C
-from .config import SyntheticConfig
-from .primitives import (BOX, CYL, ELL, NCOL, TEX_BARK, TEX_BUILDING, TEX_CAR, TEX_FOLIAGE,
+from shelfocc.core.classes import CLASS_TO_ID as C
+from shelfocc.synthetic.config import SyntheticConfig
+from shelfocc.synthetic.primitives import (BOX, CYL, ELL, NCOL, TEX_BARK, TEX_BUILDING, TEX_CAR, TEX_FOLIAGE,
                          TEX_PLAIN, TEX_STRIPES, make_prim)
-from .road import band_at, make_bands, make_road, road_coords, road_pose
+from shelfocc.synthetic.road import band_at, make_bands, make_road, road_coords, road_pose
 
 CAR_COLORS = ((0.75, 0.1, 0.1), (0.1, 0.15, 0.5), (0.85, 0.85, 0.85), (0.12, 0.12, 0.12),
               (0.5, 0.5, 0.55), (0.2, 0.4, 0.25), (0.8, 0.6, 0.2), (0.35, 0.35, 0.6))

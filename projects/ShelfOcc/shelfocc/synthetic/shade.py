@@ -8,10 +8,10 @@ import numba
 import numpy as np
 from numba import prange
 
-from ..core.classes import CLASS_TO_ID
-from .primitives import B, CZ, G, HX, HY, R, TEX, TEX_BUILDING, TEX_CAR, TEX_FOLIAGE, TEX_STRIPES, to_local
-from .render import GROUND_ID, SKY_ID
-from .road import road_coords
+from shelfocc.core.classes import CLASS_TO_ID
+from shelfocc.synthetic.primitives import B, CZ, G, HX, HY, R, TEX, TEX_BUILDING, TEX_CAR, TEX_FOLIAGE, TEX_STRIPES, to_local
+from shelfocc.synthetic.render import GROUND_ID, SKY_ID
+from shelfocc.synthetic.road import road_coords
 
 _ROAD, _SIDEWALK = CLASS_TO_ID['driveable_surface'], CLASS_TO_ID['sidewalk']
 _TERRAIN = CLASS_TO_ID['terrain']

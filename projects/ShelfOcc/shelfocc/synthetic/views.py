@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.geometry import check_intrinsics, pixel_rays
-from .render import SKY_ID, build_bins, cast_rays
-from .shade import GROUND_COLORS, SUN, shade
+from shelfocc.core.geometry import check_intrinsics, pixel_rays
+from shelfocc.synthetic.render import SKY_ID, build_bins, cast_rays
+from shelfocc.synthetic.shade import GROUND_COLORS, SUN, shade
 
 
 class SceneSnapshot:

@@ -19,10 +19,10 @@ import numba
 import numpy as np
 from numba import prange
 
-from ..core.classes import FREE, NUM_SEMANTIC
-from ..core.grid import VoxelGrid
-from .primitives import BOX, BR, CLS, CX, CY, CZ, HX, HY, HZ, TYPE, contains, to_local
-from .road import ground_at
+from shelfocc.core.classes import FREE, NUM_SEMANTIC
+from shelfocc.core.grid import VoxelGrid
+from shelfocc.synthetic.primitives import BOX, BR, CLS, CX, CY, CZ, HX, HY, HZ, TYPE, contains, to_local
+from shelfocc.synthetic.road import ground_at
 
 #: Overlap priority by class id (higher wins): objects 0..10 > manmade, vegetation > flat classes.
 PRIORITY = np.array([3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 1, 1, 1, 1, 2, 2], dtype=np.int64)

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.classes import FREE, NUM_CLASSES
-from .palette import BACKGROUND_BGR, DIFF_BGR, OCC3D_PALETTE_BGR, OUTSIDE_BGR
+from shelfocc.core.classes import FREE, NUM_CLASSES
+from shelfocc.vis.palette import BACKGROUND_BGR, DIFF_BGR, OCC3D_PALETTE_BGR, OUTSIDE_BGR
 
 
 def _check_grid(name, arr, ndim=3):

@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.classes import OCC3D_CLASSES
-from .palette import DIFF_BGR, DIFF_CATEGORIES, OCC3D_PALETTE_BGR
+from shelfocc.core.classes import OCC3D_CLASSES
+from shelfocc.vis.palette import DIFF_BGR, DIFF_CATEGORIES, OCC3D_PALETTE_BGR
 
 _FONT = 0  # cv2.FONT_HERSHEY_SIMPLEX
 
@@ -82,6 +82,6 @@ def encode_png(img: np.ndarray) -> bytes:
 
 
 def save_png(path: str, img: np.ndarray) -> None:
-    """Write a BGR image as PNG, atomically (:func:`shelfocc.io.write_bytes`)."""
-    from ..io import write_bytes
+    """Write a BGR image as PNG, atomically (:func:`shelfocc.fileio.write_bytes`)."""
+    from shelfocc.fileio import write_bytes
     write_bytes(path, encode_png(img))

@@ -3,11 +3,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.grid import OCC3D_GRID, VoxelGrid
-from ..core.metrics import occ3d_confusion, occ3d_scores
-from .bev import render_bev, render_diff, render_mask_overlay
-from .compose import class_legend, diff_legend, hstack, titled, with_legend
-from .voxel3d import render_voxels_3d
+from shelfocc.core.grid import OCC3D_GRID, VoxelGrid
+from shelfocc.core.metrics import occ3d_confusion, occ3d_scores
+from shelfocc.vis.bev import render_bev, render_diff, render_mask_overlay
+from shelfocc.vis.compose import class_legend, diff_legend, hstack, titled, with_legend
+from shelfocc.vis.voxel3d import render_voxels_3d
 
 
 def comparison_figure(gt: dict, labels: dict, scale: int = 2, full: bool = False) -> np.ndarray:

@@ -6,10 +6,10 @@ import os
 
 from tqdm import tqdm
 
-from ..evaluation_tools import find_label_files
-from ..io import InputError, load_labels
-from .compose import save_png
-from .figures import frame_figures
+from shelfocc.scoring import find_label_files
+from shelfocc.fileio import InputError, load_labels
+from shelfocc.vis.compose import save_png
+from shelfocc.vis.figures import frame_figures
 
 logger = logging.getLogger(__name__)
 

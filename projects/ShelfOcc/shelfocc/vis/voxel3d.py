@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.classes import FREE, NUM_CLASSES
-from ..core.grid import OCC3D_GRID, VoxelGrid
-from .palette import BACKGROUND_BGR, OCC3D_PALETTE_BGR
+from shelfocc.core.classes import FREE, NUM_CLASSES
+from shelfocc.core.grid import OCC3D_GRID, VoxelGrid
+from shelfocc.vis.palette import BACKGROUND_BGR, OCC3D_PALETTE_BGR
 
 # unit-cube corners (x, y, z) in {0, 1}^3 of each face, keyed by outward normal
 _FACES = {

@@ -1,0 +1,179 @@
+"""File I/O shared by every tool: atomic writes, Occ3D label files, depth and semantic caches.
+
+Every writer writes to a temporary name in the destination folder and renames it into place, so an
+interrupted run never leaves a half-written file under the final name.
+"""
+from __future__ import annotations
+
+import contextlib
+import io as _io
+import json
+import os
+import pickle
+import tempfile
+
+import numpy as np
+
+from shelfocc.core.classes import IGNORE, NUM_SEMANTIC
+from shelfocc.core.occ3d_io import OCC3D_SHAPE, check_labels
+
+
+class InputError(ValueError):
+    """Bad input data; the message names the file (and scene/frame/camera where known)."""
+
+
+@contextlib.contextmanager
+def atomic_path(path: str, mode: str = 'wb'):
+    """Open a temporary file beside ``path`` and rename it to ``path`` when the block succeeds."""
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix='.' + os.path.basename(path) + '.', suffix='.tmp')
+    try:
+        with os.fdopen(fd, mode) as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.remove(tmp)
+        raise
+
+
+def write_bytes(path: str, data: bytes) -> None:
+    with atomic_path(path, 'wb') as f:
+        f.write(data)
+
+
+def write_json(path: str, obj) -> None:
+    with atomic_path(path, 'w') as f:
+        json.dump(obj, f, indent=2, sort_keys=True, default=_json_default)
+        f.write('\n')
+
+
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (tuple, set)):
+        return list(o)
+    raise TypeError(f'not JSON serialisable: {type(o).__name__}')
+
+
+def write_pickle(path: str, obj) -> None:
+    with atomic_path(path, 'wb') as f:
+        pickle.dump(obj, f, protocol=4)
+
+
+def load_pickle(path: str):
+    try:
+        with open(path, 'rb') as f:
+            return pickle.load(f)
+    except FileNotFoundError:
+        raise InputError(f'{path}: file not found') from None
+    except (pickle.UnpicklingError, EOFError, AttributeError, ImportError) as e:
+        raise InputError(f'{path}: not a readable pickle ({e})') from None
+
+
+def save_npz(path: str, compress: bool = True, **arrays) -> None:
+    """Write ``arrays`` to ``path`` (.npz) atomically."""
+    buf = _io.BytesIO()
+    (np.savez_compressed if compress else np.savez)(buf, **arrays)
+    write_bytes(path, buf.getvalue())
+
+
+def save_labels(path: str, semantics, mask_camera, mask_lidar) -> None:
+    """Write an Occ3D ``labels.npz`` (uint8 ``semantics``, ``mask_lidar``, ``mask_camera``)."""
+    lab = check_labels(dict(semantics=semantics, mask_camera=mask_camera, mask_lidar=mask_lidar),
+                       shape=np.shape(semantics), where=path)
+    save_npz(path, **lab)
+
+
+def load_labels(path: str, shape=OCC3D_SHAPE) -> dict:
+    """Read and validate an Occ3D ``labels.npz``; raises :class:`InputError` naming the file."""
+    try:
+        with np.load(path) as z:
+            data = {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise InputError(f'{path}: label file not found') from None
+    except (OSError, ValueError) as e:
+        raise InputError(f'{path}: unreadable label file ({e})') from None
+    try:
+        return check_labels(data, shape=shape, where=path)
+    except (KeyError, ValueError) as e:
+        raise InputError(str(e).strip('"')) from None
+
+
+def load_depth(path: str, where: str = ''):
+    """Read a depth cache file: ``(depth (H, W) float32, conf (H, W) float32 or None)``.
+
+    Non-finite and non-positive depths are invalid (they stay in the array; callers mask them).
+    """
+    tag = f'{where}: ' if where else ''
+    try:
+        with np.load(path) as z:
+            if 'depth' not in z.files:
+                raise InputError(f'{tag}{path}: no "depth" array (has {z.files})')
+            depth = z['depth']
+            conf = z['conf'] if 'conf' in z.files else None
+    except FileNotFoundError:
+        raise InputError(f'{tag}{path}: depth file not found') from None
+    except (OSError, ValueError) as e:
+        raise InputError(f'{tag}{path}: unreadable depth file ({e})') from None
+    if depth.ndim != 2:
+        raise InputError(f'{tag}{path}: depth must be (H, W), got shape {depth.shape}')
+    if not np.issubdtype(depth.dtype, np.floating):
+        raise InputError(f'{tag}{path}: depth must be float32 metres, got dtype {depth.dtype}')
+    if conf is not None and conf.shape != depth.shape:
+        raise InputError(f'{tag}{path}: conf shape {conf.shape} != depth shape {depth.shape}')
+    return depth.astype(np.float32, copy=False), (None if conf is None else conf.astype(np.float32))
+
+
+def save_depth(path: str, depth, conf=None, compress: bool = False) -> None:
+    """Write a depth cache file (float32 ``depth`` and optional ``conf``), atomically.
+
+    Uncompressed by default: float maps shrink little under zlib, and decompression would dominate
+    the label engine's loading time.
+    """
+    arrays = {'depth': np.asarray(depth, dtype=np.float32)}
+    if conf is not None:
+        arrays['conf'] = np.asarray(conf, dtype=np.float32)
+    save_npz(path, compress=compress, **arrays)
+
+
+def load_semantics(path: str, where: str = '') -> np.ndarray:
+    """Read a semantic cache PNG: ``(H, W) uint8`` Occ3D ids 0..16, 255 = no class."""
+    import cv2
+    tag = f'{where}: ' if where else ''
+    if not os.path.isfile(path):
+        raise InputError(f'{tag}{path}: semantic file not found')
+    sem = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+    if sem is None:
+        raise InputError(f'{tag}{path}: unreadable semantic PNG')
+    if sem.ndim != 2 or sem.dtype != np.uint8:
+        raise InputError(f'{tag}{path}: semantics must be a single-channel uint8 PNG, '
+                         f'got shape {sem.shape} dtype {sem.dtype}')
+    bad = (sem >= NUM_SEMANTIC) & (sem != IGNORE)
+    if bad.any():
+        vals = np.unique(sem[bad])[:8].tolist()
+        raise InputError(f'{tag}{path}: class ids {vals} outside 0..16 and 255')
+    return sem
+
+
+def save_semantics(path: str, sem) -> None:
+    import cv2
+    sem = np.asarray(sem, dtype=np.uint8)
+    ok, buf = cv2.imencode('.png', sem)
+    if not ok:
+        raise OSError(f'{path}: PNG encoding failed')
+    write_bytes(path, buf.tobytes())
+
+
+def image_size(path: str):
+    """``(height, width)`` of an image file, read from its header where possible."""
+    import cv2
+    img = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise InputError(f'{path}: image not found or unreadable')
+    return int(img.shape[0]), int(img.shape[1])

@@ -1,0 +1,139 @@
+"""Reading the engine's input contract: v2-style info files grouped into ordered scenes.
+
+An info file is a pickle ``{'metainfo': {...}, 'data_list': [info, ...]}``; see the README section
+"Input contract" for the keys. Paths are resolved against the data root here, once, so every stage
+agrees on the camera parameters and file names of each image.
+"""
+from __future__ import annotations
+
+import os
+from collections import OrderedDict
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from shelfocc.core.geometry import check_intrinsics, check_rigid
+from shelfocc.fileio import InputError, image_size, load_pickle
+
+
+@dataclass
+class CameraView:
+    """One camera image of a frame, with everything needed to place its pixels in the world."""
+    name: str
+    img_path: str          #: absolute image path
+    rel_stem: str          #: image path relative to the data root, without extension
+    cam2img: np.ndarray    #: (3, 3) intrinsics at image resolution
+    cam2ego: np.ndarray    #: (4, 4)
+    ego2global: np.ndarray  #: (4, 4) ego pose at this camera's timestamp
+    height: int | None
+    width: int | None
+
+    @property
+    def cam2global(self) -> np.ndarray:
+        return self.ego2global @ self.cam2ego
+
+    def image_hw(self):
+        if self.height is None or self.width is None:
+            self.height, self.width = image_size(self.img_path)
+        return self.height, self.width
+
+    def cache_path(self, root: str, ext: str) -> str:
+        return os.path.join(root, self.rel_stem + ext)
+
+
+@dataclass
+class Frame:
+    """A keyframe: its ego pose and camera views."""
+    token: str
+    scene_name: str
+    timestamp: int
+    ego2global: np.ndarray
+    cameras: list = field(default_factory=list)
+    info: dict = field(default_factory=dict, repr=False)
+
+    def where(self, cam: str | None = None) -> str:
+        s = f'scene {self.scene_name}, frame {self.token}'
+        return s + (f', camera {cam}' if cam else '')
+
+
+def load_infos(path: str):
+    """``(metainfo, data_list)`` of an info file; raises :class:`InputError` naming the file."""
+    obj = load_pickle(path)
+    if isinstance(obj, dict) and 'data_list' in obj:
+        return dict(obj.get('metainfo', {})), list(obj['data_list'])
+    if isinstance(obj, dict) and 'infos' in obj:  # BEVDet/mmdet3d 0.x style
+        return dict(obj.get('metadata', {})), list(obj['infos'])
+    raise InputError(f'{path}: expected a dict with "data_list" (mmdet3d v2 infos), got '
+                     f'{type(obj).__name__} with keys {sorted(obj)[:8] if isinstance(obj, dict) else "-"}')
+
+
+def _matrix(info_part: dict, key: str, where: str, kind: str) -> np.ndarray:
+    if key not in info_part:
+        raise InputError(f'{where}: missing key {key!r}')
+    try:
+        return check_rigid(info_part[key], key) if kind == 'rigid' else check_intrinsics(info_part[key], key)
+    except (ValueError, TypeError) as e:
+        raise InputError(f'{where}: {e}') from None
+
+
+def parse_frame(info: dict, data_root: str, img_prefix: str = 'samples/{cam}', where: str = '') -> Frame:
+    """Validate one info dict and resolve its camera paths against ``data_root``."""
+    for key in ('token', 'scene_name', 'timestamp', 'ego2global', 'images'):
+        if key not in info:
+            raise InputError(f'{where}: info {info.get("token", "?")!r} misses key {key!r}')
+    frame = Frame(token=str(info['token']), scene_name=str(info['scene_name']),
+                  timestamp=int(info['timestamp']), ego2global=None, info=info)
+    fw = f'{where}: {frame.where()}'
+    frame.ego2global = _matrix(info, 'ego2global', fw, 'rigid')
+    if not isinstance(info['images'], dict) or not info['images']:
+        raise InputError(f'{fw}: no cameras in "images"')
+    for cam, ci in info['images'].items():
+        cw = f'{fw}, camera {cam}'
+        if 'img_path' not in ci or not ci['img_path']:
+            raise InputError(f'{cw}: missing img_path')
+        p = str(ci['img_path'])
+        if os.path.isabs(p):
+            abs_path = p
+            rel = os.path.relpath(p, data_root)
+        else:
+            rel = p if ('/' in p or os.sep in p) else os.path.join(img_prefix.format(cam=cam), p)
+            abs_path = os.path.join(data_root, rel)
+        e2g = _matrix(ci, 'ego2global', cw, 'rigid') if 'ego2global' in ci else frame.ego2global
+        frame.cameras.append(CameraView(
+            name=str(cam), img_path=abs_path, rel_stem=os.path.splitext(os.path.normpath(rel))[0],
+            cam2img=_matrix(ci, 'cam2img', cw, 'intrinsics'), cam2ego=_matrix(ci, 'cam2ego', cw, 'rigid'),
+            ego2global=e2g, height=ci.get('height'), width=ci.get('width')))
+    return frame
+
+
+def group_scenes(infos, data_root: str, img_prefix: str = 'samples/{cam}', where: str = '',
+                 scenes=None) -> 'OrderedDict[str, list]':
+    """Frames grouped by ``scene_name`` (in first-seen order), each scene sorted by timestamp.
+
+    Raises :class:`InputError` on duplicate tokens or invalid infos; ``scenes`` keeps only those names
+    (an unknown name is an error).
+    """
+    out: OrderedDict = OrderedDict()
+    seen = set()
+    wanted = None if scenes is None else list(scenes)
+    for i, info in enumerate(infos):
+        if not isinstance(info, dict):
+            raise InputError(f'{where}: data_list[{i}] is a {type(info).__name__}, not a dict')
+        name = info.get('scene_name')
+        if name is None:
+            raise InputError(f'{where}: data_list[{i}] (token {info.get("token", "?")!r}) has no scene_name; '
+                             'add it with tools/create_data.py')
+        if wanted is not None and name not in wanted:
+            continue
+        frame = parse_frame(info, data_root, img_prefix, where=f'{where}: data_list[{i}]')
+        if frame.token in seen:
+            raise InputError(f'{where}: duplicate token {frame.token!r} (scene {name})')
+        seen.add(frame.token)
+        out.setdefault(name, []).append(frame)
+    if wanted is not None:
+        missing = [s for s in wanted if s not in out]
+        if missing:
+            raise InputError(f'{where}: scenes not in the info file: {missing}')
+    for name, frames in out.items():
+        frames.sort(key=lambda f: f.timestamp)
+    return out

@@ -1,0 +1,43 @@
+"""The on-disk layout rules, each stated once.
+
+* Occ3D labels: ``<root>/<scene_name>/<token>/labels.npz`` (:func:`label_path`); a label-set root
+  written by the engine keeps them under ``<out_dir>/gts`` (:data:`LABELS_SUBDIR`), as an Occ3D
+  dataset root does, and infos point at them with ``occ_path = gts/<scene>/<token>``
+  (:func:`occ_rel_path`).
+* Foundation-model caches: image ``<rel>/<stem>.<ext>`` under the data root -> ``<cache
+  root>/<rel>/<stem>.<cache ext>`` (:func:`cache_path`): ``.npz`` depth, ``.png`` semantics.
+"""
+from __future__ import annotations
+
+import os
+
+LABEL_FILE = 'labels.npz'
+LABELS_SUBDIR = 'gts'
+DEPTH_EXT = 'npz'
+SEMANTIC_EXT = 'png'
+
+
+def label_dir(root: str, scene: str, token: str) -> str:
+    """``<root>/<scene>/<token>``: the folder of one keyframe's Occ3D labels."""
+    return os.path.join(root, str(scene), str(token))
+
+
+def label_path(root: str, scene: str, token: str) -> str:
+    """``<root>/<scene>/<token>/labels.npz``."""
+    return os.path.join(label_dir(root, scene, token), LABEL_FILE)
+
+
+def occ_rel_path(scene: str, token: str, subdir: str = LABELS_SUBDIR) -> str:
+    """``gts/<scene>/<token>``: the ``occ_path`` an info carries, relative to its label-set root."""
+    return os.path.join(subdir, str(scene), str(token))
+
+
+def resolve_label_root(root: str) -> str:
+    """``root/gts`` when it exists (an Occ3D dataset root or an engine output), else ``root``."""
+    sub = os.path.join(root, LABELS_SUBDIR)
+    return sub if os.path.isdir(sub) else root
+
+
+def cache_path(root: str, rel: str, ext: str) -> str:
+    """``<root>/<rel without extension>.<ext>`` (``ext`` with or without its dot)."""
+    return os.path.join(root, os.path.splitext(rel)[0] + '.' + ext.lstrip('.'))

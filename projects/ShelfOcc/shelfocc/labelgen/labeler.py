@@ -1,0 +1,288 @@
+"""The label engine: per-image depth and semantics of a scene -> per-frame Occ3D voxel labels.
+
+Steps (ShelfOcc pipeline 3 to 7), all parameters in :class:`~shelfocc.labelgen.config.EngineConfig`:
+
+3. Every valid, labelled pixel is unprojected into the global frame, ``P = ego2global_cam @
+   cam2ego @ (D K^-1 [u v 1]^T)``; points are split by class into static and dynamic.
+4. Static points of all frames and cameras of the scene are accumulated in one global-frame grid.
+   Each pixel ray (camera centre to point) is traversed exactly; a voxel keeps its static points when
+   the rays that pass through it are no more than those that end in it, passes inside a tolerance
+   band before each end point not counted; voxels with too few surviving points are pruned.
+5. Dynamic points come back per frame, from that frame's cameras only, cleaned with single-frame
+   evidence: depth-edge (flying pixel) rejection, label-border erosion, the frame's own ray counts,
+   and a per-voxel density floor.
+6. Each frame's points are voted into its ego Occ3D grid (majority with minority priority).
+7. The camera visibility mask is cast from the frame's camera centres through the finished grid.
+
+Decisions: pixels labelled 255 (sky, unknown) give no point and **do not carve** free space: real
+depth models put a bogus large depth on the sky, and carving with it would erase true structure.
+Pixels beyond ``max_depth`` carve up to ``max_depth`` without a hit.
+"""
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from shelfocc.core import fusion
+from shelfocc.core.classes import FREE, IGNORE, class_ids, class_mask
+from shelfocc.core.geometry import invert_rigid, scale_intrinsics, transform_points, unproject_depth
+from shelfocc.core.grid import VoxelGrid, covering_grid
+from shelfocc.core.raycast import camera_visibility, count_ray_traversals
+from shelfocc.core.voting import vote, weight_vector
+from shelfocc.fileio import InputError, load_depth, load_semantics
+from shelfocc.labelgen.config import EngineConfig
+from shelfocc.fileio.infos import Frame
+
+logger = logging.getLogger(__name__)
+
+#: Refuse global grids larger than this many voxels (a scene kilometres long); split the scene.
+MAX_GLOBAL_VOXELS = 400_000_000
+
+
+@dataclass
+class ViewPoints:
+    """Points of one camera image, in the global frame."""
+    origin: np.ndarray      #: (3,) float64 camera centre
+    points: np.ndarray      #: (N, 3) float32 unprojected pixels that yield points
+    labels: np.ndarray      #: (N,) uint8
+    dynamic: np.ndarray     #: (N,) bool
+    strided: np.ndarray     #: (N,) bool pixel on the ray-evidence subsampling lattice
+    carve: np.ndarray       #: (K, 3) float32 ends of rays truncated at max_depth (no hit)
+    carve_strided: np.ndarray  #: (K,) bool
+    band: np.ndarray        #: (N,) float32 per-ray grazing band (m) of the points
+    cam2img: np.ndarray     #: (3, 3) intrinsics at depth-map resolution
+    cam2global: np.ndarray  #: (4, 4)
+    hw: tuple               #: depth-map (H, W)
+
+
+class SceneLabeler:
+    """Builds the labels of one scene from its depth and semantic caches.
+
+    Args:
+        cfg: validated engine configuration.
+        depth_root, semantic_root: cache roots of the input contract.
+    """
+
+    def __init__(self, cfg: EngineConfig, depth_root: str, semantic_root: str):
+        self.cfg = cfg
+        self.depth_root = depth_root
+        self.semantic_root = semantic_root
+        self.grid = VoxelGrid(cfg.pc_range, cfg.voxel_size)
+        lut = np.zeros(256, dtype=bool)
+        if cfg.dynamic.enabled:
+            lut[:18] = class_mask(cfg.dynamic.classes)
+        self.dyn_lut = lut
+        self.weights = weight_vector(cfg.voting.class_weights)
+        self.priority = class_ids(cfg.voting.priority)
+        self.pass_ratio = (cfg.conf_filter.pass_ratio * weight_vector(cfg.conf_filter.class_pass_ratio)).astype(np.float32)
+
+    # ------------------------------------------------------------------ loading
+    def load_view(self, frame: Frame, cam) -> ViewPoints:
+        """Read and validate one camera's depth and semantics, and unproject its pixels."""
+        where = frame.where(cam.name)
+        dpath = cam.cache_path(self.depth_root, '.npz')
+        spath = cam.cache_path(self.semantic_root, '.png')
+        depth, conf = load_depth(dpath, where)
+        sem = load_semantics(spath, where)
+        if sem.shape != depth.shape:
+            raise InputError(f'{where}: semantic map {spath} is {sem.shape[1]}x{sem.shape[0]} but depth '
+                             f'map {dpath} is {depth.shape[1]}x{depth.shape[0]}; both must match')
+        h, w = depth.shape
+        ih, iw = cam.image_hw()
+        cam2img = scale_intrinsics(cam.cam2img, w / iw, h / ih)
+        icfg, ecfg = self.cfg.inputs, self.cfg.depth_edges
+        with np.errstate(invalid='ignore'):
+            valid = np.isfinite(depth) & (depth > 0) & (sem != IGNORE)
+            if conf is not None and icfg.min_conf > 0:
+                valid &= conf >= icfg.min_conf
+            near = valid & (depth >= icfg.min_depth)
+            beyond = near & (depth > icfg.max_depth)
+            point_pix = near & ~beyond
+        dyn_pix = self.dyn_lut[sem]
+        if ecfg.apply_to != 'none':
+            edges = fusion.depth_edge_mask(depth, ecfg.rel_threshold)
+            if ecfg.apply_to == 'dynamic':
+                edges &= dyn_pix
+            point_pix &= ~edges
+            beyond &= ~edges
+        if self.cfg.dynamic.enabled and self.cfg.dynamic.erode_px > 0:
+            point_pix &= ~fusion.label_border_mask(sem, self.dyn_lut, self.cfg.dynamic.erode_px)
+        cam2global = cam.cam2global
+        pts, pix = unproject_depth(depth, cam2img, cam2global, valid=point_pix)
+        s = max(int(self.cfg.dynamic.ray_stride), 1)
+        lattice = np.zeros((h, w), dtype=bool)
+        lattice[::s, ::s] = True
+        if icfg.carve_beyond_max_depth and beyond.any():
+            clamped = np.where(beyond, np.float32(icfg.max_depth), 0).astype(np.float32)
+            carve, cpix = unproject_depth(clamped, cam2img, cam2global, valid=beyond)
+        else:
+            carve, cpix = np.zeros((0, 3), np.float32), np.zeros(0, np.int64)
+        labels = sem.reshape(-1)[pix]
+        cf = self.cfg.conf_filter
+        if (cf.enabled or self.cfg.dynamic.ray_evidence) and cf.grazing_max_rel > 0:
+            band = fusion.grazing_band(depth, cam2img, self.grid.voxel_size, cf.grazing_max_rel).reshape(-1)[pix]
+        else:
+            band = np.zeros(len(pix), np.float32)
+        return ViewPoints(band=band, origin=cam2global[:3, 3].copy(), points=pts, labels=labels,
+                          dynamic=self.dyn_lut[labels], strided=lattice.reshape(-1)[pix],
+                          carve=carve, carve_strided=lattice.reshape(-1)[cpix], cam2img=cam2img,
+                          cam2global=cam2global, hw=(h, w))
+
+    # ------------------------------------------------------------------ static map
+    def scene_grid(self, frames) -> VoxelGrid:
+        """Global-frame grid covering every frame's output grid (the region that matters)."""
+        lo, hi = self.grid.lower, self.grid.upper
+        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        allc = np.concatenate([corners @ f.ego2global[:3, :3].T + f.ego2global[:3, 3] for f in frames])
+        vs = self.grid.voxel_size
+        g = covering_grid(allc.min(0) - vs, allc.max(0) + vs, vs)
+        if g.num_voxels > MAX_GLOBAL_VOXELS:
+            raise InputError(f'scene {frames[0].scene_name}: the frames span a {g.shape} voxel grid '
+                             f'(> {MAX_GLOBAL_VOXELS}); split the scene')
+        return g
+
+    def static_points(self, frames, views):
+        """Accumulate and confidence-filter the static points of ``frames``.
+
+        Returns ``(points (N, 3) float32 global, labels (N,) uint8, stats dict)``.
+        """
+        cf = self.cfg.conf_filter
+        origins = np.stack([v.origin for fv in views for v in fv]) if views else np.zeros((0, 3))
+        flat_views = [v for fv in views for v in fv]
+        st_pts = [v.points[~v.dynamic] for v in flat_views]
+        st_lab = [v.labels[~v.dynamic] for v in flat_views]
+        points = np.concatenate(st_pts) if st_pts else np.zeros((0, 3), np.float32)
+        labels = np.concatenate(st_lab) if st_lab else np.zeros(0, np.uint8)
+        stats = {'static_points': int(len(points))}
+        if not cf.enabled or len(points) == 0:
+            stats['static_kept'] = int(len(points))
+            return points, labels, stats
+        ggrid = self.scene_grid(frames)
+        ends, ids, hit, bands = [], [], [], []
+        for i, v in enumerate(flat_views):
+            if cf.dynamic_rays_carve:   # every ray carves; only static ends confirm
+                e, h, b = v.points, ~v.dynamic, v.band
+            else:
+                e, h, b = v.points[~v.dynamic], np.ones(int((~v.dynamic).sum()), bool), v.band[~v.dynamic]
+            ends += [e, v.carve]
+            ids += [np.full(len(e) + len(v.carve), i, np.int32)]
+            hit += [h, np.zeros(len(v.carve), bool)]
+            bands += [b, np.zeros(len(v.carve), np.float32)]
+        t0 = time.perf_counter()
+        passes, hits = count_ray_traversals(origins, np.concatenate(ids), np.concatenate(ends), ggrid,
+                                            end_is_hit=np.concatenate(hit), band_abs=cf.band_abs,
+                                            band_rel=cf.band_rel, ray_band=np.concatenate(bands))
+        stats['ray_count_s'] = round(time.perf_counter() - t0, 3)
+        stats['rays'] = int(sum(len(e) for e in ends))
+        flat = fusion.flat_voxel_index(points, ggrid)
+        keep = fusion.confirmed_points(flat, labels, passes, hits, self.pass_ratio, cf.min_points)
+        del passes, hits
+        stats['static_kept'] = int(keep.sum())
+        return points[keep], labels[keep], stats
+
+    # ------------------------------------------------------------------ dynamic points
+    def dynamic_points(self, frame: Frame, fviews, global2ego: np.ndarray):
+        """Cleaned dynamic points of one frame, ``(points (N, 3) float32 global, labels (N,))``."""
+        dc = self.cfg.dynamic
+        pts = [v.points[v.dynamic] for v in fviews]
+        labs = [v.labels[v.dynamic] for v in fviews]
+        points = np.concatenate(pts) if pts else np.zeros((0, 3), np.float32)
+        labels = np.concatenate(labs) if labs else np.zeros(0, np.uint8)
+        if not dc.enabled or len(points) == 0:
+            return points, labels, None
+        grid = self.grid
+        ego_pts = fusion_transform(global2ego, points)
+        flat = fusion.flat_voxel_index(ego_pts, grid)
+        keep = flat >= 0
+        flat[~keep] = 0
+        observed = None
+        if dc.ray_evidence:
+            origins = np.stack([fusion_transform(global2ego, v.origin[None].astype(np.float32))[0]
+                                for v in fviews]).astype(np.float64)
+            ends, ids, hit, bands = [], [], [], []
+            for i, v in enumerate(fviews):
+                e = np.concatenate([v.points[v.strided], v.carve[v.carve_strided]])
+                ends.append(fusion_transform(global2ego, e))
+                ids.append(np.full(len(e), i, np.int32))
+                n_c = int(v.carve_strided.sum())
+                hit.append(np.concatenate([np.ones(int(v.strided.sum()), bool), np.zeros(n_c, bool)]))
+                bands.append(np.concatenate([v.band[v.strided], np.zeros(n_c, np.float32)]))
+            cf = self.cfg.conf_filter
+            passes, hits = count_ray_traversals(origins, np.concatenate(ids), np.concatenate(ends), grid,
+                                                end_is_hit=np.concatenate(hit), band_abs=cf.band_abs,
+                                                band_rel=cf.band_rel, ray_band=np.concatenate(bands))
+            confirmed = fusion.confirmed_voxels(passes, hits, dc.pass_ratio).reshape(-1)
+            # a dynamic voxel hit by no strided ray has no evidence either way: keep it
+            no_evidence = (hits.reshape(-1) == 0) & (passes.reshape(-1) == 0)
+            keep = keep & (confirmed[flat] | no_evidence[flat])
+            observed = (passes > 0) | (hits > 0)
+        if dc.min_points > 1:
+            keep &= fusion.dense_voxel_mask(flat[keep], grid.num_voxels, dc.min_points)[flat]
+        return points[keep], labels[keep], observed
+
+    # ------------------------------------------------------------------ per scene
+    def label_scene(self, frames, progress=None):
+        """Yield ``(frame, labels dict, stats dict)`` for every frame of a scene, in time order.
+
+        ``progress`` is an optional callable ``progress(n)`` advanced once per loaded frame.
+        """
+        if not frames:
+            raise InputError('label_scene: a scene with no frames')
+        t0 = time.perf_counter()
+        views = []
+        for f in frames:
+            views.append([self.load_view(f, c) for c in f.cameras])
+            if progress is not None:
+                progress(1)
+        t_load = time.perf_counter() - t0
+        groups = [list(range(len(frames)))] if self.cfg.temporal else [[i] for i in range(len(frames))]
+        batch = max(1, numba.get_num_threads())
+        for group in groups:
+            sp, sl, stats = self.static_points([frames[i] for i in group], [views[i] for i in group])
+            stats['load_s'] = round(t_load, 3)
+            tiled = fusion.TiledPoints(sp, sl)
+            del sp, sl
+            for b in range(0, len(group), batch):
+                ids = group[b:b + batch]
+                t1 = time.perf_counter()
+                g2e = [invert_rigid(frames[i].ego2global) for i in ids]
+                hists = fusion.bin_points_batch(tiled, np.stack(g2e), self.grid)
+                t_bin = (time.perf_counter() - t1) / len(ids)
+                for i, hist, m in zip(ids, hists, g2e):
+                    yield self._label_frame(frames[i], views[i], hist, m, dict(stats, static_bin_s=round(t_bin, 3)))
+
+    def _label_frame(self, frame: Frame, fviews, hist, global2ego, stats):
+        """Add the frame's dynamic points to its static histogram, vote, cast visibility."""
+        t0 = time.perf_counter()
+        grid = self.grid
+        dpts, dlab, observed = self.dynamic_points(frame, fviews, global2ego)
+        fusion.bin_points(dpts, dlab, global2ego, grid, hist=hist)
+        vc = self.cfg.voting
+        sem = vote(hist, self.weights, vc.min_points, self.priority, vc.priority_min_share).reshape(grid.shape)
+        occupied = sem != FREE
+        t1 = time.perf_counter()
+        if self.cfg.visibility.enabled:
+            cam2grid = np.stack([global2ego @ v.cam2global for v in fviews])
+            vis = camera_visibility(occupied, grid, cam2grid, np.stack([v.cam2img for v in fviews]),
+                                    np.array([v.hw for v in fviews], dtype=np.int64))
+        else:
+            vis = np.ones(grid.shape, dtype=bool)
+        if self.cfg.mask_lidar == 'observed' and observed is not None:
+            mask_lidar = observed | vis
+        else:
+            mask_lidar = vis
+        stats = dict(stats, dynamic_kept=int(len(dpts)), occupied=int(occupied.sum()),
+                     visible=int(vis.sum()), visibility_s=round(time.perf_counter() - t1, 3),
+                     frame_s=round(time.perf_counter() - t0, 3))
+        labels = {'semantics': sem.astype(np.uint8), 'mask_camera': vis.astype(np.uint8),
+                  'mask_lidar': mask_lidar.astype(np.uint8)}
+        return frame, labels, stats
+
+
+def fusion_transform(a2b: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """``(N, 3) float32`` points mapped by a 4x4 transform in float64 arithmetic."""
+    return transform_points(a2b, pts.astype(np.float64)).astype(np.float32)

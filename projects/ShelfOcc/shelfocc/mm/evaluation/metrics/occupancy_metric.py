@@ -1,0 +1,73 @@
+"""``OccupancyMetric``: the official Occ3D protocol as an mmengine ``BaseMetric``."""
+from __future__ import annotations
+
+import numpy as np
+import torch
+from mmdet3d.registry import METRICS
+from mmengine.evaluator import BaseMetric
+from mmengine.logging import print_log
+
+from shelfocc.core.classes import OCC3D_CLASSES
+from shelfocc.core.metrics import format_occ3d_table, occ3d_confusion, occ3d_scores, sum_confusions
+
+
+def to_numpy(x) -> np.ndarray:
+    """A tensor or array as a numpy array (CPU)."""
+    if isinstance(x, torch.Tensor):
+        return x.detach().cpu().numpy()
+    return np.asarray(x)
+
+
+def sample_arrays(ds: dict):
+    """``(token, pred (X,Y,Z), gt (X,Y,Z), mask_eval (X,Y,Z) bool)`` of one packed data sample."""
+    token = ds.get('token', ds.get('sample_idx', '?'))
+    if 'pred_occ' not in ds:
+        raise KeyError(f'sample {token!r}: no pred_occ in the model output')
+    ann = ds.get('eval_ann_info')
+    if not ann or 'voxel_semantics' not in ann:
+        raise KeyError(f'sample {token!r}: no eval_ann_info.voxel_semantics '
+                       '(put LoadShelfOccLabels in the test pipeline)')
+    pred = to_numpy(ds['pred_occ']['semantics']).astype(np.int64)
+    gt = to_numpy(ann['voxel_semantics']).astype(np.int64)
+    mask = to_numpy(ann['mask_eval']).astype(bool)
+    return token, pred, gt, mask
+
+
+@METRICS.register_module()
+class OccupancyMetric(BaseMetric):
+    """Occ3D mIoU (17 and 15 classes), geometric IoU and the per-class table.
+
+    ``process`` keeps one ``(18, 18) int64`` confusion matrix per sample (over the GT
+    ``eval_ann_info.mask_eval`` voxels, by default ``mask_camera``) in ``self.results``;
+    ``compute_metrics`` sums them (one matrix over the whole set) and scores with
+    :func:`shelfocc.core.metrics.occ3d_scores`, so multi-process evaluation is exact and nothing
+    carries over between evaluations.
+
+    Returned keys (percent): ``mIoU`` (17 classes), ``mIoU_15``, ``IoU`` (geometric), ``IoU_15``,
+    ``IoU_<class>`` per class, and ``num_frames``.
+    """
+
+    default_prefix = 'occ'
+
+    def __init__(self, collect_device: str = 'cpu', prefix=None, log_table: bool = True):
+        super().__init__(collect_device=collect_device, prefix=prefix)
+        self.log_table = log_table
+
+    def process(self, data_batch, data_samples) -> None:
+        for ds in data_samples:
+            token, pred, gt, mask = sample_arrays(ds)
+            if pred.shape != gt.shape:
+                raise ValueError(f'sample {token!r}: prediction {pred.shape} != GT {gt.shape}')
+            self.results.append(dict(token=token, hist=occ3d_confusion(gt, pred, mask)))
+
+    def compute_metrics(self, results: list) -> dict:
+        hist = sum_confusions(r['hist'] for r in results)
+        scores = occ3d_scores(hist)
+        if self.log_table:
+            print_log('\n' + format_occ3d_table(scores, num_frames=len(results)), 'current')
+        out = dict(mIoU=100 * scores['miou_17'], mIoU_15=100 * scores['miou_15'],
+                   IoU=100 * scores['geo_iou'], IoU_15=100 * scores['geo_iou_15'])
+        for name in OCC3D_CLASSES[:17]:
+            out[f'IoU_{name}'] = 100 * scores['iou'][name]
+        out['num_frames'] = len(results)
+        return out

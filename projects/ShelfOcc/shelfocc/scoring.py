@@ -1,0 +1,207 @@
+"""Offline evaluation of Occ3D-layout label folders (the engine behind ``tools/eval_labels.py``).
+
+A label root holds ``<root>/<scene_name>/<token>/labels.npz`` (a root with a ``gts/`` folder is
+accepted too). Every GT frame that has a prediction is scored with the official Occ3D protocol over
+the **GT** ``mask_camera`` (:mod:`shelfocc.core.metrics`) and, when an info file gives the ego poses,
+with RayIoU (:mod:`shelfocc.core.rayiou`). Importable so that demos call it without a subprocess::
+
+    from shelfocc.scoring import evaluate_label_dirs, format_results
+    res = evaluate_label_dirs('outputs/shelfocc/v1', 'data/occ3d/gts')
+    print(format_results(res))
+"""
+from __future__ import annotations
+
+import logging
+import math
+import os
+
+import numpy as np
+from tqdm import tqdm
+
+from shelfocc.core.metrics import format_occ3d_table, occ3d_confusion, occ3d_scores, sum_confusions
+from shelfocc.core.rayiou import (format_rayiou_table, ray_origins_from_infos, rayiou_counts, rayiou_scores,
+                          sum_ray_counts)
+from shelfocc.core.classes import FREE
+from shelfocc.core.occ3d_io import LABEL_KEYS, OCC3D_SHAPE
+from shelfocc.fileio import InputError, load_labels, load_pickle, write_json
+
+logger = logging.getLogger(__name__)
+
+LABEL_FILE = 'labels.npz'
+LABEL_KEYS_SET = set(LABEL_KEYS)
+
+
+def resolve_label_root(root: str) -> str:
+    """``root/gts`` when it exists (an Occ3D dataset root), else ``root``."""
+    if not os.path.isdir(root):
+        raise InputError(f'{root}: label root not found')
+    gts = os.path.join(root, 'gts')
+    return gts if os.path.isdir(gts) else root
+
+
+def find_label_files(root: str) -> dict:
+    """``{(scene_name, token): path}`` of every ``<root>/<scene>/<token>/labels.npz``.
+
+    Raises :class:`InputError` when the root is missing or holds no label file.
+    """
+    base = resolve_label_root(root)
+    out = {}
+    for scene in sorted(os.listdir(base)):
+        sdir = os.path.join(base, scene)
+        if not os.path.isdir(sdir):
+            continue
+        for token in sorted(os.listdir(sdir)):
+            path = os.path.join(sdir, token, LABEL_FILE)
+            if os.path.isfile(path):
+                out[(scene, token)] = path
+    if not out:
+        raise InputError(f'{root}: no <scene>/<token>/{LABEL_FILE} files found (looked in {base})')
+    return out
+
+
+def load_prediction(path: str) -> np.ndarray:
+    """``(200, 200, 16) uint8`` predicted labels of a ``labels.npz``.
+
+    A full Occ3D file (``semantics``, ``mask_lidar``, ``mask_camera``) is read with
+    :func:`shelfocc.fileio.load_labels`; a network prediction holding only ``semantics`` (or ``pred``,
+    as SparseOcc/FlashOcc save them) is accepted too and checked for shape, dtype and range.
+    Raises :class:`InputError` naming the file.
+    """
+    try:
+        with np.load(path) as z:
+            keys = set(z.files)
+            key = 'semantics' if 'semantics' in keys else 'pred' if 'pred' in keys else None
+            sem = z[key] if key is not None and not LABEL_KEYS_SET <= keys else None
+    except FileNotFoundError:
+        raise InputError(f'{path}: prediction file not found') from None
+    except (OSError, ValueError) as e:
+        raise InputError(f'{path}: unreadable prediction file ({e})') from None
+    if LABEL_KEYS_SET <= keys:
+        return load_labels(path)['semantics']
+    if key is None:
+        raise InputError(f'{path}: no "semantics" (or "pred") array (has {sorted(keys)})')
+    if sem.shape != OCC3D_SHAPE or not np.issubdtype(sem.dtype, np.integer):
+        raise InputError(f'{path}: {key} must be integer {OCC3D_SHAPE}, got {sem.dtype} {sem.shape}')
+    if sem.size and (sem.min() < 0 or sem.max() > FREE):
+        raise InputError(f'{path}: {key} has labels outside 0..{FREE} (max {sem.max()})')
+    return sem.astype(np.uint8)
+
+
+def _load_infos(path: str) -> list:
+    obj = load_pickle(path)
+    if isinstance(obj, dict) and 'data_list' in obj:
+        return list(obj['data_list'])
+    if isinstance(obj, dict) and 'infos' in obj:
+        return list(obj['infos'])
+    if isinstance(obj, list):
+        return obj
+    raise InputError(f'{path}: expected mmdet3d v2 infos (a dict with "data_list")')
+
+
+def _nan_to_none(obj):
+    if isinstance(obj, float) and math.isnan(obj):
+        return None
+    if isinstance(obj, dict):
+        return {(format(k, 'g') if isinstance(k, float) else k): _nan_to_none(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_nan_to_none(v) for v in obj]
+    return obj
+
+
+def evaluate_label_dirs(pred_root: str, gt_root: str, *, info_file: str | None = None,
+                        rayiou: bool = False, allow_missing: bool = False, tokens=None,
+                        progress: bool = True) -> dict:
+    """Score the predicted label folder against the GT folder.
+
+    Args:
+        pred_root, gt_root: Occ3D-layout roots (or roots with a ``gts/`` folder).
+        info_file: v2 info pickle with ``scene_name``, ``token``, ``timestamp``, ``ego2global`` and
+            ``lidar_points.lidar2ego`` for every evaluated frame's scene; needed for RayIoU.
+        rayiou: also compute RayIoU (requires ``info_file``).
+        allow_missing: score only the GT frames that have a prediction; otherwise a missing
+            prediction is an :class:`InputError` listing them.
+        tokens: optional iterable of sample tokens to restrict the evaluation to.
+        progress: show a tqdm bar.
+
+    Returns:
+        A JSON-ready dict: ``num_frames``, ``missing`` (list of ``scene/token``), ``occ3d``
+        (:func:`~shelfocc.core.metrics.occ3d_scores`), ``confusion`` (18 x 18 list) and, with
+        RayIoU, ``rayiou`` (:func:`~shelfocc.core.rayiou.rayiou_scores`) and ``ray_counts``.
+        NaN scores are ``None``.
+    """
+    if rayiou and not info_file:
+        raise InputError('RayIoU needs --info-file (ego poses and LiDAR calibration of every frame)')
+    gt_files = find_label_files(gt_root)
+    pred_files = find_label_files(pred_root)
+    if tokens is not None:
+        wanted = set(tokens)
+        gt_files = {k: v for k, v in gt_files.items() if k[1] in wanted}
+        unknown = wanted - {k[1] for k in gt_files}
+        if unknown:
+            raise InputError(f'{gt_root}: requested tokens without GT: {sorted(unknown)[:10]}')
+    missing = sorted(k for k in gt_files if k not in pred_files)
+    if missing and not allow_missing:
+        shown = ', '.join(f'{s}/{t}' for s, t in missing[:10])
+        raise InputError(f'{pred_root}: {len(missing)} of {len(gt_files)} GT frames have no prediction '
+                         f'({shown}{", ..." if len(missing) > 10 else ""}); pass --allow-missing to '
+                         'score the others')
+    keys = sorted(k for k in gt_files if k in pred_files)
+    if not keys:
+        raise InputError(f'{pred_root}: no prediction matches a GT frame of {gt_root}')
+    extra = len([k for k in pred_files if k not in gt_files])
+    if extra:
+        logger.info('%d predicted frames have no GT and are ignored', extra)
+
+    origins = None
+    if rayiou:
+        infos = _load_infos(info_file)
+        try:
+            origins = ray_origins_from_infos(infos)
+        except (KeyError, ValueError) as e:
+            raise InputError(f'{info_file}: {str(e).strip(chr(34))}') from None
+        lacking = [f'{s}/{t}' for s, t in keys if t not in origins]
+        if lacking:
+            raise InputError(f'{info_file}: no info for {len(lacking)} evaluated frames '
+                             f'({", ".join(lacking[:10])})')
+
+    confusions, ray_records = [], []
+    for scene, token in tqdm(keys, desc='eval', disable=not progress, unit='frame'):
+        gt = load_labels(gt_files[(scene, token)])
+        pred = load_prediction(pred_files[(scene, token)])
+        confusions.append(occ3d_confusion(gt['semantics'], pred, gt['mask_camera']))
+        if origins is not None:
+            ray_records.append(rayiou_counts(pred, gt['semantics'], origins[token]))
+
+    hist = sum_confusions(confusions)
+    result = {
+        'pred_root': os.path.abspath(pred_root), 'gt_root': os.path.abspath(gt_root),
+        'num_frames': len(keys), 'missing': [f'{s}/{t}' for s, t in missing],
+        'occ3d': occ3d_scores(hist), 'confusion': hist.tolist(),
+    }
+    if origins is not None:
+        counts = sum_ray_counts(ray_records)
+        result['rayiou'] = rayiou_scores(counts)
+        result['ray_counts'] = counts.tolist()
+    return _nan_to_none(result)
+
+
+def format_results(result: dict) -> str:
+    """Tables (percentages) of an :func:`evaluate_label_dirs` result."""
+    def back(obj):  # None -> NaN for the formatters
+        if obj is None:
+            return float('nan')
+        if isinstance(obj, dict):
+            return {k: back(v) for k, v in obj.items()}
+        return obj
+
+    parts = [format_occ3d_table(back(result['occ3d']), num_frames=result['num_frames'])]
+    if result['missing']:
+        parts.append(f'({len(result["missing"])} GT frames without a prediction were skipped)')
+    if 'rayiou' in result:
+        parts.append(format_rayiou_table(back(result['rayiou'])))
+    return '\n\n'.join(parts)
+
+
+def save_results(path: str, result: dict) -> None:
+    """Write a result dict as JSON (atomically)."""
+    write_json(path, result)
