@@ -8,6 +8,8 @@ FIND_LINKS := $(if $(WHEELS),--find-links $(WHEELS),)
 # The torch build to install when none is importable (CPU here; bring your CUDA build on GPUs).
 TORCH_SPEC ?= torch==2.13.0
 DEMO_DIR ?= work_dirs/demo
+# The linter pinned in requirements/tests.txt (setup-full installs it; `make lint` alone installs just it).
+RUFF_SPEC ?= $(shell grep -oE '^ruff[^ #]*' requirements/tests.txt)
 
 .PHONY: demo test train-demo bench setup-light setup-full lint clean
 
@@ -22,7 +24,12 @@ setup-full: setup-light
 demo: setup-light
 	$(PYTHON) tools/demo.py --out-dir $(DEMO_DIR)
 
-test: setup-full
+# The rules of ruff.toml over the whole tree; `make test` lints first, so a violation fails it.
+lint:
+	@$(PYTHON) -m ruff --version >/dev/null 2>&1 || $(PIP) install -q $(FIND_LINKS) "$(RUFF_SPEC)"
+	$(PYTHON) -m ruff check .
+
+test: setup-full lint
 	$(PYTHON) -m pytest tests -q -p no:cacheprovider
 
 train-demo: setup-full

@@ -14,6 +14,7 @@ import pytest
 from shelfocc.converters import NuScenesConverterConfig, TableReader, build_infos, create_nuscenes_infos
 from shelfocc.converters.nuscenes_converter import quaternion_to_matrix
 from shelfocc.fileio import InputError
+from tests._deps import require
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 REAL = os.path.join(os.path.dirname(REPO), 'shared', 'realdata')
@@ -41,7 +42,7 @@ def _raw(name):
 
 
 def _ref_pose(rec):
-    from pyquaternion import Quaternion
+    Quaternion = require('pyquaternion').Quaternion
     m = np.eye(4)
     m[:3, :3] = Quaternion(rec['rotation']).rotation_matrix
     m[:3, 3] = rec['translation']
@@ -111,13 +112,13 @@ def test_matches_bevdet_camera_time_infos(infos):
 
 
 def _points_in_box(pts_global, ann):
-    from pyquaternion import Quaternion
+    Quaternion = require('pyquaternion').Quaternion
     box2global = np.eye(4)
     box2global[:3, :3] = Quaternion(ann['rotation']).rotation_matrix
     box2global[:3, 3] = ann['translation']
     local = (pts_global - box2global[:3, 3]) @ box2global[:3, :3]
-    w, l, h = ann['size']
-    return np.all(np.abs(local) <= np.array([l, w, h]) / 2, axis=1)
+    width, length, height = ann['size']            # nuScenes box size order: w, l, h
+    return np.all(np.abs(local) <= np.array([length, width, height]) / 2, axis=1)
 
 
 def test_lidar_projects_into_images_and_onto_objects(infos):
@@ -196,7 +197,7 @@ def test_quaternion_closed_form():
 
 def test_devkit_and_builtin_reader_agree(tmp_path):
     """With the four missing tables stubbed (in tmp), nuscenes-devkit loads; both give the same infos."""
-    pytest.importorskip('nuscenes')
+    require('nuscenes')
     import shutil
     tables = tmp_path / 'v1.0-mini'
     shutil.copytree(TABLES, tables)
@@ -239,8 +240,8 @@ def test_occ_path_only_where_gt_exists(tmp_path):
 
 
 def test_infos_parse_with_the_engine_and_cache_enumeration(infos):
-    from shelfocc.foundation import image_records
     from shelfocc.fileio.infos import group_scenes
+    from shelfocc.foundation import image_records
     _, val = infos
     frames = group_scenes(val['data_list'], NUS, where='val.pkl')[SCENE]
     assert len(frames) == 41 and all(len(f.cameras) == 6 for f in frames)

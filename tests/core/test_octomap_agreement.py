@@ -6,12 +6,12 @@ scan). On a grid aligned with OctoMap's keys (voxel boundaries at multiples of t
 that must be exactly "hits > 0" and "passes > 0 and no hit" of count_ray_traversals.
 """
 import numpy as np
-import pytest
 
 from shelfocc.core.grid import covering_grid
 from shelfocc.core.raycast import count_ray_traversals
+from tests._deps import require
 
-pyoctomap = pytest.importorskip('pyoctomap')
+pyoctomap = require('pyoctomap')
 
 RES = 0.4
 

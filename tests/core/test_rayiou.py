@@ -13,9 +13,18 @@ import pytest
 
 from shelfocc.core import raycast
 from shelfocc.core.grid import OCC3D_GRID, VoxelGrid
-from shelfocc.core.rayiou import (cast_labels, lidar_positions, pitch_angles, ray_counts_from_casts,
-                                  ray_directions, ray_origins_from_infos, rayiou_counts, rayiou_scores,
-                                  select_ray_origins, sum_ray_counts)
+from shelfocc.core.rayiou import (
+    cast_labels,
+    lidar_positions,
+    pitch_angles,
+    ray_counts_from_casts,
+    ray_directions,
+    ray_origins_from_infos,
+    rayiou_counts,
+    rayiou_scores,
+    select_ray_origins,
+    sum_ray_counts,
+)
 
 FREE = 17
 MANMADE = 15
@@ -58,21 +67,9 @@ def reference_cast_first_hit(occupied, grid, origins, directions):
     return hit, dist
 
 
-def _kernel_available():
-    try:
-        raycast.cast_first_hit(np.zeros((2, 2, 2), bool), VoxelGrid((0, 0, 0, 2, 2, 2), 1.0),
-                               np.array([[0.5, 0.5, 0.5]]), np.array([[1.0, 0.0, 0.0]]))
-    except NotImplementedError:
-        return False
-    return True
-
-
 @pytest.fixture(params=['kernel', 'reference'])
 def caster(request, monkeypatch):
-    if request.param == 'kernel':
-        if not _kernel_available():
-            pytest.skip('raycast.cast_first_hit is not implemented yet')
-    else:
+    if request.param == 'reference':
         monkeypatch.setattr(raycast, 'cast_first_hit', reference_cast_first_hit)
     return request.param
 
@@ -286,8 +283,6 @@ def test_real_frame_against_itself():
     path = os.path.join(REALDATA, 'Occupancy-Vis', 'demo_data', '3D_occupancy_data.npz')
     if not os.path.isfile(path):
         pytest.skip('real Occ3D label not available')
-    if not _kernel_available():
-        pytest.skip('raycast.cast_first_hit is not implemented yet')
     with np.load(path) as z:
         sem = z['semantics']
     origins = np.array([[0.94, 0.0, 1.84], [-10.0, 0.3, 1.84], [12.0, -0.5, 1.84]])

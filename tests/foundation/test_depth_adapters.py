@@ -13,8 +13,9 @@ import numpy as np
 import pytest
 
 from shelfocc.core.geometry import check_rigid, pixel_rays, scale_intrinsics
+from tests._deps import require
 
-torch = pytest.importorskip('torch')
+torch = require('torch')
 
 K = np.array([[1266.0, 0, 816.0], [0, 1266.0, 491.0], [0, 0, 1]])
 

@@ -1,13 +1,14 @@
 """End-to-end engine runs on the hand-made toy scene (closed-form depth), checked against its
 analytic geometry."""
 import os
+import zlib
 
 import numpy as np
-import pytest
 
 from shelfocc.core.classes import FREE
 from shelfocc.core.grid import OCC3D_GRID
 from shelfocc.fileio import load_labels
+from shelfocc.labelgen.ablations import VARIANTS
 from shelfocc.labelgen.config import build_config
 from shelfocc.labelgen.runner import label_path, run_labels
 
@@ -70,12 +71,38 @@ def test_tolerance_band_protects_grazing_ground(tmp_path):
     assert literal < default - 0.05 and default < unfiltered, (literal, default, unfiltered)
 
 
+def _correct(sem, frame):
+    """Voxels labelled with their true class (road or wall) in ``frame``."""
+    t = _truth(frame)
+    return (t['road'] & (sem == ts.ROAD)) | (t['wall'] & (sem == ts.WALL))
+
+
+def test_temporal_accumulation_gains_coverage(tmp_path):
+    """The same toy sequence with and without temporal accumulation (the ``no_temporal`` ablation):
+    fusing the other frames' points labels far more true surface voxels per frame at the same
+    precision, and the road just ahead of the last frame's cameras (below their field of view,
+    seen by the earlier frames only) appears only with accumulation."""
+    temporal = _run(tmp_path, 'temporal')
+    single = _run(tmp_path, 'single', VARIANTS['no_temporal'][1])
+    c = OCC3D_GRID.centers()
+    near_road = _truth(2)['road'] & (c[..., 0] > 0) & (c[..., 0] < 8) & (np.abs(c[..., 1]) < 3)
+    for f, (lt, ls) in enumerate(zip(temporal, single)):
+        st, ss = lt['semantics'], ls['semantics']
+        nt, ns = int(_correct(st, f).sum()), int(_correct(ss, f).sum())
+        assert nt > 1.3 * ns, f'frame {f}: {nt} true surface voxels with accumulation, {ns} without'
+        for sem in (st, ss):
+            assert _correct(sem, f)[sem != FREE].mean() > 0.98
+    recall = [np.mean(lab[2]['semantics'][near_road] == ts.ROAD) for lab in (temporal, single)]
+    assert recall[0] > recall[1] + 0.3, recall
+
+
 def test_visibility_mask(tmp_path):
     lab = _run(tmp_path, 'vis')[0]
     vis = lab['mask_camera'].astype(bool)
     c = OCC3D_GRID.centers()
     assert not vis[c[..., 0] < 0].any()                    # behind both cameras: outside every frustum
-    assert not vis[(c[..., 0] > ts.WALL_X + 0.6) & (np.abs(c[..., 1]) < 5) & (c[..., 2] > 0.3) & (c[..., 2] < 3.5)].any()
+    behind_wall = (c[..., 0] > ts.WALL_X + 0.6) & (np.abs(c[..., 1]) < 5) & (c[..., 2] > 0.3) & (c[..., 2] < 3.5)
+    assert not vis[behind_wall].any()
     ahead = (c[..., 0] > 8) & (c[..., 0] < 16) & (np.abs(c[..., 1]) < 2) & (c[..., 2] > 0.3) & (c[..., 2] < 1.5)
     assert vis[ahead].all()                                 # free air in front of the camera
     wall_face = (lab['semantics'] == ts.WALL)
@@ -84,7 +111,7 @@ def test_visibility_mask(tmp_path):
 
 
 def _outliers(f, cam, depth, sem):
-    rng = np.random.default_rng(hash((f, cam)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(f'{f}/{cam}'.encode()))  # stable across processes
     bad = rng.random(depth.shape) < 0.05
     depth = depth.copy()
     depth[bad & (depth > 0)] *= rng.uniform(0.3, 0.8, depth.shape)[bad & (depth > 0)]

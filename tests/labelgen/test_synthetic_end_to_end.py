@@ -9,10 +9,10 @@ import os
 
 import pytest
 
-from shelfocc.scoring import evaluate_label_dirs
 from shelfocc.labelgen.ablations import VARIANTS
 from shelfocc.labelgen.config import build_config
 from shelfocc.labelgen.runner import run_labels
+from shelfocc.scoring import evaluate_label_dirs
 from shelfocc.synthetic import generate, load_config
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -41,7 +41,8 @@ def test_perfect_caches_reach_the_floor(synth_root, tmp_path):
     assert s['iou_15']['driveable_surface'] > 0.6
 
 
-def test_simulated_foundation_model_and_temporal_gain(synth_root, tmp_path):
+def test_simulated_foundation_model_beats_no_filter_and_naive(synth_root, tmp_path):
+    # (the temporal gain is measured on the toy scene: test_engine.py::test_temporal_accumulation_gains_coverage)
     full = _score(synth_root, str(tmp_path / 'full'), 'sim')
     assert full['miou_15'] > 0.2 and full['geo_iou'] > 0.3, full
     nofilter = _score(synth_root, str(tmp_path / 'nofilt'), 'sim', 'no_conf_filter')

@@ -14,8 +14,8 @@ import pickle
 import numpy as np
 import pytest
 
-pytest.importorskip('mmdet3d')
-
+# no module-level require('mmdet3d') here: every test module of tests/mm calls it, and a skip raised
+# while pytest loads a conftest given on the command line aborts the run instead of skipping
 CAMS = ('CAM_FRONT', 'CAM_BACK')
 IMG_HW = (48, 80)
 

@@ -4,7 +4,9 @@ import pickle
 import numpy as np
 import pytest
 
-pytest.importorskip('mmdet3d')
+from tests._deps import require
+
+require('mmdet3d')
 
 
 def _pipeline(final_dim=(32, 64), vis=False):
@@ -90,6 +92,7 @@ def test_image_aug_keeps_projection(tiny_root, plugin):
     img[40:50, 100:110] = 1.0                       # a bright square centred at (105, 45)
     k = np.array([[100.0, 0, 80], [0, 100.0, 45], [0, 0, 1]])
     aug = ShelfOccImageAug(final_dim=(48, 96), resize_lim=(0.9, 1.2), bot_pct_lim=(0.0, 0.2))
+    checked = 0
     for _ in range(5):
         np.random.seed(int(rng.integers(1e6)))
         out = aug.transform(dict(img=[img], cam2img=[k]))
@@ -102,6 +105,8 @@ def test_image_aug_keeps_projection(tiny_root, plugin):
         if len(xs) == 0:
             continue
         assert abs(xs.mean() + 0.5 - u) < 1.0 and abs(ys.mean() + 0.5 - v) < 1.0
+        checked += 1
+    assert checked >= 3, 'the crops left the square out of most images: nothing was compared'
 
 
 def test_bad_infos(tiny_root, tmp_path, plugin):
@@ -120,8 +125,8 @@ def test_bad_infos(tiny_root, tmp_path, plugin):
 
 
 def test_missing_and_bad_label_files(tiny_root, tmp_path, plugin):
-    from shelfocc.mm.datasets.transforms import LoadShelfOccLabels
     from shelfocc.fileio import InputError
+    from shelfocc.mm.datasets.transforms import LoadShelfOccLabels
     t = LoadShelfOccLabels()
     with pytest.raises(InputError, match=r"sample 'x'.*nope.*not found"):
         t.transform(dict(label_path=str(tmp_path / 'nope' / 'labels.npz'), token='x'))

@@ -5,7 +5,9 @@ from unittest.mock import MagicMock
 import numpy as np
 import pytest
 
-pytest.importorskip('mmdet3d')
+from tests._deps import require
+
+require('mmdet3d')
 import torch  # noqa: E402
 
 
@@ -69,8 +71,8 @@ def test_bev_vis_hook_writes_panels(tiny_root, tmp_path, plugin):
 
 
 def test_save_predictions_hook(tmp_path, plugin):
-    from shelfocc.mm.engine import ShelfOccSavePredictionsHook
     from shelfocc.fileio import load_labels
+    from shelfocc.mm.engine import ShelfOccSavePredictionsHook
     sem = np.random.default_rng(0).integers(0, 18, (200, 200, 16)).astype(np.uint8)
     runner = _runner(tmp_path, tmp_path)
     ShelfOccSavePredictionsHook('pred').after_test_iter(runner, 0, None, [_output(sem, sem, 't', 's')])
@@ -80,8 +82,8 @@ def test_save_predictions_hook(tmp_path, plugin):
 
 def test_label_quality_hook(tiny_root, tmp_path, plugin):
     from shelfocc.core.metrics import occ3d_confusion, occ3d_scores
-    from shelfocc.mm.engine import ShelfOccLabelQualityHook
     from shelfocc.fileio import load_labels
+    from shelfocc.mm.engine import ShelfOccLabelQualityHook
     runner = _runner(tmp_path, tiny_root)
     infos = [dict(scene_name='scene-0000', token=f'tok0{i}') for i in range(3)]
     runner.val_dataloader.dataset.__len__ = lambda self: 3
@@ -123,6 +125,7 @@ def test_depth_targets(tiny_root, plugin):
 def test_depth_loss(plugin):
     from mmdet3d.structures import Det3DDataSample
     from mmengine.structures import BaseDataElement
+
     from shelfocc.mm.models import ShelfOccLSSViewTransform
     model = MagicMock()
     model.view_transform = ShelfOccLSSViewTransform(4, 2, depth_bins=(1.0, 5.0, 1.0))

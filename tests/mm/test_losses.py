@@ -2,7 +2,9 @@
 import numpy as np
 import pytest
 
-pytest.importorskip('mmdet3d')
+from tests._deps import require
+
+require('mmdet3d')
 import torch  # noqa: E402
 
 

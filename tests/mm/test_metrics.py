@@ -4,7 +4,9 @@ import math
 import numpy as np
 import pytest
 
-pytest.importorskip('mmdet3d')
+from tests._deps import require
+
+require('mmdet3d')
 import torch  # noqa: E402
 
 SHAPE = (200, 200, 16)

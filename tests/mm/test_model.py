@@ -2,7 +2,9 @@
 import numpy as np
 import pytest
 
-pytest.importorskip('mmdet3d')
+from tests._deps import require
+
+require('mmdet3d')
 import torch  # noqa: E402
 
 
@@ -105,8 +107,8 @@ def test_loss_falls_and_predicts(tiny_root, plugin):
 
 
 def test_bad_label_ids_in_loss(plugin):
-    from mmengine.structures import BaseDataElement
     from mmdet3d.structures import Det3DDataSample
+    from mmengine.structures import BaseDataElement
     model = _model()
     ds = Det3DDataSample(metainfo=dict(token='bad'))
     sem = torch.full((200, 200, 16), 17, dtype=torch.long)

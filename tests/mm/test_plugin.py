@@ -4,7 +4,9 @@ import sys
 
 import pytest
 
-pytest.importorskip('mmdet3d')
+from tests._deps import require
+
+require('mmdet3d')
 
 
 def test_import_shelfocc_imports_no_mm_package():

@@ -6,7 +6,9 @@ import sys
 
 import pytest
 
-pytest.importorskip('mmdet3d')
+from tests._deps import require
+
+require('mmdet3d')
 
 REPO = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
 README = osp.join(REPO, 'projects', 'ShelfOcc', 'README.md')

@@ -6,7 +6,9 @@ import sys
 import numpy as np
 import pytest
 
-pytest.importorskip('mmdet3d')
+from tests._deps import require
+
+require('mmdet3d')
 
 REPO = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
 TINY = osp.join(REPO, 'configs', 'shelfocc', 'lss-c2h_r18-tiny_1xb1-16e_shelfocc-synth_synth.py')
@@ -44,8 +46,9 @@ def _tool(name):
 
 
 def test_train_resume_test(tiny_root, tmp_path, plugin):
-    import torch
     import pickle
+
+    import torch
     infos = pickle.load(open(tiny_root / 'infos' / 'tiny_infos.pkl', 'rb'))
     infos['data_list'] = [d for d in infos['data_list'] if d['scene_name'] == 'scene-0000']
     ann = tmp_path / 'one_scene.pkl'
@@ -61,7 +64,7 @@ def test_train_resume_test(tiny_root, tmp_path, plugin):
     assert 0.0 < q['scores']['miou_17'] < 1.0
     # torch >= 2.6: a plain weights_only load of an mmengine checkpoint fails, ours resumes
     if 'weights_only' in str(torch.load.__doc__):
-        with pytest.raises(Exception):
+        with pytest.raises(pickle.UnpicklingError):
             torch.load(work / 'epoch_1.pth', weights_only=True)
     train.main([str(cfg), '--work-dir', str(work), '--resume',
                 '--cfg-options', 'train_cfg.max_epochs=2'])

@@ -12,8 +12,6 @@ REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 def synth_root(tmp_path_factory):
     """The embedded synthetic sequence (tiny config: 2 scenes x 3 keyframes x 2 cameras)."""
     tool = os.path.join(REPO, 'tools', 'make_synthetic.py')
-    if not os.path.isfile(tool):
-        pytest.skip('synthetic generator not available')
     out = str(tmp_path_factory.mktemp('synth'))
     subprocess.run([sys.executable, tool, '--out-dir', out, '--config',
                     os.path.join(REPO, 'configs', 'synthetic', 'tiny.py'), '--scenes', '2', '--quiet'],

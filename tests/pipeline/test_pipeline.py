@@ -14,6 +14,7 @@ import pytest
 
 from shelfocc.fileio import load_depth, load_labels, load_semantics
 from shelfocc.runs import PipelineConfig, read_status, run_pipeline
+from tests._deps import require
 
 from .conftest import REPO
 
@@ -144,7 +145,7 @@ def test_stale_temporaries_of_a_killed_attempt_are_removed(synth_root, tmp_path)
 
 
 def test_ray_two_workers_retry(synth_root, tmp_path):
-    pytest.importorskip('ray')
+    require('ray')
     sem, dep = os.path.join(synth_root, 'semantics', 'sim'), os.path.join(synth_root, 'depth', 'sim')
     # synth-0000's worker process dies on the first attempt (as on a node failure): the actor is
     # replaced and the scene retried

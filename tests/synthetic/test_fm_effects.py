@@ -13,7 +13,6 @@ CFG = SyntheticConfig(num_frames=2, cameras=('CAM_FRONT', 'CAM_FRONT_LEFT'), ima
 
 @pytest.fixture(scope='module')
 def ablation(tmp_path_factory):
-    pytest.importorskip('shelfocc.labelgen.runner')
     from shelfocc.synthetic.fm_ablation import fm_ablation
     root = str(tmp_path_factory.mktemp('root'))
     generate(CFG, root, progress=False)

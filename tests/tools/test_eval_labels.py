@@ -8,10 +8,8 @@ import sys
 import numpy as np
 import pytest
 
-from shelfocc.core import raycast
-from shelfocc.core.grid import VoxelGrid
-from shelfocc.scoring import evaluate_label_dirs, find_label_files, format_results
 from shelfocc.fileio import InputError, save_labels
+from shelfocc.scoring import evaluate_label_dirs, find_label_files, format_results
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), '..', '..'))
 CAR, TRUCK, ROAD, FREE = 4, 10, 11, 17
@@ -93,19 +91,8 @@ def test_bad_label_file_named(roots, tmp_path):
         find_label_files(str(tmp_path / 'pred' / 'scene-a' / 'tok0'))
 
 
-def _kernel_available():
-    try:
-        raycast.cast_first_hit(np.zeros((2, 2, 2), bool), VoxelGrid((0, 0, 0, 2, 2, 2), 1.0),
-                               np.array([[0.5, 0.5, 0.5]]), np.array([[1.0, 0.0, 0.0]]))
-    except NotImplementedError:
-        return False
-    return True
-
-
 def test_rayiou(roots):
     gt_root, pred_root, info_file = roots
-    if not _kernel_available():
-        pytest.skip('raycast.cast_first_hit is not implemented yet')
     with pytest.raises(InputError, match='info-file'):
         evaluate_label_dirs(pred_root, gt_root, rayiou=True, allow_missing=True, progress=False)
     res = evaluate_label_dirs(pred_root, gt_root, info_file=info_file, rayiou=True, tokens=['tok1'],

@@ -12,8 +12,12 @@ from __future__ import annotations
 import json
 import logging
 import os
+from typing import TYPE_CHECKING
 
 from shelfocc.fileio import InputError
+
+if TYPE_CHECKING:
+    from nuscenes.nuscenes import NuScenes
 
 logger = logging.getLogger(__name__)
 
@@ -89,7 +93,7 @@ def find_table_dir(root_path: str, version: str, table_dir: str | None = None) -
 
 
 def load_tables(root_path: str, version: str, table_dir: str | None = None,
-                use_devkit: bool | None = None):
+                use_devkit: bool | None = None) -> NuScenes | TableReader:
     """Open the nuScenes tables of ``version``.
 
     Args:

@@ -1,6 +1,8 @@
 """The Occ3D-nuScenes class table and the class groups ShelfOcc uses."""
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
 
 OCC3D_CLASSES = (
@@ -21,7 +23,7 @@ EVAL15_CLASSES = tuple(c for c in OCC3D_CLASSES[:17] if c not in ('others', 'oth
 CLASS_TO_ID = {name: i for i, name in enumerate(OCC3D_CLASSES)}
 
 
-def class_ids(names) -> np.ndarray:
+def class_ids(names: Iterable[str]) -> np.ndarray:
     """``(K,) int64`` ids of class names; raises ``KeyError`` naming an unknown class."""
     out = []
     for n in names:
@@ -31,7 +33,7 @@ def class_ids(names) -> np.ndarray:
     return np.array(out, dtype=np.int64)
 
 
-def class_mask(names) -> np.ndarray:
+def class_mask(names: Iterable[str]) -> np.ndarray:
     """``(NUM_CLASSES,) bool`` lookup table, True for the named classes."""
     lut = np.zeros(NUM_CLASSES, dtype=bool)
     lut[class_ids(names)] = True

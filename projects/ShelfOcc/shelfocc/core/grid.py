@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 OCC3D_RANGE = (-40.0, -40.0, -1.0, 40.0, 40.0, 5.4)
 OCC3D_VOXEL_SIZE = 0.4
@@ -62,7 +63,7 @@ class VoxelGrid:
         x, y, z = self.shape
         return x * y * z
 
-    def points_to_indices(self, points: np.ndarray):
+    def points_to_indices(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Voxel indices of points.
 
         Args:
@@ -93,7 +94,8 @@ class VoxelGrid:
 OCC3D_GRID = VoxelGrid()
 
 
-def covering_grid(bounds_min, bounds_max, voxel_size: float, anchor=(0.0, 0.0, 0.0)) -> VoxelGrid:
+def covering_grid(bounds_min: ArrayLike, bounds_max: ArrayLike, voxel_size: float,
+                  anchor: ArrayLike = (0.0, 0.0, 0.0)) -> VoxelGrid:
     """The smallest grid of ``voxel_size`` voxels aligned to ``anchor`` containing a box.
 
     Args:

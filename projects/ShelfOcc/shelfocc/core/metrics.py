@@ -21,7 +21,10 @@ Use for exact distributed evaluation (e.g. an mmengine ``BaseMetric``): per samp
 """
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from shelfocc.core.classes import FREE, NUM_CLASSES, OCC3D_CLASSES
 
@@ -33,7 +36,7 @@ MIOU15_CLASSES = tuple(c for c in range(17) if c not in (0, 12))
 MIOU15_DROPPED_GT = (0, 12)
 
 
-def label_pair(gt, pred):
+def label_pair(gt: ArrayLike, pred: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """``(gt, pred)`` as arrays after checking they have one shape and integer labels."""
     gt = np.asarray(gt)
     pred = np.asarray(pred)
@@ -45,7 +48,7 @@ def label_pair(gt, pred):
     return gt, pred
 
 
-def occ3d_confusion(gt: np.ndarray, pred: np.ndarray, mask=None,
+def occ3d_confusion(gt: np.ndarray, pred: np.ndarray, mask: ArrayLike | None = None,
                     num_classes: int = NUM_CLASSES) -> np.ndarray:
     """Confusion matrix of one sample over the masked voxels.
 
@@ -82,7 +85,7 @@ def occ3d_confusion(gt: np.ndarray, pred: np.ndarray, mask=None,
     return hist.reshape(num_classes, num_classes).astype(np.int64)
 
 
-def sum_confusions(records) -> np.ndarray:
+def sum_confusions(records: Iterable[ArrayLike]) -> np.ndarray:
     """Sum per-sample confusion matrices: ``(C, C) int64`` (zeros of 18 x 18 for no records)."""
     records = list(records)
     if not records:
@@ -96,7 +99,7 @@ def sum_confusions(records) -> np.ndarray:
     return out
 
 
-def drop_gt_classes(hist: np.ndarray, classes=MIOU15_DROPPED_GT) -> np.ndarray:
+def drop_gt_classes(hist: np.ndarray, classes: Iterable[int] = MIOU15_DROPPED_GT) -> np.ndarray:
     """The confusion matrix with the voxels of GT ``classes`` removed (their rows zeroed).
 
     Equal to recomputing the matrix with those GT voxels removed from the mask.
@@ -139,7 +142,7 @@ def _nanmean(values: np.ndarray) -> float:
     return float(values[ok].mean()) if ok.any() else float('nan')
 
 
-def occ3d_scores(hist: np.ndarray, class_names=OCC3D_CLASSES) -> dict:
+def occ3d_scores(hist: np.ndarray, class_names: Sequence[str] = OCC3D_CLASSES) -> dict:
     """All Occ3D scores from an accumulated ``(18, 18)`` confusion matrix.
 
     Returns a dict (fractions in [0, 1], NaN where undefined):
@@ -174,7 +177,7 @@ def _pct(v: float) -> str:
     return '   nan' if v != v else f'{100.0 * v:6.2f}'
 
 
-def format_occ3d_table(scores: dict, num_frames=None, title: str = 'Occ3D (mask_camera)') -> str:
+def format_occ3d_table(scores: dict, num_frames: int | None = None, title: str = 'Occ3D (mask_camera)') -> str:
     """A plain-text table of :func:`occ3d_scores` output (percentages)."""
     lines = [f'{title}', f'{"class":<22}{"IoU-17":>8}{"IoU-15":>8}', '-' * 38]
     for name, v in scores['iou'].items():

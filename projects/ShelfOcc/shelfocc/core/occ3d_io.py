@@ -12,7 +12,7 @@ LABEL_KEYS = ('semantics', 'mask_lidar', 'mask_camera')
 OCC3D_SHAPE = (200, 200, 16)
 
 
-def check_labels(labels: dict, shape=OCC3D_SHAPE, where: str = 'labels') -> dict:
+def check_labels(labels: dict, shape: tuple[int, ...] = OCC3D_SHAPE, where: str = 'labels') -> dict:
     """Check an Occ3D label dict; returns ``{key: uint8 array}``.
 
     Raises ``ValueError``/``KeyError`` naming ``where`` and the key on a missing key, a shape other

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numba as nb
 import numpy as np
+from numpy.typing import ArrayLike
 
 from shelfocc.core.classes import FREE, NUM_SEMANTIC, OCC3D_CLASSES
 
@@ -71,7 +72,7 @@ def _vote(hist, weights, min_points, priority, min_share, out):
         out[v] = best
 
 
-def vote(hist: np.ndarray, weights: np.ndarray | None = None, min_points: int = 1, priority=(),
+def vote(hist: np.ndarray, weights: np.ndarray | None = None, min_points: int = 1, priority: ArrayLike = (),
          min_share: float = 0.0) -> np.ndarray:
     """Winning class per voxel (see the module docstring for the rule).
 

@@ -2,10 +2,17 @@
 
 Heavy dependencies (torch, transformers, MapAnything) are imported only when a model is built.
 """
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
 from shelfocc.foundation.base import DepthEstimator, ImageRecord, SegmentationResult, Segmenter
 from shelfocc.foundation.caches import CacheConfig, write_depth_cache, write_semantic_cache
 from shelfocc.foundation.records import cache_path, image_records, load_info_list, map_hw, map_intrinsics
 from shelfocc.foundation.vocabulary import Vocabulary, load_vocabulary
+
+if TYPE_CHECKING:
+    from shelfocc.foundation.grounded_sam import GroundedSAM, GroundedSAMConfig
 
 __all__ = ['CacheConfig', 'DepthEstimator', 'ImageRecord', 'SegmentationResult', 'Segmenter', 'Vocabulary',
            'build_depth_estimator', 'build_segmenter', 'cache_path', 'image_records', 'load_info_list',
@@ -14,13 +21,14 @@ __all__ = ['CacheConfig', 'DepthEstimator', 'ImageRecord', 'SegmentationResult',
 DEPTH_MODELS = ('mapanything', 'depth-anything', 'depth-pro')
 
 
-def build_segmenter(cfg):
+def build_segmenter(cfg: GroundedSAMConfig) -> GroundedSAM:
     """A :class:`~shelfocc.foundation.grounded_sam.GroundedSAM` from its config."""
     from shelfocc.foundation.grounded_sam import GroundedSAM
     return GroundedSAM(cfg)
 
 
-def build_depth_estimator(model: str, checkpoint: str | None = None, device: str = 'auto', **kwargs):
+def build_depth_estimator(model: str, checkpoint: str | None = None, device: str = 'auto',
+                          **kwargs: Any) -> DepthEstimator:
     """Depth estimator by name: ``mapanything``, ``depth-anything`` or ``depth-pro``."""
     if model == 'mapanything':
         from shelfocc.foundation.mapanything import MapAnythingConfig, MapAnythingDepth

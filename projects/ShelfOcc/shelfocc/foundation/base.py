@@ -46,7 +46,8 @@ class DepthEstimator(Protocol):
     #: number of views the estimator wants per call (1 for monocular models)
     window: int
 
-    def predict(self, images: list, cam2img: np.ndarray, cam2world: np.ndarray, out_hw: tuple):
+    def predict(self, images: list, cam2img: np.ndarray, cam2world: np.ndarray,
+                out_hw: tuple) -> tuple[np.ndarray, np.ndarray | None]:
         """Depth of each view at ``out_hw``.
 
         Args:

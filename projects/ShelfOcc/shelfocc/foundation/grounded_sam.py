@@ -14,6 +14,7 @@ box then takes the phrase with the highest token probability.
 from __future__ import annotations
 
 import logging
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,7 +53,7 @@ class GroundedSAMConfig:
     device: str = 'auto'
 
 
-def phrase_spans(input_ids, dot_id: int, special_ids) -> list:
+def phrase_spans(input_ids: Sequence[int], dot_id: int, special_ids: Iterable[int]) -> list:
     """Token spans ``[(start, stop), ...]`` of the ``.``-separated phrases of one tokenized text.
 
     ``input_ids``: ``(T,)`` ints; special tokens (CLS/SEP/PAD) and dots are outside every span.
@@ -71,12 +72,13 @@ def phrase_spans(input_ids, dot_id: int, special_ids) -> list:
     return spans
 
 
-def phrase_scores(probs: np.ndarray, spans) -> np.ndarray:
+def phrase_scores(probs: np.ndarray, spans: Sequence[tuple[int, int]]) -> np.ndarray:
     """``(Q, P)`` max token probability of each phrase for ``probs (Q, T)``."""
     return np.stack([probs[:, a:b].max(axis=1) for a, b in spans], axis=1)
 
 
-def select_boxes(scores: np.ndarray, threshold: float, background: int | None):
+def select_boxes(scores: np.ndarray, threshold: float,
+                 background: int | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Assign boxes to phrases.
 
     Args:
@@ -101,7 +103,7 @@ def select_boxes(scores: np.ndarray, threshold: float, background: int | None):
     return best >= threshold, phrase.astype(np.int64), best.astype(np.float32)
 
 
-def overlay_masks(masks: np.ndarray, scores: np.ndarray, classes: np.ndarray):
+def overlay_masks(masks: np.ndarray, scores: np.ndarray, classes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per-pixel highest-score overlay of box masks.
 
     Args:
@@ -166,7 +168,7 @@ class GroundedSAM:
         return [(' . '.join(v.prompts) + ' .', [int(c) for c in v.class_ids], None)]
 
     # -- detection -----------------------------------------------------------------------------
-    def detect(self, image: np.ndarray):
+    def detect(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Kept boxes of ``image`` over all prompts: ``(boxes (N,4) px, scores (N,), classes (N,))``."""
         torch = self.torch
         h, w = image.shape[:2]

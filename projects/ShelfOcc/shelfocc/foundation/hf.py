@@ -3,11 +3,13 @@ from __future__ import annotations
 
 import logging
 import os
+from types import ModuleType
+from typing import Any
 
 logger = logging.getLogger(__name__)
 
 
-def require_transformers():
+def require_transformers() -> ModuleType:
     try:
         import transformers
     except ImportError:
@@ -16,7 +18,7 @@ def require_transformers():
     return transformers
 
 
-def from_pretrained(cls, name_or_dir: str, **kwargs):
+def from_pretrained(cls: type, name_or_dir: str, **kwargs: Any) -> Any:
     """``cls.from_pretrained`` that never touches the network for a local folder.
 
     A folder (model plus processor written by ``save_pretrained``) loads with

@@ -21,6 +21,7 @@ are undone with the preprocessed intrinsics (:func:`~shelfocc.foundation.resampl
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,7 +52,7 @@ class MapAnythingConfig:
     device: str = 'auto'
 
 
-def import_mapanything():
+def import_mapanything() -> tuple[type, Callable]:
     """``(MapAnything class, preprocess_inputs)``; ImportError with install instructions."""
     try:
         from mapanything.models import MapAnything
@@ -84,7 +85,8 @@ class MapAnythingDepth:
         self.model = cls.from_pretrained(cfg.checkpoint).to(self.device)
         self.model.eval()
 
-    def predict(self, images, cam2img, cam2world, out_hw):
+    def predict(self, images: list, cam2img: np.ndarray, cam2world: np.ndarray,
+                out_hw: tuple) -> tuple[np.ndarray, np.ndarray | None]:
         torch = self.torch
         cam2img = np.asarray(cam2img, dtype=np.float64)
         cam2world = np.asarray(cam2world, dtype=np.float64)

@@ -54,7 +54,8 @@ class MonoDepth:
             raise ValueError(f'{cfg.checkpoint}: depth_estimation_type={kind!r}; ShelfOcc needs a metric '
                              f'model (e.g. depth-anything/Depth-Anything-V2-Metric-Outdoor-Large-hf)')
 
-    def predict(self, images, cam2img, cam2world, out_hw):
+    def predict(self, images: list, cam2img: np.ndarray, cam2world: np.ndarray,
+                out_hw: tuple) -> tuple[np.ndarray, np.ndarray | None]:
         torch = self.torch
         depths = []
         for a in range(0, len(images), self.cfg.batch):

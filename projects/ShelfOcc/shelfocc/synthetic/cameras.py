@@ -8,6 +8,7 @@ Cameras fire in sequence around the keyframe (LiDAR) time, as in nuScenes: ``tim
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -70,13 +71,13 @@ def cam2ego(spec: CameraSpec) -> np.ndarray:
     return m
 
 
-def cam2img(spec: CameraSpec, hw) -> np.ndarray:
+def cam2img(spec: CameraSpec, hw: Sequence[int]) -> np.ndarray:
     """``(3, 3) float64`` intrinsics of a rig camera at image size ``hw = (H, W)``."""
     k = np.array([[spec.focal, 0.0, spec.cx], [0.0, spec.focal, spec.cy], [0.0, 0.0, 1.0]])
     return scale_intrinsics(k, hw[1] / FULL_HW[1], hw[0] / FULL_HW[0])
 
 
-def get_cameras(names):
+def get_cameras(names: Iterable[str]) -> list[CameraSpec]:
     """Rig specs for camera names; ``KeyError`` names an unknown camera."""
     out = []
     for n in names:

@@ -15,6 +15,9 @@ LiDAR over the whole scene, which makes the subset relation hold there.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from shelfocc.core import raycast
@@ -23,8 +26,13 @@ from shelfocc.core.grid import VoxelGrid
 from shelfocc.synthetic.cameras import LIDAR2EGO
 from shelfocc.synthetic.voxelize import voxelize
 
+if TYPE_CHECKING:
+    from shelfocc.synthetic.config import SyntheticConfig
+    from shelfocc.synthetic.scene import SyntheticScene
+    from shelfocc.synthetic.views import SceneSnapshot
 
-def lidar_rays(beams: int = 32, azimuths: int = 1800, elev_deg=(-30.67, 10.67)) -> np.ndarray:
+
+def lidar_rays(beams: int = 32, azimuths: int = 1800, elev_deg: Sequence[float] = (-30.67, 10.67)) -> np.ndarray:
     """``(beams * azimuths, 3) float64`` unit ray directions in the LiDAR frame (x right, y forward)."""
     el = np.radians(np.linspace(elev_deg[0], elev_deg[1], beams))
     az = np.arange(azimuths) * (2 * np.pi / azimuths)
@@ -32,7 +40,8 @@ def lidar_rays(beams: int = 32, azimuths: int = 1800, elev_deg=(-30.67, 10.67)) 
     return np.stack([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)], -1).reshape(-1, 3)
 
 
-def simulate_lidar(snapshot, ego2global: np.ndarray, beams: int, azimuths: int, max_range: float):
+def simulate_lidar(snapshot: SceneSnapshot, ego2global: np.ndarray, beams: int, azimuths: int,
+                   max_range: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One LiDAR sweep at the snapshot's time.
 
     Returns:
@@ -51,8 +60,8 @@ def simulate_lidar(snapshot, ego2global: np.ndarray, beams: int, azimuths: int, 
     return LIDAR2EGO[:3, 3].copy(), ends, hit
 
 
-def frame_labels(scene, snapshot, ego2global: np.ndarray, cam2grid: np.ndarray, cam2img: np.ndarray,
-                 image_hw: np.ndarray, grid: VoxelGrid, cfg) -> dict:
+def frame_labels(scene: SyntheticScene, snapshot: SceneSnapshot, ego2global: np.ndarray, cam2grid: np.ndarray,
+                 cam2img: np.ndarray, image_hw: np.ndarray, grid: VoxelGrid, cfg: SyntheticConfig) -> dict:
     """GT of one keyframe.
 
     Args:

@@ -25,6 +25,7 @@ import math
 
 import numba
 import numpy as np
+from numpy.typing import ArrayLike
 
 TYPE, CLS, CX, CY, CZ, HX, HY, HZ, COS, SIN, R, G, B, TEX, BR = range(15)
 NCOL = 15
@@ -32,7 +33,8 @@ BOX, CYL, ELL = 0, 1, 2
 TEX_PLAIN, TEX_BUILDING, TEX_FOLIAGE, TEX_BARK, TEX_CAR, TEX_STRIPES = range(6)
 
 
-def make_prim(kind: int, cls: int, center, half, yaw: float = 0.0, color=(0.5, 0.5, 0.5),
+def make_prim(kind: int, cls: int, center: ArrayLike, half: ArrayLike, yaw: float = 0.0,
+              color: ArrayLike = (0.5, 0.5, 0.5),
               tex: int = TEX_PLAIN) -> np.ndarray:
     """One ``(NCOL,) float64`` primitive row."""
     row = np.zeros(NCOL, dtype=np.float64)
@@ -49,7 +51,7 @@ def make_prim(kind: int, cls: int, center, half, yaw: float = 0.0, color=(0.5, 0
 
 
 @numba.njit(cache=True)
-def to_local(p, x, y, z):
+def to_local(p: np.ndarray, x: float, y: float, z: float) -> tuple[float, float, float]:
     """Global point -> the primitive's local frame (centre at 0, axes along its yaw)."""
     px, py, pz = x - p[CX], y - p[CY], z - p[CZ]
     c, s = p[COS], p[SIN]
@@ -57,7 +59,7 @@ def to_local(p, x, y, z):
 
 
 @numba.njit(cache=True)
-def contains(p, x, y, z):
+def contains(p: np.ndarray, x: float, y: float, z: float) -> bool:
     """True when the global point ``(x, y, z)`` is inside primitive row ``p`` (closed set)."""
     lx, ly, lz = to_local(p, x, y, z)
     kind = int(p[TYPE])
@@ -70,7 +72,8 @@ def contains(p, x, y, z):
 
 
 @numba.njit(cache=True)
-def intersect(p, ox, oy, oz, dx, dy, dz, t_min):
+def intersect(p: np.ndarray, ox: float, oy: float, oz: float, dx: float, dy: float, dz: float,
+              t_min: float) -> tuple[float, float, float, float]:
     """Entry of the ray ``o + t d`` (any scale of ``d``) into primitive ``p``.
 
     Returns ``(t, nx, ny, nz)`` with the global outward unit normal at the entry point, or

@@ -23,7 +23,7 @@ SKY = 255
 GROUND_ID, SKY_ID = -1, -2
 
 
-def build_bins(prims: np.ndarray, cell: float = 4.0):
+def build_bins(prims: np.ndarray, cell: float = 4.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Bin primitives into a 2D grid.
 
     Args:
@@ -155,7 +155,9 @@ def _trace(ox, oy, oz, dx, dy, dz, t_max, prims, meta, start, items, road, bands
 
 
 @numba.njit(parallel=True, cache=True)
-def cast_rays(origin, dirs, t_max, prims, meta, start, items, road, bands):
+def cast_rays(origin: np.ndarray, dirs: np.ndarray, t_max: float, prims: np.ndarray, meta: np.ndarray,
+              start: np.ndarray, items: np.ndarray, road: np.ndarray,
+              bands: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Cast rays from one origin.
 
     Args:

@@ -15,6 +15,7 @@ Packed arrays (numba-friendly):
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numba
 import numpy as np
@@ -42,7 +43,7 @@ def make_road(straight_len: float, turn_radius: float, turn_deg: float,
                      phi * turn_radius], dtype=np.float64)
 
 
-def make_bands(profile) -> np.ndarray:
+def make_bands(profile: Sequence[Sequence]) -> np.ndarray:
     """Pack a ground profile (see ``config.DEFAULT_PROFILE``) into ``(B, 5) float64``."""
     rows = []
     for i, band in enumerate(profile):
@@ -60,7 +61,7 @@ def make_bands(profile) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def road_coords(road, x, y):
+def road_coords(road: np.ndarray, x: float, y: float) -> tuple[float, float]:
     """``(s, d)`` road coordinates of the global point ``(x, y)`` (nearest centreline piece)."""
     x0, y0, th0, l1, rad, sg = road[0], road[1], road[2], road[3], road[4], road[5]
     phi, cx, cy, ex, ey, th1, alen = road[6], road[7], road[8], road[9], road[10], road[11], road[12]
@@ -91,7 +92,7 @@ def road_coords(road, x, y):
 
 
 @numba.njit(cache=True)
-def road_pose(road, s, d):
+def road_pose(road: np.ndarray, s: float, d: float) -> tuple[float, float, float]:
     """Global ``(x, y, heading)`` of road coordinates ``(s, d)``; heading = centreline direction."""
     x0, y0, th0, l1, rad, sg = road[0], road[1], road[2], road[3], road[4], road[5]
     cx, cy, ex, ey, th1, alen = road[7], road[8], road[9], road[10], road[11], road[12]
@@ -109,7 +110,7 @@ def road_pose(road, s, d):
 
 
 @numba.njit(cache=True)
-def band_at(bands, d):
+def band_at(bands: np.ndarray, d: float) -> tuple[int, float]:
     """``(class id, top height)`` of the ground at lateral offset ``d`` (terrain, 0 beyond)."""
     ad = abs(d)
     for b in range(bands.shape[0]):
@@ -120,7 +121,7 @@ def band_at(bands, d):
 
 
 @numba.njit(cache=True)
-def ground_at(road, bands, x, y):
+def ground_at(road: np.ndarray, bands: np.ndarray, x: float, y: float) -> tuple[int, float, float, float]:
     """``(class id, top height, s, d)`` of the ground at global ``(x, y)``."""
     s, d = road_coords(road, x, y)
     cls, top = band_at(bands, d)
@@ -128,7 +129,8 @@ def ground_at(road, bands, x, y):
 
 
 @numba.njit(cache=True)
-def ground_hit(road, bands, ox, oy, oz, dx, dy, dz, t_max):
+def ground_hit(road: np.ndarray, bands: np.ndarray, ox: float, oy: float, oz: float, dx: float, dy: float,
+               dz: float, t_max: float) -> tuple[float, int, float, float, float]:
     """First hit of the ray ``o + t d`` (any scale of ``d``) with the ground height field.
 
     Returns ``(t, class id, nx, ny, nz)``; ``t = inf`` when there is no hit before ``t_max``.

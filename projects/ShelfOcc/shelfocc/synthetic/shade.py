@@ -39,7 +39,8 @@ def _noise(x, y, z, f):
 
 
 @numba.njit(parallel=True, cache=True)
-def shade(origin, dirs, t, pid, normal, cls, prims, road, ground_colors, sun):
+def shade(origin: np.ndarray, dirs: np.ndarray, t: np.ndarray, pid: np.ndarray, normal: np.ndarray, cls: np.ndarray,
+          prims: np.ndarray, road: np.ndarray, ground_colors: np.ndarray, sun: np.ndarray) -> np.ndarray:
     """``(N, 3) float32`` RGB in 0..1 for the hits returned by :func:`.render.cast_rays`."""
     n = dirs.shape[0]
     out = np.empty((n, 3), dtype=np.float32)

@@ -1,6 +1,8 @@
 """Rendering one camera view or a LiDAR sweep of a synthetic scene at a given time."""
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from shelfocc.core.geometry import check_intrinsics, pixel_rays
@@ -22,13 +24,15 @@ class SceneSnapshot:
         self.prims = scene.primitives_at(t)
         self.meta, self.start, self.items = build_bins(self.prims)
 
-    def cast(self, origin: np.ndarray, dirs: np.ndarray, t_max: float):
+    def cast(self, origin: np.ndarray, dirs: np.ndarray,
+             t_max: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Cast global rays; see :func:`.render.cast_rays` (``origin (3,)``, ``dirs (N, 3)``)."""
         return cast_rays(np.ascontiguousarray(origin, dtype=np.float64),
                          np.ascontiguousarray(dirs, dtype=np.float64), float(t_max), self.prims,
                          self.meta, self.start, self.items, self.scene.road, self.scene.bands)
 
-    def render(self, cam2global: np.ndarray, cam2img: np.ndarray, hw, max_depth: float):
+    def render(self, cam2global: np.ndarray, cam2img: np.ndarray, hw: Sequence[int],
+               max_depth: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Render a pinhole view.
 
         Args:

@@ -8,6 +8,7 @@ ego (x = y = 0 for the Occ3D grid) sits in the image centre. Renders are BGR ``u
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from shelfocc.core.classes import FREE, NUM_CLASSES
 from shelfocc.vis.palette import BACKGROUND_BGR, DIFF_BGR, OCC3D_PALETTE_BGR, OUTSIDE_BGR
@@ -29,7 +30,8 @@ def grid_to_image(cells: np.ndarray, scale: int = 1) -> np.ndarray:
     return np.ascontiguousarray(img)
 
 
-def top_voxels(semantics: np.ndarray, mask=None, free: int = FREE):
+def top_voxels(semantics: np.ndarray, mask: ArrayLike | None = None,
+               free: int = FREE) -> tuple[np.ndarray, np.ndarray]:
     """Highest drawn voxel of every column.
 
     Args:
@@ -59,7 +61,7 @@ def height_shade(z: np.ndarray, num_z: int, low: float = 0.45) -> np.ndarray:
     return low + (1.0 - low) * np.asarray(z, dtype=np.float64) / max(num_z - 1, 1)
 
 
-def render_bev(semantics: np.ndarray, mask=None, scale: int = 2, shade: bool = True,
+def render_bev(semantics: np.ndarray, mask: ArrayLike | None = None, scale: int = 2, shade: bool = True,
                draw_ego: bool = False) -> np.ndarray:
     """BEV render: the top voxel of every column in its class colour, shaded by height.
 
@@ -93,7 +95,8 @@ def _draw_ego(img: np.ndarray, scale: int) -> None:
     cv2.fillConvexPoly(img, pts, (255, 255, 255), lineType=cv2.LINE_AA)
 
 
-def diff_categories(gt: np.ndarray, pred: np.ndarray, mask=None, free: int = FREE) -> np.ndarray:
+def diff_categories(gt: np.ndarray, pred: np.ndarray, mask: ArrayLike | None = None,
+                    free: int = FREE) -> np.ndarray:
     """Per-voxel comparison category inside ``mask``.
 
     Returns:
@@ -119,7 +122,8 @@ def diff_categories(gt: np.ndarray, pred: np.ndarray, mask=None, free: int = FRE
     return cat
 
 
-def render_diff(gt: np.ndarray, pred: np.ndarray, mask=None, scale: int = 2):
+def render_diff(gt: np.ndarray, pred: np.ndarray, mask: ArrayLike | None = None,
+                scale: int = 2) -> tuple[np.ndarray, np.ndarray]:
     """BEV difference map of a label grid against GT, inside ``mask`` (GT ``mask_camera``).
 
     Every column shows the category (:func:`diff_categories`) of its **highest** voxel that is

@@ -1,7 +1,10 @@
 """Assembling renders into figures: titles, side-by-side panels, legends, PNG output (OpenCV)."""
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from shelfocc.core.classes import OCC3D_CLASSES
 from shelfocc.vis.palette import DIFF_BGR, DIFF_CATEGORIES, OCC3D_PALETTE_BGR
@@ -17,7 +20,7 @@ def titled(img: np.ndarray, title: str, height: int = 24) -> np.ndarray:
     return np.vstack([bar, img])
 
 
-def hstack(images, gap: int = 4) -> np.ndarray:
+def hstack(images: Sequence[np.ndarray], gap: int = 4) -> np.ndarray:
     """Panels side by side, top-aligned, separated by ``gap`` black columns."""
     h = max(im.shape[0] for im in images)
     out = []
@@ -30,7 +33,8 @@ def hstack(images, gap: int = 4) -> np.ndarray:
     return np.hstack(out)
 
 
-def legend(entries, colours, width: int, row_h: int = 18, columns: int | None = None) -> np.ndarray:
+def legend(entries: Sequence[str], colours: ArrayLike, width: int, row_h: int = 18,
+           columns: int | None = None) -> np.ndarray:
     """A legend strip: a colour swatch and a name per entry, laid out in ``columns`` columns.
 
     Args:
@@ -51,13 +55,13 @@ def legend(entries, colours, width: int, row_h: int = 18, columns: int | None = 
     return img
 
 
-def class_legend(width: int, classes=None) -> np.ndarray:
+def class_legend(width: int, classes: Iterable[int] | None = None) -> np.ndarray:
     """Legend of Occ3D classes (default all but free)."""
     classes = list(range(17)) if classes is None else list(classes)
     return legend([OCC3D_CLASSES[c] for c in classes], OCC3D_PALETTE_BGR[classes], width)
 
 
-def diff_legend(width: int, counts=None) -> np.ndarray:
+def diff_legend(width: int, counts: Sequence[int] | None = None) -> np.ndarray:
     """Legend of the difference-map categories, with voxel counts when given."""
     names = [n.replace('_', ' ') + ('' if counts is None else f' ({int(c)})')
              for n, c in zip(DIFF_CATEGORIES, counts if counts is not None else [0] * 4)]

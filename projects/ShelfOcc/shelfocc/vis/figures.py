@@ -34,7 +34,7 @@ def comparison_figure(gt: dict, labels: dict, scale: int = 2, full: bool = False
 
 
 def frame_figures(labels: dict, gt: dict | None = None, grid: VoxelGrid = OCC3D_GRID,
-                  scale: int = 2, with_3d: bool = True, image_hw=(720, 960)) -> dict:
+                  scale: int = 2, with_3d: bool = True, image_hw: tuple[int, int] = (720, 960)) -> dict:
     """All figures of one frame: ``{'bev', 'mask', '3d', 'compare'}`` (``3d`` only with
     ``with_3d``, ``compare`` only with ``gt``)."""
     sem = labels['semantics']

@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from shelfocc.core.classes import FREE, NUM_CLASSES
 from shelfocc.core.grid import OCC3D_GRID, VoxelGrid
@@ -48,7 +49,7 @@ class OrthoView:
         a, e = np.deg2rad(self.azimuth_deg), np.deg2rad(self.elevation_deg)
         return np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
 
-    def axes(self):
+    def axes(self) -> tuple[np.ndarray, np.ndarray]:
         """``(right (3,), up (3,))`` image axes in the world frame."""
         d = self.to_camera
         right = np.cross(-d, [0.0, 0.0, 1.0])
@@ -56,7 +57,7 @@ class OrthoView:
         up = np.cross(right, -d)
         return right, up
 
-    def project(self, points: np.ndarray):
+    def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(N, 3)`` world points -> ``(uv (N, 2) float64 pixels, depth (N,) float64)``."""
         p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         right, up = self.axes()
@@ -64,7 +65,7 @@ class OrthoView:
         return uv, p @ self.to_camera
 
 
-def fit_view(grid: VoxelGrid, image_hw=(720, 960), azimuth_deg: float = 200.0,
+def fit_view(grid: VoxelGrid, image_hw: tuple[int, int] = (720, 960), azimuth_deg: float = 200.0,
              elevation_deg: float = 40.0, margin: int = 10) -> OrthoView:
     """The :class:`OrthoView` that fits the whole grid box into an image of ``image_hw``."""
     lo, hi = grid.lower, grid.upper
@@ -78,9 +79,9 @@ def fit_view(grid: VoxelGrid, image_hw=(720, 960), azimuth_deg: float = 200.0,
     return OrthoView(azimuth_deg, elevation_deg, float(s), (w / 2 - centre[0], h / 2 - centre[1]))
 
 
-def render_voxels_3d(semantics: np.ndarray, grid: VoxelGrid = OCC3D_GRID, mask=None,
-                     image_hw=(720, 960), view: OrthoView | None = None, free: int = FREE,
-                     side_shades=(0.78, 0.58)) -> np.ndarray:
+def render_voxels_3d(semantics: np.ndarray, grid: VoxelGrid = OCC3D_GRID, mask: ArrayLike | None = None,
+                     image_hw: tuple[int, int] = (720, 960), view: OrthoView | None = None, free: int = FREE,
+                     side_shades: tuple[float, float] = (0.78, 0.58)) -> np.ndarray:
     """3D render of the occupied voxels.
 
     Args:
