@@ -65,6 +65,24 @@ class FMConfig:
     pedestrians beyond ~25 m, traffic cones beyond ~12 m)."""
     small_object_drop: float = 0.7
     """Probability that a small object segment is missed (relabelled as the surrounding class)."""
+    range_noise: float = 0.0
+    """Growth of the relative depth error with range: a second multiplicative, spatially correlated
+    error of std ``range_noise * d`` at true depth ``d`` (per metre; 0.002 gives 8 % at 40 m).
+    Off (0) by default."""
+    range_noise_corr_px: float = 24.0
+    """Correlation length (map pixels) of the range-growing depth error."""
+    region_confusion: float = 0.0
+    """Probability that a whole connected segment of a class of ``region_confusion_pairs`` takes
+    its partner's label (a segmenter naming a region wrongly, e.g. a car as a truck). Off (0) by
+    default."""
+    region_confusion_pairs: tuple = (('car', 'truck'), ('sidewalk', 'terrain'))
+    """Class-name pairs confused at region level (both directions)."""
+
+
+#: FMConfig fields left out of :meth:`SyntheticConfig.to_dict` while their switch (the key) is
+#: off, so that roots and meta files written before these corruptions existed keep their config.
+FM_OPTIONAL_FIELDS = {'range_noise': ('range_noise', 'range_noise_corr_px'),
+                      'region_confusion': ('region_confusion', 'region_confusion_pairs')}
 
 
 @dataclass
@@ -156,8 +174,14 @@ class SyntheticConfig:
         self.ground_profile = tuple(tuple(b) for b in self.ground_profile)
 
     def to_dict(self) -> dict:
-        """Plain-python (JSON-able) dict of every field."""
-        return dataclasses.asdict(self)
+        """Plain-python (JSON-able) dict of every field (the FM fields of an optional corruption
+        that is off are left out, see ``FM_OPTIONAL_FIELDS``)."""
+        d = dataclasses.asdict(self)
+        for switch, names in FM_OPTIONAL_FIELDS.items():
+            if not d['fm'][switch]:
+                for name in names:
+                    del d['fm'][name]
+        return d
 
 
 def fm_from_dict(d: dict, where: str = 'fm') -> FMConfig:

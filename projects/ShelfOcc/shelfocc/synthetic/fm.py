@@ -1,11 +1,14 @@
 """A simulated foundation model: corrupt perfect depth and semantic maps the way real models err.
 
-Depth (in this order): per-image scale bias, spatially correlated multiplicative noise, a large
-bogus depth on the sky, flying pixels at depth discontinuities (object borders against the sky
-included when the sky has its bogus depth), outliers. Semantics: missed small
-objects, label bleeding of objects onto the background, confusion of similar classes in blobs,
-spurious manmade/vegetation blobs in the sky next to structures, which :func:`simulate_fm` also
-gives the depth of that structure. Parameters: :class:`~.config.FMConfig`.
+Depth (in this order): per-image scale bias, spatially correlated multiplicative noise, an
+optional second such error whose std grows with range (``range_noise``), a large bogus depth on
+the sky, flying pixels at depth discontinuities (object borders against the sky included when the
+sky has its bogus depth), outliers. Semantics: missed small objects, optional region-level
+confusion (whole segments, e.g. a car named truck), label bleeding of objects onto the
+background, confusion of similar classes in blobs, spurious manmade/vegetation blobs in the sky
+next to structures, which :func:`simulate_fm` also gives the depth of that structure. The optional
+corruptions are off by default and draw no random numbers then. Parameters:
+:class:`~.config.FMConfig`.
 """
 from __future__ import annotations
 
@@ -67,6 +70,9 @@ def corrupt_depth(depth: np.ndarray, cfg: FMConfig, rng: np.random.Generator):
         field = smooth_field(rng, hw, cfg.noise_corr_px)
         out = out * np.clip(1.0 + cfg.rel_noise * field, 0.5, 1.5)
         conf -= np.clip(0.2 * np.abs(field), 0, 0.3).astype(np.float32)
+    if cfg.range_noise > 0:  # drawn only when on: the default's random stream is unchanged
+        field = smooth_field(rng, hw, cfg.range_noise_corr_px)
+        out = out * np.clip(1.0 + cfg.range_noise * depth * field, 0.5, 1.5)
     sky = ~valid
     sky_depth = 0.0
     sky_fill = np.zeros(hw, dtype=np.float32)
@@ -125,6 +131,25 @@ def _drop_small_objects(sem, cfg, rng):
     return out
 
 
+def _confuse_regions(sem, cfg, rng):
+    """Each connected segment (8-connected) of a class of ``cfg.region_confusion_pairs`` takes its
+    partner's label with probability ``cfg.region_confusion`` (one draw per segment, in class order)."""
+    out = sem.copy()
+    partner = {}
+    for a, b in cfg.region_confusion_pairs:
+        ia, ib = CLASS_TO_ID[a], CLASS_TO_ID[b]
+        partner[ia], partner[ib] = ib, ia
+    for c in sorted(partner):
+        mask = (sem == c).astype(np.uint8)
+        if not mask.any():
+            continue
+        n, lab = cv2.connectedComponents(mask, connectivity=8)
+        flip = np.flatnonzero(rng.random(n - 1) < cfg.region_confusion) + 1
+        if flip.size:
+            out[np.isin(lab, flip)] = partner[c]
+    return out
+
+
 def corrupt_semantics(sem: np.ndarray, cfg: FMConfig, rng: np.random.Generator) -> np.ndarray:
     """Simulated segmentation: ``(H, W) uint8`` Occ3D ids (255 = sky) from the perfect map."""
     sem = np.asarray(sem, dtype=np.uint8)
@@ -132,6 +157,8 @@ def corrupt_semantics(sem: np.ndarray, cfg: FMConfig, rng: np.random.Generator) 
     out = sem.copy()
     if cfg.small_object_px > 0 and cfg.small_object_drop > 0:
         out = _drop_small_objects(out, cfg, rng)
+    if cfg.region_confusion > 0:
+        out = _confuse_regions(out, cfg, rng)
     if cfg.bleed_px > 0:
         obj = np.where(out <= OBJECT_MAX, out.astype(np.int32) + 1, 0).astype(np.uint8)
         dil = cv2.dilate(obj, np.ones((2 * cfg.bleed_px + 1,) * 2, np.uint8))

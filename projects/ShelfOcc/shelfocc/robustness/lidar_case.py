@@ -1,0 +1,497 @@
+"""The real-geometry case of the robustness suite: real LiDAR keyframes replayed through the cameras.
+
+Source (read at run time from ``../shared/realdata``, never copied into the project): the 11
+consecutive SurroundOcc keyframes of ``SurroundOcc/tools/generate_occupancy_with_own_data`` (real
+nuScenes LIDAR_TOP scans with lidarseg labels in Occ3D order, 0 = ignore, boxes, LiDAR
+calibration and ego poses) and the six-camera nuScenes rig of the mmdetection3d demo info
+(``cam2img`` at 1600x900, ``cam2ego``).
+
+What :func:`build_lidar_case` writes under ``out_dir`` (the input contract of the label engine):
+
+* **Ego heights**: nuScenes ego poses have ``z = 0`` (their rotation holds pitch and roll), so on
+  a slope consecutive keyframes' grounds miss each other by ~0.2 m here (2 m over the 11
+  keyframes); :func:`ego_heights` restores the heights, which the GT and the infos both use.
+* **Accumulation** (SurroundOcc-style): points of label 0 (the ego body and unlabelled returns)
+  are dropped; points of the static classes of every keyframe are accumulated in the global
+  frame; points of dynamic classes inside an annotated box travel with that box (box-local
+  coordinates, gathered over every keyframe where the box's instance token appears and placed
+  at its pose of the target keyframe); dynamic points outside any box stay in their own keyframe.
+  Boxes are ``[x, y, z, w, l, h, yaw]`` in the LiDAR frame, ``z`` at the bottom, ``w`` along the
+  box's own x axis (checked on the data: this reading holds the most labelled object points).
+* **GT** ``gts/<scene>/<token>/labels.npz``: the accumulation of keyframe ``k`` in its ego frame,
+  voxelized on the Occ3D grid (majority label per voxel, any point makes a voxel occupied);
+  ``mask_camera`` by :func:`shelfocc.core.raycast.camera_visibility` from the six cameras (the
+  rule of the synthetic GT); ``mask_lidar``: voxels the keyframe's own scan passed or ended in.
+* **Camera maps** ``depth/gt``, ``semantics/gt`` at ``map_hw`` (default 225x400): the accumulation
+  projected into each camera (cameras placed at the keyframe's LiDAR ego pose), each point a disc
+  of ``splat_radius`` metres, z-buffered: ground-class points are horizontal discs of 0.2 m (each
+  pixel gets the depth of its ray's intersection with the point's horizontal plane), the others
+  fronto-parallel discs of constant depth; gaps between the LiDAR rings stay empty. Points seen
+  through gaps of a nearer surface are removed (a second z-buffer with discs twice as large: a
+  pixel more than 15 % + 0.3 m behind it is dropped) and small holes are filled from their
+  neighbours. Empty pixels are "sky": depth 0,
+  label 255.
+* **Noisy maps** ``depth/<profile>``, ``semantics/<profile>``: the perfect maps through the
+  simulated foundation model (:func:`shelfocc.synthetic.fm.simulate_fm`) with a named profile,
+  run on the map with the ring gaps closed and re-emptied after (:func:`noisy_maps`).
+
+The root is a function of the parameters and the source files; ``meta.json`` is written last and
+a complete root with the same parameters is reused.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import pickle
+
+import numba as nb
+import numpy as np
+
+from shelfocc import fileio as sio
+from shelfocc.core.classes import CLASS_TO_ID, DYNAMIC_CLASSES, FREE, IGNORE, class_ids
+from shelfocc.core.geometry import scale_intrinsics
+from shelfocc.core.grid import OCC3D_GRID
+
+logger = logging.getLogger(__name__)
+
+SURROUNDOCC_DIR = os.path.join('SurroundOcc', 'tools', 'generate_occupancy_with_own_data')
+RIG_INFO = os.path.join('mmdetection3d', 'demo', 'data', 'nuscenes', 'n015-2018-07-24-11-22-45+0800.pkl')
+SCENE = 'surroundocc-0000'
+INFO_FILE = os.path.join('infos', 'lidar_case_infos.pkl')
+CASE_VERSION = '3'
+CAMERAS = ('CAM_FRONT', 'CAM_FRONT_RIGHT', 'CAM_FRONT_LEFT', 'CAM_BACK', 'CAM_BACK_LEFT', 'CAM_BACK_RIGHT')
+IMAGE_HW = (900, 1600)
+DYNAMIC_IDS = tuple(class_ids(DYNAMIC_CLASSES))
+GROUND_IDS = tuple(class_ids(('driveable_surface', 'other_flat', 'sidewalk', 'terrain')))
+#: a rendered pixel is hidden (dropped) when it lies this far behind the z-buffer of twice larger discs
+HIDDEN_REL, HIDDEN_ABS = 1.15, 0.3
+
+
+def default_realdata() -> str:
+    """``$SHELFOCC_REALDATA``, else ``../shared/realdata`` beside the repository root."""
+    env = os.environ.get('SHELFOCC_REALDATA')
+    if env:
+        return env
+    here = os.path.dirname(os.path.abspath(__file__))
+    repo = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(here))))
+    return os.path.join(os.path.dirname(repo), 'shared', 'realdata')
+
+
+def available(realdata: str | None = None) -> bool:
+    """True when the SurroundOcc keyframes and the camera rig are present."""
+    root = realdata or default_realdata()
+    return (os.path.isdir(os.path.join(root, SURROUNDOCC_DIR, 'pc_seman'))
+            and os.path.isfile(os.path.join(root, RIG_INFO)))
+
+
+def _quat(q) -> np.ndarray:
+    w, x, y, z = np.asarray(q, dtype=np.float64) / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def _pose(rec) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, :3] = _quat(rec['rotation'])
+    m[:3, 3] = rec['translation']
+    return m
+
+
+def _tf(m, p):
+    return p @ m[:3, :3].T + m[:3, 3]
+
+
+def load_keyframes(realdata: str | None = None) -> list:
+    """The SurroundOcc keyframes in time order: dicts with ``points`` (N, 3) LiDAR frame,
+    ``labels`` (N,) uint8 (0 = ignore), ``lidar2ego``, ``ego2global`` (4, 4), ``timestamp`` (us),
+    ``token``, ``boxes`` (M, 7), ``box_tokens`` (M,), ``box_classes`` (M,)."""
+    base = os.path.join(realdata or default_realdata(), SURROUNDOCC_DIR)
+    n = len([f for f in os.listdir(os.path.join(base, 'pc_seman')) if f.endswith('.npy')])
+    frames = []
+    for i in range(n):
+        ps = np.load(os.path.join(base, 'pc_seman', f'pc_seman_{i}.npy'))
+        calib = np.load(os.path.join(base, 'calib', f'lidar_calibrated_sensor{i}.npy'), allow_pickle=True).item()
+        pose = np.load(os.path.join(base, 'pose', f'lidar_ego_pose{i}.npy'), allow_pickle=True).item()
+        boxes = np.load(os.path.join(base, 'bbox', f'bbox{i}.npy'), allow_pickle=True).astype(np.float64)
+        frames.append(dict(
+            points=ps[:, :3].astype(np.float64), labels=ps[:, 3].astype(np.uint8), lidar2ego=_pose(calib),
+            ego2global=_pose(pose), timestamp=int(pose['timestamp']), token=str(pose['token']),
+            boxes=boxes.reshape(-1, 7),
+            box_tokens=np.load(os.path.join(base, 'bbox', f'boxes_token{i}.npy'), allow_pickle=True).astype(str),
+            box_classes=np.load(os.path.join(base, 'bbox', f'object_category{i}.npy'), allow_pickle=True)))
+    frames.sort(key=lambda f: f['timestamp'])
+    return frames
+
+
+def load_rig(realdata: str | None = None) -> dict:
+    """``{camera: (cam2img (3, 3) at 1600x900, cam2ego (4, 4))}`` of the nuScenes demo sample."""
+    with open(os.path.join(realdata or default_realdata(), RIG_INFO), 'rb') as f:
+        info = pickle.load(f)['data_list'][0]
+    return {c: (np.asarray(info['images'][c]['cam2img'], np.float64)[:3, :3],
+                np.asarray(info['images'][c]['cam2ego'], np.float64)) for c in CAMERAS}
+
+
+def box_local(points: np.ndarray, box: np.ndarray):
+    """``(inside (N,) bool, local (N, 3))``: points in the box frame (origin at the bottom centre)."""
+    x, y, z, w, length, h, yaw = box
+    d = points - np.array([x, y, z])
+    c, s = np.cos(yaw), np.sin(yaw)
+    u = c * d[:, 0] + s * d[:, 1]
+    v = -s * d[:, 0] + c * d[:, 1]
+    inside = (np.abs(u) <= w / 2) & (np.abs(v) <= length / 2) & (d[:, 2] >= 0) & (d[:, 2] <= h)
+    return inside, np.stack([u, v, d[:, 2]], -1)
+
+
+def box_to_frame(local: np.ndarray, box: np.ndarray) -> np.ndarray:
+    x, y, z, _, _, _, yaw = box
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.stack([c * local[:, 0] - s * local[:, 1] + x, s * local[:, 0] + c * local[:, 1] + y,
+                     local[:, 2] + z], -1)
+
+
+def _ground_cells(f, z_offset: float, cell: float = 1.0, reach: float = 20.0) -> dict:
+    """``{(i, j): median global z}`` of the frame's driveable-surface points within ``reach``."""
+    sel = (f['labels'] == CLASS_TO_ID['driveable_surface']) & (np.linalg.norm(f['points'][:, :2], axis=1) < reach)
+    g = _tf(f['ego2global'] @ f['lidar2ego'], f['points'][sel])
+    out = {}
+    if not len(g):
+        return out
+    key = np.floor(g[:, :2] / cell).astype(np.int64)
+    order = np.lexsort((key[:, 1], key[:, 0]))
+    key, z = key[order], g[order, 2] + z_offset
+    cut = np.flatnonzero(np.any(np.diff(key, axis=0) != 0, axis=1)) + 1
+    for k, zs in zip(np.split(key, cut), np.split(z, cut)):
+        out[(int(k[0, 0]), int(k[0, 1]))] = float(np.median(zs))
+    return out
+
+
+def ego_heights(frames: list) -> np.ndarray:
+    """``(F,)`` ego heights (m, relative to the first keyframe) to add to the ego poses.
+
+    nuScenes ego poses carry ``z = 0`` while their rotation holds the car's pitch and roll, so on
+    a slope the keyframes' grounds do not meet (here about 0.2 m per keyframe). The height is
+    integrated from the pitch along the horizontal motion (``dz = d_xy . forward_xy * tan
+    pitch``), then each step is corrected by the median height difference of the driveable
+    surface seen by both keyframes (1 m cells within 20 m)."""
+    z = np.zeros(len(frames))
+    for j in range(1, len(frames)):
+        a, b = frames[j - 1]['ego2global'], frames[j]['ego2global']
+        fwd = (a[:3, 0] + b[:3, 0]) / 2
+        h = np.linalg.norm(fwd[:2])
+        step = float((b[:2, 3] - a[:2, 3]) @ (fwd[:2] / h) * fwd[2] / h) if h > 0 else 0.0
+        z[j] = z[j - 1] + step
+        ca, cb = _ground_cells(frames[j - 1], z[j - 1]), _ground_cells(frames[j], z[j])
+        common = set(ca) & set(cb)
+        if len(common) >= 20:
+            z[j] -= float(np.median([cb[c] - ca[c] for c in common]))
+    return z
+
+
+class Accumulation:
+    """The LiDAR accumulation of a keyframe sequence (see the module docstring)."""
+
+    def __init__(self, frames: list):
+        self.frames = frames
+        static_p, static_l, self.own = [], [], []
+        self.objects = {}  # instance token -> list of (local points, labels)
+        dyn = np.isin(np.arange(256), DYNAMIC_IDS)
+        for f in frames:
+            keep = f['labels'] != 0
+            p, lab = f['points'][keep], f['labels'][keep]
+            is_dyn = dyn[lab]
+            boxed = np.zeros(len(p), bool)
+            for b, tok in zip(f['boxes'], f['box_tokens']):
+                inside, loc = box_local(p, b)
+                inside &= is_dyn & ~boxed
+                if inside.any():
+                    self.objects.setdefault(str(tok), []).append((loc[inside], lab[inside]))
+                    boxed |= inside
+            l2g = f['ego2global'] @ f['lidar2ego']
+            static_p.append(_tf(l2g, p[~is_dyn]))
+            static_l.append(lab[~is_dyn])
+            loose = is_dyn & ~boxed
+            self.own.append((_tf(l2g, p[loose]), lab[loose]))
+        self.static_points = np.concatenate(static_p)
+        self.static_labels = np.concatenate(static_l)
+
+    def frame_points(self, k: int):
+        """``(points (N, 3) global, labels (N,) uint8)`` of the scene at keyframe ``k``."""
+        f = self.frames[k]
+        l2g = f['ego2global'] @ f['lidar2ego']
+        pts, labs = [self.static_points, self.own[k][0]], [self.static_labels, self.own[k][1]]
+        for b, tok in zip(f['boxes'], f['box_tokens']):
+            parts = self.objects.get(str(tok))
+            if parts:
+                loc = np.concatenate([q for q, _ in parts])
+                pts.append(_tf(l2g, box_to_frame(loc, b)))
+                labs.append(np.concatenate([lab for _, lab in parts]))
+        return np.concatenate(pts), np.concatenate(labs).astype(np.uint8)
+
+
+@nb.njit(cache=True)
+def _splat(u, v, pts, lab, rad, planar, up, plane_r2, fx, fy, cx, cy, zbuf, lbuf):
+    """Z-buffer discs of ``rad`` px around each projected point: constant depth, or for ``planar``
+    points the depth of the pixel ray's intersection with the horizontal plane through the point
+    (camera-frame normal ``up``), kept where that intersection lies within ``sqrt(plane_r2)``
+    metres of the point (a horizontal disc: it does not fill the gaps between LiDAR rings)."""
+    h, w = zbuf.shape
+    for i in range(pts.shape[0]):
+        r = rad[i]
+        cu = int(np.floor(u[i]))
+        cv = int(np.floor(v[i]))
+        z0 = pts[i, 2]
+        nd = up[0] * pts[i, 0] + up[1] * pts[i, 1] + up[2] * pts[i, 2]
+        for dv in range(-r, r + 1):
+            y = cv + dv
+            if y < 0 or y >= h:
+                continue
+            ry = (y + 0.5 - cy) / fy
+            for du in range(-r, r + 1):
+                x = cu + du
+                if x < 0 or x >= w or du * du + dv * dv > r * r + r:
+                    continue
+                z = z0
+                if planar[i] and (du != 0 or dv != 0):
+                    rx = (x + 0.5 - cx) / fx
+                    den = up[0] * rx + up[1] * ry + up[2]
+                    if abs(den) < 1e-9:
+                        continue
+                    z = nd / den
+                    ddx = rx * z - pts[i, 0]
+                    ddy = ry * z - pts[i, 1]
+                    ddz = z - z0
+                    if z <= 0 or ddx * ddx + ddy * ddy + ddz * ddz > plane_r2:
+                        continue
+                if z < zbuf[y, x]:
+                    zbuf[y, x] = z
+                    lbuf[y, x] = lab[i]
+
+
+@nb.njit(cache=True)
+def _fill_holes(depth, sem, min_nb):
+    """One pass: an empty pixel with at least ``min_nb`` filled 8-neighbours takes the depth and
+    label of the neighbour of median depth."""
+    h, w = depth.shape
+    out_d = depth.copy()
+    out_s = sem.copy()
+    ds = np.empty(8)
+    ls = np.empty(8, np.uint8)
+    for y in range(h):
+        for x in range(w):
+            if depth[y, x] > 0:
+                continue
+            n = 0
+            for dy in range(-1, 2):
+                for dx in range(-1, 2):
+                    yy, xx = y + dy, x + dx
+                    if (dy or dx) and 0 <= yy < h and 0 <= xx < w and depth[yy, xx] > 0:
+                        ds[n] = depth[yy, xx]
+                        ls[n] = sem[yy, xx]
+                        n += 1
+            if n >= min_nb:
+                order = np.argsort(ds[:n])
+                m = order[n // 2]
+                out_d[y, x] = ds[m]
+                out_s[y, x] = ls[m]
+    return out_d, out_s
+
+
+@nb.njit(cache=True)
+def _close_runs(depth, sem, max_gap, out_d, out_s):
+    """Along each row of ``depth``: fill runs of empty pixels of at most ``max_gap`` between two
+    filled pixels, inverse depth interpolated, each half taking the label of its end."""
+    h, w = depth.shape
+    for y in range(h):
+        last = -1
+        for x in range(w):
+            if depth[y, x] <= 0:
+                continue
+            if last >= 0 and 1 < x - last <= max_gap + 1:
+                a, b = 1.0 / depth[y, last], 1.0 / depth[y, x]
+                for xx in range(last + 1, x):
+                    t = (xx - last) / (x - last)
+                    out_d[y, xx] = 1.0 / ((1 - t) * a + t * b)
+                    out_s[y, xx] = sem[y, last] if t < 0.5 else sem[y, x]
+            last = x
+
+
+def close_gaps(depth: np.ndarray, sem: np.ndarray, max_gap: int = 16):
+    """Depth and labels with the gaps between LiDAR rings closed (columns first, then rows): the
+    dense map a foundation model would predict, used as the input of the simulated model."""
+    d = np.ascontiguousarray(depth.T, dtype=np.float64)
+    sm = np.ascontiguousarray(sem.T)
+    od, osm = d.copy(), sm.copy()
+    _close_runs(d, sm, max_gap, od, osm)
+    d, sm = np.ascontiguousarray(od.T), np.ascontiguousarray(osm.T)
+    od, osm = d.copy(), sm.copy()
+    _close_runs(d, sm, max_gap, od, osm)
+    return od.astype(np.float32), osm
+
+
+def noisy_maps(depth: np.ndarray, sem: np.ndarray, fm, rng):
+    """``(depth, conf, sem)`` of the simulated foundation model on a LiDAR render: the model runs on
+    the gap-closed map (so that ring gaps are not depth jumps to the sky), then the pixels the
+    render left empty are empty again (depth 0, label 255), as in the clean map."""
+    from shelfocc.synthetic.fm import simulate_fm
+    d_in, s_in = close_gaps(depth, sem)
+    d, conf, s = simulate_fm(d_in, s_in, fm, rng)
+    holes = (depth <= 0) & (d_in > 0)
+    d[holes], conf[holes], s[holes] = 0.0, 0.0, IGNORE
+    return d, conf, s
+
+
+def render_points(points_cam: np.ndarray, labels: np.ndarray, cam2img: np.ndarray, hw, splat_radius: float = 0.15,
+                  up=None, ground_radius: float = 0.2, max_radius_px: int = 8, hole_passes: int = 2):
+    """``(depth (H, W) float32, semantics (H, W) uint8)`` of camera-frame points (see module doc).
+
+    ``up``: the world's up direction in the camera frame; ground-class points (driveable surface,
+    other flat, sidewalk, terrain) are then horizontal discs (per-pixel plane depth), others
+    fronto-parallel discs; a ground disc covers ``ground_radius`` metres around its point.
+    """
+    h, w = int(hw[0]), int(hw[1])
+    k = np.asarray(cam2img, np.float64)
+    ok = points_cam[:, 2] > 0.3
+    p, lab = np.ascontiguousarray(points_cam[ok]), labels[ok]
+    z = p[:, 2]
+    uv = p @ k.T
+    u, v = uv[:, 0] / z, uv[:, 1] / z
+    margin = max_radius_px * 2 + 1
+    ok = (u > -margin) & (u < w + margin) & (v > -margin) & (v < h + margin)
+    u, v, p, z, lab = u[ok], v[ok], np.ascontiguousarray(p[ok]), z[ok], lab[ok]
+    planar = np.isin(lab, GROUND_IDS) if up is not None else np.zeros(len(lab), bool)
+    up = np.zeros(3) if up is None else np.asarray(up, np.float64)
+    f = float(k[0, 0])
+    r1 = np.clip(np.round(f * splat_radius / z), 0, max_radius_px).astype(np.int64)
+    r2 = np.clip(np.round(2 * f * splat_radius / z), 1, 2 * max_radius_px).astype(np.int64)
+    args = (planar, up, float(ground_radius) ** 2, k[0, 0], k[1, 1], k[0, 2], k[1, 2])
+    zocc = np.full((h, w), np.inf)
+    _splat(u, v, p, lab, r2, *args, zocc, np.zeros((h, w), np.uint8))
+    zbuf = np.full((h, w), np.inf)
+    lbuf = np.full((h, w), IGNORE, np.uint8)
+    _splat(u, v, p, lab, r1, *args, zbuf, lbuf)
+    hidden = zbuf > zocc * HIDDEN_REL + HIDDEN_ABS
+    depth = np.where(np.isfinite(zbuf) & ~hidden, zbuf, 0.0)
+    sem = np.where(depth > 0, lbuf, IGNORE).astype(np.uint8)
+    for _ in range(hole_passes):
+        depth, sem = _fill_holes(depth, sem, 5)
+    return depth.astype(np.float32), sem
+
+
+def voxel_labels(points_ego: np.ndarray, labels: np.ndarray, grid=OCC3D_GRID) -> np.ndarray:
+    """``grid.shape uint8`` majority label of the points in each voxel (ties: lower id), 17 elsewhere."""
+    idx, inside = grid.points_to_indices(points_ego)
+    idx, lab = idx[inside], labels[inside].astype(np.int64)
+    nx, ny, nz = grid.shape
+    flat = (idx[:, 0] * ny + idx[:, 1]) * nz + idx[:, 2]
+    counts = np.zeros((nx * ny * nz, FREE), np.int32)
+    np.add.at(counts, (flat, lab), 1)
+    sem = np.full(nx * ny * nz, FREE, np.uint8)
+    occ = counts.sum(1) > 0
+    sem[occ] = counts[occ].argmax(1)
+    return sem.reshape(grid.shape)
+
+
+def _params(map_hw, splat_radius, profiles):
+    return dict(case_version=CASE_VERSION, map_hw=list(map_hw), splat_radius=splat_radius,
+                profiles={k: _fm_json(v) for k, v in sorted(profiles.items())})
+
+
+def _fm_json(fm):
+    import dataclasses
+    return json.loads(json.dumps(dataclasses.asdict(fm), default=list))
+
+
+def case_hash(map_hw=(225, 400), splat_radius=0.15, profiles=None) -> str:
+    return hashlib.sha1(json.dumps(_params(map_hw, splat_radius, profiles or {}), sort_keys=True)
+                        .encode()).hexdigest()[:10]
+
+
+def build_lidar_case(out_dir: str, realdata: str | None = None, map_hw=(225, 400), splat_radius: float = 0.15,
+                     profiles: dict | None = None, seed: int = 0, frames: int | None = None) -> dict:
+    """Write (or reuse) the real-geometry root; returns ``dict(root, info_file, gt_root, maps)``,
+    ``maps[name] = (depth_root, semantic_root)`` for ``'gt'`` and each profile.
+
+    Args:
+        profiles: ``{name: FMConfig}`` noisy map sets to write (through the simulated FM).
+        frames: use only the first ``frames`` keyframes (tests); default all.
+    """
+    from shelfocc.core import raycast
+
+    profiles = dict(profiles or {})
+    realdata = realdata or default_realdata()
+    if not available(realdata):
+        raise FileNotFoundError(f'{realdata}: the SurroundOcc keyframes or the nuScenes camera rig are missing')
+    params = _params(map_hw, splat_radius, profiles)
+    params.update(seed=seed, frames=frames)
+    maps = {'gt': (os.path.join(out_dir, 'depth', 'gt'), os.path.join(out_dir, 'semantics', 'gt'))}
+    for name in profiles:
+        maps[name] = (os.path.join(out_dir, 'depth', name), os.path.join(out_dir, 'semantics', name))
+    out = dict(root=out_dir, info_file=os.path.join(out_dir, INFO_FILE), gt_root=os.path.join(out_dir, 'gts'),
+               maps=maps)
+    meta_path = os.path.join(out_dir, 'meta.json')
+    if os.path.isfile(meta_path):
+        with open(meta_path) as f:
+            meta = json.load(f)
+        if meta.get('params') == json.loads(json.dumps(params)) and meta.get('complete'):
+            return out
+    keyframes = load_keyframes(realdata)
+    if frames:
+        keyframes = keyframes[:frames]
+    heights = ego_heights(keyframes)
+    for f, dz in zip(keyframes, heights):
+        f['ego2global'] = f['ego2global'].copy()
+        f['ego2global'][2, 3] += dz
+    rig = load_rig(realdata)
+    acc = Accumulation(keyframes)
+    grid = OCC3D_GRID
+    mh, mw = map_hw
+    infos, stats = [], dict(points_static=int(len(acc.static_points)), objects=len(acc.objects))
+    for k, f in enumerate(keyframes):
+        pts, labs = acc.frame_points(k)
+        e2g = f['ego2global']
+        g2e = np.linalg.inv(e2g)
+        images, cam2grid, ks, hws = {}, [], [], []
+        for ci, cam in enumerate(CAMERAS):
+            k_img, c2e = rig[cam]
+            rel = f'samples/{cam}/{SCENE}__{cam}__{f["timestamp"]}.jpg'
+            images[cam] = dict(img_path=rel, cam2img=k_img.tolist(), cam2ego=c2e.tolist(), ego2global=e2g.tolist(),
+                               height=IMAGE_HW[0], width=IMAGE_HW[1], timestamp=f['timestamp'])
+            k_map = scale_intrinsics(k_img, mw / IMAGE_HW[1], mh / IMAGE_HW[0])
+            c2g = e2g @ c2e
+            depth, sem = render_points(_tf(np.linalg.inv(c2g), pts), labs, k_map, map_hw, splat_radius,
+                                       up=np.linalg.inv(c2g)[:3, :3] @ np.array([0.0, 0.0, 1.0]))
+            stem = os.path.splitext(rel)[0]
+            sio.save_depth(os.path.join(maps['gt'][0], stem + '.npz'), depth)
+            sio.save_semantics(os.path.join(maps['gt'][1], stem + '.png'), sem)
+            for pi, (name, fm) in enumerate(profiles.items()):
+                rng = np.random.default_rng([seed, 1000 + pi, k, ci, 7])
+                d_sim, conf, s_sim = noisy_maps(depth, sem, fm, rng)
+                sio.save_depth(os.path.join(maps[name][0], stem + '.npz'), d_sim, conf)
+                sio.save_semantics(os.path.join(maps[name][1], stem + '.png'), s_sim)
+            cam2grid.append(c2e)
+            ks.append(k_img)
+            hws.append(IMAGE_HW)
+        gt = voxel_labels(_tf(g2e, pts), labs, grid)
+        occupied = gt != FREE
+        mask_camera = raycast.camera_visibility(occupied, grid, np.stack(cam2grid), np.stack(ks), np.array(hws))
+        scan = _tf(f['lidar2ego'], f['points'][f['labels'] != 0])
+        origin = f['lidar2ego'][:3, 3][None]
+        passes, hits = raycast.count_ray_traversals(origin, np.zeros(len(scan), np.int32), scan.astype(np.float32),
+                                                    grid)
+        token = f['token']
+        sio.save_labels(os.path.join(out_dir, 'gts', SCENE, token, 'labels.npz'), gt, mask_camera.astype(np.uint8),
+                        ((passes > 0) | (hits > 0)).astype(np.uint8))
+        infos.append(dict(token=token, sample_idx=k, scene_name=SCENE, frame_idx=k, timestamp=f['timestamp'],
+                          ego2global=e2g.tolist(), images=images,
+                          lidar_points=dict(lidar2ego=f['lidar2ego'].tolist()),
+                          occ_path=f'gts/{SCENE}/{token}', prev='', next=''))
+    for a, b in zip(infos[:-1], infos[1:]):
+        a['next'], b['prev'] = b['token'], a['token']
+    sio.write_pickle(out['info_file'], dict(metainfo=dict(dataset='shelfocc-lidar-case', source=SURROUNDOCC_DIR),
+                                            data_list=infos))
+    sio.write_json(meta_path, dict(dataset='shelfocc-lidar-case', params=params, stats=stats,
+                                   frames=len(infos), complete=True))
+    return out
