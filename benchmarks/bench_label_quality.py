@@ -49,6 +49,18 @@ def parse_args(argv=None):
     return p.parse_args(argv)
 
 
+def label_function():
+    """The package's public ``run_labels`` (shelfocc.runs; shelfocc.labelgen.runner before the
+    runs redesign), or None: the suite then calls tools/create_shelfocc_labels.py."""
+    import importlib
+    for mod in ('shelfocc.runs', 'shelfocc.labelgen.runner'):
+        try:
+            return importlib.import_module(mod).run_labels
+        except (ImportError, AttributeError):
+            continue
+    return None
+
+
 def _record(argv, data, note):
     """The results record (shelfocc.results when present, the same keys otherwise)."""
     try:
@@ -79,7 +91,8 @@ def main(argv=None):
         res = run_suite(os.path.abspath(args.work_dir), args.profiles, args.layouts, args.variants,
                         frames=args.frames, map_hw=tuple(args.map_hw), real=not args.no_real,
                         real_profiles=args.real_profiles, realdata=args.realdata, config_file=args.config,
-                        base_overrides=parse_cfg_options(args.cfg_options) if args.cfg_options else None)
+                        base_overrides=parse_cfg_options(args.cfg_options) if args.cfg_options else None,
+                        label_fn=label_function())
     except (KeyError, ValueError, FileNotFoundError) as e:
         print(f'error: {e}', file=sys.stderr)
         return 2

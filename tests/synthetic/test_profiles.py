@@ -201,6 +201,16 @@ def test_each_profile_changes_the_error_it_names(errors):
 
 # ---------------------------------------------------------------- engine floors
 
+def _label_fn():
+    import importlib
+    for mod in ('shelfocc.runs', 'shelfocc.labelgen.runner'):
+        try:
+            return importlib.import_module(mod).run_labels
+        except (ImportError, AttributeError):
+            continue
+    return None  # the suite falls back on tools/create_shelfocc_labels.py
+
+
 @pytest.fixture(scope='module')
 def engine_scores(tiny):
     from shelfocc.robustness.suite import Case, engine_config, profile_caches, run_engine, score_labels
@@ -213,7 +223,7 @@ def engine_scores(tiny):
                     depth, sem, os.path.join(root, 'gts'))
         for v in ('full', 'naive'):
             dst = os.path.join(work, 'labels', prof, v)
-            run_engine(case, engine_config(v), dst)
+            run_engine(case, engine_config(v), dst, _label_fn())
             out[prof, v] = score_labels(dst, case.gt_root)
     return out
 

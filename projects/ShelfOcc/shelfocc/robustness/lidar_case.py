@@ -46,13 +46,14 @@ import logging
 import os
 import pickle
 
-import numba as nb
 import numpy as np
 
 from shelfocc import fileio as sio
 from shelfocc.core.classes import CLASS_TO_ID, DYNAMIC_CLASSES, FREE, IGNORE, class_ids
 from shelfocc.core.geometry import scale_intrinsics
-from shelfocc.core.grid import OCC3D_GRID
+from shelfocc.core.grid import OCC3D_GRID, VoxelGrid
+from shelfocc.robustness.lidar_render import close_gaps, render_points
+from shelfocc.synthetic.config import FMConfig
 
 logger = logging.getLogger(__name__)
 
@@ -64,9 +65,6 @@ CASE_VERSION = '3'
 CAMERAS = ('CAM_FRONT', 'CAM_FRONT_RIGHT', 'CAM_FRONT_LEFT', 'CAM_BACK', 'CAM_BACK_LEFT', 'CAM_BACK_RIGHT')
 IMAGE_HW = (900, 1600)
 DYNAMIC_IDS = tuple(class_ids(DYNAMIC_CLASSES))
-GROUND_IDS = tuple(class_ids(('driveable_surface', 'other_flat', 'sidewalk', 'terrain')))
-#: a rendered pixel is hidden (dropped) when it lies this far behind the z-buffer of twice larger discs
-HIDDEN_REL, HIDDEN_ABS = 1.15, 0.3
 
 
 def default_realdata() -> str:
@@ -134,7 +132,7 @@ def load_rig(realdata: str | None = None) -> dict:
                 np.asarray(info['images'][c]['cam2ego'], np.float64)) for c in CAMERAS}
 
 
-def box_local(points: np.ndarray, box: np.ndarray):
+def box_local(points: np.ndarray, box: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(inside (N,) bool, local (N, 3))``: points in the box frame (origin at the bottom centre)."""
     x, y, z, w, length, h, yaw = box
     d = points - np.array([x, y, z])
@@ -193,7 +191,7 @@ def ego_heights(frames: list) -> np.ndarray:
 class Accumulation:
     """The LiDAR accumulation of a keyframe sequence (see the module docstring)."""
 
-    def __init__(self, frames: list):
+    def __init__(self, frames: list) -> None:
         self.frames = frames
         static_p, static_l, self.own = [], [], []
         self.objects = {}  # instance token -> list of (local points, labels)
@@ -217,7 +215,7 @@ class Accumulation:
         self.static_points = np.concatenate(static_p)
         self.static_labels = np.concatenate(static_l)
 
-    def frame_points(self, k: int):
+    def frame_points(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """``(points (N, 3) global, labels (N,) uint8)`` of the scene at keyframe ``k``."""
         f = self.frames[k]
         l2g = f['ego2global'] @ f['lidar2ego']
@@ -231,107 +229,8 @@ class Accumulation:
         return np.concatenate(pts), np.concatenate(labs).astype(np.uint8)
 
 
-@nb.njit(cache=True)
-def _splat(u, v, pts, lab, rad, planar, up, plane_r2, fx, fy, cx, cy, zbuf, lbuf):
-    """Z-buffer discs of ``rad`` px around each projected point: constant depth, or for ``planar``
-    points the depth of the pixel ray's intersection with the horizontal plane through the point
-    (camera-frame normal ``up``), kept where that intersection lies within ``sqrt(plane_r2)``
-    metres of the point (a horizontal disc: it does not fill the gaps between LiDAR rings)."""
-    h, w = zbuf.shape
-    for i in range(pts.shape[0]):
-        r = rad[i]
-        cu = int(np.floor(u[i]))
-        cv = int(np.floor(v[i]))
-        z0 = pts[i, 2]
-        nd = up[0] * pts[i, 0] + up[1] * pts[i, 1] + up[2] * pts[i, 2]
-        for dv in range(-r, r + 1):
-            y = cv + dv
-            if y < 0 or y >= h:
-                continue
-            ry = (y + 0.5 - cy) / fy
-            for du in range(-r, r + 1):
-                x = cu + du
-                if x < 0 or x >= w or du * du + dv * dv > r * r + r:
-                    continue
-                z = z0
-                if planar[i] and (du != 0 or dv != 0):
-                    rx = (x + 0.5 - cx) / fx
-                    den = up[0] * rx + up[1] * ry + up[2]
-                    if abs(den) < 1e-9:
-                        continue
-                    z = nd / den
-                    ddx = rx * z - pts[i, 0]
-                    ddy = ry * z - pts[i, 1]
-                    ddz = z - z0
-                    if z <= 0 or ddx * ddx + ddy * ddy + ddz * ddz > plane_r2:
-                        continue
-                if z < zbuf[y, x]:
-                    zbuf[y, x] = z
-                    lbuf[y, x] = lab[i]
-
-
-@nb.njit(cache=True)
-def _fill_holes(depth, sem, min_nb):
-    """One pass: an empty pixel with at least ``min_nb`` filled 8-neighbours takes the depth and
-    label of the neighbour of median depth."""
-    h, w = depth.shape
-    out_d = depth.copy()
-    out_s = sem.copy()
-    ds = np.empty(8)
-    ls = np.empty(8, np.uint8)
-    for y in range(h):
-        for x in range(w):
-            if depth[y, x] > 0:
-                continue
-            n = 0
-            for dy in range(-1, 2):
-                for dx in range(-1, 2):
-                    yy, xx = y + dy, x + dx
-                    if (dy or dx) and 0 <= yy < h and 0 <= xx < w and depth[yy, xx] > 0:
-                        ds[n] = depth[yy, xx]
-                        ls[n] = sem[yy, xx]
-                        n += 1
-            if n >= min_nb:
-                order = np.argsort(ds[:n])
-                m = order[n // 2]
-                out_d[y, x] = ds[m]
-                out_s[y, x] = ls[m]
-    return out_d, out_s
-
-
-@nb.njit(cache=True)
-def _close_runs(depth, sem, max_gap, out_d, out_s):
-    """Along each row of ``depth``: fill runs of empty pixels of at most ``max_gap`` between two
-    filled pixels, inverse depth interpolated, each half taking the label of its end."""
-    h, w = depth.shape
-    for y in range(h):
-        last = -1
-        for x in range(w):
-            if depth[y, x] <= 0:
-                continue
-            if last >= 0 and 1 < x - last <= max_gap + 1:
-                a, b = 1.0 / depth[y, last], 1.0 / depth[y, x]
-                for xx in range(last + 1, x):
-                    t = (xx - last) / (x - last)
-                    out_d[y, xx] = 1.0 / ((1 - t) * a + t * b)
-                    out_s[y, xx] = sem[y, last] if t < 0.5 else sem[y, x]
-            last = x
-
-
-def close_gaps(depth: np.ndarray, sem: np.ndarray, max_gap: int = 16):
-    """Depth and labels with the gaps between LiDAR rings closed (columns first, then rows): the
-    dense map a foundation model would predict, used as the input of the simulated model."""
-    d = np.ascontiguousarray(depth.T, dtype=np.float64)
-    sm = np.ascontiguousarray(sem.T)
-    od, osm = d.copy(), sm.copy()
-    _close_runs(d, sm, max_gap, od, osm)
-    d, sm = np.ascontiguousarray(od.T), np.ascontiguousarray(osm.T)
-    od, osm = d.copy(), sm.copy()
-    _close_runs(d, sm, max_gap, od, osm)
-    return od.astype(np.float32), osm
-
-
-def noisy_maps(depth: np.ndarray, sem: np.ndarray, fm, rng):
+def noisy_maps(depth: np.ndarray, sem: np.ndarray, fm: FMConfig,
+               rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(depth, conf, sem)`` of the simulated foundation model on a LiDAR render: the model runs on
     the gap-closed map (so that ring gaps are not depth jumps to the sky), then the pixels the
     render left empty are empty again (depth 0, label 255), as in the clean map."""
@@ -343,44 +242,7 @@ def noisy_maps(depth: np.ndarray, sem: np.ndarray, fm, rng):
     return d, conf, s
 
 
-def render_points(points_cam: np.ndarray, labels: np.ndarray, cam2img: np.ndarray, hw, splat_radius: float = 0.15,
-                  up=None, ground_radius: float = 0.2, max_radius_px: int = 8, hole_passes: int = 2):
-    """``(depth (H, W) float32, semantics (H, W) uint8)`` of camera-frame points (see module doc).
-
-    ``up``: the world's up direction in the camera frame; ground-class points (driveable surface,
-    other flat, sidewalk, terrain) are then horizontal discs (per-pixel plane depth), others
-    fronto-parallel discs; a ground disc covers ``ground_radius`` metres around its point.
-    """
-    h, w = int(hw[0]), int(hw[1])
-    k = np.asarray(cam2img, np.float64)
-    ok = points_cam[:, 2] > 0.3
-    p, lab = np.ascontiguousarray(points_cam[ok]), labels[ok]
-    z = p[:, 2]
-    uv = p @ k.T
-    u, v = uv[:, 0] / z, uv[:, 1] / z
-    margin = max_radius_px * 2 + 1
-    ok = (u > -margin) & (u < w + margin) & (v > -margin) & (v < h + margin)
-    u, v, p, z, lab = u[ok], v[ok], np.ascontiguousarray(p[ok]), z[ok], lab[ok]
-    planar = np.isin(lab, GROUND_IDS) if up is not None else np.zeros(len(lab), bool)
-    up = np.zeros(3) if up is None else np.asarray(up, np.float64)
-    f = float(k[0, 0])
-    r1 = np.clip(np.round(f * splat_radius / z), 0, max_radius_px).astype(np.int64)
-    r2 = np.clip(np.round(2 * f * splat_radius / z), 1, 2 * max_radius_px).astype(np.int64)
-    args = (planar, up, float(ground_radius) ** 2, k[0, 0], k[1, 1], k[0, 2], k[1, 2])
-    zocc = np.full((h, w), np.inf)
-    _splat(u, v, p, lab, r2, *args, zocc, np.zeros((h, w), np.uint8))
-    zbuf = np.full((h, w), np.inf)
-    lbuf = np.full((h, w), IGNORE, np.uint8)
-    _splat(u, v, p, lab, r1, *args, zbuf, lbuf)
-    hidden = zbuf > zocc * HIDDEN_REL + HIDDEN_ABS
-    depth = np.where(np.isfinite(zbuf) & ~hidden, zbuf, 0.0)
-    sem = np.where(depth > 0, lbuf, IGNORE).astype(np.uint8)
-    for _ in range(hole_passes):
-        depth, sem = _fill_holes(depth, sem, 5)
-    return depth.astype(np.float32), sem
-
-
-def voxel_labels(points_ego: np.ndarray, labels: np.ndarray, grid=OCC3D_GRID) -> np.ndarray:
+def voxel_labels(points_ego: np.ndarray, labels: np.ndarray, grid: VoxelGrid = OCC3D_GRID) -> np.ndarray:
     """``grid.shape uint8`` majority label of the points in each voxel (ties: lower id), 17 elsewhere."""
     idx, inside = grid.points_to_indices(points_ego)
     idx, lab = idx[inside], labels[inside].astype(np.int64)
@@ -404,12 +266,12 @@ def _fm_json(fm):
     return json.loads(json.dumps(dataclasses.asdict(fm), default=list))
 
 
-def case_hash(map_hw=(225, 400), splat_radius=0.15, profiles=None) -> str:
+def case_hash(map_hw: tuple = (225, 400), splat_radius: float = 0.15, profiles: dict | None = None) -> str:
     return hashlib.sha1(json.dumps(_params(map_hw, splat_radius, profiles or {}), sort_keys=True)
                         .encode()).hexdigest()[:10]
 
 
-def build_lidar_case(out_dir: str, realdata: str | None = None, map_hw=(225, 400), splat_radius: float = 0.15,
+def build_lidar_case(out_dir: str, realdata: str | None = None, map_hw: tuple = (225, 400), splat_radius: float = 0.15,
                      profiles: dict | None = None, seed: int = 0, frames: int | None = None) -> dict:
     """Write (or reuse) the real-geometry root; returns ``dict(root, info_file, gt_root, maps)``,
     ``maps[name] = (depth_root, semantic_root)`` for ``'gt'`` and each profile.

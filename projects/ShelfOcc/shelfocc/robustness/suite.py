@@ -29,8 +29,17 @@ import os
 import subprocess
 import sys
 import time
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from shelfocc.labelgen.config import EngineConfig
+
+#: ``label_fn(data_root, info_file, depth_root, semantic_root, out_dir, cfg, progress=False)`` ->
+#: ``{'finished': [...], 'skipped': [...], 'failed': {...}}``: the package's ``run_labels``
+LabelFn = Callable[..., dict]
 
 logger = logging.getLogger(__name__)
 
@@ -40,11 +49,11 @@ DEFAULT_MAP_HW = (225, 400)
 REAL_PROFILES = ('clean', 'default')
 
 
-def _hash(obj) -> str:
+def _hash(obj: object) -> str:
     return hashlib.sha1(json.dumps(obj, sort_keys=True, default=list).encode()).hexdigest()[:10]
 
 
-def _jsonable(obj):
+def _jsonable(obj: object) -> object:
     return json.loads(json.dumps(obj, default=list))
 
 
@@ -71,8 +80,8 @@ class Case:
 
 # ---------------------------------------------------------------- inputs
 
-def synthetic_sequence(work_dir: str, layout: str, frames: int = DEFAULT_FRAMES, map_hw=DEFAULT_MAP_HW,
-                       progress: bool = False):
+def synthetic_sequence(work_dir: str, layout: str, frames: int = DEFAULT_FRAMES, map_hw: tuple = DEFAULT_MAP_HW,
+                       progress: bool = False) -> tuple:
     """``(root, SyntheticConfig)`` of a layout's sequence (perfect caches and GT), generated once."""
     from shelfocc.synthetic.generator import GENERATOR_VERSION, generate
     from shelfocc.synthetic.profiles import layout_config
@@ -84,7 +93,7 @@ def synthetic_sequence(work_dir: str, layout: str, frames: int = DEFAULT_FRAMES,
     return root, cfg
 
 
-def profile_caches(root: str, seed: int, profile: str):
+def profile_caches(root: str, seed: int, profile: str) -> tuple[str, str]:
     """``(depth_root, semantic_root)`` of a sequence's caches under a profile, simulated once."""
     from shelfocc.fileio import write_json
     from shelfocc.synthetic.generator import resimulate_fm
@@ -99,7 +108,9 @@ def profile_caches(root: str, seed: int, profile: str):
     return depth, sem
 
 
-def synthetic_cases(work_dir, layouts, profiles, frames=DEFAULT_FRAMES, map_hw=DEFAULT_MAP_HW, log=print):
+def synthetic_cases(work_dir: str, layouts: Sequence[str], profiles: Sequence[str], frames: int = DEFAULT_FRAMES,
+                    map_hw: tuple = DEFAULT_MAP_HW, log: Callable = print) -> list:
+    """A :class:`Case` per layout x profile (sequences and caches made where missing)."""
     from shelfocc.synthetic.generator import INFO_STEM
     cases = []
     for layout in layouts:
@@ -113,7 +124,8 @@ def synthetic_cases(work_dir, layouts, profiles, frames=DEFAULT_FRAMES, map_hw=D
     return cases
 
 
-def real_cases(work_dir, profiles=REAL_PROFILES, realdata=None, map_hw=DEFAULT_MAP_HW, log=print):
+def real_cases(work_dir: str, profiles: Sequence[str] = REAL_PROFILES, realdata: str | None = None,
+               map_hw: tuple = DEFAULT_MAP_HW, log: Callable = print) -> list:
     """The real-geometry cases, or ``[]`` when ``../shared/realdata`` is absent."""
     from shelfocc.robustness import lidar_case
     from shelfocc.synthetic.profiles import fm_profile
@@ -135,7 +147,7 @@ def real_cases(work_dir, profiles=REAL_PROFILES, realdata=None, map_hw=DEFAULT_M
 
 # ---------------------------------------------------------------- engine
 
-def engine_config(variant: str, base_overrides: dict | None = None, config_file: str | None = None):
+def engine_config(variant: str, base_overrides: dict | None = None, config_file: str | None = None) -> EngineConfig:
     """The engine config of a variant: the base (file + overrides) with the variant's overrides."""
     from shelfocc.labelgen.ablations import VARIANTS
     from shelfocc.labelgen.config import build_config
@@ -144,21 +156,20 @@ def engine_config(variant: str, base_overrides: dict | None = None, config_file:
     return build_config(config_file, merge(base_overrides or {}, VARIANTS[variant][1]))
 
 
-def _config_hash(cfg) -> str:
+def _config_hash(cfg: EngineConfig) -> str:
     return hashlib.sha1(json.dumps(cfg.to_dict(), sort_keys=True, default=list).encode()).hexdigest()[:12]
 
 
-def run_engine(case: Case, cfg, out_dir: str) -> dict:
+def run_engine(case: Case, cfg: EngineConfig, out_dir: str, label_fn: LabelFn | None = None) -> dict:
     """Label a case with ``cfg`` into ``out_dir`` (finished scenes of the same config are kept).
 
-    Uses the public ``run_labels`` (:mod:`shelfocc.runs`, formerly :mod:`shelfocc.labelgen.runner`),
-    or the CLI ``tools/create_shelfocc_labels.py`` where neither is importable. Returns
-    ``{'seconds', 'cached'}``.
+    Through ``label_fn`` (the package's ``run_labels``, handed in by the caller: this unit does not
+    import the orchestration layer), or the CLI ``tools/create_shelfocc_labels.py`` without one.
+    Returns ``{'seconds', 'cached'}``.
     """
     t0 = time.perf_counter()
-    run_labels = _run_labels_function()
-    if run_labels is not None:
-        s = run_labels(case.data_root, case.info_file, case.depth_root, case.semantic_root, out_dir, cfg,
+    if label_fn is not None:
+        s = label_fn(case.data_root, case.info_file, case.depth_root, case.semantic_root, out_dir, cfg,
                        progress=False)
         if s['failed']:
             raise RuntimeError(f'{case.name}: label engine failed: {s["failed"]}')
@@ -175,24 +186,14 @@ def run_engine(case: Case, cfg, out_dir: str) -> dict:
     return dict(seconds=time.perf_counter() - t0, cached=False)
 
 
-def _run_labels_function():
-    import importlib
-    for mod in ('shelfocc.runs', 'shelfocc.labelgen.runner'):
-        try:
-            return importlib.import_module(mod).run_labels
-        except (ImportError, AttributeError):
-            continue
-    return None
-
-
-def _portable(path):
+def _portable(path: str | None) -> str | None:
     if path is None:
         return None
     rel = os.path.relpath(os.path.abspath(path), _repo())
     return os.path.basename(path) if rel.startswith('..') else rel
 
 
-def _repo():
+def _repo() -> str:
     here = os.path.dirname(os.path.abspath(__file__))
     return os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(here))))
 
@@ -232,10 +233,15 @@ def score_labels(labels_dir: str, gt_root: str) -> dict:
 
 # ---------------------------------------------------------------- the suite
 
-def run_suite(work_dir: str, profiles, layouts, variants, frames: int = DEFAULT_FRAMES, map_hw=DEFAULT_MAP_HW,
-              real: bool = True, real_profiles=REAL_PROFILES, realdata: str | None = None,
-              config_file: str | None = None, base_overrides: dict | None = None, log=print) -> dict:
-    """Run every variant on every case; returns the JSON-ready results (see :func:`format_tables`)."""
+def run_suite(work_dir: str, profiles: Sequence[str], layouts: Sequence[str], variants: Sequence[str],
+              frames: int = DEFAULT_FRAMES, map_hw: tuple = DEFAULT_MAP_HW, real: bool = True,
+              real_profiles: Sequence[str] = REAL_PROFILES, realdata: str | None = None,
+              config_file: str | None = None, base_overrides: dict | None = None, label_fn: LabelFn | None = None,
+              log: Callable = print) -> dict:
+    """Run every variant on every case; returns the JSON-ready results (see :func:`format_tables`).
+
+    ``label_fn``: the package's ``run_labels`` (see :func:`run_engine`); the CLI without one.
+    """
     from shelfocc.labelgen.ablations import VARIANTS
     from shelfocc.synthetic.profiles import (
         FM_PROFILES,
@@ -267,7 +273,7 @@ def run_suite(work_dir: str, profiles, layouts, variants, frames: int = DEFAULT_
             chash = _config_hash(cfg)
             dst = os.path.join(work_dir, 'labels', case.name.replace('/', '__') + '-' + _hash(
                 [case.data_root, case.depth_root]), f'{v}-{chash}')
-            run = run_engine(case, cfg, dst)
+            run = run_engine(case, cfg, dst, label_fn)
             r = score_labels(dst, case.gt_root)
             r.update(seconds=round(run['seconds'], 2), cached=run['cached'], config_hash=chash)
             rows[v] = r
@@ -321,15 +327,15 @@ def summarize(cases: dict) -> dict:
     return dict(per_case=per_case, synthetic_means=means)
 
 
-def _num(v):
+def _num(v: float | None) -> float:
     return float('nan') if v is None else float(v)
 
 
-def _diff(a, b):
+def _diff(a: float | None, b: float | None) -> float | None:
     return None if a is None or b is None else float(a) - float(b)
 
 
-def _pct(v) -> str:
+def _pct(v: float | None) -> str:
     return '  n/a' if v is None or v != v else f'{100 * v:5.1f}'
 
 

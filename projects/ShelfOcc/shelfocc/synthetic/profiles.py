@@ -134,7 +134,7 @@ def validate_fm(cfg: FMConfig, where: str = 'fm') -> FMConfig:
     return cfg
 
 
-def _pair(cfg, name, where):
+def _pair(cfg: FMConfig, name: str, where: str) -> tuple:
     v = getattr(cfg, name)
     try:
         lo, hi = (float(x) for x in v)
@@ -152,7 +152,7 @@ def fm_profile(name: str) -> FMConfig:
     return validate_fm(fm_from_dict(base, where=f'FM profile {name!r}'), where=f'FM profile {name!r}')
 
 
-def layout_config(name: str, **overrides) -> SyntheticConfig:
+def layout_config(name: str, **overrides: object) -> SyntheticConfig:
     """The :class:`SyntheticConfig` of a named layout with ``overrides`` (None values skipped)."""
     if name not in LAYOUTS:
         raise KeyError(f'unknown layout {name!r}; known: {list(LAYOUTS)}')
@@ -161,7 +161,7 @@ def layout_config(name: str, **overrides) -> SyntheticConfig:
     return SyntheticConfig(**d)
 
 
-def validate_all():
+def validate_all() -> None:
     """Validate every profile and layout (raises on the first bad one)."""
     for name in FM_PROFILES:
         fm_profile(name)
