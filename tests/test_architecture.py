@@ -83,7 +83,7 @@ KNOWN_LAYER_VIOLATIONS = {
     ('synthetic/fm_ablation.py', 'shelfocc.labelgen.config'):
         'the FM-corruption ablation runs the engine and scores it (lazily); it belongs above '
         'synthetic (labelgen, runs or a tool)',
-    ('synthetic/fm_ablation.py', 'shelfocc.labelgen.runner'): 'as above',
+    ('synthetic/fm_ablation.py', 'shelfocc.runs'): 'as above',
     ('synthetic/fm_ablation.py', 'shelfocc.scoring'): 'as above',
 }
 

@@ -13,7 +13,7 @@ import sys
 
 from shelfocc.fileio import InputError
 from shelfocc.labelgen.config import build_config, parse_cfg_options
-from shelfocc.labelgen.runner import run_labels
+from shelfocc.runs import run_labels
 
 
 def parse_args(argv=None):

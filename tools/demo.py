@@ -39,7 +39,7 @@ def main(argv=None):
     from shelfocc.fileio import load_labels, write_bytes, write_json
     from shelfocc.labelgen.ablations import VARIANTS, dynamic_in_free_share
     from shelfocc.labelgen.config import build_config
-    from shelfocc.labelgen.runner import label_path, run_labels
+    from shelfocc.runs import label_file, run_labels
     from shelfocc.vis.runner import visualize_label_dirs
 
     out = os.path.abspath(args.out_dir)
@@ -72,7 +72,7 @@ def main(argv=None):
         n_free = n_dyn = 0
         for key, gt_path in find_label_files(gt_root).items():
             scene, token = key
-            pred = load_labels(label_path(dst, scene, token))['semantics']
+            pred = load_labels(label_file(dst, scene, token))['semantics']
             a, b = dynamic_in_free_share(pred, load_labels(gt_path)['semantics'])
             n_free, n_dyn = n_free + a, n_dyn + b
         res['dynamic_in_free'] = n_free / n_dyn if n_dyn else float('nan')

@@ -6,9 +6,10 @@
         --depth-model mapanything --depth-checkpoint facebook/map-anything \\
         [--scenes scene-0916 ...] [--launcher ray --num-workers 8 [--ray-address auto]]
 
-Each stage is cached and skipped when complete; per-scene status in <work-dir>/status/<scene>.json;
-labels in <work-dir>/labels/gts/<scene>/<token>/labels.npz. Pass --semantic-root/--depth-root to
-use existing caches (a complete cache is not recomputed).
+Each stage is cached and skipped when complete; one status record per scene in
+<work-dir>/status/<scene>.json; labels in <work-dir>/labels/gts/<scene>/<token>/labels.npz, with
+labels/shelfocc_infos.pkl and labels/meta.json written once at the end. Pass
+--semantic-root/--depth-root to use existing caches (a complete cache is not recomputed).
 """
 import argparse
 import json
@@ -44,6 +45,7 @@ def parse_args(argv=None):
     p.add_argument('--overwrite', action='store_true')
     p.add_argument('--max-retries', type=int, default=1)
     p.add_argument('--launcher', choices=['local', 'ray'], default='local')
+    p.add_argument('--workers', type=int, default=1, help='local launcher: scenes in parallel processes')
     p.add_argument('--ray-address', default=None, help='existing cluster (auto) or none for a local Ray')
     p.add_argument('--num-workers', type=int, default=2, help='Ray actors')
     p.add_argument('--gpus-per-worker', type=float, default=None, help='default: 1 when the cluster has GPUs')
@@ -75,8 +77,8 @@ def main(argv=None):
     try:
         cfg = build_cfg(args)
         logging.getLogger('shelfocc').info('pipeline config:\n%s', json.dumps(cfg.to_dict(), indent=1, default=str))
-        kw = {} if args.launcher == 'local' else dict(address=args.ray_address, num_workers=args.num_workers,
-                                                      gpus_per_worker=args.gpus_per_worker)
+        kw = dict(workers=args.workers) if args.launcher == 'local' else dict(
+            address=args.ray_address, num_workers=args.num_workers, gpus_per_worker=args.gpus_per_worker)
         summary = run_pipeline(cfg, args.scenes, launcher=args.launcher, **kw)
     except (InputError, ImportError, ValueError) as e:
         print(f'error: {e}', file=sys.stderr)

@@ -10,7 +10,7 @@ from shelfocc.core.grid import OCC3D_GRID
 from shelfocc.fileio import load_labels
 from shelfocc.labelgen.ablations import VARIANTS
 from shelfocc.labelgen.config import build_config
-from shelfocc.labelgen.runner import label_path, run_labels
+from shelfocc.runs import label_file, run_labels
 
 from . import toy_scene as ts
 
@@ -24,7 +24,7 @@ def _run(tmp_path, name, overrides=None, **scene_kw):
     summary = run_labels(str(root), info, str(root / 'depth'), str(root / 'sem'), out,
                          build_config(None, overrides or {}), progress=False)
     assert not summary['failed'], summary['failed']
-    return [load_labels(label_path(out, 'toy', f'toy-{f:03d}')) for f in range(3)]
+    return [load_labels(label_file(out, 'toy', f'toy-{f:03d}')) for f in range(3)]
 
 
 def _truth(frame, with_car=False):

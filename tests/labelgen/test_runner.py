@@ -4,9 +4,10 @@ import os
 
 import pytest
 
-import shelfocc.labelgen.runner as runner
+import shelfocc.runs.labels as label_step
 from shelfocc.fileio import atomic_path
 from shelfocc.labelgen.config import build_config
+from shelfocc.runs import label_file, run_labels
 
 from . import toy_scene as ts
 
@@ -16,7 +17,7 @@ def test_interrupted_run_resumes(tmp_path, monkeypatch):
     out = str(tmp_path / 'out')
     args = (str(tmp_path / 'in'), info, str(tmp_path / 'in' / 'depth'), str(tmp_path / 'in' / 'sem'), out,
             build_config())
-    real = runner.save_labels
+    real = label_step.save_labels      # the one label-one-scene step writes through it
     calls = []
 
     def dying_save(path, **labels):
@@ -27,16 +28,16 @@ def test_interrupted_run_resumes(tmp_path, monkeypatch):
                 raise KeyboardInterrupt
         real(path, **labels)
 
-    monkeypatch.setattr(runner, 'save_labels', dying_save)
+    monkeypatch.setattr(label_step, 'save_labels', dying_save)
     with pytest.raises(KeyboardInterrupt):
-        runner.run_labels(*args, progress=False)
+        run_labels(*args, progress=False)
     st = json.load(open(os.path.join(out, 'status', 'toy.json')))
     assert st['state'] == 'running'
-    assert os.path.isfile(runner.label_path(out, 'toy', 'toy-000'))
-    assert not os.path.exists(runner.label_path(out, 'toy', 'toy-001'))
+    assert os.path.isfile(label_file(out, 'toy', 'toy-000'))
+    assert not os.path.exists(label_file(out, 'toy', 'toy-001'))
     assert not [f for _, _, fs in os.walk(out) for f in fs if f.endswith('.tmp')]
-    monkeypatch.setattr(runner, 'save_labels', real)
-    summary = runner.run_labels(*args, progress=False)
+    monkeypatch.setattr(label_step, 'save_labels', real)
+    summary = run_labels(*args, progress=False)
     assert summary['finished'] == ['toy']
-    assert all(os.path.isfile(runner.label_path(out, 'toy', f'toy-{i:03d}')) for i in range(3))
-    assert runner.run_labels(*args, progress=False)['skipped'] == ['toy']
+    assert all(os.path.isfile(label_file(out, 'toy', f'toy-{i:03d}')) for i in range(3))
+    assert run_labels(*args, progress=False)['skipped'] == ['toy']

@@ -11,7 +11,7 @@ import pytest
 
 from shelfocc.labelgen.ablations import VARIANTS
 from shelfocc.labelgen.config import build_config
-from shelfocc.labelgen.runner import run_labels
+from shelfocc.runs import run_labels
 from shelfocc.scoring import evaluate_label_dirs
 from shelfocc.synthetic import generate, load_config
 

@@ -16,7 +16,7 @@ from shelfocc.fileio import load_depth, load_labels, load_semantics
 from shelfocc.runs import PipelineConfig, read_status, run_pipeline
 from tests._deps import require
 
-from .conftest import REPO
+from .conftest import REPO, failing
 
 INFO = 'infos/shelfocc_synthetic_infos.pkl'
 
@@ -98,9 +98,9 @@ def test_sim_caches_match_engine_alone(synth_root, tmp_path):
 
 
 def test_failure_leaves_no_partial_output_and_resumes(synth_root, tiny_models, small_vocab, tmp_path):
-    cfg = _tiny_cfg(synth_root, tiny_models, small_vocab, tmp_path / 'run', max_retries=0,
-                    inject_failures={'synth-0000': 1})
-    summary = run_pipeline(cfg, scenes=['synth-0000'])
+    cfg = _tiny_cfg(synth_root, tiny_models, small_vocab, tmp_path / 'run', max_retries=0)
+    stages = failing('depth', {'synth-0000': 1})          # the depth stage fails on attempt 1
+    summary = run_pipeline(cfg, scenes=['synth-0000'], stage_funcs=stages)
     assert 'injected failure' in summary['failed']['synth-0000'] and not summary['finished']
     st = read_status(cfg.work_dir, 'synth-0000')
     assert st['state'] == 'failed' and st['stages']['depth']['state'] == 'failed'
@@ -111,7 +111,7 @@ def test_failure_leaves_no_partial_output_and_resumes(synth_root, tiny_models, s
     assert not os.path.isdir(os.path.join(cfg.label_dir, 'gts', 'synth-0000'))
     assert not glob.glob(os.path.join(cfg.depth_root, '**', '*.npz'), recursive=True)
     # the next run (attempt 2 > 1 injected failure) resumes: semantics skipped, the rest done
-    summary = run_pipeline(cfg, scenes=['synth-0000'])
+    summary = run_pipeline(cfg, scenes=['synth-0000'], stage_funcs=stages)
     assert summary['finished'] == ['synth-0000']
     st = read_status(cfg.work_dir, 'synth-0000')
     assert st['attempt'] == 2 and st['stages']['semantics']['state'] == 'skipped'
@@ -122,8 +122,8 @@ def test_local_retry(synth_root, tmp_path):
     sem, dep = os.path.join(synth_root, 'semantics', 'sim'), os.path.join(synth_root, 'depth', 'sim')
     cfg = PipelineConfig(data_root=synth_root, info_file=os.path.join(synth_root, INFO), work_dir=str(tmp_path),
                          semantic_root=sem, depth_root=dep, stages=('depth', 'labels'), max_retries=1,
-                         inject_failures={'synth-0001': 1}, progress=False)
-    summary = run_pipeline(cfg, scenes=['synth-0001'])
+                         progress=False)
+    summary = run_pipeline(cfg, scenes=['synth-0001'], stage_funcs=failing('depth', {'synth-0001': 1}))
     assert summary == {'finished': ['synth-0001'], 'failed': {}}
     assert read_status(str(tmp_path), 'synth-0001')['attempt'] == 2
 
@@ -150,9 +150,10 @@ def test_ray_two_workers_retry(synth_root, tmp_path):
     # synth-0000's worker process dies on the first attempt (as on a node failure): the actor is
     # replaced and the scene retried
     cfg = PipelineConfig(data_root=synth_root, info_file=os.path.join(synth_root, INFO),
-                         work_dir=str(tmp_path / 'ray'), semantic_root=sem, depth_root=dep,
-                         inject_failures={'synth-0000': 1}, inject_kind='exit', max_retries=1, progress=False)
-    summary = run_pipeline(cfg, launcher='ray', num_workers=2)
+                         work_dir=str(tmp_path / 'ray'), semantic_root=sem, depth_root=dep, max_retries=1,
+                         progress=False)
+    summary = run_pipeline(cfg, launcher='ray', num_workers=2,
+                           stage_funcs=failing('depth', {'synth-0000': 1}, kind='exit'))
     assert sorted(summary['finished']) == ['synth-0000', 'synth-0001'] and summary['failed'] == {}
     st = read_status(cfg.work_dir, 'synth-0000')
     assert st['attempt'] == 2 and st['state'] == 'finished'

@@ -38,8 +38,14 @@ def image_records(infos: list, data_root: str = '', scenes=None, cameras=None, w
         img_prefix: folder of bare image file names (as the engine's ``inputs.img_prefix``).
     """
     from shelfocc.fileio.infos import group_scenes
+    return frame_records(group_scenes(infos, data_root, img_prefix, where=where, scenes=scenes), cameras)
+
+
+def frame_records(grouped, cameras=None) -> list:
+    """:class:`ImageRecord` of every camera of already parsed frames, ``{scene: [Frame, ...]}``
+    (:func:`shelfocc.fileio.infos.group_scenes`), in that order; ``cameras``: names to keep."""
     out = []
-    for scene, frames in group_scenes(infos, data_root, img_prefix, where=where, scenes=scenes).items():
+    for scene, frames in grouped.items():
         for frame in frames:
             for cam in frame.cameras:
                 if cameras is not None and cam.name not in cameras:

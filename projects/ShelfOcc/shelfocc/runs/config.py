@@ -5,6 +5,7 @@ import os
 from dataclasses import asdict, dataclass, field
 
 from shelfocc.foundation.grounded_sam import GroundedSAMConfig
+from shelfocc.labelgen.config import EngineConfig, build_config
 
 STAGES = ('semantics', 'depth', 'labels')
 
@@ -28,15 +29,13 @@ class PipelineConfig:
         map_size: ``(h, w)`` of both caches; None: ``map_scale`` times the image size.
         map_scale: cache size / image size.
         engine_config: label engine config file (None: engine defaults).
-        engine_overrides: dotted ``key=value`` overrides for the engine config.
+        engine_overrides: nested overrides for the engine config.
+        engine: a built :class:`~shelfocc.labelgen.config.EngineConfig`; when set it is used as it
+            is and ``engine_config`` / ``engine_overrides`` are ignored.
         device: ``auto``, ``cuda`` or ``cpu`` for the foundation models.
         overwrite: recompute finished stages.
-        max_retries: extra attempts for a failed scene.
+        max_retries: extra attempts for a failed scene (bad input data is never retried).
         progress: tqdm bars.
-        inject_failures: testing aid, ``{scene: n}``: the depth stage of that scene fails on its
-            first ``n`` attempts (exercises retries and the no-half-written-output guarantee).
-        inject_kind: how an injected failure fails: ``raise`` (an exception) or ``exit`` (the
-            worker process dies, as on a node failure; use with the Ray launcher only).
     """
 
     data_root: str
@@ -54,12 +53,11 @@ class PipelineConfig:
     map_scale: float = 0.5
     engine_config: str | None = None
     engine_overrides: dict = field(default_factory=dict)
+    engine: EngineConfig | None = None
     device: str = 'auto'
     overwrite: bool = False
     max_retries: int = 1
     progress: bool = True
-    inject_failures: dict = field(default_factory=dict)
-    inject_kind: str = 'raise'
 
     def __post_init__(self):
         self.semantic_root = self.semantic_root or os.path.join(self.work_dir, 'cache', 'semantics')
@@ -73,4 +71,12 @@ class PipelineConfig:
         self.semantics.device = self.device if self.semantics.device == 'auto' else self.semantics.device
 
     def to_dict(self) -> dict:
+        """The settings as nested dicts."""
         return asdict(self)
+
+
+def engine_config(cfg: PipelineConfig) -> EngineConfig:
+    """The validated label engine configuration of ``cfg``."""
+    if cfg.engine is not None:
+        return cfg.engine.validate()
+    return build_config(cfg.engine_config, dict(cfg.engine_overrides) or None)

@@ -1,21 +1,28 @@
-"""The three stages of one scene: semantic cache, depth cache, label engine.
+"""The stages of one scene (semantic cache, depth cache, labels) and :func:`run_scene`.
 
-Each stage is skipped when its outputs for the scene are complete (and ``overwrite`` is off);
-models are built once per :class:`Models` holder (one per process or Ray worker) and reused
-across scenes.
+A stage is a function ``stage(plan, scene, models) -> dict``: it does its work for one scene (or
+finds it complete and returns ``state: skipped``) and returns the entry of the scene's status
+record. :data:`STAGE_FUNCS` maps the names of :data:`~shelfocc.runs.config.STAGES` to them; a run
+can be given another mapping (tests wrap a stage to make it fail). Models are built lazily, once
+per :class:`Models` holder (one per process or Ray actor), and reused across scenes.
 """
 from __future__ import annotations
 
+import glob
 import logging
 import os
 import time
+import traceback
+from collections.abc import Callable, Mapping
+from typing import NamedTuple
 
-from shelfocc.foundation import build_depth_estimator, image_records, load_info_list
-from shelfocc.foundation.caches import (DEPTH_EXT, SEMANTIC_EXT, CacheConfig, missing, write_depth_cache,
-                                 write_semantic_cache)
-from shelfocc.foundation.grounded_sam import GroundedSAM
-from shelfocc.foundation.records import cache_path
+from shelfocc.fileio import InputError
+from shelfocc.fileio.paths import DEPTH_EXT, SEMANTIC_EXT
+from shelfocc.foundation.base import DepthEstimator, Segmenter
 from shelfocc.runs.config import PipelineConfig
+from shelfocc.runs.labels import label_scene
+from shelfocc.runs.plan import RunPlan, cache_files
+from shelfocc.runs.status import SceneStatus, status_path
 
 logger = logging.getLogger(__name__)
 
@@ -29,14 +36,18 @@ class Models:
         self._depth = None
 
     @property
-    def segmenter(self):
+    def segmenter(self) -> Segmenter:
+        """The GroundedSAM segmenter (built on first use)."""
         if self._segmenter is None:
+            from shelfocc.foundation.grounded_sam import GroundedSAM
             self._segmenter = GroundedSAM(self.cfg.semantics)
         return self._segmenter
 
     @property
-    def depth(self):
+    def depth(self) -> DepthEstimator:
+        """The depth estimator (built on first use)."""
         if self._depth is None:
+            from shelfocc.foundation import build_depth_estimator
             kw = {} if self.cfg.depth_window is None or self.cfg.depth_model != 'mapanything' \
                 else {'window': self.cfg.depth_window}
             self._depth = build_depth_estimator(self.cfg.depth_model, self.cfg.depth_checkpoint,
@@ -44,81 +55,115 @@ class Models:
         return self._depth
 
 
-def scene_records(cfg: PipelineConfig, scene: str) -> list:
-    infos = load_info_list(cfg.info_file)
-    return image_records(infos, cfg.data_root, scenes=[scene], where=cfg.info_file)
-
-
-def _cache_cfg(cfg: PipelineConfig, root: str) -> CacheConfig:
+def _cache_cfg(cfg: PipelineConfig, root: str):
+    from shelfocc.foundation.caches import CacheConfig
     return CacheConfig(data_root=cfg.data_root, out_root=root, map_size=cfg.map_size,
                        map_scale=cfg.map_scale, overwrite=cfg.overwrite, progress=cfg.progress)
 
 
-def semantics_stage(cfg: PipelineConfig, scene: str, models: Models, records=None) -> dict:
-    records = records if records is not None else scene_records(cfg, scene)
-    if not cfg.overwrite and not missing(records, cfg.semantic_root, SEMANTIC_EXT):
-        return dict(state='skipped', images=len(records))
-    counts = write_semantic_cache(records, models.segmenter, _cache_cfg(cfg, cfg.semantic_root))
+def semantics_stage(plan: RunPlan, scene: str, models: Models) -> dict:
+    """Write the scene's semantic cache (GroundedSAM)."""
+    if plan.skip(scene, 'semantics'):
+        return dict(state='skipped', images=sum(len(f.cameras) for f in plan.frames[scene]))
+    from shelfocc.foundation.caches import write_semantic_cache
+    counts = write_semantic_cache(plan.records(scene), models.segmenter, _cache_cfg(plan.cfg, plan.cfg.semantic_root))
     return dict(state='finished', **counts)
 
 
-def depth_stage(cfg: PipelineConfig, scene: str, models: Models, records=None, attempt: int = 1) -> dict:
-    records = records if records is not None else scene_records(cfg, scene)
-    if attempt <= int(cfg.inject_failures.get(scene, 0)):
-        if cfg.inject_kind == 'exit':
-            logger.error('scene %s: injected worker exit (attempt %d)', scene, attempt)
-            os._exit(17)
-        raise RuntimeError(f'scene {scene}: injected failure (attempt {attempt})')
-    if not cfg.overwrite and not missing(records, cfg.depth_root, DEPTH_EXT):
-        return dict(state='skipped', images=len(records))
-    counts = write_depth_cache(records, models.depth, _cache_cfg(cfg, cfg.depth_root))
+def depth_stage(plan: RunPlan, scene: str, models: Models) -> dict:
+    """Write the scene's depth cache."""
+    if plan.skip(scene, 'depth'):
+        return dict(state='skipped', images=sum(len(f.cameras) for f in plan.frames[scene]))
+    from shelfocc.foundation.caches import write_depth_cache
+    counts = write_depth_cache(plan.records(scene), models.depth, _cache_cfg(plan.cfg, plan.cfg.depth_root))
     return dict(state='finished', **counts)
 
 
-def engine_config(cfg: PipelineConfig):
-    from shelfocc.labelgen.config import build_config
-    return build_config(cfg.engine_config, dict(cfg.engine_overrides) or None)
+def labels_stage(plan: RunPlan, scene: str, models: Models = None) -> dict:
+    """Label the scene (:func:`~shelfocc.runs.labels.label_scene`); its ``frame_stats`` go to the
+    top of the status record (a skipped scene keeps those of the attempt that made its labels)."""
+    frames = plan.frames[scene]
+    if plan.skip(scene, 'labels'):
+        old = (plan.previous.get(scene) or {}).get('frame_stats') or {}
+        return dict(state='skipped', frames=len(frames), frame_stats=old)
+    cfg = plan.cfg
+    stats = label_scene(plan.engine, cfg.depth_root, cfg.semantic_root, cfg.label_dir, scene, frames)
+    return dict(state='finished', frames=len(frames), frame_stats=stats)
 
 
-def labels_stage(cfg: PipelineConfig, scene: str, models: Models = None, records=None) -> dict:
-    """Run the label engine on one scene (its own resumable runner: a finished scene is skipped)."""
-    from shelfocc.labelgen.runner import run_labels
-    summary = run_labels(cfg.data_root, cfg.info_file, cfg.depth_root, cfg.semantic_root, cfg.label_dir,
-                         engine_config(cfg), scenes=[scene], workers=1, overwrite=cfg.overwrite,
-                         progress=False)
-    if summary['failed']:
-        raise RuntimeError(f'scene {scene}: label engine failed: {summary["failed"][scene]}')
-    return dict(state='skipped' if scene in summary['skipped'] else 'finished')
+StageFn = Callable[[RunPlan, str, Models], dict]
+
+STAGE_FUNCS: dict = {'semantics': semantics_stage, 'depth': depth_stage, 'labels': labels_stage}
 
 
-STAGE_FUNCS = {'semantics': semantics_stage, 'depth': depth_stage, 'labels': labels_stage}
+class SceneOutcome(NamedTuple):
+    """What a worker reports of one scene (picklable: it crosses process boundaries)."""
+    scene: str
+    state: str                 #: finished | skipped (every stage was complete) | failed
+    error: str | None = None   #: '<stage>: <message>' when failed
+    retryable: bool = False    #: a failure a retry may mend (not bad input data)
 
 
-def run_stage(name: str, cfg: PipelineConfig, scene: str, models: Models, records, attempt: int) -> dict:
-    t0 = time.perf_counter()
-    if name == 'depth':
-        out = depth_stage(cfg, scene, models, records, attempt=attempt)
-    else:
-        out = STAGE_FUNCS[name](cfg, scene, models, records)
-    out['seconds'] = round(time.perf_counter() - t0, 2)
-    logger.info('scene %s: %s %s in %.1f s', scene, name, out['state'], out['seconds'])
-    return out
+def run_scene(plan: RunPlan, scene: str, models: Models, stage_funcs: Mapping[str, StageFn] | None = None
+              ) -> SceneOutcome:
+    """Run the stages of ``plan`` on one scene, recording each in its status record.
+
+    An exception of a stage is recorded (``state: failed``, error and traceback, in the stage entry
+    and at the top of the record) and returned as a failed :class:`SceneOutcome`; stages after it
+    do not run. ``KeyboardInterrupt`` and ``SystemExit`` pass through (the record stays
+    ``running``, as after a killed worker).
+    """
+    funcs = STAGE_FUNCS if stage_funcs is None else stage_funcs
+    status = SceneStatus(plan.cfg.work_dir, scene, plan.config_hash, frames=len(plan.frames[scene]))
+    stage = None
+    try:
+        remove_stale_temporaries(plan, scene)
+        for stage in plan.cfg.stages:
+            status.stage(stage, 'running')
+            t0 = time.perf_counter()
+            entry = dict(funcs[stage](plan, scene, models))
+            entry['seconds'] = round(time.perf_counter() - t0, 2)
+            frame_stats = entry.pop('frame_stats', None)
+            if frame_stats is not None:
+                status.data['frame_stats'] = frame_stats
+            status.stage(stage, **entry)
+            logger.info('scene %s: %s %s in %.1f s', scene, stage, entry['state'], entry['seconds'])
+    except Exception as e:  # recorded; the launcher retries or goes on with the next scene
+        tb = traceback.format_exc()
+        error = f'{stage or "setup"}: {e}'
+        if stage is not None:
+            status.stage(stage, 'failed', error=str(e), traceback=tb)
+        status.finish('failed', error=error, traceback=tb)
+        logger.warning('scene %s attempt %d failed: %s', scene, status.attempt, error)
+        return SceneOutcome(scene, 'failed', error, retryable=not isinstance(e, (InputError, FileNotFoundError)))
+    status.finish('finished')
+    skipped = all(e['state'] == 'skipped' for e in status.data['stages'].values())
+    return SceneOutcome(scene, 'skipped' if skipped else 'finished')
 
 
-def remove_stale_temporaries(cfg: PipelineConfig, scene: str, records) -> int:
+def _temporaries(path: str) -> str:
+    """Glob pattern of the temporaries of ``path`` (:func:`shelfocc.fileio.atomic_path` names)."""
+    folder, name = os.path.split(path)
+    return os.path.join(glob.escape(folder), f'.{glob.escape(name)}.*.tmp')
+
+
+def remove_stale_temporaries(plan: RunPlan, scene: str) -> int:
     """Delete temporary files a killed attempt of ``scene`` left beside its outputs.
 
-    ``shelfocc.fileio`` writes ``.<name>.<random>.tmp`` and renames it; only a process killed between the
-    two leaves one. A scene runs on one worker at a time, so its own temporaries are safe to remove.
+    ``shelfocc.fileio`` writes ``.<name>.<random>.tmp`` and renames it; only a process killed between
+    the two leaves one. A scene runs on one worker at a time, so its own temporaries are safe to remove;
+    only the outputs of the run's stages are looked at (a cache that is only read may be in the
+    middle of being written by someone else).
     """
-    import glob
+    cfg, frames = plan.cfg, plan.frames[scene]
+    outputs = [status_path(cfg.work_dir, scene)]
+    for stage, root, ext in (('semantics', cfg.semantic_root, SEMANTIC_EXT), ('depth', cfg.depth_root, DEPTH_EXT)):
+        if stage in cfg.stages:
+            outputs += cache_files(frames, root, ext)
+    pats = [_temporaries(path) for path in outputs]
+    if 'labels' in cfg.stages:
+        pats.append(os.path.join(glob.escape(plan.label_root), glob.escape(scene), '*', '.*.tmp'))
     n = 0
-    pats = []
-    for root, ext in ((cfg.semantic_root, SEMANTIC_EXT), (cfg.depth_root, DEPTH_EXT)):
-        for r in records:
-            path = cache_path(root, r.rel, ext)
-            pats.append(os.path.join(os.path.dirname(path), f'.{os.path.basename(path)}.*.tmp'))
-    pats.append(os.path.join(cfg.label_dir, 'gts', glob.escape(scene), '*', '.*.tmp'))
     for pat in pats:
         for p in glob.glob(pat):
             os.remove(p)

@@ -1,53 +1,98 @@
-"""Per-scene status files of a pipeline run: ``<work_dir>/status/<scene>.json``.
+"""The one status record of a scene: ``<work_dir>/status/<scene>.json``.
 
-Content: ``{'scene', 'state': running|finished|failed, 'attempt', 'stages': {stage: {'state':
-finished|skipped|failed|running, 'seconds', 'counts', 'error', 'traceback'}}, 'host', 'updated'}``.
-Written atomically, so a reader never sees a half-written file.
+A run of the label tool alone uses its output folder as ``work_dir``. Layout::
+
+    scene          the scene name
+    state          running | finished | failed
+    attempt        1 on the first run of the scene, +1 on every later run or retry
+    config_hash    hash of the label engine configuration (see :func:`config_hash`)
+    frames         keyframes of the scene
+    stages         {stage: {state: running|finished|skipped|failed, seconds, counts..., error, traceback}}
+                   for the stages of this attempt (they run in the order of STAGES)
+    frame_stats    {token: per-frame statistics of the label engine} (kept when labels are skipped)
+    error          '<stage>: <message>' of a failed attempt
+    traceback      its Python traceback
+    host, pid      where the attempt ran
+    started, updated   ISO times
+
+Every save is atomic (:func:`shelfocc.fileio.write_json`), so a reader never sees a half-written
+record; a killed attempt leaves ``state: running``, which the next attempt replaces.
 """
 from __future__ import annotations
 
 import datetime
+import hashlib
 import json
 import os
 import socket
+from typing import Any
 
 from shelfocc.fileio import write_json
 
+STATUS_SUBDIR = 'status'
+
+
+def config_hash(cfg: Any) -> str:
+    """12-hex-digit hash of a label engine configuration (anything with ``to_dict()``)."""
+    return hashlib.sha1(json.dumps(cfg.to_dict(), sort_keys=True).encode()).hexdigest()[:12]
+
 
 def status_path(work_dir: str, scene: str) -> str:
-    return os.path.join(work_dir, 'status', f'{scene}.json')
+    """``<work_dir>/status/<scene>.json``."""
+    return os.path.join(work_dir, STATUS_SUBDIR, f'{scene}.json')
 
 
 def read_status(work_dir: str, scene: str) -> dict | None:
+    """The status record of ``scene``; None when there is none (or it cannot be read)."""
     path = status_path(work_dir, scene)
     if not os.path.isfile(path):
         return None
-    with open(path) as f:
-        return json.load(f)
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (OSError, ValueError):
+        return None
+
+
+def _now() -> str:
+    return datetime.datetime.now().isoformat(timespec='seconds')
 
 
 class SceneStatus:
-    """Mutable status of one scene, saved on every change."""
+    """The status record of one attempt at one scene, saved on every change.
 
-    def __init__(self, work_dir: str, scene: str):
+    Args:
+        work_dir: run folder (the record goes to :func:`status_path`).
+        scene: scene name.
+        config_hash: label engine configuration hash of the run.
+        frames: keyframes of the scene.
+    """
+
+    def __init__(self, work_dir: str, scene: str, config_hash: str, frames: int):
         self.work_dir = work_dir
         old = read_status(work_dir, scene) or {}
         self.data = dict(scene=scene, state='running', attempt=int(old.get('attempt', 0)) + 1,
-                         stages={}, host=socket.gethostname(), pid=os.getpid())
+                         config_hash=config_hash, frames=int(frames), stages={},
+                         frame_stats={}, host=socket.gethostname(), pid=os.getpid(),
+                         started=_now())
         self.save()
 
     @property
     def attempt(self) -> int:
+        """This attempt's number (1 for the first)."""
         return self.data['attempt']
 
-    def stage(self, name: str, state: str, **extra) -> None:
+    def stage(self, name: str, state: str, **extra: Any) -> None:
+        """Set the entry of stage ``name`` (replacing the previous one) and save."""
         self.data['stages'][name] = dict(state=state, **extra)
         self.save()
 
-    def finish(self, state: str, **extra) -> None:
+    def finish(self, state: str, **extra: Any) -> None:
+        """Set the scene's final ``state`` (``finished`` or ``failed``, with ``error``...) and save."""
         self.data.update(state=state, **extra)
         self.save()
 
     def save(self) -> None:
-        self.data['updated'] = datetime.datetime.now().isoformat(timespec='seconds')
+        """Write the record atomically."""
+        self.data['updated'] = _now()
         write_json(status_path(self.work_dir, self.data['scene']), self.data)

@@ -56,7 +56,7 @@ def fm_ablation(data_root: str, work_dir: str, variants=None, seed: int = 0, eng
     """
     from shelfocc.scoring import evaluate_label_dirs
     from shelfocc.labelgen.config import build_config
-    from shelfocc.labelgen.runner import run_labels
+    from shelfocc.runs import run_labels
     info = os.path.join(data_root, 'infos', f'{INFO_STEM}.pkl')
     names = list(VARIANTS) if variants is None else list(variants)
     bad = [n for n in names if n not in VARIANTS]

@@ -1,0 +1,97 @@
+"""The label engine's two writes: one scene's label files, and the label set's infos and meta.
+
+Output layout under the label folder (``label_dir``; the output folder of the label tool)::
+
+    gts/<scene_name>/<token>/labels.npz   Occ3D labels of each keyframe (:func:`label_scene`,
+                                          :func:`label_file`)
+    shelfocc_infos.pkl                    the input infos of finished scenes, occ_path -> gts/...
+    meta.json                             full config, input roots, package version, scenes
+                                          (both :func:`write_outputs`, once at the end of a run)
+"""
+from __future__ import annotations
+
+import datetime
+import logging
+import os
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING
+
+from shelfocc.fileio import save_labels, write_json, write_pickle
+from shelfocc.fileio.infos import Frame
+from shelfocc.fileio.paths import LABELS_SUBDIR, label_path, occ_rel_path
+from shelfocc.labelgen.config import EngineConfig
+from shelfocc.labelgen.labeler import SceneLabeler
+from shelfocc.version import __version__
+
+if TYPE_CHECKING:
+    from shelfocc.runs.plan import RunPlan
+
+logger = logging.getLogger(__name__)
+
+OUT_INFOS = 'shelfocc_infos.pkl'
+OUT_META = 'meta.json'
+
+
+def label_file(label_dir: str, scene: str, token: str) -> str:
+    """``<label_dir>/gts/<scene>/<token>/labels.npz``: a keyframe's labels in a label folder."""
+    return label_path(os.path.join(label_dir, LABELS_SUBDIR), scene, token)
+
+
+def label_scene(engine: EngineConfig, depth_root: str, semantic_root: str, label_dir: str, scene: str,
+                frames: Sequence[Frame]) -> dict:
+    """Label one scene with :class:`SceneLabeler` and write every keyframe's ``labels.npz``.
+
+    Args:
+        engine: validated label engine configuration.
+        depth_root, semantic_root: the cache roots.
+        label_dir: label folder; files go to ``<label_dir>/gts/<scene>/<token>/labels.npz``.
+        scene: scene name.
+        frames: the scene's parsed frames, in time order.
+
+    Returns:
+        ``{token: per-frame statistics}``. Raises on bad input (files written so far stay: each is
+        complete, and the scene's status says it is not).
+    """
+    labeler = SceneLabeler(engine, depth_root, semantic_root)
+    stats = {}
+    for frame, labels, frame_stats in labeler.label_scene(frames):
+        save_labels(label_file(label_dir, scene, frame.token), **labels)
+        stats[frame.token] = frame_stats
+    return stats
+
+
+def write_outputs(plan: RunPlan, finished: Iterable[str]) -> list:
+    """Write ``shelfocc_infos.pkl`` and ``meta.json`` over every scene whose labels are complete.
+
+    Args:
+        plan: the run's :class:`~shelfocc.runs.plan.RunPlan`.
+        finished: selected scenes whose labels this run finished or found complete; scenes of the
+            info file outside the run count when the plan found their labels complete.
+
+    Returns:
+        The scenes written, in info-file order.
+    """
+    cfg, chash = plan.cfg, plan.config_hash
+    finished = set(finished)
+    scenes = [s for s in plan.scene_names
+              if (s in finished if s in plan.frames else 'labels' in plan.complete.get(s, ()))]
+    keep = set(scenes)
+    data_list = []
+    for info in plan.infos:
+        if info.get('scene_name') in keep:
+            new = dict(info)
+            new['occ_path'] = occ_rel_path(info['scene_name'], info['token'])
+            data_list.append(new)
+    meta = dict(plan.metainfo)
+    meta['shelfocc'] = {'version': __version__, 'config_hash': chash, 'labels_root': LABELS_SUBDIR}
+    write_pickle(os.path.join(cfg.label_dir, OUT_INFOS), {'metainfo': meta, 'data_list': data_list})
+    write_json(os.path.join(cfg.label_dir, OUT_META), {
+        'generator': 'shelfocc', 'version': __version__, 'format': 'occ3d-nuscenes',
+        'config_hash': chash, 'config': plan.engine.to_dict(),
+        'inputs': {'data_root': os.path.abspath(cfg.data_root), 'info_file': os.path.abspath(cfg.info_file),
+                   'depth_root': os.path.abspath(cfg.depth_root),
+                   'semantic_root': os.path.abspath(cfg.semantic_root)},
+        'scenes_finished': scenes,
+        'written': datetime.datetime.now().isoformat(timespec='seconds')})
+    logger.info('%s: infos and meta of %d finished scenes', cfg.label_dir, len(scenes))
+    return scenes

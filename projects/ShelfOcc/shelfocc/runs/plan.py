@@ -1,0 +1,153 @@
+"""The plan of a run: the info file read and parsed once, and what is already complete.
+
+:func:`build_plan` is the only place a run reads its info file. It parses the selected scenes into
+time-ordered :class:`~shelfocc.fileio.infos.Frame` lists (the same parse for the caches and the
+label engine), reads every scene's status record once, and decides per scene which stages are
+complete; the plan then travels to every worker (a pool process or a Ray actor), so no worker
+reads or parses the info file again.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import os
+from collections import OrderedDict
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+from shelfocc.fileio import InputError
+from shelfocc.fileio.infos import Frame, group_scenes, load_infos
+from shelfocc.fileio.paths import DEPTH_EXT, LABELS_SUBDIR, SEMANTIC_EXT, label_path
+from shelfocc.labelgen.config import EngineConfig
+from shelfocc.runs.config import PipelineConfig, engine_config
+from shelfocc.runs.status import config_hash, read_status
+from shelfocc.version import __version__
+
+logger = logging.getLogger(__name__)
+
+#: Stage entry states that leave the stage's outputs complete.
+DONE_STATES = ('finished', 'skipped')
+
+
+@dataclass
+class RunPlan:
+    """Everything a worker needs to run scenes; picklable.
+
+    Attributes:
+        cfg: the run's settings.
+        engine: the validated label engine configuration.
+        config_hash: :func:`~shelfocc.runs.status.config_hash` of ``engine``.
+        metainfo: ``metainfo`` of the info file.
+        infos: its ``data_list`` (every scene, for the output writer).
+        scene_names: every scene of the info file, in first-appearance order.
+        frames: the selected scenes, parsed, each sorted by timestamp.
+        complete: scene -> stages whose outputs were complete when the plan was made (every scene
+            of the info file; for unselected scenes only ``labels`` is looked at).
+        previous: scene -> its status record when the plan was made (selected scenes).
+    """
+
+    cfg: PipelineConfig
+    engine: EngineConfig
+    config_hash: str
+    metainfo: dict
+    infos: list
+    scene_names: list
+    frames: OrderedDict[str, list[Frame]]
+    complete: dict = field(default_factory=dict)
+    previous: dict = field(default_factory=dict)
+
+    @property
+    def label_root(self) -> str:
+        """``<label_dir>/gts``: the root of the per-frame label files."""
+        return os.path.join(self.cfg.label_dir, LABELS_SUBDIR)
+
+    def skip(self, scene: str, stage: str) -> bool:
+        """Whether ``stage`` of ``scene`` is complete and ``overwrite`` is off."""
+        return not self.cfg.overwrite and stage in self.complete.get(scene, ())
+
+    def todo(self) -> list:
+        """Selected scenes with some stage of the run still to do, in plan order."""
+        return [s for s in self.frames if not all(self.skip(s, st) for st in self.cfg.stages)]
+
+    def records(self, scene: str) -> list:
+        """The foundation-model :class:`~shelfocc.foundation.base.ImageRecord` list of ``scene``."""
+        from shelfocc.foundation.records import frame_records
+        return frame_records({scene: self.frames[scene]})
+
+
+def cache_files(frames: Iterable[Frame], root: str, ext: str) -> list:
+    """The cache file of every camera of ``frames`` under ``root`` (the paths the engine reads)."""
+    return [cam.cache_path(root, '.' + ext) for f in frames for cam in f.cameras]
+
+
+def labels_complete(record: dict | None, label_root: str, scene: str, tokens: Iterable[str], chash: str) -> bool:
+    """Whether a scene's labels are complete: its status record says its ``labels`` stage finished
+    under configuration ``chash`` and every keyframe's label file exists.
+
+    A record without ``stages`` (written by the label runner before the runs were merged) counts by
+    its ``state`` alone, so an existing output folder resumes.
+    """
+    if not record or record.get('state') != 'finished' or record.get('config_hash') != chash:
+        return False
+    stages = record.get('stages')
+    if stages is not None and stages.get('labels', {}).get('state') not in DONE_STATES:
+        return False
+    return all(os.path.isfile(label_path(label_root, scene, t)) for t in tokens)
+
+
+def check_label_dir(cfg: PipelineConfig, chash: str) -> None:
+    """Refuse a label folder holding labels of another configuration (unless ``overwrite``)."""
+    meta_path = os.path.join(cfg.label_dir, 'meta.json')
+    if cfg.overwrite or not os.path.isfile(meta_path):
+        return
+    with open(meta_path) as f:
+        old = json.load(f).get('config_hash')
+    if old != chash:
+        raise InputError(f'{cfg.label_dir} holds labels of another configuration (hash {old} != {chash}); '
+                         'pass --overwrite or choose another --out-dir')
+
+
+def build_plan(cfg: PipelineConfig, scenes: Sequence[str] | None = None) -> RunPlan:
+    """Read and parse ``cfg.info_file`` once and find what is complete.
+
+    Args:
+        cfg: the run's settings.
+        scenes: scene names to run (default: every scene of the info file).
+
+    Raises:
+        InputError: bad infos, unknown scene names, no frames, or (when labels are made) a label
+            folder of another configuration.
+    """
+    engine = engine_config(cfg)
+    chash = config_hash(engine)
+    metainfo, infos = load_infos(cfg.info_file)
+    frames = group_scenes(infos, cfg.data_root, engine.inputs.img_prefix, where=cfg.info_file,
+                          scenes=None if scenes is None else list(scenes))
+    if not frames:
+        raise InputError(f'{cfg.info_file}: no frames to process')
+    if 'labels' in cfg.stages:
+        check_label_dir(cfg, chash)
+        logger.info('ShelfOcc %s label engine, config %s:\n%s', __version__, chash,
+                    json.dumps(engine.to_dict(), indent=1, sort_keys=True))
+    tokens: OrderedDict = OrderedDict()          # every scene of the file, for the output writer
+    for info in infos:
+        tokens.setdefault(info['scene_name'], []).append(str(info.get('token')))
+    label_root = os.path.join(cfg.label_dir, LABELS_SUBDIR)
+    complete, previous = {}, {}
+    for scene, toks in tokens.items():
+        record = read_status(cfg.work_dir, scene)
+        done = set()
+        if labels_complete(record, label_root, scene, toks, chash):
+            done.add('labels')
+        if scene in frames:
+            previous[scene] = record
+            for stage, root, ext in (('semantics', cfg.semantic_root, SEMANTIC_EXT),
+                                     ('depth', cfg.depth_root, DEPTH_EXT)):
+                if stage in cfg.stages and all(map(os.path.isfile, cache_files(frames[scene], root, ext))):
+                    done.add(stage)
+        complete[scene] = frozenset(done)
+    plan = RunPlan(cfg=cfg, engine=engine, config_hash=chash, metainfo=metainfo, infos=infos,
+                   scene_names=list(tokens), frames=frames, complete=complete, previous=previous)
+    logger.info('%d scenes: %d to do, %d already complete', len(frames), len(plan.todo()),
+                len(frames) - len(plan.todo()))
+    return plan
