@@ -97,11 +97,10 @@ KNOWN_LONG_FILES = {
 HINTED_UNITS = {'core', 'converters', 'foundation', 'synthetic', 'vis'}
 #: ... but these files, still to do (other work was under way in them when the hints were added).
 UNHINTED_FILES_TODO = {
-    'core/raycast.py', 'core/geometry.py', 'core/rayiou.py', 'core/sequences.py',
+    'core/raycast.py',
     'converters/nuscenes_converter.py',
-    'foundation/caches.py', 'foundation/records.py',
+    'foundation/records.py',
     'synthetic/config.py', 'synthetic/fm.py', 'synthetic/fm_ablation.py', 'synthetic/profiles.py',
-    'vis/runner.py',
 }
 
 

@@ -11,6 +11,7 @@ import sys
 
 from shelfocc.converters import NuScenesConverterConfig, create_nuscenes_infos
 from shelfocc.fileio import InputError
+from shelfocc.fileio.paths import LABELS_SUBDIR
 
 
 def parse_args(argv=None):
@@ -24,7 +25,7 @@ def parse_args(argv=None):
     n.add_argument('--table-dir', default=None, help='folder of the JSON tables if not <root-path>/<version>')
     n.add_argument('--max-sweeps', type=int, default=0, help='LiDAR sweeps to list per keyframe')
     n.add_argument('--cam-sweeps', action='store_true', help='also list camera sweeps')
-    n.add_argument('--occ-dir', default='gts', help='Occ3D GT folder relative to the root')
+    n.add_argument('--occ-dir', default=LABELS_SUBDIR, help='Occ3D GT folder relative to the root')
     n.add_argument('--check-files', action='store_true', help='fail on missing image/LiDAR files')
     n.add_argument('--scenes', nargs='+', default=None, help='convert only these scene names')
     n.add_argument('--reader', choices=['auto', 'devkit', 'builtin'], default='auto',

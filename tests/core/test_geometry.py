@@ -5,8 +5,7 @@ import pickle
 import numpy as np
 import pytest
 
-from shelfocc.core.geometry import (check_intrinsics, check_rigid, project_points, scale_intrinsics,
-                                    unproject_depth)
+from shelfocc.core.geometry import check_intrinsics, check_rigid, project_points, scale_intrinsics, unproject_depth
 from shelfocc.core.grid import OCC3D_GRID, VoxelGrid, covering_grid
 
 
@@ -112,3 +111,41 @@ def test_closed_form_inverses():
     np.testing.assert_allclose(invert_rigid(m) @ m, np.eye(4), atol=1e-12)
     k = np.array([[1266.4, 0.7, 816.3], [0, 1260.1, 491.5], [0, 0, 1]])
     np.testing.assert_allclose(invert_intrinsics(k) @ k, np.eye(3), atol=1e-12)
+
+
+def test_cam2grid_hand_computed():
+    """Keyframe ego at global (10, 0, 0) facing global +y; cameras exposed 1 m further on, or turned."""
+    from shelfocc.core.geometry import cam2grid
+    e2g = np.array([[0, -1, 0, 10], [1, 0, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.]])       # yaw 90 deg
+    cam2ego = np.array([[0, 0, 1, 1.5], [-1, 0, 0, 0], [0, -1, 0, 1.6], [0, 0, 0, 1.]])  # front camera
+    moved = e2g.copy()
+    moved[1, 3] = 1.0                       # 1 m along global +y = 1 m forward along the ego x axis
+    turned = np.array([[-1, 0, 0, 10], [0, -1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.]])  # yaw 180 deg
+    # camera-time ego moved 1 m forward: the camera sits 1 m further along the keyframe's x
+    expect_moved = np.array([[0, 0, 1, 2.5], [-1, 0, 0, 0], [0, -1, 0, 1.6], [0, 0, 0, 1.]])
+    # camera-time ego turned 90 deg left: camera x (ego -y) -> keyframe +x, camera z (ego +x) ->
+    # keyframe +y, the mount (1.5, 0, 1.6) -> (0, 1.5, 1.6)
+    expect_turned = np.array([[1, 0, 0, 0], [0, 0, 1, 1.5], [0, -1, 0, 1.6], [0, 0, 0, 1.]])
+    for rigid in (True, False):
+        got = cam2grid(e2g, np.stack([moved, turned]), np.stack([cam2ego, cam2ego]), rigid=rigid)
+        assert got.shape == (2, 4, 4) and got.dtype == np.float64
+        np.testing.assert_allclose(got[0], expect_moved, atol=1e-12)
+        np.testing.assert_allclose(got[1], expect_turned, atol=1e-12)
+    # one camera: (4, 4) in, (4, 4) out; the keyframe's own pose gives cam2ego back
+    np.testing.assert_allclose(cam2grid(e2g, e2g, cam2ego), cam2ego, atol=1e-12)
+    # no camera pose: cam2ego itself, exactly, as a copy
+    same = cam2grid(e2g, None, cam2ego[None])
+    assert same.shape == (1, 4, 4) and np.array_equal(same[0], cam2ego)
+    same[0, 0, 0] = 5.0
+    assert cam2ego[0, 0] == 0.0
+
+
+def test_cam2grid_checks_shapes():
+    from shelfocc.core.geometry import cam2grid
+    eye = np.eye(4)
+    with pytest.raises(ValueError, match='ego2global'):
+        cam2grid(np.eye(3), eye, eye)
+    with pytest.raises(ValueError, match='cam2ego'):
+        cam2grid(eye, None, np.eye(3))
+    with pytest.raises(ValueError, match='cam_ego2global'):
+        cam2grid(eye, np.stack([eye, eye]), np.stack([eye, eye, eye]))

@@ -5,8 +5,15 @@ import numpy as np
 import pytest
 
 from shelfocc.core.classes import FREE, OCC3D_CLASSES
-from shelfocc.core.metrics import (drop_gt_classes, format_occ3d_table, geometric_iou, occ3d_confusion,
-                                   occ3d_scores, per_class_iou, sum_confusions)
+from shelfocc.core.metrics import (
+    drop_gt_classes,
+    format_occ3d_table,
+    geometric_iou,
+    occ3d_confusion,
+    occ3d_scores,
+    per_class_iou,
+    sum_confusions,
+)
 
 # Ten voxels, counted by hand below. Index 9 is outside the mask.
 GT = np.array([4, 4, 4, 17, 17, 11, 11, 0, 12, 4], dtype=np.uint8)
@@ -129,3 +136,12 @@ def test_real_label_against_itself():
         v = s['iou'][OCC3D_CLASSES[c]]
         assert (v == 1.0) if c in present else np.isnan(v)
     assert s['geo_iou'] == 1.0
+
+
+def test_sum_records_hand_made():
+    from shelfocc.core.metrics import sum_records
+    out = sum_records([[[1, 2]], np.array([[3, 4]], np.int32)], (1, 2))
+    assert out.dtype == np.int64 and out.tolist() == [[4, 6]]
+    assert sum_records(iter([]), (2, 3)).tolist() == [[0, 0, 0], [0, 0, 0]]
+    with pytest.raises(ValueError, match=r'widget has shape \(2,\), expected \(1, 2\)'):
+        sum_records([[1, 2]], (1, 2), 'widget')

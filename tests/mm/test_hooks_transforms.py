@@ -50,13 +50,9 @@ def _output(sem, gt, token, scene):
 
 def test_bev_vis_hook_writes_panels(tiny_root, tmp_path, plugin):
     from shelfocc.mm.engine import ShelfOccBEVVisHook
-    from shelfocc.mm.engine.hooks import bev_image
+    from shelfocc.vis.palette import BACKGROUND_BGR
     sem = np.full((200, 200, 16), 17, np.uint8)
     sem[190, 10, 4] = 4                           # far ahead (x = +36 m), to the right (y = -36 m)
-    img = bev_image(sem, scale=1)
-    assert img.shape == (200, 200, 3)
-    # x forward is up, y left is left: ahead-right lands top-right
-    assert img[199 - 190, 199 - 10].any() and not img[190, 10].any()
     runner = _runner(tmp_path, tiny_root)
     hook = ShelfOccBEVVisHook(num_samples=1, label_root='shelfocc/gts', scale=1)
     hook.before_val_epoch(runner)
@@ -67,7 +63,13 @@ def test_bev_vis_hook_writes_panels(tiny_root, tmp_path, plugin):
     import cv2
     panel = cv2.imread(str(files[0]))
     assert panel.shape == (200, 3 * 200 + 2 * 4, 3)            # prediction | label | GT
+    # x forward is up, y left is left: the car ahead-right lands top-right of the prediction panel
+    assert (panel[199 - 190, 199 - 10] != BACKGROUND_BGR).any()
+    assert (panel[190, 10] == BACKGROUND_BGR).all()
     runner.visualizer.add_image.assert_called_once()
+    name, rgb = runner.visualizer.add_image.call_args[0]
+    assert name == 'val_tok00'
+    np.testing.assert_array_equal(rgb, panel[..., ::-1])    # the visualizers get the same image as RGB
 
 
 def test_save_predictions_hook(tmp_path, plugin):
@@ -99,6 +101,19 @@ def test_label_quality_hook(tiny_root, tmp_path, plugin):
         hist = hist + occ3d_confusion(g['semantics'], lab['semantics'], g['mask_camera'])
     assert hook.scores['miou_17'] == pytest.approx(occ3d_scores(hist)['miou_17'])
     assert (tmp_path / 'label_quality_val.json').is_file()
+    # max_frames: the first frames of the dataset only
+    capped = ShelfOccLabelQualityHook(label_root='shelfocc/gts', gt_root='gts', max_frames=1)
+    capped.before_train(runner)
+    rel = osp.join('scene-0000', 'tok00', 'labels.npz')
+    g = load_labels(str(tiny_root / 'gts' / rel))
+    one = occ3d_scores(occ3d_confusion(g['semantics'], load_labels(str(tiny_root / 'shelfocc' / 'gts' / rel))[
+        'semantics'], g['mask_camera']))
+    assert capped.scores['miou_17'] == pytest.approx(one['miou_17'])
+    # a dataset frame without GT is an error naming it
+    from shelfocc.fileio import InputError
+    infos[2] = dict(scene_name='scene-0000', token='tok09')
+    with pytest.raises(InputError, match='tok09'):
+        ShelfOccLabelQualityHook(label_root='shelfocc/gts', gt_root='gts').before_train(runner)
     # unset roots: nothing happens
     ShelfOccLabelQualityHook().before_train(runner)
 

@@ -18,45 +18,23 @@ import os
 import numpy as np
 from tqdm import tqdm
 
-from shelfocc.core.metrics import format_occ3d_table, occ3d_confusion, occ3d_scores, sum_confusions
-from shelfocc.core.rayiou import (format_rayiou_table, ray_origins_from_infos, rayiou_counts, rayiou_scores,
-                          sum_ray_counts)
 from shelfocc.core.classes import FREE
+from shelfocc.core.metrics import format_occ3d_table, occ3d_confusion, occ3d_scores, sum_confusions
 from shelfocc.core.occ3d_io import LABEL_KEYS, OCC3D_SHAPE
-from shelfocc.fileio import InputError, load_labels, load_pickle, write_json
+from shelfocc.core.rayiou import (
+    format_rayiou_table,
+    ray_origins_from_infos,
+    rayiou_counts,
+    rayiou_scores,
+    sum_ray_counts,
+)
+from shelfocc.fileio import InputError, load_labels, write_json
+from shelfocc.fileio.infos import load_infos
+from shelfocc.fileio.paths import find_label_files
 
 logger = logging.getLogger(__name__)
 
-LABEL_FILE = 'labels.npz'
 LABEL_KEYS_SET = set(LABEL_KEYS)
-
-
-def resolve_label_root(root: str) -> str:
-    """``root/gts`` when it exists (an Occ3D dataset root), else ``root``."""
-    if not os.path.isdir(root):
-        raise InputError(f'{root}: label root not found')
-    gts = os.path.join(root, 'gts')
-    return gts if os.path.isdir(gts) else root
-
-
-def find_label_files(root: str) -> dict:
-    """``{(scene_name, token): path}`` of every ``<root>/<scene>/<token>/labels.npz``.
-
-    Raises :class:`InputError` when the root is missing or holds no label file.
-    """
-    base = resolve_label_root(root)
-    out = {}
-    for scene in sorted(os.listdir(base)):
-        sdir = os.path.join(base, scene)
-        if not os.path.isdir(sdir):
-            continue
-        for token in sorted(os.listdir(sdir)):
-            path = os.path.join(sdir, token, LABEL_FILE)
-            if os.path.isfile(path):
-                out[(scene, token)] = path
-    if not out:
-        raise InputError(f'{root}: no <scene>/<token>/{LABEL_FILE} files found (looked in {base})')
-    return out
 
 
 def load_prediction(path: str) -> np.ndarray:
@@ -87,17 +65,6 @@ def load_prediction(path: str) -> np.ndarray:
     return sem.astype(np.uint8)
 
 
-def _load_infos(path: str) -> list:
-    obj = load_pickle(path)
-    if isinstance(obj, dict) and 'data_list' in obj:
-        return list(obj['data_list'])
-    if isinstance(obj, dict) and 'infos' in obj:
-        return list(obj['infos'])
-    if isinstance(obj, list):
-        return obj
-    raise InputError(f'{path}: expected mmdet3d v2 infos (a dict with "data_list")')
-
-
 def _nan_to_none(obj):
     if isinstance(obj, float) and math.isnan(obj):
         return None
@@ -110,7 +77,7 @@ def _nan_to_none(obj):
 
 def evaluate_label_dirs(pred_root: str, gt_root: str, *, info_file: str | None = None,
                         rayiou: bool = False, allow_missing: bool = False, tokens=None,
-                        progress: bool = True) -> dict:
+                        progress: bool = True, json_ready: bool = True) -> dict:
     """Score the predicted label folder against the GT folder.
 
     Args:
@@ -122,12 +89,13 @@ def evaluate_label_dirs(pred_root: str, gt_root: str, *, info_file: str | None =
             prediction is an :class:`InputError` listing them.
         tokens: optional iterable of sample tokens to restrict the evaluation to.
         progress: show a tqdm bar.
+        json_ready: NaN scores become ``None`` (strict JSON); False keeps them NaN, as
+            :func:`~shelfocc.core.metrics.format_occ3d_table` wants them.
 
     Returns:
-        A JSON-ready dict: ``num_frames``, ``missing`` (list of ``scene/token``), ``occ3d``
+        A dict: ``num_frames``, ``missing`` (list of ``scene/token``), ``occ3d``
         (:func:`~shelfocc.core.metrics.occ3d_scores`), ``confusion`` (18 x 18 list) and, with
         RayIoU, ``rayiou`` (:func:`~shelfocc.core.rayiou.rayiou_scores`) and ``ray_counts``.
-        NaN scores are ``None``.
     """
     if rayiou and not info_file:
         raise InputError('RayIoU needs --info-file (ego poses and LiDAR calibration of every frame)')
@@ -154,7 +122,7 @@ def evaluate_label_dirs(pred_root: str, gt_root: str, *, info_file: str | None =
 
     origins = None
     if rayiou:
-        infos = _load_infos(info_file)
+        infos = load_infos(info_file)[1]
         try:
             origins = ray_origins_from_infos(infos)
         except (KeyError, ValueError) as e:
@@ -182,7 +150,7 @@ def evaluate_label_dirs(pred_root: str, gt_root: str, *, info_file: str | None =
         counts = sum_ray_counts(ray_records)
         result['rayiou'] = rayiou_scores(counts)
         result['ray_counts'] = counts.tolist()
-    return _nan_to_none(result)
+    return _nan_to_none(result) if json_ready else result
 
 
 def format_results(result: dict) -> str:

@@ -27,6 +27,7 @@ import numpy as np
 
 from shelfocc.core.classes import OCC3D_CLASSES
 from shelfocc.fileio import InputError
+from shelfocc.fileio.paths import LABELS_SUBDIR, label_path, occ_rel_path
 
 logger = logging.getLogger(__name__)
 
@@ -57,7 +58,7 @@ class NuScenesConverterConfig:
 
     max_sweeps: int = 0
     cam_sweeps: bool = False
-    occ_dir: str = 'gts'
+    occ_dir: str = LABELS_SUBDIR
     check_files: bool = False
     cameras: tuple = CAMERAS
 
@@ -170,9 +171,8 @@ class NuScenesInfoBuilder:
         info = dict(token=token, scene_token=scene['token'], scene_name=scene['name'],
                     timestamp=int(sample['timestamp']), prev=sample['prev'], next=sample['next'],
                     ego2global=_tolist(lidar_ego2global), lidar_points=lidar, images=images)
-        occ_rel = f'{self.cfg.occ_dir}/{scene["name"]}/{token}'
-        if os.path.isfile(os.path.join(self.root_path, occ_rel, 'labels.npz')):
-            info['occ_path'] = occ_rel
+        if os.path.isfile(label_path(os.path.join(self.root_path, self.cfg.occ_dir), scene['name'], token)):
+            info['occ_path'] = occ_rel_path(scene['name'], token, self.cfg.occ_dir)
         if self.cfg.max_sweeps > 0:
             sweeps = []
             for sd_tok in self._previous_sweeps(data[LIDAR]):
@@ -257,8 +257,8 @@ def create_nuscenes_infos(root_path: str, version: str, out_dir: str, extra_tag:
     Returns ``{split: path}`` of the files written (``all`` always; ``train``/``val``/``test``/
     ``other`` where they have frames).
     """
-    from shelfocc.fileio import write_pickle
     from shelfocc.converters.nuscenes_tables import load_tables
+    from shelfocc.fileio import write_pickle
     cfg = cfg or NuScenesConverterConfig()
     nusc = load_tables(root_path, version, table_dir=table_dir, use_devkit=use_devkit)
     by_split = build_infos(nusc, root_path, version, cfg, scenes=scenes)

@@ -9,12 +9,11 @@ devkit API that :mod:`shelfocc.converters.nuscenes_converter` uses: ``get(table,
 """
 from __future__ import annotations
 
-import json
 import logging
 import os
 from typing import TYPE_CHECKING
 
-from shelfocc.fileio import InputError
+from shelfocc.fileio import InputError, load_json
 
 if TYPE_CHECKING:
     from nuscenes.nuscenes import NuScenes
@@ -42,13 +41,7 @@ class TableReader:
         self._index = {}
         for name in tables:
             path = os.path.join(table_dir, f'{name}.json')
-            try:
-                with open(path) as f:
-                    rows = json.load(f)
-            except FileNotFoundError:
-                raise InputError(f'{path}: nuScenes table {name!r} not found') from None
-            except json.JSONDecodeError as e:
-                raise InputError(f'{path}: not valid JSON ({e})') from None
+            rows = load_json(path, f'nuScenes table {name!r}')
             if not isinstance(rows, list):
                 raise InputError(f'{path}: expected a JSON list of records')
             self._tables[name] = rows

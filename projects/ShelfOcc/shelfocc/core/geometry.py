@@ -18,9 +18,10 @@ from __future__ import annotations
 
 import numba as nb
 import numpy as np
+from numpy.typing import ArrayLike, DTypeLike
 
 
-def check_rigid(mat, name: str = 'matrix', tol: float = 1e-3) -> np.ndarray:
+def check_rigid(mat: ArrayLike, name: str = 'matrix', tol: float = 1e-3) -> np.ndarray:
     """Validate a 4x4 rigid transform; returns it as ``(4, 4) float64``.
 
     Raises ``ValueError`` naming ``name`` for a wrong shape, non-finite entries, a non-orthonormal
@@ -40,7 +41,7 @@ def check_rigid(mat, name: str = 'matrix', tol: float = 1e-3) -> np.ndarray:
     return m
 
 
-def check_intrinsics(mat, name: str = 'cam2img') -> np.ndarray:
+def check_intrinsics(mat: ArrayLike, name: str = 'cam2img') -> np.ndarray:
     """Validate a pinhole matrix (3x3, or the 3x3 block of a 4x4); returns ``(3, 3) float64``."""
     k = np.asarray(mat, dtype=np.float64)
     if k.shape == (4, 4):
@@ -62,6 +63,53 @@ def invert_rigid(a2b: np.ndarray) -> np.ndarray:
     out = np.eye(4)
     out[:3, :3] = m[:3, :3].T
     out[:3, 3] = -m[:3, :3].T @ m[:3, 3]
+    return out
+
+
+def cam2grid(ego2global: ArrayLike, cam_ego2global: ArrayLike | None, cam2ego: ArrayLike,
+             rigid: bool = True) -> np.ndarray:
+    """Camera-to-grid transforms ``inv(ego2global) @ cam_ego2global @ cam2ego``.
+
+    The grid frame is the keyframe's ego frame (pose ``ego2global``, LiDAR time). A camera exposed at
+    its own timestamp carries the ego pose of that moment, ``cam_ego2global``: a camera point goes
+    camera -> ego at camera time -> global -> ego at keyframe time.
+
+    Args:
+        ego2global: ``(4, 4)`` keyframe ego pose.
+        cam_ego2global: ``(*, 4, 4)`` ego pose at each camera's timestamp, or ``None`` when the
+            cameras share the keyframe's pose: the result is then ``cam2ego`` itself (exactly).
+        cam2ego: ``(*, 4, 4)`` camera extrinsics, the same leading shape ``*`` as ``cam_ego2global``
+            (e.g. ``(C, 4, 4)`` for ``C`` cameras or ``(4, 4)`` for one).
+        rigid: ``ego2global`` is a checked rigid transform (:func:`check_rigid`): it is inverted in
+            closed form (:func:`invert_rigid`) and applied to ``cam2global = cam_ego2global @
+            cam2ego``, the label engine's order. False: any invertible 4x4 (infos whose poses are
+            not checked): ``np.linalg.inv(ego2global) @ cam_ego2global``, then ``@ cam2ego``. The two
+            differ by rounding only (~1e-15); each stays as its callers computed it before, so the
+            labels built with it do not change by a bit.
+
+    Returns:
+        ``(*, 4, 4) float64`` camera-to-grid matrices.
+
+    Raises:
+        ValueError naming the argument on a shape other than the above.
+    """
+    e2g = np.asarray(ego2global, dtype=np.float64)
+    c2e = np.asarray(cam2ego, dtype=np.float64)
+    if e2g.shape != (4, 4):
+        raise ValueError(f'ego2global: expected (4, 4), got shape {e2g.shape}')
+    if c2e.ndim < 2 or c2e.shape[-2:] != (4, 4):
+        raise ValueError(f'cam2ego: expected (*, 4, 4), got shape {c2e.shape}')
+    if cam_ego2global is None:
+        return c2e.copy()
+    ce2g = np.asarray(cam_ego2global, dtype=np.float64)
+    if ce2g.shape != c2e.shape:
+        raise ValueError(f'cam_ego2global: expected the shape of cam2ego {c2e.shape}, got {ce2g.shape}')
+    g2e = invert_rigid(e2g) if rigid else np.linalg.inv(e2g)
+    out = np.empty(c2e.shape, dtype=np.float64)
+    flat = out.reshape(-1, 4, 4)
+    # one 2-D product at a time, in the documented order (batched matmul may round differently)
+    for i, (a, b) in enumerate(zip(ce2g.reshape(-1, 4, 4), c2e.reshape(-1, 4, 4))):
+        flat[i] = g2e @ (a @ b) if rigid else (g2e @ a) @ b
     return out
 
 
@@ -109,7 +157,8 @@ def pixel_rays(cam2img: np.ndarray, height: int, width: int) -> np.ndarray:
 
 
 def unproject_depth(depth: np.ndarray, cam2img: np.ndarray, cam2world: np.ndarray,
-                    valid: np.ndarray | None = None, dtype=np.float32):
+                    valid: np.ndarray | None = None, dtype: DTypeLike = np.float32
+                    ) -> tuple[np.ndarray, np.ndarray]:
     """Unproject a z-depth map to 3D points.
 
     Args:
@@ -150,7 +199,7 @@ def _unproject(depth, pix, w, k_inv, c2w, out):
             out[n, a] = c2w[a, 0] * x + c2w[a, 1] * y + c2w[a, 2] * z + c2w[a, 3]
 
 
-def project_points(points: np.ndarray, cam2img: np.ndarray, world2cam: np.ndarray):
+def project_points(points: np.ndarray, cam2img: np.ndarray, world2cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Project ``(N, 3)`` points; returns ``(uv (N, 2) float64, z (N,) float64)`` (z-depth)."""
     cam = transform_points(np.asarray(world2cam, dtype=np.float64), np.asarray(points, dtype=np.float64))
     k = check_intrinsics(cam2img)

@@ -85,18 +85,25 @@ def occ3d_confusion(gt: np.ndarray, pred: np.ndarray, mask: ArrayLike | None = N
     return hist.reshape(num_classes, num_classes).astype(np.int64)
 
 
-def sum_confusions(records: Iterable[ArrayLike]) -> np.ndarray:
-    """Sum per-sample confusion matrices: ``(C, C) int64`` (zeros of 18 x 18 for no records)."""
-    records = list(records)
-    if not records:
-        return np.zeros((NUM_CLASSES, NUM_CLASSES), dtype=np.int64)
-    out = np.zeros_like(np.asarray(records[0], dtype=np.int64))
+def sum_records(records: Iterable[ArrayLike], shape: tuple, what: str = 'record') -> np.ndarray:
+    """``int64`` sum of per-sample count arrays of one ``shape`` (zeros of ``shape`` for no records).
+
+    Raises ``ValueError`` ``<what> has shape ..., expected ...`` on a record of another shape.
+    """
+    out = np.zeros(shape, dtype=np.int64)
     for r in records:
         r = np.asarray(r)
         if r.shape != out.shape:
-            raise ValueError(f'confusion records of different shapes: {r.shape} vs {out.shape}')
+            raise ValueError(f'{what} has shape {r.shape}, expected {out.shape}')
         out += r.astype(np.int64)
     return out
+
+
+def sum_confusions(records: Iterable[ArrayLike]) -> np.ndarray:
+    """Sum per-sample confusion matrices: ``(C, C) int64`` (zeros of 18 x 18 for no records)."""
+    records = list(records)
+    shape = np.shape(records[0]) if records else (NUM_CLASSES, NUM_CLASSES)
+    return sum_records(records, shape, 'confusion record')
 
 
 def drop_gt_classes(hist: np.ndarray, classes: Iterable[int] = MIOU15_DROPPED_GT) -> np.ndarray:

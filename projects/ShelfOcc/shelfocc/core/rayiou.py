@@ -27,13 +27,16 @@ For exact distributed evaluation, per sample call :func:`rayiou_counts` (a small
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from shelfocc.core import raycast
 from shelfocc.core.classes import FREE, NUM_CLASSES, OCC3D_CLASSES
 from shelfocc.core.grid import OCC3D_GRID, VoxelGrid
-from shelfocc.core.metrics import MIOU15_CLASSES, MIOU17_CLASSES, label_pair
+from shelfocc.core.metrics import MIOU15_CLASSES, MIOU17_CLASSES, label_pair, sum_records
+from shelfocc.core.sequences import group_by_scene
 
 RAYIOU_THRESHOLDS = (1.0, 2.0, 4.0)
 NUM_AZIMUTHS = 360
@@ -119,7 +122,7 @@ def select_ray_origins(ego2global: np.ndarray, lidar2ego: np.ndarray, ref_index:
 
 
 def cast_labels(semantics: np.ndarray, origins: np.ndarray, directions: np.ndarray,
-                grid: VoxelGrid = OCC3D_GRID, free: int = FREE):
+                grid: VoxelGrid = OCC3D_GRID, free: int = FREE) -> tuple[np.ndarray, np.ndarray]:
     """Cast every direction from every origin to the first non-free voxel.
 
     Args:
@@ -148,8 +151,9 @@ def cast_labels(semantics: np.ndarray, origins: np.ndarray, directions: np.ndarr
     return labels, np.asarray(dist, dtype=np.float64)
 
 
-def ray_counts_from_casts(pred_labels, pred_dist, gt_labels, gt_dist,
-                          thresholds=RAYIOU_THRESHOLDS, num_classes: int = NUM_CLASSES,
+def ray_counts_from_casts(pred_labels: np.ndarray, pred_dist: np.ndarray, gt_labels: np.ndarray,
+                          gt_dist: np.ndarray, thresholds: Sequence[float] = RAYIOU_THRESHOLDS,
+                          num_classes: int = NUM_CLASSES,
                           free: int = FREE) -> np.ndarray:
     """Per-class ray counts of one sample from cast results (same rays for prediction and GT).
 
@@ -182,8 +186,8 @@ def ray_counts_from_casts(pred_labels, pred_dist, gt_labels, gt_dist,
 
 
 def rayiou_counts(pred: np.ndarray, gt: np.ndarray, origins: np.ndarray,
-                  grid: VoxelGrid = OCC3D_GRID, thresholds=RAYIOU_THRESHOLDS,
-                  directions=None) -> np.ndarray:
+                  grid: VoxelGrid = OCC3D_GRID, thresholds: Sequence[float] = RAYIOU_THRESHOLDS,
+                  directions: np.ndarray | None = None) -> np.ndarray:
     """The per-sample RayIoU record of one frame.
 
     Args:
@@ -209,15 +213,9 @@ def rayiou_counts(pred: np.ndarray, gt: np.ndarray, origins: np.ndarray,
     return ray_counts_from_casts(pl, pdist, gl, gdist, thresholds)
 
 
-def sum_ray_counts(records, num_thresholds: int = len(RAYIOU_THRESHOLDS)) -> np.ndarray:
+def sum_ray_counts(records: Iterable[ArrayLike], num_thresholds: int = len(RAYIOU_THRESHOLDS)) -> np.ndarray:
     """Sum per-sample ``(2 + T, 18)`` records (zeros for no records)."""
-    out = np.zeros((ROW_TP0 + num_thresholds, NUM_CLASSES), dtype=np.int64)
-    for r in records:
-        r = np.asarray(r)
-        if r.shape != out.shape:
-            raise ValueError(f'ray count record has shape {r.shape}, expected {out.shape}')
-        out += r.astype(np.int64)
-    return out
+    return sum_records(records, (ROW_TP0 + num_thresholds, NUM_CLASSES), 'ray count record')
 
 
 def _nanmean(v) -> float:
@@ -226,8 +224,8 @@ def _nanmean(v) -> float:
     return float(v[ok].mean()) if ok.any() else float('nan')
 
 
-def rayiou_scores(counts: np.ndarray, thresholds=RAYIOU_THRESHOLDS,
-                  class_names=OCC3D_CLASSES) -> dict:
+def rayiou_scores(counts: np.ndarray, thresholds: Sequence[float] = RAYIOU_THRESHOLDS,
+                  class_names: Sequence[str] = OCC3D_CLASSES) -> dict:
     """RayIoU scores from summed counts.
 
     Returns a dict (fractions, NaN where a class has no rays in GT and prediction):
@@ -280,7 +278,7 @@ def format_rayiou_table(scores: dict) -> str:
     return '\n'.join(lines)
 
 
-def ray_origins_from_infos(infos, xy_limit: float = ORIGIN_XY_LIMIT,
+def ray_origins_from_infos(infos: Iterable[dict], xy_limit: float = ORIGIN_XY_LIMIT,
                            max_origins: int = MAX_ORIGINS) -> dict:
     """RayIoU origins of every keyframe of a set of v2 info dicts.
 
@@ -295,7 +293,7 @@ def ray_origins_from_infos(infos, xy_limit: float = ORIGIN_XY_LIMIT,
     Raises:
         KeyError naming the token and the missing key; ValueError on a duplicate token.
     """
-    scenes = {}
+    checked = []
     seen = set()
     for i, info in enumerate(infos):
         tok = info.get('token', f'data_list[{i}]') if isinstance(info, dict) else f'data_list[{i}]'
@@ -309,10 +307,9 @@ def ray_origins_from_infos(infos, xy_limit: float = ORIGIN_XY_LIMIT,
         if tok in seen:
             raise ValueError(f'duplicate token {tok!r} in infos')
         seen.add(tok)
-        scenes.setdefault(info['scene_name'], []).append(info)
+        checked.append(info)
     out = {}
-    for frames in scenes.values():
-        frames = sorted(frames, key=lambda f: f['timestamp'])
+    for frames in group_by_scene(checked).values():
         e2g = np.stack([np.asarray(f['ego2global'], dtype=np.float64) for f in frames])
         l2e = np.stack([np.asarray(f['lidar_points']['lidar2ego'], dtype=np.float64) for f in frames])
         for k, f in enumerate(frames):

@@ -4,12 +4,26 @@
   pickles and JSON, :class:`InputError`.
 * :mod:`.infos`: the engine's input contract (v2-style info files) parsed into ordered scenes.
 """
-from shelfocc.fileio.files import (InputError, atomic_path, image_size, load_depth, load_labels,
-                                   load_pickle, load_semantics, save_depth, save_labels, save_npz,
-                                   save_semantics, write_bytes, write_json, write_pickle)
+from shelfocc.fileio.files import (
+    InputError,
+    atomic_path,
+    image_size,
+    load_depth,
+    load_json,
+    load_labels,
+    load_pickle,
+    load_semantics,
+    save_depth,
+    save_labels,
+    save_npz,
+    save_semantics,
+    write_bytes,
+    write_json,
+    write_pickle,
+)
 
 __all__ = [
-    'InputError', 'atomic_path', 'image_size', 'load_depth', 'load_labels', 'load_pickle',
+    'InputError', 'atomic_path', 'image_size', 'load_depth', 'load_json', 'load_labels', 'load_pickle',
     'load_semantics', 'save_depth', 'save_labels', 'save_npz', 'save_semantics', 'write_bytes',
     'write_json', 'write_pickle',
 ]

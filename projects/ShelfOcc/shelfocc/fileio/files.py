@@ -11,6 +11,7 @@ import json
 import os
 import pickle
 import tempfile
+from typing import Any
 
 import numpy as np
 
@@ -49,6 +50,18 @@ def write_json(path: str, obj) -> None:
     with atomic_path(path, 'w') as f:
         json.dump(obj, f, indent=2, sort_keys=True, default=_json_default)
         f.write('\n')
+
+
+def load_json(path: str, what: str = 'JSON file') -> Any:
+    """The parsed JSON of ``path``; raises :class:`InputError` ``<path>: <what> not found`` or
+    ``<path>: not valid JSON (<why>)``."""
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except FileNotFoundError:
+        raise InputError(f'{path}: {what} not found') from None
+    except json.JSONDecodeError as e:
+        raise InputError(f'{path}: not valid JSON ({e})') from None
 
 
 def _json_default(o):

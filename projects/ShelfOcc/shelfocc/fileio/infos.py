@@ -9,11 +9,14 @@ from __future__ import annotations
 import os
 from collections import OrderedDict
 from dataclasses import dataclass, field
+from operator import attrgetter
 
 import numpy as np
 
 from shelfocc.core.geometry import check_intrinsics, check_rigid
+from shelfocc.core.sequences import group_by_scene
 from shelfocc.fileio import InputError, image_size, load_pickle
+from shelfocc.fileio.paths import cache_path
 
 
 @dataclass
@@ -37,8 +40,14 @@ class CameraView:
             self.height, self.width = image_size(self.img_path)
         return self.height, self.width
 
+    @property
+    def rel_path(self) -> str:
+        """The image path relative to the data root, with its extension."""
+        return self.rel_stem + os.path.splitext(self.img_path)[1]
+
     def cache_path(self, root: str, ext: str) -> str:
-        return os.path.join(root, self.rel_stem + ext)
+        """This image's cache file under ``root`` (:func:`shelfocc.fileio.paths.cache_path`)."""
+        return cache_path(root, self.rel_path, ext)
 
 
 @dataclass
@@ -57,12 +66,18 @@ class Frame:
 
 
 def load_infos(path: str):
-    """``(metainfo, data_list)`` of an info file; raises :class:`InputError` naming the file."""
+    """``(metainfo, data_list)`` of an info file; raises :class:`InputError` naming the file.
+
+    The one info-file reader of the package. Accepted: mmdet3d v2 infos (``{'metainfo', 'data_list'}``),
+    BEVDet/mmdet3d 0.x infos (``{'metadata', 'infos'}``) and a bare list of info dicts (no metainfo).
+    """
     obj = load_pickle(path)
     if isinstance(obj, dict) and 'data_list' in obj:
         return dict(obj.get('metainfo', {})), list(obj['data_list'])
     if isinstance(obj, dict) and 'infos' in obj:  # BEVDet/mmdet3d 0.x style
         return dict(obj.get('metadata', {})), list(obj['infos'])
+    if isinstance(obj, list):
+        return {}, obj
     raise InputError(f'{path}: expected a dict with "data_list" (mmdet3d v2 infos), got '
                      f'{type(obj).__name__} with keys {sorted(obj)[:8] if isinstance(obj, dict) else "-"}')
 
@@ -107,13 +122,14 @@ def parse_frame(info: dict, data_root: str, img_prefix: str = 'samples/{cam}', w
 
 
 def group_scenes(infos, data_root: str, img_prefix: str = 'samples/{cam}', where: str = '',
-                 scenes=None) -> 'OrderedDict[str, list]':
-    """Frames grouped by ``scene_name`` (in first-seen order), each scene sorted by timestamp.
+                 scenes=None) -> OrderedDict[str, list]:
+    """Frames grouped by ``scene_name`` (in first-seen order), each scene sorted by timestamp
+    (:func:`shelfocc.core.sequences.group_by_scene`).
 
     Raises :class:`InputError` on duplicate tokens or invalid infos; ``scenes`` keeps only those names
     (an unknown name is an error).
     """
-    out: OrderedDict = OrderedDict()
+    parsed = []
     seen = set()
     wanted = None if scenes is None else list(scenes)
     for i, info in enumerate(infos):
@@ -129,11 +145,10 @@ def group_scenes(infos, data_root: str, img_prefix: str = 'samples/{cam}', where
         if frame.token in seen:
             raise InputError(f'{where}: duplicate token {frame.token!r} (scene {name})')
         seen.add(frame.token)
-        out.setdefault(name, []).append(frame)
+        parsed.append(frame)
+    out = group_by_scene(parsed, scene=lambda f: f.info['scene_name'], time=attrgetter('timestamp'))
     if wanted is not None:
         missing = [s for s in wanted if s not in out]
         if missing:
             raise InputError(f'{where}: scenes not in the info file: {missing}')
-    for name, frames in out.items():
-        frames.sort(key=lambda f: f.timestamp)
     return out

@@ -3,13 +3,15 @@
 * Occ3D labels: ``<root>/<scene_name>/<token>/labels.npz`` (:func:`label_path`); a label-set root
   written by the engine keeps them under ``<out_dir>/gts`` (:data:`LABELS_SUBDIR`), as an Occ3D
   dataset root does, and infos point at them with ``occ_path = gts/<scene>/<token>``
-  (:func:`occ_rel_path`).
+  (:func:`occ_rel_path`). :func:`find_label_files` lists the labels of a root.
 * Foundation-model caches: image ``<rel>/<stem>.<ext>`` under the data root -> ``<cache
   root>/<rel>/<stem>.<cache ext>`` (:func:`cache_path`): ``.npz`` depth, ``.png`` semantics.
 """
 from __future__ import annotations
 
 import os
+
+from shelfocc.fileio.files import InputError
 
 LABEL_FILE = 'labels.npz'
 LABELS_SUBDIR = 'gts'
@@ -36,6 +38,28 @@ def resolve_label_root(root: str) -> str:
     """``root/gts`` when it exists (an Occ3D dataset root or an engine output), else ``root``."""
     sub = os.path.join(root, LABELS_SUBDIR)
     return sub if os.path.isdir(sub) else root
+
+
+def find_label_files(root: str) -> dict:
+    """``{(scene_name, token): path}`` of every ``<root>/<scene>/<token>/labels.npz``
+    (``root/gts`` when it exists, :func:`resolve_label_root`).
+
+    Raises :class:`InputError` when the root is missing or holds no label file.
+    """
+    if not os.path.isdir(root):
+        raise InputError(f'{root}: label root not found')
+    base = resolve_label_root(root)
+    out = {}
+    for scene in sorted(os.listdir(base)):
+        if not os.path.isdir(os.path.join(base, scene)):
+            continue
+        for token in sorted(os.listdir(os.path.join(base, scene))):
+            path = label_path(base, scene, token)
+            if os.path.isfile(path):
+                out[(scene, token)] = path
+    if not out:
+        raise InputError(f'{root}: no <scene>/<token>/{LABEL_FILE} files found (looked in {base})')
+    return out
 
 
 def cache_path(root: str, rel: str, ext: str) -> str:

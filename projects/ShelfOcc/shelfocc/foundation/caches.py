@@ -10,18 +10,18 @@ from __future__ import annotations
 import json
 import logging
 import os
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from shelfocc.fileio import InputError, save_depth, save_semantics, write_json
+from shelfocc.fileio.paths import DEPTH_EXT, SEMANTIC_EXT, cache_path
+from shelfocc.foundation.base import DepthEstimator, ImageRecord, Segmenter
+from shelfocc.foundation.records import map_hw, map_intrinsics, read_rgb
 from shelfocc.version import __version__
-from shelfocc.foundation.records import cache_path, map_hw, map_intrinsics, read_rgb
 
 logger = logging.getLogger(__name__)
-
-SEMANTIC_EXT = 'png'
-DEPTH_EXT = 'npz'
 
 
 @dataclass
@@ -45,7 +45,7 @@ class CacheConfig:
     progress: bool = True
 
 
-def missing(records, root: str, ext: str) -> list:
+def missing(records: Iterable[ImageRecord], root: str, ext: str) -> list:
     """Records whose cache file under ``root`` does not exist yet."""
     return [r for r in records if not os.path.isfile(cache_path(root, r.rel, ext))]
 
@@ -66,7 +66,7 @@ def check_meta(cfg: CacheConfig, meta: dict) -> None:
     write_json(path, dict(meta, shelfocc_version=__version__))
 
 
-def write_semantic_cache(records, segmenter, cfg: CacheConfig) -> dict:
+def write_semantic_cache(records: Sequence[ImageRecord], segmenter: Segmenter, cfg: CacheConfig) -> dict:
     """Segment every image of ``records`` not yet cached; returns ``{'done', 'skipped'}`` counts."""
     from tqdm import tqdm
     check_meta(cfg, segmenter.describe())
@@ -81,7 +81,7 @@ def write_semantic_cache(records, segmenter, cfg: CacheConfig) -> dict:
     return dict(done=len(todo), skipped=len(records) - len(todo))
 
 
-def depth_windows(records, window: int) -> list:
+def depth_windows(records: Iterable[ImageRecord], window: int) -> list:
     """Consecutive windows of at most ``window`` records; a window never spans two scenes or sizes."""
     out, cur = [], []
     for r in records:
@@ -95,7 +95,7 @@ def depth_windows(records, window: int) -> list:
     return out
 
 
-def write_depth_cache(records, estimator, cfg: CacheConfig) -> dict:
+def write_depth_cache(records: Iterable[ImageRecord], estimator: DepthEstimator, cfg: CacheConfig) -> dict:
     """Run ``estimator`` on windows of views with missing depth files; returns counts.
 
     A window is recomputed whole when any of its files is missing (multi-view models need the

@@ -13,11 +13,12 @@ import os
 import numpy as np
 
 from shelfocc.fileio import InputError
+from shelfocc.fileio.paths import cache_path  # noqa: F401  (the cache layout rule; imported from here too)
 from shelfocc.foundation.base import ImageRecord
 
 
 def load_info_list(info_file: str) -> list:
-    """``data_list`` of an info pickle (read by the label engine's own loader)."""
+    """``data_list`` of an info pickle (:func:`shelfocc.fileio.infos.load_infos`)."""
     from shelfocc.fileio.infos import load_infos
     return load_infos(info_file)[1]
 
@@ -26,7 +27,7 @@ def image_records(infos: list, data_root: str = '', scenes=None, cameras=None, w
                   img_prefix: str = 'samples/{cam}') -> list:
     """:class:`ImageRecord` of every camera of every frame: scene order, then timestamp, then camera.
 
-    Infos are parsed by the label engine's own parser (``labelgen.infos.group_scenes``), so the
+    Infos are parsed by the label engine's own parser (``fileio.infos.group_scenes``), so the
     caches and the engine agree on paths and camera parameters by construction.
 
     Args:
@@ -51,10 +52,9 @@ def frame_records(grouped, cameras=None) -> list:
                 if cameras is not None and cam.name not in cameras:
                     continue
                 h, w = cam.image_hw()
-                ext = os.path.splitext(cam.img_path)[1]
                 ci = frame.info['images'][cam.name]
                 out.append(ImageRecord(
-                    rel=(cam.rel_stem + ext).replace(os.sep, '/'), scene=scene, token=frame.token,
+                    rel=cam.rel_path.replace(os.sep, '/'), scene=scene, token=frame.token,
                     camera=cam.name, timestamp=int(ci.get('timestamp', frame.timestamp)),
                     cam2img=np.asarray(cam.cam2img, dtype=np.float64),
                     cam2global=np.asarray(cam.cam2global, dtype=np.float64), height=int(h), width=int(w)))
@@ -62,11 +62,9 @@ def frame_records(grouped, cameras=None) -> list:
 
 
 def scenes_of(infos: list) -> list:
-    """Scene names in first-appearance order."""
-    seen = {}
-    for info in infos:
-        seen.setdefault(info['scene_name'], None)
-    return list(seen)
+    """Scene names in first-appearance order (the order of :func:`~shelfocc.core.sequences.group_by_scene`)."""
+    from shelfocc.core.sequences import group_by_scene
+    return list(group_by_scene(infos, time=None))
 
 
 def map_hw(height: int, width: int, map_size=None, map_scale: float = 0.5) -> tuple:
@@ -89,11 +87,6 @@ def map_intrinsics(rec: ImageRecord, out_hw: tuple) -> np.ndarray:
     """``(3, 3)`` intrinsics of ``rec`` at the cache resolution ``out_hw``."""
     from shelfocc.core.geometry import scale_intrinsics
     return scale_intrinsics(rec.cam2img, out_hw[1] / rec.width, out_hw[0] / rec.height)
-
-
-def cache_path(root: str, rel: str, ext: str) -> str:
-    """``<root>/<rel without extension>.<ext>``."""
-    return os.path.join(root, os.path.splitext(rel)[0] + '.' + ext)
 
 
 def read_rgb(data_root: str, rec: ImageRecord) -> np.ndarray:

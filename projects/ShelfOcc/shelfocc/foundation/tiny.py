@@ -9,9 +9,26 @@ from __future__ import annotations
 import os
 import re
 import tempfile
+from types import ModuleType
+from typing import Any
 
 from shelfocc.foundation.hf import require_transformers
 from shelfocc.foundation.vocabulary import load_vocabulary
+
+
+def _seeded_transformers(seed: int) -> ModuleType:
+    """``transformers``, with torch's global RNG seeded so the random weights depend on ``seed`` only."""
+    tf = require_transformers()
+    import torch
+    torch.manual_seed(seed)
+    return tf
+
+
+def _save(out_dir: str, model: Any, processor: Any) -> str:
+    """``save_pretrained`` of the processor, then of the model, into ``out_dir``; returns it."""
+    processor.save_pretrained(out_dir)
+    model.save_pretrained(out_dir)
+    return out_dir
 
 
 def _word_vocab(extra=()) -> list:
@@ -24,9 +41,7 @@ def _word_vocab(extra=()) -> list:
 
 def make_tiny_grounding_dino(out_dir: str, seed: int = 0, image_edge: int = 64) -> str:
     """Write a tiny Grounding DINO (Swin + BERT, random weights, WordPiece vocab) to ``out_dir``."""
-    tf = require_transformers()
-    import torch
-    torch.manual_seed(seed)
+    tf = _seeded_transformers(seed)
     words = _word_vocab()
     with tempfile.TemporaryDirectory() as tmp:
         vocab_file = os.path.join(tmp, 'vocab.txt')
@@ -44,16 +59,12 @@ def make_tiny_grounding_dino(out_dir: str, seed: int = 0, image_edge: int = 64) 
                                  decoder_n_points=2, use_timm_backbone=False)
     model = tf.GroundingDinoForObjectDetection(cfg).eval()
     ip = tf.GroundingDinoImageProcessor(size={'shortest_edge': image_edge, 'longest_edge': 2 * image_edge})
-    tf.GroundingDinoProcessor(image_processor=ip, tokenizer=tok).save_pretrained(out_dir)
-    model.save_pretrained(out_dir)
-    return out_dir
+    return _save(out_dir, model, tf.GroundingDinoProcessor(image_processor=ip, tokenizer=tok))
 
 
 def make_tiny_sam(out_dir: str, seed: int = 0, image_edge: int = 64) -> str:
     """Write a tiny SAM (ViT with one layer, random weights) to ``out_dir``."""
-    tf = require_transformers()
-    import torch
-    torch.manual_seed(seed)
+    tf = _seeded_transformers(seed)
     vc = tf.SamVisionConfig(hidden_size=16, output_channels=8, num_hidden_layers=1, num_attention_heads=2,
                             image_size=image_edge, patch_size=8, mlp_dim=32, global_attn_indexes=[0],
                             window_size=0, num_pos_feats=4)
@@ -63,16 +74,12 @@ def make_tiny_sam(out_dir: str, seed: int = 0, image_edge: int = 64) -> str:
     model = tf.SamModel(tf.SamConfig(vision_config=vc, prompt_encoder_config=pc, mask_decoder_config=mc)).eval()
     ip = tf.SamImageProcessor(size={'longest_edge': image_edge},
                               pad_size={'height': image_edge, 'width': image_edge})
-    tf.SamProcessor(image_processor=ip).save_pretrained(out_dir)
-    model.save_pretrained(out_dir)
-    return out_dir
+    return _save(out_dir, model, tf.SamProcessor(image_processor=ip))
 
 
 def make_tiny_depth_anything(out_dir: str, seed: int = 0, max_depth: int = 60) -> str:
     """Write a tiny metric Depth Anything (DINOv2 backbone, random weights) to ``out_dir``."""
-    tf = require_transformers()
-    import torch
-    torch.manual_seed(seed)
+    tf = _seeded_transformers(seed)
     bb = tf.Dinov2Config(hidden_size=16, num_hidden_layers=2, num_attention_heads=2, intermediate_size=32,
                          image_size=28, patch_size=14, out_features=['stage1', 'stage2'],
                          reshape_hidden_states=False)
@@ -81,9 +88,7 @@ def make_tiny_depth_anything(out_dir: str, seed: int = 0, max_depth: int = 60) -
                                  depth_estimation_type="metric", max_depth=int(max_depth))
     model = tf.DepthAnythingForDepthEstimation(cfg).eval()
     ip = tf.DPTImageProcessor(size={'height': 28, 'width': 42}, keep_aspect_ratio=True, ensure_multiple_of=14)
-    ip.save_pretrained(out_dir)
-    model.save_pretrained(out_dir)
-    return out_dir
+    return _save(out_dir, model, ip)
 
 
 def make_tiny_models(out_dir: str, seed: int = 0) -> dict:

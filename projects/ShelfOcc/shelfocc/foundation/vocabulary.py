@@ -7,14 +7,13 @@ Grounding DINO phrase separator), no prompt maps to two classes, and background 
 """
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 
 import numpy as np
 
 from shelfocc.core.classes import CLASS_TO_ID, FREE, OCC3D_CLASSES
-from shelfocc.fileio import InputError
+from shelfocc.fileio import InputError, load_json
 
 DEFAULT_VOCABULARY = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                                   'data', 'vocabulary.json')
@@ -78,11 +77,4 @@ def vocabulary_from_dict(data: dict, source: str = '<dict>') -> Vocabulary:
 def load_vocabulary(path: str | None = None) -> Vocabulary:
     """Load and validate a vocabulary JSON file (default: the paper's, shipped with the package)."""
     path = path or DEFAULT_VOCABULARY
-    try:
-        with open(path) as f:
-            data = json.load(f)
-    except FileNotFoundError:
-        raise InputError(f'{path}: vocabulary file not found') from None
-    except json.JSONDecodeError as e:
-        raise InputError(f'{path}: not valid JSON ({e})') from None
-    return vocabulary_from_dict(data, path)
+    return vocabulary_from_dict(load_json(path, 'vocabulary file'), path)

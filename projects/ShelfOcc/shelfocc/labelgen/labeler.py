@@ -29,13 +29,14 @@ import numpy as np
 
 from shelfocc.core import fusion
 from shelfocc.core.classes import FREE, IGNORE, class_ids, class_mask
-from shelfocc.core.geometry import invert_rigid, scale_intrinsics, transform_points, unproject_depth
+from shelfocc.core.geometry import cam2grid, invert_rigid, scale_intrinsics, transform_points, unproject_depth
 from shelfocc.core.grid import VoxelGrid, covering_grid
 from shelfocc.core.raycast import camera_visibility, count_ray_traversals
 from shelfocc.core.voting import vote, weight_vector
 from shelfocc.fileio import InputError, load_depth, load_semantics
-from shelfocc.labelgen.config import EngineConfig
 from shelfocc.fileio.infos import Frame
+from shelfocc.fileio.paths import DEPTH_EXT, SEMANTIC_EXT
+from shelfocc.labelgen.config import EngineConfig
 
 logger = logging.getLogger(__name__)
 
@@ -78,14 +79,15 @@ class SceneLabeler:
         self.dyn_lut = lut
         self.weights = weight_vector(cfg.voting.class_weights)
         self.priority = class_ids(cfg.voting.priority)
-        self.pass_ratio = (cfg.conf_filter.pass_ratio * weight_vector(cfg.conf_filter.class_pass_ratio)).astype(np.float32)
+        self.pass_ratio = (cfg.conf_filter.pass_ratio
+                           * weight_vector(cfg.conf_filter.class_pass_ratio)).astype(np.float32)
 
     # ------------------------------------------------------------------ loading
     def load_view(self, frame: Frame, cam) -> ViewPoints:
         """Read and validate one camera's depth and semantics, and unproject its pixels."""
         where = frame.where(cam.name)
-        dpath = cam.cache_path(self.depth_root, '.npz')
-        spath = cam.cache_path(self.semantic_root, '.png')
+        dpath = cam.cache_path(self.depth_root, DEPTH_EXT)
+        spath = cam.cache_path(self.semantic_root, SEMANTIC_EXT)
         depth, conf = load_depth(dpath, where)
         sem = load_semantics(spath, where)
         if sem.shape != depth.shape:
@@ -266,8 +268,9 @@ class SceneLabeler:
         occupied = sem != FREE
         t1 = time.perf_counter()
         if self.cfg.visibility.enabled:
-            cam2grid = np.stack([global2ego @ v.cam2global for v in fviews])
-            vis = camera_visibility(occupied, grid, cam2grid, np.stack([v.cam2img for v in fviews]),
+            c2g = cam2grid(frame.ego2global, np.stack([c.ego2global for c in frame.cameras]),
+                           np.stack([c.cam2ego for c in frame.cameras]))
+            vis = camera_visibility(occupied, grid, c2g, np.stack([v.cam2img for v in fviews]),
                                     np.array([v.hw for v in fviews], dtype=np.int64))
         else:
             vis = np.ones(grid.shape, dtype=bool)

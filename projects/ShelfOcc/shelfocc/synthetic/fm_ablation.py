@@ -14,6 +14,7 @@ import logging
 import os
 import sys
 
+from shelfocc.fileio.paths import LABELS_SUBDIR
 from shelfocc.synthetic.config import FMConfig
 from shelfocc.synthetic.generator import INFO_STEM, resimulate_fm
 
@@ -54,9 +55,9 @@ def fm_ablation(data_root: str, work_dir: str, variants=None, seed: int = 0, eng
     Returns:
         ``{variant: evaluation dict}`` (see :func:`shelfocc.scoring.evaluate_label_dirs`).
     """
-    from shelfocc.scoring import evaluate_label_dirs
     from shelfocc.labelgen.config import build_config
     from shelfocc.runs import run_labels
+    from shelfocc.scoring import evaluate_label_dirs
     info = os.path.join(data_root, 'infos', f'{INFO_STEM}.pkl')
     names = list(VARIANTS) if variants is None else list(variants)
     bad = [n for n in names if n not in VARIANTS]
@@ -73,8 +74,8 @@ def fm_ablation(data_root: str, work_dir: str, variants=None, seed: int = 0, eng
                              os.path.join(w, 'labels'), cfg, overwrite=True, progress=False)
         if summary['failed']:
             raise RuntimeError(f'variant {name}: label engine failed: {summary["failed"]}')
-        out[name] = evaluate_label_dirs(os.path.join(w, 'labels', 'gts'), os.path.join(data_root, 'gts'),
-                                        progress=False)
+        out[name] = evaluate_label_dirs(os.path.join(w, 'labels', LABELS_SUBDIR),
+                                        os.path.join(data_root, LABELS_SUBDIR), progress=False)
         logger.info('%s: mIoU15 %.2f', name, 100 * out[name]['occ3d']['miou_15'])
     return out
 

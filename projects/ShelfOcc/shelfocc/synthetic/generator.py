@@ -31,15 +31,17 @@ from tqdm import tqdm
 
 from shelfocc import fileio as sio
 from shelfocc.core.classes import OCC3D_CLASSES
-from shelfocc.core.geometry import scale_intrinsics
+from shelfocc.core.geometry import cam2grid, scale_intrinsics
 from shelfocc.core.grid import OCC3D_GRID
-from shelfocc.version import __version__
+from shelfocc.fileio.infos import load_infos
+from shelfocc.fileio.paths import DEPTH_EXT, LABELS_SUBDIR, SEMANTIC_EXT, cache_path, label_path, occ_rel_path
 from shelfocc.synthetic.cameras import LIDAR2EGO, cam2ego, cam2img, get_cameras
 from shelfocc.synthetic.config import FMConfig, SyntheticConfig
 from shelfocc.synthetic.fm import simulate_fm
 from shelfocc.synthetic.labels import frame_labels
 from shelfocc.synthetic.scene import SyntheticScene
 from shelfocc.synthetic.views import SceneSnapshot
+from shelfocc.version import __version__
 
 logger = logging.getLogger(__name__)
 
@@ -105,22 +107,17 @@ def build_frame_info(cfg: SyntheticConfig, scene: SyntheticScene, scene_idx: int
             sample_data_token=frame_token(cfg.seed, name, f'{frame}/{spec.name}'))
     return dict(token=token, sample_idx=sample_idx, scene_name=name, frame_idx=frame, timestamp=int(ts),
                 ego2global=_mat(ego2global), images=images, lidar_points=dict(lidar2ego=_mat(LIDAR2EGO)),
-                occ_path=f'gts/{name}/{token}', prev='', next='', instances=[])
-
-
-def _stem(rel_img: str) -> str:
-    return os.path.splitext(rel_img)[0]
+                occ_path=occ_rel_path(name, token), prev='', next='', instances=[])
 
 
 def _write_view(out_dir, cfg, rel_img, snapshot, ci, scene_idx, frame, cam_idx, overwrite, timer):
     """Render and write one camera's image, depth/semantic caches (gt and sim) if missing."""
-    stem = _stem(rel_img)
     paths = dict(img=os.path.join(out_dir, rel_img),
-                 depth=os.path.join(out_dir, 'depth', 'gt', stem + '.npz'),
-                 sem=os.path.join(out_dir, 'semantics', 'gt', stem + '.png'))
+                 depth=cache_path(os.path.join(out_dir, 'depth', 'gt'), rel_img, DEPTH_EXT),
+                 sem=cache_path(os.path.join(out_dir, 'semantics', 'gt'), rel_img, SEMANTIC_EXT))
     if cfg.simulate_fm:
-        paths['depth_sim'] = os.path.join(out_dir, 'depth', 'sim', stem + '.npz')
-        paths['sem_sim'] = os.path.join(out_dir, 'semantics', 'sim', stem + '.png')
+        paths['depth_sim'] = cache_path(os.path.join(out_dir, 'depth', 'sim'), rel_img, DEPTH_EXT)
+        paths['sem_sim'] = cache_path(os.path.join(out_dir, 'semantics', 'sim'), rel_img, SEMANTIC_EXT)
     if not overwrite and all(os.path.isfile(p) for p in paths.values()):
         return 0
     t0 = time.perf_counter()
@@ -197,7 +194,7 @@ def generate(cfg: SyntheticConfig, out_dir: str, overwrite: bool = False, progre
     infos, rendered = [], 0
     if overwrite:  # GT folders are scanned by evaluators: drop stale frames of a previous config
         for si in range(cfg.num_scenes):
-            shutil.rmtree(os.path.join(out_dir, 'gts', scene_name(si)), ignore_errors=True)
+            shutil.rmtree(os.path.join(out_dir, LABELS_SUBDIR, scene_name(si)), ignore_errors=True)
     # an incomplete marker first: a resumed run with another config is refused by _check_existing
     sio.write_json(meta_path, dict(dataset='shelfocc-synthetic', generator_version=GENERATOR_VERSION,
                                    seed=cfg.seed, config=cfg_json, complete=False))
@@ -219,18 +216,18 @@ def generate(cfg: SyntheticConfig, out_dir: str, overwrite: bool = False, progre
                 snap = SceneSnapshot(scene, t_frame + spec.time_offset_us * 1e-6)
                 timer.add('render', t0)
                 rendered += _write_view(out_dir, cfg, ci['img_path'], snap, ci, si, fi, ci_idx, overwrite, timer)
-            gt_path = os.path.join(out_dir, info['occ_path'], 'labels.npz')
+            gt_path = label_path(os.path.join(out_dir, LABELS_SUBDIR), info['scene_name'], info['token'])
             if overwrite or not os.path.isfile(gt_path):
                 t0 = time.perf_counter()
                 timer.mark()
                 snap = SceneSnapshot(scene, t_frame)
                 e2g = np.asarray(info['ego2global'])
-                g2e = np.linalg.inv(e2g)
                 cams = [info['images'][s.name] for s in specs]
-                cam2grid = np.stack([g2e @ np.asarray(c['ego2global']) @ np.asarray(c['cam2ego']) for c in cams])
+                c2g = cam2grid(e2g, np.stack([c['ego2global'] for c in cams]), np.stack([c['cam2ego'] for c in cams]),
+                               rigid=False)
                 k = np.stack([np.asarray(c['cam2img']) for c in cams])
                 hw = np.array([[c['height'], c['width']] for c in cams])
-                labels = frame_labels(scene, snap, e2g, cam2grid, k, hw, OCC3D_GRID, cfg)
+                labels = frame_labels(scene, snap, e2g, c2g, k, hw, OCC3D_GRID, cfg)
                 timer.add('labels', t0)
                 t0 = time.perf_counter()
                 timer.mark()
@@ -268,20 +265,21 @@ def resimulate_fm(data_root: str, fm: FMConfig, depth_out: str, semantic_out: st
     per-image random streams are those of :func:`generate` for the same seed. Returns the number of
     images written.
     """
-    infos = sio.load_pickle(os.path.join(data_root, 'infos', f'{INFO_STEM}.pkl'))['data_list']
+    infos = load_infos(os.path.join(data_root, 'infos', f'{INFO_STEM}.pkl'))[1]
     scene_ids = {}
     n = 0
     for info in tqdm(infos, desc='simulated FM', disable=not progress):
         si = scene_ids.setdefault(info['scene_name'], int(info['scene_name'].rsplit('-', 1)[-1]))
         for ci_idx, ci in enumerate(info['images'].values()):
-            stem = _stem(ci['img_path'])
-            d_path = os.path.join(depth_out, stem + '.npz')
-            s_path = os.path.join(semantic_out, stem + '.png')
+            rel = ci['img_path']
+            d_path = cache_path(depth_out, rel, DEPTH_EXT)
+            s_path = cache_path(semantic_out, rel, SEMANTIC_EXT)
             if not overwrite and os.path.isfile(d_path) and os.path.isfile(s_path):
                 continue
             where = f'scene {info["scene_name"]}, frame {info["token"]}'
-            depth, _ = sio.load_depth(os.path.join(data_root, 'depth', 'gt', stem + '.npz'), where)
-            sem = sio.load_semantics(os.path.join(data_root, 'semantics', 'gt', stem + '.png'), where)
+            depth, _ = sio.load_depth(cache_path(os.path.join(data_root, 'depth', 'gt'), rel, DEPTH_EXT), where)
+            sem = sio.load_semantics(cache_path(os.path.join(data_root, 'semantics', 'gt'), rel, SEMANTIC_EXT),
+                                     where)
             rng = np.random.default_rng([seed, si, int(info['frame_idx']), ci_idx, 7])
             d_sim, conf, s_sim = simulate_fm(depth, sem, fm, rng)
             sio.save_depth(d_path, d_sim, conf)

@@ -3,18 +3,20 @@ from __future__ import annotations
 
 import logging
 import os
+from collections.abc import Iterable
 
 from tqdm import tqdm
 
-from shelfocc.scoring import find_label_files
 from shelfocc.fileio import InputError, load_labels
+from shelfocc.fileio.paths import find_label_files
 from shelfocc.vis.compose import save_png
 from shelfocc.vis.figures import frame_figures
 
 logger = logging.getLogger(__name__)
 
 
-def visualize_label_dirs(labels_root: str, out_dir: str, gt_root: str | None = None, tokens=None,
+def visualize_label_dirs(labels_root: str, out_dir: str, gt_root: str | None = None,
+                         tokens: Iterable[str] | None = None,
                          max_frames: int | None = None, scale: int = 2, with_3d: bool = True,
                          progress: bool = True) -> list:
     """Write the figures of every frame of an Occ3D-layout folder.

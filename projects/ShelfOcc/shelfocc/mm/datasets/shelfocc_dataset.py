@@ -13,13 +13,14 @@ Camera images: ``images[CAM]['img_path']`` is either a path relative to ``data_r
 
 Frames: the grid frame is the ego frame of the keyframe (``info['ego2global']``, LiDAR time). Each
 camera gets ``cam2grid = inv(ego2global) @ cam_ego2global @ cam2ego`` when the camera carries its own
-``ego2global`` (camera-time ego pose), else ``cam2ego``; ``lidar2cam`` is filled in as
-``inv(cam2ego) @ lidar2ego`` where missing (it is what ``LoadMultiViewImageFromFiles`` reads).
+``ego2global`` (camera-time ego pose), else ``cam2ego`` (:func:`shelfocc.core.geometry.cam2grid`);
+``lidar2cam`` is filled in as ``inv(cam2ego) @ lidar2ego`` where missing (it is what
+``LoadMultiViewImageFromFiles`` reads). Frames are ordered within their scene by
+:func:`shelfocc.core.sequences.group_by_scene`.
 """
 from __future__ import annotations
 
 import os.path as osp
-from collections import defaultdict
 
 import numpy as np
 from mmdet3d.datasets import Det3DDataset
@@ -27,7 +28,11 @@ from mmdet3d.registry import DATASETS
 from mmengine.logging import print_log
 
 from shelfocc.core.classes import OCC3D_CLASSES
+from shelfocc.core.geometry import cam2grid
+from shelfocc.core.sequences import group_by_scene
 from shelfocc.fileio import InputError
+from shelfocc.fileio.infos import load_infos
+from shelfocc.fileio.paths import LABELS_SUBDIR, label_path
 
 REQUIRED_KEYS = ('token', 'scene_name', 'occ_path', 'images', 'ego2global')
 REQUIRED_CAM_KEYS = ('img_path', 'cam2img', 'cam2ego')
@@ -63,7 +68,7 @@ class ShelfOccDataset(Det3DDataset):
     def __init__(self, data_root=None, ann_file='', data_prefix=None, cameras=None,
                  load_scene_poses=False, sequence_file=None, modality=None, filter_empty_gt=False,
                  **kwargs):
-        prefix = dict(img='', occ='gts')
+        prefix = dict(img='', occ=LABELS_SUBDIR)
         prefix.update(data_prefix or {})
         self.cameras = tuple(cameras) if cameras else None
         self.load_scene_poses = load_scene_poses
@@ -79,13 +84,11 @@ class ShelfOccDataset(Det3DDataset):
         data_list = super().load_data_list()
         frames = data_list
         if self.sequence_file:
-            from mmengine.fileio import load
             path = self.sequence_file
             if not osp.isabs(path) and self.data_root:
                 path = osp.join(self.data_root, path)
-            raw = load(path)
             frames = []
-            for info in raw['data_list'] if isinstance(raw, dict) else raw:
+            for info in load_infos(path)[1]:
                 for key in ('token', 'scene_name', 'ego2global'):
                     if key not in info:
                         raise InputError(f'{path}: sample {info.get("token", "?")!r} lacks {key!r}')
@@ -95,19 +98,15 @@ class ShelfOccDataset(Det3DDataset):
                     ego2global=self._matrix(info, info['ego2global'], (4, 4), 'ego2global'),
                     lidar2ego=self._matrix(info, info.get('lidar_points', {}).get(
                         'lidar2ego', np.eye(4)), (4, 4), 'lidar_points.lidar2ego')))
-        by_scene = defaultdict(list)
-        for i, info in enumerate(frames):
-            by_scene[info['scene_name']].append(i)
         order = {}
-        for scene, idxs in by_scene.items():
-            idxs.sort(key=lambda i: (frames[i]['timestamp'], i))
-            e2g = np.stack([frames[i]['ego2global'] for i in idxs])
-            l2e = np.stack([frames[i]['lidar2ego'] for i in idxs])
-            for k, i in enumerate(idxs):
-                order[frames[i]['token']] = dict(
-                    frame_idx=k, num_frames=len(idxs),
-                    prev=frames[idxs[k - 1]]['token'] if k > 0 else '',
-                    next=frames[idxs[k + 1]]['token'] if k + 1 < len(idxs) else '',
+        for seq in group_by_scene(frames).values():
+            e2g = np.stack([f['ego2global'] for f in seq])
+            l2e = np.stack([f['lidar2ego'] for f in seq])
+            for k, f in enumerate(seq):
+                order[f['token']] = dict(
+                    frame_idx=k, num_frames=len(seq),
+                    prev=seq[k - 1]['token'] if k > 0 else '',
+                    next=seq[k + 1]['token'] if k + 1 < len(seq) else '',
                     poses=(e2g, l2e))
         for info in data_list:
             if info['token'] not in order:
@@ -148,9 +147,8 @@ class ShelfOccDataset(Det3DDataset):
         ego2global = self._matrix(info, info['ego2global'], (4, 4), 'ego2global')
         lidar2ego = self._matrix(info, info.get('lidar_points', {}).get('lidar2ego', np.eye(4)),
                                  (4, 4), 'lidar_points.lidar2ego')
-        global2ego = np.linalg.inv(ego2global)
         cams = self.cameras or tuple(info['images'])
-        images, cam2grid = {}, []
+        images, grids = {}, []
         for cam in cams:
             if cam not in info['images']:
                 raise InputError(f'{where}: camera {cam} missing (has {sorted(info["images"])})')
@@ -175,20 +173,16 @@ class ShelfOccDataset(Det3DDataset):
             if 'lidar2cam' not in src:
                 img['lidar2cam'] = np.linalg.inv(cam2ego) @ lidar2ego
             img['lidar2cam'] = np.asarray(img['lidar2cam'], dtype=np.float64)
-            if 'ego2global' in src:
-                c2g = global2ego @ self._matrix(info, src['ego2global'], (4, 4),
-                                                f'images[{cam}].ego2global') @ cam2ego
-            else:
-                c2g = cam2ego
-            cam2grid.append(c2g)
+            cam_e2g = (self._matrix(info, src['ego2global'], (4, 4), f'images[{cam}].ego2global')
+                       if 'ego2global' in src else None)
+            grids.append(cam2grid(ego2global, cam_e2g, cam2ego, rigid=False))  # poses not checked rigid
             images[cam] = img
         out = dict(info)
         out.update(
-            images=images, cam_names=list(cams), cam2grid=np.stack(cam2grid),
+            images=images, cam_names=list(cams), cam2grid=np.stack(grids),
             ego2global=ego2global, lidar2ego=lidar2ego,
             timestamp=info.get('timestamp', 0), data_root=self.data_root,
-            label_path=osp.join(self.data_prefix['occ'], info['scene_name'], info['token'],
-                                'labels.npz'))
+            label_path=label_path(self.data_prefix['occ'], info['scene_name'], info['token']))
         if not self.test_mode:
             out['ann_info'] = self.parse_ann_info(out)
         return out

@@ -8,6 +8,7 @@ from mmcv.transforms import BaseTransform
 from mmdet3d.registry import TRANSFORMS
 
 from shelfocc.fileio import load_depth
+from shelfocc.fileio.paths import DEPTH_EXT, cache_path
 
 
 @TRANSFORMS.register_module()
@@ -47,7 +48,7 @@ class LoadShelfOccDepth(BaseTransform):
         root = self.depth_root
         if not osp.isabs(root):
             root = osp.join(results.get('data_root') or '', root)
-        return osp.join(root, osp.splitext(rel)[0] + '.npz')
+        return cache_path(root, rel, DEPTH_EXT)
 
     def transform(self, results: dict) -> dict:
         h_out, w_out = results['img_shape'][:2]

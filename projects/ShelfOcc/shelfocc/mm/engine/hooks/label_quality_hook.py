@@ -5,30 +5,10 @@ import os.path as osp
 
 from mmdet3d.registry import HOOKS
 from mmengine.hooks import Hook
-from tqdm import tqdm
 
-from shelfocc.core.metrics import format_occ3d_table, occ3d_confusion, occ3d_scores, sum_confusions
-from shelfocc.fileio import load_labels, write_json
-
-
-def evaluate_label_roots(infos, label_root: str, gt_root: str, max_frames=None):
-    """Occ3D scores of the labels under ``label_root`` against ``gt_root`` (GT ``mask_camera``).
-
-    Args:
-        infos: iterable of frame dicts with ``scene_name`` and ``token``.
-        label_root, gt_root: Occ3D layouts ``<root>/<scene>/<token>/labels.npz``.
-
-    Returns:
-        ``(scores, num_frames)``; raises :class:`~shelfocc.fileio.InputError` naming a missing file.
-    """
-    records = []
-    infos = list(infos)[:max_frames] if max_frames else list(infos)
-    for info in tqdm(infos, desc='label quality', leave=False):
-        rel = osp.join(info['scene_name'], info['token'], 'labels.npz')
-        gt = load_labels(osp.join(gt_root, rel))
-        lab = load_labels(osp.join(label_root, rel), shape=gt['semantics'].shape)
-        records.append(occ3d_confusion(gt['semantics'], lab['semantics'], gt['mask_camera']))
-    return occ3d_scores(sum_confusions(records)), len(records)
+from shelfocc.core.metrics import format_occ3d_table
+from shelfocc.fileio import write_json
+from shelfocc.scoring import evaluate_label_dirs
 
 
 @HOOKS.register_module()
@@ -38,7 +18,9 @@ class ShelfOccLabelQualityHook(Hook):
     Runs over the frames of the ``split`` dataloader's dataset (default the validation set, so the
     numbers compare with the model's validation scores on the same frames), logs the Occ3D table and
     writes ``<work_dir>/label_quality_<split>.json``. Roots are Occ3D layouts, relative to the
-    dataset's ``data_root`` unless absolute. With either root unset the hook does nothing.
+    dataset's ``data_root`` unless absolute; they are scored by :func:`shelfocc.scoring.evaluate_label_dirs`
+    (a frame without labels or GT is an :class:`~shelfocc.fileio.InputError`). With either root unset
+    the hook does nothing.
 
     Args:
         label_root, gt_root: the two label sets.
@@ -64,8 +46,10 @@ class ShelfOccLabelQualityHook(Hook):
         root = dataset.data_root or ''
         lab = self.label_root if osp.isabs(self.label_root) else osp.join(root, self.label_root)
         gt = self.gt_root if osp.isabs(self.gt_root) else osp.join(root, self.gt_root)
-        infos = (dataset.get_data_info(i) for i in range(len(dataset)))
-        self.scores, n = evaluate_label_roots(infos, lab, gt, self.max_frames)
+        n = len(dataset) if not self.max_frames else min(len(dataset), self.max_frames)
+        tokens = [dataset.get_data_info(i)['token'] for i in range(n)]
+        res = evaluate_label_dirs(lab, gt, tokens=tokens, progress=False, json_ready=False)
+        self.scores, n = res['occ3d'], res['num_frames']
         table = format_occ3d_table(self.scores, num_frames=n, title=f'labels {lab} vs GT {gt}')
         runner.logger.info('ShelfOccLabelQualityHook:\n' + table)
         write_json(osp.join(runner.work_dir, f'label_quality_{self.split}.json'),

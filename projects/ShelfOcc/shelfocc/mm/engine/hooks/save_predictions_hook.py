@@ -8,6 +8,7 @@ from mmdet3d.registry import HOOKS
 from mmengine.hooks import Hook
 
 from shelfocc.fileio import save_labels
+from shelfocc.fileio.paths import label_path
 
 
 @HOOKS.register_module()
@@ -33,4 +34,4 @@ class ShelfOccSavePredictionsHook(Hook):
             sem = ds.pred_occ.semantics.cpu().numpy().astype(np.uint8)
             ones = np.ones_like(sem)
             meta = ds.metainfo
-            save_labels(osp.join(root, meta['scene_name'], meta['token'], 'labels.npz'), sem, ones, ones)
+            save_labels(label_path(root, meta['scene_name'], meta['token']), sem, ones, ones)

@@ -13,6 +13,8 @@ import torch.nn as nn
 import torch.nn.functional as F
 from mmdet3d.registry import MODELS
 
+from shelfocc.mm.models.losses.utils import select_voxels
+
 
 def lovasz_grad(fg_sorted: torch.Tensor) -> torch.Tensor:
     """Gradient of the Lovasz extension w.r.t. sorted errors; ``fg_sorted`` ``(N,)`` float 0/1."""
@@ -50,9 +52,7 @@ class ShelfOccLovaszLoss(nn.Module):
 
     def forward(self, logits: torch.Tensor, target: torch.Tensor, mask=None) -> torch.Tensor:
         """Args: ``logits (N, K)``, ``target (N,) int64``, ``mask (N,) bool``."""
-        if mask is not None:
-            keep = mask.bool()
-            logits, target = logits[keep], target[keep]
+        logits, target = select_voxels(logits, target, mask)
         if target.numel() == 0:
             return logits.sum() * 0.0
         return self.loss_weight * lovasz_softmax_flat(F.softmax(logits, dim=1), target)

@@ -18,6 +18,8 @@ import torch.nn as nn
 import torch.nn.functional as F
 from mmdet3d.registry import MODELS
 
+from shelfocc.mm.models.losses.utils import select_voxels
+
 
 def _affinity_terms(p: torch.Tensor, t: torch.Tensor, eps: float = 1e-7) -> torch.Tensor:
     """``-log`` precision, recall and specificity of soft prediction ``p`` vs binary ``t``."""
@@ -72,9 +74,7 @@ class ShelfOccSceneClassAffinityLoss(nn.Module):
 
     def forward(self, logits: torch.Tensor, target: torch.Tensor, mask=None) -> torch.Tensor:
         """Args: ``logits (N, K)``, ``target (N,) int64``, ``mask (N,) bool`` (voxels to use)."""
-        if mask is not None:
-            keep = mask.bool()
-            logits, target = logits[keep], target[keep]
+        logits, target = select_voxels(logits, target, mask)
         if target.numel() == 0:
             return logits.sum() * 0.0
         prob = F.softmax(logits, dim=1)
