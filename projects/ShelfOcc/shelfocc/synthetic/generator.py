@@ -60,7 +60,7 @@ def frame_token(seed: int, scene: str, frame: int) -> str:
 
 
 def _jsonable(obj):
-    return json.loads(json.dumps(obj, default=sio._json_default))
+    return json.loads(json.dumps(obj, default=sio.files._json_default))
 
 
 def _mat(m) -> list:
