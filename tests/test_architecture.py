@@ -89,15 +89,12 @@ KNOWN_LAYER_VIOLATIONS = {
 
 MAX_LINES = 500
 #: file -> reason; each must still be over MAX_LINES (remove it once it is split).
-KNOWN_LONG_FILES = {
-    'core/raycast.py': 'the ray kernels; being split into smaller modules',
-}
+KNOWN_LONG_FILES = {}
 
 #: Units whose public functions are type-hinted (rule (e) is asserted for these) ...
 HINTED_UNITS = {'core', 'converters', 'foundation', 'synthetic', 'vis'}
 #: ... but these files, still to do (other work was under way in them when the hints were added).
 UNHINTED_FILES_TODO = {
-    'core/raycast.py',
     'converters/nuscenes_converter.py',
     'foundation/records.py',
     'synthetic/config.py', 'synthetic/fm.py', 'synthetic/fm_ablation.py', 'synthetic/profiles.py',

@@ -1,0 +1,241 @@
+"""Ray-traversal counting: per voxel, the rays that pass through it and the rays that end in it.
+
+OctoMap's ``computeRayKeys`` plus the end key, with an optional tolerance band before the end point;
+the walk is :mod:`shelfocc.core.raycast.walk`'s. ~300 M voxel steps per second per core, parallel
+over interleaved blocks of rays, one pair of count buffers per extra thread.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from shelfocc.core.grid import VoxelGrid
+from shelfocc.core.raycast.checks import _check_points
+from shelfocc.core.raycast.threads import _numba_threads, _resolve_threads
+from shelfocc.core.raycast.walk import _INF, _axis_index, _exit_voxel, _flat_start, _setup, _step, _walk_start
+
+_BLOCK = 2048  # rays per work block
+
+
+@njit(cache=True, fastmath=False)
+def _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_hit, use_hit_mask,
+                band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape, cp, ch):
+    """Serial work of one part: blocks ``part, part + num_parts, ...`` of ``_BLOCK`` rays.
+    ``o_vox``, ``o_in``: ``(M, 3)`` floor voxel indices of the origins and whether they are inside."""
+    need_band = band_abs > 0.0 or band_rel > 0.0 or use_ray_band
+    nx, ny, nz = shape[0], shape[1], shape[2]
+    stride_x = np.int64(ny) * nz
+    stride_y = np.int64(nz)
+    n_rays = ends.shape[0]
+    n_blocks = (n_rays + _BLOCK - 1) // _BLOCK
+    n_bad = 0
+    n_steps = 0
+    for blk in range(part, n_blocks, num_parts):
+        r_end = min((blk + 1) * _BLOCK, n_rays)
+        for r in range(blk * _BLOCK, r_end):
+            oid = origin_ids[r]
+            ox = origins[oid, 0]
+            oy = origins[oid, 1]
+            oz = origins[oid, 2]
+            ex = np.float64(ends[r, 0])
+            ey = np.float64(ends[r, 1])
+            ez = np.float64(ends[r, 2])
+            dx = ex - ox
+            dy = ey - oy
+            dz = ez - oz
+            if not (abs(dx) < _INF and abs(dy) < _INF and abs(dz) < _INF):  # NaN fails too
+                n_bad += 1
+                continue
+            hit_here = True
+            if use_hit_mask:
+                hit_here = end_is_hit[r]
+            s_lim = _INF
+            if need_band:
+                length = np.sqrt(dx * dx + dy * dy + dz * dz)
+                band = band_abs + band_rel * length
+                if use_ray_band:
+                    band += ray_band[r]
+                if band > 0.0:
+                    s_lim = 1.0 - band / length if length > 0.0 else -_INF
+            jx, e_in_x = _axis_index(ex, lower[0], vs, nx)
+            jy, e_in_y = _axis_index(ey, lower[1], vs, ny)
+            jz, e_in_z = _axis_index(ez, lower[2], vs, nz)
+            end_inside = e_in_x and e_in_y and e_in_z
+            s_exit = 1.0
+            if end_inside and o_in[oid]:  # the common case needs no clipping
+                ix = o_vox[oid, 0]
+                iy = o_vox[oid, 1]
+                iz = o_vox[oid, 2]
+            else:
+                ok, ix, iy, iz, s_exit = _setup(ox, oy, oz, dx, dy, dz, 1.0, lower, vs, nx, ny, nz)
+                if not ok and not end_inside:
+                    continue
+                if not end_inside:  # passes up to the voxel where the segment leaves the grid
+                    jx, jy, jz = _exit_voxel(ox, oy, oz, dx, dy, dz, s_exit, lower, vs, nx, ny, nz)
+            stx, sty, stz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz = _walk_start(
+                ox, oy, oz, dx, dy, dz, ix, iy, iz, jx, jy, jz, lower, vs)
+            n = rx + ry + rz
+            f, mx, my, mz = _flat_start(ix, iy, iz, stx, sty, stz, ny, nz)
+            done = True
+            for _ in range(n):
+                stepped, g, tx, ty, tz, rx, ry, rz = _step(f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz,
+                                                           s_lim)
+                if not stepped:  # the voxel is left inside the band: no pass, nor for the voxels after it
+                    done = False
+                    break
+                cp[np.uint64(f)] += 1
+                f = g
+            n_steps += n
+            if end_inside:
+                # the end voxel gets its hit even when the band stopped the passes early
+                if hit_here:
+                    ch[jx * stride_x + jy * stride_y + jz] += 1
+            elif done and s_exit <= s_lim:
+                cp[np.uint64(f)] += 1
+    return n_bad, n_steps
+
+
+@njit(cache=True, parallel=True, fastmath=False)
+def _count_kernel(origins, o_vox, o_in, origin_ids, ends, end_is_hit, use_hit_mask, band_abs, band_rel,
+                  lower, vs, shape, out_p, out_h, extra, num_parts, ray_band, use_ray_band):
+    """Parallel over parts; part 0 counts into the outputs, part ``p`` into ``extra[p - 1]``.
+    (The parallel function is kept tiny: numba's parfor passes compile slowly on big bodies.)"""
+    bad = np.zeros(num_parts, dtype=np.int64)
+    steps = np.zeros(num_parts, dtype=np.int64)
+    for part in prange(num_parts):
+        if part == 0:
+            b, n = _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_hit,
+                               use_hit_mask, band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape,
+                               out_p, out_h)
+        else:
+            b, n = _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_hit,
+                               use_hit_mask, band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape,
+                               extra[part - 1, 0], extra[part - 1, 1])
+        bad[part] = b
+        steps[part] = n
+    return bad.sum(), steps.sum()
+
+
+@njit(cache=True, parallel=True, fastmath=False)
+def _merge_kernel(out, extra, which):
+    n = out.shape[0]
+    for v in prange(n):
+        acc = out[v]
+        for t in range(extra.shape[0]):
+            acc += extra[t, which, v]
+        out[v] = acc
+
+
+def count_ray_traversals(origins: np.ndarray, origin_ids: np.ndarray, ends: np.ndarray, grid: VoxelGrid, *,
+                         end_is_hit: np.ndarray | None = None, band_abs: float = 0.0, band_rel: float = 0.0,
+                         ray_band: np.ndarray | None = None, num_threads: int | None = None,
+                         out: tuple[np.ndarray, np.ndarray] | None = None,
+                         return_steps: bool = False) -> tuple:
+    """Count per voxel the rays that pass through it and the rays that end in it.
+
+    Per ray, every voxel from the origin's voxel up to but excluding the end voxel gets a pass and
+    the end voxel gets a hit (OctoMap's ``computeRayKeys`` plus the end key; a ray whose origin
+    and end share a voxel only hits). Each segment is clipped to the grid box: an origin outside
+    starts where the segment enters; an end outside gives no hit and passes up to the voxel where
+    the segment leaves. See :mod:`shelfocc.core.raycast.walk` for the traversal and tie rules.
+
+    Memory: besides the two ``int32`` outputs (``8 * X * Y * Z`` bytes), each thread beyond the
+    first accumulates into its own pair of count buffers (another ``8 * X * Y * Z`` bytes per
+    extra thread: 288 MB per thread for a 1500 x 1500 x 16 grid); they are summed at the end.
+
+    Args:
+        origins: ``(M, 3) float64`` ray origins (camera centres) in the grid's frame.
+        origin_ids: ``(N,) int32`` index into ``origins`` of each ray (other integer types are
+            converted, which costs a copy).
+        ends: ``(N, 3) float32`` ray end points (unprojected pixels) in the grid's frame; other
+            dtypes are converted to float32 (a copy; float64 ends are rounded to float32, so the
+            kernel compiles once).
+        grid: :class:`~shelfocc.core.grid.VoxelGrid` (any range; the traversal clips each segment
+            to the grid box).
+        end_is_hit: optional ``(N,) bool``; False for rays truncated by a range limit, whose end
+            voxel gets a pass-free "no hit" (nothing is counted there). Default all True.
+        band_abs, band_rel: tolerance band before the end point, ``band = band_abs + band_rel * L``
+            with ``L = |end - origin|``: a voxel the ray leaves at distance greater than ``L - band``
+            gets no pass. 0, 0 reproduces OctoMap's computeRayKeys + end key exactly.
+        ray_band: optional ``(N,) float32`` per-ray band (m) added to the above, e.g. from the
+            local surface orientation (a grazing ray travels far inside its surface's voxels).
+        num_threads: numba threads to use (default: numba's current setting).
+        out: optional ``(passes, hits)`` C-contiguous ``int32`` arrays of ``grid.shape`` to add
+            the counts into (accumulating over several calls without new output buffers).
+        return_steps: also return the number of voxel steps walked (for benchmarks).
+
+    Returns:
+        ``(passes, hits)``, two ``int32`` arrays of ``grid.shape`` (``out`` itself when given;
+        ``+ (steps,)`` with ``return_steps``).
+
+    Raises:
+        ValueError: wrong shapes, ``origin_ids`` out of range, negative bands, or non-finite
+            coordinates (the message gives the number of bad rays).
+    """
+    if not isinstance(grid, VoxelGrid):
+        raise TypeError(f'grid must be a VoxelGrid, got {type(grid).__name__}')
+    origins = _check_points('origins', origins, (np.float64,))
+    ends = _check_points('ends', ends, (np.float32,))
+    origin_ids = np.asarray(origin_ids)
+    if origin_ids.shape != (ends.shape[0],):
+        raise ValueError(f'origin_ids must be ({ends.shape[0]},) like ends, got {origin_ids.shape}')
+    if not np.issubdtype(origin_ids.dtype, np.integer):
+        raise ValueError(f'origin_ids must be integers, got {origin_ids.dtype}')
+    if len(origin_ids) and (origin_ids.min() < 0 or origin_ids.max() >= len(origins)):
+        raise ValueError(f'origin_ids must lie in [0, {len(origins)}), got '
+                         f'[{origin_ids.min()}, {origin_ids.max()}]')
+    origin_ids = np.ascontiguousarray(origin_ids, dtype=np.int32)
+    if not np.all(np.isfinite(origins)):
+        raise ValueError('origins: non-finite coordinates')
+    if end_is_hit is None:
+        hit_mask = np.ones(1, dtype=np.bool_)
+        use_hit_mask = False
+    else:
+        hit_mask = np.ascontiguousarray(end_is_hit, dtype=np.bool_)
+        if hit_mask.shape != (ends.shape[0],):
+            raise ValueError(f'end_is_hit must be ({ends.shape[0]},), got {hit_mask.shape}')
+        use_hit_mask = True
+    band_abs = float(band_abs)
+    band_rel = float(band_rel)
+    if not (band_abs >= 0 and band_rel >= 0):
+        raise ValueError(f'bands must be >= 0, got band_abs={band_abs}, band_rel={band_rel}')
+
+    if ray_band is None:
+        band_arr = np.zeros(1, dtype=np.float32)
+        use_ray_band = False
+    else:
+        band_arr = np.ascontiguousarray(ray_band, dtype=np.float32)
+        if band_arr.shape != (ends.shape[0],):
+            raise ValueError(f'ray_band must be ({ends.shape[0]},), got {band_arr.shape}')
+        if not np.all(band_arr >= 0):
+            raise ValueError('ray_band must be finite and >= 0')
+        use_ray_band = True
+
+    threads = _resolve_threads(num_threads)
+    shape = np.array(grid.shape, dtype=np.int64)
+    nvox = grid.num_voxels
+    parts = max(1, min(threads, (len(ends) + _BLOCK - 1) // _BLOCK))
+    if out is None:
+        out = (np.zeros(grid.shape, dtype=np.int32), np.zeros(grid.shape, dtype=np.int32))
+    else:
+        out = tuple(out)
+        if len(out) != 2 or any(not isinstance(a, np.ndarray) or a.shape != grid.shape or a.dtype != np.int32
+                                or not a.flags.c_contiguous for a in out):
+            raise ValueError(f'out must be two C-contiguous int32 arrays of shape {grid.shape}')
+    out_p = out[0].reshape(-1)  # views: the kernels add into the caller's arrays
+    out_h = out[1].reshape(-1)
+    extra = np.zeros((parts - 1, 2, nvox), dtype=np.int32)
+    o_vox, o_in = grid.points_to_indices(origins)  # same floor() as the kernel's end voxels
+    o_vox = np.ascontiguousarray(np.where(o_in[:, None], o_vox, 0))
+    with _numba_threads(threads):
+        n_bad, steps = _count_kernel(origins, o_vox, o_in, origin_ids, ends, hit_mask, use_hit_mask,
+                                     band_abs, band_rel, grid.lower, grid.voxel_size, shape, out_p,
+                                     out_h, extra, parts, band_arr, use_ray_band)
+        if parts > 1:
+            _merge_kernel(out_p, extra, 0)
+            _merge_kernel(out_h, extra, 1)
+    if n_bad:
+        raise ValueError(f'ends: {n_bad} of {len(ends)} rays have non-finite coordinates')
+    if return_steps:
+        return out + (int(steps),)
+    return out
