@@ -11,7 +11,7 @@ DEMO_DIR ?= work_dirs/demo
 # The linter pinned in requirements/tests.txt (setup-full installs it; `make lint` alone installs just it).
 RUFF_SPEC ?= $(shell grep -oE '^ruff[^ #]*' requirements/tests.txt)
 
-.PHONY: demo test train-demo bench setup-light setup-full lint clean
+.PHONY: demo test train-demo bench readme setup-light setup-full lint clean
 
 setup-light:
 	$(PIP) install -q "numpy>=1.23,<2" -e .
@@ -35,9 +35,16 @@ test: setup-full lint
 train-demo: setup-full
 	$(PYTHON) tools/train_demo.py
 
+# Each benchmark writes results/<name>.json and re-renders the README tables from it.
 bench: setup-light
 	$(PYTHON) benchmarks/bench_raycast.py
 	$(PYTHON) benchmarks/bench_engine.py
+	$(PYTHON) benchmarks/bench_rayiou.py
+	$(PYTHON) benchmarks/bench_disk.py
+
+# The README tables, re-rendered from the committed results/*.json.
+readme:
+	$(PYTHON) tools/update_readmes.py
 
 clean:
 	rm -rf work_dirs build *.egg-info

@@ -5,7 +5,8 @@ For each (frames, depth-map resolution) case, generates a synthetic 6-camera seq
 simulated foundation model (cached under --work-dir), then times
 ``tools/create_shelfocc_labels.py`` in a fresh process (loading, fusion, filtering, voxelization,
 visibility and writing) after one warm-up run that fills numba's compile cache, and reads the
-child's peak RSS. Prints one row per case.
+child's peak RSS. Prints one row per case and writes the rows to results/bench_engine.json
+(``--results``, ``--no-results``; see shelfocc.results).
 
     python benchmarks/bench_engine.py                      # 10/20/40 frames at 225x400, 40 at 450x800
     python benchmarks/bench_engine.py --cases 40x225x400
@@ -16,6 +17,8 @@ import shutil
 import subprocess
 import sys
 import time
+
+from shelfocc.results import Recorder, add_arguments
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -44,7 +47,10 @@ def main():
                    help='FRAMESxHxW of the depth/semantic maps')
     p.add_argument('--threads', type=int, default=None, help='NUMBA_NUM_THREADS for the label run')
     p.add_argument('--no-octomap', action='store_true', help='skip the OctoMap comparison')
+    add_arguments(p, 'bench_engine')
     args = p.parse_args()
+    recorder = Recorder(args)
+    rows = []
     env = dict(os.environ)
     if args.threads:
         env['NUMBA_NUM_THREADS'] = str(args.threads)
@@ -69,8 +75,15 @@ def main():
         shutil.rmtree(out, ignore_errors=True)
         secs, cpu, peak = run(cmd, env)
         rays = frames * 6 * h * w / 1e6
-        octo = '' if args.no_octomap else octomap_seconds(seq, out)
-        print(f'{frames:>6} {h:>4}x{w:<4} {rays:>9.1f} {secs:>8.2f} {cpu:>8.2f} {peak / 2**20:>15.2f} {octo:>18}', flush=True)
+        octo = None if args.no_octomap else octomap_seconds(seq, out)
+        shown = '' if args.no_octomap else 'n/a (no pyoctomap)' if octo is None else f'{octo:.1f}'
+        print(f'{frames:>6} {h:>4}x{w:<4} {rays:>9.1f} {secs:>8.2f} {cpu:>8.2f} {peak / 2**20:>15.2f} '
+              f'{shown:>18}', flush=True)
+        rows.append(dict(frames=frames, map_hw=[h, w], rays=frames * 6 * h * w, wall_s=secs, cpu_s=cpu,
+                         peak_rss_gib=peak / 2**20, octomap_static_s=octo))
+    import numba
+    recorder.save(dict(cameras=6, threads=env.get('NUMBA_NUM_THREADS', 'all'), rows=rows,
+                       numba=numba.__version__))
 
 
 def octomap_seconds(seq, out):
@@ -82,7 +95,7 @@ def octomap_seconds(seq, out):
     try:
         import pyoctomap
     except ImportError:
-        return 'n/a (no pyoctomap)'
+        return None
     import json
 
     import numpy as np
@@ -108,7 +121,7 @@ def octomap_seconds(seq, out):
     for name in scenes:
         with open(os.path.join(out, 'status', f'{name}.json')) as f:
             total += next(iter(json.load(f)['frame_stats'].values()))['static_points']
-    return f'{total / (n / secs):.1f}'
+    return total / (n / secs)
 
 
 

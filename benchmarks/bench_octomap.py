@@ -7,6 +7,9 @@ same rays into a key-aligned grid covering the scan (0.4 m), and the two voxel s
 equal (occupied == hits, free == passes without hits).
 
     python benchmarks/bench_octomap.py [--scans 3] [--threads 1 2]
+
+Prints one row per implementation and writes them to results/bench_octomap.json (``--results``,
+``--no-results``; see shelfocc.results).
 """
 from __future__ import annotations
 
@@ -17,6 +20,7 @@ import numpy as np
 
 from shelfocc.core.grid import covering_grid
 from shelfocc.core.raycast import count_ray_traversals
+from shelfocc.results import Recorder, add_arguments
 
 RES = 0.4
 
@@ -52,7 +56,9 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--scans', type=int, default=3)
     parser.add_argument('--threads', type=int, nargs='+', default=[1, 2])
+    add_arguments(parser, 'bench_octomap')
     args = parser.parse_args()
+    recorder = Recorder(args)
     import pyoctomap  # optional dependency, only for this benchmark
 
     rng = np.random.default_rng(0)
@@ -86,6 +92,16 @@ def main():
     for t, (sec, cpu) in t_ours.items():
         print(f'| count_ray_traversals | {t} | {n_rays / sec / 1e6:.2f} M | {n_rays / cpu / 1e6:.2f} M | '
               f'{t_octo[0] / sec:.0f} x | {t_octo[1] / cpu:.0f} x |')
+    rows = [dict(implementation='OctoMap insertPointCloud (pyoctomap)', threads=None, wall_s=t_octo[0],
+                 cpu_s=t_octo[1])]
+    rows += [dict(implementation='count_ray_traversals', threads=t, wall_s=sec, cpu_s=cpu)
+             for t, (sec, cpu) in t_ours.items()]
+    for r in rows:
+        r.update(rays_per_s=n_rays / r['wall_s'], rays_per_cpu_s=n_rays / r['cpu_s'],
+                 speedup_wall=t_octo[0] / r['wall_s'], speedup_cpu=t_octo[1] / r['cpu_s'])
+    recorder.save(dict(scans=args.scans, rays_per_scan=n_rays // args.scans, resolution_m=RES,
+                       voxel_sets_equal=agree, rows=rows,
+                       pyoctomap=getattr(pyoctomap, '__version__', None)))
 
 
 if __name__ == '__main__':

@@ -14,7 +14,8 @@ Prints voxel steps/s and rays/s of count_ray_traversals, then camera_visibility 
 grid (200 x 200 x 16, 6 cameras) and cast_first_hit on a RayIoU-sized ray set (14,040 x 8).
 With ``--labels``/``--infos`` it also times camera_visibility on label frames as the label engine
 calls it: occupancy ``semantics != 17``, the info's cameras (``cam2ego``, ``cam2img`` scaled to
-the half-resolution maps). ``--frames 0`` skips the ray-counting workload.
+the half-resolution maps). ``--frames 0`` skips the ray-counting workload. The rows are also
+written to results/bench_raycast.json (``--results``, ``--no-results``; see shelfocc.results).
 """
 from __future__ import annotations
 
@@ -31,6 +32,7 @@ from shelfocc.core.classes import FREE
 from shelfocc.core.geometry import scale_intrinsics
 from shelfocc.core.grid import OCC3D_GRID, VoxelGrid
 from shelfocc.core.raycast import camera_visibility, cast_first_hit, count_ray_traversals
+from shelfocc.results import Recorder, add_arguments
 
 H, W = 225, 400
 YAWS_DEG = (0.0, -55.0, 55.0, -110.0, 110.0, 180.0)
@@ -180,10 +182,14 @@ def main():
     parser.add_argument('--labels', help='glob of labels.npz files (.../<token>/labels.npz) for camera_visibility')
     parser.add_argument('--infos', help='info .pkl with the cameras of those labels')
     parser.add_argument('--label-frames', type=int, default=8, help='label frames to time')
+    add_arguments(parser, 'bench_raycast')
     args = parser.parse_args()
+    recorder = Recorder(args)
     threads = [t for t in args.threads if t <= numba.config.NUMBA_NUM_THREADS]
+    info = dict(repeat=args.repeat, numba_threads_available=numba.config.NUMBA_NUM_THREADS,
+                numba=numba.__version__)
     if args.frames == 0:
-        bench_label_visibility(args, threads)
+        recorder.save(dict(info, label_frames=bench_label_visibility(args, threads)))
         return
 
     origins, ids, ends, grid = make_workload(args.frames, grid_xy=args.grid_xy)
@@ -192,6 +198,7 @@ def main():
     count_ray_traversals(origins[:1], ids[:10], ends[:10], grid, num_threads=1)  # compile / load cache
     print('| kernel | threads | wall (s) | CPU (s) | rays/s (wall) | voxel steps/s (wall) | steps/s per CPU-s |')
     print('|---|---|---|---|---|---|---|')
+    rows = []
     for band in ((0.0, 0.0), (0.2, 0.02)):
         for t in threads:
             sec, cpu, (_, _, steps) = timed(lambda: count_ray_traversals(
@@ -200,6 +207,8 @@ def main():
             name = 'count_ray_traversals' + (f' band {band[0]} m + {band[1]:.0%}' if band[0] else '')
             print(f'| {name} | {t} | {sec:.3f} | {cpu:.3f} | {len(ends) / sec / 1e6:.2f} M | '
                   f'{steps / sec / 1e6:.0f} M | {steps / cpu / 1e6:.0f} M ({steps / len(ends):.0f} steps/ray) |')
+            rows.append(dict(kernel='count_ray_traversals', band_abs_m=band[0], band_rel=band[1], threads=t,
+                             wall_s=sec, cpu_s=cpu, rays=len(ends), steps=int(steps)))
 
     rng = np.random.default_rng(1)
     occ = occ3d_scene(rng)
@@ -210,6 +219,9 @@ def main():
                               args.repeat)
         print(f'| camera_visibility 200x200x16, 6 cams ({vis.mean() * 100:.1f} % visible) | {t} | {sec:.3f} '
               f'| {cpu:.3f} | | | |')
+        rows.append(dict(kernel='camera_visibility', grid=list(OCC3D_GRID.shape), cameras=len(cams),
+                         image_hw=[int(v) for v in hw[0]], visible_share=float(vis.mean()), threads=t,
+                         wall_s=sec, cpu_s=cpu))
 
     o, d, per = rayiou_rays()
     cast_first_hit(occ, OCC3D_GRID, o[:2], d[:2])
@@ -217,6 +229,9 @@ def main():
         sec, cpu, (hit, _) = timed(lambda: cast_first_hit(occ, OCC3D_GRID, o, d, num_threads=t), args.repeat)
         print(f'| cast_first_hit {len(o)} rays ({per} x {len(o) // per} origins, {(hit >= 0).mean() * 100:.0f} % '
               f'hit) | {t} | {sec:.4f} | {cpu:.4f} | {len(o) / sec / 1e6:.2f} M | | |')
+        rows.append(dict(kernel='cast_first_hit', rays=len(o), origins=len(o) // per,
+                         hit_share=float((hit >= 0).mean()), threads=t, wall_s=sec, cpu_s=cpu))
+    recorder.save(dict(info, frames=args.frames, rays=len(ends), grid=list(grid.shape), rows=rows))
 
 
 def bench_label_visibility(args, threads):
@@ -227,11 +242,15 @@ def bench_label_visibility(args, threads):
     camera_visibility(*frames[0][:1], OCC3D_GRID, *frames[0][1:], num_threads=1)  # compile / load cache
     print('| kernel | threads | wall (s / frame) | CPU (s / frame) | visible |')
     print('|---|---|---|---|---|')
+    rows = []
     for t in threads:
         sec, cpu, vis = timed(lambda: [camera_visibility(o, OCC3D_GRID, c, k, h, num_threads=t)
                                        for o, c, k, h in frames], args.repeat)
         print(f'| camera_visibility, {len(frames)} label frames, 6 cams {frames[0][3][0][1]}x{frames[0][3][0][0]} '
               f'| {t} | {sec / len(frames):.3f} | {cpu / len(frames):.3f} | {np.mean(vis) * 100:.1f} % |')
+        rows.append(dict(kernel='camera_visibility', frames=len(frames), threads=t, wall_s_per_frame=sec / len(frames),
+                         cpu_s_per_frame=cpu / len(frames), visible_share=float(np.mean(vis))))
+    return rows
 
 
 if __name__ == '__main__':

@@ -9,7 +9,8 @@ with 5 % of the occupied voxels relabelled. The 8 origins are LiDAR positions of
     python benchmarks/bench_rayiou.py --threads 1 --repeats 10
 
 Prints, per thread count, seconds per frame (prediction + GT casts and the counting), the ray
-rate (2 x 8 x 14,040 = 224,640 rays cast per frame) and the share spent in the ray kernel.
+rate (2 x 8 x 14,040 = 224,640 rays cast per frame) and the share spent in the ray kernel, and
+writes them to results/bench_rayiou.json (``--results``, ``--no-results``; see shelfocc.results).
 """
 from __future__ import annotations
 
@@ -23,6 +24,7 @@ import numpy as np
 from shelfocc.core.grid import OCC3D_GRID
 from shelfocc.core.rayiou import (cast_labels, ray_counts_from_casts, ray_directions, rayiou_counts,
                                   rayiou_scores, select_ray_origins)
+from shelfocc.results import Recorder, add_arguments
 
 REAL = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', '..', 'shared', 'realdata',
                     'Occupancy-Vis', 'demo_data', '3D_occupancy_data.npz')
@@ -60,7 +62,9 @@ def main():
     p = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     p.add_argument('--threads', type=int, nargs='+', default=[1, 2])
     p.add_argument('--repeats', type=int, default=5)
+    add_arguments(p, 'bench_rayiou')
     args = p.parse_args()
+    recorder = Recorder(args)
 
     if os.path.isfile(REAL):
         with np.load(REAL) as z:
@@ -79,6 +83,7 @@ def main():
     print(f'frame: {src}, {int((gt != 17).sum())} occupied GT voxels; {len(org)} origins, '
           f'{len(dirs)} directions -> {n_rays} rays cast per frame')
     rayiou_counts(pred, gt, org)  # JIT warm-up
+    rows = []
     for t in args.threads:
         numba.set_num_threads(t)
         t_cast = t_total = 0.0
@@ -94,9 +99,15 @@ def main():
         sec = t_total / args.repeats
         print(f'threads {t}: {sec:.3f} s/frame, {n_rays / sec / 1e6:.2f} M rays/s end to end, '
               f'casting {100 * t_cast / t_total:.0f} % ({n_rays * args.repeats / t_cast / 1e6:.2f} M rays/s)')
+        rows.append(dict(threads=t, s_per_frame=sec, rays_per_s=n_rays / sec, cast_share=t_cast / t_total,
+                         cast_rays_per_s=n_rays * args.repeats / t_cast))
     s = rayiou_scores(counts)
     print('(scores of this pair: RayIoU@1/2/4 = ' + ' / '.join(f'{100 * v:.1f}' for v in s['rayiou'].values())
           + f', mRayIoU {100 * s["mrayiou"]:.1f})')
+    recorder.save(dict(frame=src, occupied_gt_voxels=int((gt != 17).sum()), origins=len(org),
+                       directions=len(dirs), rays_per_frame=n_rays, repeats=args.repeats, rows=rows,
+                       numba_threads_available=numba.config.NUMBA_NUM_THREADS,
+                       numba=numba.__version__))
 
 
 if __name__ == '__main__':

@@ -6,7 +6,11 @@
    --no-conf-filter), the literal filter rule (no tolerance band) and a naive baseline;
 3. evaluates each against the synthetic Occ3D GT (official protocol over GT mask_camera) and
    counts dynamic-class voxels that land in GT-free space;
-4. prints one comparison table and writes table.md, results.json and PNG renders to --out-dir.
+4. prints one comparison table and writes table.md, results.json and PNG renders to --out-dir;
+5. writes the results file results/demo.json (command, machine, date, version and the scores,
+   see shelfocc.results) and refreshes the README blocks rendered from it
+   (tools/update_readmes.py). Only a run with the default arguments writes it (--out-dir aside):
+   --results FILE keeps any other run, --no-results skips it.
 """
 import argparse
 import json
@@ -26,11 +30,15 @@ def parse_args(argv=None):
     p.add_argument('--variants', nargs='+', default=None, help='subset of variants to run')
     p.add_argument('--overwrite', action='store_true', help='regenerate the sequence and every label set')
     p.add_argument('--vis-frames', type=int, default=3, help='frames to render per variant')
+    from shelfocc.results import add_arguments
+    add_arguments(p, 'demo')
     return p.parse_args(argv)
 
 
 def main(argv=None):
     args = parse_args(argv)
+    from shelfocc.results import Recorder
+    recorder = Recorder(args, argv)
     logging.basicConfig(level=logging.WARNING, format='%(levelname)s %(name)s: %(message)s')
     import numpy as np
 
@@ -101,8 +109,24 @@ def main(argv=None):
         visualize_label_dirs(os.path.join(out, 'labels', name, 'gts'), os.path.join(out, 'renders', name),
                              gt_root=gt_root, max_frames=args.vis_frames, progress=False,
                              with_3d=(name == 'full'))
-    print(f'done in {time.perf_counter() - t0:.0f} s: {out}/table.md, results.json, renders/')
+    total = time.perf_counter() - t0
+    print(f'done in {total:.0f} s: {out}/table.md, results.json, renders/')
+    recorder.save(results_data(results, t_gen, verdict, total_s=total))
     return 0
+
+
+def results_data(results, generation_s, verdict, total_s=None):
+    """The ``data`` of results/demo.json from the per-variant results of :func:`main`."""
+    variants = {}
+    for name, r in results.items():
+        o = r['occ3d']
+        variants[name] = dict(
+            description=r['description'], seconds=r['seconds'], num_frames=r['num_frames'],
+            dynamic_in_free=r['dynamic_in_free'],
+            occ3d={k: o[k] for k in ('miou_15', 'miou_17', 'geo_iou', 'geo_iou_15', 'iou', 'iou_15',
+                                     'num_voxels')})
+    return dict(variants=variants, order=list(results), verdict=verdict, generation_s=generation_s,
+                total_s=total_s)
 
 
 def format_table(results, classes):

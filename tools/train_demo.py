@@ -10,7 +10,11 @@
    (every 4th frame of the scene), saving predictions in the Occ3D layout;
 4. scores the labels and the predictions on those held-out frames with the same code
    (shelfocc.scoring: Occ3D protocol over the GT mask_camera, RayIoU) and prints the
-   labels-versus-model table; writes table.md and results.json to --out-dir.
+   labels-versus-model table; writes table.md and results.json to --out-dir;
+5. writes the results file results/train_demo.json (command, machine, date, version, scores,
+   losses and times; see shelfocc.results) and refreshes the README blocks rendered from it
+   (tools/update_readmes.py). Only a run with the default arguments writes it (--out-dir aside):
+   --results FILE keeps any other run, --no-results skips it.
 """
 import argparse
 import glob
@@ -34,6 +38,8 @@ def parse_args(argv=None):
     p.add_argument('--resume-at', type=int, default=None,
                    help='stop the first run after this epoch and --resume (default: half)')
     p.add_argument('--overwrite', action='store_true', help='regenerate sequence, labels and run')
+    from shelfocc.results import add_arguments
+    add_arguments(p, 'train_demo')
     return p.parse_args(argv)
 
 
@@ -69,6 +75,8 @@ def fmt(v):
 
 def main(argv=None):
     args = parse_args(argv)
+    from shelfocc.results import Recorder
+    recorder = Recorder(args, argv)
     import torch
     from mmengine.config import Config
 
@@ -184,9 +192,24 @@ def main(argv=None):
         results={k: {kk: v[kk] for kk in ('num_frames', 'occ3d', 'rayiou')} for k, v in res.items()},
         losses=losses, times=times, resume_at=resume_at, epochs=epochs,
         checkpoint=dict(path=last, epoch=ck['meta']['epoch'], iter=ck['meta']['iter'])))
+    recorder.save(results_data(res, losses, times, resume_at, epochs, ck['meta'], args.config))
     if not (last_loss < first):
         raise SystemExit('the training loss did not fall')
     return res
+
+
+def results_data(res, losses, times, resume_at, epochs, ck_meta, config):
+    """The ``data`` of results/train_demo.json: scores of labels and model, losses, times."""
+    scores = {}
+    for name, r in res.items():
+        o, ray = r['occ3d'], r['rayiou']
+        scores[name] = dict(num_frames=r['num_frames'],
+                            occ3d={k: o[k] for k in ('miou_15', 'miou_17', 'geo_iou', 'iou')},
+                            rayiou={k: ray[k] for k in ('mrayiou', 'mrayiou_15', 'rayiou')})
+    config = os.path.relpath(os.path.abspath(config), REPO) if os.path.isabs(config) else config
+    return dict(scores=scores, config=config, epochs=epochs, resume_at=resume_at,
+                checkpoint=dict(epoch=ck_meta['epoch'], iter=ck_meta['iter']),
+                losses=[list(r) for r in losses], times_s=dict(times))
 
 
 if __name__ == '__main__':

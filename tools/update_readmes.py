@@ -1,0 +1,367 @@
+#!/usr/bin/env python
+"""`make readme`: render the README blocks of measured figures from the results files.
+
+Every figure in README.md, projects/ShelfOcc/README.md, benchmarks/README.md and docs/*.md sits
+in a block
+
+    <!-- results:NAME -->
+    ... generated from results/<file>.json, never edited by hand ...
+    <!-- /results -->
+
+that this tool re-renders from the committed results files (results/*.json, written by the
+command each file records: tools/demo.py, tools/train_demo.py, benchmarks/bench_*.py; those
+commands call this tool after writing). A block whose results file is missing says which command
+writes it. A results file without its own block function below is rendered from its
+``data['table']`` (``head``, ``rows``) when it has one. ``--check`` changes nothing and exits 1
+when a README differs from its rendering (tests/tools/test_readme_results.py asserts the same).
+
+    python tools/update_readmes.py            # rewrite the blocks in place
+    python tools/update_readmes.py --check    # exit 1 if any README is stale
+"""
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import os
+import re
+import sys
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+RESULTS = os.path.join(REPO, 'results')
+BLOCK = re.compile(r'(<!-- results:([\w-]+) -->\n)(.*?)(<!-- /results -->)', re.S)
+
+
+def readme_files(root=REPO):
+    """The files whose figures must come from results files (repository-relative)."""
+    files = ['README.md', 'projects/ShelfOcc/README.md', 'benchmarks/README.md']
+    files += sorted(os.path.relpath(p, root) for p in glob.glob(os.path.join(root, 'docs', '*.md')))
+    return [f for f in files if os.path.isfile(os.path.join(root, f))]
+
+
+def load_all(results_dir=RESULTS):
+    out = {}
+    for path in sorted(glob.glob(os.path.join(results_dir, '*.json'))):
+        with open(path) as f:
+            out[os.path.splitext(os.path.basename(path))[0]] = json.load(f)
+    return out
+
+
+# ---------------------------------------------------------------- formatting helpers
+
+def pct(v, nd=2):
+    return 'n/a' if v is None or v != v else f'{100 * v:.{nd}f}'
+
+
+def num(v, nd=2):
+    return '' if v is None or v != v else f'{v:.{nd}f}'
+
+
+def mega(v, nd=2):
+    return '' if v is None else f'{v / 1e6:.{nd}f} M'
+
+
+def table(head, rows):
+    lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
+    lines += ['| ' + ' | '.join(str(c) for c in r) + ' |' for r in rows]
+    return '\n'.join(lines)
+
+
+def when(rec):
+    d = rec['date']
+    return d[:10] + ' ' + d[11:16] + ' UTC' if 'T' in d else d
+
+
+def provenance(rec, source, up):
+    """One paragraph: command, date, machine, version; the results file it comes from."""
+    m = rec['machine']
+    load = m.get('loadavg_1_5_15')
+    load = f', load average {load[0]:.2f} / {load[1]:.2f} / {load[2]:.2f} (1 / 5 / 15 min) at the start' \
+        if load else ''
+    commit = f', commit {rec["commit"]}' if rec.get('commit') else ''
+    text = (f'Measured {when(rec)} by `{rec["command"]}` on {m["cpu_model"]}, {m["cores"]} logical cores'
+            f'{load}; shelfocc {rec["version"]}{commit}. From [`results/{source}.json`]'
+            f'({up}results/{source}.json).')
+    if rec.get('note'):
+        text += f' Note: {rec["note"].strip()}'
+    return text
+
+
+def missing(source, command):
+    return f'_Not measured yet: `{command}` writes `results/{source}.json`._'
+
+
+# ---------------------------------------------------------------- blocks
+
+DEMO_CLASSES = ('driveable_surface', 'sidewalk', 'terrain', 'manmade', 'vegetation', 'car', 'pedestrian')
+
+
+def block_demo(res, up=''):
+    rec = res.get('demo')
+    if rec is None:
+        return missing('demo', 'python tools/demo.py')
+    d = rec['data']
+    head = ['variant', 'mIoU15', 'mIoU17', 'IoU', 'dyn-in-free'] + [c.split('_')[0] for c in DEMO_CLASSES] + ['s']
+    rows = []
+    for name in d.get('order') or sorted(d['variants']):
+        r = d['variants'][name]
+        o = r['occ3d']
+        rows.append([name, pct(o['miou_15']), pct(o['miou_17']), pct(o['geo_iou']), pct(r['dynamic_in_free'])]
+                    + [pct(o['iou_15'].get(c, o['iou'].get(c))) for c in DEMO_CLASSES] + [num(r['seconds'], 1)])
+    frames = {r['num_frames'] for r in d['variants'].values()}
+    times = f'sequence generation {d["generation_s"]:.0f} s'
+    if d.get('total_s') is not None:
+        times += f'; {d["total_s"]:.0f} s in all, renders included'
+    return '\n\n'.join([
+        provenance(rec, 'demo', up),
+        table(head, rows),
+        f'{"/".join(str(f) for f in sorted(frames))} keyframes scored per variant; `s` is the engine\'s '
+        f'wall time per variant ({times}). Verdict printed by the demo: *{d["verdict"]}*.'])
+
+
+TRAIN_ROWS = (
+    ('mIoU (15 classes)', lambda r: r['occ3d']['miou_15']),
+    ('mIoU (17 classes)', lambda r: r['occ3d']['miou_17']),
+    ('geometric IoU', lambda r: r['occ3d']['geo_iou']),
+    ('mRayIoU (17)', lambda r: r['rayiou']['mrayiou']),
+    ('mRayIoU (15)', lambda r: r['rayiou']['mrayiou_15']),
+)
+TRAIN_CLASSES = ('driveable_surface', 'terrain', 'manmade', 'vegetation', 'car')
+
+
+def _rayiou_at(r, th):
+    s = r['rayiou']['rayiou']
+    for key in (f'{th:g}', str(th), f'{th:.1f}'):
+        if key in s:
+            return s[key]
+    return None
+
+
+def _train(res):
+    rec = res.get('train_demo')
+    if rec is None:
+        return None, None
+    d = rec['data']
+    losses = d['losses']
+    return rec, dict(d=d, first=losses[0], last=losses[-1], labels=d['scores']['ShelfOcc labels'],
+                     model=d['scores']['tiny model'], frames=d['scores']['tiny model']['num_frames'])
+
+
+def _stage_order(k):
+    order = ('data', 'train', 'test', 'eval')
+    return (order.index(k) if k in order else len(order), k)
+
+
+def block_train_demo(res, up=''):
+    rec, t = _train(res)
+    if rec is None:
+        return missing('train_demo', 'make train-demo')
+    d, lab, mod = t['d'], t['labels'], t['model']
+    rows = [[name, pct(fn(lab)), pct(fn(mod))] for name, fn in TRAIN_ROWS]
+    rows += [[f'RayIoU@{th:g} (17)', pct(_rayiou_at(lab, th)), pct(_rayiou_at(mod, th))] for th in (1.0, 2.0, 4.0)]
+    rows += [[f'IoU {c}', pct(lab['occ3d']['iou'][c]), pct(mod['occ3d']['iou'][c])] for c in TRAIN_CLASSES]
+    better = [c for c, v in mod['occ3d']['iou'].items()
+              if c in lab['occ3d']['iou'] and v == v and lab['occ3d']['iou'][c] == lab['occ3d']['iou'][c]
+              and v > lab['occ3d']['iou'][c]]
+    iters = d['checkpoint']['iter']
+    times = d['times_s']
+    return '\n\n'.join([
+        provenance(rec, 'train_demo', up),
+        f'Config `{os.path.basename(d["config"])}`, {d["epochs"]} epochs = {iters} iterations, resumed at '
+        f'epoch {d["resume_at"]}; scores in % on the {t["frames"]} held-out frames:',
+        table([f'held-out frames ({t["frames"]})', 'ShelfOcc labels', 'tiny model'], rows),
+        f'Training loss {t["first"][2]:.2f} (iteration {t["first"][1]}) -> {t["last"][2]:.2f} (iteration '
+        f'{t["last"][1]}); the checkpoint ends at epoch {d["checkpoint"]["epoch"]}, iteration {iters}. '
+        f'Classes where the model\'s IoU exceeds its labels\': {", ".join(better) or "none"}. '
+        'Wall time (s): ' + ', '.join(f'{k} {times[k]:.0f}' for k in sorted(times, key=_stage_order))
+        + (f' ({times["train"] / iters:.2f} s per training iteration, process start-up included).'
+           if times.get('train') else '.')])
+
+
+def block_train_demo_summary(res, up=''):
+    rec, t = _train(res)
+    if rec is None:
+        return missing('train_demo', 'make train-demo')
+    d, lab, mod = t['d'], t['labels'], t['model']
+    return (f'`make train-demo` ({when(rec)}, {rec["machine"]["cores"]} cores, `results/train_demo.json`): '
+            f'{d["epochs"]} epochs, {d["checkpoint"]["iter"]} iterations, resumed at epoch {d["resume_at"]}, '
+            f'{sum(d["times_s"].values()):.0f} s in all; the loss fell from {t["first"][2]:.2f} to '
+            f'{t["last"][2]:.2f}. On the {t["frames"]} held-out frames: mIoU15 {pct(mod["occ3d"]["miou_15"], 1)} '
+            f'(model) vs {pct(lab["occ3d"]["miou_15"], 1)} (its labels), IoU {pct(mod["occ3d"]["geo_iou"], 1)} vs '
+            f'{pct(lab["occ3d"]["geo_iou"], 1)}.')
+
+
+def block_bench_engine(res, up=''):
+    rec = res.get('bench_engine')
+    if rec is None:
+        return missing('bench_engine', 'python benchmarks/bench_engine.py')
+    d = rec['data']
+    rows = [[r['frames'], f'{r["map_hw"][0]} x {r["map_hw"][1]}', mega(r['rays'], 1), num(r['wall_s']),
+             num(r['cpu_s']), num(r['peak_rss_gib']), num(r['octomap_static_s'], 1) or 'n/a'] for r in d['rows']]
+    return '\n\n'.join([
+        provenance(rec, 'bench_engine', up) + f' numba {d.get("numba")}, threads: {d["threads"]}.',
+        table(['frames', 'depth maps', 'rays', 'wall (s)', 'CPU (s)', 'peak RSS (GiB)',
+               'OctoMap, static rays only (s)'], rows)])
+
+
+def _kernel_name(r):
+    if r['kernel'] == 'count_ray_traversals':
+        return r['kernel'] + (f', band {r["band_abs_m"]:g} m + {r["band_rel"]:.0%}' if r['band_abs_m'] else '')
+    if r['kernel'] == 'camera_visibility':
+        g = ' x '.join(str(v) for v in r['grid'])
+        return (f'camera_visibility {g}, {r["cameras"]} cams {r["image_hw"][1]} x {r["image_hw"][0]} '
+                f'({pct(r["visible_share"], 1)} % visible)')
+    return f'cast_first_hit {r["rays"]:,} rays, {r["origins"]} origins ({pct(r["hit_share"], 0)} % hit)'
+
+
+def block_bench_raycast(res, up=''):
+    rec = res.get('bench_raycast')
+    if rec is None:
+        return missing('bench_raycast', 'python benchmarks/bench_raycast.py')
+    d = rec['data']
+    parts = [provenance(rec, 'bench_raycast', up) + f' numba {d.get("numba")}; best of {d["repeat"]} calls.']
+    if d.get('rows'):
+        rows = []
+        for r in d['rows']:
+            steps = r.get('steps')
+            rays = r.get('rays') if r['kernel'] != 'camera_visibility' else None
+            rows.append([_kernel_name(r), r['threads'], num(r['wall_s'], 3), num(r['cpu_s'], 3),
+                         mega(rays / r['cpu_s']) if rays else '', mega(steps / r['cpu_s'], 0) if steps else '',
+                         f'{steps / r["rays"]:.0f}' if steps else ''])
+        parts.append(f'Ray counting: {d["frames"]} frames, {d["rays"] / 1e6:.2f} M rays into a '
+                     f'{" x ".join(str(v) for v in d["grid"])} grid.')
+        parts.append(table(['kernel', 'threads', 'wall (s)', 'CPU (s)', 'rays / CPU-s', 'voxel steps / CPU-s',
+                            'steps / ray'], rows))
+    if d.get('label_frames'):
+        rows = [[f'camera_visibility, {r["frames"]} label frames', r['threads'], num(r['wall_s_per_frame'], 3),
+                 num(r['cpu_s_per_frame'], 3), pct(r['visible_share'], 1)] for r in d['label_frames']]
+        parts.append(table(['kernel', 'threads', 'wall (s / frame)', 'CPU (s / frame)', 'visible (%)'], rows))
+    return '\n\n'.join(parts)
+
+
+def block_bench_rayiou(res, up=''):
+    rec = res.get('bench_rayiou')
+    if rec is None:
+        return missing('bench_rayiou', 'python benchmarks/bench_rayiou.py')
+    d = rec['data']
+    rows = [[r['threads'], num(r['s_per_frame'], 3), mega(r['rays_per_s']), f'{100 * r["cast_share"]:.0f} %']
+            for r in d['rows']]
+    return '\n\n'.join([
+        provenance(rec, 'bench_rayiou', up) + f' numba {d.get("numba")}; mean of {d["repeats"]} frames per row.',
+        f'Frame: {d["frame"]}; {d["origins"]} origins x {d["directions"]:,} directions, '
+        f'{d["rays_per_frame"]:,} rays cast per frame (prediction and GT).',
+        table(['numba threads', 's / frame', 'rays / s (end to end)', 'share in `cast_first_hit`'], rows)])
+
+
+def block_bench_octomap(res, up=''):
+    rec = res.get('bench_octomap')
+    if rec is None:
+        return missing('bench_octomap', 'python benchmarks/bench_octomap.py')
+    d = rec['data']
+    rows = [[r['implementation'], r['threads'] if r['threads'] is not None else '-', mega(r['rays_per_s'], 3),
+             mega(r['rays_per_cpu_s'], 3), f'{r["speedup_wall"]:.1f} x', f'{r["speedup_cpu"]:.1f} x']
+            for r in d['rows']]
+    return '\n\n'.join([
+        provenance(rec, 'bench_octomap', up) + f' pyoctomap {d.get("pyoctomap")}.',
+        f'{d["scans"]} scans x {d["rays_per_scan"]:,} rays, {d["resolution_m"]} m voxels; voxel sets equal '
+        f'(occupied == hits, free == passes without hits): {"yes" if d["voxel_sets_equal"] else "**no**"}.',
+        table(['implementation', 'threads', 'rays / s (wall)', 'rays / CPU-s', 'speed-up (wall)',
+               'speed-up (CPU)'], rows)])
+
+
+def size(n):
+    """Bytes as KiB / MiB / GiB with three significant figures."""
+    for unit, scale in (('GiB', 2**30), ('MiB', 2**20), ('KiB', 2**10)):
+        if n >= scale:
+            v = n / scale
+            return f'{v:.{2 if v < 10 else 1 if v < 100 else 0}f} {unit}'
+    return f'{n} B'
+
+
+def block_bench_disk(res, up=''):
+    rec = res.get('bench_disk')
+    if rec is None:
+        return missing('bench_disk', 'python benchmarks/bench_disk.py')
+    d = rec['data']
+    rows = [[r['item'], size(r['bytes_per_file']), size(r['bytes_per_scene']), size(r['bytes_total'])]
+            for r in d['rows']]
+    return '\n\n'.join([
+        provenance(rec, 'bench_disk', up),
+        f'Sizes of files written by the package\'s own writers, times {d["images_per_scene"]} images '
+        f'({d["cameras"]} cameras x {d["keyframes_per_scene"]} keyframes) or {d["keyframes_per_scene"]} label '
+        f'files per scene, and {d["scenes"]} scenes.',
+        table(['item', 'per file', 'per scene', f'{d["scenes"]} scenes'], rows)])
+
+
+BLOCKS = {
+    'demo': block_demo,
+    'train_demo': block_train_demo,
+    'train_demo-summary': block_train_demo_summary,
+    'bench_engine': block_bench_engine,
+    'bench_raycast': block_bench_raycast,
+    'bench_rayiou': block_bench_rayiou,
+    'bench_octomap': block_bench_octomap,
+    'bench_disk': block_bench_disk,
+}
+
+
+def block_generic(name):
+    """Renderer for a results file without its own block function: its ``data['table']``
+    (``{'head': [...], 'rows': [[...], ...]}``, cells already formatted) under the provenance line."""
+    def render(res, up=''):
+        rec = res.get(name)
+        if rec is None:
+            return missing(name, f'the command that writes results/{name}.json')
+        t = rec['data']['table']
+        return '\n\n'.join([provenance(rec, name, up), table(t['head'], t['rows'])])
+    return render
+
+
+def renderer(name, results):
+    """The block function of ``name``: from :data:`BLOCKS`, else the generic table of a results file
+    ``results/<name>.json`` whose data has a ``table``; ``KeyError`` otherwise."""
+    if name in BLOCKS:
+        return BLOCKS[name]
+    rec = results.get(name)
+    if rec is not None and isinstance(rec.get('data'), dict) and 'table' in rec['data']:
+        return block_generic(name)
+    raise KeyError(f'unknown results block {name!r} (known: {sorted(BLOCKS)}, or a results file with a '
+                   f'data.table)')
+
+
+def render_text(text, results, path='README.md'):
+    """``text`` with every results block re-rendered; unknown block names raise ``KeyError``."""
+    up = '../' * path.count('/')       # from the README's folder to the repository root
+
+    def sub(m):
+        return m.group(1) + renderer(m.group(2), results)(results, up).rstrip('\n') + '\n' + m.group(4)
+    return BLOCK.sub(sub, text)
+
+
+def block_names(text):
+    return [m.group(2) for m in BLOCK.finditer(text)]
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('--check', action='store_true', help='change nothing; exit 1 if a README is stale')
+    args = p.parse_args(argv)
+    results = load_all()
+    stale = []
+    for rel in readme_files():
+        path = os.path.join(REPO, rel)
+        with open(path) as f:
+            text = f.read()
+        new = render_text(text, results, rel)
+        if new != text:
+            stale.append(rel)
+            if not args.check:
+                with open(path, 'w') as f:
+                    f.write(new)
+    verb = 'stale' if args.check else 'updated'
+    print(f'{verb}: {", ".join(stale)}' if stale else 'READMEs up to date with results/')
+    return 1 if args.check and stale else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
