@@ -24,8 +24,8 @@ What :func:`build_lidar_case` writes under ``out_dir`` (the input contract of th
   rule of the synthetic GT); ``mask_lidar``: voxels the keyframe's own scan passed or ended in.
 * **Camera maps** ``depth/gt``, ``semantics/gt`` at ``map_hw`` (default 225x400): the accumulation
   projected into each camera (cameras placed at the keyframe's LiDAR ego pose), each point a disc
-  of ``splat_radius`` metres, z-buffered: ground-class points are horizontal discs of 0.2 m (each
-  pixel gets the depth of its ray's intersection with the point's horizontal plane), the others
+  of ``splat_radius`` metres (0.1), z-buffered: ground-class points are horizontal discs of 0.2 m
+  (each pixel gets the depth of its ray's intersection with the point's horizontal plane), the others
   fronto-parallel discs of constant depth; gaps between the LiDAR rings stay empty. Points seen
   through gaps of a nearer surface are removed (a second z-buffer with discs twice as large: a
   pixel more than 15 % + 0.3 m behind it is dropped) and small holes are filled from their
@@ -52,7 +52,7 @@ from shelfocc import fileio as sio
 from shelfocc.core.classes import CLASS_TO_ID, DYNAMIC_CLASSES, FREE, IGNORE, class_ids
 from shelfocc.core.geometry import scale_intrinsics
 from shelfocc.core.grid import OCC3D_GRID, VoxelGrid
-from shelfocc.robustness.lidar_render import close_gaps, render_points
+from shelfocc.robustness.lidar_render import SPLAT_RADIUS, close_gaps, render_points
 from shelfocc.synthetic.config import FMConfig
 
 logger = logging.getLogger(__name__)
@@ -266,13 +266,14 @@ def _fm_json(fm):
     return json.loads(json.dumps(dataclasses.asdict(fm), default=list))
 
 
-def case_hash(map_hw: tuple = (225, 400), splat_radius: float = 0.15, profiles: dict | None = None) -> str:
+def case_hash(map_hw: tuple = (225, 400), splat_radius: float = SPLAT_RADIUS, profiles: dict | None = None) -> str:
     return hashlib.sha1(json.dumps(_params(map_hw, splat_radius, profiles or {}), sort_keys=True)
                         .encode()).hexdigest()[:10]
 
 
-def build_lidar_case(out_dir: str, realdata: str | None = None, map_hw: tuple = (225, 400), splat_radius: float = 0.15,
-                     profiles: dict | None = None, seed: int = 0, frames: int | None = None) -> dict:
+def build_lidar_case(out_dir: str, realdata: str | None = None, map_hw: tuple = (225, 400),
+                     splat_radius: float = SPLAT_RADIUS, profiles: dict | None = None, seed: int = 0,
+                     frames: int | None = None) -> dict:
     """Write (or reuse) the real-geometry root; returns ``dict(root, info_file, gt_root, maps)``,
     ``maps[name] = (depth_root, semantic_root)`` for ``'gt'`` and each profile.
 

@@ -14,6 +14,10 @@ import numpy as np
 
 from shelfocc.core.classes import IGNORE, class_ids
 
+#: radius (m) of the disc each LiDAR point covers: 0.1 m spills little into neighbouring voxels of
+#: the point-voxelized GT (real-case occupied precision of the full engine on clean maps: 0.05 m
+#: 76 %, 0.1 m 69 %, 0.15 m 64 %) while the maps stay dense near the car (6 px radius at 5 m)
+SPLAT_RADIUS = 0.1
 GROUND_IDS = tuple(class_ids(('driveable_surface', 'other_flat', 'sidewalk', 'terrain')))
 #: a rendered pixel is hidden (dropped) when it lies this far behind the z-buffer of twice larger discs
 HIDDEN_REL, HIDDEN_ABS = 1.15, 0.3
@@ -120,7 +124,7 @@ def close_gaps(depth: np.ndarray, sem: np.ndarray, max_gap: int = 16) -> tuple[n
 
 
 def render_points(points_cam: np.ndarray, labels: np.ndarray, cam2img: np.ndarray, hw: tuple,
-                  splat_radius: float = 0.15, up: np.ndarray | None = None, ground_radius: float = 0.2,
+                  splat_radius: float = SPLAT_RADIUS, up: np.ndarray | None = None, ground_radius: float = 0.2,
                   max_radius_px: int = 8, hole_passes: int = 2) -> tuple[np.ndarray, np.ndarray]:
     """``(depth (H, W) float32, semantics (H, W) uint8)`` of camera-frame points (see module doc).
 
