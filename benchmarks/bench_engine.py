@@ -55,7 +55,8 @@ def main():
     if args.threads:
         env['NUMBA_NUM_THREADS'] = str(args.threads)
     print(f'cpus: {os.cpu_count()}  threads: {env.get("NUMBA_NUM_THREADS", "all")}')
-    print(f'{"frames":>6} {"map":>9} {"rays (M)":>9} {"wall (s)":>8} {"CPU (s)":>8} {"peak RSS (GiB)":>15} {"OctoMap static (s)":>18}')
+    print(f'{"frames":>6} {"map":>9} {"rays (M)":>9} {"wall (s)":>8} {"CPU (s)":>8} '
+          f'{"peak RSS (GiB)":>15} {"OctoMap static (s)":>18}')
     for case in args.cases:
         frames, h, w = (int(v) for v in case.split('x'))
         seq = os.path.join(args.work_dir, f'seq_{frames}_{h}x{w}')
@@ -100,9 +101,9 @@ def octomap_seconds(seq, out):
 
     import numpy as np
 
+    from shelfocc.fileio.infos import group_scenes, load_infos
     from shelfocc.labelgen.config import build_config
     from shelfocc.labelgen.labeler import SceneLabeler
-    from shelfocc.fileio.infos import group_scenes, load_infos
     _, infos = load_infos(os.path.join(seq, 'infos', 'shelfocc_synthetic_infos.pkl'))
     scenes = group_scenes(infos, seq)
     engine = SceneLabeler(build_config(), os.path.join(seq, 'depth', 'sim'), os.path.join(seq, 'semantics', 'sim'))

@@ -22,8 +22,14 @@ import numba
 import numpy as np
 
 from shelfocc.core.grid import OCC3D_GRID
-from shelfocc.core.rayiou import (cast_labels, ray_counts_from_casts, ray_directions, rayiou_counts,
-                                  rayiou_scores, select_ray_origins)
+from shelfocc.core.rayiou import (
+    cast_labels,
+    ray_counts_from_casts,
+    ray_directions,
+    rayiou_counts,
+    rayiou_scores,
+    select_ray_origins,
+)
 from shelfocc.results import Recorder, add_arguments
 
 REAL = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', '..', 'shared', 'realdata',

@@ -13,7 +13,6 @@
    --results FILE keeps any other run, --no-results skips it.
 """
 import argparse
-import json
 import logging
 import os
 import subprocess
@@ -40,14 +39,13 @@ def main(argv=None):
     from shelfocc.results import Recorder
     recorder = Recorder(args, argv)
     logging.basicConfig(level=logging.WARNING, format='%(levelname)s %(name)s: %(message)s')
-    import numpy as np
 
     from shelfocc.core.classes import EVAL15_CLASSES
-    from shelfocc.scoring import evaluate_label_dirs, find_label_files
     from shelfocc.fileio import load_labels, write_bytes, write_json
     from shelfocc.labelgen.ablations import VARIANTS, dynamic_in_free_share
     from shelfocc.labelgen.config import build_config
     from shelfocc.runs import label_file, run_labels
+    from shelfocc.scoring import evaluate_label_dirs, find_label_files
     from shelfocc.vis.runner import visualize_label_dirs
 
     out = os.path.abspath(args.out_dir)
@@ -65,7 +63,7 @@ def main(argv=None):
     t_gen = time.perf_counter() - t0
 
     names = args.variants or list(VARIANTS)
-    rows, results = [], {}
+    _rows, results = [], {}
     print(f'[2/4] label engine: {", ".join(names)}', flush=True)
     for name in names:
         desc, overrides = VARIANTS[name]

@@ -9,8 +9,8 @@ import argparse
 import logging
 import sys
 
-from shelfocc.scoring import evaluate_label_dirs, format_results, save_results
 from shelfocc.fileio import InputError
+from shelfocc.scoring import evaluate_label_dirs, format_results, save_results
 
 
 def parse_args(argv=None):

@@ -61,8 +61,14 @@ def main(argv=None):
         from shelfocc.foundation.tiny import make_tiny_models
         print(json.dumps(make_tiny_models(args.out_dir, args.seed), indent=1))
         return 0
-    from shelfocc.foundation import (CacheConfig, build_depth_estimator, image_records, load_info_list,
-                                     write_depth_cache, write_semantic_cache)
+    from shelfocc.foundation import (
+        CacheConfig,
+        build_depth_estimator,
+        image_records,
+        load_info_list,
+        write_depth_cache,
+        write_semantic_cache,
+    )
     try:
         records = image_records(load_info_list(args.info_file), args.data_root, scenes=args.scenes,
                                 where=args.info_file)

@@ -40,8 +40,8 @@ def build_cfg(args) -> Config:
 def main(argv=None):
     args = parse_args(argv)
     import shelfocc.mm  # noqa: F401
-    from shelfocc.mm.engine import allow_trusted_checkpoints
     from shelfocc.fileio import write_json
+    from shelfocc.mm.engine import allow_trusted_checkpoints
     allow_trusted_checkpoints()
     runner = Runner.from_cfg(build_cfg(args))
     metrics = runner.test()

@@ -81,8 +81,8 @@ def main(argv=None):
     from mmengine.config import Config
 
     from shelfocc.core.classes import OCC3D_CLASSES
-    from shelfocc.scoring import evaluate_label_dirs
     from shelfocc.fileio import write_bytes, write_json
+    from shelfocc.scoring import evaluate_label_dirs
 
     seq = os.path.abspath(args.seq_dir)
     out = os.path.abspath(args.out_dir)

@@ -4,8 +4,18 @@ import pytest
 from numba import njit
 
 from shelfocc.core.grid import VoxelGrid
-from shelfocc.core.raycast import (_INF, _clamp_index, _first_tmax, _free_box, _passes_deep, _setup, _sign,
-                                   camera_visibility, cast_first_hit, count_ray_traversals)
+from shelfocc.core.raycast import (
+    _INF,
+    _clamp_index,
+    _first_tmax,
+    _free_box,
+    _passes_deep,
+    _setup,
+    _sign,
+    camera_visibility,
+    cast_first_hit,
+    count_ray_traversals,
+)
 
 UNIT = VoxelGrid((0, 0, 0, 6, 5, 4), 1.0)
 ODD = VoxelGrid((-1.3, 0.2, -0.7, 2.2, 3.2, 1.8), 0.5)  # 7 x 6 x 5, not aligned with 0
@@ -345,7 +355,7 @@ def ref_segment_blocked(occ, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_, c
     rz = abs(jz - iz)
     n = rx + ry + rz
     last = n - 1 if cam_inside else n  # the camera's own voxel is not checked
-    for step in range(last):
+    for _step in range(last):
         if tx < ty:
             if tx < tz:
                 ix += stx

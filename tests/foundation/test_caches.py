@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from shelfocc.core.classes import IGNORE
+from shelfocc.fileio import InputError, load_depth, load_semantics
 from shelfocc.foundation import CacheConfig, image_records, write_depth_cache, write_semantic_cache
 from shelfocc.foundation.base import SegmentationResult
 from shelfocc.foundation.caches import depth_windows
-from shelfocc.fileio import InputError, load_depth, load_semantics
 
 CAMS = ('CAM_FRONT', 'CAM_BACK')
 

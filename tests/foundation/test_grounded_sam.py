@@ -2,8 +2,7 @@
 import numpy as np
 import pytest
 
-from shelfocc.foundation.grounded_sam import (cxcywh_to_xyxy, overlay_masks, phrase_scores, phrase_spans,
-                                              select_boxes)
+from shelfocc.foundation.grounded_sam import cxcywh_to_xyxy, overlay_masks, phrase_scores, phrase_spans, select_boxes
 
 
 def test_phrase_spans():

@@ -4,8 +4,8 @@ import json
 import pytest
 
 from shelfocc.core.classes import CLASS_TO_ID
-from shelfocc.foundation.vocabulary import load_vocabulary, vocabulary_from_dict
 from shelfocc.fileio import InputError
+from shelfocc.foundation.vocabulary import load_vocabulary, vocabulary_from_dict
 
 # Paper vocabulary, written out by hand from the paper's table (conventions.md section 4).
 PAPER = {

@@ -92,7 +92,7 @@ def _views(out):
     for info in infos:
         g2e = np.linalg.inv(np.asarray(info['ego2global']))
         lab = sio.load_labels(os.path.join(out, info['occ_path'], 'labels.npz'))
-        for cam, ci in info['images'].items():
+        for _cam, ci in info['images'].items():
             stem = os.path.splitext(ci['img_path'])[0]
             depth, _ = sio.load_depth(os.path.join(out, 'depth', 'gt', stem + '.npz'))
             sem = sio.load_semantics(os.path.join(out, 'semantics', 'gt', stem + '.png'))
@@ -102,7 +102,7 @@ def _views(out):
 def test_perfect_depth_lands_in_voxels_of_the_pixel_class(root):
     out, _ = root
     agree = total = 0
-    for info, ci, g2e, lab, depth, sem in _views(out):
+    for _info, ci, g2e, lab, depth, sem in _views(out):
         assert depth.shape == sem.shape == TINY.map_hw
         assert ((depth == 0) == (sem == 255)).all()  # sky: no depth, no class
         k = scale_intrinsics(ci['cam2img'], depth.shape[1] / ci['width'], depth.shape[0] / ci['height'])
@@ -134,7 +134,7 @@ def test_gt_road_at_z_index_2(root):
 
 def test_masks_follow_their_rules(root):
     out, _ = root
-    for info, ci, g2e, lab, depth, sem in _views(out):
+    for _info, _ci, _g2e, lab, _depth, _sem in _views(out):
         occ = lab['semantics'] != FREE
         cam = lab['mask_camera'].astype(bool)
         # the camera sees only a fraction of the grid, and some of it is occupied

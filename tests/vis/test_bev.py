@@ -3,8 +3,15 @@ import numpy as np
 import pytest
 
 from shelfocc.core.grid import OCC3D_GRID
-from shelfocc.vis import (DIFF_BGR, OCC3D_PALETTE_BGR, OCC3D_PALETTE_RGB, render_bev, render_diff,
-                          render_mask_overlay, top_voxels)
+from shelfocc.vis import (
+    DIFF_BGR,
+    OCC3D_PALETTE_BGR,
+    OCC3D_PALETTE_RGB,
+    render_bev,
+    render_diff,
+    render_mask_overlay,
+    top_voxels,
+)
 from shelfocc.vis.palette import BACKGROUND_BGR, OUTSIDE_BGR
 
 CAR, PED, ROAD, FREE = 4, 7, 11, 17

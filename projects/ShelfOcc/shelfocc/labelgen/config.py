@@ -13,7 +13,6 @@ import dataclasses
 import json
 import os
 from dataclasses import dataclass, field
-from typing import Optional
 
 from shelfocc.core.classes import DYNAMIC_CLASSES, OCC3D_CLASSES
 from shelfocc.core.grid import OCC3D_RANGE, OCC3D_VOXEL_SIZE
@@ -126,7 +125,7 @@ class EngineConfig:
     #: voxel some ray of the frame passed or ended in).
     mask_lidar: str = 'camera'
 
-    def validate(self) -> 'EngineConfig':
+    def validate(self) -> EngineConfig:
         for key, names in (('dynamic.classes', self.dynamic.classes), ('voting.priority', self.voting.priority)):
             unknown = set(names) - set(OCC3D_CLASSES[:17])
             if unknown:
@@ -215,7 +214,7 @@ def _deep_update(a: dict, b: dict) -> dict:
     return out
 
 
-def build_config(config_file: Optional[str] = None, overrides: Optional[dict] = None) -> EngineConfig:
+def build_config(config_file: str | None = None, overrides: dict | None = None) -> EngineConfig:
     """An :class:`EngineConfig` from defaults, an optional file and override dicts (in that order)."""
     cfg = EngineConfig()
     if config_file:

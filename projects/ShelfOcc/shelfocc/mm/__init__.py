@@ -46,14 +46,25 @@ def check_mm_versions() -> None:
 check_mm_versions()
 
 from shelfocc.mm import datasets, engine, evaluation, models  # noqa: E402,F401  (registration)
-from shelfocc.mm.datasets import (LoadShelfOccDepth, LoadShelfOccLabels, PackShelfOccInputs, ShelfOccDataset,  # noqa: E402
-                       ShelfOccImageAug, ShelfOccVisibilityMask)
-from shelfocc.mm.engine import (ShelfOccBEVVisHook, ShelfOccLabelQualityHook,  # noqa: E402
-                     ShelfOccSavePredictionsHook)
+from shelfocc.mm.datasets import (  # noqa: E402
+    LoadShelfOccDepth,
+    LoadShelfOccLabels,
+    PackShelfOccInputs,
+    ShelfOccDataset,
+    ShelfOccImageAug,
+    ShelfOccVisibilityMask,
+)
+from shelfocc.mm.engine import ShelfOccBEVVisHook, ShelfOccLabelQualityHook, ShelfOccSavePredictionsHook  # noqa: E402
 from shelfocc.mm.evaluation import OccupancyMetric, RayIoUMetric  # noqa: E402
-from shelfocc.mm.models import (ShelfOccBEVEncoder, ShelfOccChannelToHeightHead,  # noqa: E402
-                     ShelfOccCrossEntropyLoss, ShelfOccLovaszLoss, ShelfOccLSSViewTransform,
-                     ShelfOccNet, ShelfOccSceneClassAffinityLoss)
+from shelfocc.mm.models import (  # noqa: E402
+    ShelfOccBEVEncoder,
+    ShelfOccChannelToHeightHead,
+    ShelfOccCrossEntropyLoss,
+    ShelfOccLovaszLoss,
+    ShelfOccLSSViewTransform,
+    ShelfOccNet,
+    ShelfOccSceneClassAffinityLoss,
+)
 
 __all__ = [
     'check_mm_versions', 'ShelfOccDataset', 'LoadShelfOccLabels', 'LoadShelfOccDepth', 'ShelfOccVisibilityMask',

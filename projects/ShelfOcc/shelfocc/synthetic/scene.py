@@ -5,8 +5,8 @@ primitive rows (:mod:`.primitives`). Static solids: buildings (manmade boxes), t
 trunk + ellipsoid crown), bushes, poles with lamp arms or signs, a fence, trash bins (others),
 parked cars, a parked truck with a trailer, a road-works zone (barriers, traffic cones, a
 construction vehicle). Agents move along the road at constant speed: cars in the ego lane and
-oncoming, a bus, a motorcycle, a cyclist, pedestrians on the sidewalks. The ego drives in its lane at ``ego_speed``; its pose is a yaw-only rigid
-transform (flat world), so the ego frame's ground is ``z = 0``.
+oncoming, a bus, a motorcycle, a cyclist, pedestrians on the sidewalks. The ego drives in its lane
+at ``ego_speed``; its pose is a yaw-only rigid transform (flat world), so the ego frame's ground is ``z = 0``.
 
 Thin parts are at least 0.2 m thick (pole radius 0.15 m): the voxel sub-sample lattice
 (:mod:`.voxelize`, spacing ~0.2 m) then always catches them, so their pixels land in their voxels.
@@ -22,8 +22,19 @@ import numpy as np
 
 from shelfocc.core.classes import CLASS_TO_ID as C
 from shelfocc.synthetic.config import SyntheticConfig
-from shelfocc.synthetic.primitives import (BOX, CYL, ELL, NCOL, TEX_BARK, TEX_BUILDING, TEX_CAR, TEX_FOLIAGE,
-                         TEX_PLAIN, TEX_STRIPES, make_prim)
+from shelfocc.synthetic.primitives import (
+    BOX,
+    CYL,
+    ELL,
+    NCOL,
+    TEX_BARK,
+    TEX_BUILDING,
+    TEX_CAR,
+    TEX_FOLIAGE,
+    TEX_PLAIN,
+    TEX_STRIPES,
+    make_prim,
+)
 from shelfocc.synthetic.road import band_at, make_bands, make_road, road_coords, road_pose
 
 CAR_COLORS = ((0.75, 0.1, 0.1), (0.1, 0.15, 0.5), (0.85, 0.85, 0.85), (0.12, 0.12, 0.12),
@@ -198,7 +209,7 @@ class SyntheticScene:
                 self._rows.append(make_prim(BOX, C['manmade'], (x, y, 0.6), (1.25, 0.1, 0.6), h, (0.35, 0.3, 0.25)))
             s += 2.5
         for side in (-1.0, 1.0):
-            for lo, hi, top in self.sidewalk[side]:
+            for _lo, hi, top in self.sidewalk[side]:
                 s = self.s_lo + rng.uniform(0, 30)
                 while s < self.s_hi:
                     d = side * (hi - 0.4)
@@ -254,7 +265,7 @@ class SyntheticScene:
 
     def _place_poles(self, side):
         cfg, rng = self.cfg, self.rng
-        for lo, hi, top in self.sidewalk[side]:
+        for lo, _hi, top in self.sidewalk[side]:
             s = self.s_lo + rng.uniform(0, cfg.pole_spacing)
             while s < self.s_hi:
                 d = side * (lo + 0.5)
@@ -319,7 +330,7 @@ class SyntheticScene:
             speed = v + (0.3 if gap > 0 else -0.2)
             agents.append(Agent('car', cfg.ego_start_s + gap, lane, speed, (4.5, 1.85, 1.5),
                                 CAR_COLORS[rng.integers(len(CAR_COLORS))]))
-        for k in range(cfg.num_moving_cars - n_same):
+        for _ in range(cfg.num_moving_cars - n_same):
             speed = -rng.uniform(7.0, 10.0)
             s0 = cfg.ego_start_s + rng.uniform(10.0, v * T + (-speed) * T + 20.0)
             agents.append(Agent('car', s0, -lane, speed, (rng.uniform(4.1, 4.9), 1.85, rng.uniform(1.45, 1.65)),

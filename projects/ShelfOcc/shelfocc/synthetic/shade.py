@@ -9,7 +9,20 @@ import numpy as np
 from numba import prange
 
 from shelfocc.core.classes import CLASS_TO_ID
-from shelfocc.synthetic.primitives import B, CZ, G, HX, HY, R, TEX, TEX_BUILDING, TEX_CAR, TEX_FOLIAGE, TEX_STRIPES, to_local
+from shelfocc.synthetic.primitives import (
+    CZ,
+    HX,
+    HY,
+    TEX,
+    TEX_BUILDING,
+    TEX_CAR,
+    TEX_FOLIAGE,
+    TEX_STRIPES,
+    B,
+    G,
+    R,
+    to_local,
+)
 from shelfocc.synthetic.render import GROUND_ID, SKY_ID
 from shelfocc.synthetic.road import road_coords
 

@@ -5,4 +5,5 @@ from shelfocc.mm.datasets.transforms.image_aug import ShelfOccImageAug
 from shelfocc.mm.datasets.transforms.loading import LoadShelfOccLabels
 from shelfocc.mm.datasets.transforms.visibility import ShelfOccVisibilityMask
 
-__all__ = ['LoadShelfOccLabels', 'LoadShelfOccDepth', 'ShelfOccVisibilityMask', 'ShelfOccImageAug', 'PackShelfOccInputs']
+__all__ = ['LoadShelfOccLabels', 'LoadShelfOccDepth', 'ShelfOccVisibilityMask', 'ShelfOccImageAug',
+           'PackShelfOccInputs']

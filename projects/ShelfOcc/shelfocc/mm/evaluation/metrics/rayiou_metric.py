@@ -7,8 +7,15 @@ from mmengine.evaluator import BaseMetric
 from mmengine.logging import print_log
 
 from shelfocc.core.grid import OCC3D_RANGE, OCC3D_VOXEL_SIZE, VoxelGrid
-from shelfocc.core.rayiou import (RAYIOU_THRESHOLDS, format_rayiou_table, ray_directions, rayiou_counts,
-                            rayiou_scores, select_ray_origins, sum_ray_counts)
+from shelfocc.core.rayiou import (
+    RAYIOU_THRESHOLDS,
+    format_rayiou_table,
+    ray_directions,
+    rayiou_counts,
+    rayiou_scores,
+    select_ray_origins,
+    sum_ray_counts,
+)
 from shelfocc.mm.evaluation.metrics.occupancy_metric import sample_arrays
 
 
