@@ -25,7 +25,7 @@ the whole module, function-level (lazy) imports included.
     labelgen    core, fileio                           the label engine
     synthetic   core, fileio                           synthetic sequence
     robustness  core, fileio, synthetic, labelgen,     experiments: the engine on
-                scoring                                synthetic data, scored
+                scoring, runs                          synthetic data, scored
     vis         core, fileio, scoring                  figures of label dirs
     runs        core, fileio, foundation, labelgen     pipeline orchestration
     mm          every unit but plugin                  mmdetection3d plugin
@@ -69,7 +69,7 @@ LAYERS = {
     'foundation': {'core', 'fileio'},
     'labelgen': {'core', 'fileio'},
     'synthetic': {'core', 'fileio'},
-    'robustness': {'core', 'fileio', 'synthetic', 'labelgen', 'scoring'},
+    'robustness': {'core', 'fileio', 'synthetic', 'labelgen', 'scoring', 'runs'},
     'vis': {'core', 'fileio', 'scoring'},
     'runs': {'core', 'fileio', 'foundation', 'labelgen'},
     'mm': None,                                 # every unit but plugin
@@ -79,13 +79,7 @@ LAYERS = {
 }
 
 #: (file relative to the package, imported module) -> why it is tolerated for now.
-KNOWN_LAYER_VIOLATIONS = {
-    ('synthetic/fm_ablation.py', 'shelfocc.labelgen.config'):
-        'the FM-corruption ablation runs the engine and scores it (lazily); it belongs above '
-        'synthetic (labelgen, runs or a tool)',
-    ('synthetic/fm_ablation.py', 'shelfocc.runs'): 'as above',
-    ('synthetic/fm_ablation.py', 'shelfocc.scoring'): 'as above',
-}
+KNOWN_LAYER_VIOLATIONS: dict = {}
 
 MAX_LINES = 500
 #: file -> reason; each must still be over MAX_LINES (remove it once it is split).
@@ -97,7 +91,7 @@ HINTED_UNITS = {'core', 'converters', 'foundation', 'synthetic', 'vis'}
 UNHINTED_FILES_TODO = {
     'converters/nuscenes_converter.py',
     'foundation/records.py',
-    'synthetic/config.py', 'synthetic/fm.py', 'synthetic/fm_ablation.py', 'synthetic/profiles.py',
+    'synthetic/config.py', 'synthetic/fm.py',
 }
 
 

@@ -13,7 +13,7 @@ CFG = SyntheticConfig(num_frames=2, cameras=('CAM_FRONT', 'CAM_FRONT_LEFT'), ima
 
 @pytest.fixture(scope='module')
 def ablation(tmp_path_factory):
-    from shelfocc.synthetic.fm_ablation import fm_ablation
+    from shelfocc.robustness.fm_ablation import fm_ablation
     root = str(tmp_path_factory.mktemp('root'))
     generate(CFG, root, progress=False)
     work = str(tmp_path_factory.mktemp('abl'))

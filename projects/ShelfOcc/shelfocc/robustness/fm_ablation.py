@@ -1,10 +1,10 @@
 """Effect of each simulated foundation-model corruption on the labels the engine builds from it.
 
 For each variant, FM caches are re-simulated from a synthetic root's perfect caches with only
-that corruption on (:func:`.generator.resimulate_fm`), the label engine runs on them, and the
+that corruption on (:func:`shelfocc.synthetic.generator.resimulate_fm`), the label engine runs on them, and the
 labels are scored against the root's GT (Occ3D protocol over the GT ``mask_camera``).
 
-Run: ``python -m shelfocc.synthetic.fm_ablation --root work_dirs/synthetic --work-dir work_dirs/fm_ablation``
+Run: ``python -m shelfocc.robustness.fm_ablation --root work_dirs/synthetic --work-dir work_dirs/fm_ablation``
 """
 from __future__ import annotations
 
