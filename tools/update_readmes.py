@@ -293,6 +293,38 @@ def block_bench_disk(res, up=''):
         table(['item', 'per file', 'per scene', f'{d["scenes"]} scenes'], rows)])
 
 
+QUALITY_VARIANTS = ('full', 'no_temporal', 'no_dynamic', 'no_conf_filter', 'literal_rule', 'naive')
+
+
+def block_bench_label_quality(res, up=''):
+    """The robustness suite: per case, mIoU15 / IoU of every variant and full's margin over naive."""
+    rec = res.get('bench_label_quality')
+    if rec is None:
+        return missing('bench_label_quality', 'python benchmarks/bench_label_quality.py')
+    d = rec['data']
+    names = [v for v in QUALITY_VARIANTS if any(v in c['variants'] for c in d['cases'].values())]
+    rows = []
+    for case, c in d['cases'].items():
+        vs = c['variants']
+        row = [case] + [f'{pct(vs[v]["miou_15"], 1)} / {pct(vs[v]["iou"], 1)}' if v in vs else '' for v in names]
+        if 'full' in vs:
+            f = vs['full']
+            row.append(f'{pct(f["occ_precision"], 1)} / {pct(f["occ_recall"], 1)}')
+            if 'naive' in vs:
+                n = vs['naive']
+                row.append(f'{100 * (f["miou_15"] - n["miou_15"]):+.1f} / {100 * (f["iou"] - n["iou"]):+.1f}')
+        rows.append(row)
+    head = ['case (layout/profile)'] + [f'{v} mIoU15 / IoU' for v in names]
+    head += ['full occ. precision / recall'] if 'full' in names else []
+    head += ['full - naive'] if {'full', 'naive'} <= set(names) else []
+    return '\n\n'.join([
+        provenance(rec, 'bench_label_quality', up),
+        f'One engine configuration (hash {d["engine_config_hash"]}) on every case: {d["frames"]} frames, '
+        f'{d["cameras"]} cameras, {d["map_hw"][0]}x{d["map_hw"][1]} maps; per-class IoU and dyn-in-free '
+        f'shares are in the results file. Scores in %, over the GT camera mask.',
+        table(head, rows)])
+
+
 BLOCKS = {
     'demo': block_demo,
     'train_demo': block_train_demo,
@@ -302,6 +334,7 @@ BLOCKS = {
     'bench_rayiou': block_bench_rayiou,
     'bench_octomap': block_bench_octomap,
     'bench_disk': block_bench_disk,
+    'bench_label_quality': block_bench_label_quality,
 }
 
 
