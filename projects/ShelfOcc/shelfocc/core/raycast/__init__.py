@@ -26,7 +26,9 @@ frames, same answers); ``cast_first_hit`` is parallel over blocks of rays. See
 
 numba's on-disk cache keys each compiled kernel on its own source file only: after editing
 ``walk.py`` (or ``shortcuts.py``), delete this package's ``__pycache__`` so that the kernels of the
-other modules, which inline those helpers, are recompiled.
+other modules, which inline those helpers, are recompiled (the test session does this itself:
+``tests/conftest.py`` drops caches older than these sources). An installed release is unaffected:
+every file of a new version is new.
 """
 # the private walk helpers are re-exported as before the split into modules: tests/core/test_raycast.py
 # builds its reference kernels from them
