@@ -86,13 +86,10 @@ MAX_LINES = 500
 KNOWN_LONG_FILES = {}
 
 #: Units whose public functions are type-hinted (rule (e) is asserted for these) ...
-HINTED_UNITS = {'core', 'converters', 'foundation', 'synthetic', 'vis'}
+HINTED_UNITS = {'core', 'converters', 'fileio', 'foundation', 'mm', 'results', 'robustness', 'runs', 'scoring',
+                'synthetic', 'vis'}
 #: ... but these files, still to do (other work was under way in them when the hints were added).
-UNHINTED_FILES_TODO = {
-    'converters/nuscenes_converter.py',
-    'foundation/records.py',
-    'synthetic/config.py', 'synthetic/fm.py',
-}
+UNHINTED_FILES_TODO: set = set()
 
 
 # ------------------------------------------------------------------------------------------ AST

@@ -24,8 +24,12 @@ import platform
 import subprocess
 import sys
 from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 from shelfocc.version import __version__
+
+if TYPE_CHECKING:
+    import argparse
 
 #: Top-level keys every results file carries.
 REQUIRED_KEYS = ('command', 'machine', 'date', 'version', 'note', 'data')
@@ -125,7 +129,7 @@ def make_record(command: str, data: dict, note: str = '', date: str | None = Non
                 version=__version__, commit=git_commit(), note=note, data=data)
 
 
-def local_paths(obj, where: str = '') -> list:
+def local_paths(obj: Any, where: str = '') -> list:
     """``[(key path, string)]`` of strings in ``obj`` that look like machine-local absolute paths."""
     found = []
     if isinstance(obj, dict):
@@ -171,7 +175,7 @@ def write_results(path: str, record: dict, refresh_readmes: bool = True) -> str:
 NEUTRAL_ARGS = ('results', 'no_results', 'note', 'out_dir', 'work_dir', 'seq_dir', 'overwrite')
 
 
-def add_arguments(parser, name: str) -> None:
+def add_arguments(parser: argparse.ArgumentParser, name: str) -> None:
     """``--results``, ``--no-results`` and ``--note`` for a command that writes ``results/<name>.json``.
 
     The default results file is written only by a run of the command's default workload (every
@@ -186,7 +190,7 @@ def add_arguments(parser, name: str) -> None:
     parser.set_defaults(_results_name=name, _results_parser=parser)
 
 
-def changed_arguments(args, parser) -> list:
+def changed_arguments(args: argparse.Namespace, parser: argparse.ArgumentParser) -> list:
     """Names of the workload arguments of ``args`` that differ from ``parser``'s defaults."""
     return sorted(k for k, v in vars(args).items() if not k.startswith('_') and k not in NEUTRAL_ARGS
                   and v != parser.get_default(k))

@@ -14,6 +14,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+from collections.abc import Iterable
 
 import numpy as np
 from tqdm import tqdm
@@ -76,7 +77,7 @@ def _nan_to_none(obj):
 
 
 def evaluate_label_dirs(pred_root: str, gt_root: str, *, info_file: str | None = None,
-                        rayiou: bool = False, allow_missing: bool = False, tokens=None,
+                        rayiou: bool = False, allow_missing: bool = False, tokens: Iterable[str] | None = None,
                         progress: bool = True, json_ready: bool = True) -> dict:
     """Score the predicted label folder against the GT folder.
 

@@ -21,13 +21,20 @@ from __future__ import annotations
 
 import logging
 import os
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from shelfocc.core.classes import OCC3D_CLASSES
 from shelfocc.fileio import InputError
 from shelfocc.fileio.paths import LABELS_SUBDIR, label_path, occ_rel_path
+
+if TYPE_CHECKING:
+    from nuscenes.nuscenes import NuScenes
+
+    from shelfocc.converters.nuscenes_tables import TableReader
 
 logger = logging.getLogger(__name__)
 
@@ -63,7 +70,7 @@ class NuScenesConverterConfig:
     cameras: tuple = CAMERAS
 
 
-def quaternion_to_matrix(q) -> np.ndarray:
+def quaternion_to_matrix(q: Sequence[float] | np.ndarray) -> np.ndarray:
     """``(3, 3) float64`` rotation of a unit quaternion ``(w, x, y, z)`` (nuScenes order)."""
     q = np.asarray(q, dtype=np.float64)
     if q.shape != (4,):
@@ -108,7 +115,7 @@ class NuScenesInfoBuilder:
         self.cfg = cfg or NuScenesConverterConfig()
 
     # -- single records ------------------------------------------------------------------------
-    def sensor_record(self, sd_token: str):
+    def sensor_record(self, sd_token: str) -> tuple[dict, np.ndarray, np.ndarray]:
         """``(sample_data, sensor2ego (4,4), ego2global (4,4))`` of one sample_data token."""
         sd = self.nusc.get('sample_data', sd_token)
         where = f'sample_data {sd_token}'
@@ -216,8 +223,9 @@ def split_of_scenes(version: str) -> dict:
     return out
 
 
-def build_infos(nusc, root_path: str, version: str, cfg: NuScenesConverterConfig | None = None,
-                scenes=None, progress: bool = True) -> dict:
+def build_infos(nusc: NuScenes | TableReader, root_path: str, version: str,
+                cfg: NuScenesConverterConfig | None = None, scenes: Iterable[str] | None = None,
+                progress: bool = True) -> dict:
     """``{split: [info, ...]}`` for the scenes of the tables (``scenes``: optional name filter).
 
     Splits come from :func:`split_of_scenes`; scenes outside them go to ``'other'``; ``'all'``
@@ -244,13 +252,13 @@ def build_infos(nusc, root_path: str, version: str, cfg: NuScenesConverterConfig
     return out
 
 
-def metainfo(version: str, split: str, cameras=CAMERAS) -> dict:
+def metainfo(version: str, split: str, cameras: Sequence[str] = CAMERAS) -> dict:
     return dict(dataset='nuscenes', version=version, split=split, info_version=INFO_VERSION,
                 classes=list(OCC3D_CLASSES), cameras=list(cameras))
 
 
 def create_nuscenes_infos(root_path: str, version: str, out_dir: str, extra_tag: str = 'shelfocc_nuscenes',
-                          cfg: NuScenesConverterConfig | None = None, scenes=None,
+                          cfg: NuScenesConverterConfig | None = None, scenes: Iterable[str] | None = None,
                           table_dir: str | None = None, use_devkit: bool | None = None) -> dict:
     """Convert raw nuScenes and write ``<out_dir>/<extra_tag>_infos_<split>.pkl``.
 

@@ -11,7 +11,8 @@ import json
 import os
 import pickle
 import tempfile
-from typing import Any
+from collections.abc import Iterator
+from typing import IO, Any
 
 import numpy as np
 
@@ -24,7 +25,7 @@ class InputError(ValueError):
 
 
 @contextlib.contextmanager
-def atomic_path(path: str, mode: str = 'wb'):
+def atomic_path(path: str, mode: str = 'wb') -> Iterator[IO]:
     """Open a temporary file beside ``path`` and rename it to ``path`` when the block succeeds."""
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
@@ -46,7 +47,7 @@ def write_bytes(path: str, data: bytes) -> None:
         f.write(data)
 
 
-def write_json(path: str, obj) -> None:
+def write_json(path: str, obj: Any) -> None:
     with atomic_path(path, 'w') as f:
         json.dump(obj, f, indent=2, sort_keys=True, default=_json_default)
         f.write('\n')
@@ -74,12 +75,12 @@ def _json_default(o):
     raise TypeError(f'not JSON serialisable: {type(o).__name__}')
 
 
-def write_pickle(path: str, obj) -> None:
+def write_pickle(path: str, obj: Any) -> None:
     with atomic_path(path, 'wb') as f:
         pickle.dump(obj, f, protocol=4)
 
 
-def load_pickle(path: str):
+def load_pickle(path: str) -> Any:
     try:
         with open(path, 'rb') as f:
             return pickle.load(f)
@@ -89,21 +90,21 @@ def load_pickle(path: str):
         raise InputError(f'{path}: not a readable pickle ({e})') from None
 
 
-def save_npz(path: str, compress: bool = True, **arrays) -> None:
+def save_npz(path: str, compress: bool = True, **arrays: np.ndarray) -> None:
     """Write ``arrays`` to ``path`` (.npz) atomically."""
     buf = _io.BytesIO()
     (np.savez_compressed if compress else np.savez)(buf, **arrays)
     write_bytes(path, buf.getvalue())
 
 
-def save_labels(path: str, semantics, mask_camera, mask_lidar) -> None:
+def save_labels(path: str, semantics: np.ndarray, mask_camera: np.ndarray, mask_lidar: np.ndarray) -> None:
     """Write an Occ3D ``labels.npz`` (uint8 ``semantics``, ``mask_lidar``, ``mask_camera``)."""
     lab = check_labels(dict(semantics=semantics, mask_camera=mask_camera, mask_lidar=mask_lidar),
                        shape=np.shape(semantics), where=path)
     save_npz(path, **lab)
 
 
-def load_labels(path: str, shape=OCC3D_SHAPE) -> dict:
+def load_labels(path: str, shape: tuple[int, ...] = OCC3D_SHAPE) -> dict:
     """Read and validate an Occ3D ``labels.npz``; raises :class:`InputError` naming the file."""
     try:
         with np.load(path) as z:
@@ -118,7 +119,7 @@ def load_labels(path: str, shape=OCC3D_SHAPE) -> dict:
         raise InputError(str(e).strip('"')) from None
 
 
-def load_depth(path: str, where: str = ''):
+def load_depth(path: str, where: str = '') -> tuple[np.ndarray, np.ndarray | None]:
     """Read a depth cache file: ``(depth (H, W) float32, conf (H, W) float32 or None)``.
 
     Non-finite and non-positive depths are invalid (they stay in the array; callers mask them).
@@ -143,7 +144,7 @@ def load_depth(path: str, where: str = ''):
     return depth.astype(np.float32, copy=False), (None if conf is None else conf.astype(np.float32))
 
 
-def save_depth(path: str, depth, conf=None, compress: bool = False) -> None:
+def save_depth(path: str, depth: np.ndarray, conf: np.ndarray | None = None, compress: bool = False) -> None:
     """Write a depth cache file (float32 ``depth`` and optional ``conf``), atomically.
 
     Uncompressed by default: float maps shrink little under zlib, and decompression would dominate
@@ -174,7 +175,7 @@ def load_semantics(path: str, where: str = '') -> np.ndarray:
     return sem
 
 
-def save_semantics(path: str, sem) -> None:
+def save_semantics(path: str, sem: np.ndarray) -> None:
     import cv2
     sem = np.asarray(sem, dtype=np.uint8)
     ok, buf = cv2.imencode('.png', sem)
@@ -183,7 +184,7 @@ def save_semantics(path: str, sem) -> None:
     write_bytes(path, buf.tobytes())
 
 
-def image_size(path: str):
+def image_size(path: str) -> tuple[int, int]:
     """``(height, width)`` of an image file, read from its header where possible."""
     import cv2
     img = cv2.imread(path, cv2.IMREAD_UNCHANGED)

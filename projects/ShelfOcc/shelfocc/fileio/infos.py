@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 from collections import OrderedDict
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from operator import attrgetter
 
@@ -35,7 +36,7 @@ class CameraView:
     def cam2global(self) -> np.ndarray:
         return self.ego2global @ self.cam2ego
 
-    def image_hw(self):
+    def image_hw(self) -> tuple[int, int]:
         if self.height is None or self.width is None:
             self.height, self.width = image_size(self.img_path)
         return self.height, self.width
@@ -65,7 +66,7 @@ class Frame:
         return s + (f', camera {cam}' if cam else '')
 
 
-def load_infos(path: str):
+def load_infos(path: str) -> tuple[dict, list]:
     """``(metainfo, data_list)`` of an info file; raises :class:`InputError` naming the file.
 
     The one info-file reader of the package. Accepted: mmdet3d v2 infos (``{'metainfo', 'data_list'}``),
@@ -121,8 +122,8 @@ def parse_frame(info: dict, data_root: str, img_prefix: str = 'samples/{cam}', w
     return frame
 
 
-def group_scenes(infos, data_root: str, img_prefix: str = 'samples/{cam}', where: str = '',
-                 scenes=None) -> OrderedDict[str, list]:
+def group_scenes(infos: Iterable[dict], data_root: str, img_prefix: str = 'samples/{cam}', where: str = '',
+                 scenes: Iterable[str] | None = None) -> OrderedDict[str, list[Frame]]:
     """Frames grouped by ``scene_name`` (in first-seen order), each scene sorted by timestamp
     (:func:`shelfocc.core.sequences.group_by_scene`).
 

@@ -9,12 +9,17 @@ at one resolution ``(h, w)`` = :func:`map_hw`; their intrinsics are
 from __future__ import annotations
 
 import os
+from collections.abc import Collection, Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from shelfocc.fileio import InputError
 from shelfocc.fileio.paths import cache_path  # noqa: F401  (the cache layout rule; imported from here too)
 from shelfocc.foundation.base import ImageRecord
+
+if TYPE_CHECKING:
+    from shelfocc.fileio.infos import Frame
 
 
 def load_info_list(info_file: str) -> list:
@@ -23,7 +28,8 @@ def load_info_list(info_file: str) -> list:
     return load_infos(info_file)[1]
 
 
-def image_records(infos: list, data_root: str = '', scenes=None, cameras=None, where: str = '',
+def image_records(infos: list, data_root: str = '', scenes: Iterable[str] | None = None,
+                  cameras: Collection[str] | None = None, where: str = '',
                   img_prefix: str = 'samples/{cam}') -> list:
     """:class:`ImageRecord` of every camera of every frame: scene order, then timestamp, then camera.
 
@@ -42,7 +48,7 @@ def image_records(infos: list, data_root: str = '', scenes=None, cameras=None, w
     return frame_records(group_scenes(infos, data_root, img_prefix, where=where, scenes=scenes), cameras)
 
 
-def frame_records(grouped, cameras=None) -> list:
+def frame_records(grouped: Mapping[str, list[Frame]], cameras: Collection[str] | None = None) -> list:
     """:class:`ImageRecord` of every camera of already parsed frames, ``{scene: [Frame, ...]}``
     (:func:`shelfocc.fileio.infos.group_scenes`), in that order; ``cameras``: names to keep."""
     out = []
@@ -67,7 +73,7 @@ def scenes_of(infos: list) -> list:
     return list(group_by_scene(infos, time=None))
 
 
-def map_hw(height: int, width: int, map_size=None, map_scale: float = 0.5) -> tuple:
+def map_hw(height: int, width: int, map_size: Sequence[int] | None = None, map_scale: float = 0.5) -> tuple:
     """Cache map size ``(h, w)`` for an image of ``(height, width)``.
 
     ``map_size = (h, w)`` wins; otherwise ``round(height * map_scale), round(width * map_scale)``.

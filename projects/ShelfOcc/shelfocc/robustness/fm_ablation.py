@@ -13,10 +13,15 @@ import dataclasses
 import logging
 import os
 import sys
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING
 
 from shelfocc.fileio.paths import LABELS_SUBDIR
 from shelfocc.synthetic.config import FMConfig
 from shelfocc.synthetic.generator import INFO_STEM, resimulate_fm
+
+if TYPE_CHECKING:
+    from shelfocc.labelgen.config import EngineConfig
 
 logger = logging.getLogger(__name__)
 
@@ -42,7 +47,8 @@ VARIANTS = {
 }
 
 
-def fm_ablation(data_root: str, work_dir: str, variants=None, seed: int = 0, engine_cfg=None) -> dict:
+def fm_ablation(data_root: str, work_dir: str, variants: Iterable[str] | None = None, seed: int = 0,
+                engine_cfg: EngineConfig | None = None) -> dict:
     """Scores of the engine's labels per FM variant.
 
     Args:
@@ -80,7 +86,7 @@ def fm_ablation(data_root: str, work_dir: str, variants=None, seed: int = 0, eng
     return out
 
 
-def main(argv=None):
+def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--root', required=True, help='synthetic data root (tools/make_synthetic.py)')
     p.add_argument('--work-dir', required=True, help='output folder for the variants')

@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import runpy
 from dataclasses import dataclass, field
+from typing import Any
 
 #: Ground cross-section of the road, by signed lateral offset ``d`` from the centreline (left > 0):
 #: ``(side, d_min, d_max, class name, top height in m)``; side is 'both', 'left' or 'right'.
@@ -204,7 +205,7 @@ def config_from_dict(d: dict, where: str = 'config') -> SyntheticConfig:
     return SyntheticConfig(**d)
 
 
-def load_config(path: str, **overrides) -> SyntheticConfig:
+def load_config(path: str, **overrides: Any) -> SyntheticConfig:
     """Read a plain-python config file (``key = value`` lines; names starting with ``_`` are
     ignored) and apply ``overrides`` (None values are skipped)."""
     try:

@@ -24,7 +24,7 @@ CONFUSION_PAIRS = ((CLASS_TO_ID['sidewalk'], CLASS_TO_ID['driveable_surface']),
 SKY_CLASSES = (CLASS_TO_ID['manmade'], CLASS_TO_ID['vegetation'])
 
 
-def smooth_field(rng: np.random.Generator, hw, sigma: float) -> np.ndarray:
+def smooth_field(rng: np.random.Generator, hw: tuple[int, int], sigma: float) -> np.ndarray:
     """``(H, W) float32`` zero-mean, unit-std Gaussian random field of correlation length ``sigma`` px.
 
     Drawn on a grid coarser by ``sigma // 3`` and bilinearly upsampled (same statistics, less work).
@@ -50,7 +50,8 @@ def _blobs(rng, hw, frac: float, sigma: float, where: np.ndarray) -> np.ndarray:
     return where & (f >= thr)
 
 
-def corrupt_depth(depth: np.ndarray, cfg: FMConfig, rng: np.random.Generator):
+def corrupt_depth(depth: np.ndarray, cfg: FMConfig, rng: np.random.Generator
+                  ) -> tuple[np.ndarray, np.ndarray, dict]:
     """Simulated depth prediction.
 
     Args:
@@ -195,7 +196,8 @@ def _sky_label_depth(depth_gt, sem_sim, depth_sim, reach):
     return out
 
 
-def simulate_fm(depth: np.ndarray, sem: np.ndarray, cfg: FMConfig, rng: np.random.Generator):
+def simulate_fm(depth: np.ndarray, sem: np.ndarray, cfg: FMConfig, rng: np.random.Generator
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(depth_sim, conf, sem_sim)`` from perfect ``(H, W)`` depth and semantics (see module doc)."""
     d, conf, _ = corrupt_depth(depth, cfg, rng)
     s = corrupt_semantics(sem, cfg, rng)

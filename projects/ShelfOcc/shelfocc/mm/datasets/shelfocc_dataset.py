@@ -79,7 +79,7 @@ class ShelfOccDataset(Det3DDataset):
 
     # -- loading ---------------------------------------------------------------------------------
 
-    def load_data_list(self):
+    def load_data_list(self) -> list[dict]:
         """Parse every frame, then add the per-scene order (``frame_idx``, ``prev``/``next``)."""
         data_list = super().load_data_list()
         frames = data_list
@@ -191,7 +191,7 @@ class ShelfOccDataset(Det3DDataset):
         """Occupancy frames carry no boxes: an empty annotation (labels come from ``label_path``)."""
         return dict(gt_labels_3d=np.zeros(0, dtype=np.int64))
 
-    def prepare_data(self, index: int):
+    def prepare_data(self, index: int) -> dict | None:
         """Run the pipeline on a deep copy of frame ``index`` (no box filtering)."""
         import copy
         results = copy.deepcopy(self.get_data_info(index))

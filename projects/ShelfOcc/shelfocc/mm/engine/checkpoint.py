@@ -12,12 +12,14 @@ from __future__ import annotations
 
 import inspect
 import os.path as osp
+from collections.abc import Callable
+from typing import Any
 
 import torch
 from mmengine.runner.checkpoint import CheckpointLoader
 
 
-def load_from_local_trusted(filename, map_location=None):
+def load_from_local_trusted(filename: str, map_location: str | torch.device | Callable | None = None) -> Any:
     """mmengine's ``load_from_local`` with ``weights_only=False`` (trusted files only)."""
     filename = osp.expanduser(filename)
     if not osp.isfile(filename):

@@ -1,8 +1,11 @@
 """What tools/train.py and tools/test.py share: the mm-style launcher options and the config
 loading they imply (mmdetection3d 1.x conventions)."""
+from __future__ import annotations
+
 import argparse
 import os
 import os.path as osp
+from collections.abc import Sequence
 
 from mmengine.config import Config, DictAction
 
@@ -15,7 +18,7 @@ def add_launcher_args(p: argparse.ArgumentParser, cfg_example: str) -> None:
     p.add_argument('--local_rank', '--local-rank', type=int, default=0)
 
 
-def parse_with_launcher(p: argparse.ArgumentParser, argv=None) -> argparse.Namespace:
+def parse_with_launcher(p: argparse.ArgumentParser, argv: Sequence[str] | None = None) -> argparse.Namespace:
     """Parse, and export ``LOCAL_RANK`` for distributed launchers that pass ``--local_rank``."""
     args = p.parse_args(argv)
     os.environ.setdefault('LOCAL_RANK', str(args.local_rank))

@@ -66,7 +66,8 @@ class ShelfOccNet(BaseModel):
             x = x[self.neck_out_index]
         return x.view(b, n, *x.shape[1:])
 
-    def occ_logits(self, imgs: torch.Tensor, data_samples, return_depth: bool = False):
+    def occ_logits(self, imgs: torch.Tensor, data_samples: list, return_depth: bool = False
+                   ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
         """Voxel logits ``(B, X, Y, Z, K)`` (and the depth distribution ``(B, N, D, h, w)``)."""
         feats = self.extract_img_feat(imgs)
         cam2img = _stack_meta(data_samples, 'cam2img', (3, 3), imgs.device)
@@ -75,7 +76,8 @@ class ShelfOccNet(BaseModel):
         logits = self.occ_head(self.bev_encoder(bev))
         return (logits, depth) if return_depth else logits
 
-    def forward(self, inputs: dict, data_samples=None, mode: str = 'tensor'):
+    def forward(self, inputs: dict, data_samples: list | None = None, mode: str = 'tensor'
+                ) -> dict | list | torch.Tensor:
         imgs = inputs['imgs']
         if mode == 'loss':
             logits, depth = self.occ_logits(imgs, data_samples, return_depth=True)
@@ -88,7 +90,7 @@ class ShelfOccNet(BaseModel):
             return self.predict(logits, data_samples)
         return logits
 
-    def loss(self, logits: torch.Tensor, data_samples) -> dict:
+    def loss(self, logits: torch.Tensor, data_samples: list) -> dict:
         k = logits.shape[-1]
         target = torch.stack([ds.gt_occ.voxel_semantics for ds in data_samples]).long().reshape(-1)
         if target.numel() and (target.min() < 0 or target.max() >= k):
@@ -101,7 +103,7 @@ class ShelfOccNet(BaseModel):
             flat, target = flat[mask], target[mask]
         return {f'loss_{name}': fn(flat, target) for name, fn in self.losses.items()}
 
-    def depth_loss(self, depth: torch.Tensor, data_samples) -> torch.Tensor:
+    def depth_loss(self, depth: torch.Tensor, data_samples: list) -> torch.Tensor:
         """``depth_loss_weight`` x mean ``-log p(bin of the target depth)`` over cells with one."""
         if not all('gt_depth' in ds.gt_occ for ds in data_samples):
             raise KeyError('depth_loss_weight > 0 needs gt_occ.gt_depth: add LoadShelfOccDepth '
@@ -120,7 +122,7 @@ class ShelfOccNet(BaseModel):
         nll = -torch.log(p.gather(1, bins[valid][:, None]).clamp_min(1e-6))
         return self.depth_loss_weight * nll.mean()
 
-    def predict(self, logits: torch.Tensor, data_samples):
+    def predict(self, logits: torch.Tensor, data_samples: list) -> list:
         pred = logits.argmax(dim=-1).to(torch.uint8)
         for ds, p in zip(data_samples, pred):
             ds.pred_occ = BaseDataElement(semantics=p)

@@ -45,7 +45,7 @@ class ShelfOccLSSViewTransform(BaseModule):
             nn.Conv2d(in_channels, mid, 3, padding=1, bias=False), nn.BatchNorm2d(mid),
             nn.ReLU(inplace=True), nn.Conv2d(mid, self.num_depth + out_channels, 1))
 
-    def frustum_points(self, cam2img: torch.Tensor, cam2grid: torch.Tensor, h: int, w: int):
+    def frustum_points(self, cam2img: torch.Tensor, cam2grid: torch.Tensor, h: int, w: int) -> torch.Tensor:
         """``(B, N, D, h, w, 3)`` grid-frame points of the frustum.
 
         Args:
@@ -79,7 +79,8 @@ class ShelfOccLSSViewTransform(BaseModule):
         out.index_add_(0, flat[keep], feats[keep])
         return out.view(b, nx, ny, c).permute(0, 3, 1, 2).contiguous()
 
-    def forward(self, img_feats: torch.Tensor, cam2img: torch.Tensor, cam2grid: torch.Tensor):
+    def forward(self, img_feats: torch.Tensor, cam2img: torch.Tensor, cam2grid: torch.Tensor
+                ) -> tuple[torch.Tensor, torch.Tensor]:
         """Args:
             img_feats: ``(B, N, C_in, h, w)``.
             cam2img: ``(B, N, 3, 3)``; cam2grid: ``(B, N, 4, 4)`` (float32).

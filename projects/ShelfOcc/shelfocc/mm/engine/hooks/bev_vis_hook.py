@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import os.path as osp
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from mmdet3d.registry import HOOKS
 from mmengine.hooks import Hook
@@ -9,6 +11,9 @@ from mmengine.hooks import Hook
 from shelfocc.fileio import InputError, load_labels
 from shelfocc.fileio.paths import label_path
 from shelfocc.vis import hstack, render_bev, save_png
+
+if TYPE_CHECKING:
+    from mmengine.runner import Runner
 
 
 @HOOKS.register_module()
@@ -39,10 +44,10 @@ class ShelfOccBEVVisHook(Hook):
         self.scale = scale
         self._count = 0
 
-    def before_val_epoch(self, runner) -> None:
+    def before_val_epoch(self, runner: Runner) -> None:
         self._count = 0
 
-    def before_test_epoch(self, runner) -> None:
+    def before_test_epoch(self, runner: Runner) -> None:
         self._count = 0
 
     def _label_path(self, runner, meta: dict, mode: str):
@@ -80,8 +85,10 @@ class ShelfOccBEVVisHook(Hook):
             save_png(osp.join(folder, f'{meta.get("token", self._count)}.png'), img)
             runner.visualizer.add_image(name, img[..., ::-1].copy(), step=step)  # visualizers take RGB
 
-    def after_val_iter(self, runner, batch_idx, data_batch=None, outputs=None) -> None:
+    def after_val_iter(self, runner: Runner, batch_idx: int, data_batch: dict | tuple | list | None = None,
+                       outputs: Sequence | None = None) -> None:
         self._render(runner, outputs or [], 'val')
 
-    def after_test_iter(self, runner, batch_idx, data_batch=None, outputs=None) -> None:
+    def after_test_iter(self, runner: Runner, batch_idx: int, data_batch: dict | tuple | list | None = None,
+                        outputs: Sequence | None = None) -> None:
         self._render(runner, outputs or [], 'test')

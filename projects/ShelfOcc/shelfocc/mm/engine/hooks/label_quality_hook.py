@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os.path as osp
+from typing import TYPE_CHECKING
 
 from mmdet3d.registry import HOOKS
 from mmengine.hooks import Hook
@@ -9,6 +10,9 @@ from mmengine.hooks import Hook
 from shelfocc.core.metrics import format_occ3d_table
 from shelfocc.fileio import write_json
 from shelfocc.scoring import evaluate_label_dirs
+
+if TYPE_CHECKING:
+    from mmengine.runner import Runner
 
 
 @HOOKS.register_module()
@@ -55,8 +59,8 @@ class ShelfOccLabelQualityHook(Hook):
         write_json(osp.join(runner.work_dir, f'label_quality_{self.split}.json'),
                    dict(label_root=lab, gt_root=gt, num_frames=n, scores=self.scores))
 
-    def before_train(self, runner) -> None:
+    def before_train(self, runner: Runner) -> None:
         self._run(runner)
 
-    def before_test(self, runner) -> None:
+    def before_test(self, runner: Runner) -> None:
         self._run(runner)

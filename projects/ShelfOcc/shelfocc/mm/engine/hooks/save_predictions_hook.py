@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import os.path as osp
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 from mmdet3d.registry import HOOKS
@@ -9,6 +11,9 @@ from mmengine.hooks import Hook
 
 from shelfocc.fileio import save_labels
 from shelfocc.fileio.paths import label_path
+
+if TYPE_CHECKING:
+    from mmengine.runner import Runner
 
 
 @HOOKS.register_module()
@@ -28,7 +33,8 @@ class ShelfOccSavePredictionsHook(Hook):
     def __init__(self, out_dir: str = 'predictions'):
         self.out_dir = out_dir
 
-    def after_test_iter(self, runner, batch_idx, data_batch=None, outputs=None) -> None:
+    def after_test_iter(self, runner: Runner, batch_idx: int, data_batch: dict | tuple | list | None = None,
+                        outputs: Sequence | None = None) -> None:
         root = self.out_dir if osp.isabs(self.out_dir) else osp.join(runner.work_dir, self.out_dir)
         for ds in outputs or []:
             sem = ds.pred_occ.semantics.cpu().numpy().astype(np.uint8)

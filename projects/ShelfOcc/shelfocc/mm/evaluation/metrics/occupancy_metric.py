@@ -1,6 +1,9 @@
 """``OccupancyMetric``: the official Occ3D protocol as an mmengine ``BaseMetric``."""
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 import torch
 from mmdet3d.registry import METRICS
@@ -11,14 +14,14 @@ from shelfocc.core.classes import OCC3D_CLASSES
 from shelfocc.core.metrics import format_occ3d_table, occ3d_confusion, occ3d_scores, sum_confusions
 
 
-def to_numpy(x) -> np.ndarray:
+def to_numpy(x: torch.Tensor | np.ndarray) -> np.ndarray:
     """A tensor or array as a numpy array (CPU)."""
     if isinstance(x, torch.Tensor):
         return x.detach().cpu().numpy()
     return np.asarray(x)
 
 
-def sample_arrays(ds: dict):
+def sample_arrays(ds: dict) -> tuple[str | int, np.ndarray, np.ndarray, np.ndarray]:
     """``(token, pred (X,Y,Z), gt (X,Y,Z), mask_eval (X,Y,Z) bool)`` of one packed data sample."""
     token = ds.get('token', ds.get('sample_idx', '?'))
     if 'pred_occ' not in ds:
@@ -53,7 +56,7 @@ class OccupancyMetric(BaseMetric):
         super().__init__(collect_device=collect_device, prefix=prefix)
         self.log_table = log_table
 
-    def process(self, data_batch, data_samples) -> None:
+    def process(self, data_batch: Any, data_samples: Sequence[dict]) -> None:
         for ds in data_samples:
             token, pred, gt, mask = sample_arrays(ds)
             if pred.shape != gt.shape:

@@ -1,6 +1,9 @@
 """``RayIoUMetric``: SparseOcc's RayIoU on the CPU as an mmengine ``BaseMetric``."""
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 from mmdet3d.registry import METRICS
 from mmengine.evaluator import BaseMetric
@@ -58,7 +61,7 @@ class RayIoUMetric(BaseMetric):
         return select_ray_origins(np.asarray(ds['scene_ego2global']),
                                   np.asarray(ds['scene_lidar2ego']), int(ds['frame_idx']))
 
-    def process(self, data_batch, data_samples) -> None:
+    def process(self, data_batch: Any, data_samples: Sequence[dict]) -> None:
         for ds in data_samples:
             token, pred, gt, _ = sample_arrays(ds)
             counts = rayiou_counts(pred, gt, self.origins(ds), grid=self.grid,

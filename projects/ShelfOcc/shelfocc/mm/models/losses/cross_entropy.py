@@ -35,7 +35,7 @@ class ShelfOccCrossEntropyLoss(nn.Module):
         self.loss_weight = loss_weight
         self.reduction = reduction
 
-    def forward(self, logits: torch.Tensor, target: torch.Tensor, mask=None) -> torch.Tensor:
+    def forward(self, logits: torch.Tensor, target: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
         """Args:
             logits: ``(N, K) float`` scores of N voxels.
             target: ``(N,) int64`` labels in ``0 .. K-1``.

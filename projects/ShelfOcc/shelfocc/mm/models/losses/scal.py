@@ -72,7 +72,7 @@ class ShelfOccSceneClassAffinityLoss(nn.Module):
         self.free_index = free_index
         self.loss_weight = loss_weight
 
-    def forward(self, logits: torch.Tensor, target: torch.Tensor, mask=None) -> torch.Tensor:
+    def forward(self, logits: torch.Tensor, target: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
         """Args: ``logits (N, K)``, ``target (N,) int64``, ``mask (N,) bool`` (voxels to use)."""
         logits, target = select_voxels(logits, target, mask)
         if target.numel() == 0:
