@@ -1,0 +1,373 @@
+"""A label-quality estimate without ground truth: cross-frame consistency of labels with the caches.
+
+The labels of keyframe ``t`` (ego frame of ``t``) are rendered into the cameras of *other* keyframes
+``t' = t + o`` (``o`` in :attr:`QualityConfig.frame_offsets`, never 0), moved there by the poses
+(:func:`~shelfocc.core.geometry.cam2grid`), with :func:`~shelfocc.core.raycast.render.render_labels`:
+per sampled pixel the z-depth and class of the first occupied voxel. Each rendered pixel is
+compared with the cached depth and semantics of that view. Frame ``t``'s own views are never used:
+labels that copy their inputs (naive per-frame fusion) would be rewarded for reproducing the
+input noise there. (Variants that aggregate over time did see the other frames' views, but only as
+one of many observations of each surface, not as a copy.)
+
+Per pixel with a valid cached depth ``d`` (``tau = tol_abs + tol_rel * d``, rendered depth ``r``):
+
+* the cached point lies inside the grid: **agree** when ``|r - d| <= tau``, a **free-space
+  violation** when ``r < d - tau`` (the labels occupy space the camera saw through), a **miss**
+  otherwise (the surface the camera saw is free in the labels, or hidden behind nothing);
+* the cached point lies beyond the grid (far surfaces, sky): a violation when the ray hits an
+  occupied voxel before ``d - tau``.
+
+Per class ``c`` of the 15 evaluated classes (as in mIoU15; cached classes ``others`` and
+``other_flat`` and the no-class value count for geometry only) the counts are, as in RayIoU:
+``N_obs[c]`` pixels inside the grid whose cached class is ``c``, ``N_pred[c]`` pixels whose rendered
+class is ``c`` (inside pixels, and beyond-grid pixels that violate), ``TP[c]`` pixels that agree
+in depth with rendered class = cached class = ``c``; ``IoU_c = TP / (N_obs + N_pred - TP)``.
+
+**score** = the mean of ``IoU_c`` over the classes present (``ray_miou15``). Fixed a priori, not
+fitted: it is RayIoU's per-class ray IoU with the held-out cached views in place of the GT, and the
+class mean mirrors mIoU15. Components: ``geo_agreement`` (agreeing pixels over inside pixels plus
+beyond-grid violations, a ray-level geometric IoU), ``depth_agreement``, ``semantic_agreement``
+(class equal among agreeing pixels), ``free_space_violation``, ``miss_rate``.
+
+Counts are summed over every frame and view of a label set (one score per set, as the Occ3D
+protocol keeps one confusion matrix); per-scene scores come from the scene's counts. Parameters:
+``tol_abs`` = one voxel diagonal (the entry point of a voxel is up to that far from the surface in
+it), ``tol_rel`` = 5 % (a typical monocular depth error, AbsRel), frame offsets +-1, +-2 keyframes,
+every 4th pixel: fixed a priori; the benchmark reports the ranking under other tolerances.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import os
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+from shelfocc.core.classes import EVAL15_CLASSES, FREE, IGNORE, NUM_SEMANTIC, class_ids
+from shelfocc.core.geometry import cam2grid, scale_intrinsics, transform_points, unproject_depth
+from shelfocc.core.grid import VoxelGrid
+from shelfocc.core.metrics import occ3d_scores
+from shelfocc.core.raycast.counting import count_ray_traversals
+from shelfocc.core.raycast.render import labels_near_depth, pixel_grid, render_labels
+from shelfocc.fileio import InputError, load_depth, load_labels, load_semantics
+from shelfocc.fileio.infos import Frame, group_scenes, load_infos
+from shelfocc.fileio.paths import DEPTH_EXT, SEMANTIC_EXT, label_path, resolve_label_root
+
+logger = logging.getLogger(__name__)
+
+QUALITY_VERSION = '1'
+
+
+@dataclasses.dataclass(frozen=True)
+class QualityConfig:
+    """Parameters of the estimate (fixed a priori; see the module docstring)."""
+    frame_offsets: tuple = (-2, -1, 1, 2)  #: keyframes t' = t + o whose views score frame t's labels
+    stride: int = 4                        #: every stride-th pixel row and column
+    tol_abs: float = 0.4 * 3 ** 0.5        #: m, depth tolerance at zero range (one voxel diagonal)
+    tol_rel: float = 0.05                  #: depth tolerance growth with range
+    min_depth: float = 0.5                 #: m, nearer cached depths are ignored
+    #: 'area': a pixel counts with the squared range of what it sees (cached depth for the cached
+    #: surface, rendered depth for the rendered voxel), so that each surface voxel counts about once
+    #: whatever its range, as in the voxel metrics; 'pixel': every pixel counts once (RayIoU-like)
+    weighting: str = 'area'
+    samples: int = 5                       #: samples within the tolerance along a ray (surface look-up)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass
+class CachedView:
+    """The sampled pixels of one camera's cached depth and semantics, and its pose."""
+    name: str
+    ego2global: np.ndarray
+    cam2ego: np.ndarray
+    cam2img: np.ndarray  #: at the cache resolution
+    hw: tuple
+    pixels: np.ndarray   #: (N,) int64 flat indices of valid samples
+    depth: np.ndarray    #: (N,) float64 z-depth
+    label: np.ndarray    #: (N,) uint8 class, 255 = none
+
+
+_DROP15 = np.array(class_ids(('others', 'other_flat')))
+_EVAL = np.zeros(256, dtype=bool)
+_EVAL[class_ids(EVAL15_CLASSES)] = True
+
+
+def load_views(frames: Sequence[Frame], depth_root: str, semantic_root: str,
+               cfg: QualityConfig | None = None) -> list:
+    """Per frame, the list of its cameras' :class:`CachedView` (sampled every ``cfg.stride`` pixels)."""
+    cfg = cfg or QualityConfig()
+    out = []
+    for frame in frames:
+        views = []
+        for cam in frame.cameras:
+            where = frame.where(cam.name)
+            depth, _ = load_depth(cam.cache_path(depth_root, DEPTH_EXT), where)
+            sem = load_semantics(cam.cache_path(semantic_root, SEMANTIC_EXT), where)
+            if sem.shape != depth.shape:
+                raise InputError(f'{where}: semantic map {sem.shape} and depth map {depth.shape} differ in size')
+            h, w = depth.shape
+            ih, iw = cam.image_hw()
+            pix = pixel_grid((h, w), cfg.stride)
+            d = depth.reshape(-1)[pix].astype(np.float64)
+            with np.errstate(invalid='ignore'):
+                ok = np.isfinite(d) & (d >= cfg.min_depth)
+            views.append(CachedView(cam.name, np.asarray(cam.ego2global, np.float64),
+                                    np.asarray(cam.cam2ego, np.float64),
+                                    scale_intrinsics(cam.cam2img, w / iw, h / ih), (h, w), pix[ok], d[ok],
+                                    sem.reshape(-1)[pix][ok]))
+        out.append(views)
+    return out
+
+
+def new_counts() -> dict:
+    """Zeroed counters of :func:`compare_view`."""
+    z = np.zeros(NUM_SEMANTIC, dtype=np.float64)
+    return dict(tp=z.copy(), n_obs=z.copy(), n_pred=z.copy(), inside=0.0, outside=0.0, agree=0.0, agree_eval=0.0,
+                sem_match=0.0, violation=0.0, violation_outside=0.0, miss=0.0, rays=0,
+                hist=np.zeros((18, 18), np.int64))
+
+
+def compare_view(rendered: dict, found: np.ndarray, depth: np.ndarray, label: np.ndarray, cfg: QualityConfig,
+                 counts: dict) -> None:
+    """Add one view's comparison of labels and cached depth/class to ``counts`` (in place).
+
+    ``rendered``: :func:`~shelfocc.core.raycast.render.render_labels` of the view's pixels;
+    ``found``: :func:`~shelfocc.core.raycast.render.labels_near_depth` at the cached depths.
+    """
+    r, lab = rendered['depth'], rendered['label'].astype(np.int64)
+    exit_d = rendered['exit_depth']
+    through = np.isfinite(exit_d)          # rays that cross the grid
+    tau = cfg.tol_abs + cfg.tol_rel * depth
+    inside = through & (depth < exit_d)
+    outside = through & ~inside
+    short = r < depth - tau                # labels occupy space the camera saw through
+    viol_in = inside & short
+    viol_out = outside & short
+    got = found.astype(np.int64)
+    agree = inside & (got >= 0)            # the cached surface point is occupied in the labels
+    miss = inside & (got < 0)
+    if cfg.weighting == 'area':
+        w_obs = depth * depth
+        w_pred = np.where(np.isfinite(r), r * r, 0.0)
+    elif cfg.weighting == 'pixel':
+        w_obs = np.ones(len(depth))
+        w_pred = w_obs
+    else:
+        raise ValueError(f"weighting: expected 'area' or 'pixel', got {cfg.weighting!r}")
+    counts['rays'] += int(len(depth))
+    counts['inside'] += float(w_obs[inside].sum())
+    counts['outside'] += float(outside.sum())
+    counts['agree'] += float(w_obs[agree].sum())
+    counts['violation'] += float(w_pred[viol_in].sum())
+    counts['violation_outside'] += float(w_pred[viol_out].sum())
+    counts['miss'] += float(w_obs[miss].sum())
+    lab_obs = label.astype(np.int64)
+    ev_obs = inside & (label != IGNORE) & _EVAL[lab_obs]
+    tp = ev_obs & (got == lab_obs)
+    wrong = ev_obs & (got >= 0) & ~tp & _EVAL[np.where(got >= 0, got, 255)]
+    fp_ray = (viol_in & ev_obs | viol_out) & (lab >= 0) & _EVAL[np.where(lab >= 0, lab, 255)]
+    counts['agree_eval'] += float(w_obs[agree & ev_obs].sum())
+    counts['sem_match'] += float(w_obs[tp].sum())
+    n = NUM_SEMANTIC
+    counts['n_obs'] += np.bincount(lab_obs[ev_obs], weights=w_obs[ev_obs], minlength=n)[:n]
+    counts['tp'] += np.bincount(lab_obs[tp], weights=w_obs[tp], minlength=n)[:n]
+    counts['n_pred'] += (np.bincount(lab_obs[tp], weights=w_obs[tp], minlength=n)[:n]
+                         + np.bincount(got[wrong], weights=w_obs[wrong], minlength=n)[:n]
+                         + np.bincount(lab[fp_ray], weights=w_pred[fp_ray], minlength=n)[:n])
+
+
+def heldout_voxels(views: Sequence, ego2global: np.ndarray, grid: VoxelGrid, cfg: QualityConfig) -> tuple:
+    """Voxel states of grid ``t`` (ego frame ``ego2global``) seen by held-out views: ``(state, cls)``.
+
+    The views' sampled pixels are cast as rays (camera to cached point, :func:`count_ray_traversals`,
+    tolerance band ``tol_abs + tol_rel * range`` before the point): a voxel is observed occupied
+    where rays end in it at least as often as they pass through it, observed free where they pass
+    more often, unobserved otherwise. ``state``: ``(X, Y, Z) int8`` 1 occupied, 0 free, -1 unobserved;
+    ``cls``: ``(X, Y, Z) int16`` majority cached class of the rays ending in an occupied voxel
+    (255 = none).
+    """
+    origins, ids, ends, labels = [], [], [], []
+    for i, v in enumerate(views):
+        c2g = cam2grid(ego2global, v.ego2global, v.cam2ego)
+        h, w = v.hw
+        dm = np.zeros(h * w, np.float32)
+        dm[v.pixels] = v.depth
+        pts, pix = unproject_depth(dm.reshape(h, w), v.cam2img, c2g, dtype=np.float32)
+        lab = np.full(h * w, IGNORE, np.uint8)
+        lab[v.pixels] = v.label
+        origins.append(c2g[:3, 3])
+        ids.append(np.full(len(pts), i, np.int32))
+        ends.append(pts)
+        labels.append(lab[pix])
+    ends = np.concatenate(ends)
+    labels = np.concatenate(labels)
+    passes, hits = count_ray_traversals(np.asarray(origins, np.float64), np.concatenate(ids), ends, grid,
+                                        band_abs=cfg.tol_abs, band_rel=cfg.tol_rel)
+    state = np.full(grid.shape, -1, np.int8)
+    state[passes > 0] = 0
+    occ = (hits > 0) & (hits >= passes)
+    state[occ] = 1
+    cls = np.full(grid.num_voxels, IGNORE, np.int16)
+    idx, ok = grid.points_to_indices(ends)
+    known = ok & (labels != IGNORE)
+    flat = grid.flat_index(idx[known])
+    lab = labels[known].astype(np.int64)
+    sel = occ.reshape(-1)[flat]
+    if sel.any():
+        key = flat[sel] * NUM_SEMANTIC + lab[sel]
+        uk, cnt = np.unique(key, return_counts=True)
+        vox, c = uk // NUM_SEMANTIC, uk % NUM_SEMANTIC
+        order = np.lexsort((-cnt, vox))  # per voxel, the most frequent class first
+        vox, c = vox[order], c[order]
+        first = np.r_[True, vox[1:] != vox[:-1]]
+        cls[vox[first]] = c[first]
+    return state, cls.reshape(grid.shape)
+
+
+def voxel_confusion(pred: np.ndarray, state: np.ndarray, cls: np.ndarray) -> np.ndarray:
+    """``(18, 18) int64`` confusion (rows: held-out observation, columns: labels) over observed voxels;
+    occupied voxels of no class, ``others`` or ``other_flat`` are left out (as mIoU15 drops GT 0 and 12)."""
+    ref = np.where(state == 1, cls, FREE).astype(np.int64)
+    keep = (state >= 0) & (ref != IGNORE) & ~np.isin(ref, _DROP15)
+    return np.bincount(18 * ref[keep] + pred[keep].astype(np.int64), minlength=18 * 18).reshape(18, 18)
+
+
+def summarize_counts(counts: dict) -> dict:
+    """The score and its components from accumulated counts (fractions in [0, 1], None if undefined)."""
+    def frac(a, b):
+        return float(a) / float(b) if b else None
+    tp, n_obs, n_pred = counts['tp'], counts['n_obs'], counts['n_pred']
+    per_class = {}
+    for name, c in zip(EVAL15_CLASSES, class_ids(EVAL15_CLASSES)):
+        den = n_obs[c] + n_pred[c] - tp[c]
+        per_class[name] = float(tp[c] / den) if den else None
+    vals = [v for v in per_class.values() if v is not None]
+    miou = float(np.mean(vals)) if vals else None
+    inside = counts['inside']
+    viol = counts['violation'] + counts['violation_outside']
+    hist = counts.get('hist')
+    vox = occ3d_scores(hist) if hist is not None and hist.sum() else None
+    occ = np.arange(18) != FREE
+    tp_occ = hist[np.ix_(occ, occ)].sum() if vox else 0
+    return dict(
+        score=_none(vox['miou_15']) if vox else None,
+        voxel_miou15=_none(vox['miou_15']) if vox else None,
+        voxel_iou=_none(vox['geo_iou']) if vox else None,
+        voxel_precision=frac(tp_occ, hist[:, occ].sum()) if vox else None,
+        voxel_recall=frac(tp_occ, hist[occ, :].sum()) if vox else None,
+        ray_miou15=miou,
+        geo_agreement=frac(counts['agree'], inside + viol),
+        depth_agreement=frac(counts['agree'], inside),
+        semantic_agreement=frac(counts['sem_match'], counts['agree_eval']),
+        free_space_violation=frac(viol, counts['agree'] + viol),
+        miss_rate=frac(counts['miss'], inside),
+        per_class_iou=per_class,
+        rays=int(counts['rays']))
+
+
+def _none(v: float) -> float | None:
+    return None if v is None or v != v else float(v)
+
+
+def add_counts(a: dict, b: dict) -> dict:
+    """Sum of two counters (new dict)."""
+    return {k: a[k] + b[k] for k in a}
+
+
+def score_scene(frames: Sequence[Frame], label_files: dict, views: list, cfg: QualityConfig | None = None,
+                grid: VoxelGrid | None = None) -> dict:
+    """Counts of one scene: each frame's labels rendered into the views of the frames at the offsets.
+
+    Args:
+        frames: the scene's frames in time order.
+        label_files: ``{token: labels.npz path}`` (frames without one are skipped and counted).
+        views: :func:`load_views` of ``frames``.
+
+    Returns:
+        ``{'counts', 'frames_scored', 'frames_missing'}``.
+    """
+    cfg = cfg or QualityConfig()
+    grid = grid or VoxelGrid()
+    counts = new_counts()
+    scored = missing = 0
+    for t, frame in enumerate(frames):
+        path = label_files.get(frame.token)
+        if path is None or not os.path.isfile(path):
+            missing += 1
+            continue
+        sem = load_labels(path, shape=grid.shape)['semantics']
+        used = False
+        held = [v for off in cfg.frame_offsets if off != 0 and 0 <= t + int(off) < len(frames)
+                for v in views[t + int(off)] if len(v.pixels)]
+        if held:
+            state, cls = heldout_voxels(held, frame.ego2global, grid, cfg)
+            counts['hist'] += voxel_confusion(sem, state, cls)
+        for off in cfg.frame_offsets:
+            t2 = t + int(off)
+            if off == 0 or not 0 <= t2 < len(frames):
+                continue
+            for v in views[t2]:
+                if not len(v.pixels):
+                    continue
+                c2g = cam2grid(frame.ego2global, v.ego2global, v.cam2ego)
+                rendered = render_labels(sem, grid, c2g, v.cam2img, v.hw, v.pixels)
+                found = labels_near_depth(sem, grid, c2g, v.cam2img, v.hw, v.pixels, v.depth,
+                                          cfg.tol_abs + cfg.tol_rel * v.depth, samples=cfg.samples)
+                compare_view(rendered, found, v.depth, v.label, cfg, counts)
+                used = True
+        scored += int(used)
+    return dict(counts=counts, frames_scored=scored, frames_missing=missing)
+
+
+def estimate_label_quality(data_root: str, info_file: str, depth_root: str, semantic_root: str,
+                           labels_root: str, cfg: QualityConfig | None = None, scenes: Sequence[str] | None = None,
+                           views_cache: dict | None = None) -> dict:
+    """Estimate the quality of a label folder from the caches alone (no GT).
+
+    Args:
+        data_root, info_file, depth_root, semantic_root: the label run's inputs (README "Input contract").
+        labels_root: the label folder (``<root>/gts/<scene>/<token>/labels.npz`` or ``<root>/<scene>/...``).
+        cfg: :class:`QualityConfig` (default: the a-priori parameters).
+        scenes: only these scenes (default: every scene of the info file with labels).
+        views_cache: optional dict reused across calls on the same caches (scene -> views).
+
+    Returns:
+        JSON-ready ``{'score', components..., 'scenes': {name: {...}}, 'config', 'version', 'seconds'}``.
+    """
+    cfg = cfg or QualityConfig()
+    t0 = time.perf_counter()
+    _meta, infos = load_infos(info_file)
+    grouped = group_scenes(infos, data_root, where=info_file, scenes=scenes)
+    base = resolve_label_root(labels_root)
+    total = new_counts()
+    per_scene = {}
+    for name, frames in grouped.items():
+        files = {f.token: label_path(base, name, f.token) for f in frames}
+        files = {k: p for k, p in files.items() if os.path.isfile(p)}
+        if not files:
+            if scenes is not None:
+                raise InputError(f'{labels_root}: no labels of scene {name}')
+            continue
+        key = (os.path.abspath(depth_root), os.path.abspath(semantic_root), name, cfg.stride, cfg.min_depth)
+        views = views_cache.get(key) if views_cache is not None else None
+        if views is None:
+            views = load_views(frames, depth_root, semantic_root, cfg)
+            if views_cache is not None:
+                views_cache[key] = views
+        ts = time.perf_counter()
+        res = score_scene(frames, files, views, cfg)
+        total = add_counts(total, res['counts'])
+        s = summarize_counts(res['counts'])
+        s.update(frames_scored=res['frames_scored'], frames_missing=res['frames_missing'],
+                 seconds=round(time.perf_counter() - ts, 2))
+        per_scene[name] = s
+    if not per_scene:
+        raise InputError(f'{labels_root}: no label file of any scene of {info_file}')
+    out = summarize_counts(total)
+    out.update(scenes=per_scene, config=cfg.to_dict(), version=QUALITY_VERSION,
+               seconds=round(time.perf_counter() - t0, 2))
+    return out
