@@ -126,6 +126,16 @@ def _merge_kernel(out, extra, which):
         out[v] = acc
 
 
+def _per_ray(values, n: int, dtype, name: str) -> tuple:
+    """``(array, given)`` of an optional per-ray ``(n,)`` argument; a 1-element dummy when ``None``."""
+    if values is None:
+        return np.zeros(1, dtype=dtype), False
+    arr = np.ascontiguousarray(values, dtype=dtype)
+    if arr.shape != (n,):
+        raise ValueError(f'{name} must be ({n},), got {arr.shape}')
+    return arr, True
+
+
 def count_ray_traversals(origins: np.ndarray, origin_ids: np.ndarray, ends: np.ndarray, grid: VoxelGrid, *,
                          end_is_hit: np.ndarray | None = None, band_abs: float = 0.0, band_rel: float = 0.0,
                          ray_band: np.ndarray | None = None, num_threads: int | None = None,
@@ -187,29 +197,15 @@ def count_ray_traversals(origins: np.ndarray, origin_ids: np.ndarray, ends: np.n
     origin_ids = np.ascontiguousarray(origin_ids, dtype=np.int32)
     if not np.all(np.isfinite(origins)):
         raise ValueError('origins: non-finite coordinates')
-    if end_is_hit is None:
-        hit_mask = np.ones(1, dtype=np.bool_)
-        use_hit_mask = False
-    else:
-        hit_mask = np.ascontiguousarray(end_is_hit, dtype=np.bool_)
-        if hit_mask.shape != (ends.shape[0],):
-            raise ValueError(f'end_is_hit must be ({ends.shape[0]},), got {hit_mask.shape}')
-        use_hit_mask = True
+    hit_mask, use_hit_mask = _per_ray(end_is_hit, ends.shape[0], np.bool_, 'end_is_hit')
     band_abs = float(band_abs)
     band_rel = float(band_rel)
     if not (band_abs >= 0 and band_rel >= 0):
         raise ValueError(f'bands must be >= 0, got band_abs={band_abs}, band_rel={band_rel}')
 
-    if ray_band is None:
-        band_arr = np.zeros(1, dtype=np.float32)
-        use_ray_band = False
-    else:
-        band_arr = np.ascontiguousarray(ray_band, dtype=np.float32)
-        if band_arr.shape != (ends.shape[0],):
-            raise ValueError(f'ray_band must be ({ends.shape[0]},), got {band_arr.shape}')
-        if not np.all(band_arr >= 0):
-            raise ValueError('ray_band must be finite and >= 0')
-        use_ray_band = True
+    band_arr, use_ray_band = _per_ray(ray_band, ends.shape[0], np.float32, 'ray_band')
+    if use_ray_band and not np.all(band_arr >= 0):
+        raise ValueError('ray_band must be finite and >= 0')
 
     threads = _resolve_threads(num_threads)
     shape = np.array(grid.shape, dtype=np.int64)
