@@ -23,7 +23,8 @@ import time
 import numpy as np
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-COMPONENTS = ('voxel_iou', 'voxel_precision', 'voxel_recall', 'ray_miou15', 'geo_agreement', 'depth_agreement', 'semantic_agreement', 'free_space_violation', 'miss_rate')
+COMPONENTS = ('voxel_iou', 'voxel_precision', 'voxel_recall', 'ray_miou15', 'geo_agreement',
+              'depth_agreement', 'semantic_agreement', 'free_space_violation', 'miss_rate')
 #: alternative parameter sets of --sweep (robustness of the ranking to the a-priori choices)
 SWEEP = {
     'tol_rel=0.03': dict(tol_rel=0.03),
@@ -42,6 +43,8 @@ def parse_args(argv=None):
                    help='results of benchmarks/bench_label_quality.py (true mIoU15 per case x variant)')
     p.add_argument('--cases', nargs='+', default=None, help='only cases whose name starts with one of these')
     p.add_argument('--variants', nargs='+', default=None, help='only these variants')
+    p.add_argument('--all', action='store_true',
+                   help='also sets without a true score (config hash not in --truth)')
     p.add_argument('--stride', type=int, default=None, help='pixel stride (default: QualityConfig)')
     p.add_argument('--sweep', action='store_true', help='also rank under the alternative parameters of SWEEP')
     p.add_argument('--json', default=os.path.join(REPO, 'results', 'bench_quality_estimate.json'),
@@ -74,7 +77,7 @@ def spearman(a, b):
     return float(np.corrcoef(ra, rb)[0, 1])
 
 
-def find_label_sets(work_dir, truth, cases=None, variants=None):
+def find_label_sets(work_dir, truth, cases=None, variants=None, with_untrue=False):
     """``[(case, variant, folder, true mIoU15 or None)]`` of the suite's cached label sets."""
     from shelfocc.fileio import load_json
     root = os.path.join(work_dir, 'labels')
@@ -95,20 +98,28 @@ def find_label_sets(work_dir, truth, cases=None, variants=None):
                 continue
             row = true_cases.get(case, {}).get('variants', {}).get(variant)
             true = row['miou_15'] if row and row.get('config_hash') == chash else None
+            if true is None and not with_untrue:
+                continue
             out.append((case, variant, folder, true, load_json(os.path.join(folder, 'meta.json'))['inputs']))
     return out
 
 
 def run(sets, cfg, log=print):
     """Estimate every set; ``[{case, variant, true_miou_15, score, components..., seconds}]``."""
+    from shelfocc.fileio import InputError
     from shelfocc.labelgen.quality import estimate_label_quality
     cache, rows = {}, []
     for case, variant, folder, true, inp in sets:
         if cache and not any(k[0] == os.path.abspath(inp['depth_root']) for k in cache):
             cache.clear()  # a new case: the views of the previous one are not needed any more
         t0 = time.perf_counter()
-        r = estimate_label_quality(inp['data_root'], inp['info_file'], inp['depth_root'], inp['semantic_root'],
-                                   folder, cfg=cfg, views_cache=cache)
+        try:
+            r = estimate_label_quality(inp['data_root'], inp['info_file'], inp['depth_root'], inp['semantic_root'],
+                                       folder, cfg=cfg, views_cache=cache)
+        except InputError as e:  # a set being rewritten by a concurrent suite run
+            if log:
+                log(f'  {case:28s} {variant:15s} skipped: {e}')
+            continue
         row = dict(case=case, variant=variant, true_miou_15=true, score=r['score'],
                    **{k: r[k] for k in COMPONENTS}, seconds=round(time.perf_counter() - t0, 2))
         rows.append(row)
@@ -160,7 +171,7 @@ def main(argv=None):
     from shelfocc.fileio import load_json, write_json
     from shelfocc.labelgen.quality import QualityConfig
     truth = load_json(args.truth) if os.path.isfile(args.truth) else None
-    sets = find_label_sets(os.path.abspath(args.work_dir), truth, args.cases, args.variants)
+    sets = find_label_sets(os.path.abspath(args.work_dir), truth, args.cases, args.variants, args.all)
     if not sets:
         print('error: no label sets found', file=sys.stderr)
         return 2

@@ -1,39 +1,34 @@
 """A label-quality estimate without ground truth: cross-frame consistency of labels with the caches.
 
-The labels of keyframe ``t`` (ego frame of ``t``) are rendered into the cameras of *other* keyframes
-``t' = t + o`` (``o`` in :attr:`QualityConfig.frame_offsets`, never 0), moved there by the poses
-(:func:`~shelfocc.core.geometry.cam2grid`), with :func:`~shelfocc.core.raycast.render.render_labels`:
-per sampled pixel the z-depth and class of the first occupied voxel. Each rendered pixel is
-compared with the cached depth and semantics of that view. Frame ``t``'s own views are never used:
-labels that copy their inputs (naive per-frame fusion) would be rewarded for reproducing the
-input noise there. (Variants that aggregate over time did see the other frames' views, but only as
-one of many observations of each surface, not as a copy.)
+Hold-out design: the labels of keyframe ``t`` (ego frame of ``t``) are compared only with the cached
+depth and semantics of *other* keyframes ``t' = t + o`` (``o`` in :attr:`QualityConfig.frame_offsets`,
+never 0), moved into grid ``t`` by the poses (:func:`~shelfocc.core.geometry.cam2grid`). Frame
+``t``'s own views are never used: labels that copy their inputs (naive per-frame fusion) would be
+rewarded there for reproducing the input noise. (Variants that aggregate over time did see the
+other frames' views, as one of many observations of each surface.)
 
-Per pixel with a valid cached depth ``d`` (``tau = tol_abs + tol_rel * d``, rendered depth ``r``):
+**score** (``voxel_miou15``): the held-out views' sampled pixels are cast as rays into grid ``t``
+(:func:`heldout_voxels`, :func:`~shelfocc.core.raycast.counting.count_ray_traversals`, band
+``tol_abs + tol_rel * range`` before each point): a voxel is observed occupied (majority cached
+class) where rays end in it at least as often as they pass, observed free where they pass more
+often. The labels are scored against that observation over the observed voxels with the Occ3D
+15-class protocol (:func:`~shelfocc.core.metrics.occ3d_scores`, one confusion matrix over the set):
+the same voxel counting as the true mIoU15, with the held-out observation in place of the GT and
+its camera mask. Components: ``voxel_iou`` (occupied vs free), ``voxel_precision``, ``voxel_recall``.
 
-* the cached point lies inside the grid: **agree** when ``|r - d| <= tau``, a **free-space
-  violation** when ``r < d - tau`` (the labels occupy space the camera saw through), a **miss**
-  otherwise (the surface the camera saw is free in the labels, or hidden behind nothing);
-* the cached point lies beyond the grid (far surfaces, sky): a violation when the ray hits an
-  occupied voxel before ``d - tau``.
+Rendered-view components (:func:`compare_view`): the labels rendered into each held-out camera
+(:func:`~shelfocc.core.raycast.render.render_labels`, first-hit z-depth and class) and looked up at
+each cached point (:func:`~shelfocc.core.raycast.render.labels_near_depth`): ``depth_agreement``
+(cached surface points inside the grid that the labels hold within the tolerance), ``miss_rate``
+(1 - that), ``semantic_agreement`` (same class among those), ``free_space_violation`` (rays whose
+first rendered hit is before the cached depth minus the tolerance, i.e. through voxels the labels
+call occupied), ``geo_agreement`` and ``ray_miou15`` (per-class ray IoU, RayIoU-like). With
+``weighting='area'`` each pixel counts with its squared range (each surface voxel about once).
 
-Per class ``c`` of the 15 evaluated classes (as in mIoU15; cached classes ``others`` and
-``other_flat`` and the no-class value count for geometry only) the counts are, as in RayIoU:
-``N_obs[c]`` pixels inside the grid whose cached class is ``c``, ``N_pred[c]`` pixels whose rendered
-class is ``c`` (inside pixels, and beyond-grid pixels that violate), ``TP[c]`` pixels that agree
-in depth with rendered class = cached class = ``c``; ``IoU_c = TP / (N_obs + N_pred - TP)``.
-
-**score** = the mean of ``IoU_c`` over the classes present (``ray_miou15``). Fixed a priori, not
-fitted: it is RayIoU's per-class ray IoU with the held-out cached views in place of the GT, and the
-class mean mirrors mIoU15. Components: ``geo_agreement`` (agreeing pixels over inside pixels plus
-beyond-grid violations, a ray-level geometric IoU), ``depth_agreement``, ``semantic_agreement``
-(class equal among agreeing pixels), ``free_space_violation``, ``miss_rate``.
-
-Counts are summed over every frame and view of a label set (one score per set, as the Occ3D
-protocol keeps one confusion matrix); per-scene scores come from the scene's counts. Parameters:
-``tol_abs`` = one voxel diagonal (the entry point of a voxel is up to that far from the surface in
-it), ``tol_rel`` = 5 % (a typical monocular depth error, AbsRel), frame offsets +-1, +-2 keyframes,
-every 4th pixel: fixed a priori; the benchmark reports the ranking under other tolerances.
+Parameters, fixed a priori (not fitted to the simulator's GT): ``tol_abs`` one voxel diagonal (the
+entry of a voxel is up to that far from the surface in it), ``tol_rel`` 5 % (a typical monocular
+AbsRel), offsets +-1, +-2 keyframes, every 4th pixel; the score is the mIoU15 formula itself.
+``benchmarks/bench_quality_estimate.py --sweep`` reports the ranking under other choices.
 """
 from __future__ import annotations
 
@@ -46,7 +41,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from shelfocc.core.classes import EVAL15_CLASSES, FREE, IGNORE, NUM_SEMANTIC, class_ids
-from shelfocc.core.geometry import cam2grid, scale_intrinsics, transform_points, unproject_depth
+from shelfocc.core.geometry import cam2grid, scale_intrinsics, unproject_depth
 from shelfocc.core.grid import VoxelGrid
 from shelfocc.core.metrics import occ3d_scores
 from shelfocc.core.raycast.counting import count_ray_traversals
@@ -371,3 +366,14 @@ def estimate_label_quality(data_root: str, info_file: str, depth_root: str, sema
     out.update(scenes=per_scene, config=cfg.to_dict(), version=QUALITY_VERSION,
                seconds=round(time.perf_counter() - t0, 2))
     return out
+
+
+def meta_record(data_root: str, info_file: str, depth_root: str, semantic_root: str, label_dir: str,
+                scenes: Sequence[str] | None = None, cfg: QualityConfig | None = None) -> dict:
+    """The estimate in the form ``meta.json`` records it (``write_outputs(..., quality=...)``): the set's
+    score and per scene the score and its components (no per-class detail)."""
+    res = estimate_label_quality(data_root, info_file, depth_root, semantic_root, label_dir, cfg=cfg, scenes=scenes)
+    keys = ('score', 'voxel_miou15', 'voxel_iou', 'voxel_precision', 'voxel_recall', 'ray_miou15',
+            'depth_agreement', 'semantic_agreement', 'free_space_violation', 'miss_rate', 'frames_scored')
+    return dict(version=res['version'], config=res['config'], score=res['score'],
+                scenes={n: {k: s.get(k) for k in keys} for n, s in res['scenes'].items()})

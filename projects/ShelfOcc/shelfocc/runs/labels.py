@@ -60,13 +60,15 @@ def label_scene(engine: EngineConfig, depth_root: str, semantic_root: str, label
     return stats
 
 
-def write_outputs(plan: RunPlan, finished: Iterable[str]) -> list:
+def write_outputs(plan: RunPlan, finished: Iterable[str], quality: dict | None = None) -> list:
     """Write ``shelfocc_infos.pkl`` and ``meta.json`` over every scene whose labels are complete.
 
     Args:
         plan: the run's :class:`~shelfocc.runs.plan.RunPlan`.
         finished: selected scenes whose labels this run finished or found complete; scenes of the
             info file outside the run count when the plan found their labels complete.
+        quality: optional GT-free label-quality estimate to record as ``meta.json``'s
+            ``label_quality`` (:func:`shelfocc.labelgen.quality.meta_record`; opt-in, off by default).
 
     Returns:
         The scenes written, in info-file order.
@@ -92,6 +94,7 @@ def write_outputs(plan: RunPlan, finished: Iterable[str]) -> list:
                    'depth_root': os.path.abspath(cfg.depth_root),
                    'semantic_root': os.path.abspath(cfg.semantic_root)},
         'scenes_finished': scenes,
+        **({'label_quality': quality} if quality is not None else {}),
         'written': datetime.datetime.now().isoformat(timespec='seconds')})
     logger.info('%s: infos and meta of %d finished scenes', cfg.label_dir, len(scenes))
     return scenes

@@ -117,7 +117,7 @@ def labels_near_depth(semantics: np.ndarray, grid: VoxelGrid, cam2grid: np.ndarr
     sem = np.asarray(semantics)
     if sem.shape != grid.shape:
         raise ValueError(f'semantics: expected grid shape {grid.shape}, got {sem.shape}')
-    h, w = int(hw[0]), int(hw[1])
+    w = int(hw[1])
     pix = np.asarray(pixels, dtype=np.int64).reshape(-1)
     depth = np.asarray(depth, dtype=np.float64).reshape(-1)
     tol = np.broadcast_to(np.asarray(tol, dtype=np.float64), depth.shape)
