@@ -30,6 +30,9 @@ def parse_args(argv=None):
     p.add_argument('--no-temporal', action='store_true', help='ablation: every frame on its own')
     p.add_argument('--no-dynamic', action='store_true', help='ablation: all points treated as static')
     p.add_argument('--no-conf-filter', action='store_true', help='ablation: no ray-counting filter or pruning')
+    p.add_argument('--static-fusion', choices=['raycount', 'tsdf'], default=None,
+                   help='static fusion (conf_filter.static_fusion): the paper\'s ray-count filter (default) '
+                        'or a TSDF fused over the sequence')
     p.add_argument('--scenes', nargs='+', default=None, help='only these scene names')
     p.add_argument('--workers', type=int, default=1, help='scenes processed in parallel')
     p.add_argument('--overwrite', action='store_true', help='redo finished scenes')
@@ -49,6 +52,8 @@ def main(argv=None):
             overrides.setdefault('dynamic', {})['enabled'] = False
         if args.no_conf_filter:
             overrides.setdefault('conf_filter', {})['enabled'] = False
+        if args.static_fusion:
+            overrides.setdefault('conf_filter', {})['static_fusion'] = args.static_fusion
         cfg = build_config(args.config, overrides)
         summary = run_labels(args.data_root, args.info_file, args.depth_root, args.semantic_root,
                              args.out_dir, cfg, scenes=args.scenes, workers=args.workers,

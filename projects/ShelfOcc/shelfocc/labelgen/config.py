@@ -17,6 +17,9 @@ from dataclasses import dataclass, field
 from shelfocc.core.classes import DYNAMIC_CLASSES, OCC3D_CLASSES
 from shelfocc.core.grid import OCC3D_RANGE, OCC3D_VOXEL_SIZE
 
+#: the static fusions of ``conf_filter.static_fusion``
+STATIC_FUSIONS = ('raycount', 'tsdf')
+
 
 @dataclass
 class InputConfig:
@@ -61,6 +64,18 @@ class ConfFilterConfig:
     min_points: int = 4
     #: Rays of dynamic-class pixels carve free space for the static map (their ends are not hits).
     dynamic_rays_carve: bool = True
+    #: How the accumulated static points are fused (``--static-fusion``): ``'raycount'``, the
+    #: paper's ray-count filter above; ``'tsdf'``, a truncated signed distance fused along every
+    #: pixel ray over the sequence (core/raycast/tsdf.py): points are kept in the voxels the fused
+    #: surface passes through (``|D| <= voxel / 2`` or the nearer side of a zero crossing) that
+    #: rays see through no more than ``pass_ratio`` (x ``class_pass_ratio``) times as often as they
+    #: sample the surface there, with ``min_points``; the bands above are not used.
+    static_fusion: str = 'raycount'
+    #: tsdf: truncation ``mu = voxel + tsdf_sigmas * sigma_rel * range`` along the surface normal,
+    #: ``sigma_rel`` the scene's relative depth noise estimated from the spread of the per-voxel
+    #: SDF samples of a pilot fusion (every ``tsdf_pilot_stride``-th ray), recorded in the stats.
+    tsdf_sigmas: float = 2.0
+    tsdf_pilot_stride: int = 8
 
 
 @dataclass
@@ -140,6 +155,11 @@ class EngineConfig:
                 raise ValueError(f'{key}: values must be positive')
         if self.depth_edges.apply_to not in ('all', 'dynamic', 'none'):
             raise ValueError(f'depth_edges.apply_to must be all|dynamic|none, got {self.depth_edges.apply_to!r}')
+        if self.conf_filter.static_fusion not in STATIC_FUSIONS:
+            raise ValueError(f'conf_filter.static_fusion must be {"|".join(STATIC_FUSIONS)}, '
+                             f'got {self.conf_filter.static_fusion!r}')
+        if not (self.conf_filter.tsdf_sigmas > 0 and int(self.conf_filter.tsdf_pilot_stride) >= 1):
+            raise ValueError('conf_filter: need tsdf_sigmas > 0 and tsdf_pilot_stride >= 1')
         if self.mask_lidar not in ('camera', 'observed'):
             raise ValueError(f'mask_lidar must be camera|observed, got {self.mask_lidar!r}')
         if not 0 < self.inputs.min_depth < self.inputs.max_depth:

@@ -32,6 +32,7 @@ from shelfocc.core.classes import FREE, IGNORE, class_ids, class_mask
 from shelfocc.core.geometry import cam2grid, invert_rigid, scale_intrinsics, transform_points, unproject_depth
 from shelfocc.core.grid import VoxelGrid, covering_grid
 from shelfocc.core.raycast import camera_visibility, count_ray_traversals
+from shelfocc.core.raycast.tsdf import estimate_relative_noise, fuse_tsdf, tsdf_surface
 from shelfocc.core.voting import vote, weight_vector
 from shelfocc.fileio import InputError, load_depth, load_semantics
 from shelfocc.fileio.infos import Frame
@@ -42,6 +43,9 @@ logger = logging.getLogger(__name__)
 
 #: Refuse global grids larger than this many voxels (a scene kilometres long); split the scene.
 MAX_GLOBAL_VOXELS = 400_000_000
+#: truncation of the tsdf noise pilot, ``mu = voxel + _PILOT_MU_REL * range``: wide enough that
+#: the samples of a relative depth noise up to ~7 % are not clipped much
+_PILOT_MU_REL = 0.15
 
 
 @dataclass
@@ -58,6 +62,7 @@ class ViewPoints:
     cam2img: np.ndarray     #: (3, 3) intrinsics at depth-map resolution
     cam2global: np.ndarray  #: (4, 4)
     hw: tuple               #: depth-map (H, W)
+    cos: np.ndarray | None = None  #: (N,) float32 |cos| ray to surface normal (tsdf fusion only)
 
 
 class SceneLabeler:
@@ -125,11 +130,16 @@ class SceneLabeler:
             carve, cpix = np.zeros((0, 3), np.float32), np.zeros(0, np.int64)
         labels = sem.reshape(-1)[pix]
         cf = self.cfg.conf_filter
-        if (cf.enabled or self.cfg.dynamic.ray_evidence) and cf.grazing_max_rel > 0:
+        tsdf = cf.enabled and cf.static_fusion == 'tsdf'
+        if ((cf.enabled and not tsdf) or self.cfg.dynamic.ray_evidence) and cf.grazing_max_rel > 0:
             band = fusion.grazing_band(depth, cam2img, self.grid.voxel_size, cf.grazing_max_rel).reshape(-1)[pix]
         else:
             band = np.zeros(len(pix), np.float32)
-        return ViewPoints(band=band, origin=cam2global[:3, 3].copy(), points=pts, labels=labels,
+        cos = None
+        if tsdf:  # 1 / (band of a unit slab, uncapped) = |cos|; 1 where the depth map gives no normal
+            inv = fusion.grazing_band(depth, cam2img, 1.0, 1e9).reshape(-1)[pix]
+            cos = np.where(inv > 0, 1.0 / np.maximum(inv, 1.0), 1.0).astype(np.float32)
+        return ViewPoints(cos=cos, band=band, origin=cam2global[:3, 3].copy(), points=pts, labels=labels,
                           dynamic=self.dyn_lut[labels], strided=lattice.reshape(-1)[pix],
                           carve=carve, carve_strided=lattice.reshape(-1)[cpix], cam2img=cam2img,
                           cam2global=cam2global, hw=(h, w))
@@ -164,6 +174,8 @@ class SceneLabeler:
             stats['static_kept'] = int(len(points))
             return points, labels, stats
         ggrid = self.scene_grid(frames)
+        if cf.static_fusion == 'tsdf':
+            return self._tsdf_points(ggrid, origins, flat_views, points, labels, stats)
         ends, ids, hit, bands = [], [], [], []
         for i, v in enumerate(flat_views):
             if cf.dynamic_rays_carve:   # every ray carves; only static ends confirm
@@ -184,6 +196,43 @@ class SceneLabeler:
         keep = fusion.confirmed_points(flat, labels, passes, hits, self.pass_ratio, cf.min_points)
         del passes, hits
         stats['static_kept'] = int(keep.sum())
+        return points[keep], labels[keep], stats
+
+    def _tsdf_points(self, ggrid, origins, flat_views, points, labels, stats):
+        """The ``tsdf`` static fusion (see ``ConfFilterConfig.static_fusion``)."""
+        cf = self.cfg.conf_filter
+        ends, ids, hit, cos = [], [], [], []
+        for i, v in enumerate(flat_views):
+            if cf.dynamic_rays_carve:   # every ray carves; only static ends sample the surface
+                e, h, c = v.points, ~v.dynamic, v.cos
+            else:
+                e, h, c = v.points[~v.dynamic], np.ones(int((~v.dynamic).sum()), bool), v.cos[~v.dynamic]
+            ends += [e, v.carve]
+            ids += [np.full(len(e) + len(v.carve), i, np.int32)]
+            hit += [h, np.zeros(len(v.carve), bool)]
+            cos += [c, np.ones(len(v.carve), np.float32)]
+        ends, ids, hit, cos = (np.concatenate(a) for a in (ends, ids, hit, cos))
+        vs = ggrid.voxel_size
+        t0 = time.perf_counter()
+        # pilot: the scene's relative depth noise from the spread of the per-voxel SDF samples
+        k = max(int(cf.tsdf_pilot_stride), 1)
+        sub = slice(None, None, k)
+        pilot = fuse_tsdf(origins, ids[sub], ends[sub], ggrid, is_hit=hit[sub], cosines=cos[sub],
+                          mu_abs=vs, mu_rel=_PILOT_MU_REL, free=False, stats=True)
+        sigma_rel, n_est = estimate_relative_noise(pilot)
+        del pilot
+        t_pilot = time.perf_counter() - t0
+        mu_rel = float(cf.tsdf_sigmas) * sigma_rel
+        fused = fuse_tsdf(origins, ids, ends, ggrid, is_hit=hit, cosines=cos, mu_abs=vs, mu_rel=mu_rel)
+        t_fuse = time.perf_counter() - t0 - t_pilot
+        surf = tsdf_surface(fused['weight'], fused['sdf'])
+        samples = np.where(surf, fused['count'], 0).astype(np.int32)
+        flat = fusion.flat_voxel_index(points, ggrid)
+        keep = fusion.confirmed_points(flat, labels, fused['free'], samples, self.pass_ratio, cf.min_points)
+        del fused, samples, surf
+        stats.update(ray_count_s=round(time.perf_counter() - t0, 3), rays=int(len(ends)),
+                     static_kept=int(keep.sum()), tsdf_sigma_rel=round(sigma_rel, 5), tsdf_noise_voxels=n_est,
+                     tsdf_mu_rel=round(mu_rel, 5), tsdf_pilot_s=round(t_pilot, 3), tsdf_fuse_s=round(t_fuse, 3))
         return points[keep], labels[keep], stats
 
     # ------------------------------------------------------------------ dynamic points

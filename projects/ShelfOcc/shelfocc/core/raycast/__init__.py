@@ -11,6 +11,8 @@ and tie rules they share). One module per algorithm:
 * :mod:`~shelfocc.core.raycast.visibility`: :func:`camera_visibility`, with the walk-skipping tests
   of :mod:`~shelfocc.core.raycast.shortcuts` (free box around the camera, known occluders).
 * :mod:`~shelfocc.core.raycast.first_hit`: :func:`cast_first_hit`.
+* :mod:`~shelfocc.core.raycast.tsdf`: :func:`~shelfocc.core.raycast.tsdf.fuse_tsdf`, a truncated
+  signed distance fused along every ray (the ``tsdf`` static fusion), its surface and noise estimate.
 * :mod:`~shelfocc.core.raycast.threads`, :mod:`~shelfocc.core.raycast.checks`: numba thread
   handling and input checks of the entry points.
 

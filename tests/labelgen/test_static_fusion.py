@@ -1,0 +1,43 @@
+"""The ``conf_filter.static_fusion`` option: raycount (the paper's filter, default) or tsdf."""
+import pytest
+
+from shelfocc.core.classes import FREE
+from shelfocc.labelgen.config import build_config
+from shelfocc.runs.status import config_hash
+
+from . import toy_scene as ts
+from .test_engine import _false_positive_rate, _ground_recall, _outliers, _run, _truth
+
+
+def test_static_fusion_option_is_hashed_and_checked():
+    default = build_config()
+    assert default.conf_filter.static_fusion == 'raycount'
+    tsdf = build_config(None, {'conf_filter': {'static_fusion': 'tsdf'}})
+    assert config_hash(tsdf) != config_hash(default)
+    assert config_hash(build_config(None, {'conf_filter': {'static_fusion': 'tsdf', 'tsdf_sigmas': 3.0}})) \
+        != config_hash(tsdf)
+    with pytest.raises(ValueError, match='static_fusion'):
+        build_config(None, {'conf_filter': {'static_fusion': 'octomap'}})
+
+
+def test_tsdf_static_scene_matches_geometry(tmp_path):
+    labs = _run(tmp_path, 'tsdf', {'conf_filter': {'static_fusion': 'tsdf'}})
+    for f, lab in enumerate(labs):
+        sem = lab['semantics']
+        truth = _truth(f)
+        occ = sem != FREE
+        ok = (truth['road'] & (sem == ts.ROAD)) | (truth['wall'] & (sem == ts.WALL))
+        assert ok[occ].mean() > 0.98, f'frame {f}: precision {ok[occ].mean():.3f}'
+        assert (sem[truth['wall']] == ts.WALL).sum() > 100
+    # grazing rays on the road: the SDF along the surface normal keeps the road (the raycount
+    # filter's band keeps 0.58 of it out to 34 m, where the toy's pixel rows are sparse)
+    assert _ground_recall(labs[0]['semantics']) > 0.95
+    assert _ground_recall(labs[0]['semantics'], 34) > 0.5
+
+
+def test_tsdf_removes_floating_outliers(tmp_path):
+    # 5 % of the pixels pulled towards the camera (30-80 % of their depth), as for the raycount filter
+    tsdf = _false_positive_rate(_run(tmp_path, 'tsdf_out', {'conf_filter': {'static_fusion': 'tsdf'}},
+                                     corrupt=_outliers))
+    nofilt = _false_positive_rate(_run(tmp_path, 'nofilt', {'conf_filter': {'enabled': False}}, corrupt=_outliers))
+    assert tsdf < nofilt / 3, (tsdf, nofilt)
