@@ -47,6 +47,8 @@ def main():
                    help='FRAMESxHxW of the depth/semantic maps')
     p.add_argument('--threads', type=int, default=None, help='NUMBA_NUM_THREADS for the label run')
     p.add_argument('--no-octomap', action='store_true', help='skip the OctoMap comparison')
+    p.add_argument('--static-fusion', nargs='+', default=['raycount'], choices=['raycount', 'tsdf'],
+                   help='static fusions to time (each case runs them one after the other, same input)')
     add_arguments(p, 'bench_engine')
     args = p.parse_args()
     recorder = Recorder(args)
@@ -55,7 +57,7 @@ def main():
     if args.threads:
         env['NUMBA_NUM_THREADS'] = str(args.threads)
     print(f'cpus: {os.cpu_count()}  threads: {env.get("NUMBA_NUM_THREADS", "all")}')
-    print(f'{"frames":>6} {"map":>9} {"rays (M)":>9} {"wall (s)":>8} {"CPU (s)":>8} '
+    print(f'{"frames":>6} {"map":>9} {"fusion":>8} {"rays (M)":>9} {"wall (s)":>8} {"CPU (s)":>8} '
           f'{"peak RSS (GiB)":>15} {"OctoMap static (s)":>18}')
     for case in args.cases:
         frames, h, w = (int(v) for v in case.split('x'))
@@ -66,22 +68,27 @@ def main():
             f.write(f'num_frames = {frames}\nmap_hw = ({h}, {w})\nimage_hw = ({2 * h}, {2 * w})\n')
         subprocess.run([sys.executable, os.path.join(REPO, 'tools', 'make_synthetic.py'), '--out-dir', seq,
                         '--config', cfg, '--quiet'], check=True, stdout=subprocess.DEVNULL)
-        out = os.path.join(args.work_dir, f'labels_{frames}_{h}x{w}')
-        cmd = [sys.executable, os.path.join(REPO, 'tools', 'create_shelfocc_labels.py'), '--data-root', seq,
-               '--info-file', os.path.join(seq, 'infos', 'shelfocc_synthetic_infos.pkl'),
-               '--depth-root', os.path.join(seq, 'depth', 'sim'),
-               '--semantic-root', os.path.join(seq, 'semantics', 'sim'), '--out-dir', out, '--quiet',
-               '--overwrite']
-        run(cmd, env)  # warm numba's cache
-        shutil.rmtree(out, ignore_errors=True)
-        secs, cpu, peak = run(cmd, env)
-        rays = frames * 6 * h * w / 1e6
-        octo = None if args.no_octomap else octomap_seconds(seq, out)
-        shown = '' if args.no_octomap else 'n/a (no pyoctomap)' if octo is None else f'{octo:.1f}'
-        print(f'{frames:>6} {h:>4}x{w:<4} {rays:>9.1f} {secs:>8.2f} {cpu:>8.2f} {peak / 2**20:>15.2f} '
-              f'{shown:>18}', flush=True)
-        rows.append(dict(frames=frames, map_hw=[h, w], rays=frames * 6 * h * w, wall_s=secs, cpu_s=cpu,
-                         peak_rss_gib=peak / 2**20, octomap_static_s=octo))
+        for fusion in args.static_fusion:
+            tag = '' if fusion == 'raycount' else f'_{fusion}'
+            out = os.path.join(args.work_dir, f'labels_{frames}_{h}x{w}{tag}')
+            cmd = [sys.executable, os.path.join(REPO, 'tools', 'create_shelfocc_labels.py'), '--data-root', seq,
+                   '--info-file', os.path.join(seq, 'infos', 'shelfocc_synthetic_infos.pkl'),
+                   '--depth-root', os.path.join(seq, 'depth', 'sim'),
+                   '--semantic-root', os.path.join(seq, 'semantics', 'sim'), '--out-dir', out, '--quiet',
+                   '--overwrite'] + ([] if fusion == 'raycount' else ['--static-fusion', fusion])
+            run(cmd, env)  # warm numba's cache
+            shutil.rmtree(out, ignore_errors=True)
+            secs, cpu, peak = run(cmd, env)
+            rays = frames * 6 * h * w / 1e6
+            octo = None if args.no_octomap or fusion != 'raycount' else octomap_seconds(seq, out)
+            shown = '' if args.no_octomap else 'n/a (no pyoctomap)' if octo is None else f'{octo:.1f}'
+            print(f'{frames:>6} {h:>4}x{w:<4} {fusion:>8} {rays:>9.1f} {secs:>8.2f} {cpu:>8.2f} '
+                  f'{peak / 2**20:>15.2f} {shown:>18}', flush=True)
+            row = dict(frames=frames, map_hw=[h, w], rays=frames * 6 * h * w, wall_s=secs, cpu_s=cpu,
+                       peak_rss_gib=peak / 2**20, octomap_static_s=octo)
+            if fusion != 'raycount':  # rows of the default keep their old keys
+                row['static_fusion'] = fusion
+            rows.append(row)
     import numba
     recorder.save(dict(cameras=6, threads=env.get('NUMBA_NUM_THREADS', 'all'), rows=rows,
                        numba=numba.__version__))
