@@ -67,7 +67,7 @@ class ConfFilterConfig:
     #: How the accumulated static points are fused (``--static-fusion``): ``'raycount'``, the
     #: paper's ray-count filter above; ``'tsdf'``, a truncated signed distance fused along every
     #: pixel ray over the sequence (core/raycast/tsdf.py): points are kept in the voxels the fused
-    #: surface passes through (``|D| <= voxel / 2`` or the nearer side of a zero crossing) that
+    #: surface passes through (the nearer side of each zero crossing of the mean distance) that
     #: rays see through no more than ``pass_ratio`` (x ``class_pass_ratio``) times as often as they
     #: sample the surface there, with ``min_points``; the bands above are not used.
     static_fusion: str = 'raycount'
