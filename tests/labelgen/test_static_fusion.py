@@ -2,8 +2,7 @@
 import pytest
 
 from shelfocc.core.classes import FREE
-from shelfocc.labelgen.config import build_config
-from shelfocc.runs.status import config_hash
+from shelfocc.labelgen.config import build_config, config_hash
 
 from . import toy_scene as ts
 from .test_engine import _false_positive_rate, _ground_recall, _outliers, _run, _truth
@@ -41,3 +40,11 @@ def test_tsdf_removes_floating_outliers(tmp_path):
                                      corrupt=_outliers))
     nofilt = _false_positive_rate(_run(tmp_path, 'nofilt', {'conf_filter': {'enabled': False}}, corrupt=_outliers))
     assert tsdf < nofilt / 3, (tsdf, nofilt)
+
+
+def test_regression_default_hash_unchanged_since_0_1_0():
+    """Label folders written by 0.1.0 stay valid: options added since (the static fusion and its tsdf
+    parameters) leave the default configuration's hash as 0.1.0 computed it (commit 34755eb's
+    ``config_hash(build_config(None))``), and tsdf parameters count only when the fusion is tsdf."""
+    assert config_hash(build_config(None)) == '901fb170ef86'
+    assert config_hash(build_config(None, {'conf_filter': {'tsdf_sigmas': 3.0}})) == '901fb170ef86'

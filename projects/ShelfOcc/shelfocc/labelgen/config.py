@@ -10,6 +10,7 @@ from __future__ import annotations
 import ast
 import copy
 import dataclasses
+import hashlib
 import json
 import os
 from dataclasses import dataclass, field
@@ -172,6 +173,29 @@ class EngineConfig:
 
     def to_dict(self) -> dict:
         return json.loads(json.dumps(dataclasses.asdict(self)))
+
+
+#: Options added after 0.1.0 that leave the 0.1.0 computation as it was at these values: they enter the
+#: configuration hash only when they differ, so label folders (and their resume) stay valid across the
+#: upgrade. The tsdf parameters have no effect unless ``static_fusion`` is ``'tsdf'``.
+_HASH_NEUTRAL = {('conf_filter', 'static_fusion'): 'raycount'}
+_TSDF_ONLY = (('conf_filter', 'tsdf_sigmas'), ('conf_filter', 'tsdf_pilot_stride'))
+
+
+def hashed_dict(cfg: EngineConfig) -> dict:
+    """The part of ``cfg.to_dict()`` that determines the labels (see :data:`_HASH_NEUTRAL`)."""
+    d = cfg.to_dict()
+    drop = [k for k, v in _HASH_NEUTRAL.items() if d[k[0]][k[1]] == v]
+    if d['conf_filter']['static_fusion'] != 'tsdf':
+        drop += list(_TSDF_ONLY)
+    for section, key in drop:
+        d[section].pop(key)
+    return d
+
+
+def config_hash(cfg: EngineConfig) -> str:
+    """12-hex-digit hash of what determines the labels of ``cfg`` (:func:`hashed_dict`)."""
+    return hashlib.sha1(json.dumps(hashed_dict(cfg), sort_keys=True).encode()).hexdigest()[:12]
 
 
 def _merge(dc, values: dict, path: str):

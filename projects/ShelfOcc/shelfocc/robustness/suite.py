@@ -34,6 +34,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from shelfocc.labelgen.config import config_hash
+
 if TYPE_CHECKING:
     from shelfocc.labelgen.config import EngineConfig
 
@@ -156,10 +158,6 @@ def engine_config(variant: str, base_overrides: dict | None = None, config_file:
     return build_config(config_file, merge(base_overrides or {}, VARIANTS[variant][1]))
 
 
-def _config_hash(cfg: EngineConfig) -> str:
-    return hashlib.sha1(json.dumps(cfg.to_dict(), sort_keys=True, default=list).encode()).hexdigest()[:12]
-
-
 def run_engine(case: Case, cfg: EngineConfig, out_dir: str, label_fn: LabelFn | None = None) -> dict:
     """Label a case with ``cfg`` into ``out_dir`` (finished scenes of the same config are kept).
 
@@ -264,13 +262,13 @@ def run_suite(work_dir: str, profiles: Sequence[str], layouts: Sequence[str], va
     cfgs = {v: engine_config(v, base_overrides, config_file) for v in variants}
     base = engine_config('full', base_overrides, config_file)
     t_inputs = time.perf_counter() - t_start
-    log(f'[2/3] {len(cases)} cases x {len(variants)} variants, base engine config {_config_hash(base)}')
+    log(f'[2/3] {len(cases)} cases x {len(variants)} variants, base engine config {config_hash(base)}')
     out_cases = {}
     for case in cases:
         rows = {}
         for v in variants:
             cfg = cfgs[v]
-            chash = _config_hash(cfg)
+            chash = config_hash(cfg)
             dst = os.path.join(work_dir, 'labels', case.name.replace('/', '__') + '-' + _hash(
                 [case.data_root, case.depth_root]), f'{v}-{chash}')
             run = run_engine(case, cfg, dst, label_fn)
@@ -283,7 +281,7 @@ def run_suite(work_dir: str, profiles: Sequence[str], layouts: Sequence[str], va
     from shelfocc.synthetic.profiles import fm_profile
     return dict(
         suite_version=SUITE_VERSION, frames=frames, map_hw=list(map_hw), cameras=6,
-        engine_config_hash=_config_hash(base), engine_config=_jsonable(base.to_dict()),
+        engine_config_hash=config_hash(base), engine_config=_jsonable(base.to_dict()),
         engine_overrides=_jsonable(base_overrides or {}), engine_config_file=_portable(config_file),
         variants={v: VARIANTS[v][0] for v in variants},
         profiles={p: dict(description=PROFILE_DESCRIPTIONS[p], overrides=_jsonable(FM_PROFILES[p]),

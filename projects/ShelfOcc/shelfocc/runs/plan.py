@@ -18,9 +18,9 @@ from dataclasses import dataclass, field
 from shelfocc.fileio import InputError
 from shelfocc.fileio.infos import Frame, group_scenes, load_infos
 from shelfocc.fileio.paths import DEPTH_EXT, LABELS_SUBDIR, SEMANTIC_EXT, label_path
-from shelfocc.labelgen.config import EngineConfig
+from shelfocc.labelgen.config import EngineConfig, config_hash
 from shelfocc.runs.config import PipelineConfig, engine_config
-from shelfocc.runs.status import config_hash, read_status
+from shelfocc.runs.status import read_status
 from shelfocc.version import __version__
 
 logger = logging.getLogger(__name__)
@@ -36,7 +36,7 @@ class RunPlan:
     Attributes:
         cfg: the run's settings.
         engine: the validated label engine configuration.
-        config_hash: :func:`~shelfocc.runs.status.config_hash` of ``engine``.
+        config_hash: :func:`~shelfocc.labelgen.config.config_hash` of ``engine``.
         metainfo: ``metainfo`` of the info file.
         infos: its ``data_list`` (every scene, for the output writer).
         scene_names: every scene of the info file, in first-appearance order.

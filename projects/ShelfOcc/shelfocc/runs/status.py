@@ -21,7 +21,6 @@ record; a killed attempt leaves ``state: running``, which the next attempt repla
 from __future__ import annotations
 
 import datetime
-import hashlib
 import json
 import os
 import socket
@@ -30,11 +29,6 @@ from typing import Any
 from shelfocc.fileio import write_json
 
 STATUS_SUBDIR = 'status'
-
-
-def config_hash(cfg: Any) -> str:
-    """12-hex-digit hash of a label engine configuration (anything with ``to_dict()``)."""
-    return hashlib.sha1(json.dumps(cfg.to_dict(), sort_keys=True).encode()).hexdigest()[:12]
 
 
 def status_path(work_dir: str, scene: str) -> str:
