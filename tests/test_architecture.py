@@ -86,8 +86,7 @@ MAX_LINES = 500
 KNOWN_LONG_FILES = {}
 
 #: Units whose public functions are type-hinted (rule (e) is asserted for these) ...
-HINTED_UNITS = {'core', 'converters', 'fileio', 'foundation', 'mm', 'results', 'robustness', 'runs', 'scoring',
-                'synthetic', 'vis'}
+HINTED_UNITS = set(LAYERS)                      # every unit, new ones included
 #: ... but these files, still to do (other work was under way in them when the hints were added).
 UNHINTED_FILES_TODO: set = set()
 

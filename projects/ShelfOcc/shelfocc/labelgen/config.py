@@ -13,6 +13,7 @@ import dataclasses
 import hashlib
 import json
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from shelfocc.core.classes import DYNAMIC_CLASSES, OCC3D_CLASSES
@@ -215,7 +216,7 @@ def _merge(dc, values: dict, path: str):
             setattr(dc, key, copy.deepcopy(val))
 
 
-def parse_cfg_options(options) -> dict:
+def parse_cfg_options(options: Sequence[str] | None) -> dict:
     """``['a.b=1', 'c=[1,2]']`` -> nested dict; values are Python literals, else strings."""
     out: dict = {}
     for opt in options or []:

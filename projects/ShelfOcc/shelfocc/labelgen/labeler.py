@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numba
@@ -35,7 +36,7 @@ from shelfocc.core.raycast import camera_visibility, count_ray_traversals
 from shelfocc.core.raycast.tsdf import estimate_relative_noise, fuse_tsdf, tsdf_surface
 from shelfocc.core.voting import vote, weight_vector
 from shelfocc.fileio import InputError, load_depth, load_semantics
-from shelfocc.fileio.infos import Frame
+from shelfocc.fileio.infos import CameraView, Frame
 from shelfocc.fileio.paths import DEPTH_EXT, SEMANTIC_EXT
 from shelfocc.labelgen.config import EngineConfig
 
@@ -88,7 +89,7 @@ class SceneLabeler:
                            * weight_vector(cfg.conf_filter.class_pass_ratio)).astype(np.float32)
 
     # ------------------------------------------------------------------ loading
-    def load_view(self, frame: Frame, cam) -> ViewPoints:
+    def load_view(self, frame: Frame, cam: CameraView) -> ViewPoints:
         """Read and validate one camera's depth and semantics, and unproject its pixels."""
         where = frame.where(cam.name)
         dpath = cam.cache_path(self.depth_root, DEPTH_EXT)
@@ -145,7 +146,7 @@ class SceneLabeler:
                           cam2global=cam2global, hw=(h, w))
 
     # ------------------------------------------------------------------ static map
-    def scene_grid(self, frames) -> VoxelGrid:
+    def scene_grid(self, frames: Sequence[Frame]) -> VoxelGrid:
         """Global-frame grid covering every frame's output grid (the region that matters)."""
         lo, hi = self.grid.lower, self.grid.upper
         corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
@@ -157,7 +158,8 @@ class SceneLabeler:
                              f'(> {MAX_GLOBAL_VOXELS}); split the scene')
         return g
 
-    def static_points(self, frames, views):
+    def static_points(self, frames: Sequence[Frame], views: list[list[ViewPoints]]
+                      ) -> tuple[np.ndarray, np.ndarray, dict]:
         """Accumulate and confidence-filter the static points of ``frames``.
 
         Returns ``(points (N, 3) float32 global, labels (N,) uint8, stats dict)``.
@@ -236,7 +238,8 @@ class SceneLabeler:
         return points[keep], labels[keep], stats
 
     # ------------------------------------------------------------------ dynamic points
-    def dynamic_points(self, frame: Frame, fviews, global2ego: np.ndarray):
+    def dynamic_points(self, frame: Frame, fviews: list[ViewPoints], global2ego: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """Cleaned dynamic points of one frame, ``(points (N, 3) float32 global, labels (N,))``."""
         dc = self.cfg.dynamic
         pts = [v.points[v.dynamic] for v in fviews]
@@ -276,7 +279,8 @@ class SceneLabeler:
         return points[keep], labels[keep], observed
 
     # ------------------------------------------------------------------ per scene
-    def label_scene(self, frames, progress=None):
+    def label_scene(self, frames: Sequence[Frame], progress: Callable[[int], object] | None = None
+                    ) -> Iterator[tuple[Frame, dict, dict]]:
         """Yield ``(frame, labels dict, stats dict)`` for every frame of a scene, in time order.
 
         ``progress`` is an optional callable ``progress(n)`` advanced once per loaded frame.
