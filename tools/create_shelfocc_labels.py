@@ -37,6 +37,8 @@ def parse_args(argv=None):
     p.add_argument('--workers', type=int, default=1, help='scenes processed in parallel')
     p.add_argument('--overwrite', action='store_true', help='redo finished scenes')
     p.add_argument('--quiet', action='store_true', help='no progress bar, warnings only')
+    p.add_argument('--estimate-quality', action='store_true',
+                   help='record the GT-free label-quality estimate (per scene and overall) in meta.json')
     return p.parse_args(argv)
 
 
@@ -57,7 +59,8 @@ def main(argv=None):
         cfg = build_config(args.config, overrides)
         summary = run_labels(args.data_root, args.info_file, args.depth_root, args.semantic_root,
                              args.out_dir, cfg, scenes=args.scenes, workers=args.workers,
-                             overwrite=args.overwrite, progress=not args.quiet)
+                             overwrite=args.overwrite, progress=not args.quiet,
+                             estimate_quality=args.estimate_quality)
     except (InputError, KeyError, ValueError, TypeError, FileNotFoundError) as e:
         print(f'error: {e}', file=sys.stderr)
         return 2

@@ -44,6 +44,8 @@ def parse_args(argv=None):
     p.add_argument('--device', default='auto')
     p.add_argument('--overwrite', action='store_true')
     p.add_argument('--max-retries', type=int, default=1)
+    p.add_argument('--estimate-quality', action='store_true',
+                   help='record the GT-free label-quality estimate in the label set\'s meta.json')
     p.add_argument('--launcher', choices=['local', 'ray'], default='local')
     p.add_argument('--workers', type=int, default=1, help='local launcher: scenes in parallel processes')
     p.add_argument('--ray-address', default=None, help='existing cluster (auto) or none for a local Ray')
@@ -66,7 +68,8 @@ def build_cfg(args):
         depth_model=args.depth_model, depth_checkpoint=args.depth_checkpoint, depth_window=args.depth_window,
         map_size=tuple(args.map_size) if args.map_size else None, map_scale=args.map_scale,
         engine_config=args.engine_config, engine_overrides=parse_cfg_options(args.cfg_options),
-        device=args.device, overwrite=args.overwrite, max_retries=args.max_retries, progress=not args.quiet)
+        device=args.device, overwrite=args.overwrite, max_retries=args.max_retries, progress=not args.quiet,
+        estimate_quality=args.estimate_quality)
 
 
 def main(argv=None):

@@ -55,9 +55,9 @@ def counted(monkeypatch, synth_root):
         counts['parse'] += 1
         return real_parse(*a, **k)
 
-    def write(plan, finished):
+    def write(plan, finished, **kw):
         counts['write'].append(sorted(finished))
-        return real_write(plan, finished)
+        return real_write(plan, finished, **kw)
 
     monkeypatch.setattr(builtins, 'open', open_)
     monkeypatch.setattr(infos_mod, 'parse_frame', parse)
@@ -155,3 +155,19 @@ def test_failed_record_layout_and_the_run_goes_on(synth_root, tmp_path):
     assert summary == {'finished': SCENES, 'failed': {}}
     assert read_status(cfg.work_dir, 'synth-0001')['stages']['labels']['state'] == 'skipped'
     assert json.load(open(os.path.join(cfg.label_dir, 'meta.json')))['scenes_finished'] == SCENES
+
+
+def test_estimate_quality_is_recorded_in_meta(synth_root, tmp_path):
+    """Opt-in: the label run records the GT-free estimate of the set and of each scene in meta.json;
+    off by default, meta.json has no such entry."""
+    out = tmp_path / 'labels'
+    _labels_only(synth_root, out, scenes=SCENES[:1], estimate_quality=True)
+    with open(out / 'meta.json') as f:
+        meta = json.load(f)
+    q = meta['label_quality']
+    assert 0.0 <= q['score'] <= 1.0 and set(q['scenes']) == {SCENES[0]}
+    assert q['scenes'][SCENES[0]]['frames_scored'] > 0
+    plain = tmp_path / 'plain'
+    _labels_only(synth_root, plain, scenes=SCENES[:1])
+    with open(plain / 'meta.json') as f:
+        assert 'label_quality' not in json.load(f)

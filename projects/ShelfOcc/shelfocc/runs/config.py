@@ -36,6 +36,8 @@ class PipelineConfig:
         overwrite: recompute finished stages.
         max_retries: extra attempts for a failed scene (bad input data is never retried).
         progress: tqdm bars.
+        estimate_quality: after the labels, record the GT-free label-quality estimate
+            (:mod:`shelfocc.labelgen.quality`) of the label set and of each scene in ``meta.json``.
     """
 
     data_root: str
@@ -58,6 +60,7 @@ class PipelineConfig:
     overwrite: bool = False
     max_retries: int = 1
     progress: bool = True
+    estimate_quality: bool = False
 
     def __post_init__(self):
         self.semantic_root = self.semantic_root or os.path.join(self.work_dir, 'cache', 'semantics')

@@ -147,8 +147,18 @@ def execute(plan: RunPlan, launcher: str = 'local', workers: int = 1,
         _serial(plan, todo, tracker, stage_funcs)
     summary = tracker.summary()
     if 'labels' in plan.cfg.stages:
-        write_outputs(plan, summary.finished + summary.skipped)
+        done = summary.finished + summary.skipped
+        write_outputs(plan, done, quality=_quality(plan.cfg, done) if plan.cfg.estimate_quality else None)
     return summary
+
+
+def _quality(cfg: PipelineConfig, scenes: Sequence[str]) -> dict | None:
+    """The GT-free estimate of the finished ``scenes`` for ``meta.json`` (None when there are none)."""
+    if not scenes:
+        return None
+    from shelfocc.labelgen.quality import meta_record
+    return meta_record(cfg.data_root, cfg.info_file, cfg.depth_root, cfg.semantic_root,
+                       cfg.label_dir, scenes=list(scenes))
 
 
 def run_pipeline(cfg: PipelineConfig, scenes: Sequence[str] | None = None, launcher: str = 'local',
@@ -176,7 +186,7 @@ def run_ray(cfg: PipelineConfig, scenes: Sequence[str] | None = None,
 
 def run_labels(data_root: str, info_file: str, depth_root: str, semantic_root: str, out_dir: str,
                cfg: EngineConfig, scenes: Sequence[str] | None = None, workers: int = 1, overwrite: bool = False,
-               progress: bool = True) -> dict:
+               progress: bool = True, estimate_quality: bool = False) -> dict:
     """The label engine over the scenes of an info file: the ``labels`` stage alone, ``out_dir``
     being both the label folder and the work dir (``gts/``, ``status/``, ``shelfocc_infos.pkl``,
     ``meta.json``).
@@ -195,12 +205,14 @@ def run_labels(data_root: str, info_file: str, depth_root: str, semantic_root: s
         workers: scenes labelled in parallel processes.
         overwrite: redo finished scenes.
         progress: a tqdm bar over scenes.
+        estimate_quality: record the GT-free label-quality estimate in ``meta.json``.
 
     Returns:
         ``{'finished': [...], 'skipped': [...], 'failed': {scene: error}}`` (skipped: found complete).
     """
     run = PipelineConfig(data_root=data_root, info_file=info_file, work_dir=out_dir, semantic_root=semantic_root,
                          depth_root=depth_root, label_dir=out_dir, stages=('labels',), engine=cfg,
-                         overwrite=overwrite, max_retries=0, progress=progress)
+                         overwrite=overwrite, max_retries=0, progress=progress,
+                         estimate_quality=estimate_quality)
     summary = execute(build_plan(run, scenes), 'local', workers=workers)
     return {'finished': summary.finished, 'skipped': summary.skipped, 'failed': summary.failed}
