@@ -7,7 +7,8 @@ naive baseline (shelfocc.labelgen.ablations.VARIANTS) on every noise profile
 the real-geometry case (SurroundOcc LiDAR keyframes of ../shared/realdata rendered into the six
 nuScenes cameras, clean and through the simulated foundation model; skipped when absent). Prints
 one table (mIoU15, IoU, occupied-voxel precision and recall, dyn-in-free, per-class IoU) and a
-per-case summary, and writes JSON (command, machine, date, version, figures).
+per-case summary, and writes results/bench_label_quality.json (command, machine and load at the start,
+date, version, figures) for a run of the default workload (--results FILE for any other run).
 
 Sequences, simulated caches and label sets are cached under --work-dir by the hash of what made
 them: a second run re-scores only. Defaults: 16 keyframes, 6 cameras, 225x400 maps.
@@ -22,6 +23,8 @@ import sys
 import time
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+from shelfocc.results import Recorder, add_arguments  # noqa: E402
 
 
 def parse_args(argv=None):
@@ -43,48 +46,19 @@ def parse_args(argv=None):
     p.add_argument('--cfg-options', nargs='+', default=None, metavar='KEY=VALUE',
                    help='engine config overrides, e.g. conf_filter.band_abs=0.8')
     p.add_argument('--work-dir', default=os.path.join(REPO, 'work_dirs', 'bench_label_quality'))
-    p.add_argument('--json', default=os.path.join(REPO, 'results', 'bench_label_quality.json'),
-                   help="results file ('' to skip)")
     p.add_argument('--table', default=None, help='also write the markdown table here')
+    add_arguments(p, 'bench_label_quality')
     return p.parse_args(argv)
-
-
-def label_function():
-    """The package's public ``run_labels`` (shelfocc.runs; shelfocc.labelgen.runner before the
-    runs redesign), or None: the suite then calls tools/create_shelfocc_labels.py."""
-    import importlib
-    for mod in ('shelfocc.runs', 'shelfocc.labelgen.runner'):
-        try:
-            return importlib.import_module(mod).run_labels
-        except (ImportError, AttributeError):
-            continue
-    return None
-
-
-def _record(argv, data, note):
-    """The results record (shelfocc.results when present, the same keys otherwise)."""
-    try:
-        from shelfocc.results import command_line, make_record
-        return make_record(command_line(argv, script='benchmarks/bench_label_quality.py'), data, note=note)
-    except ImportError:
-        import datetime
-        import platform
-
-        from shelfocc.version import __version__
-        args = ' '.join(argv if argv is not None else sys.argv[1:])
-        return dict(command=f'python benchmarks/bench_label_quality.py {args}'.strip(),
-                    machine=dict(cores=os.cpu_count(), platform=platform.platform(), python=platform.python_version(),
-                                 loadavg_1_5_15=[round(v, 2) for v in os.getloadavg()]),
-                    date=datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%dT%H:%M:%SZ'),
-                    version=__version__, note=note, data=data)
 
 
 def main(argv=None):
     args = parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format='%(levelname)s %(name)s: %(message)s')
-    from shelfocc.fileio import write_bytes, write_json
+    from shelfocc.fileio import write_bytes
     from shelfocc.labelgen.config import parse_cfg_options
     from shelfocc.robustness.suite import format_tables, run_suite
+    from shelfocc.runs import run_labels
+    recorder = Recorder(args, argv)           # the machine, its load and the date at the start
     load0 = os.getloadavg()
     t0 = time.perf_counter()
     try:
@@ -92,7 +66,7 @@ def main(argv=None):
                         frames=args.frames, map_hw=tuple(args.map_hw), real=not args.no_real,
                         real_profiles=args.real_profiles, realdata=args.realdata, config_file=args.config,
                         base_overrides=parse_cfg_options(args.cfg_options) if args.cfg_options else None,
-                        label_fn=label_function())
+                        label_fn=run_labels)
     except (KeyError, ValueError, FileNotFoundError) as e:
         print(f'error: {e}', file=sys.stderr)
         return 2
@@ -106,9 +80,9 @@ def main(argv=None):
     print(note)
     if args.table:
         write_bytes(args.table, (table + '\n').encode())
-    if args.json:
-        write_json(args.json, _record(argv, res, note))
-        print(f'wrote {args.json}')
+    if not args.note:
+        args.note = note
+    recorder.save(res)
     return 0
 
 

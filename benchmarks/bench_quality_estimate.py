@@ -47,8 +47,8 @@ def parse_args(argv=None):
                    help='also sets without a true score (config hash not in --truth)')
     p.add_argument('--stride', type=int, default=None, help='pixel stride (default: QualityConfig)')
     p.add_argument('--sweep', action='store_true', help='also rank under the alternative parameters of SWEEP')
-    p.add_argument('--json', default=os.path.join(REPO, 'results', 'bench_quality_estimate.json'),
-                   help="results file ('' to skip)")
+    from shelfocc.results import add_arguments
+    add_arguments(p, 'bench_quality_estimate')
     return p.parse_args(argv)
 
 
@@ -168,7 +168,7 @@ def _rho(v):
 def main(argv=None):
     args = parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format='%(levelname)s %(name)s: %(message)s')
-    from shelfocc.fileio import load_json, write_json
+    from shelfocc.fileio import load_json
     from shelfocc.labelgen.quality import QualityConfig
     truth = load_json(args.truth) if os.path.isfile(args.truth) else None
     sets = find_label_sets(os.path.abspath(args.work_dir), truth, args.cases, args.variants, args.all)
@@ -176,6 +176,8 @@ def main(argv=None):
         print('error: no label sets found', file=sys.stderr)
         return 2
     cfg = QualityConfig() if args.stride is None else QualityConfig(stride=args.stride)
+    from shelfocc.results import Recorder
+    recorder = Recorder(args, argv)           # the machine, its load and the date at the start
     load0 = os.getloadavg()
     t0 = time.perf_counter()
     print(f'[1/2] estimate over {len(sets)} label sets ({cfg})')
@@ -201,13 +203,10 @@ def main(argv=None):
     note = (f'{secs / 60:.1f} min wall for {len(rows)} label sets ({secs / len(rows):.1f} s each, views loaded once '
             f'per case); load average {load0[0]:.1f} at the start, {load1[0]:.1f} at the end ({os.cpu_count()} cores)')
     print(note)
-    if args.json:
-        from shelfocc.results import command_line, make_record
-        data = dict(config=dataclasses.asdict(cfg), truth=os.path.relpath(os.path.abspath(args.truth), REPO),
-                    rows=rows, spearman={k: v for k, v in corr.items() if isinstance(v, dict)}, sweep=sweep)
-        write_json(args.json, make_record(command_line(argv, script='benchmarks/bench_quality_estimate.py'),
-                                          data, note=note))
-        print(f'wrote {args.json}')
+    if not args.note:
+        args.note = note
+    recorder.save(dict(config=dataclasses.asdict(cfg), truth=os.path.relpath(os.path.abspath(args.truth), REPO),
+                       rows=rows, spearman={k: v for k, v in corr.items() if isinstance(v, dict)}, sweep=sweep))
     return 0
 
 

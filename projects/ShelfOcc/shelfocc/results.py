@@ -172,7 +172,7 @@ def write_results(path: str, record: dict, refresh_readmes: bool = True) -> str:
 
 
 #: Arguments that never change what a command measures (where it writes, the record's note).
-NEUTRAL_ARGS = ('results', 'no_results', 'note', 'out_dir', 'work_dir', 'seq_dir', 'overwrite')
+NEUTRAL_ARGS = ('results', 'no_results', 'note', 'out_dir', 'work_dir', 'seq_dir', 'overwrite', 'table')
 
 
 def add_arguments(parser: argparse.ArgumentParser, name: str) -> None:
