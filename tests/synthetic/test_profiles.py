@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from shelfocc.core.classes import CLASS_TO_ID, IGNORE
+from shelfocc.runs import run_labels
 from shelfocc.synthetic.config import FMConfig, SyntheticConfig, fm_from_dict
 from shelfocc.synthetic.fm import corrupt_depth, corrupt_semantics, simulate_fm
 from shelfocc.synthetic.profiles import FM_PROFILES, LAYOUTS, fm_profile, layout_config, validate_all, validate_fm
@@ -201,16 +202,6 @@ def test_each_profile_changes_the_error_it_names(errors):
 
 # ---------------------------------------------------------------- engine floors
 
-def _label_fn():
-    import importlib
-    for mod in ('shelfocc.runs', 'shelfocc.labelgen.runner'):
-        try:
-            return importlib.import_module(mod).run_labels
-        except (ImportError, AttributeError):
-            continue
-    return None  # the suite falls back on tools/create_shelfocc_labels.py
-
-
 @pytest.fixture(scope='module')
 def engine_scores(tiny):
     from shelfocc.robustness.suite import Case, engine_config, profile_caches, run_engine, score_labels
@@ -223,7 +214,7 @@ def engine_scores(tiny):
                     depth, sem, os.path.join(root, 'gts'))
         for v in ('full', 'naive'):
             dst = os.path.join(work, 'labels', prof, v)
-            run_engine(case, engine_config(v), dst, _label_fn())
+            run_engine(case, engine_config(v), dst, run_labels)
             out[prof, v] = score_labels(dst, case.gt_root)
     return out
 
