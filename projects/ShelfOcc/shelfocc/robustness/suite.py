@@ -26,8 +26,6 @@ import hashlib
 import json
 import logging
 import os
-import subprocess
-import sys
 import time
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
@@ -159,29 +157,16 @@ def engine_config(variant: str, base_overrides: dict | None = None, config_file:
 
 
 def run_engine(case: Case, cfg: EngineConfig, out_dir: str, label_fn: LabelFn | None = None) -> dict:
-    """Label a case with ``cfg`` into ``out_dir`` (finished scenes of the same config are kept).
-
-    Through ``label_fn`` (the package's ``run_labels``, handed in by the caller: this unit does not
-    import the orchestration layer), or the CLI ``tools/create_shelfocc_labels.py`` without one.
-    Returns ``{'seconds', 'cached'}``.
+    """Label a case with ``cfg`` into ``out_dir`` (finished scenes of the same config are kept), through
+    ``label_fn`` (default: the package's :func:`shelfocc.runs.run_labels`). Returns ``{'seconds', 'cached'}``.
     """
+    if label_fn is None:
+        from shelfocc.runs import run_labels as label_fn
     t0 = time.perf_counter()
-    if label_fn is not None:
-        s = label_fn(case.data_root, case.info_file, case.depth_root, case.semantic_root, out_dir, cfg,
-                       progress=False)
-        if s['failed']:
-            raise RuntimeError(f'{case.name}: label engine failed: {s["failed"]}')
-        return dict(seconds=time.perf_counter() - t0, cached=bool(s['skipped']) and not s['finished'])
-    os.makedirs(out_dir, exist_ok=True)
-    cfg_file = os.path.join(out_dir, 'engine_config.py')
-    with open(cfg_file, 'w') as f:
-        for k, v in cfg.to_dict().items():
-            f.write(f'{k} = {v!r}\n')
-    tool = os.path.join(_repo(), 'tools', 'create_shelfocc_labels.py')
-    subprocess.run([sys.executable, tool, '--data-root', case.data_root, '--info-file', case.info_file,
-                    '--depth-root', case.depth_root, '--semantic-root', case.semantic_root, '--out-dir', out_dir,
-                    '--config', cfg_file], check=True, capture_output=True)
-    return dict(seconds=time.perf_counter() - t0, cached=False)
+    s = label_fn(case.data_root, case.info_file, case.depth_root, case.semantic_root, out_dir, cfg, progress=False)
+    if s['failed']:
+        raise RuntimeError(f'{case.name}: label engine failed: {s["failed"]}')
+    return dict(seconds=time.perf_counter() - t0, cached=bool(s['skipped']) and not s['finished'])
 
 
 def _portable(path: str | None) -> str | None:
@@ -238,7 +223,7 @@ def run_suite(work_dir: str, profiles: Sequence[str], layouts: Sequence[str], va
               log: Callable = print) -> dict:
     """Run every variant on every case; returns the JSON-ready results (see :func:`format_tables`).
 
-    ``label_fn``: the package's ``run_labels`` (see :func:`run_engine`); the CLI without one.
+    ``label_fn``: what labels a case (see :func:`run_engine`).
     """
     from shelfocc.labelgen.ablations import VARIANTS
     from shelfocc.synthetic.profiles import (
