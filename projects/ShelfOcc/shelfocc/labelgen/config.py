@@ -78,6 +78,15 @@ class ConfFilterConfig:
     #: SDF samples of a pilot fusion (every ``tsdf_pilot_stride``-th ray), recorded in the stats.
     tsdf_sigmas: float = 2.0
     tsdf_pilot_stride: int = 8
+    #: raycount: set the band from the scene's own measured noise instead of ``band_rel``:
+    #: ``band_rel = band_sigmas * sigma_rel``, ``sigma_rel`` the relative depth noise estimated by the
+    #: tsdf noise pilot (every ``tsdf_pilot_stride``-th ray, ``estimate_relative_noise``), recorded in
+    #: the stats as ``band_sigma_rel``. ``band_abs`` stays (one voxel by default: the grid's own extent).
+    band_from_noise: bool = False
+    band_sigmas: float = 2.0
+    #: with ``band_from_noise``: also cap the grazing band at ``grazing_sigmas * sigma_rel`` of the
+    #: range (never above ``grazing_max_rel``); None keeps the constant cap ``grazing_max_rel``.
+    grazing_sigmas: float | None = None
 
 
 @dataclass
@@ -162,6 +171,10 @@ class EngineConfig:
                              f'got {self.conf_filter.static_fusion!r}')
         if not (self.conf_filter.tsdf_sigmas > 0 and int(self.conf_filter.tsdf_pilot_stride) >= 1):
             raise ValueError('conf_filter: need tsdf_sigmas > 0 and tsdf_pilot_stride >= 1')
+        if not self.conf_filter.band_sigmas > 0:
+            raise ValueError('conf_filter: need band_sigmas > 0')
+        if self.conf_filter.grazing_sigmas is not None and not self.conf_filter.grazing_sigmas >= 0:
+            raise ValueError('conf_filter: need grazing_sigmas >= 0 (or None)')
         if self.mask_lidar not in ('camera', 'observed'):
             raise ValueError(f'mask_lidar must be camera|observed, got {self.mask_lidar!r}')
         if not 0 < self.inputs.min_depth < self.inputs.max_depth:
@@ -178,9 +191,12 @@ class EngineConfig:
 
 #: Options added after 0.1.0 that leave the 0.1.0 computation as it was at these values: they enter the
 #: configuration hash only when they differ, so label folders (and their resume) stay valid across the
-#: upgrade. The tsdf parameters have no effect unless ``static_fusion`` is ``'tsdf'``.
-_HASH_NEUTRAL = {('conf_filter', 'static_fusion'): 'raycount'}
+#: upgrade. The tsdf parameters have no effect unless ``static_fusion`` is ``'tsdf'`` (or, for the pilot
+#: stride, ``band_from_noise``); ``band_sigmas`` and ``grazing_sigmas`` none unless ``band_from_noise``.
+_HASH_NEUTRAL = {('conf_filter', 'static_fusion'): 'raycount', ('conf_filter', 'band_from_noise'): False,
+                 ('conf_filter', 'band_sigmas'): 2.0, ('conf_filter', 'grazing_sigmas'): None}
 _TSDF_ONLY = (('conf_filter', 'tsdf_sigmas'), ('conf_filter', 'tsdf_pilot_stride'))
+_BAND_FROM_NOISE_ONLY = (('conf_filter', 'band_sigmas'), ('conf_filter', 'grazing_sigmas'))
 
 
 def hashed_dict(cfg: EngineConfig) -> dict:
@@ -188,7 +204,10 @@ def hashed_dict(cfg: EngineConfig) -> dict:
     d = cfg.to_dict()
     drop = [k for k, v in _HASH_NEUTRAL.items() if d[k[0]][k[1]] == v]
     if d['conf_filter']['static_fusion'] != 'tsdf':
-        drop += list(_TSDF_ONLY)
+        drop += [k for k in _TSDF_ONLY if not (d['conf_filter']['band_from_noise']
+                                                and k[1] == 'tsdf_pilot_stride')]
+    if not d['conf_filter']['band_from_noise']:
+        drop += [k for k in _BAND_FROM_NOISE_ONLY if k not in drop]
     for section, key in drop:
         d[section].pop(key)
     return d

@@ -87,6 +87,8 @@ class SceneLabeler:
         self.priority = class_ids(cfg.voting.priority)
         self.pass_ratio = (cfg.conf_filter.pass_ratio
                            * weight_vector(cfg.conf_filter.class_pass_ratio)).astype(np.float32)
+        #: band_rel of the scene (group) being labelled: set by ``static_points`` with ``band_from_noise``
+        self._band_rel = float(cfg.conf_filter.band_rel)
 
     # ------------------------------------------------------------------ loading
     def load_view(self, frame: Frame, cam: CameraView) -> ViewPoints:
@@ -137,7 +139,8 @@ class SceneLabeler:
         else:
             band = np.zeros(len(pix), np.float32)
         cos = None
-        if tsdf:  # 1 / (band of a unit slab, uncapped) = |cos|; 1 where the depth map gives no normal
+        if tsdf or (cf.enabled and cf.band_from_noise):
+            # 1 / (band of a unit slab, uncapped) = |cos|; 1 where the depth map gives no normal
             inv = fusion.grazing_band(depth, cam2img, 1.0, 1e9).reshape(-1)[pix]
             cos = np.where(inv > 0, 1.0 / np.maximum(inv, 1.0), 1.0).astype(np.float32)
         return ViewPoints(cos=cos, band=band, origin=cam2global[:3, 3].copy(), points=pts, labels=labels,
@@ -165,6 +168,7 @@ class SceneLabeler:
         Returns ``(points (N, 3) float32 global, labels (N,) uint8, stats dict)``.
         """
         cf = self.cfg.conf_filter
+        self._band_rel = float(cf.band_rel)
         origins = np.stack([v.origin for fv in views for v in fv]) if views else np.zeros((0, 3))
         flat_views = [v for fv in views for v in fv]
         st_pts = [v.points[~v.dynamic] for v in flat_views]
@@ -178,22 +182,37 @@ class SceneLabeler:
         ggrid = self.scene_grid(frames)
         if cf.static_fusion == 'tsdf':
             return self._tsdf_points(ggrid, origins, flat_views, points, labels, stats)
-        ends, ids, hit, bands = [], [], [], []
+        ends, ids, hit, bands, cos = [], [], [], [], []
         for i, v in enumerate(flat_views):
             if cf.dynamic_rays_carve:   # every ray carves; only static ends confirm
-                e, h, b = v.points, ~v.dynamic, v.band
+                e, h, b, c = v.points, ~v.dynamic, v.band, v.cos
             else:
-                e, h, b = v.points[~v.dynamic], np.ones(int((~v.dynamic).sum()), bool), v.band[~v.dynamic]
+                sel = ~v.dynamic
+                e, h, b = v.points[sel], np.ones(int(sel.sum()), bool), v.band[sel]
+                c = None if v.cos is None else v.cos[sel]
             ends += [e, v.carve]
             ids += [np.full(len(e) + len(v.carve), i, np.int32)]
             hit += [h, np.zeros(len(v.carve), bool)]
             bands += [b, np.zeros(len(v.carve), np.float32)]
+            cos += [c, np.ones(len(v.carve), np.float32)]
         t0 = time.perf_counter()
-        passes, hits = count_ray_traversals(origins, np.concatenate(ids), np.concatenate(ends), ggrid,
-                                            end_is_hit=np.concatenate(hit), band_abs=cf.band_abs,
-                                            band_rel=cf.band_rel, ray_band=np.concatenate(bands))
+        ends, ids, hit, bands = (np.concatenate(a) for a in (ends, ids, hit, bands))
+        band_rel = cf.band_rel
+        if cf.band_from_noise:  # the band from the scene's own measured noise (sigma_rel of the pilot)
+            sigma_rel, n_est, t_pilot = self._noise_pilot(ggrid, origins, ids, ends, hit, np.concatenate(cos))
+            band_rel = float(cf.band_sigmas) * sigma_rel
+            stats.update(band_sigma_rel=round(sigma_rel, 5), band_noise_voxels=n_est,
+                         band_rel=round(band_rel, 5), band_pilot_s=round(t_pilot, 3))
+            if cf.grazing_sigmas is not None:  # narrow the grazing cap to grazing_sigmas * sigma_rel * range
+                cap = min(float(cf.grazing_sigmas) * sigma_rel, cf.grazing_max_rel)
+                rng = np.linalg.norm(ends - origins[ids].astype(np.float32), axis=1)
+                bands = np.minimum(bands, (cap * rng).astype(np.float32))
+                stats['band_grazing_max_rel'] = round(cap, 5)
+        self._band_rel = band_rel
+        passes, hits = count_ray_traversals(origins, ids, ends, ggrid, end_is_hit=hit, band_abs=cf.band_abs,
+                                            band_rel=band_rel, ray_band=bands)
         stats['ray_count_s'] = round(time.perf_counter() - t0, 3)
-        stats['rays'] = int(sum(len(e) for e in ends))
+        stats['rays'] = int(len(ends))
         flat = fusion.flat_voxel_index(points, ggrid)
         keep = fusion.confirmed_points(flat, labels, passes, hits, self.pass_ratio, cf.min_points)
         del passes, hits
@@ -216,14 +235,7 @@ class SceneLabeler:
         ends, ids, hit, cos = (np.concatenate(a) for a in (ends, ids, hit, cos))
         vs = ggrid.voxel_size
         t0 = time.perf_counter()
-        # pilot: the scene's relative depth noise from the spread of the per-voxel SDF samples
-        k = max(int(cf.tsdf_pilot_stride), 1)
-        sub = slice(None, None, k)
-        pilot = fuse_tsdf(origins, ids[sub], ends[sub], ggrid, is_hit=hit[sub], cosines=cos[sub],
-                          mu_abs=vs, mu_rel=_PILOT_MU_REL, free=False, stats=True)
-        sigma_rel, n_est = estimate_relative_noise(pilot)
-        del pilot
-        t_pilot = time.perf_counter() - t0
+        sigma_rel, n_est, t_pilot = self._noise_pilot(ggrid, origins, ids, ends, hit, cos)
         mu_rel = float(cf.tsdf_sigmas) * sigma_rel
         fused = fuse_tsdf(origins, ids, ends, ggrid, is_hit=hit, cosines=cos, mu_abs=vs, mu_rel=mu_rel)
         t_fuse = time.perf_counter() - t0 - t_pilot
@@ -236,6 +248,17 @@ class SceneLabeler:
                      static_kept=int(keep.sum()), tsdf_sigma_rel=round(sigma_rel, 5), tsdf_noise_voxels=n_est,
                      tsdf_mu_rel=round(mu_rel, 5), tsdf_pilot_s=round(t_pilot, 3), tsdf_fuse_s=round(t_fuse, 3))
         return points[keep], labels[keep], stats
+
+    def _noise_pilot(self, ggrid, origins, ids, ends, hit, cos) -> tuple[float, int, float]:
+        """The scene's relative depth noise from the spread of the per-voxel SDF samples of a pilot
+        tsdf fusion of every ``tsdf_pilot_stride``-th ray: ``(sigma_rel, voxels used, seconds)``."""
+        t0 = time.perf_counter()
+        sub = slice(None, None, max(int(self.cfg.conf_filter.tsdf_pilot_stride), 1))
+        pilot = fuse_tsdf(origins, ids[sub], ends[sub], ggrid, is_hit=hit[sub], cosines=cos[sub],
+                          mu_abs=ggrid.voxel_size, mu_rel=_PILOT_MU_REL, free=False, stats=True)
+        sigma_rel, n_est = estimate_relative_noise(pilot)
+        del pilot
+        return sigma_rel, n_est, time.perf_counter() - t0
 
     # ------------------------------------------------------------------ dynamic points
     def dynamic_points(self, frame: Frame, fviews: list[ViewPoints], global2ego: np.ndarray
@@ -268,7 +291,7 @@ class SceneLabeler:
             cf = self.cfg.conf_filter
             passes, hits = count_ray_traversals(origins, np.concatenate(ids), np.concatenate(ends), grid,
                                                 end_is_hit=np.concatenate(hit), band_abs=cf.band_abs,
-                                                band_rel=cf.band_rel, ray_band=np.concatenate(bands))
+                                                band_rel=self._band_rel, ray_band=np.concatenate(bands))
             confirmed = fusion.confirmed_voxels(passes, hits, dc.pass_ratio).reshape(-1)
             # a dynamic voxel hit by no strided ray has no evidence either way: keep it
             no_evidence = (hits.reshape(-1) == 0) & (passes.reshape(-1) == 0)
