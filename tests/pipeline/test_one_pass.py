@@ -157,11 +157,13 @@ def test_failed_record_layout_and_the_run_goes_on(synth_root, tmp_path):
     assert json.load(open(os.path.join(cfg.label_dir, 'meta.json')))['scenes_finished'] == SCENES
 
 
-def test_estimate_quality_is_recorded_in_meta(synth_root, tmp_path):
-    """Opt-in: the label run records the GT-free estimate of the set and of each scene in meta.json;
-    off by default, meta.json has no such entry."""
+def test_estimate_quality_is_recorded_in_meta(synth_root, tmp_path, counted):
+    """Opt-in: the label run records the GT-free estimate of the set and of each scene in meta.json,
+    on the plan's frames (the info file is still read once); off by default, meta.json has no such entry."""
     out = tmp_path / 'labels'
+    counted['open'] = 0
     _labels_only(synth_root, out, scenes=SCENES[:1], estimate_quality=True)
+    assert counted['open'] == 1
     with open(out / 'meta.json') as f:
         meta = json.load(f)
     q = meta['label_quality']

@@ -182,24 +182,11 @@ class SceneLabeler:
         ggrid = self.scene_grid(frames)
         if cf.static_fusion == 'tsdf':
             return self._tsdf_points(ggrid, origins, flat_views, points, labels, stats)
-        ends, ids, hit, bands, cos = [], [], [], [], []
-        for i, v in enumerate(flat_views):
-            if cf.dynamic_rays_carve:   # every ray carves; only static ends confirm
-                e, h, b, c = v.points, ~v.dynamic, v.band, v.cos
-            else:
-                sel = ~v.dynamic
-                e, h, b = v.points[sel], np.ones(int(sel.sum()), bool), v.band[sel]
-                c = None if v.cos is None else v.cos[sel]
-            ends += [e, v.carve]
-            ids += [np.full(len(e) + len(v.carve), i, np.int32)]
-            hit += [h, np.zeros(len(v.carve), bool)]
-            bands += [b, np.zeros(len(v.carve), np.float32)]
-            cos += [c, np.ones(len(v.carve), np.float32)]
+        ends, ids, hit, bands, cos = self._static_rays(flat_views)
         t0 = time.perf_counter()
-        ends, ids, hit, bands = (np.concatenate(a) for a in (ends, ids, hit, bands))
         band_rel = cf.band_rel
         if cf.band_from_noise:  # the band from the scene's own measured noise (sigma_rel of the pilot)
-            sigma_rel, n_est, t_pilot = self._noise_pilot(ggrid, origins, ids, ends, hit, np.concatenate(cos))
+            sigma_rel, n_est, t_pilot = self._noise_pilot(ggrid, origins, ids, ends, hit, cos)
             band_rel = float(cf.band_sigmas) * sigma_rel
             stats.update(band_sigma_rel=round(sigma_rel, 5), band_noise_voxels=n_est,
                          band_rel=round(band_rel, 5), band_pilot_s=round(t_pilot, 3))
@@ -219,20 +206,32 @@ class SceneLabeler:
         stats['static_kept'] = int(keep.sum())
         return points[keep], labels[keep], stats
 
-    def _tsdf_points(self, ggrid, origins, flat_views, points, labels, stats):
-        """The ``tsdf`` static fusion (see ``ConfFilterConfig.static_fusion``)."""
-        cf = self.cfg.conf_filter
-        ends, ids, hit, cos = [], [], [], []
+    def _static_rays(self, flat_views: list[ViewPoints]) -> tuple:
+        """The rays of the static fusion, ``(ends, view ids, end is a static hit, grazing bands, cosines)``:
+        every pixel ray of every view (static ends confirm or sample the surface; dynamic ones only carve
+        unless ``dynamic_rays_carve`` is off) and the rays cut at ``max_depth`` (carve only). ``cosines``
+        is None where the views carry none."""
+        ends, ids, hit, bands, cos = [], [], [], [], []
         for i, v in enumerate(flat_views):
-            if cf.dynamic_rays_carve:   # every ray carves; only static ends sample the surface
-                e, h, c = v.points, ~v.dynamic, v.cos
+            if self.cfg.conf_filter.dynamic_rays_carve:
+                e, h, b, c = v.points, ~v.dynamic, v.band, v.cos
             else:
-                e, h, c = v.points[~v.dynamic], np.ones(int((~v.dynamic).sum()), bool), v.cos[~v.dynamic]
+                sel = ~v.dynamic
+                e, h, b = v.points[sel], np.ones(int(sel.sum()), bool), v.band[sel]
+                c = None if v.cos is None else v.cos[sel]
             ends += [e, v.carve]
             ids += [np.full(len(e) + len(v.carve), i, np.int32)]
             hit += [h, np.zeros(len(v.carve), bool)]
+            bands += [b, np.zeros(len(v.carve), np.float32)]
             cos += [c, np.ones(len(v.carve), np.float32)]
-        ends, ids, hit, cos = (np.concatenate(a) for a in (ends, ids, hit, cos))
+        has_cos = all(c is not None for c in cos)
+        return (np.concatenate(ends), np.concatenate(ids), np.concatenate(hit), np.concatenate(bands),
+                np.concatenate(cos) if has_cos else None)
+
+    def _tsdf_points(self, ggrid, origins, flat_views, points, labels, stats):
+        """The ``tsdf`` static fusion (see ``ConfFilterConfig.static_fusion``)."""
+        cf = self.cfg.conf_filter
+        ends, ids, hit, _bands, cos = self._static_rays(flat_views)
         vs = ggrid.voxel_size
         t0 = time.perf_counter()
         sigma_rel, n_est, t_pilot = self._noise_pilot(ggrid, origins, ids, ends, hit, cos)

@@ -36,7 +36,7 @@ import dataclasses
 import logging
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -320,7 +320,7 @@ def score_scene(frames: Sequence[Frame], label_files: dict, views: list, cfg: Qu
 
 def estimate_label_quality(data_root: str, info_file: str, depth_root: str, semantic_root: str,
                            labels_root: str, cfg: QualityConfig | None = None, scenes: Sequence[str] | None = None,
-                           views_cache: dict | None = None) -> dict:
+                           views_cache: dict | None = None, img_prefix: str = 'samples/{cam}') -> dict:
     """Estimate the quality of a label folder from the caches alone (no GT).
 
     Args:
@@ -329,14 +329,23 @@ def estimate_label_quality(data_root: str, info_file: str, depth_root: str, sema
         cfg: :class:`QualityConfig` (default: the a-priori parameters).
         scenes: only these scenes (default: every scene of the info file with labels).
         views_cache: optional dict reused across calls on the same caches (scene -> views).
+        img_prefix: the engine's ``inputs.img_prefix`` (image paths of infos without ``img_path`` folders).
 
     Returns:
         JSON-ready ``{'score', components..., 'scenes': {name: {...}}, 'config', 'version', 'seconds'}``.
     """
+    _meta, infos = load_infos(info_file)
+    grouped = group_scenes(infos, data_root, img_prefix, where=info_file, scenes=scenes)
+    return score_label_set(grouped, depth_root, semantic_root, labels_root, cfg=cfg,
+                           strict=scenes is not None, views_cache=views_cache)
+
+
+def score_label_set(grouped: Mapping[str, Sequence[Frame]], depth_root: str, semantic_root: str, labels_root: str,
+                    cfg: QualityConfig | None = None, strict: bool = False, views_cache: dict | None = None) -> dict:
+    """:func:`estimate_label_quality` of scenes already parsed (``{scene: frames in time order}``, e.g. a
+    run's plan), so the info file is not read again; ``strict``: a scene without labels is an error."""
     cfg = cfg or QualityConfig()
     t0 = time.perf_counter()
-    _meta, infos = load_infos(info_file)
-    grouped = group_scenes(infos, data_root, where=info_file, scenes=scenes)
     base = resolve_label_root(labels_root)
     total = new_counts()
     per_scene = {}
@@ -344,7 +353,7 @@ def estimate_label_quality(data_root: str, info_file: str, depth_root: str, sema
         files = {f.token: label_path(base, name, f.token) for f in frames}
         files = {k: p for k, p in files.items() if os.path.isfile(p)}
         if not files:
-            if scenes is not None:
+            if strict:
                 raise InputError(f'{labels_root}: no labels of scene {name}')
             continue
         key = (os.path.abspath(depth_root), os.path.abspath(semantic_root), name, cfg.stride, cfg.min_depth)
@@ -361,18 +370,18 @@ def estimate_label_quality(data_root: str, info_file: str, depth_root: str, sema
                  seconds=round(time.perf_counter() - ts, 2))
         per_scene[name] = s
     if not per_scene:
-        raise InputError(f'{labels_root}: no label file of any scene of {info_file}')
+        raise InputError(f'{labels_root}: no label file of any scene of {sorted(grouped)}')
     out = summarize_counts(total)
     out.update(scenes=per_scene, config=cfg.to_dict(), version=QUALITY_VERSION,
                seconds=round(time.perf_counter() - t0, 2))
     return out
 
 
-def meta_record(data_root: str, info_file: str, depth_root: str, semantic_root: str, label_dir: str,
-                scenes: Sequence[str] | None = None, cfg: QualityConfig | None = None) -> dict:
-    """The estimate in the form ``meta.json`` records it (``write_outputs(..., quality=...)``): the set's
-    score and per scene the score and its components (no per-class detail)."""
-    res = estimate_label_quality(data_root, info_file, depth_root, semantic_root, label_dir, cfg=cfg, scenes=scenes)
+def meta_record(grouped: Mapping[str, Sequence[Frame]], depth_root: str, semantic_root: str, label_dir: str,
+                cfg: QualityConfig | None = None) -> dict:
+    """The estimate of parsed scenes in the form ``meta.json`` records it (``write_outputs(..., quality=...)``):
+    the set's score and per scene the score and its components (no per-class detail)."""
+    res = score_label_set(grouped, depth_root, semantic_root, label_dir, cfg=cfg, strict=True)
     keys = ('score', 'voxel_miou15', 'voxel_iou', 'voxel_precision', 'voxel_recall', 'ray_miou15',
             'depth_agreement', 'semantic_agreement', 'free_space_violation', 'miss_rate', 'frames_scored')
     return dict(version=res['version'], config=res['config'], score=res['score'],

@@ -148,17 +148,18 @@ def execute(plan: RunPlan, launcher: str = 'local', workers: int = 1,
     summary = tracker.summary()
     if 'labels' in plan.cfg.stages:
         done = summary.finished + summary.skipped
-        write_outputs(plan, done, quality=_quality(plan.cfg, done) if plan.cfg.estimate_quality else None)
+        write_outputs(plan, done, quality=_quality(plan, done) if plan.cfg.estimate_quality else None)
     return summary
 
 
-def _quality(cfg: PipelineConfig, scenes: Sequence[str]) -> dict | None:
-    """The GT-free estimate of the finished ``scenes`` for ``meta.json`` (None when there are none)."""
+def _quality(plan: RunPlan, scenes: Sequence[str]) -> dict | None:
+    """The GT-free estimate of the finished ``scenes`` for ``meta.json`` (None when there are none), on
+    the plan's parsed frames: the info file is not read again."""
     if not scenes:
         return None
     from shelfocc.labelgen.quality import meta_record
-    return meta_record(cfg.data_root, cfg.info_file, cfg.depth_root, cfg.semantic_root,
-                       cfg.label_dir, scenes=list(scenes))
+    cfg = plan.cfg
+    return meta_record({s: plan.frames[s] for s in scenes}, cfg.depth_root, cfg.semantic_root, cfg.label_dir)
 
 
 def run_pipeline(cfg: PipelineConfig, scenes: Sequence[str] | None = None, launcher: str = 'local',
