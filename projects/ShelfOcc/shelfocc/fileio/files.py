@@ -1,13 +1,16 @@
 """File I/O shared by every tool: atomic writes, Occ3D label files, depth and semantic caches.
 
 Every writer writes to a temporary name in the destination folder and renames it into place, so an
-interrupted run never leaves a half-written file under the final name.
+interrupted run never leaves a half-written file under the final name. The file gets the mode a plain
+``open(path, 'w')`` would give it (``0o666`` less the process umask), so labels written on a shared
+machine are as readable by the team as any other file of the user's.
 """
 from __future__ import annotations
 
 import contextlib
 import io as _io
 import json
+import math
 import os
 import pickle
 import tempfile
@@ -24,13 +27,35 @@ class InputError(ValueError):
     """Bad input data; the message names the file (and scene/frame/camera where known)."""
 
 
+def current_umask() -> int:
+    """The process umask, read without changing it where the OS allows (Linux ``/proc``)."""
+    try:
+        with open('/proc/self/status') as f:
+            for line in f:
+                if line.startswith('Umask:'):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)   # elsewhere: the classic set-and-restore (briefly process-wide)
+    os.umask(mask)
+    return mask
+
+
 @contextlib.contextmanager
 def atomic_path(path: str, mode: str = 'wb') -> Iterator[IO]:
-    """Open a temporary file beside ``path`` and rename it to ``path`` when the block succeeds."""
+    """Open a temporary file beside ``path`` and rename it to ``path`` when the block succeeds.
+
+    ``tempfile.mkstemp`` creates the temporary file with mode ``0o600``; it is set to
+    ``0o666 & ~umask`` before the rename, as a plain ``open`` would create it.
+    """
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=folder, prefix='.' + os.path.basename(path) + '.', suffix='.tmp')
     try:
+        if hasattr(os, 'fchmod'):
+            os.fchmod(fd, 0o666 & ~current_umask())
+        else:                                                   # Windows: no fchmod
+            os.chmod(tmp, 0o666 & ~current_umask())
         with os.fdopen(fd, mode) as f:
             yield f
             f.flush()
@@ -48,9 +73,27 @@ def write_bytes(path: str, data: bytes) -> None:
 
 
 def write_json(path: str, obj: Any) -> None:
+    """Write ``obj`` as strict JSON: NaN and infinite floats become ``null`` (bare ``NaN`` is not
+    JSON, and strict parsers reject it); numpy scalars and arrays become numbers and lists."""
+    text = json.dumps(_finite_or_none(obj), indent=2, sort_keys=True, default=_json_default,
+                      allow_nan=False)
     with atomic_path(path, 'w') as f:
-        json.dump(obj, f, indent=2, sort_keys=True, default=_json_default)
-        f.write('\n')
+        f.write(text + '\n')
+
+
+def _finite_or_none(o: Any) -> Any:
+    """``o`` with every non-finite float (also in numpy scalars and arrays) replaced by ``None``."""
+    if isinstance(o, float):
+        return o if math.isfinite(o) else None
+    if isinstance(o, dict):
+        return {k: _finite_or_none(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple, set)):
+        return [_finite_or_none(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return _finite_or_none(o.tolist())
+    if isinstance(o, np.generic):
+        return _finite_or_none(o.item())
+    return o
 
 
 def load_json(path: str, what: str = 'JSON file') -> Any:
@@ -127,14 +170,15 @@ def load_depth(path: str, where: str = '') -> tuple[np.ndarray, np.ndarray | Non
     tag = f'{where}: ' if where else ''
     try:
         with np.load(path) as z:
-            if 'depth' not in z.files:
-                raise InputError(f'{tag}{path}: no "depth" array (has {z.files})')
-            depth = z['depth']
+            names = list(z.files)
+            depth = z['depth'] if 'depth' in names else None
             conf = z['conf'] if 'conf' in z.files else None
     except FileNotFoundError:
         raise InputError(f'{tag}{path}: depth file not found') from None
     except (OSError, ValueError) as e:
         raise InputError(f'{tag}{path}: unreadable depth file ({e})') from None
+    if depth is None:
+        raise InputError(f'{tag}{path}: no "depth" array (has {names})')
     if depth.ndim != 2:
         raise InputError(f'{tag}{path}: depth must be (H, W), got shape {depth.shape}')
     if not np.issubdtype(depth.dtype, np.floating):
