@@ -1,9 +1,11 @@
 """Render Occ3D-layout label folders to PNG: BEV, camera-mask overlay, 3D voxels, and GT comparison.
 
     python tools/visualize_labels.py --labels outputs/shelfocc/v1 [--gt data/occ3d] --out-dir vis \
-        [--tokens T1 T2 | --max-frames 4] [--scale 2] [--no-3d]
+        [--tokens T1 T2 | --max-frames 4] [--scale 2] [--no-3d] [--info-file I]
 
-Writes ``<out-dir>/<scene>/<token>_{bev,mask,3d,compare}.png`` (``compare`` only with ``--gt``).
+Writes ``<out-dir>/<scene>/<frame>_<token>_{bev,mask,3d,compare}.png`` (``compare`` only with
+``--gt``; ``<frame>`` is the frame's index in its scene in time order, from ``--info-file`` or the
+label set's own ``shelfocc_infos.pkl``; without either the names start with the token).
 BEV images: x forward is up, y left is left.
 """
 import argparse
@@ -24,6 +26,8 @@ def parse_args(argv=None):
     sel.add_argument('--max-frames', type=int, help='render at most this many frames')
     p.add_argument('--scale', type=int, default=2, help='BEV pixels per voxel column (default 2)')
     p.add_argument('--no-3d', action='store_true', help='skip the (slower) 3D view')
+    p.add_argument('--info-file', help='infos giving the frame order (default: the label set\'s '
+                   'shelfocc_infos.pkl beside its gts/, when present)')
     p.add_argument('--no-progress', action='store_true', help='no progress bar')
     return p.parse_args(argv)
 
@@ -37,7 +41,8 @@ def main(argv=None):
     try:
         paths = visualize_label_dirs(args.labels, args.out_dir, gt_root=args.gt, tokens=args.tokens,
                                      max_frames=args.max_frames, scale=args.scale,
-                                     with_3d=not args.no_3d, progress=not args.no_progress)
+                                     with_3d=not args.no_3d, progress=not args.no_progress,
+                                     info_file=args.info_file)
     except InputError as e:
         print(f'error: {e}', file=sys.stderr)
         return 2

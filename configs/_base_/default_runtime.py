@@ -12,7 +12,12 @@ default_hooks = dict(
     sampler_seed=dict(type='DistSamplerSeedHook'))
 # BEV renders (prediction | label | GT) of a few validation samples, under work_dir/bev_vis and
 # through the visualizer backends below.
-custom_hooks = [dict(type='ShelfOccBEVVisHook', num_samples=4)]
+# Both hooks take their label roots from the dataloaders' dataset configs (training labels: the
+# train dataset's data_root + data_prefix.occ; GT: the validation dataset's), so a config retargeted
+# by overriding data_prefix.occ alone moves them too. Trained on the GT itself, the label panel is
+# left out and the label-quality hook has nothing to score (it says so).
+custom_hooks = [dict(type='ShelfOccBEVVisHook', num_samples=4),
+                dict(type='ShelfOccLabelQualityHook', split='val')]
 
 env_cfg = dict(cudnn_benchmark=False, mp_cfg=dict(mp_start_method='fork', opencv_num_threads=0),
                dist_cfg=dict(backend='nccl'))

@@ -26,8 +26,8 @@ param_scheduler = [
 train_cfg = dict(max_epochs=max_epochs, val_interval=max_epochs)
 
 default_hooks = dict(logger=dict(interval=10), checkpoint=dict(interval=4, max_keep_ckpts=2))
-custom_hooks = [
-    dict(type='ShelfOccBEVVisHook', num_samples=2, label_root='shelfocc/gts'),
-    dict(type='ShelfOccLabelQualityHook', label_root='shelfocc/gts', gt_root='gts', split='val')]
+# label roots from the dataloaders' data_prefix.occ (see _base_/default_runtime.py)
+custom_hooks = [dict(type='ShelfOccBEVVisHook', num_samples=2),
+                dict(type='ShelfOccLabelQualityHook', split='val')]
 env_cfg = dict(dist_cfg=dict(backend='gloo'))
 randomness = dict(seed=0)

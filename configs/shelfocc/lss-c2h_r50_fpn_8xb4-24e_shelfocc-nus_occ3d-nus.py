@@ -4,8 +4,5 @@
 _base_ = ['./lss-c2h_r50_fpn_8xb4-24e_occ3d-nus.py']
 
 train_dataloader = dict(dataset=dict(data_prefix=dict(occ='shelfocc/v1/gts')))
-
-# log how good the pseudo-labels themselves are on the validation frames (needs both roots)
-custom_hooks = [
-    dict(type='ShelfOccBEVVisHook', num_samples=4, label_root='shelfocc/v1/gts'),
-    dict(type='ShelfOccLabelQualityHook', label_root='shelfocc/v1/gts', gt_root='gts', split='val')]
+# The hooks of the base config follow by themselves: the BEV renders show these labels beside the
+# prediction and the GT, and ShelfOccLabelQualityHook scores them against the validation GT.

@@ -58,3 +58,23 @@ def test_config_builds(path, tiny_root, plugin):
     model_cfg.img_backbone.init_cfg = None          # no weight download in tests
     model = MODELS.build(model_cfg)
     assert sum(p.numel() for p in model.parameters()) > 0
+
+
+@pytest.mark.parametrize('path', CONFIGS, ids=osp.basename)
+def test_hooks_restate_no_label_root(path):
+    """Retargeting is one knob: no shipped hook repeats a label root that data_prefix.occ sets."""
+    from mmengine.config import Config
+    cfg = Config.fromfile(path)
+    types = [h['type'] for h in cfg.custom_hooks]
+    assert 'ShelfOccBEVVisHook' in types and 'ShelfOccLabelQualityHook' in types
+    for h in cfg.custom_hooks:
+        assert 'label_root' not in h and 'gt_root' not in h, (osp.basename(path), h)
+
+
+def test_retarget_config_is_one_line():
+    from mmengine.config import Config
+    child = Config.fromfile(osp.join(REPO, 'configs', 'shelfocc', 'lss-c2h_r50_fpn_8xb4-24e_shelfocc-nus_occ3d-nus.py'))
+    base = Config.fromfile(osp.join(REPO, 'configs', 'shelfocc', 'lss-c2h_r50_fpn_8xb4-24e_occ3d-nus.py'))
+    assert child.train_dataloader.dataset.data_prefix.occ == 'shelfocc/v1/gts'
+    child.train_dataloader.dataset.data_prefix.occ = base.train_dataloader.dataset.data_prefix.occ
+    assert child.to_dict() == base.to_dict()

@@ -171,3 +171,24 @@ def test_sequence_file_gives_scene_order_of_a_split(tiny_root, tmp_path, plugin)
     ds = _dataset(tiny_root, ann_file=str(split))
     by_tok = {ds.get_data_info(i)['token']: ds.get_data_info(i) for i in range(len(ds))}
     assert by_tok['tok02']['frame_idx'] == 1 and by_tok['tok02']['prev'] == 'tok00'
+
+
+def test_no_per_category_instance_table(tiny_root, plugin):
+    """mmdet3d's table of box instances per category (all zeros for occupancy) is not logged;
+    the dataset's own line is, and lazy_init still defers loading."""
+    import logging
+
+    from mmengine.logging import MMLogger
+    logger = MMLogger.get_current_instance()
+    seen = []
+    handler = logging.Handler()
+    handler.emit = lambda rec: seen.append(rec.getMessage())
+    logger.addHandler(handler)
+    try:
+        ds = _dataset(tiny_root)
+        lazy = _dataset(tiny_root, lazy_init=True)
+    finally:
+        logger.removeHandler(handler)
+    assert len(ds) == 6 and not lazy._fully_initialized
+    assert not [m for m in seen if 'instances per category' in m]
+    assert [m for m in seen if m.startswith('ShelfOccDataset: 6 frames in 2 scenes')]

@@ -31,11 +31,17 @@ def test_visibility_wall_hides_what_is_behind(plugin, cam2ego_matrix):
     assert out['mask_train'] is vis and out['mask_camera'].dtype == np.uint8
 
 
-def _runner(tmp_path, data_root):
+def _runner(tmp_path, data_root, train_occ='shelfocc/gts', val_occ='gts'):
+    """A Mock runner whose config trains on ``train_occ`` and validates on ``val_occ``."""
+    from mmengine.config import Config
     runner = MagicMock()
     runner.work_dir = str(tmp_path)
     runner.epoch, runner.iter = 3, 30
     runner.val_dataloader.dataset.data_root = str(data_root)
+    ds = lambda occ: dict(dataset=dict(type='ShelfOccDataset', data_root=str(data_root),  # noqa: E731
+                                       data_prefix=dict(img='', occ=occ)))
+    runner.cfg = Config(dict(train_dataloader=ds(train_occ), val_dataloader=ds(val_occ),
+                             test_dataloader=ds(val_occ)))
     return runner
 
 
@@ -54,22 +60,45 @@ def test_bev_vis_hook_writes_panels(tiny_root, tmp_path, plugin):
     sem = np.full((200, 200, 16), 17, np.uint8)
     sem[190, 10, 4] = 4                           # far ahead (x = +36 m), to the right (y = -36 m)
     runner = _runner(tmp_path, tiny_root)
-    hook = ShelfOccBEVVisHook(num_samples=1, label_root='shelfocc/gts', scale=1)
+    # no label_root: the label panel shows what the training dataset reads (data_prefix.occ)
+    hook = ShelfOccBEVVisHook(num_samples=1, scale=1)
+    assert hook.label_root_for(runner, 'val') == osp.join(str(tiny_root), 'shelfocc/gts')
     hook.before_val_epoch(runner)
     outs = [_output(sem, sem, 'tok00', 'scene-0000'), _output(sem, sem, 'tok01', 'scene-0000')]
+    outs[0].set_metainfo(dict(frame_idx=0))
     hook.after_val_iter(runner, 0, None, outs)
     files = list((tmp_path / 'bev_vis').glob('*/*.png'))
-    assert [f.name for f in files] == ['tok00.png']            # only num_samples samples
+    assert [f.name for f in files] == ['000_tok00.png']        # only num_samples samples, frame index first
     import cv2
-    panel = cv2.imread(str(files[0]))
-    assert panel.shape == (200, 3 * 200 + 2 * 4, 3)            # prediction | label | GT
+    fig = cv2.imread(str(files[0]))
+    # caption bar (24) + panel titles (24) over prediction | training labels | GT, a legend below
+    top = 2 * 24
+    assert fig.shape[1] == 3 * 200 + 2 * 4 and fig.shape[0] > top + 200
+    panel = fig[top:top + 200]
     # x forward is up, y left is left: the car ahead-right lands top-right of the prediction panel
     assert (panel[199 - 190, 199 - 10] != BACKGROUND_BGR).any()
     assert (panel[190, 10] == BACKGROUND_BGR).all()
+    assert (fig[:top] != 0).any() and (fig[top + 200:] != 0).any()   # titles and legend are drawn
+    # the label panel is the training label file (pseudo-labels differ from GT at x < 8 m)
+    from shelfocc.fileio import load_labels
+    from shelfocc.vis import render_bev
+    lab = load_labels(str(tiny_root / 'shelfocc' / 'gts' / 'scene-0000' / 'tok00' / 'labels.npz'))
+    np.testing.assert_array_equal(fig[top:top + 200, 204:404], render_bev(lab['semantics'], scale=1))
     runner.visualizer.add_image.assert_called_once()
     name, rgb = runner.visualizer.add_image.call_args[0]
-    assert name == 'val_tok00'
-    np.testing.assert_array_equal(rgb, panel[..., ::-1])    # the visualizers get the same image as RGB
+    assert name == 'val_000_tok00'
+    np.testing.assert_array_equal(rgb, fig[..., ::-1])      # the visualizers get the same image as RGB
+
+
+def test_bev_vis_hook_label_root_follows_the_config(tmp_path, plugin):
+    from shelfocc.mm.engine import ShelfOccBEVVisHook
+    runner = _runner(tmp_path, '/data/nus', train_occ='pseudo/v2')
+    assert ShelfOccBEVVisHook().label_root_for(runner, 'val') == '/data/nus/pseudo/v2'
+    assert ShelfOccBEVVisHook(label_root='other').label_root_for(runner, 'test') == '/data/nus/other'
+    assert ShelfOccBEVVisHook(label_root='/abs/x').label_root_for(runner, 'val') == '/abs/x'
+    assert ShelfOccBEVVisHook(label_root=False).label_root_for(runner, 'val') is None
+    # trained on the GT it is evaluated on: no (duplicate) label panel
+    assert ShelfOccBEVVisHook().label_root_for(_runner(tmp_path, '/d', train_occ='gts'), 'val') is None
 
 
 def test_save_predictions_hook(tmp_path, plugin):
@@ -90,7 +119,8 @@ def test_label_quality_hook(tiny_root, tmp_path, plugin):
     infos = [dict(scene_name='scene-0000', token=f'tok0{i}') for i in range(3)]
     runner.val_dataloader.dataset.__len__ = lambda self: 3
     runner.val_dataloader.dataset.get_data_info = lambda i: infos[i]
-    hook = ShelfOccLabelQualityHook(label_root='shelfocc/gts', gt_root='gts')
+    hook = ShelfOccLabelQualityHook()        # both roots from the config's data_prefix.occ
+    assert hook.roots(runner) == (osp.join(str(tiny_root), 'shelfocc/gts'), osp.join(str(tiny_root), 'gts'))
     hook.before_train(runner)
     # independent: one frame at a time, summed by hand
     hist = 0
@@ -100,7 +130,14 @@ def test_label_quality_hook(tiny_root, tmp_path, plugin):
         lab = load_labels(str(tiny_root / 'shelfocc' / 'gts' / rel))
         hist = hist + occ3d_confusion(g['semantics'], lab['semantics'], g['mask_camera'])
     assert hook.scores['miou_17'] == pytest.approx(occ3d_scores(hist)['miou_17'])
-    assert (tmp_path / 'label_quality_val.json').is_file()
+    import json
+
+    def strict(name):
+        raise ValueError(f'bare {name} in label_quality_val.json')
+    rec = json.loads((tmp_path / 'label_quality_val.json').read_text(), parse_constant=strict)
+    assert rec['label_root'].endswith('shelfocc/gts') and rec['num_frames'] == 3
+    # classes absent from both label sets have no IoU: null, not NaN
+    assert rec['scores']['iou']['bus'] is None and not np.isfinite(hook.scores['iou']['bus'])
     # max_frames: the first frames of the dataset only
     capped = ShelfOccLabelQualityHook(label_root='shelfocc/gts', gt_root='gts', max_frames=1)
     capped.before_train(runner)
@@ -114,8 +151,21 @@ def test_label_quality_hook(tiny_root, tmp_path, plugin):
     infos[2] = dict(scene_name='scene-0000', token='tok09')
     with pytest.raises(InputError, match='tok09'):
         ShelfOccLabelQualityHook(label_root='shelfocc/gts', gt_root='gts').before_train(runner)
-    # unset roots: nothing happens
-    ShelfOccLabelQualityHook().before_train(runner)
+    # explicit roots still win
+    explicit = ShelfOccLabelQualityHook(label_root='gts', gt_root='shelfocc/gts', max_frames=1)
+    explicit.before_train(runner)
+    ref = load_labels(str(tiny_root / 'shelfocc' / 'gts' / rel))        # now the reference
+    swapped = occ3d_scores(occ3d_confusion(ref['semantics'], g['semantics'], ref['mask_camera']))
+    assert explicit.scores['miou_17'] == pytest.approx(swapped['miou_17'])
+    # trained on the GT itself, or no dataloaders in the config: nothing to score, nothing written
+    same = _runner(tmp_path / 'same', tiny_root, train_occ='gts')
+    quiet = ShelfOccLabelQualityHook()
+    quiet.before_train(same)
+    assert quiet.scores is None and not (tmp_path / 'same' / 'label_quality_val.json').exists()
+    bare = MagicMock()
+    bare.cfg = {}
+    ShelfOccLabelQualityHook().before_train(bare)
+    assert 'nothing to score' in bare.logger.info.call_args[0][0]
 
 
 def test_depth_targets(tiny_root, plugin):

@@ -30,11 +30,25 @@ model = dict(img_backbone=dict(base_channels=8), img_neck=dict(in_channels=[32, 
              bev_encoder=dict(in_channels=8, out_channels=16, mid_channels=(16, 16)),
              occ_head=dict(in_channels=16, mid_channels=16),
              losses=dict(_delete_=True, ce=dict(type='ShelfOccCrossEntropyLoss')))
-train_cfg = dict(max_epochs=1, val_interval=10)
+train_cfg = dict(max_epochs=1, val_interval={val_interval})
 default_hooks = dict(logger=dict(interval=1), checkpoint=dict(interval=1, max_keep_ckpts=3))
-custom_hooks = [dict(type='ShelfOccLabelQualityHook', label_root='shelfocc/gts', gt_root='gts',
-                     split='val')]
 '''
+# the tiny config's hooks (BEV renders, label quality) are inherited unchanged: no label root restated
+
+# A child config as a user writes it: only the training label root changes.
+CHILD = '''
+_base_ = [{base!r}]
+train_dataloader = dict(dataset=dict(data_prefix=dict(occ={occ!r})))
+'''
+
+
+def _one_scene(tiny_root, tmp_path):
+    import pickle
+    infos = pickle.load(open(tiny_root / 'infos' / 'tiny_infos.pkl', 'rb'))
+    infos['data_list'] = [d for d in infos['data_list'] if d['scene_name'] == 'scene-0000']
+    ann = tmp_path / 'one_scene.pkl'
+    pickle.dump(infos, open(ann, 'wb'))
+    return ann
 
 
 def _tool(name):
@@ -49,12 +63,9 @@ def test_train_resume_test(tiny_root, tmp_path, plugin):
     import pickle
 
     import torch
-    infos = pickle.load(open(tiny_root / 'infos' / 'tiny_infos.pkl', 'rb'))
-    infos['data_list'] = [d for d in infos['data_list'] if d['scene_name'] == 'scene-0000']
-    ann = tmp_path / 'one_scene.pkl'
-    pickle.dump(infos, open(ann, 'wb'))
+    ann = _one_scene(tiny_root, tmp_path)
     cfg = tmp_path / 'cfg.py'
-    cfg.write_text(CFG.format(tiny=TINY, root=str(tiny_root), ann=str(ann)))
+    cfg.write_text(CFG.format(tiny=TINY, root=str(tiny_root), ann=str(ann), val_interval=10))
     work = tmp_path / 'work'
     train = _tool('train')
     train.main([str(cfg), '--work-dir', str(work)])
@@ -82,3 +93,41 @@ def test_train_resume_test(tiny_root, tmp_path, plugin):
     assert pred.shape == (200, 200, 16) and pred.max() <= 17
     assert json.loads((tmp_path / 'm.json').read_text())['occ/mIoU'] == pytest.approx(metrics['occ/mIoU'])
     assert np.isfinite(metrics['occ/IoU'])
+
+
+def test_child_config_changing_only_the_label_root_trains(tiny_root, tmp_path, plugin):
+    """Retargeting is one knob: the dataset, the label-quality hook and the BEV renders all follow
+    ``train_dataloader.dataset.data_prefix.occ`` (regression: the hooks kept the old root)."""
+    import cv2
+
+    from shelfocc.core.metrics import occ3d_confusion, occ3d_scores
+    from shelfocc.fileio import load_labels, save_labels
+    from shelfocc.vis import render_bev
+    alt = tmp_path / 'alt_labels'                 # another label set, outside the data root
+    tokens = [f'tok0{i}' for i in range(3)]
+    hist = 0
+    for tok in tokens:
+        g = load_labels(str(tiny_root / 'gts' / 'scene-0000' / tok / 'labels.npz'))
+        sem = g['semantics'].copy()
+        sem[:, :30, 2] = 16                          # vegetation where GT has ground, y < -28 m
+        save_labels(str(alt / 'scene-0000' / tok / 'labels.npz'), sem, g['mask_camera'], g['mask_lidar'])
+        hist = hist + occ3d_confusion(g['semantics'], sem, g['mask_camera'])
+    base = tmp_path / 'base.py'
+    base.write_text(CFG.format(tiny=TINY, root=str(tiny_root), ann=str(_one_scene(tiny_root, tmp_path)),
+                               val_interval=1))
+    child = tmp_path / 'child.py'
+    child.write_text(CHILD.format(base=str(base), occ=str(alt)))
+    work = tmp_path / 'work'
+    _tool('train').main([str(child), '--work-dir', str(work)])
+    assert (work / 'epoch_1.pth').is_file()
+    q = json.loads((work / 'label_quality_val.json').read_text())
+    assert q['label_root'] == str(alt) and q['gt_root'] == osp.join(str(tiny_root), 'gts')
+    assert q['scores']['miou_17'] == pytest.approx(occ3d_scores(hist)['miou_17'])
+    # the validation renders show the child's labels in the middle panel
+    figs = sorted(work.glob('bev_vis/val_1/*.png'))
+    assert figs and figs[0].name == '000_tok00.png'            # frame index, then token
+    fig = cv2.imread(str(figs[0]))
+    lab = load_labels(str(alt / 'scene-0000' / 'tok00' / 'labels.npz'))['semantics']
+    panel = render_bev(lab, scale=2)
+    top = 2 * 24                                  # caption and panel titles
+    np.testing.assert_array_equal(fig[top:top + 400, 404:804], panel)

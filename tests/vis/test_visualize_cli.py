@@ -53,3 +53,21 @@ def test_runner_without_gt_and_3d(tmp_path):
                                  progress=False, scale=1)
     assert sorted(os.path.basename(p) for p in paths) == ['t_bev.png', 't_mask.png']
     assert cv2.imread(paths[0]).shape[1] == 200
+
+
+def test_names_carry_the_frame_index(tmp_path):
+    """With infos, files are named ``<frame>_<token>`` by time order (not token order), and the label
+    set's own ``shelfocc_infos.pkl`` is found beside its ``gts/``."""
+    from shelfocc.fileio import write_pickle
+    root = tmp_path / 'set'
+    times = {'zz': 1, 'aa': 2, 'mm': 0}                     # time order: mm, zz, aa
+    for i, tok in enumerate(times):
+        _write(str(root / 'gts'), 'scene-y', tok, i)
+    write_pickle(str(root / 'shelfocc_infos.pkl'), dict(metainfo={}, data_list=[
+        dict(token=t, scene_name='scene-y', timestamp=ts) for t, ts in times.items()]))
+    paths = visualize_label_dirs(str(root / 'gts'), str(tmp_path / 'o'), with_3d=False, progress=False,
+                                 scale=1, max_frames=2)
+    assert [os.path.basename(p) for p in paths] == ['000_mm_bev.png', '000_mm_mask.png',
+                                                    '001_zz_bev.png', '001_zz_mask.png']
+    mask = cv2.imread(paths[1])
+    assert mask.shape[0] > 200 + 24 + 18            # panel, title and (at least) one legend row

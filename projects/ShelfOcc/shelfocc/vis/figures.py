@@ -1,12 +1,15 @@
-"""The figures of ``tools/visualize_labels.py``, one dict of BGR images per frame."""
+"""The figures of ``tools/visualize_labels.py`` (one dict of BGR images per frame) and of the
+training hooks (titled panels with a class legend)."""
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 
 from shelfocc.core.grid import OCC3D_GRID, VoxelGrid
 from shelfocc.core.metrics import occ3d_confusion, occ3d_scores
 from shelfocc.vis.bev import render_bev, render_diff, render_mask_overlay
-from shelfocc.vis.compose import class_legend, diff_legend, hstack, titled, with_legend
+from shelfocc.vis.compose import class_legend, diff_legend, hstack, legend, titled, with_legend
 from shelfocc.vis.voxel3d import render_voxels_3d
 
 
@@ -40,10 +43,26 @@ def frame_figures(labels: dict, gt: dict | None = None, grid: VoxelGrid = OCC3D_
     sem = labels['semantics']
     bev = titled(render_bev(sem, scale=scale, draw_ego=True), 'labels: BEV (top voxel, shaded by height)')
     out = {'bev': with_legend(bev, class_legend(bev.shape[1]))}
-    out['mask'] = titled(render_mask_overlay(sem, labels['mask_camera'], scale),
-                         'labels with mask_camera (outside dimmed)')
+    mask = titled(render_mask_overlay(sem, labels['mask_camera'], scale),
+                  'labels with mask_camera (outside dimmed)')
+    mask = with_legend(mask, legend(['observed (mask_camera), outlined', 'unobserved, dimmed'],
+                                    np.array([[255, 255, 255], [77, 77, 77]]), mask.shape[1], columns=1))
+    out['mask'] = with_legend(mask, class_legend(mask.shape[1]))
     if with_3d:
-        out['3d'] = titled(render_voxels_3d(sem, grid, image_hw=image_hw), 'labels: 3D')
+        view = titled(render_voxels_3d(sem, grid, image_hw=image_hw), 'labels: 3D (occupied voxels)')
+        out['3d'] = with_legend(view, class_legend(view.shape[1]))
     if gt is not None:
         out['compare'] = comparison_figure(gt, labels, scale)
     return out
+
+
+def titled_panels(panels: Sequence[np.ndarray], titles: Sequence[str], caption: str | None = None,
+                  legend_classes: bool = True) -> np.ndarray:
+    """Panels side by side, each under its title, an optional caption bar on top and the Occ3D class
+    legend below (BGR ``uint8``)."""
+    if len(panels) != len(titles):
+        raise ValueError(f'{len(panels)} panels but {len(titles)} titles')
+    fig = hstack([titled(p, t) for p, t in zip(panels, titles)])
+    if caption:
+        fig = titled(fig, caption)
+    return with_legend(fig, class_legend(fig.shape[1])) if legend_classes else fig

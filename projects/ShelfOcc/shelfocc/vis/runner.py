@@ -7,33 +7,60 @@ from collections.abc import Iterable
 
 from tqdm import tqdm
 
+from shelfocc.core.sequences import group_by_scene
 from shelfocc.fileio import InputError, load_labels
-from shelfocc.fileio.paths import find_label_files
+from shelfocc.fileio.infos import load_infos
+from shelfocc.fileio.paths import LABELS_SUBDIR, find_label_files
 from shelfocc.vis.compose import save_png
 from shelfocc.vis.figures import frame_figures
 
 logger = logging.getLogger(__name__)
 
+#: The info file a label-set root written by the engine holds beside its ``gts/``.
+LABEL_SET_INFOS = 'shelfocc_infos.pkl'
+
+
+def frame_indices(info_file: str) -> dict:
+    """``{(scene_name, token): index of the frame in its scene, in time order}`` of an info file."""
+    _, infos = load_infos(info_file)
+    return {(f['scene_name'], f['token']): k for seq in group_by_scene(infos).values()
+            for k, f in enumerate(seq)}
+
+
+def _default_info_file(labels_root: str) -> str | None:
+    """``shelfocc_infos.pkl`` of the label set ``labels_root`` belongs to, when there is one."""
+    root = os.path.abspath(labels_root)
+    for folder in (root, os.path.dirname(root) if os.path.basename(root) == LABELS_SUBDIR else None):
+        if folder and os.path.isfile(os.path.join(folder, LABEL_SET_INFOS)):
+            return os.path.join(folder, LABEL_SET_INFOS)
+    return None
+
 
 def visualize_label_dirs(labels_root: str, out_dir: str, gt_root: str | None = None,
                          tokens: Iterable[str] | None = None,
                          max_frames: int | None = None, scale: int = 2, with_3d: bool = True,
-                         progress: bool = True) -> list:
+                         progress: bool = True, info_file: str | None = None) -> list:
     """Write the figures of every frame of an Occ3D-layout folder.
 
     Args:
         labels_root: ``<root>/<scene>/<token>/labels.npz`` (or a root with ``gts/``).
-        out_dir: PNGs go to ``<out_dir>/<scene>/<token>_<figure>.png`` with figures ``bev``,
-            ``mask``, ``3d`` and, when ``gt_root`` has the frame, ``compare``.
+        out_dir: PNGs go to ``<out_dir>/<scene>/<frame>_<token>_<figure>.png`` (``<frame>``: the
+            frame's index in its scene in time order, 3 digits) with figures ``bev``, ``mask``,
+            ``3d`` and, when ``gt_root`` has the frame, ``compare``. Without frame order (no info
+            file) the names are ``<token>_<figure>.png``.
         gt_root: optional GT folder of the same layout.
         tokens: only these sample tokens (an unknown token is an :class:`InputError`).
-        max_frames: at most this many frames (in scene/token order).
+        max_frames: at most this many frames (in scene and time order; token order without infos).
+        info_file: infos giving the frame order; default the ``shelfocc_infos.pkl`` of the label set
+            (beside its ``gts/``) when present.
 
     Returns:
         The written paths.
     """
     files = find_label_files(labels_root)
-    keys = sorted(files)
+    info_file = info_file or _default_info_file(labels_root)
+    index = frame_indices(info_file) if info_file else {}
+    keys = sorted(files, key=lambda k: (k[0], index.get(k, -1), k[1]))
     if tokens is not None:
         wanted = list(tokens)
         have = {t for _, t in keys}
@@ -54,7 +81,8 @@ def visualize_label_dirs(labels_root: str, out_dir: str, gt_root: str | None = N
             else:
                 logger.warning('%s/%s: no GT frame in %s, no comparison figure', scene, token, gt_root)
         for name, img in frame_figures(labels, gt, scale=scale, with_3d=with_3d).items():
-            path = os.path.join(out_dir, scene, f'{token}_{name}.png')
+            stem = f'{index[(scene, token)]:03d}_{token}' if (scene, token) in index else token
+            path = os.path.join(out_dir, scene, f'{stem}_{name}.png')
             save_png(path, img)
             written.append(path)
     return written

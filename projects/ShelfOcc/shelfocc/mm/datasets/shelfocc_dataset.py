@@ -73,9 +73,16 @@ class ShelfOccDataset(Det3DDataset):
         self.cameras = tuple(cameras) if cameras else None
         self.load_scene_poses = load_scene_poses
         self.sequence_file = sequence_file
+        # Det3DDataset logs a per-category table of box instances when it initialises itself; an
+        # occupancy dataset has no boxes (the table is all zeros), so initialise here instead.
+        lazy = kwargs.pop('lazy_init', False)
+        show_ins_var = kwargs.pop('show_ins_var', False)
         super().__init__(data_root=data_root, ann_file=ann_file, data_prefix=prefix,
                          modality=modality or dict(use_camera=True, use_lidar=False),
-                         filter_empty_gt=False, **kwargs)
+                         filter_empty_gt=False, lazy_init=True, **kwargs)
+        self.show_ins_var = show_ins_var
+        if not lazy:
+            self.full_init()
 
     # -- loading ---------------------------------------------------------------------------------
 

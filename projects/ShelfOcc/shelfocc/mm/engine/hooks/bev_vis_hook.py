@@ -10,7 +10,9 @@ from mmengine.hooks import Hook
 
 from shelfocc.fileio import InputError, load_labels
 from shelfocc.fileio.paths import label_path
-from shelfocc.vis import hstack, render_bev, save_png
+from shelfocc.mm.engine.hooks.roots import resolve_root, same_root, split_label_root
+from shelfocc.vis import render_bev, save_png
+from shelfocc.vis.figures import titled_panels
 
 if TYPE_CHECKING:
     from mmengine.runner import Runner
@@ -18,26 +20,34 @@ if TYPE_CHECKING:
 
 @HOOKS.register_module()
 class ShelfOccBEVVisHook(Hook):
-    """Render ``prediction | label | GT`` BEV panels of the first ``num_samples`` evaluated samples.
+    """Render ``prediction | training labels | GT`` BEV panels of the first ``num_samples`` evaluated samples.
 
     Panels are :func:`shelfocc.vis.render_bev` renders (x forward up, y left left, shaded by height;
-    the GT panel shows only the voxels of its evaluation mask), side by side. PNGs go to
-    ``<work_dir>/<out_dir>/<val|test>_<epoch or iter>/<token>.png`` and, through
+    the GT panel shows only the voxels of its evaluation mask), side by side, each titled, with a
+    class legend below. PNGs go to
+    ``<work_dir>/<out_dir>/<val|test>_<epoch or iter>/<frame_idx>_<token>.png`` and, through
     ``runner.visualizer.add_image`` (as RGB), to the configured visualizer backends (Local,
-    TensorBoard, WandB). The label panel is read from ``label_root`` (an Occ3D layout
-    ``<label_root>/<scene>/<token>/labels.npz``, relative to the dataset's ``data_root`` unless
-    absolute) when set, e.g. the pseudo-labels the model was trained on.
+    TensorBoard, WandB).
+
+    The label panel shows the labels the model is trained on: by default those the training
+    dataloader's dataset reads (its ``data_root`` + ``data_prefix['occ']`` in the config), so a config
+    that retargets training by overriding ``data_prefix.occ`` moves the panel with it. The panel is
+    left out when that root is the evaluated GT root itself, or when the config has no training
+    dataloader.
 
     Args:
         num_samples: samples per evaluation.
-        label_root: optional training-label root.
+        label_root: None (default): the training dataset's label root; a path: that Occ3D layout
+            ``<label_root>/<scene>/<token>/labels.npz`` (relative to the evaluated dataset's
+            ``data_root`` unless absolute); False: no label panel.
         out_dir: folder under the work dir.
         scale: pixels per voxel.
     """
 
     priority = 'LOW'
 
-    def __init__(self, num_samples: int = 4, label_root=None, out_dir: str = 'bev_vis', scale: int = 2):
+    def __init__(self, num_samples: int = 4, label_root: str | bool | None = None, out_dir: str = 'bev_vis',
+                 scale: int = 2):
         self.num_samples = num_samples
         self.label_root = label_root
         self.out_dir = out_dir
@@ -50,14 +60,14 @@ class ShelfOccBEVVisHook(Hook):
     def before_test_epoch(self, runner: Runner) -> None:
         self._count = 0
 
-    def _label_path(self, runner, meta: dict, mode: str):
-        if not self.label_root:
+    def label_root_for(self, runner: Runner, mode: str) -> str | None:
+        """The resolved label-panel root for ``mode`` (``'val'``/``'test'``), or None for none."""
+        if self.label_root is False or self.label_root == '':
             return None
-        root = self.label_root
-        if not osp.isabs(root):
-            loader = runner.val_dataloader if mode == 'val' else runner.test_dataloader
-            root = osp.join(loader.dataset.data_root or '', root)
-        return label_path(root, meta['scene_name'], meta['token'])
+        root = resolve_root(runner, self.label_root, mode, 'train')
+        if self.label_root is None and same_root(root, split_label_root(runner, mode)):
+            return None                           # trained on the GT it is evaluated on
+        return root
 
     def _render(self, runner, outputs, mode: str) -> None:
         for ds in outputs:
@@ -68,22 +78,30 @@ class ShelfOccBEVVisHook(Hook):
             pred = ds.pred_occ.semantics.cpu().numpy()
             ann = ds.eval_ann_info or {}
             panels = [render_bev(pred, scale=self.scale)]
-            path = self._label_path(runner, meta, mode)
-            if path is not None:
+            titles = ['prediction']
+            root = self.label_root_for(runner, mode)
+            if root is not None:
+                path = label_path(root, meta['scene_name'], meta['token'])
                 try:
                     panels.append(render_bev(load_labels(path, shape=pred.shape)['semantics'],
                                              scale=self.scale))
+                    titles.append('training labels')
                 except InputError as e:
                     runner.logger.warning(f'ShelfOccBEVVisHook: {e}')
             if 'voxel_semantics' in ann:
                 panels.append(render_bev(ann['voxel_semantics'], mask=ann.get('mask_eval'),
                                          scale=self.scale))
-            img = hstack(panels)                                           # BGR
+                titles.append('GT (eval mask)')
+            token = meta.get('token', self._count)
+            frame = meta.get('frame_idx')
+            stem = f'{int(frame):03d}_{token}' if frame is not None else str(token)
+            caption = f'{meta.get("scene_name", "")} frame {frame} {token}'.strip() if frame is not None \
+                else f'{meta.get("scene_name", "")} {token}'.strip()
+            img = titled_panels(panels, titles, caption=caption)      # BGR
             step = runner.epoch if mode == 'val' else runner.iter
-            name = f'{mode}_{meta.get("token", self._count)}'
             folder = osp.join(runner.work_dir, self.out_dir, f'{mode}_{step}')
-            save_png(osp.join(folder, f'{meta.get("token", self._count)}.png'), img)
-            runner.visualizer.add_image(name, img[..., ::-1].copy(), step=step)  # visualizers take RGB
+            save_png(osp.join(folder, f'{stem}.png'), img)
+            runner.visualizer.add_image(f'{mode}_{stem}', img[..., ::-1].copy(), step=step)  # RGB
 
     def after_val_iter(self, runner: Runner, batch_idx: int, data_batch: dict | tuple | list | None = None,
                        outputs: Sequence | None = None) -> None:

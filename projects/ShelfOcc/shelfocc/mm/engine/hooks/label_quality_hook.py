@@ -9,6 +9,7 @@ from mmengine.hooks import Hook
 
 from shelfocc.core.metrics import format_occ3d_table
 from shelfocc.fileio import write_json
+from shelfocc.mm.engine.hooks.roots import resolve_root, same_root
 from shelfocc.scoring import evaluate_label_dirs
 
 if TYPE_CHECKING:
@@ -17,24 +18,32 @@ if TYPE_CHECKING:
 
 @HOOKS.register_module()
 class ShelfOccLabelQualityHook(Hook):
-    """Before training (and before testing) evaluate ``label_root`` against ``gt_root`` once.
+    """Before training (and before testing) score the training labels against the GT once.
 
     Runs over the frames of the ``split`` dataloader's dataset (default the validation set, so the
     numbers compare with the model's validation scores on the same frames), logs the Occ3D table and
-    writes ``<work_dir>/label_quality_<split>.json``. Roots are Occ3D layouts, relative to the
-    dataset's ``data_root`` unless absolute; they are scored by :func:`shelfocc.scoring.evaluate_label_dirs`
-    (a frame without labels or GT is an :class:`~shelfocc.fileio.InputError`). With either root unset
-    the hook does nothing.
+    writes ``<work_dir>/label_quality_<split>.json`` (strict JSON: undefined scores are ``null``).
+
+    By default both roots come from the config, so retargeting a config by overriding
+    ``train_dataloader.dataset.data_prefix.occ`` alone moves the hook too: the labels are those the
+    training dataloader's dataset reads, the GT those the ``split`` dataloader's dataset reads
+    (``data_root`` + ``data_prefix['occ']`` of each). When the two are the same folder (a model
+    trained on the GT itself) there is nothing to score and the hook logs that. Explicit roots are
+    Occ3D layouts, relative to the ``split`` dataset's ``data_root`` unless absolute. Scoring is
+    :func:`shelfocc.scoring.evaluate_label_dirs` (a frame without labels or GT is an
+    :class:`~shelfocc.fileio.InputError`).
 
     Args:
-        label_root, gt_root: the two label sets.
+        label_root: the labels to score (default: the training dataset's label root).
+        gt_root: the reference (default: the ``split`` dataset's label root).
         split: ``'val'``, ``'test'`` or ``'train'``.
         max_frames: evaluate at most this many frames.
     """
 
     priority = 'LOW'
 
-    def __init__(self, label_root=None, gt_root=None, split: str = 'val', max_frames=None):
+    def __init__(self, label_root: str | None = None, gt_root: str | None = None, split: str = 'val',
+                 max_frames: int | None = None):
         if split not in ('train', 'val', 'test'):
             raise ValueError(f"split must be 'train', 'val' or 'test', got {split!r}")
         self.label_root = label_root
@@ -42,14 +51,27 @@ class ShelfOccLabelQualityHook(Hook):
         self.split = split
         self.max_frames = max_frames
         self.scores = None
+        self._done = False
+
+    def roots(self, runner: Runner) -> tuple[str | None, str | None]:
+        """``(labels, GT)``: the resolved roots (None where the config has no such dataloader)."""
+        return (resolve_root(runner, self.label_root, self.split, 'train'),
+                resolve_root(runner, self.gt_root, self.split, self.split))
 
     def _run(self, runner) -> None:
-        if self.scores is not None or not (self.label_root and self.gt_root):
+        if self._done:
+            return
+        self._done = True
+        lab, gt = self.roots(runner)
+        if lab is None or gt is None:
+            runner.logger.info('ShelfOccLabelQualityHook: no training or GT label root in the config; '
+                               'nothing to score')
+            return
+        if same_root(lab, gt):
+            runner.logger.info(f'ShelfOccLabelQualityHook: the training labels are the GT ({gt}); '
+                               'nothing to score')
             return
         dataset = getattr(runner, f'{self.split}_dataloader').dataset
-        root = dataset.data_root or ''
-        lab = self.label_root if osp.isabs(self.label_root) else osp.join(root, self.label_root)
-        gt = self.gt_root if osp.isabs(self.gt_root) else osp.join(root, self.gt_root)
         n = len(dataset) if not self.max_frames else min(len(dataset), self.max_frames)
         tokens = [dataset.get_data_info(i)['token'] for i in range(n)]
         res = evaluate_label_dirs(lab, gt, tokens=tokens, progress=False, json_ready=False)
