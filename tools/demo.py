@@ -1,9 +1,12 @@
 #!/usr/bin/env python
 """`make demo`: the label engine on the embedded synthetic sequence, full configuration vs ablations.
 
-1. generates (or reuses) the synthetic sequence with the simulated foundation model;
+1. generates (or reuses) the synthetic sequence with the simulated foundation model in
+   <out-dir>/synthetic (the data root of configs/_base_/datasets/shelfocc-synthetic.py);
 2. runs the engine in the full configuration, the three ablations (--no-temporal, --no-dynamic,
-   --no-conf-filter), the literal filter rule (no tolerance band) and a naive baseline;
+   --no-conf-filter), the literal filter rule (no tolerance band) and a naive baseline. The full
+   configuration goes to <out-dir>/synthetic/shelfocc, the label set the shipped training configs read
+   (data_prefix.occ='shelfocc/gts'; make train-demo reuses it); the others to <out-dir>/labels/<variant>;
 3. evaluates each against the synthetic Occ3D GT (official protocol over GT mask_camera) and
    counts dynamic-class voxels that land in GT-free space;
 4. prints one comparison table and writes table.md, results.json and PNG renders to --out-dir;
@@ -26,6 +29,9 @@ def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--out-dir', default='work_dirs/demo')
     p.add_argument('--frames', type=int, default=None, help='synthetic frames (default: the generator default)')
+    p.add_argument('--synthetic-config', default=None, metavar='FILE',
+                   help='generator config of the sequence (e.g. configs/synthetic/tiny.py for a smoke run; '
+                        'default: the generator defaults)')
     p.add_argument('--variants', nargs='+', default=None, help='subset of variants to run')
     p.add_argument('--overwrite', action='store_true', help='regenerate the sequence and every label set')
     p.add_argument('--vis-frames', type=int, default=3, help='frames to render per variant')
@@ -52,6 +58,8 @@ def main(argv=None):
     seq = os.path.join(out, 'synthetic')
     t0 = time.perf_counter()
     cmd = [sys.executable, os.path.join(REPO, 'tools', 'make_synthetic.py'), '--out-dir', seq]
+    if args.synthetic_config:
+        cmd += ['--config', args.synthetic_config]
     if args.frames:
         cmd += ['--frames', str(args.frames)]
     if args.overwrite:
@@ -63,17 +71,20 @@ def main(argv=None):
     t_gen = time.perf_counter() - t0
 
     names = args.variants or list(VARIANTS)
+    unknown = [n for n in names if n not in VARIANTS]
+    if unknown:
+        raise SystemExit(f'unknown variants {unknown}; choose from {", ".join(VARIANTS)}')
     _rows, results = [], {}
     print(f'[2/4] label engine: {", ".join(names)}', flush=True)
     for name in names:
         desc, overrides = VARIANTS[name]
-        dst = os.path.join(out, 'labels', name)
+        dst = variant_dir(out, name)
         t1 = time.perf_counter()
         summary = run_labels(seq, info_file, os.path.join(seq, 'depth', 'sim'), os.path.join(seq, 'semantics', 'sim'),
                              dst, build_config(None, overrides), overwrite=args.overwrite, progress=False)
         if summary['failed']:
             raise SystemExit(f'variant {name} failed: {summary["failed"]}')
-        secs = time.perf_counter() - t1
+        secs, reused = engine_seconds(dst, time.perf_counter() - t1, summary)
         res = evaluate_label_dirs(os.path.join(dst, 'gts'), gt_root, progress=False)
         n_free = n_dyn = 0
         for key, gt_path in find_label_files(gt_root).items():
@@ -85,10 +96,12 @@ def main(argv=None):
         res['seconds'] = secs
         res['description'] = desc
         results[name] = res
-        print(f'      {name:15s} {secs:6.1f} s  mIoU15 {100 * res["occ3d"]["miou_15"]:5.2f}', flush=True)
+        how = 'reused, the time of the run that made them' if reused else 'made now'
+        print(f'      {name:15s} {secs:6.1f} s ({how})  mIoU15 {100 * res["occ3d"]["miou_15"]:5.2f}  '
+              f'-> {dst}', flush=True)
 
     print('[3/4] comparison', flush=True)
-    table = format_table(results, EVAL15_CLASSES)
+    table = format_table(results, EVAL15_CLASSES) + '\n\n' + table_key(results)
     print(table)
     full = results.get('full')
     verdict = ''
@@ -104,13 +117,43 @@ def main(argv=None):
                                                    'generation_s': t_gen})
     print(f'[4/4] renders -> {out}/renders', flush=True)
     for name in names:
-        visualize_label_dirs(os.path.join(out, 'labels', name, 'gts'), os.path.join(out, 'renders', name),
+        visualize_label_dirs(os.path.join(variant_dir(out, name), 'gts'), os.path.join(out, 'renders', name),
                              gt_root=gt_root, max_frames=args.vis_frames, progress=False,
                              with_3d=(name == 'full'))
     total = time.perf_counter() - t0
     print(f'done in {total:.0f} s: {out}/table.md, results.json, renders/')
+    if 'full' in names:
+        print(f'labels the training configs read: {os.path.join(seq, FULL_LABELS, "gts")} (next: python '
+              'tools/train.py configs/shelfocc/lss-c2h_r18-tiny_1xb1-16e_shelfocc-synth_synth.py)')
     recorder.save(results_data(results, t_gen, verdict, total_s=total))
     return 0
+
+
+#: The full configuration's label set, under the synthetic data root: what the shipped training configs
+#: read (configs/_base_/datasets/shelfocc-synthetic.py, data_prefix.occ = 'shelfocc/gts').
+FULL_LABELS = 'shelfocc'
+#: Beside each label set: the engine time of the run that made it (a rerun that finds the labels
+#: complete reports that time, not its own few milliseconds of checking).
+TIME_FILE = 'demo_engine_seconds.json'
+
+
+def variant_dir(out: str, name: str) -> str:
+    """Label folder of a variant: ``<out>/synthetic/shelfocc`` for ``full``, else ``<out>/labels/<name>``."""
+    if name == 'full':
+        return os.path.join(out, 'synthetic', FULL_LABELS)
+    return os.path.join(out, 'labels', name)
+
+
+def engine_seconds(dst: str, secs: float, summary: dict) -> tuple:
+    """``(seconds, reused)``: this run's engine time when it made labels (recorded beside them), or
+    the recorded time of the run that made them when every scene was found complete."""
+    from shelfocc.fileio import load_json, write_json
+    path = os.path.join(dst, TIME_FILE)
+    if summary['skipped'] and not summary['finished']:
+        # made by another tool (e.g. make train-demo) when no time was recorded: unknown
+        return (float(load_json(path)['seconds']) if os.path.isfile(path) else float('nan')), True
+    write_json(path, {'seconds': secs})
+    return secs, False
 
 
 def results_data(results, generation_s, verdict, total_s=None):
@@ -128,14 +171,28 @@ def results_data(results, generation_s, verdict, total_s=None):
 
 
 def format_table(results, classes):
+    """The comparison table: one row per variant, full class names (see :func:`table_key`)."""
     pct = lambda v: ' n/a' if v is None or v != v else f'{100 * v:5.2f}'  # noqa: E731
-    head = ['variant', 'mIoU15', 'mIoU17', 'IoU', 'dyn-in-free', 's'] + [c[:6] for c in classes]
+    head = ['variant', 'mIoU15', 'mIoU17', 'IoU', 'dyn-in-free', 'engine s'] + list(classes)
     lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
     for name, r in results.items():
         o = r['occ3d']
         cells = [name, pct(o['miou_15']), pct(o['miou_17']), pct(o['geo_iou']), pct(r['dynamic_in_free']),
-                 f'{r["seconds"]:.1f}'] + [pct(o['iou_15'].get(c)) for c in classes]
+                 'n/a' if r['seconds'] != r['seconds'] else f'{r["seconds"]:.1f}']
+        cells += [pct(o['iou_15'].get(c)) for c in classes]
         lines.append('| ' + ' | '.join(cells) + ' |')
+    return '\n'.join(lines)
+
+
+def table_key(results):
+    """What the columns and variant names of :func:`format_table` mean."""
+    lines = ['Columns: scores in % against the synthetic GT over its mask_camera (Occ3D protocol); '
+             'mIoU15 / mIoU17: mean IoU over the 15 classes of the ShelfOcc tables / all 17; IoU: '
+             'geometric (occupied vs free); dyn-in-free: share of predicted dynamic-class voxels in '
+             'GT-free space (lower is better); engine s: label-engine wall time of the variant (for '
+             'labels reused from an earlier run, the time of that run); then the IoU of each class.',
+             'Variants:']
+    lines += [f'  {name:15s} {r["description"]}' for name, r in results.items()]
     return '\n'.join(lines)
 
 

@@ -44,17 +44,23 @@ def parse_args(argv=None):
 
 
 def run(cmd, log=None):
-    """Run a command from the repo root; stream to the console, or to ``log`` if given."""
+    """Run a command from the repo root; stream its output to the console and, if given, append it
+    to ``log`` too (mmengine's iteration lines: epoch, iteration, loss, ETA)."""
     shown = ['python' if c == sys.executable else os.path.relpath(c, REPO) if os.path.isabs(c) else c
              for c in cmd]
     print('  $ ' + ' '.join(shown), flush=True)
     if log is None:
         subprocess.run(cmd, check=True, cwd=REPO)
         return
-    with open(log, 'a') as fh:
-        res = subprocess.run(cmd, cwd=REPO, stdout=fh, stderr=subprocess.STDOUT)
-    if res.returncode:
-        raise SystemExit(f'command failed ({res.returncode}); see {log}')
+    with open(log, 'a') as fh, subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                               text=True, bufsize=1) as proc:
+        for line in proc.stdout:
+            sys.stdout.write(line)
+            sys.stdout.flush()
+            fh.write(line)
+        code = proc.wait()
+    if code:
+        raise SystemExit(f'command failed ({code}); see {log}')
 
 
 def read_losses(work_dir):
@@ -103,14 +109,19 @@ def main(argv=None):
         run(cmd + ['--overwrite'])
         regenerated = True
     info_all = os.path.join(seq, 'infos', 'shelfocc_synthetic_infos.pkl')
-    labels = os.path.join(seq, 'shelfocc')
+    cfg = Config.fromfile(args.config)
+    # the label set the config trains on (and the GT it validates on), as its datasets read them
+    train_occ = os.path.join(seq, cfg.train_dataloader.dataset.data_prefix['occ'])
+    if os.path.basename(os.path.normpath(train_occ)) != 'gts':
+        raise SystemExit(f'{args.config}: train-demo makes the labels as <folder>/gts; the training '
+                         f'label root {train_occ} is not such a folder')
+    labels = os.path.dirname(os.path.normpath(train_occ))
     cmd = [sys.executable, os.path.join(REPO, 'tools', 'create_shelfocc_labels.py'), '--data-root', seq,
            '--info-file', info_all, '--depth-root', os.path.join(seq, 'depth', 'sim'),
            '--semantic-root', os.path.join(seq, 'semantics', 'sim'), '--out-dir', labels, '--quiet']
     run(cmd + (['--overwrite'] if regenerated else []))
     times['data'] = time.perf_counter() - t
 
-    cfg = Config.fromfile(args.config)
     epochs = int(cfg.train_cfg.max_epochs)
     resume_at = args.resume_at or max(1, epochs // 2)
     root_opts = [f'{split}.dataset.data_root={seq}/' for split in
@@ -124,7 +135,7 @@ def main(argv=None):
     last = os.path.join(work, f'epoch_{epochs}.pth')
     t = time.perf_counter()
     print(f'[2/4] train {os.path.relpath(args.config, REPO)}: epochs 1-{resume_at}, then --resume '
-          f'to {epochs} (log: {os.path.relpath(log, REPO)})', flush=True)
+          f'to {epochs} (also logged to {os.path.relpath(log, REPO)})', flush=True)
     train = [sys.executable, os.path.join(REPO, 'tools', 'train.py'), args.config, '--work-dir', work]
     if not os.path.isfile(last):
         if not os.path.isfile(os.path.join(work, f'epoch_{resume_at}.pth')):
@@ -147,7 +158,7 @@ def main(argv=None):
     val_file = os.path.join(seq, cfg.val_dataloader.dataset.ann_file)
     with open(val_file, 'rb') as fh:
         tokens = [d['token'] for d in pickle.load(fh)['data_list']]
-    gt = os.path.join(seq, 'gts')
+    gt = os.path.join(seq, cfg.val_dataloader.dataset.data_prefix['occ'])
     res = {}
     for name, root in (('ShelfOcc labels', os.path.join(labels, 'gts')), ('tiny model', pred)):
         res[name] = evaluate_label_dirs(root, gt, info_file=info_all, rayiou=True, tokens=tokens,

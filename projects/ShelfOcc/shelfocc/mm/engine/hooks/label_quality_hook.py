@@ -71,6 +71,7 @@ class ShelfOccLabelQualityHook(Hook):
             runner.logger.info(f'ShelfOccLabelQualityHook: the training labels are the GT ({gt}); '
                                'nothing to score')
             return
+        lab, gt = osp.normpath(osp.abspath(lab)), osp.normpath(osp.abspath(gt))
         dataset = getattr(runner, f'{self.split}_dataloader').dataset
         n = len(dataset) if not self.max_frames else min(len(dataset), self.max_frames)
         tokens = [dataset.get_data_info(i)['token'] for i in range(n)]
