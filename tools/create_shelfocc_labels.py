@@ -9,11 +9,13 @@ Example::
 """
 import argparse
 import logging
+import os
 import sys
 
 from shelfocc.fileio import InputError
-from shelfocc.labelgen.config import build_config, parse_cfg_options
+from shelfocc.labelgen.config import parse_cfg_options
 from shelfocc.runs import run_labels
+from shelfocc.runs.options import engine_config_from
 
 
 def parse_args(argv=None):
@@ -42,10 +44,23 @@ def parse_args(argv=None):
     return p.parse_args(argv)
 
 
+def check_paths_and_workers(args) -> str | None:
+    """The message refusing ``args`` before any work (a missing data root, fewer than one worker)."""
+    if args.workers < 1:
+        return f'--workers must be at least 1, got {args.workers}'
+    if not os.path.isdir(args.data_root):
+        return f'--data-root {args.data_root}: no such folder'
+    return None
+
+
 def main(argv=None):
     args = parse_args(argv)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
                         format='%(asctime)s %(levelname)s %(name)s: %(message)s')
+    bad = check_paths_and_workers(args)
+    if bad:
+        print(f'error: {bad}', file=sys.stderr)
+        return 2
     try:
         overrides = parse_cfg_options(args.cfg_options)
         if args.no_temporal:
@@ -56,13 +71,14 @@ def main(argv=None):
             overrides.setdefault('conf_filter', {})['enabled'] = False
         if args.static_fusion:
             overrides.setdefault('conf_filter', {})['static_fusion'] = args.static_fusion
-        cfg = build_config(args.config, overrides)
+        cfg = engine_config_from(args.config, overrides)
         summary = run_labels(args.data_root, args.info_file, args.depth_root, args.semantic_root,
                              args.out_dir, cfg, scenes=args.scenes, workers=args.workers,
                              overwrite=args.overwrite, progress=not args.quiet,
                              estimate_quality=args.estimate_quality)
     except (InputError, KeyError, ValueError, TypeError, FileNotFoundError) as e:
-        print(f'error: {e}', file=sys.stderr)
+        # str(KeyError) quotes its message: print the message itself
+        print(f'error: {e.args[0] if isinstance(e, KeyError) and e.args else e}', file=sys.stderr)
         return 2
     print(f"scenes finished: {len(summary['finished'])}, skipped (complete): {len(summary['skipped'])}, "
           f"failed: {len(summary['failed'])}")

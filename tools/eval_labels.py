@@ -7,6 +7,7 @@ Both roots hold ``<root>/<scene>/<token>/labels.npz`` (a root with a ``gts/`` fo
 """
 import argparse
 import logging
+import os
 import sys
 
 from shelfocc.fileio import InputError
@@ -31,6 +32,10 @@ def parse_args(argv=None):
 def main(argv=None):
     args = parse_args(argv)
     logging.basicConfig(level=logging.INFO, format='%(levelname)s %(name)s: %(message)s')
+    if args.json and os.path.isdir(args.json):
+        print(f'error: --json {args.json} is a folder; give a file name, e.g. '
+              f'{os.path.join(args.json, "scores.json")}', file=sys.stderr)
+        return 2
     try:
         result = evaluate_label_dirs(args.pred_root, args.gt_root, info_file=args.info_file,
                                      rayiou=args.rayiou, allow_missing=args.allow_missing,
@@ -40,7 +45,11 @@ def main(argv=None):
         return 2
     print(format_results(result))
     if args.json:
-        save_results(args.json, result)
+        try:
+            save_results(args.json, result)
+        except OSError as e:
+            print(f'error: --json {args.json}: cannot write ({e.strerror or e})', file=sys.stderr)
+            return 2
         print(f'\nwrote {args.json}')
     return 0
 

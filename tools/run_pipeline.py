@@ -14,6 +14,7 @@ labels/shelfocc_infos.pkl and labels/meta.json written once at the end. Pass
 import argparse
 import json
 import logging
+import os
 import sys
 
 from shelfocc.fileio import InputError
@@ -77,6 +78,13 @@ def main(argv=None):
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
                         format='%(asctime)s %(levelname)s %(name)s: %(message)s')
     from shelfocc.runs import run_pipeline
+    if args.workers < 1 or args.num_workers < 1:
+        print(f'error: --workers and --num-workers must be at least 1, got {args.workers} and '
+              f'{args.num_workers}', file=sys.stderr)
+        return 2
+    if not os.path.isdir(args.data_root):
+        print(f'error: --data-root {args.data_root}: no such folder', file=sys.stderr)
+        return 2
     try:
         cfg = build_cfg(args)
         logging.getLogger('shelfocc').info('pipeline config:\n%s', json.dumps(cfg.to_dict(), indent=1, default=str))

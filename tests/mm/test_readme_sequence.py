@@ -10,7 +10,6 @@ Every command runs in a fresh working directory, so relative paths resolve as th
 in a fresh clone (regression: make demo wrote its labels where no shipped config read them).
 """
 import json
-import os
 import os.path as osp
 import pickle
 import subprocess

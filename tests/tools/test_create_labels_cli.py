@@ -170,3 +170,42 @@ def test_workers_give_the_same_labels(two_scenes, tmp_path):
             assert all(np.array_equal(a[k], b[k]) for k in a)
     assert pickle.load(open(serial / 'shelfocc_infos.pkl', 'rb'))['data_list'] == \
         pickle.load(open(parallel / 'shelfocc_infos.pkl', 'rb'))['data_list']
+
+
+@pytest.mark.parametrize('extra,needle', [
+    (['--cfg-options', 'conf_filter.min_points=abc'],
+     "error: --cfg-options: conf_filter.min_points must be an integer, got 'abc' (str)"),
+    (['--cfg-options', 'conf_filter.band_rel=wide'],
+     "error: --cfg-options: conf_filter.band_rel must be a number, got 'wide' (str)"),
+    (['--cfg-options', 'temporal=3'], 'error: --cfg-options: temporal must be true or false, got 3 (int)'),
+    (['--cfg-options', 'conf_filter.min_pointz=2'],
+     'error: --cfg-options: unknown config key conf_filter.min_pointz; known keys of conf_filter: enabled,'),
+    (['--cfg-options', 'nope=1'], 'error: --cfg-options: unknown config key nope; known keys at the top level:'),
+    (['--workers', '0'], 'error: --workers must be at least 1, got 0'),
+])
+def test_bad_options_are_refused_with_the_key_named(two_scenes, tmp_path, extra, needle):
+    r = _cli(two_scenes, tmp_path / 'out', *extra)
+    assert r.returncode == 2 and r.stderr.startswith(needle), r.stderr
+    assert "'min_pointz'" not in r.stderr and '"' not in r.stderr.splitlines()[0]    # no stray quotes
+    assert 'Traceback' not in r.stderr and not os.path.exists(tmp_path / 'out' / 'gts')
+
+
+def test_missing_data_root_is_refused(two_scenes, tmp_path):
+    cmd = [sys.executable, TOOL, '--data-root', str(tmp_path / 'no_such_root'), '--info-file',
+           str(two_scenes / 'infos.pkl'), '--depth-root', str(two_scenes / 'depth'), '--semantic-root',
+           str(two_scenes / 'sem'), '--out-dir', str(tmp_path / 'out'), '--quiet']
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 2 and r.stderr.strip() == f'error: --data-root {tmp_path / "no_such_root"}: no such folder'
+
+
+def test_all_nan_camera_is_warned_about(two_scenes, tmp_path):
+    def edit(root):
+        d = _cache(root, 'depth', 'sa', 'CAM_FRONT', 0)
+        save_depth(str(d), np.full_like(np.load(d)['depth'], np.nan))
+    root = _broken_copy(two_scenes, tmp_path / 'in', edit)
+    r = _cli(root, tmp_path / 'out', '--scenes', 'sa')
+    assert r.returncode == 0, r.stderr
+    d = _cache(root, 'depth', 'sa', 'CAM_FRONT', 0)
+    warned = [ln for ln in r.stderr.splitlines() if 'no valid depth pixel' in ln]
+    assert warned and str(d) in warned[0] and 'CAM_FRONT' in warned[0], r.stderr
+    assert all(str(_cache(root, 'depth', 'sa', 'CAM_FRONT', 1)) not in ln for ln in warned)   # only that one

@@ -119,6 +119,14 @@ def test_cli_writes_json(roots, tmp_path):
     with open(out) as f:
         res = json.load(f)
     assert res['occ3d']['iou']['car'] == pytest.approx(0.75)
+    # --json naming a folder: refused before scoring, with the fix in the message, no traceback
+    folder = tmp_path / 'scores_dir'
+    folder.mkdir()
+    d = subprocess.run(cmd[:-3] + ['--json', str(folder), '--allow-missing', '--no-progress'],
+                       capture_output=True, text=True)
+    assert d.returncode == 2 and 'Traceback' not in d.stderr
+    assert d.stderr.strip() == (f'error: --json {folder} is a folder; give a file name, e.g. '
+                                f'{folder / "scores.json"}')
 
 
 def test_semantics_only_predictions(roots, tmp_path):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import io as _io
 import json
+import logging
 import math
 import os
 import pickle
@@ -21,6 +22,8 @@ import numpy as np
 
 from shelfocc.core.classes import IGNORE, NUM_SEMANTIC
 from shelfocc.core.occ3d_io import OCC3D_SHAPE, check_labels
+
+logger = logging.getLogger(__name__)
 
 
 class InputError(ValueError):
@@ -165,7 +168,9 @@ def load_labels(path: str, shape: tuple[int, ...] = OCC3D_SHAPE) -> dict:
 def load_depth(path: str, where: str = '') -> tuple[np.ndarray, np.ndarray | None]:
     """Read a depth cache file: ``(depth (H, W) float32, conf (H, W) float32 or None)``.
 
-    Non-finite and non-positive depths are invalid (they stay in the array; callers mask them).
+    Non-finite and non-positive depths are invalid (they stay in the array; callers mask them). A map
+    without a single valid depth (e.g. all NaN) is logged as a warning naming the file: it is read,
+    but the camera adds nothing.
     """
     tag = f'{where}: ' if where else ''
     try:
@@ -185,6 +190,10 @@ def load_depth(path: str, where: str = '') -> tuple[np.ndarray, np.ndarray | Non
         raise InputError(f'{tag}{path}: depth must be float32 metres, got dtype {depth.dtype}')
     if conf is not None and conf.shape != depth.shape:
         raise InputError(f'{tag}{path}: conf shape {conf.shape} != depth shape {depth.shape}')
+    with np.errstate(invalid='ignore'):
+        if not np.any(np.isfinite(depth) & (depth > 0)):
+            logger.warning('%s%s: no valid depth pixel (all NaN, infinite or <= 0); this camera adds nothing',
+                           tag, path)
     return depth.astype(np.float32, copy=False), (None if conf is None else conf.astype(np.float32))
 
 

@@ -5,7 +5,7 @@ import os
 from dataclasses import asdict, dataclass, field
 
 from shelfocc.foundation.grounded_sam import GroundedSAMConfig
-from shelfocc.labelgen.config import EngineConfig, build_config
+from shelfocc.labelgen.config import EngineConfig
 
 STAGES = ('semantics', 'depth', 'labels')
 
@@ -82,4 +82,5 @@ def engine_config(cfg: PipelineConfig) -> EngineConfig:
     """The validated label engine configuration of ``cfg``."""
     if cfg.engine is not None:
         return cfg.engine.validate()
-    return build_config(cfg.engine_config, dict(cfg.engine_overrides) or None)
+    from shelfocc.runs.options import engine_config_from
+    return engine_config_from(cfg.engine_config, dict(cfg.engine_overrides) or None)
