@@ -30,7 +30,7 @@ setup(
     description='Camera-only 3D semantic occupancy pseudo-labels and an mmdetection3d plugin',
     author='ShelfOcc developers',
     license='Apache-2.0',
-    python_requires='>=3.9',
+    python_requires='>=3.10',   # torch 2.13.0 and the mm stack have no wheels for 3.9
     package_dir={'': SRC},
     packages=find_packages(where=SRC),
     include_package_data=True,

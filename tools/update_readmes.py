@@ -9,7 +9,8 @@ in a block
     <!-- /results -->
 
 that this tool re-renders from the committed results files (results/*.json, written by the
-command each file records: tools/demo.py, tools/train_demo.py, benchmarks/bench_*.py; those
+command each file records: tools/demo.py, tools/train_demo.py, tools/measure_setup.py,
+benchmarks/bench_*.py; those
 commands call this tool after writing). A block whose results file is missing says which command
 writes it. A results file without its own block function below is rendered from its
 ``data['table']`` (``head``, ``rows``) when it has one. ``--check`` changes nothing and exits 1
@@ -101,7 +102,7 @@ def block_demo(res, up=''):
     if rec is None:
         return missing('demo', 'python tools/demo.py')
     d = rec['data']
-    head = ['variant', 'mIoU15', 'mIoU17', 'IoU', 'dyn-in-free'] + [c.split('_')[0] for c in DEMO_CLASSES] + ['s']
+    head = ['variant', 'mIoU15', 'mIoU17', 'IoU', 'dyn-in-free'] + list(DEMO_CLASSES) + ['engine s']
     rows = []
     for name in d.get('order') or sorted(d['variants']):
         r = d['variants'][name]
@@ -115,8 +116,36 @@ def block_demo(res, up=''):
     return '\n\n'.join([
         provenance(rec, 'demo', up),
         table(head, rows),
-        f'{"/".join(str(f) for f in sorted(frames))} keyframes scored per variant; `s` is the engine\'s '
-        f'wall time per variant ({times}). Verdict printed by the demo: *{d["verdict"]}*.'])
+        f'{"/".join(str(f) for f in sorted(frames))} keyframes scored per variant; `engine s` is the label '
+        f'engine\'s wall time per variant ({times}). Verdict printed by the demo: *{d["verdict"]}*.'])
+
+
+def _minutes(s):
+    return f'{s / 60:.1f} min'
+
+
+def _gb(b):
+    return f'{b / 1e9:.1f} GB' if b >= 1e8 else f'{b / 1e6:.0f} MB'
+
+
+def block_setup(res, up=''):
+    rec = res.get('setup')
+    if rec is None:
+        return missing('setup', 'python tools/measure_setup.py --work-dir DIR')
+    d = rec['data']
+    st = d['steps']
+    demo, test, again = st['demo'], st['test'], st.get('test_again')
+    errors = sum(s['pip_error_lines'] for s in st.values())
+    text = (f'In a fresh copy of the tree with a fresh venv (Python {d["python"]}): `make demo` took '
+            f'{_minutes(demo["seconds"])} (light install, numba kernels compiled on first use, the demo) and '
+            f'left {_gb(demo["outputs_bytes"])} in `work_dirs/demo`; `make test` took {_minutes(test["seconds"])} '
+            f'(full install, lint, the test suite: {test["pytest_summary"] or "no summary"}); the venv holds '
+            f'{_gb(d["venv_bytes"])}.')
+    if again:
+        text += (f' `make test` again with nothing changed: {_minutes(again["seconds"])}, '
+                 f'{again["pip_installs"]} pip installs (the set-up steps skipped), the tests run again.')
+    text += f' pip printed {errors} `ERROR` lines in all.'
+    return '\n\n'.join([provenance(rec, 'setup', up), text])
 
 
 TRAIN_ROWS = (
@@ -335,6 +364,7 @@ BLOCKS = {
     'bench_octomap': block_bench_octomap,
     'bench_disk': block_bench_disk,
     'bench_label_quality': block_bench_label_quality,
+    'setup': block_setup,
 }
 
 
