@@ -7,8 +7,9 @@
    machines lay them out;
 2. makes a venv ``<work-dir>/clone/.venv`` with ``--python`` (default: this interpreter);
 3. runs ``make demo`` there (light install, cold numba cache, the demo), then ``make test``
-   (full install, lint, the whole test suite), then ``make test`` again with nothing changed (the
-   set-up steps are skipped by their stamps; the tests run again), each timed by wall clock;
+   (full install, lint, the whole test suite), then what a second ``make test`` does before its
+   tests, ``make setup-full lint``, with nothing changed (the set-up steps are skipped by their
+   stamps), each timed by wall clock;
 4. measures the disk of the demo outputs (``work_dirs/demo``) and of the venv, counts pip ``ERROR``
    lines in every output, and records the pytest summary line;
 5. writes ``results/setup.json`` (only for a run with the default arguments, ``--work-dir`` aside;
@@ -93,7 +94,7 @@ def main(argv=None):
     version = subprocess.run([py, '-c', 'import platform; print(platform.python_version())'],
                              capture_output=True, text=True, check=True).stdout.strip()
     steps = {}
-    for name, target in (('demo', 'demo'), ('test', 'test'), ('test_again', 'test')):
+    for name, target in (('demo', 'demo'), ('test', 'test'), ('setup_again', 'setup-full lint')):
         secs, rc, text = timed(f'make {target} PYTHON=.venv/bin/python', clone, os.path.join(work, f'{name}.log'))
         summary = [ln for ln in text.splitlines() if re.search(r'\d+ (passed|failed)', ln)]
         installs = len(re.findall(r'-m pip install', text))

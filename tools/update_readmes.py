@@ -134,7 +134,7 @@ def block_setup(res, up=''):
         return missing('setup', 'python tools/measure_setup.py --work-dir DIR')
     d = rec['data']
     st = d['steps']
-    demo, test, again = st['demo'], st['test'], st.get('test_again')
+    demo, test, again = st['demo'], st['test'], st.get('setup_again')
     errors = sum(s['pip_error_lines'] for s in st.values())
     text = (f'In a fresh copy of the tree with a fresh venv (Python {d["python"]}): `make demo` took '
             f'{_minutes(demo["seconds"])} (light install, numba kernels compiled on first use, the demo) and '
@@ -142,8 +142,9 @@ def block_setup(res, up=''):
             f'(full install, lint, the test suite: {test["pytest_summary"] or "no summary"}); the venv holds '
             f'{_gb(d["venv_bytes"])}.')
     if again:
-        text += (f' `make test` again with nothing changed: {_minutes(again["seconds"])}, '
-                 f'{again["pip_installs"]} pip installs (the set-up steps skipped), the tests run again.')
+        text += (f' A second `make test` with nothing changed spends {again["seconds"]:.1f} s before its tests '
+                 f'(`make setup-full lint`: {again["pip_installs"]} pip installs, the set-up steps skipped by '
+                 f'their stamps).')
     text += f' pip printed {errors} `ERROR` lines in all.'
     return '\n\n'.join([provenance(rec, 'setup', up), text])
 
@@ -322,7 +323,8 @@ def block_bench_disk(res, up=''):
         table(['item', 'per file', 'per scene', f'{d["scenes"]} scenes'], rows)])
 
 
-QUALITY_VARIANTS = ('full', 'no_temporal', 'no_dynamic', 'no_conf_filter', 'literal_rule', 'naive')
+QUALITY_VARIANTS = ('full', 'no_temporal', 'no_dynamic', 'no_conf_filter', 'no_calibration', 'literal_rule',
+                    'naive')
 
 
 def block_bench_label_quality(res, up=''):
