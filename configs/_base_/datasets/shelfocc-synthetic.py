@@ -1,11 +1,12 @@
-# The embedded synthetic sequence (tools/make_synthetic.py) with its ShelfOcc labels
-# (tools/create_shelfocc_labels.py --out-dir <data_root>/shelfocc):
+# The embedded synthetic sequence (tools/make_synthetic.py) with its ShelfOcc labels, as `make demo`
+# writes them (its full configuration; `make train-demo` makes them with tools/create_shelfocc_labels.py
+# --out-dir <data_root>/shelfocc when they are missing):
 #   <data_root>/samples/CAM_*/*.jpg, <data_root>/infos/shelfocc_synthetic_infos_{train,val}.pkl
 #   <data_root>/gts/<scene>/<token>/labels.npz            the synthetic GT
 #   <data_root>/shelfocc/gts/<scene>/<token>/labels.npz   ShelfOcc labels from the simulated FMs
 # Train on the ShelfOcc labels of the train frames; validate on the GT of the held-out frames.
 dataset_type = 'ShelfOccDataset'
-data_root = 'work_dirs/demo/synthetic/'  # where make demo and make train-demo put it
+data_root = 'work_dirs/demo/synthetic/'  # where make demo (and make train-demo) put it, from the repo root
 cameras = ['CAM_FRONT_LEFT', 'CAM_FRONT', 'CAM_FRONT_RIGHT', 'CAM_BACK_LEFT', 'CAM_BACK',
            'CAM_BACK_RIGHT']
 final_dim = (128, 224)

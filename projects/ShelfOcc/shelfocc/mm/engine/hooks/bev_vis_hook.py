@@ -85,7 +85,7 @@ class ShelfOccBEVVisHook(Hook):
                 try:
                     panels.append(render_bev(load_labels(path, shape=pred.shape)['semantics'],
                                              scale=self.scale))
-                    titles.append('training labels')
+                    titles.append('training labels' if self.label_root is None else 'labels')
                 except InputError as e:
                     runner.logger.warning(f'ShelfOccBEVVisHook: {e}')
             if 'voxel_semantics' in ann:
