@@ -45,7 +45,6 @@ def test_band_grows_with_the_measured_noise(tmp_path):
 
 def test_band_from_noise_is_hashed_only_off_its_defaults():
     default = config_hash(build_config(None))
-    assert default == '901fb170ef86'  # 0.1.0's hash (test_static_fusion's regression test)
     # band_sigmas / grazing_sigmas do nothing without band_from_noise: the default hash stays
     assert config_hash(build_config(None, {'conf_filter': {'band_sigmas': 3.0}})) == default
     assert config_hash(build_config(None, {'conf_filter': {'grazing_sigmas': 2.0}})) == default

@@ -14,11 +14,13 @@ VARIANTS = {
     'no_temporal': ('--no-temporal: each frame on its own', {'temporal': False}),
     'no_dynamic': ('--no-dynamic: all points static', {'dynamic': {'enabled': False}}),
     'no_conf_filter': ('--no-conf-filter: no ray counting, no pruning', {'conf_filter': {'enabled': False}}),
-    'literal_rule': ('filter without tolerance band (literal rule)',
-                     {'conf_filter': {'band_abs': 0.0, 'band_rel': 0.0, 'grazing_max_rel': 0.0}}),
+    'no_calibration': ('--no-calibration: no depth self-calibration', {'calibration': {'depth_scale': False}}),
+    'literal_rule': ("the paper's literal rule: filter without tolerance band, no self-calibration",
+                     {'conf_filter': {'band_abs': 0.0, 'band_rel': 0.0, 'grazing_max_rel': 0.0},
+                      'calibration': {'depth_scale': False}}),
     'naive': ('naive: per frame, no filter, plain majority', {
         'temporal': False, 'depth_edges': {'apply_to': 'none'}, 'conf_filter': {'enabled': False},
-        'dynamic': {'enabled': False},
+        'dynamic': {'enabled': False}, 'calibration': {'depth_scale': False},
         'voting': {'priority': ()}}),
 }
 

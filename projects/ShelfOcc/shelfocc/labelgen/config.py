@@ -128,6 +128,27 @@ class VotingConfig:
 
 
 @dataclass
+class CalibrationConfig:
+    """Depth self-calibration (core/selfcal.py): a depth scale factor per image from the multi-view
+    consensus of the scene (group) being labelled, applied before the static fusion and the dynamic points.
+
+    A pilot truncated signed distance is fused from every ``pilot_stride``-th ray; each image's factor is
+    ``1 + median`` of the relative along-ray offsets of its static end points to the fused surface;
+    ``iterations`` rounds (each re-fuses with the corrected depths). Factors are recorded in the stats.
+    """
+    depth_scale: bool = True
+    iterations: int = 4
+    pilot_stride: int = 8
+    #: images with fewer end points near the fused surface keep factor 1
+    min_rays: int = 200
+    #: factors are clipped to [1 - max_dev, 1 + max_dev]
+    max_dev: float = 0.25
+    #: end points whose ray meets the surface (normal from the depth map) at a cosine below this give no
+    #: offset: the along-ray distance of a grazing ray is ill-conditioned
+    min_cos: float = 0.25
+
+
+@dataclass
 class VisibilityConfig:
     """Step 7: camera visibility by casting from the frame's cameras to every voxel centre."""
     enabled: bool = True
@@ -146,6 +167,7 @@ class EngineConfig:
     conf_filter: ConfFilterConfig = field(default_factory=ConfFilterConfig)
     dynamic: DynamicConfig = field(default_factory=DynamicConfig)
     voting: VotingConfig = field(default_factory=VotingConfig)
+    calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
     visibility: VisibilityConfig = field(default_factory=VisibilityConfig)
     #: What ``mask_lidar`` holds: ``'camera'`` (a copy of the camera mask) or ``'observed'`` (every
     #: voxel some ray of the frame passed or ended in).
@@ -175,6 +197,11 @@ class EngineConfig:
             raise ValueError('conf_filter: need band_sigmas > 0')
         if self.conf_filter.grazing_sigmas is not None and not self.conf_filter.grazing_sigmas >= 0:
             raise ValueError('conf_filter: need grazing_sigmas >= 0 (or None)')
+        cal = self.calibration
+        if not (int(cal.iterations) >= 1 and int(cal.pilot_stride) >= 1 and int(cal.min_rays) >= 1
+                and 0 < cal.max_dev < 1 and 0 <= cal.min_cos <= 1):
+            raise ValueError('calibration: need iterations >= 1, pilot_stride >= 1, min_rays >= 1, 0 < max_dev < 1, '
+                             '0 <= min_cos <= 1')
         if self.mask_lidar not in ('camera', 'observed'):
             raise ValueError(f'mask_lidar must be camera|observed, got {self.mask_lidar!r}')
         if not 0 < self.inputs.min_depth < self.inputs.max_depth:
@@ -210,6 +237,8 @@ def hashed_dict(cfg: EngineConfig) -> dict:
         drop += [k for k in _BAND_FROM_NOISE_ONLY if k not in drop]
     for section, key in drop:
         d[section].pop(key)
+    if not d['calibration']['depth_scale']:  # added after 0.1.0; off leaves the 0.1.0 computation
+        d.pop('calibration')
     return d
 
 

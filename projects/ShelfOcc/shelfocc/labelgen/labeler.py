@@ -34,6 +34,7 @@ from shelfocc.core.geometry import cam2grid, invert_rigid, scale_intrinsics, tra
 from shelfocc.core.grid import VoxelGrid, covering_grid
 from shelfocc.core.raycast import camera_visibility, count_ray_traversals
 from shelfocc.core.raycast.tsdf import estimate_relative_noise, fuse_tsdf, tsdf_surface
+from shelfocc.core.selfcal import per_view_median, surface_offsets, view_scales
 from shelfocc.core.voting import vote, weight_vector
 from shelfocc.fileio import InputError, load_depth, load_semantics
 from shelfocc.fileio.infos import CameraView, Frame
@@ -139,7 +140,7 @@ class SceneLabeler:
         else:
             band = np.zeros(len(pix), np.float32)
         cos = None
-        if tsdf or (cf.enabled and cf.band_from_noise):
+        if tsdf or (cf.enabled and cf.band_from_noise) or self.cfg.calibration.depth_scale:
             # 1 / (band of a unit slab, uncapped) = |cos|; 1 where the depth map gives no normal
             inv = fusion.grazing_band(depth, cam2img, 1.0, 1e9).reshape(-1)[pix]
             cos = np.where(inv > 0, 1.0 / np.maximum(inv, 1.0), 1.0).astype(np.float32)
@@ -259,6 +260,64 @@ class SceneLabeler:
         del pilot
         return sigma_rel, n_est, time.perf_counter() - t0
 
+    # ------------------------------------------------------------------ self-calibration
+    def calibrate_depth(self, frames: Sequence[Frame], views: list[list[ViewPoints]]) -> tuple[dict, np.ndarray]:
+        """Estimate a depth factor per image of ``frames`` (``CalibrationConfig``) and apply it to
+        ``views`` in place (end points moved along their rays, bands scaled).
+
+        Returns ``(stats, factors (V,) float64)``, the factors in the order of the views (frame by frame)."""
+        cal = self.cfg.calibration
+        flat_views = [v for fv in views for v in fv]
+        if not cal.depth_scale or not flat_views:
+            return {}, np.ones(len(flat_views))
+        t0 = time.perf_counter()
+        ggrid = self.scene_grid(frames)
+        origins = np.stack([v.origin for v in flat_views])
+        vs = ggrid.voxel_size
+        n_views = len(flat_views)
+        ends, ids, hit, _bands, cos = self._static_rays(flat_views)
+        del _bands
+        # the pilot fuses every pilot_stride-th ray; offsets are read at every other static end point that
+        # is not grazing (an error e of the along-ray field is e / cos of depth there)
+        pil = np.arange(0, len(ends), max(int(cal.pilot_stride), 1))
+        off = np.flatnonzero(hit)[1::2]
+        rng_off = np.linalg.norm(ends[off] - origins[ids[off]].astype(np.float32), axis=1)
+        med_range, _ = per_view_median(rng_off, ids[off], n_views)
+        off = off[cos[off] >= cal.min_cos]
+        o_p, o_q = (origins[ids[i]].astype(np.float32) for i in (pil, off))
+        r_p, r_q = ends[pil] - o_p, ends[off] - o_q
+        id_p, id_q, hit_p = ids[pil], ids[off], hit[pil]
+        del ends, ids, hit
+        ones_q = np.ones(len(off), np.float32)  # the along-ray field: unit cosines (see core/selfcal.py)
+        del cos
+        total = np.ones(n_views)
+        used = np.zeros(n_views, np.int64)
+        for _ in range(int(cal.iterations)):
+            f32 = total.astype(np.float32)
+            pilot = fuse_tsdf(origins, id_p, o_p + f32[id_p, None] * r_p, ggrid, is_hit=hit_p, mu_abs=vs,
+                              mu_rel=_PILOT_MU_REL, free=False)
+            q = surface_offsets(pilot, ggrid, origins, id_q, o_q + f32[id_q, None] * r_q, ones_q, mu_abs=vs,
+                                mu_rel=_PILOT_MU_REL, min_cos=0.0)
+            del pilot
+            factors, used = view_scales(q, id_q, n_views, min_rays=cal.min_rays, max_dev=cal.max_dev)
+            total = total * factors
+            # the images are calibrated against each other; their common scale stays the depth model's (from
+            # forward motion it is barely observable, and left free it drifts)
+            est = used >= cal.min_rays
+            if est.any():
+                total[est] /= np.exp(np.median(np.log(total[est])))
+            total = np.clip(total, 1.0 - cal.max_dev, 1.0 + cal.max_dev)
+        # a factor that moves the image's median end point by less than half a voxel is below what the grid
+        # resolves (and what the estimate's own biases reach): the image keeps its depths
+        applied = np.abs(total - 1.0) * np.nan_to_num(med_range) >= 0.5 * vs
+        total = np.where(applied, total, 1.0)
+        for v, f in zip(flat_views, total):
+            _scale_view(v, f)
+        stats = dict(calib_s=round(time.perf_counter() - t0, 3), calib_images=int((used >= cal.min_rays).sum()),
+                     calib_applied=int(applied.sum()), calib_scale_sd=round(float(np.std(total)), 5),
+                     calib_scale_range=[round(float(total.min()), 4), round(float(total.max()), 4)])
+        return stats, total
+
     # ------------------------------------------------------------------ dynamic points
     def dynamic_points(self, frame: Frame, fviews: list[ViewPoints], global2ego: np.ndarray
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
@@ -319,7 +378,9 @@ class SceneLabeler:
         groups = [list(range(len(frames)))] if self.cfg.temporal else [[i] for i in range(len(frames))]
         batch = max(1, numba.get_num_threads())
         for group in groups:
+            cal_stats, _ = self.calibrate_depth([frames[i] for i in group], [views[i] for i in group])
             sp, sl, stats = self.static_points([frames[i] for i in group], [views[i] for i in group])
+            stats.update(cal_stats)
             stats['load_s'] = round(t_load, 3)
             tiled = fusion.TiledPoints(sp, sl)
             del sp, sl
@@ -359,6 +420,15 @@ class SceneLabeler:
         labels = {'semantics': sem.astype(np.uint8), 'mask_camera': vis.astype(np.uint8),
                   'mask_lidar': mask_lidar.astype(np.uint8)}
         return frame, labels, stats
+
+
+def _scale_view(v: ViewPoints, factor: float) -> None:
+    """Scale a view's depths by ``factor``: its end points move along their rays from the camera centre."""
+    if factor == 1.0:
+        return
+    o = v.origin.astype(np.float32)
+    v.points = (o + np.float32(factor) * (v.points - o)).astype(np.float32)
+    v.band = (v.band * np.float32(factor)).astype(np.float32)
 
 
 def fusion_transform(a2b: np.ndarray, pts: np.ndarray) -> np.ndarray:

@@ -1,0 +1,82 @@
+"""Depth self-calibration (core/selfcal.py) against a hand-made wall seen by rays of known scale errors."""
+import numpy as np
+import pytest
+
+from shelfocc.core.grid import VoxelGrid
+from shelfocc.core.raycast.tsdf import fuse_tsdf
+from shelfocc.core.selfcal import surface_offsets, view_scales
+
+VS = 0.4
+WALL_X = 10.13
+
+
+def _wall_rays(factors, n_rays=30000, seed=0):
+    """Rays from cameras on the x = 0 plane to the wall x = WALL_X; camera i's depths are scaled by
+    ``factors[i]`` (closed form, independent of the engine)."""
+    rng = np.random.default_rng(seed)
+    n = len(factors)
+    origins = np.stack([np.zeros(n), np.linspace(-3, 3, n), rng.uniform(-1, 1, n)], 1)
+    ids = rng.integers(0, n, n_rays)
+    target = np.stack([np.full(n_rays, WALL_X), rng.uniform(-6, 6, n_rays), rng.uniform(-3, 3, n_rays)], 1)
+    o = origins[ids]
+    ends = o + (target - o) * np.asarray(factors)[ids, None]
+    u = (target - o) / np.linalg.norm(target - o, axis=1)[:, None]
+    return origins, ids, ends.astype(np.float32), np.abs(u[:, 0]).astype(np.float32)
+
+
+def test_view_scales_median_support_and_clip():
+    q = np.array([0.01, 0.02, 0.03, np.nan, 0.5, 0.5, -0.4, -0.4, -0.4, 0.1])
+    v = np.array([0, 0, 0, 0, 1, 1, 2, 2, 2, 3])
+    f, used = view_scales(q, v, 5, min_rays=2, max_dev=0.25)
+    assert used.tolist() == [3, 2, 3, 1, 0]
+    assert f[0] == pytest.approx(1.02)     # the median of the known offsets (the NaN is not one)
+    assert f[1] == pytest.approx(1.25)     # 1.5 clipped
+    assert f[2] == pytest.approx(0.75)     # 0.6 clipped
+    assert f[3] == 1.0 and f[4] == 1.0     # too few rays: no estimate
+    with pytest.raises(ValueError):
+        view_scales(q, v[:-1], 5)
+
+
+def test_offsets_vanish_on_a_consistent_wall_and_measure_a_scaled_camera():
+    grid = VoxelGrid((-4.0, -8.0, -4.0, 16.0, 8.0, 4.0), VS)
+    mu_rel = 0.15
+    origins, ids, ends, cos = _wall_rays(np.ones(8))
+    fused = fuse_tsdf(origins, ids, ends, grid, cosines=cos, mu_abs=VS, mu_rel=mu_rel, free=False)
+    q = surface_offsets(fused, grid, origins, ids, ends, cos, mu_abs=VS, mu_rel=mu_rel)
+    known = np.isfinite(q)
+    assert known.mean() > 0.9
+    # the wall sits anywhere inside its voxels: the trilinear field puts every end point on it
+    assert np.abs(np.median(q[known])) < 2e-3 and np.percentile(np.abs(q[known]), 90) < 0.01
+
+    # camera 0 measures 6 % short: its end points lie in front of the consensus of the other seven
+    factors = np.ones(8)
+    factors[0] = 0.94
+    origins, ids, ends, cos = _wall_rays(factors)
+    fused = fuse_tsdf(origins, ids, ends, grid, cosines=cos, mu_abs=VS, mu_rel=mu_rel, free=False)
+    q = surface_offsets(fused, grid, origins, ids, ends, cos, mu_abs=VS, mu_rel=mu_rel)
+    f, _ = view_scales(q, ids, 8, min_rays=100)
+    # its factor points the right way, most of the way (its own eighth of the samples pulls it to 1)
+    assert 1.03 < f[0] < 1 / 0.94 + 0.005, f
+    assert np.all(np.abs(f[1:] - 1) < 0.015), f
+    # iterating (re-fusing the corrected depths) converges on the true factor 1 / 0.94
+    total = f.copy()
+    for _ in range(6):
+        e = (origins[ids] + (ends - origins[ids]) * total[ids, None]).astype(np.float32)
+        fused = fuse_tsdf(origins, ids, e, grid, cosines=cos, mu_abs=VS, mu_rel=mu_rel, free=False)
+        q = surface_offsets(fused, grid, origins, ids, e, cos, mu_abs=VS, mu_rel=mu_rel)
+        total *= view_scales(q, ids, 8, min_rays=100)[0]
+    assert total[0] * 0.94 == pytest.approx(1.0, abs=0.01), total
+
+
+def test_offsets_unknown_outside_saturated_or_grazing():
+    grid = VoxelGrid((-4.0, -8.0, -4.0, 16.0, 8.0, 4.0), VS)
+    origins, ids, ends, cos = _wall_rays(np.ones(4), n_rays=5000)
+    fused = fuse_tsdf(origins, ids, ends, grid, cosines=cos, mu_abs=VS, mu_rel=0.15, free=False)
+    probe = np.array([[WALL_X, 0.0, 0.0], [WALL_X, 0.0, 0.0], [WALL_X - 5.0, 0.0, 0.0], [40.0, 0.0, 0.0]],
+                     np.float32)
+    c = np.array([1.0, 0.2, 1.0, 1.0], np.float32)
+    q = surface_offsets(fused, grid, origins, np.zeros(4, np.int64), probe, c, mu_abs=VS, mu_rel=0.15)
+    assert np.isfinite(q[0]) and abs(q[0]) < 0.01
+    assert np.isnan(q[1])      # too grazing (min_cos 0.5)
+    assert np.isnan(q[2])      # 5 m in front of the wall: no samples there
+    assert np.isnan(q[3])      # outside the grid

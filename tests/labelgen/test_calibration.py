@@ -1,0 +1,79 @@
+"""Depth self-calibration in the engine (``calibration``): per-image scale errors of a hand-made scene
+are found and undone; exact depths are left as they are."""
+import numpy as np
+import pytest
+
+from shelfocc.core.classes import CLASS_TO_ID
+from shelfocc.fileio.infos import group_scenes, load_infos
+from shelfocc.labelgen.config import build_config, config_hash
+from shelfocc.labelgen.labeler import SceneLabeler
+
+from . import toy_scene as ts
+
+#: per (frame, camera) depth factor of the corrupted caches: +-4 to 6 %, fixed, no pattern the engine knows
+FACTORS = {(f, c): 1.0 + s for (f, c), s in zip(
+    [(f, c) for f in range(6) for c in ts.CAMS],
+    [0.05, -0.04, 0.0, 0.06, -0.05, 0.04, -0.06, 0.0, 0.045, -0.045, 0.0, 0.05])}
+
+
+def _scaled(f, cam, depth, sem):
+    return (depth * FACTORS[(f, cam)]).astype(np.float32), sem
+
+
+def _labeler(root, corrupt, overrides=None):
+    info = ts.make_scene(str(root), n_frames=6, corrupt=corrupt)
+    _, infos = load_infos(info)
+    frames = next(iter(group_scenes(infos, str(root)).values()))
+    lab = SceneLabeler(build_config(None, overrides), str(root / 'depth'), str(root / 'sem'))
+    return lab, frames
+
+
+def _factors(lab, frames):
+    views = [[lab.load_view(f, c) for c in f.cameras] for f in frames]
+    stats, fac = lab.calibrate_depth(frames, views)
+    return stats, fac, views
+
+
+def test_scale_errors_are_found_and_exact_depths_kept(tmp_path):
+    lab, frames = _labeler(tmp_path / 'scaled', _scaled)
+    stats, fac, _ = _factors(lab, frames)
+    true = np.array([FACTORS[(i, c.name)] for i, f in enumerate(frames) for c in f.cameras])
+    err_before = np.abs(true - 1)
+    err_after = np.abs(true * fac - 1)
+    assert stats['calib_images'] == len(true)
+    # every image with an error is moved towards its true depth; most of the error is gone
+    assert np.all(err_after[err_before > 0] < err_before[err_before > 0]), np.c_[true, fac]
+    assert err_after.mean() < 0.35 * err_before.mean(), (err_after.mean(), err_before.mean())
+    # exact depths: no factor reaches half a voxel at the image's range, every image keeps its depths
+    lab0, frames0 = _labeler(tmp_path / 'exact', None)
+    stats0, fac0, _ = _factors(lab0, frames0)
+    assert stats0['calib_applied'] == 0 and np.all(fac0 == 1.0)
+
+
+def test_calibrated_wall_sits_where_the_exact_one_does(tmp_path):
+    def wall_x(lab, frames):
+        labels = next(lab.label_scene(frames))[1]['semantics']
+        xs = np.nonzero(labels == CLASS_TO_ID['manmade'])[0]
+        return np.bincount(xs, minlength=200)
+
+    exact = wall_x(*_labeler(tmp_path / 'exact', None))
+    lab_on, frames = _labeler(tmp_path / 'scaled', _scaled)
+    on = wall_x(lab_on, frames)
+    off = wall_x(SceneLabeler(build_config(None, {'calibration': {'depth_scale': False}}),
+                              str(tmp_path / 'scaled' / 'depth'), str(tmp_path / 'scaled' / 'sem')), frames)
+    # the share of wall voxels at the exact wall's x indices: calibrated beats uncalibrated
+    rows = exact > 0.1 * exact.max()
+    share_on, share_off = on[rows].sum() / on.sum(), off[rows].sum() / off.sum()
+    assert share_on > share_off + 0.1, (share_on, share_off)
+
+
+def test_calibration_is_hashed_and_validated():
+    assert config_hash(build_config(None, {'calibration': {'depth_scale': False}})) == '901fb170ef86'  # 0.1.0
+    on = config_hash(build_config(None))
+    assert on != '901fb170ef86'
+    assert config_hash(build_config(None, {'calibration': {'iterations': 2}})) != on
+    # its parameters do nothing while it is off: the hash stays 0.1.0's
+    assert config_hash(build_config(None, {'calibration': {'depth_scale': False, 'iterations': 2}})) == '901fb170ef86'
+    for bad in ({'iterations': 0}, {'pilot_stride': 0}, {'max_dev': 1.5}, {'min_rays': 0}, {'min_cos': 1.5}):
+        with pytest.raises(ValueError, match='calibration'):
+            build_config(None, {'calibration': bad})
