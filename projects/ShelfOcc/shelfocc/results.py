@@ -123,10 +123,11 @@ def now_utc() -> str:
 
 
 def make_record(command: str, data: dict, note: str = '', date: str | None = None,
-                machine: dict | None = None) -> dict:
-    """A results record: ``data`` plus the command, machine, date, version and commit."""
+                machine: dict | None = None, commit: str | None = None) -> dict:
+    """A results record: ``data`` plus the command, machine, date, version and commit (default:
+    the checkout's commit now; :class:`Recorder` passes the one it took when the measurement started)."""
     return dict(command=command, machine=machine or machine_info(), date=date or now_utc(),
-                version=__version__, commit=git_commit(), note=note, data=data)
+                version=__version__, commit=commit or git_commit(), note=note, data=data)
 
 
 def local_paths(obj: Any, where: str = '') -> list:
@@ -201,7 +202,8 @@ class Recorder:
 
     def __init__(self, args, argv: Sequence[str] | None = None):
         self.args, self.argv = args, argv
-        self.date, self.machine = now_utc(), machine_info()
+        # the commit of the tree measured: taken now, since the checkout may move on during a long run
+        self.date, self.machine, self.commit = now_utc(), machine_info(), git_commit()
 
     def path(self) -> str | None:
         """Where :meth:`save` writes, or None (``--no-results``, or a non-default run without
@@ -223,7 +225,7 @@ class Recorder:
         if path is None:
             return None
         record = make_record(command_line(self.argv), data, note=self.args.note, date=self.date,
-                             machine=self.machine)
+                             machine=self.machine, commit=self.commit)
         return write_results(path, record)
 
 
