@@ -34,6 +34,8 @@ def parse_args(argv=None):
     p.add_argument('--no-conf-filter', action='store_true', help='ablation: no ray-counting filter or pruning')
     p.add_argument('--no-calibration', action='store_true',
                    help='ablation: no depth self-calibration (calibration.depth_scale=False)')
+    p.add_argument('--no-ground-snap', action='store_true',
+                   help='ablation: no height-field prior on the ground (ground.snap=False)')
     p.add_argument('--static-fusion', choices=['raycount', 'tsdf'], default=None,
                    help='static fusion (conf_filter.static_fusion): the paper\'s ray-count filter (default) '
                         'or a TSDF fused over the sequence')
@@ -73,6 +75,8 @@ def main(argv=None):
             overrides.setdefault('conf_filter', {})['enabled'] = False
         if args.no_calibration:
             overrides.setdefault('calibration', {})['depth_scale'] = False
+        if args.no_ground_snap:
+            overrides.setdefault('ground', {})['snap'] = False
         if args.static_fusion:
             overrides.setdefault('conf_filter', {})['static_fusion'] = args.static_fusion
         cfg = engine_config_from(args.config, overrides)

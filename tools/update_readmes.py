@@ -323,8 +323,8 @@ def block_bench_disk(res, up=''):
         table(['item', 'per file', 'per scene', f'{d["scenes"]} scenes'], rows)])
 
 
-QUALITY_VARIANTS = ('full', 'no_temporal', 'no_dynamic', 'no_conf_filter', 'no_calibration', 'literal_rule',
-                    'naive')
+QUALITY_VARIANTS = ('full', 'no_temporal', 'no_dynamic', 'no_conf_filter', 'no_calibration', 'no_ground_snap',
+                    'literal_rule', 'naive')
 
 
 def block_bench_label_quality(res, up=''):
@@ -356,6 +356,34 @@ def block_bench_label_quality(res, up=''):
         table(head, rows)])
 
 
+def block_bench_param_robustness(res, up=''):
+    """Per noise-dependent engine parameter: the values tried, their synthetic means, the default's worst gap."""
+    rec = res.get('bench_param_robustness')
+    if rec is None:
+        return missing('bench_param_robustness', 'python benchmarks/bench_param_robustness.py')
+    d = rec['data']
+    rows = []
+    for key, s in d['params'].items():
+        for v in s['values']:
+            m = s['means'][v]
+            real = ', '.join(f'{n} {pct(x, 1)}' for n, x in m['real_miou_15'].items())
+            verdict = ''
+            if v == s['default']:
+                verdict = (f'{"robust" if s["robust"] else "not robust"}: worst gap {100 * s["worst_gap"]:.1f} '
+                           f'on {s["worst_case"]}')
+            rows.append([f'`{key}`', v + (' (default)' if v == s['default'] else ''), pct(m['miou_15'], 1),
+                         pct(m['iou'], 1), real, verdict])
+    return '\n\n'.join([
+        provenance(rec, 'bench_param_robustness', up),
+        f'The full configuration with one parameter changed, on every case of the robustness suite '
+        f'({len(d["profiles"])} profiles x {len(d["layouts"])} layouts, {d["frames"]} frames, and the real-geometry '
+        f'case). A default is robust when on every case it is the best value or within '
+        f'{100 * d["tolerance"]:.0f} mIoU15 of it; the gap is the best value\'s mIoU15 minus the default\'s on '
+        f'the case where it is largest. Scores in %.',
+        table(['parameter', 'value', 'synthetic mean mIoU15', 'synthetic mean IoU', 'real mIoU15',
+               'default'], rows)])
+
+
 BLOCKS = {
     'demo': block_demo,
     'train_demo': block_train_demo,
@@ -366,6 +394,7 @@ BLOCKS = {
     'bench_octomap': block_bench_octomap,
     'bench_disk': block_bench_disk,
     'bench_label_quality': block_bench_label_quality,
+    'bench_param_robustness': block_bench_param_robustness,
     'setup': block_setup,
 }
 

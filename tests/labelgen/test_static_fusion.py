@@ -42,15 +42,16 @@ def test_tsdf_removes_floating_outliers(tmp_path):
     assert tsdf < nofilt / 3, (tsdf, nofilt)
 
 
-#: 0.1.0's default configuration: the depth self-calibration (on by default since) off
-V010 = {'calibration': {'depth_scale': False}}
+#: 0.1.0's default configuration: the depth self-calibration and the ground prior (on by default since) off
+V010 = {'calibration': {'depth_scale': False}, 'ground': {'snap': False}}
 
 
 def test_regression_0_1_0_hash_unchanged():
     """Label folders written by 0.1.0 stay valid for 0.1.0's computation: options added since (the
     static fusion and its tsdf parameters, the calibration while off) leave its hash as 0.1.0 computed it
     (commit 34755eb's ``config_hash(build_config(None))``); tsdf parameters count only when the fusion is
-    tsdf. The default changed with the calibration, and so did its hash (new labels, a new folder)."""
+    tsdf. The default changed with the calibration and the ground prior, and so did its hash (new labels,
+    a new folder)."""
     assert config_hash(build_config(None, V010)) == '901fb170ef86'
     assert config_hash(build_config(None, {**V010, 'conf_filter': {'tsdf_sigmas': 3.0}})) == '901fb170ef86'
     assert config_hash(build_config(None)) != '901fb170ef86'

@@ -112,6 +112,18 @@ class DynamicConfig:
 
 
 @dataclass
+class GroundConfig:
+    """Height-field prior of the static ground (``core/fusion.py: snap_to_column_median``): after the
+    static fusion, the points of ``classes`` in each voxel-sized global column take the median height of
+    the column's ground points (those within ``max_offset`` of it), so that depth noise does not thicken
+    the ground by a layer. The prior is the scene's structure (the ground is a height field), not its noise:
+    on exact depths it changes nothing the grid resolves."""
+    snap: bool = True
+    classes: tuple = ('driveable_surface', 'other_flat', 'sidewalk', 'terrain')
+    max_offset: float = 0.8
+
+
+@dataclass
 class VotingConfig:
     """Step 6: per-voxel majority vote with minority-class priority (rule in core/voting.py).
 
@@ -167,6 +179,7 @@ class EngineConfig:
     conf_filter: ConfFilterConfig = field(default_factory=ConfFilterConfig)
     dynamic: DynamicConfig = field(default_factory=DynamicConfig)
     voting: VotingConfig = field(default_factory=VotingConfig)
+    ground: GroundConfig = field(default_factory=GroundConfig)
     calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
     visibility: VisibilityConfig = field(default_factory=VisibilityConfig)
     #: What ``mask_lidar`` holds: ``'camera'`` (a copy of the camera mask) or ``'observed'`` (every
@@ -174,11 +187,15 @@ class EngineConfig:
     mask_lidar: str = 'camera'
 
     def validate(self) -> EngineConfig:
-        for key, names in (('dynamic.classes', self.dynamic.classes), ('voting.priority', self.voting.priority)):
+        for key, names in (('dynamic.classes', self.dynamic.classes), ('voting.priority', self.voting.priority),
+                           ('ground.classes', self.ground.classes)):
             unknown = set(names) - set(OCC3D_CLASSES[:17])
             if unknown:
                 raise ValueError(f'{key}: unknown classes {sorted(unknown)}')
         self.voting.priority = tuple(self.voting.priority)
+        self.ground.classes = tuple(self.ground.classes)
+        if not self.ground.max_offset >= 0:
+            raise ValueError('ground.max_offset must be >= 0')
         for key, table in (('voting.class_weights', self.voting.class_weights),
                            ('conf_filter.class_pass_ratio', self.conf_filter.class_pass_ratio)):
             unknown = set(table) - set(OCC3D_CLASSES[:17])
@@ -239,6 +256,8 @@ def hashed_dict(cfg: EngineConfig) -> dict:
         d[section].pop(key)
     if not d['calibration']['depth_scale']:  # added after 0.1.0; off leaves the 0.1.0 computation
         d.pop('calibration')
+    if not d['ground']['snap']:  # likewise
+        d.pop('ground')
     return d
 
 

@@ -381,6 +381,9 @@ class SceneLabeler:
             cal_stats, _ = self.calibrate_depth([frames[i] for i in group], [views[i] for i in group])
             sp, sl, stats = self.static_points([frames[i] for i in group], [views[i] for i in group])
             stats.update(cal_stats)
+            if self.cfg.ground.snap:
+                sp = fusion.snap_to_column_median(sp, class_mask(self.cfg.ground.classes)[sl], self.grid.voxel_size,
+                                                  self.cfg.ground.max_offset)
             stats['load_s'] = round(t_load, 3)
             tiled = fusion.TiledPoints(sp, sl)
             del sp, sl
