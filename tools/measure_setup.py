@@ -98,8 +98,10 @@ def main(argv=None):
         secs, rc, text = timed(f'make {target} PYTHON=.venv/bin/python', clone, os.path.join(work, f'{name}.log'))
         summary = [ln for ln in text.splitlines() if re.search(r'\d+ (passed|failed)', ln)]
         installs = len(re.findall(r'-m pip install', text))
+        failed = re.findall(r'^FAILED (\S+)', text, re.M)
         steps[name] = dict(seconds=secs, returncode=rc, pip_error_lines=len(pip_errors(text)),
-                           pip_installs=installs, pytest_summary=summary[-1].strip('= ') if summary else None)
+                           pip_installs=installs, pytest_summary=summary[-1].strip('= ') if summary else None,
+                           failed_tests=failed)
         print(f'  {name}: {secs:.0f} s, rc {rc}, {installs} pip installs, {len(pip_errors(text))} pip ERROR lines',
               flush=True)
         if name == 'demo':

@@ -128,6 +128,14 @@ def _gb(b):
     return f'{b / 1e9:.1f} GB' if b >= 1e8 else f'{b / 1e6:.0f} MB'
 
 
+def _failures(step):
+    """`` - exit status N, failed: ...`` for a step that failed (the test ids when recorded)."""
+    if not step.get('returncode'):
+        return ''
+    names = ', '.join(f'`{t}`' for t in step.get('failed_tests') or [])
+    return f'; exit status {step["returncode"]}' + (f', failed: {names}' if names else '')
+
+
 def block_setup(res, up=''):
     rec = res.get('setup')
     if rec is None:
@@ -139,8 +147,8 @@ def block_setup(res, up=''):
     text = (f'In a fresh copy of the tree with a fresh venv (Python {d["python"]}): `make demo` took '
             f'{_minutes(demo["seconds"])} (light install, numba kernels compiled on first use, the demo) and '
             f'left {_gb(demo["outputs_bytes"])} in `work_dirs/demo`; `make test` took {_minutes(test["seconds"])} '
-            f'(full install, lint, the test suite: {test["pytest_summary"] or "no summary"}); the venv holds '
-            f'{_gb(d["venv_bytes"])}.')
+            f'(full install, lint, the test suite: {test["pytest_summary"] or "no summary"}'
+            f'{_failures(test)}); the venv holds {_gb(d["venv_bytes"])}.')
     if again:
         text += (f' A second `make test` with nothing changed spends {again["seconds"]:.1f} s before its tests '
                  f'(`make setup-full lint`: {again["pip_installs"]} pip installs, the set-up steps skipped by '
