@@ -10,6 +10,10 @@ child's peak RSS. Prints one row per case and writes the rows to results/bench_e
 
     python benchmarks/bench_engine.py                      # 10/20/40 frames at 225x400, 40 at 450x800
     python benchmarks/bench_engine.py --cases 40x225x400
+
+Right after each default run and on the same input, the 0.1.0 computation (``--no-calibration
+--no-ground-snap``: no depth self-calibration, no ground prior) is timed too, and the ratio printed
+(``--no-baseline`` skips it).
 """
 import argparse
 import os
@@ -49,6 +53,8 @@ def main():
     p.add_argument('--no-octomap', action='store_true', help='skip the OctoMap comparison')
     p.add_argument('--static-fusion', nargs='+', default=['raycount'], choices=['raycount', 'tsdf'],
                    help='static fusions to time (each case runs them one after the other, same input)')
+    p.add_argument('--no-baseline', action='store_true',
+                   help="do not also time 0.1.0's computation (--no-calibration --no-ground-snap) on the same input")
     add_arguments(p, 'bench_engine')
     args = p.parse_args()
     recorder = Recorder(args)
@@ -68,26 +74,37 @@ def main():
             f.write(f'num_frames = {frames}\nmap_hw = ({h}, {w})\nimage_hw = ({2 * h}, {2 * w})\n')
         subprocess.run([sys.executable, os.path.join(REPO, 'tools', 'make_synthetic.py'), '--out-dir', seq,
                         '--config', cfg, '--quiet'], check=True, stdout=subprocess.DEVNULL)
-        for fusion in args.static_fusion:
-            tag = '' if fusion == 'raycount' else f'_{fusion}'
+        runs = [(f, False) for f in args.static_fusion]
+        if not args.no_baseline:
+            runs.insert(args.static_fusion.index('raycount') + 1 if 'raycount' in args.static_fusion else 0,
+                        ('raycount', True))
+        default_s = None
+        for fusion, v010 in runs:
+            tag = ('' if fusion == 'raycount' else f'_{fusion}') + ('_v010' if v010 else '')
             out = os.path.join(args.work_dir, f'labels_{frames}_{h}x{w}{tag}')
             cmd = [sys.executable, os.path.join(REPO, 'tools', 'create_shelfocc_labels.py'), '--data-root', seq,
                    '--info-file', os.path.join(seq, 'infos', 'shelfocc_synthetic_infos.pkl'),
                    '--depth-root', os.path.join(seq, 'depth', 'sim'),
                    '--semantic-root', os.path.join(seq, 'semantics', 'sim'), '--out-dir', out, '--quiet',
                    '--overwrite'] + ([] if fusion == 'raycount' else ['--static-fusion', fusion])
+            cmd += ['--no-calibration', '--no-ground-snap'] if v010 else []
             run(cmd, env)  # warm numba's cache
             shutil.rmtree(out, ignore_errors=True)
             secs, cpu, peak = run(cmd, env)
             rays = frames * 6 * h * w / 1e6
-            octo = None if args.no_octomap or fusion != 'raycount' else octomap_seconds(seq, out)
+            octo = None if args.no_octomap or fusion != 'raycount' or v010 else octomap_seconds(seq, out)
             shown = '' if args.no_octomap else 'n/a (no pyoctomap)' if octo is None else f'{octo:.1f}'
-            print(f'{frames:>6} {h:>4}x{w:<4} {fusion:>8} {rays:>9.1f} {secs:>8.2f} {cpu:>8.2f} '
-                  f'{peak / 2**20:>15.2f} {shown:>18}', flush=True)
+            if fusion == 'raycount' and not v010:
+                default_s = secs
+            ratio = f'  (default / 0.1.0: {default_s / secs:.2f}x)' if v010 and default_s else ''
+            print(f'{frames:>6} {h:>4}x{w:<4} {fusion + (" 0.1.0" if v010 else ""):>8} {rays:>9.1f} {secs:>8.2f} '
+                  f'{cpu:>8.2f} {peak / 2**20:>15.2f} {shown:>18}{ratio}', flush=True)
             row = dict(frames=frames, map_hw=[h, w], rays=frames * 6 * h * w, wall_s=secs, cpu_s=cpu,
                        peak_rss_gib=peak / 2**20, octomap_static_s=octo)
             if fusion != 'raycount':  # rows of the default keep their old keys
                 row['static_fusion'] = fusion
+            if v010:
+                row['config'] = '0.1.0 (--no-calibration --no-ground-snap)'
             rows.append(row)
     import numba
     recorder.save(dict(cameras=6, threads=env.get('NUMBA_NUM_THREADS', 'all'), rows=rows,

@@ -234,11 +234,13 @@ def block_bench_engine(res, up=''):
     if rec is None:
         return missing('bench_engine', 'python benchmarks/bench_engine.py')
     d = rec['data']
-    rows = [[r['frames'], f'{r["map_hw"][0]} x {r["map_hw"][1]}', mega(r['rays'], 1), num(r['wall_s']),
-             num(r['cpu_s']), num(r['peak_rss_gib']), num(r['octomap_static_s'], 1) or 'n/a'] for r in d['rows']]
+    rows = [[r['frames'], f'{r["map_hw"][0]} x {r["map_hw"][1]}',
+             ', '.join(x for x in (r.get('static_fusion'), r.get('config')) if x) or 'default', mega(r['rays'], 1),
+             num(r['wall_s']), num(r['cpu_s']), num(r['peak_rss_gib']), num(r['octomap_static_s'], 1) or 'n/a']
+            for r in d['rows']]
     return '\n\n'.join([
         provenance(rec, 'bench_engine', up) + f' numba {d.get("numba")}, threads: {d["threads"]}.',
-        table(['frames', 'depth maps', 'rays', 'wall (s)', 'CPU (s)', 'peak RSS (GiB)',
+        table(['frames', 'depth maps', 'configuration', 'rays', 'wall (s)', 'CPU (s)', 'peak RSS (GiB)',
                'OctoMap, static rays only (s)'], rows)])
 
 

@@ -146,7 +146,9 @@ class CalibrationConfig:
 
     A pilot truncated signed distance is fused from every ``pilot_stride``-th ray; each image's factor is
     ``1 + median`` of the relative along-ray offsets of its static end points to the fused surface;
-    ``iterations`` rounds (each re-fuses with the corrected depths). Factors are recorded in the stats.
+    ``iterations`` rounds (each re-fuses with the corrected depths); the images' median factor stays 1.
+    A factor is applied where it moves the image's median end point by half a voxel or more and the two
+    image halves' first-round offsets agree in sign. Factors are recorded in the stats.
     """
     depth_scale: bool = True
     iterations: int = 4

@@ -290,9 +290,13 @@ class SceneLabeler:
         del ends, ids, hit
         ones_q = np.ones(len(off), np.float32)  # the along-ray field: unit cosines (see core/selfcal.py)
         del cos
+        # the image half (left or right of the optical axis) of each offset's pixel, for the split-half check
+        x_axis = np.stack([v.cam2global[:3, 0] for v in flat_views]).astype(np.float32)
+        half = (np.einsum('ij,ij->i', r_q, x_axis[id_q]) > 0).astype(np.int64)
         total = np.ones(n_views)
         used = np.zeros(n_views, np.int64)
-        for _ in range(int(cal.iterations)):
+        reliable = np.ones(n_views, bool)
+        for it in range(int(cal.iterations)):
             f32 = total.astype(np.float32)
             pilot = fuse_tsdf(origins, id_p, o_p + f32[id_p, None] * r_p, ggrid, is_hit=hit_p, mu_abs=vs,
                               mu_rel=_PILOT_MU_REL, free=False)
@@ -300,6 +304,11 @@ class SceneLabeler:
                                 mu_rel=_PILOT_MU_REL, min_cos=0.0)
             del pilot
             factors, used = view_scales(q, id_q, n_views, min_rays=cal.min_rays, max_dev=cal.max_dev)
+            if it == 0:  # a scale error of the image shows in both halves of it; one structure's error does not
+                m2, n2 = per_view_median(q, 2 * id_q + half, 2 * n_views)
+                m2 = m2.reshape(n_views, 2)
+                both = (n2.reshape(n_views, 2) >= cal.min_rays // 2).all(axis=1)
+                reliable = both & (np.sign(m2[:, 0]) == np.sign(m2[:, 1]))
             total = total * factors
             # the images are calibrated against each other; their common scale stays the depth model's (from
             # forward motion it is barely observable, and left free it drifts)
@@ -309,7 +318,7 @@ class SceneLabeler:
             total = np.clip(total, 1.0 - cal.max_dev, 1.0 + cal.max_dev)
         # a factor that moves the image's median end point by less than half a voxel is below what the grid
         # resolves (and what the estimate's own biases reach): the image keeps its depths
-        applied = np.abs(total - 1.0) * np.nan_to_num(med_range) >= 0.5 * vs
+        applied = (np.abs(total - 1.0) * np.nan_to_num(med_range) >= 0.5 * vs) & reliable
         total = np.where(applied, total, 1.0)
         for v, f in zip(flat_views, total):
             _scale_view(v, f)
