@@ -2,12 +2,13 @@
 """Are the engine's noise-dependent constants robust? (issue 8 part 2)
 
 For each noise-dependent parameter of the label engine (the tolerance band, the thin-object pass
-ratios, the static and dynamic point minimums, the calibration's iterations), runs the full
+ratios, the static and dynamic point minimums, the dynamic label-border erosion and flying-pixel
+threshold, the calibration's iterations, the ground prior's reach), runs the full
 configuration with the default value and with values on either side of it on every case of the
-robustness suite (shelfocc.robustness.suite: every noise profile x layout, and the real-geometry
-case where ../shared/realdata is present), and reports per parameter and value the mean mIoU15 and
-IoU over the synthetic cases and, per case, how far the default lies below the best value. A default
-is **robust** when on every case it is the best value or within 1 mIoU15 of the best.
+robustness suite (shelfocc.robustness.suite: every noise profile of the default layout (--layouts for
+more), and the real-geometry case where ../shared/realdata is present), and reports per parameter
+and value the mean mIoU15 and IoU over the synthetic cases and, per case, how far the default lies
+below the best value. A default is **robust** when on every case it is the best value or within 1 mIoU15 of the best.
 
 Label sets are cached in the suite's work dir (the same folders as benchmarks/bench_label_quality.py:
 the default value's sets are the suite's own full sets), so a rerun re-scores only. Writes
@@ -37,6 +38,8 @@ SWEEPS = {
                                       {'traffic_cone': 30.0, 'barrier': 9.0})),
     'conf_filter.min_points': (4, (2, 4, 8)),
     'dynamic.min_points': (2, (1, 2, 4)),
+    'dynamic.erode_px': (1, (0, 1, 2)),
+    'depth_edges.rel_threshold': (0.1, (0.05, 0.1, 0.2)),
     'calibration.iterations': (4, (2, 4, 8)),
     'ground.max_offset': (0.8, (0.4, 0.8, 1.6)),
 }
@@ -66,7 +69,8 @@ def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--params', nargs='+', default=list(SWEEPS), help=f'of {list(SWEEPS)}')
     p.add_argument('--profiles', nargs='+', default=list(FM_PROFILES))
-    p.add_argument('--layouts', nargs='+', default=list(LAYOUTS))
+    p.add_argument('--layouts', nargs='+', default=['default'],
+                   help=f'of {list(LAYOUTS)} (default: the default layout; every profile, and the real case)')
     p.add_argument('--frames', type=int, default=DEFAULT_FRAMES)
     p.add_argument('--no-real', action='store_true', help='skip the real-geometry case')
     p.add_argument('--realdata', default=None)

@@ -36,6 +36,8 @@ def parse_args(argv=None):
                    help='ablation: no depth self-calibration (calibration.depth_scale=False)')
     p.add_argument('--no-ground-snap', action='store_true',
                    help='ablation: no height-field prior on the ground (ground.snap=False)')
+    p.add_argument('--no-front-test', action='store_true',
+                   help='ablation: no consensus test in front of surfaces (conf_filter.front_test=False)')
     p.add_argument('--static-fusion', choices=['raycount', 'tsdf'], default=None,
                    help='static fusion (conf_filter.static_fusion): the paper\'s ray-count filter (default) '
                         'or a TSDF fused over the sequence')
@@ -77,6 +79,8 @@ def main(argv=None):
             overrides.setdefault('calibration', {})['depth_scale'] = False
         if args.no_ground_snap:
             overrides.setdefault('ground', {})['snap'] = False
+        if args.no_front_test:
+            overrides.setdefault('conf_filter', {})['front_test'] = False
         if args.static_fusion:
             overrides.setdefault('conf_filter', {})['static_fusion'] = args.static_fusion
         cfg = engine_config_from(args.config, overrides)

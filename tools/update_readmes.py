@@ -334,7 +334,7 @@ def block_bench_disk(res, up=''):
 
 
 QUALITY_VARIANTS = ('full', 'no_temporal', 'no_dynamic', 'no_conf_filter', 'no_calibration', 'no_ground_snap',
-                    'literal_rule', 'naive')
+                    'no_front_test', 'literal_rule', 'naive')
 
 
 def block_bench_label_quality(res, up=''):
@@ -385,13 +385,35 @@ def block_bench_param_robustness(res, up=''):
                          pct(m['iou'], 1), real, verdict])
     return '\n\n'.join([
         provenance(rec, 'bench_param_robustness', up),
-        f'The full configuration with one parameter changed, on every case of the robustness suite '
-        f'({len(d["profiles"])} profiles x {len(d["layouts"])} layouts, {d["frames"]} frames, and the real-geometry '
-        f'case). A default is robust when on every case it is the best value or within '
+        f'The full configuration with one parameter changed, on every case of the robustness suite it ran '
+        f'({len(d["profiles"])} profiles x layout(s) {", ".join(d["layouts"])}, {d["frames"]} frames, and the '
+        f'real-geometry case). A default is robust when on every case it is the best value or within '
         f'{100 * d["tolerance"]:.0f} mIoU15 of it; the gap is the best value\'s mIoU15 minus the default\'s on '
         f'the case where it is largest. Scores in %.',
         table(['parameter', 'value', 'synthetic mean mIoU15', 'synthetic mean IoU', 'real mIoU15',
                'default'], rows)])
+
+
+def block_bench_quality_estimate(res, up=''):
+    """The GT-free quality estimate: how it ranks the suite's label sets against their true mIoU15."""
+    rec = res.get('bench_quality_estimate')
+    if rec is None:
+        return missing('bench_quality_estimate', 'python benchmarks/bench_quality_estimate.py')
+    d = rec['data']
+    sp = d['spearman']
+    n = sp['score']['sets']
+    cases = len(sp['score']['per_case'])
+
+    def rho(v):
+        return 'n/a' if v is None else f'{v:+.2f}'
+    rows = [[f'`{k}`' + (' (the estimate)' if k == 'score' else ''), rho(v['overall']), rho(v['mean_within_case'])]
+            for k, v in sp.items()]
+    return '\n\n'.join([
+        provenance(rec, 'bench_quality_estimate', up),
+        f'Spearman rank correlation with the true mIoU15 over {n} label sets ({cases} cases of the robustness '
+        f'suite x their variants), and its mean within a case (the variants of one input ranked against each '
+        f'other). Components where lower is better are ranked negated.',
+        table(['estimate or component', 'Spearman over all sets', 'mean within a case'], rows)])
 
 
 BLOCKS = {
@@ -405,6 +427,7 @@ BLOCKS = {
     'bench_disk': block_bench_disk,
     'bench_label_quality': block_bench_label_quality,
     'bench_param_robustness': block_bench_param_robustness,
+    'bench_quality_estimate': block_bench_quality_estimate,
     'setup': block_setup,
 }
 

@@ -55,7 +55,7 @@ def test_noisy_road_is_one_layer_with_the_prior(tmp_path):
 
 
 def test_ground_snap_is_hashed_only_when_on():
-    base = {'calibration': {'depth_scale': False}}
+    base = {'calibration': {'depth_scale': False}, 'conf_filter': {'front_test': False}}
     assert config_hash(build_config(None, {**base, 'ground': {'snap': False}})) == '901fb170ef86'  # 0.1.0
     assert config_hash(build_config(None, {**base, 'ground': {'snap': False, 'max_offset': 2.0}})) == '901fb170ef86'
     assert config_hash(build_config(None, base)) != '901fb170ef86'

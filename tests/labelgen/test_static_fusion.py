@@ -43,7 +43,7 @@ def test_tsdf_removes_floating_outliers(tmp_path):
 
 
 #: 0.1.0's default configuration: the depth self-calibration and the ground prior (on by default since) off
-V010 = {'calibration': {'depth_scale': False}, 'ground': {'snap': False}}
+V010 = {'calibration': {'depth_scale': False}, 'ground': {'snap': False}, 'conf_filter': {'front_test': False}}
 
 
 def test_regression_0_1_0_hash_unchanged():
@@ -53,5 +53,5 @@ def test_regression_0_1_0_hash_unchanged():
     tsdf. The default changed with the calibration and the ground prior, and so did its hash (new labels,
     a new folder)."""
     assert config_hash(build_config(None, V010)) == '901fb170ef86'
-    assert config_hash(build_config(None, {**V010, 'conf_filter': {'tsdf_sigmas': 3.0}})) == '901fb170ef86'
+    assert config_hash(build_config(None, {**V010, 'conf_filter': {'front_test': False, 'tsdf_sigmas': 3.0}})) == '901fb170ef86'
     assert config_hash(build_config(None)) != '901fb170ef86'

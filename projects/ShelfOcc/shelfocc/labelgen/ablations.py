@@ -16,8 +16,10 @@ VARIANTS = {
     'no_conf_filter': ('--no-conf-filter: no ray counting, no pruning', {'conf_filter': {'enabled': False}}),
     'no_calibration': ('--no-calibration: no depth self-calibration', {'calibration': {'depth_scale': False}}),
     'no_ground_snap': ('--no-ground-snap: no height-field prior on the ground', {'ground': {'snap': False}}),
+    'no_front_test': ('--no-front-test: no consensus test in front of surfaces',
+                      {'conf_filter': {'front_test': False}}),
     'literal_rule': ("the paper's literal rule: filter without tolerance band, no self-calibration, no ground prior",
-                     {'conf_filter': {'band_abs': 0.0, 'band_rel': 0.0, 'grazing_max_rel': 0.0},
+                     {'conf_filter': {'band_abs': 0.0, 'band_rel': 0.0, 'grazing_max_rel': 0.0, 'front_test': False},
                       'calibration': {'depth_scale': False}, 'ground': {'snap': False}}),
     'naive': ('naive: per frame, no filter, plain majority', {
         'temporal': False, 'depth_edges': {'apply_to': 'none'}, 'conf_filter': {'enabled': False},

@@ -66,6 +66,15 @@ class ConfFilterConfig:
     min_points: int = 4
     #: Rays of dynamic-class pixels carve free space for the static map (their ends are not hits).
     dynamic_rays_carve: bool = True
+    #: raycount: also drop static points (not of ``ground.classes``) whose voxel centre lies more than
+    #: ``front_voxels`` voxels in front of the consensus surface of all rays (the along-ray truncated signed
+    #: distance of a pilot fusion of every ``front_stride``-th ray, positive in front): noise that scatters
+    #: points in front of a surface within the band is passed by the rays that end on the surface, but
+    #: the band does not count those passes; the mean distance of the rays does. One voxel: the grid's
+    #: resolution, not a noise level.
+    front_test: bool = True
+    front_voxels: float = 1.0
+    front_stride: int = 4
     #: How the accumulated static points are fused (``--static-fusion``): ``'raycount'``, the
     #: paper's ray-count filter above; ``'tsdf'``, a truncated signed distance fused along every
     #: pixel ray over the sequence (core/raycast/tsdf.py): points are kept in the voxels the fused
@@ -212,6 +221,8 @@ class EngineConfig:
                              f'got {self.conf_filter.static_fusion!r}')
         if not (self.conf_filter.tsdf_sigmas > 0 and int(self.conf_filter.tsdf_pilot_stride) >= 1):
             raise ValueError('conf_filter: need tsdf_sigmas > 0 and tsdf_pilot_stride >= 1')
+        if not (self.conf_filter.front_voxels > 0 and int(self.conf_filter.front_stride) >= 1):
+            raise ValueError('conf_filter: need front_voxels > 0 and front_stride >= 1')
         if not self.conf_filter.band_sigmas > 0:
             raise ValueError('conf_filter: need band_sigmas > 0')
         if self.conf_filter.grazing_sigmas is not None and not self.conf_filter.grazing_sigmas >= 0:
@@ -254,6 +265,8 @@ def hashed_dict(cfg: EngineConfig) -> dict:
                                                 and k[1] == 'tsdf_pilot_stride')]
     if not d['conf_filter']['band_from_noise']:
         drop += [k for k in _BAND_FROM_NOISE_ONLY if k not in drop]
+    if not d['conf_filter']['front_test']:  # added after 0.1.0; off leaves the 0.1.0 computation
+        drop += [('conf_filter', k) for k in ('front_test', 'front_voxels', 'front_stride')]
     for section, key in drop:
         d[section].pop(key)
     if not d['calibration']['depth_scale']:  # added after 0.1.0; off leaves the 0.1.0 computation

@@ -204,8 +204,29 @@ class SceneLabeler:
         flat = fusion.flat_voxel_index(points, ggrid)
         keep = fusion.confirmed_points(flat, labels, passes, hits, self.pass_ratio, cf.min_points)
         del passes, hits
+        if cf.front_test:
+            keep &= self._in_front(ggrid, origins, ids, ends, hit, flat, labels, stats)
         stats['static_kept'] = int(keep.sum())
         return points[keep], labels[keep], stats
+
+    def _in_front(self, ggrid: VoxelGrid, origins: np.ndarray, ids: np.ndarray, ends: np.ndarray, hit: np.ndarray,
+                  flat: np.ndarray, labels: np.ndarray, stats: dict) -> np.ndarray:
+        """``conf_filter.front_test``: ``(N,) bool`` static points (not of the ground classes) whose voxel centre
+        lies more than ``front_voxels`` voxels in front of the consensus surface: the along-ray truncated
+        signed distance fused from every ``front_stride``-th ray (core/raycast/tsdf.py, the calibration's
+        pilot), positive in front."""
+        cf = self.cfg.conf_filter
+        t0 = time.perf_counter()
+        sub = slice(None, None, max(int(cf.front_stride), 1))
+        pilot = fuse_tsdf(origins, ids[sub], ends[sub], ggrid, is_hit=hit[sub], mu_abs=ggrid.voxel_size,
+                          mu_rel=_PILOT_MU_REL, free=False)
+        w = pilot['weight'].reshape(-1)
+        d = np.where(w > 0, pilot['sdf'].reshape(-1) / np.where(w > 0, w, 1), 0.0)
+        del pilot, w
+        front = (flat >= 0) & (d[np.maximum(flat, 0)] > cf.front_voxels * ggrid.voxel_size)
+        front &= ~class_mask(self.cfg.ground.classes)[labels]
+        stats.update(front_dropped=int(front.sum()), front_s=round(time.perf_counter() - t0, 3))
+        return ~front
 
     def _static_rays(self, flat_views: list[ViewPoints]) -> tuple:
         """The rays of the static fusion, ``(ends, view ids, end is a static hit, grazing bands, cosines)``:
