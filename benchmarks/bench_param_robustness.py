@@ -3,7 +3,7 @@
 
 For each noise-dependent parameter of the label engine (the tolerance band, the thin-object pass
 ratios, the static and dynamic point minimums, the dynamic label-border erosion and flying-pixel
-threshold, the calibration's iterations, the ground prior's reach), runs the full
+threshold, the front test's distance, the calibration's iterations, the ground prior's reach), runs the full
 configuration with the default value and with values on either side of it on every case of the
 robustness suite (shelfocc.robustness.suite: every noise profile of the default layout (--layouts for
 more), and the real-geometry case where ../shared/realdata is present), and reports per parameter
@@ -37,6 +37,7 @@ SWEEPS = {
                                      ({'traffic_cone': 1.0, 'barrier': 1.0}, {'traffic_cone': 10.0, 'barrier': 3.0},
                                       {'traffic_cone': 30.0, 'barrier': 9.0})),
     'conf_filter.min_points': (4, (2, 4, 8)),
+    'conf_filter.front_voxels': (1.0, (0.5, 1.0, 2.0)),
     'dynamic.min_points': (2, (1, 2, 4)),
     'dynamic.erode_px': (1, (0, 1, 2)),
     'depth_edges.rel_threshold': (0.1, (0.05, 0.1, 0.2)),
@@ -97,8 +98,9 @@ def summarize(key: str, default: object, rows: dict) -> dict:
         best_of[case] = best
         gaps[case] = float(scores[best] - scores[d_label])
     worst = max(gaps, key=gaps.get)
+    scores = {v: {case: rows[v]['cases'][case]['variants']['full']['miou_15'] for case in cases} for v in rows}
     return dict(key=key, default=d_label, values=list(rows), means=means, gap_to_best=gaps, best_value=best_of,
-                worst_case=worst, worst_gap=gaps[worst], robust=bool(gaps[worst] <= TOLERANCE))
+                worst_case=worst, worst_gap=gaps[worst], robust=bool(gaps[worst] <= TOLERANCE), miou_15=scores)
 
 
 def main(argv=None):
