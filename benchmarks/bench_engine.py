@@ -93,7 +93,8 @@ def main():
             secs, cpu, peak = run(cmd, env)
             rays = frames * 6 * h * w / 1e6
             octo = None if args.no_octomap or fusion != 'raycount' or v010 else octomap_seconds(seq, out)
-            shown = '' if args.no_octomap else 'n/a (no pyoctomap)' if octo is None else f'{octo:.1f}'
+            shown = ('' if args.no_octomap or v010 or fusion != 'raycount' else 'n/a (no pyoctomap)' if octo is None
+                     else f'{octo:.1f}')
             if fusion == 'raycount' and not v010:
                 default_s = secs
             ratio = f'  (default / 0.1.0: {default_s / secs:.2f}x)' if v010 and default_s else ''

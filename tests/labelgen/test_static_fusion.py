@@ -53,5 +53,6 @@ def test_regression_0_1_0_hash_unchanged():
     tsdf. The default changed with the calibration and the ground prior, and so did its hash (new labels,
     a new folder)."""
     assert config_hash(build_config(None, V010)) == '901fb170ef86'
-    assert config_hash(build_config(None, {**V010, 'conf_filter': {'front_test': False, 'tsdf_sigmas': 3.0}})) == '901fb170ef86'
+    tsdf3 = {**V010, 'conf_filter': {'front_test': False, 'tsdf_sigmas': 3.0}}
+    assert config_hash(build_config(None, tsdf3)) == '901fb170ef86'
     assert config_hash(build_config(None)) != '901fb170ef86'

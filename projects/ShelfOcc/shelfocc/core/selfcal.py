@@ -132,31 +132,55 @@ def _field(fused: dict, grid: VoxelGrid) -> tuple[np.ndarray, np.ndarray]:
 
 def per_view_median(values: np.ndarray, view_ids: np.ndarray, num_views: int) -> tuple[np.ndarray, np.ndarray]:
     """Median of the finite ``values`` of each view: ``(medians (V,) float64, NaN where none; counts (V,))``."""
-    values = np.asarray(values)
-    view_ids = np.asarray(view_ids)
-    if values.shape != view_ids.shape or values.ndim != 1:
-        raise ValueError(f'values {values.shape} and view_ids {view_ids.shape} must be the same 1-D shape')
-    known = np.isfinite(values)
-    v, x = view_ids[known], values[known].astype(np.float64)
-    if len(v) and (v.min() < 0 or v.max() >= num_views):
-        raise ValueError(f'view ids out of [0, {num_views})')
-    order = np.argsort(v, kind='stable')
-    v, x = v[order], x[order]
-    counts = np.bincount(v, minlength=num_views)
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    med = np.full(num_views, np.nan)
-    for i in np.flatnonzero(counts):
-        med[i] = np.median(x[starts[i]:starts[i] + counts[i]])
-    return med, counts.astype(np.int64)
+    return ViewMedians(view_ids, num_views)(values)
 
 
-def view_scales(offsets: np.ndarray, view_ids: np.ndarray, num_views: int, *, min_rays: int = 200,
+class ViewMedians:
+    """Per-view medians of many value arrays over the same ``(N,)`` view ids: the ids are sorted once.
+
+    ``ViewMedians(view_ids, num_views)(values)`` -> ``(medians (V,) float64, NaN where a view has no finite
+    value; counts of finite values (V,) int64)``.
+    """
+
+    def __init__(self, view_ids: np.ndarray, num_views: int):
+        view_ids = np.asarray(view_ids)
+        if view_ids.ndim != 1:
+            raise ValueError(f'view_ids must be 1-D, got {view_ids.shape}')
+        if len(view_ids) and (view_ids.min() < 0 or view_ids.max() >= num_views):
+            raise ValueError(f'view ids out of [0, {num_views})')
+        self.n = len(view_ids)
+        self.num_views = int(num_views)
+        self.order = np.argsort(view_ids, kind='stable')
+        counts = np.bincount(view_ids, minlength=num_views).astype(np.int64)
+        self.starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+        self.sizes = counts
+
+    def __call__(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        values = np.asarray(values)
+        if values.shape != (self.n,):
+            raise ValueError(f'values must be ({self.n},), got {values.shape}')
+        med = np.empty(self.num_views)
+        counts = np.empty(self.num_views, np.int64)
+        _segment_medians(values[self.order].astype(np.float64), self.starts, self.sizes, med, counts)
+        return med, counts
+
+
+@njit(cache=True, parallel=True)
+def _segment_medians(sorted_values, starts, sizes, med, counts):
+    for i in prange(starts.shape[0]):
+        seg = sorted_values[starts[i]:starts[i] + sizes[i]]
+        vals = seg[np.isfinite(seg)]
+        counts[i] = vals.shape[0]
+        med[i] = np.median(vals) if vals.shape[0] else np.nan
+
+
+def view_scales(offsets: np.ndarray, view_ids: np.ndarray | ViewMedians, num_views: int, *, min_rays: int = 200,
                 max_dev: float = 0.25) -> tuple[np.ndarray, np.ndarray]:
     """Per-view depth factors ``1 + median(q)`` of the known offsets of each view's rays.
 
     Args:
         offsets: ``(N,)`` offsets of :func:`surface_offsets` (NaN = unknown).
-        view_ids: ``(N,)`` int view of each ray, in ``[0, num_views)``.
+        view_ids: ``(N,)`` int view of each ray, in ``[0, num_views)``, or a :class:`ViewMedians` of them.
         num_views: number of views.
         min_rays: views with fewer known offsets keep factor 1.
         max_dev: factors are clipped to ``[1 - max_dev, 1 + max_dev]``.
@@ -164,6 +188,7 @@ def view_scales(offsets: np.ndarray, view_ids: np.ndarray, num_views: int, *, mi
     Returns:
         ``(factors (V,) float64, rays used (V,) int64)``.
     """
-    med, counts = per_view_median(offsets, view_ids, num_views)
+    medians = view_ids if isinstance(view_ids, ViewMedians) else ViewMedians(view_ids, num_views)
+    med, counts = medians(offsets)
     factors = np.where(counts >= max(int(min_rays), 1), 1.0 + np.nan_to_num(med), 1.0)
     return np.clip(factors, 1.0 - max_dev, 1.0 + max_dev), counts

@@ -34,7 +34,7 @@ from shelfocc.core.geometry import cam2grid, invert_rigid, scale_intrinsics, tra
 from shelfocc.core.grid import VoxelGrid, covering_grid
 from shelfocc.core.raycast import camera_visibility, count_ray_traversals
 from shelfocc.core.raycast.tsdf import estimate_relative_noise, fuse_tsdf, tsdf_surface
-from shelfocc.core.selfcal import per_view_median, surface_offsets, view_scales
+from shelfocc.core.selfcal import ViewMedians, per_view_median, surface_offsets, view_scales
 from shelfocc.core.voting import vote, weight_vector
 from shelfocc.fileio import InputError, load_depth, load_semantics
 from shelfocc.fileio.infos import CameraView, Frame
@@ -314,6 +314,7 @@ class SceneLabeler:
         # the image half (left or right of the optical axis) of each offset's pixel, for the split-half check
         x_axis = np.stack([v.cam2global[:3, 0] for v in flat_views]).astype(np.float32)
         half = (np.einsum('ij,ij->i', r_q, x_axis[id_q]) > 0).astype(np.int64)
+        medians = ViewMedians(id_q, n_views)
         total = np.ones(n_views)
         used = np.zeros(n_views, np.int64)
         reliable = np.ones(n_views, bool)
@@ -324,9 +325,9 @@ class SceneLabeler:
             q = surface_offsets(pilot, ggrid, origins, id_q, o_q + f32[id_q, None] * r_q, ones_q, mu_abs=vs,
                                 mu_rel=_PILOT_MU_REL, min_cos=0.0)
             del pilot
-            factors, used = view_scales(q, id_q, n_views, min_rays=cal.min_rays, max_dev=cal.max_dev)
+            factors, used = view_scales(q, medians, n_views, min_rays=cal.min_rays, max_dev=cal.max_dev)
             if it == 0:  # a scale error of the image shows in both halves of it; one structure's error does not
-                m2, n2 = per_view_median(q, 2 * id_q + half, 2 * n_views)
+                m2, n2 = ViewMedians(2 * id_q + half, 2 * n_views)(q)
                 m2 = m2.reshape(n_views, 2)
                 both = (n2.reshape(n_views, 2) >= cal.min_rays // 2).all(axis=1)
                 reliable = both & (np.sign(m2[:, 0]) == np.sign(m2[:, 1]))
