@@ -213,8 +213,8 @@ class SceneLabeler:
                   flat: np.ndarray, labels: np.ndarray, stats: dict) -> np.ndarray:
         """``conf_filter.front_test``: ``(N,) bool`` static points (not of the ground classes) whose voxel centre
         lies more than ``front_voxels`` voxels in front of the consensus surface: the along-ray truncated
-        signed distance fused from every ``front_stride``-th ray (core/raycast/tsdf.py, the calibration's
-        pilot), positive in front."""
+        signed distance fused from every ``front_stride``-th ray of the calibrated depths (core/raycast/tsdf.py;
+        a pilot of its own, the same truncation as the calibration's), positive in front."""
         cf = self.cfg.conf_filter
         t0 = time.perf_counter()
         sub = slice(None, None, max(int(cf.front_stride), 1))
