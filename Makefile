@@ -17,6 +17,15 @@ CONSTRAINTS := -c requirements/constraints.txt
 # a second `make test` skips the pip resolutions unless setup.py, requirements/ or the mmcv script
 # changed. `make clean-setup` (or rm -rf .make) forces them.
 STAMPS := .make/$(shell $(PYTHON) -c "import hashlib, sys; print(hashlib.sha1(sys.prefix.encode()).hexdigest()[:12])" 2>/dev/null || echo none)
+# A stamp only stands while what it installed is still importable: an environment rebuilt under the
+# same prefix (a fresh machine with this checkout's .make/ left over) drops its stale stamps.
+FIND_SPECS = $(PYTHON) -c "import importlib.util as u, sys; sys.exit(not all(u.find_spec(m) for m in sys.argv[1:]))"
+ifneq ($(shell $(FIND_SPECS) shelfocc 2>/dev/null && echo ok),ok)
+$(shell rm -f $(STAMPS)/light $(STAMPS)/full)
+endif
+ifneq ($(shell $(FIND_SPECS) shelfocc torch mmengine mmcv mmdet mmdet3d pytest 2>/dev/null && echo ok),ok)
+$(shell rm -f $(STAMPS)/full)
+endif
 LIGHT_INPUTS := setup.py requirements/runtime.txt requirements/constraints.txt
 FULL_INPUTS := $(LIGHT_INPUTS) requirements/mminstall.txt requirements/mm-deps.txt requirements/mm-nodeps.txt \
 	requirements/tests.txt requirements/labelgen.txt tools/install_mmcv.sh
