@@ -16,6 +16,51 @@ def test_depth_edge_mask_on_a_step():
     assert m[0, 1] and m[1, 0] and not m[0, 0]       # next to the hole; the hole itself is not valid
 
 
+def _edge_reference(d, thr, side, radius):
+    """Per-pixel loop over the (2 radius + 1)^2 window (replicated borders)."""
+    h, w = d.shape
+    valid = np.isfinite(d) & (d > 0)
+    out = np.zeros((h, w), bool)
+    for r in range(h):
+        for c in range(w):
+            if not valid[r, c]:
+                continue
+            worst = 0.0
+            for rr in range(r - radius, r + radius + 1):
+                for cc in range(c - radius, c + radius + 1):
+                    q = d[min(max(rr, 0), h - 1), min(max(cc, 0), w - 1)]
+                    if not (np.isfinite(q) and q > 0):
+                        worst = np.inf if side == 'both' else worst
+                    elif side == 'both':
+                        worst = max(worst, abs(q - d[r, c]) / d[r, c])
+                    else:
+                        worst = max(worst, (d[r, c] - q) / d[r, c])
+            out[r, c] = worst > thr
+    return out
+
+
+@pytest.mark.parametrize('side,radius', [('both', 1), ('both', 2), ('far', 1), ('far', 2)])
+def test_depth_edge_mask_matches_reference(side, radius):
+    rng = np.random.default_rng(radius)
+    d = rng.uniform(5, 30, (9, 11)).astype(np.float32)
+    d[rng.random((9, 11)) < 0.1] = 0
+    d[2, 3] = np.nan
+    np.testing.assert_array_equal(fusion.depth_edge_mask(d, 0.2, side, radius), _edge_reference(d, 0.2, side, radius))
+
+
+def test_far_side_edges_keep_the_occluder():
+    d = np.full((6, 8), 20.0, np.float32)
+    d[:, :4] = 10.0                                  # the occluder on the left
+    d[0, 7] = 0                                      # a hole (sky) beside the background
+    m = fusion.depth_edge_mask(d, 0.1, 'far')
+    assert m[:, 4].all() and not m[:, :4].any()      # the occluded side goes, the silhouette stays
+    assert not m[:, 5:].any()                        # the hole is no discontinuity for 'far'
+    m2 = fusion.depth_edge_mask(d, 0.1, 'far', radius=2)
+    assert m2[:, 4:6].all() and not m2[:, 6:].any()
+    with pytest.raises(ValueError, match='side'):
+        fusion.depth_edge_mask(d, 0.1, 'near')
+
+
 def test_label_border_mask():
     car, road = CLASS_TO_ID['car'], CLASS_TO_ID['driveable_surface']
     sem = np.full((9, 9), road, np.uint8)

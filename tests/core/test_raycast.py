@@ -42,9 +42,30 @@ def slab_intervals(o, d, grid, s_max):
     return idx, t0, t1
 
 
-def brute_counts(origins, ids, ends, grid, end_is_hit=None, band_abs=0.0, band_rel=0.0, ray_band=None):
+def crosses_cells(o, d, lo, cell, cells, t0, t1):
+    """Whether ``o + s d``, ``t0 <= s <= t1``, crosses one of the boxes ``lo + c * cell`` (``c`` in
+    ``cells``) over a positive length (slab intersection)."""
+    for c in cells:
+        b0 = lo + np.asarray(c) * cell
+        a, z = t0, t1
+        for ax in range(3):
+            if d[ax] == 0:
+                if not b0[ax] <= o[ax] < b0[ax] + cell:
+                    a, z = 1.0, 0.0
+                continue
+            u0, u1 = (b0[ax] - o[ax]) / d[ax], (b0[ax] + cell - o[ax]) / d[ax]
+            a, z = max(a, min(u0, u1)), min(z, max(u0, u1))
+        if z - a > 1e-9:
+            return True
+    return False
+
+
+def brute_counts(origins, ids, ends, grid, end_is_hit=None, band_abs=0.0, band_rel=0.0, ray_band=None,
+                 cells=None, div=4):
     """Reference passes/hits: voxels the segment crosses over a positive length, minus the end
-    voxel; a pass only if the voxel is left at ``s <= 1 - band / L``."""
+    voxel; a pass only if the voxel is left at ``s <= 1 - band / L``. ``cells``: optional dict
+    voxel index -> sub-cells ``(cx, cy, cz)`` (``div`` per edge); such a voxel is passed only by
+    segments crossing one of them."""
     passes = np.zeros(grid.shape, np.int64)
     hits = np.zeros(grid.shape, np.int64)
     for r in range(len(ends)):
@@ -59,6 +80,12 @@ def brute_counts(origins, ids, ends, grid, end_is_hit=None, band_abs=0.0, band_r
         band = band_abs + band_rel * length + (0.0 if ray_band is None else ray_band[r])
         if band > 0:
             keep &= t1 <= 1 - band / length
+        if cells:
+            for v in np.flatnonzero(keep):
+                c = cells.get(tuple(int(i) for i in idx[v]))
+                if c and not crosses_cells(o, d, grid.lower + idx[v] * grid.voxel_size, grid.voxel_size / div,
+                                           c, t0[v], t1[v]):
+                    keep[v] = False
         passes[tuple(idx[keep].T)] += 1
         if end_in[0] and (end_is_hit is None or end_is_hit[r]):
             hits[tuple(end_idx[0])] += 1
@@ -130,6 +157,75 @@ def test_random_rays_band_and_end_is_hit_match_brute_force():
     rp, rh = brute_counts(origins, ids, ends, ODD, hit_mask, 0.0, 0.05, ray_band.astype(np.float64))
     np.testing.assert_array_equal(p, rp)
     np.testing.assert_array_equal(h, rh)
+
+
+def cell_sets(points, grid, div, dilate):
+    """Reference of ``fusion.subvoxel_masks`` as sets: voxel -> sub-cells within ``dilate`` of a point's."""
+    out = {}
+    for p in np.asarray(points, np.float64):
+        q = (p - grid.lower) / grid.voxel_size
+        v = np.floor(q).astype(int)
+        if np.any(v < 0) or np.any(v >= grid.shape):
+            continue
+        c = np.minimum(np.floor((q - v) * div).astype(int), div - 1)
+        cells = out.setdefault(tuple(int(i) for i in v), set())
+        for off in np.ndindex(*(2 * dilate + 1,) * 3):
+            n = c + np.asarray(off) - dilate
+            if np.all((n >= 0) & (n < div)):
+                cells.add(tuple(int(i) for i in n))
+    return out
+
+
+@pytest.mark.parametrize('div,dilate', [(4, 0), (4, 1), (2, 0), (3, 1)])
+def test_subvoxel_masks_match_reference(div, dilate):
+    from shelfocc.core.fusion import subvoxel_masks
+    rng = np.random.default_rng(div * 10 + dilate)
+    pts = random_points(rng, ODD, 300, 0.4).astype(np.float32)
+    m = subvoxel_masks(pts, ODD, div, dilate)
+    ref = cell_sets(pts.astype(np.float64), ODD, div, dilate)
+    assert m.dtype == np.uint64 and m.shape == (ODD.num_voxels,)
+    got = {}
+    for f in np.flatnonzero(m):
+        v = tuple(int(i) for i in np.unravel_index(f, ODD.shape))
+        got[v] = {(b // (div * div), (b // div) % div, b % div) for b in range(div ** 3) if (int(m[f]) >> b) & 1}
+    assert got == ref and len(ref) > 20
+    with pytest.raises(ValueError, match='div'):
+        subvoxel_masks(pts, ODD, 5)
+
+
+@pytest.mark.parametrize('dilate', [0, 1])
+def test_subvoxel_passes_match_brute_force(dilate):
+    """A voxel with sub-cell evidence is passed only by rays crossing one of its marked sub-cells."""
+    from shelfocc.core.fusion import subvoxel_masks
+    rng = np.random.default_rng(3 + dilate)
+    origins = random_points(rng, ODD, 4, 1.0)
+    ends = random_points(rng, ODD, 300, 0.8).astype(np.float32)
+    ids = rng.integers(0, 4, 300).astype(np.int32)
+    marks = random_points(rng, ODD, 60, 0.0).astype(np.float32)   # a few points in some voxels
+    sub = subvoxel_masks(marks, ODD, 4, dilate)
+    p, h = count_ray_traversals(origins, ids, ends, ODD, sub_mask=sub, sub_div=4, band_abs=0.2)
+    rp, rh = brute_counts(origins, ids, ends, ODD, band_abs=0.2, cells=cell_sets(marks, ODD, 4, dilate), div=4)
+    np.testing.assert_array_equal(p, rp)
+    np.testing.assert_array_equal(h, rh)
+    p0, _ = count_ray_traversals(origins, ids, ends, ODD, band_abs=0.2)
+    marked = sub.reshape(ODD.shape) != 0
+    assert (p <= p0).all() and p[marked].sum() < p0[marked].sum()      # fewer passes where marked
+    np.testing.assert_array_equal(p[~marked], p0[~marked])             # unchanged elsewhere
+
+
+def test_subvoxel_pass_skimming_a_partly_filled_voxel():
+    """Hand-made: points fill the bottom quarter of a voxel; a ray over them does not pass it, a ray
+    through them does."""
+    from shelfocc.core.fusion import subvoxel_masks
+    pts = np.array([[2.1, 2.5, 1.05], [2.9, 2.5, 1.05], [2.5, 2.2, 1.1]], np.float32)  # voxel (2, 2, 1)
+    sub = subvoxel_masks(pts, UNIT, 4, 0)
+    over, _ = count([[0.5, 2.5, 1.8]], [[5.5, 2.5, 1.8]], UNIT, sub_mask=sub)
+    through, _ = count([[0.5, 2.5, 1.1]], [[5.5, 2.5, 1.1]], UNIT, sub_mask=sub)
+    plain, _ = count([[0.5, 2.5, 1.8]], [[5.5, 2.5, 1.8]], UNIT)
+    assert plain[2, 2, 1] == 1 and over[2, 2, 1] == 0 and through[2, 2, 1] == 1
+    assert over[1, 2, 1] == 1 and over[3, 2, 1] == 1                    # unmarked voxels count as before
+    with pytest.raises(ValueError, match='sub_mask'):
+        count([[0.5, 2.5, 1.8]], [[5.5, 2.5, 1.8]], UNIT, sub_mask=sub[:-1])
 
 
 def test_threads_and_dtypes_agree():

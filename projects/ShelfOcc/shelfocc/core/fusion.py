@@ -13,13 +13,19 @@ from shelfocc.core.geometry import invert_intrinsics, invert_rigid
 from shelfocc.core.grid import VoxelGrid
 
 
-def depth_edge_mask(depth: np.ndarray, rel_threshold: float) -> np.ndarray:
+def depth_edge_mask(depth: np.ndarray, rel_threshold: float, side: str = 'both', radius: int = 1) -> np.ndarray:
     """Pixels at depth discontinuities (flying pixels).
 
     Args:
-        depth: ``(H, W)`` z-depth; invalid pixels (<= 0 or non-finite) count as discontinuities
-            to every valid neighbour.
-        rel_threshold: a pixel is an edge when ``max |d - d_nb| / d`` over its 8 neighbours exceeds it.
+        depth: ``(H, W)`` z-depth; invalid pixels (<= 0 or non-finite) have no depth.
+        rel_threshold: relative depth step that makes an edge.
+        side: ``'both'``: a pixel is an edge when ``max |d - d_nb| / d`` over its neighbours exceeds
+            the threshold, an invalid neighbour counting as a discontinuity (both sides of a jump go).
+            ``'far'``: only when a neighbour lies nearer, ``(d - min d_nb) / d`` above the threshold;
+            the occluding side of a jump is kept (its depth is the surface's, and the pixels that
+            straddle the jump, mixed or bled onto the background, lie behind it), and so are pixels
+            beside invalid ones (sky, no depth: farther than anything).
+        radius: the neighbourhood is ``(2 radius + 1)^2`` pixels (Chebyshev radius; 1 = 8 neighbours).
 
     Returns:
         ``(H, W) bool``, True at edges.
@@ -27,20 +33,24 @@ def depth_edge_mask(depth: np.ndarray, rel_threshold: float) -> np.ndarray:
     d = np.asarray(depth, dtype=np.float32)
     if d.ndim != 2:
         raise ValueError(f'depth must be (H, W), got {d.shape}')
+    if side not in ('both', 'far'):
+        raise ValueError(f"side must be 'both' or 'far', got {side!r}")
+    if int(radius) < 1:
+        raise ValueError(f'radius must be >= 1, got {radius}')
+    import cv2
     valid = np.isfinite(d) & (d > 0)
-    dv = np.where(valid, d, 0.0).astype(np.float32)
-    pad = np.pad(dv, 1, mode='edge')
-    h, w = d.shape
-    worst = np.zeros_like(dv)
-    for dy in (0, 1, 2):
-        for dx in (0, 1, 2):
-            if dy == 1 and dx == 1:
-                continue
-            nb_ = pad[dy:dy + h, dx:dx + w]
-            diff = np.where(nb_ > 0, np.abs(nb_ - dv), np.inf)
-            np.maximum(worst, diff, out=worst)
+    k = np.ones((2 * int(radius) + 1,) * 2, np.uint8)
+    big = np.float32(3e38)
+    nearest = cv2.erode(np.where(valid, d, big).astype(np.float32), k, borderType=cv2.BORDER_REPLICATE)
     with np.errstate(divide='ignore', invalid='ignore'):
-        rel = worst / np.where(dv > 0, dv, 1.0)
+        dv = np.where(valid, d, np.float32(1.0))
+        rel = (dv - nearest) / dv                       # a nearer neighbour, relative
+        if side == 'both':
+            farthest = cv2.dilate(np.where(valid, d, 0).astype(np.float32), k, borderType=cv2.BORDER_REPLICATE)
+            rel = np.maximum(rel, (farthest - dv) / dv)
+            # an invalid pixel in the neighbourhood is a discontinuity
+            holes = cv2.dilate((~valid).astype(np.uint8), k, borderType=cv2.BORDER_REPLICATE) > 0
+            rel = np.where(holes, np.inf, rel)
     return valid & (rel > rel_threshold)
 
 
@@ -247,6 +257,62 @@ def flat_voxel_index(points: np.ndarray, grid: VoxelGrid) -> np.ndarray:
     out = np.empty(len(points), dtype=np.int64)
     nx, ny, nz = grid.shape
     _flat_index(points, grid.lower, 1.0 / grid.voxel_size, nx, ny, nz, out)
+    return out
+
+
+@nb.njit(cache=True)
+def _subvoxel_masks(points, lower, vs, nx, ny, nz, div, dilate, out):
+    inv = div / vs
+    for i in range(points.shape[0]):
+        px = np.float64(points[i, 0]) - lower[0]
+        py = np.float64(points[i, 1]) - lower[1]
+        pz = np.float64(points[i, 2]) - lower[2]
+        fx = px / vs
+        fy = py / vs
+        fz = pz / vs
+        if not (fx >= 0.0 and fy >= 0.0 and fz >= 0.0 and fx < nx and fy < ny and fz < nz):
+            continue
+        ix, iy, iz = int(fx), int(fy), int(fz)
+        cx = max(min(int((px - ix * vs) * inv), div - 1), 0)
+        cy = max(min(int((py - iy * vs) * inv), div - 1), 0)
+        cz = max(min(int((pz - iz * vs) * inv), div - 1), 0)
+        f = (ix * ny + iy) * nz + iz
+        m = out[f]
+        for ax in range(max(cx - dilate, 0), min(cx + dilate, div - 1) + 1):
+            for ay in range(max(cy - dilate, 0), min(cy + dilate, div - 1) + 1):
+                for az in range(max(cz - dilate, 0), min(cz + dilate, div - 1) + 1):
+                    m |= np.uint64(1) << np.uint64((ax * div + ay) * div + az)
+        out[f] = m
+
+
+def subvoxel_masks(points: np.ndarray, grid: VoxelGrid, div: int = 4, dilate: int = 1) -> np.ndarray:
+    """Where inside its voxel each voxel holds points: a bit mask of ``div^3`` sub-cells per voxel.
+
+    Bit ``(cx * div + cy) * div + cz`` of voxel ``f`` is set when a point lies in that sub-cell, or
+    within ``dilate`` sub-cells of it (Chebyshev, inside the voxel). The ray-count filter's sub-voxel
+    test (``count_ray_traversals(sub_mask=...)``) counts a pass only for rays that cross a set sub-cell.
+
+    Args:
+        points: ``(N, 3)`` points in ``grid``'s frame (outside ones are ignored).
+        grid: the voxel grid.
+        div: sub-cells per voxel edge, 2 to 4 (``div^3 <= 64`` bits).
+        dilate: sub-cells of dilation (0 = only the cells the points lie in).
+
+    Returns:
+        ``(grid.num_voxels,) uint64``; 0 for voxels without points.
+    """
+    div, dilate = int(div), int(dilate)
+    if not 2 <= div <= 4:
+        raise ValueError(f'div must be 2, 3 or 4 (div^3 bits of a uint64), got {div}')
+    if dilate < 0:
+        raise ValueError(f'dilate must be >= 0, got {dilate}')
+    points = np.ascontiguousarray(points, dtype=np.float32)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise ValueError(f'points must be (N, 3), got {points.shape}')
+    out = np.zeros(grid.num_voxels, dtype=np.uint64)
+    nx, ny, nz = grid.shape
+    _subvoxel_masks(points, np.asarray(grid.lower, np.float64), float(grid.voxel_size), nx, ny, nz, div,
+                    dilate, out)
     return out
 
 

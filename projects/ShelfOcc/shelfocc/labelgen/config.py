@@ -44,6 +44,11 @@ class DepthEdgeConfig:
     rel_threshold: float = 0.1
     #: Which points the rejection applies to: ``'all'``, ``'dynamic'`` or ``'none'``.
     apply_to: str = 'dynamic'
+    #: ``'both'`` sides of a jump go, or only the ``'far'`` (occluded) side: a pixel with a nearer
+    #: neighbour; the occluding surface keeps its silhouette (``core/fusion.depth_edge_mask``).
+    side: str = 'both'
+    #: Neighbourhood radius (px) of the test.
+    radius: int = 1
 
 
 @dataclass
@@ -64,6 +69,14 @@ class ConfFilterConfig:
     class_pass_ratio: dict = field(default_factory=lambda: {'traffic_cone': 10.0, 'barrier': 3.0})
     #: Voxels with fewer surviving static points are pruned.
     min_points: int = 4
+    #: Sub-voxel evidence (0 = off, the paper's voxel-level count): each voxel records which of its
+    #: ``subvoxel_div^3`` sub-cells hold static points (dilated by ``subvoxel_dilate`` sub-cells), and a
+    #: ray passing the voxel counts as a pass only where it crosses one of them. A ray that skims a voxel
+    #: its surface only partly fills (a wall off the grid's axes, the top of a barrier, a kerb) is no
+    #: evidence against that surface; noise points scattered through free space still are. Geometry of
+    #: the grid (a quarter voxel), not a noise level.
+    subvoxel_div: int = 0
+    subvoxel_dilate: int = 1
     #: Rays of dynamic-class pixels carve free space for the static map (their ends are not hits).
     dynamic_rays_carve: bool = True
     #: raycount: also drop static points (not of ``ground.classes``) whose voxel centre lies more than
@@ -216,6 +229,14 @@ class EngineConfig:
                 raise ValueError(f'{key}: values must be positive')
         if self.depth_edges.apply_to not in ('all', 'dynamic', 'none'):
             raise ValueError(f'depth_edges.apply_to must be all|dynamic|none, got {self.depth_edges.apply_to!r}')
+        if self.conf_filter.subvoxel_div not in (0, 2, 3, 4):
+            raise ValueError(f'conf_filter.subvoxel_div must be 0 (off), 2, 3 or 4, got {self.conf_filter.subvoxel_div}')
+        if int(self.conf_filter.subvoxel_dilate) < 0:
+            raise ValueError(f'conf_filter.subvoxel_dilate must be >= 0, got {self.conf_filter.subvoxel_dilate}')
+        if self.depth_edges.side not in ('both', 'far'):
+            raise ValueError(f'depth_edges.side must be both|far, got {self.depth_edges.side!r}')
+        if int(self.depth_edges.radius) < 1:
+            raise ValueError(f'depth_edges.radius must be >= 1, got {self.depth_edges.radius}')
         if self.conf_filter.static_fusion not in STATIC_FUSIONS:
             raise ValueError(f'conf_filter.static_fusion must be {"|".join(STATIC_FUSIONS)}, '
                              f'got {self.conf_filter.static_fusion!r}')
@@ -251,6 +272,7 @@ class EngineConfig:
 #: upgrade. The tsdf parameters have no effect unless ``static_fusion`` is ``'tsdf'`` (or, for the pilot
 #: stride, ``band_from_noise``); ``band_sigmas`` and ``grazing_sigmas`` none unless ``band_from_noise``.
 _HASH_NEUTRAL = {('conf_filter', 'static_fusion'): 'raycount', ('conf_filter', 'band_from_noise'): False,
+                 ('depth_edges', 'side'): 'both', ('depth_edges', 'radius'): 1, ('conf_filter', 'subvoxel_div'): 0,
                  ('conf_filter', 'band_sigmas'): 2.0, ('conf_filter', 'grazing_sigmas'): None}
 _TSDF_ONLY = (('conf_filter', 'tsdf_sigmas'), ('conf_filter', 'tsdf_pilot_stride'))
 _BAND_FROM_NOISE_ONLY = (('conf_filter', 'band_sigmas'), ('conf_filter', 'grazing_sigmas'))
@@ -265,6 +287,8 @@ def hashed_dict(cfg: EngineConfig) -> dict:
                                                 and k[1] == 'tsdf_pilot_stride')]
     if not d['conf_filter']['band_from_noise']:
         drop += [k for k in _BAND_FROM_NOISE_ONLY if k not in drop]
+    if not d['conf_filter']['subvoxel_div']:  # added after 0.1.0; off leaves the 0.1.0 computation
+        drop += [('conf_filter', 'subvoxel_dilate')]
     if not d['conf_filter']['front_test']:  # added after 0.1.0; off leaves the 0.1.0 computation
         drop += [('conf_filter', k) for k in ('front_test', 'front_voxels', 'front_stride')]
     for section, key in drop:

@@ -115,7 +115,7 @@ class SceneLabeler:
             point_pix = near & ~beyond
         dyn_pix = self.dyn_lut[sem]
         if ecfg.apply_to != 'none':
-            edges = fusion.depth_edge_mask(depth, ecfg.rel_threshold)
+            edges = fusion.depth_edge_mask(depth, ecfg.rel_threshold, side=ecfg.side, radius=int(ecfg.radius))
             if ecfg.apply_to == 'dynamic':
                 edges &= dyn_pix
             point_pix &= ~edges
@@ -197,8 +197,13 @@ class SceneLabeler:
                 bands = np.minimum(bands, (cap * rng).astype(np.float32))
                 stats['band_grazing_max_rel'] = round(cap, 5)
         self._band_rel = band_rel
+        sub = None
+        if cf.subvoxel_div:
+            sub = fusion.subvoxel_masks(points, ggrid, cf.subvoxel_div, cf.subvoxel_dilate)
         passes, hits = count_ray_traversals(origins, ids, ends, ggrid, end_is_hit=hit, band_abs=cf.band_abs,
-                                            band_rel=band_rel, ray_band=bands)
+                                            band_rel=band_rel, ray_band=bands, sub_mask=sub,
+                                            sub_div=cf.subvoxel_div or 4)
+        del sub
         stats['ray_count_s'] = round(time.perf_counter() - t0, 3)
         stats['rays'] = int(len(ends))
         flat = fusion.flat_voxel_index(points, ggrid)

@@ -17,11 +17,66 @@ from shelfocc.core.raycast.walk import _INF, _axis_index, _exit_voxel, _flat_sta
 _BLOCK = 2048  # rays per work block
 
 
+@njit(inline='always')
+def _sub_axis(o, d, b, h, t0, div):
+    """Mini-walk set-up along one axis inside a voxel of lower face ``b`` and sub-cell size ``h``: the
+    sub-cell index at ``t0``, its step, the parameter of its next boundary and the spacing."""
+    c = min(max(int(np.floor((o + t0 * d - b) / h)), 0), div - 1)
+    if d > 0.0:
+        return c, 1, (b + (c + 1) * h - o) / d, h / d
+    if d < 0.0:
+        return c, -1, (b + c * h - o) / d, -h / d
+    return c, 0, _INF, _INF
+
+
+@njit(inline='always')
+def _crosses_mask(m, f, ox, oy, oz, dx, dy, dz, t0, t1, lower, vs, ny, nz, div):
+    """Whether the segment ``o + t d``, ``t0 <= t <= t1`` (its part inside voxel ``f``) crosses a set
+    sub-cell of the voxel's mask ``m`` (``div^3`` bits, ``fusion.subvoxel_masks``): a DDA walk over the
+    voxel's sub-cells (at most ``3 div - 2`` of them)."""
+    stride_x = np.int64(ny) * nz
+    ix = f // stride_x
+    rem = f - ix * stride_x
+    iy = rem // nz
+    iz = rem - iy * nz
+    h = vs / div
+    cx, sx, tx, dtx = _sub_axis(ox, dx, lower[0] + ix * vs, h, t0, div)
+    cy, sy, ty, dty = _sub_axis(oy, dy, lower[1] + iy * vs, h, t0, div)
+    cz, sz, tz, dtz = _sub_axis(oz, dz, lower[2] + iz * vs, h, t0, div)
+    for _ in range(3 * div):
+        if (m >> np.uint64((cx * div + cy) * div + cz)) & np.uint64(1):
+            return True
+        if tx <= ty and tx <= tz:
+            if tx >= t1:
+                return False
+            cx += sx
+            tx += dtx
+            if cx < 0 or cx >= div:
+                return False
+        elif ty <= tz:
+            if ty >= t1:
+                return False
+            cy += sy
+            ty += dty
+            if cy < 0 or cy >= div:
+                return False
+        else:
+            if tz >= t1:
+                return False
+            cz += sz
+            tz += dtz
+            if cz < 0 or cz >= div:
+                return False
+    return False
+
+
 @njit(cache=True, fastmath=False)
 def _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_hit, use_hit_mask,
-                band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape, cp, ch):
+                band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape, cp, ch, sub_mask, sub_div):
     """Serial work of one part: blocks ``part, part + num_parts, ...`` of ``_BLOCK`` rays.
-    ``o_vox``, ``o_in``: ``(M, 3)`` floor voxel indices of the origins and whether they are inside."""
+    ``o_vox``, ``o_in``: ``(M, 3)`` floor voxel indices of the origins and whether they are inside.
+    ``sub_div > 0``: a voxel whose ``sub_mask`` is set gets a pass only from rays crossing a set sub-cell."""
+    use_sub = sub_div > 0
     need_band = band_abs > 0.0 or band_rel > 0.0 or use_ray_band
     nx, ny, nz = shape[0], shape[1], shape[2]
     stride_x = np.int64(ny) * nz
@@ -77,13 +132,29 @@ def _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_
             n = rx + ry + rz
             f, mx, my, mz = _flat_start(ix, iy, iz, stx, sty, stz, ny, nz)
             done = True
+            t_in = 0.0
+            if use_sub:  # where the walk enters its first voxel (the origin, or the grid's face)
+                if stx != 0:
+                    t_in = max(t_in, tx - dtx)
+                if sty != 0:
+                    t_in = max(t_in, ty - dty)
+                if stz != 0:
+                    t_in = max(t_in, tz - dtz)
             for _ in range(n):
+                t_out = min(tx, min(ty, tz))
                 stepped, g, tx, ty, tz, rx, ry, rz = _step(f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz,
                                                            s_lim)
                 if not stepped:  # the voxel is left inside the band: no pass, nor for the voxels after it
                     done = False
                     break
-                cp[np.uint64(f)] += 1
+                if use_sub:
+                    m = sub_mask[np.uint64(f)]
+                    if m == 0 or _crosses_mask(m, f, ox, oy, oz, dx, dy, dz, t_in, t_out, lower, vs, ny, nz,
+                                               sub_div):
+                        cp[np.uint64(f)] += 1
+                    t_in = t_out
+                else:
+                    cp[np.uint64(f)] += 1
                 f = g
             n_steps += n
             if end_inside:
@@ -91,13 +162,19 @@ def _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_
                 if hit_here:
                     ch[jx * stride_x + jy * stride_y + jz] += 1
             elif done and s_exit <= s_lim:
-                cp[np.uint64(f)] += 1
+                if use_sub:
+                    m = sub_mask[np.uint64(f)]
+                    if m == 0 or _crosses_mask(m, f, ox, oy, oz, dx, dy, dz, t_in, s_exit, lower, vs, ny, nz,
+                                               sub_div):
+                        cp[np.uint64(f)] += 1
+                else:
+                    cp[np.uint64(f)] += 1
     return n_bad, n_steps
 
 
 @njit(cache=True, parallel=True, fastmath=False)
 def _count_kernel(origins, o_vox, o_in, origin_ids, ends, end_is_hit, use_hit_mask, band_abs, band_rel,
-                  lower, vs, shape, out_p, out_h, extra, num_parts, ray_band, use_ray_band):
+                  lower, vs, shape, out_p, out_h, extra, num_parts, ray_band, use_ray_band, sub_mask, sub_div):
     """Parallel over parts; part 0 counts into the outputs, part ``p`` into ``extra[p - 1]``.
     (The parallel function is kept tiny: numba's parfor passes compile slowly on big bodies.)"""
     bad = np.zeros(num_parts, dtype=np.int64)
@@ -106,11 +183,11 @@ def _count_kernel(origins, o_vox, o_in, origin_ids, ends, end_is_hit, use_hit_ma
         if part == 0:
             b, n = _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_hit,
                                use_hit_mask, band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape,
-                               out_p, out_h)
+                               out_p, out_h, sub_mask, sub_div)
         else:
             b, n = _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_hit,
                                use_hit_mask, band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape,
-                               extra[part - 1, 0], extra[part - 1, 1])
+                               extra[part - 1, 0], extra[part - 1, 1], sub_mask, sub_div)
         bad[part] = b
         steps[part] = n
     return bad.sum(), steps.sum()
@@ -140,6 +217,7 @@ def count_ray_traversals(origins: np.ndarray, origin_ids: np.ndarray, ends: np.n
                          end_is_hit: np.ndarray | None = None, band_abs: float = 0.0, band_rel: float = 0.0,
                          ray_band: np.ndarray | None = None, num_threads: int | None = None,
                          out: tuple[np.ndarray, np.ndarray] | None = None,
+                         sub_mask: np.ndarray | None = None, sub_div: int = 4,
                          return_steps: bool = False) -> tuple:
     """Count per voxel the rays that pass through it and the rays that end in it.
 
@@ -172,6 +250,12 @@ def count_ray_traversals(origins: np.ndarray, origin_ids: np.ndarray, ends: np.n
         num_threads: numba threads to use (default: numba's current setting).
         out: optional ``(passes, hits)`` C-contiguous ``int32`` arrays of ``grid.shape`` to add
             the counts into (accumulating over several calls without new output buffers).
+        sub_mask: optional ``(X * Y * Z,) uint64`` sub-voxel masks (``fusion.subvoxel_masks`` with
+            ``div=sub_div``): a voxel whose mask is set gets a pass only from rays that cross one of
+            its set sub-cells (sampled once per sub-cell length along the chord), so a ray that skims
+            a voxel its surface only partly fills (a wall off the grid's axes, a barrier's top) does
+            not count against it. Voxels with an empty mask count every pass. Hits are unchanged.
+        sub_div: sub-cells per voxel edge of ``sub_mask``.
         return_steps: also return the number of voxel steps walked (for benchmarks).
 
     Returns:
@@ -207,6 +291,15 @@ def count_ray_traversals(origins: np.ndarray, origin_ids: np.ndarray, ends: np.n
     if use_ray_band and not np.all(band_arr >= 0):
         raise ValueError('ray_band must be finite and >= 0')
 
+    if sub_mask is None:
+        sub_arr, sub_div = np.zeros(1, np.uint64), 0
+    else:
+        sub_arr = np.ascontiguousarray(sub_mask, dtype=np.uint64).reshape(-1)
+        if sub_arr.shape != (grid.num_voxels,):
+            raise ValueError(f'sub_mask must have {grid.num_voxels} entries (one per voxel), got {sub_arr.shape}')
+        sub_div = int(sub_div)
+        if not 2 <= sub_div <= 4:
+            raise ValueError(f'sub_div must be 2, 3 or 4, got {sub_div}')
     threads = _resolve_threads(num_threads)
     shape = np.array(grid.shape, dtype=np.int64)
     nvox = grid.num_voxels
@@ -226,7 +319,7 @@ def count_ray_traversals(origins: np.ndarray, origin_ids: np.ndarray, ends: np.n
     with _numba_threads(threads):
         n_bad, steps = _count_kernel(origins, o_vox, o_in, origin_ids, ends, hit_mask, use_hit_mask,
                                      band_abs, band_rel, grid.lower, grid.voxel_size, shape, out_p,
-                                     out_h, extra, parts, band_arr, use_ray_band)
+                                     out_h, extra, parts, band_arr, use_ray_band, sub_arr, sub_div)
         if parts > 1:
             _merge_kernel(out_p, extra, 0)
             _merge_kernel(out_h, extra, 1)
