@@ -230,7 +230,8 @@ class EngineConfig:
         if self.depth_edges.apply_to not in ('all', 'dynamic', 'none'):
             raise ValueError(f'depth_edges.apply_to must be all|dynamic|none, got {self.depth_edges.apply_to!r}')
         if self.conf_filter.subvoxel_div not in (0, 2, 3, 4):
-            raise ValueError(f'conf_filter.subvoxel_div must be 0 (off), 2, 3 or 4, got {self.conf_filter.subvoxel_div}')
+            raise ValueError('conf_filter.subvoxel_div must be 0 (off), 2, 3 or 4, got '
+                             f'{self.conf_filter.subvoxel_div}')
         if int(self.conf_filter.subvoxel_dilate) < 0:
             raise ValueError(f'conf_filter.subvoxel_dilate must be >= 0, got {self.conf_filter.subvoxel_dilate}')
         if self.depth_edges.side not in ('both', 'far'):
