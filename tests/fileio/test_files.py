@@ -62,3 +62,44 @@ def test_depth_file_without_depth_names_the_file_once(tmp_path):
     msg = str(e.value)
     assert msg == f"scene-1 tok CAM_FRONT: {path}: no \"depth\" array (has ['conf'])"
     assert msg.count(str(path)) == 1
+
+
+def _damaged(good: bytes, rng) -> dict:
+    """Damaged copies of a good .npz: empty, cut at several offsets, random bytes, bit flips."""
+    out = {'empty': b'', 'random': rng.bytes(len(good))}
+    for frac in (0.01, 0.3, 0.7, 0.99):
+        out[f'cut{frac}'] = good[:max(1, int(len(good) * frac))]
+    for i in range(6):
+        b = bytearray(good)
+        j = int(rng.integers(0, len(b)))
+        b[j] ^= 1 << int(rng.integers(0, 8))
+        out[f'flip{i}@{j}'] = bytes(b)
+    return out
+
+
+@pytest.mark.parametrize('kind', ['depth', 'labels', 'prediction'])
+def test_damaged_npz_files_give_a_named_error(tmp_path, kind):
+    """Every damage a copy can do (issue 10: a depth file cut to 100 bytes crashed a run with
+    zipfile.BadZipFile, an empty one with EOFError) gives an InputError naming the file."""
+    import io
+
+    from shelfocc.fileio import load_labels
+    from shelfocc.scoring import load_prediction
+    rng = np.random.default_rng(5)
+    buf = io.BytesIO()
+    if kind == 'depth':
+        np.savez(buf, depth=rng.uniform(1, 50, (30, 40)).astype(np.float32))
+        load = load_depth
+    else:
+        sem = rng.integers(0, 18, (200, 200, 16)).astype(np.uint8)
+        np.savez_compressed(buf, semantics=sem, mask_camera=np.ones_like(sem), mask_lidar=np.ones_like(sem))
+        load = load_labels if kind == 'labels' else load_prediction
+    for name, data in _damaged(buf.getvalue(), rng).items():
+        path = tmp_path / f'{name}.npz'
+        path.write_bytes(data)
+        try:
+            load(str(path))
+        except InputError as e:
+            assert str(path) in str(e), (name, str(e))
+        else:  # a flip in a byte nothing reads (zip padding) may leave a readable file
+            assert name.startswith('flip'), f'{kind}: {name} was read without error'

@@ -29,7 +29,7 @@ from shelfocc.core.rayiou import (
     rayiou_scores,
     sum_ray_counts,
 )
-from shelfocc.fileio import InputError, load_labels, write_json
+from shelfocc.fileio import NPZ_ERRORS, InputError, load_labels, write_json
 from shelfocc.fileio.infos import load_infos
 from shelfocc.fileio.paths import find_label_files
 
@@ -53,7 +53,7 @@ def load_prediction(path: str) -> np.ndarray:
             sem = z[key] if key is not None and not LABEL_KEYS_SET <= keys else None
     except FileNotFoundError:
         raise InputError(f'{path}: prediction file not found') from None
-    except (OSError, ValueError) as e:
+    except NPZ_ERRORS as e:
         raise InputError(f'{path}: unreadable prediction file ({e})') from None
     if LABEL_KEYS_SET <= keys:
         return load_labels(path)['semantics']

@@ -5,6 +5,7 @@
 * :mod:`.infos`: the engine's input contract (v2-style info files) parsed into ordered scenes.
 """
 from shelfocc.fileio.files import (
+    NPZ_ERRORS,
     InputError,
     atomic_path,
     image_size,
@@ -23,7 +24,7 @@ from shelfocc.fileio.files import (
 )
 
 __all__ = [
-    'InputError', 'atomic_path', 'image_size', 'load_depth', 'load_json', 'load_labels', 'load_pickle',
+    'NPZ_ERRORS', 'InputError', 'atomic_path', 'image_size', 'load_depth', 'load_json', 'load_labels', 'load_pickle',
     'load_semantics', 'save_depth', 'save_labels', 'save_npz', 'save_semantics', 'write_bytes',
     'write_json', 'write_pickle',
 ]

@@ -15,6 +15,8 @@ import math
 import os
 import pickle
 import tempfile
+import zipfile
+import zlib
 from collections.abc import Iterator
 from typing import IO, Any
 
@@ -28,6 +30,11 @@ logger = logging.getLogger(__name__)
 
 class InputError(ValueError):
     """Bad input data; the message names the file (and scene/frame/camera where known)."""
+
+
+#: What ``np.load`` of a damaged ``.npz`` raises: empty (EOFError), truncated or bit-flipped (the zip's
+#: CRC: BadZipFile; a compressed member: zlib.error), random bytes (ValueError), unreadable (OSError).
+NPZ_ERRORS = (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error)
 
 
 def current_umask() -> int:
@@ -157,7 +164,7 @@ def load_labels(path: str, shape: tuple[int, ...] = OCC3D_SHAPE) -> dict:
             data = {k: z[k] for k in z.files}
     except FileNotFoundError:
         raise InputError(f'{path}: label file not found') from None
-    except (OSError, ValueError) as e:
+    except NPZ_ERRORS as e:
         raise InputError(f'{path}: unreadable label file ({e})') from None
     try:
         return check_labels(data, shape=shape, where=path)
@@ -180,7 +187,7 @@ def load_depth(path: str, where: str = '') -> tuple[np.ndarray, np.ndarray | Non
             conf = z['conf'] if 'conf' in z.files else None
     except FileNotFoundError:
         raise InputError(f'{tag}{path}: depth file not found') from None
-    except (OSError, ValueError) as e:
+    except NPZ_ERRORS as e:
         raise InputError(f'{tag}{path}: unreadable depth file ({e})') from None
     if depth is None:
         raise InputError(f'{tag}{path}: no "depth" array (has {names})')

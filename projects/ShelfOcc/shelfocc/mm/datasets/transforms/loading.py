@@ -9,7 +9,7 @@ from mmdet3d.registry import TRANSFORMS
 from mmengine.fileio import get
 
 from shelfocc.core.occ3d_io import OCC3D_SHAPE, check_labels
-from shelfocc.fileio import InputError
+from shelfocc.fileio import NPZ_ERRORS, InputError
 
 MASK_CHOICES = ('mask_camera', 'mask_lidar', 'none')
 
@@ -65,7 +65,7 @@ class LoadShelfOccLabels(BaseTransform):
         try:
             with np.load(io.BytesIO(data)) as z:
                 raw = {k: z[k] for k in z.files}
-        except (OSError, ValueError) as e:
+        except NPZ_ERRORS as e:
             raise InputError(f'{where}: unreadable label file ({e})') from None
         try:
             labels = check_labels(raw, shape=self.grid_shape, where=where)
