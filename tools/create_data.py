@@ -3,13 +3,19 @@
     python tools/create_data.py nuscenes --root-path data/nuscenes --version v1.0-trainval \\
         --out-dir data/nuscenes [--max-sweeps 10 [--cam-sweeps]] [--scenes scene-0916 ...]
 
-Writes ``<out-dir>/<extra-tag>_infos_{all,train,val}.pkl`` (``test`` for v1.0-test).
+    python tools/create_data.py nerfstudio --root data/mycar --out-dir data/mycar \\
+        [--split-by none|interval|filenames] [--val-every 5] [--ref-camera CAM]
+
+Writes ``<out-dir>/<extra-tag>_infos_{all,train,val}.pkl`` (``test`` for v1.0-test). ``nerfstudio``
+reads ``<root>/transforms.json`` with the extra keys of :mod:`shelfocc.converters.nerfstudio`
+(per image ``camera``, ``timestamp``, ``frame``; top level ``rig``).
 """
 import argparse
 import logging
 import sys
 
 from shelfocc.converters import NuScenesConverterConfig, create_nuscenes_infos
+from shelfocc.converters.nerfstudio import SPLIT_BY, NerfstudioConverterConfig, create_nerfstudio_infos
 from shelfocc.fileio import InputError
 from shelfocc.fileio.paths import LABELS_SUBDIR
 
@@ -30,12 +36,43 @@ def parse_args(argv=None):
     n.add_argument('--scenes', nargs='+', default=None, help='convert only these scene names')
     n.add_argument('--reader', choices=['auto', 'devkit', 'builtin'], default='auto',
                    help='table reader: devkit needs all 13 tables')
+    s = sub.add_parser('nerfstudio', help='your own cameras: a nerfstudio transforms.json with a rig')
+    s.add_argument('--root', required=True, help='folder of transforms.json; image paths are relative to it')
+    s.add_argument('--out-dir', required=True, help='folder for the info files')
+    s.add_argument('--transforms', default=None, help='the transforms file if not <root>/transforms.json')
+    s.add_argument('--extra-tag', default='shelfocc_nerfstudio', help='info file name prefix')
+    s.add_argument('--split-by', choices=SPLIT_BY, default='none',
+                   help='none: one "all" file; interval: every --val-every-th sample is val; filenames: '
+                        'nerfstudio\'s train_filenames / val_filenames / test_filenames')
+    s.add_argument('--val-every', type=int, default=5, help='period of --split-by interval')
+    s.add_argument('--scene-name', default=None, help='scene name (default: the file\'s scene_name, else the '
+                   'root folder name)')
+    s.add_argument('--ref-camera', default=None, help='camera whose ego pose and timestamp are the sample\'s '
+                   '(default: the first camera of rig)')
+    s.add_argument('--occ-dir', default=LABELS_SUBDIR, help='optional GT folder relative to the root')
+    s.add_argument('--check-files', action='store_true', help='fail on missing images')
     return p.parse_args(argv)
+
+
+def _nerfstudio(args) -> dict:
+    cfg = NerfstudioConverterConfig(scene_name=args.scene_name, ref_camera=args.ref_camera,
+                                    split_by=args.split_by, val_every=args.val_every, occ_dir=args.occ_dir,
+                                    check_files=args.check_files)
+    return create_nerfstudio_infos(args.root, args.out_dir, args.extra_tag, cfg, transforms=args.transforms)
 
 
 def main(argv=None):
     logging.basicConfig(level=logging.INFO, format='%(levelname)s %(name)s: %(message)s')
     args = parse_args(argv)
+    if args.dataset == 'nerfstudio':
+        try:
+            written = _nerfstudio(args)
+        except InputError as e:
+            print(f'error: {e}', file=sys.stderr)
+            return 2
+        for split, path in written.items():
+            print(f'{split:6s} {path}')
+        return 0
     cfg = NuScenesConverterConfig(max_sweeps=args.max_sweeps, cam_sweeps=args.cam_sweeps,
                                   occ_dir=args.occ_dir, check_files=args.check_files)
     use_devkit = {'auto': None, 'devkit': True, 'builtin': False}[args.reader]
