@@ -10,6 +10,7 @@ import sys
 import numpy as np
 import pytest
 
+from shelfocc.converters.checks import check_frames, normalize_infos
 from shelfocc.converters.nerfstudio import NerfstudioConverterConfig, build_infos, create_nerfstudio_infos
 from shelfocc.fileio import InputError, load_labels, load_pickle, write_pickle
 from shelfocc.fileio.infos import group_scenes
@@ -192,6 +193,7 @@ def _round_trip(root, tmp_path, reference_infos):
             assert a['images'][cam]['img_path'] == ci['img_path']
             assert a['images'][cam]['cam2img'] == ci['cam2img'] and a['images'][cam]['cam2ego'] == ci['cam2ego']
             np.testing.assert_allclose(a['images'][cam]['ego2global'], ci['ego2global'], rtol=0, atol=1e-12)
+    assert check_frames(normalize_infos(conv))['warnings'] == 0           # tools/check_data.py finds nothing
     out_conv = _labels(root, written['all'], str(tmp_path / 'lab_conv'))
     out_ref = _labels(root, ref_file, str(tmp_path / 'lab_ref'))
     for info in reference_infos:
@@ -229,3 +231,19 @@ def test_synthetic_round_trip_staggered_rig(tmp_path):
         assert front['timestamp'] != info['timestamp']
         info['ego2global'], info['timestamp'] = front['ego2global'], front['timestamp']
     _round_trip(root, tmp_path, ref)
+
+
+def test_swapped_rig_mounts_are_caught_by_check_data(tmp_path):
+    """A rig with two cameras' cam2ego swapped converts (every matrix is valid) but the two cameras then imply
+    ego poses metres away from the reference camera's: check_data flags it."""
+    root = str(tmp_path / 'synth')
+    generate(TINY, root, progress=False)
+    path = export_scene(os.path.join(root, 'infos', f'{INFO_STEM}.pkl'), root)
+    meta = json.load(open(path))
+    rig = meta['rig']
+    rig['CAM_FRONT'], rig['CAM_BACK_LEFT'] = rig['CAM_BACK_LEFT'], rig['CAM_FRONT']
+    infos = build_infos(meta, root)['all']
+    report = check_frames(normalize_infos(infos))
+    assert any(f['check'] == 'time' and "camera's ego pose is farther" in f['message'] for f in report['findings'])
+    assert {f['where'].split('camera ')[-1] for f in report['findings'] if f['check'] == 'names'} == {
+        'CAM_FRONT', 'CAM_BACK_LEFT'}
