@@ -103,6 +103,14 @@ def test_per_frame_intrinsics_3x4_and_splits():
     meta['val_filenames'] = ['images/front/0001.jpg']
     with pytest.raises(InputError, match='keyframe 1: its images are in different splits'):
         build_infos(meta, '/r', NerfstudioConverterConfig(split_by='filenames'))
+    # a bare file name stays relative to the root (not the engine's samples/{cam} prefix): caches key on it
+    meta = _meta()
+    meta['frames'][0]['file_path'] = 'f0.jpg'
+    meta['frames'][1]['file_path'] = os.path.join('/r', 'sub', 'l0.jpg')      # absolute, under the root
+    info = build_infos(meta, '/r')['all'][0]
+    assert info['images']['front']['img_path'] == './f0.jpg' and info['images']['left']['img_path'] == 'sub/l0.jpg'
+    cams = group_scenes([info], '/r')['hand'][0].cameras
+    assert [c.rel_path for c in cams] == ['f0.jpg', 'sub/l0.jpg'] and cams[0].img_path == '/r/./f0.jpg'
     # the reference camera sets the sample's pose: 'left' gives the same ego pose here
     out = build_infos(_meta(), '/r', NerfstudioConverterConfig(ref_camera='left'))
     np.testing.assert_allclose(out['all'][0]['ego2global'], EGO2GLOBAL, atol=1e-12)
