@@ -185,11 +185,13 @@ def _labels(root, info_file, out):
     return out
 
 
-def _round_trip(root, tmp_path, reference_infos):
+def _round_trip(root, tmp_path, reference_infos, caplog):
     """Export the synthetic root to transforms.json, convert it, label both info sets, compare."""
     info_file = os.path.join(root, 'infos', f'{INFO_STEM}.pkl')
     export_scene(info_file, root)
-    written = create_nerfstudio_infos(root, str(tmp_path / 'conv'))
+    with caplog.at_level('WARNING', logger='shelfocc.converters.nerfstudio'):
+        written = create_nerfstudio_infos(root, str(tmp_path / 'conv'))
+    assert not caplog.records, [r.getMessage() for r in caplog.records]
     conv = load_pickle(written['all'])['data_list']
     ref_file = str(tmp_path / 'ref.pkl')
     write_pickle(ref_file, dict(metainfo={}, data_list=reference_infos))
@@ -212,7 +214,7 @@ def _round_trip(root, tmp_path, reference_infos):
             np.testing.assert_array_equal(a[key], b[key], err_msg=f'{info["token"]} {key}')
 
 
-def test_synthetic_round_trip_synchronised_rig(tmp_path, monkeypatch):
+def test_synthetic_round_trip_synchronised_rig(tmp_path, monkeypatch, caplog):
     """A rig whose cameras fire at the keyframe time: every camera's ego pose is the keyframe's, so the
     converted infos must give exactly the labels of the synthetic sequence's own, unmodified infos."""
     synced = {n: dataclasses.replace(s, time_offset_us=0) for n, s in synth_cameras.RIG_BY_NAME.items()}
@@ -223,10 +225,10 @@ def test_synthetic_round_trip_synchronised_rig(tmp_path, monkeypatch):
     for info in own:
         for ci in info['images'].values():
             assert ci['ego2global'] == info['ego2global'] and ci['timestamp'] == info['timestamp']
-    _round_trip(root, tmp_path, own)
+    _round_trip(root, tmp_path, own, caplog)
 
 
-def test_synthetic_round_trip_staggered_rig(tmp_path):
+def test_synthetic_round_trip_staggered_rig(tmp_path, caplog):
     """The nuScenes-like rig, cameras firing 0.5 to 43 ms before the LiDAR keyframe. Without a LiDAR the
     converter puts a sample in its reference camera's ego frame (CAM_FRONT here, the rig's first): the
     reference is the synthetic infos with each frame's pose and timestamp moved to that camera's."""
@@ -238,10 +240,10 @@ def test_synthetic_round_trip_staggered_rig(tmp_path):
         front = info['images']['CAM_FRONT']
         assert front['timestamp'] != info['timestamp']
         info['ego2global'], info['timestamp'] = front['ego2global'], front['timestamp']
-    _round_trip(root, tmp_path, ref)
+    _round_trip(root, tmp_path, ref, caplog)
 
 
-def test_swapped_rig_mounts_are_caught_by_check_data(tmp_path):
+def test_swapped_rig_mounts_are_caught_by_check_data(tmp_path, caplog):
     """A rig with two cameras' cam2ego swapped converts (every matrix is valid) but the two cameras then imply
     ego poses metres away from the reference camera's: check_data flags it."""
     root = str(tmp_path / 'synth')
@@ -250,7 +252,10 @@ def test_swapped_rig_mounts_are_caught_by_check_data(tmp_path):
     meta = json.load(open(path))
     rig = meta['rig']
     rig['CAM_FRONT'], rig['CAM_BACK_LEFT'] = rig['CAM_BACK_LEFT'], rig['CAM_FRONT']
-    infos = build_infos(meta, root)['all']
+    with caplog.at_level('WARNING', logger='shelfocc.converters.nerfstudio'):
+        infos = build_infos(meta, root)['all']
+    warned = [r.getMessage() for r in caplog.records]
+    assert len(warned) == 3 and all('(camera CAM_BACK_LEFT, keyframe' in m and 'a wrong cam2ego' in m for m in warned)
     report = check_frames(normalize_infos(infos))
     assert any(f['check'] == 'time' and "camera's ego pose is farther" in f['message'] for f in report['findings'])
     assert {f['where'].split('camera ')[-1] for f in report['findings'] if f['check'] == 'names'} == {

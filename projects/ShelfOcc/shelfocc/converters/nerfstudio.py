@@ -240,6 +240,26 @@ def group_samples(images: list[NerfstudioImage], rig: dict, path: str) -> list[l
     return out
 
 
+#: The ego poses two cameras of one keyframe imply may differ by this much (m, deg) plus what an ego at
+#: MAX_SPEED m/s, turning at MAX_YAW_RATE deg/s, moves between their timestamps.
+EGO_TOL_M, EGO_TOL_DEG, MAX_SPEED, MAX_YAW_RATE = 0.5, 5.0, 40.0, 60.0
+
+
+def _warn_disagreeing_egos(group: list, cams: dict, ref: str, path: str) -> None:
+    """Log a warning when a camera's implied ego pose is far from the reference camera's (a wrong rig)."""
+    e_ref = np.asarray(cams[ref]['ego2global'])
+    t_ref = cams[ref]['timestamp']
+    for im in group:
+        e = np.asarray(cams[im.camera]['ego2global'])
+        dt = abs(im.timestamp_us - t_ref) * 1e-6
+        off = float(np.linalg.norm(e[:3, 3] - e_ref[:3, 3]))
+        rot = np.degrees(np.arccos(np.clip((np.trace(e_ref[:3, :3].T @ e[:3, :3]) - 1) / 2, -1.0, 1.0)))
+        if off > EGO_TOL_M + MAX_SPEED * dt or rot > EGO_TOL_DEG + MAX_YAW_RATE * dt:
+            logger.warning('%s: frames[%d] (camera %s, keyframe %d): its pose and rig mount put the ego %.2f m and '
+                           '%.1f deg from where camera %s puts it (%.0f ms apart): a wrong cam2ego in rig? (run '
+                           'tools/check_data.py)', path, im.index, im.camera, im.frame, off, rot, ref, dt * 1e3)
+
+
 def _split_of_images(meta: dict, path: str) -> dict:
     out = {}
     for split in ('train', 'val', 'test'):
@@ -292,6 +312,7 @@ def build_infos(meta: dict, root: str, cfg: NerfstudioConverterConfig | None = N
                 ego2global=(im.cam2global @ rig_inv[im.camera]).tolist(), height=im.height, width=im.width,
                 timestamp=im.timestamp_us, sample_data_token=_token(scene, im.img_path))
         ref_im = group[list(rig).index(ref)]
+        _warn_disagreeing_egos(group, cams, ref, path)
         token = ref_im.sample_token or _token(scene, ref_im.frame)
         info = dict(token=token, scene_token=_token(scene), scene_name=str(scene), timestamp=ref_im.timestamp_us,
                     frame_idx=k, prev='', next='', ego2global=cams[ref]['ego2global'], images=cams)
