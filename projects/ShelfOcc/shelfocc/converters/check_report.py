@@ -145,8 +145,9 @@ def trajectory_png(frames: Sequence[FrameRec]) -> bytes:
         d = np.array([f.ego2global[:2, 0] for f in fs])
         ax.plot(p[:, 0], p[:, 1], '-', color='0.5')
         step = max(1.0, float(np.hypot(*(p.max(0) - p.min(0)))) / 15)
-        ax.quiver(p[:, 0], p[:, 1], d[:, 0] * step, d[:, 1] * step, angles='xy', scale_units='xy', scale=1,
-                  color='r', width=0.004)
+        k = slice(None, None, max(1, len(fs) // 15))     # about 15 arrows, each along the ego's +x
+        ax.quiver(p[k, 0], p[k, 1], d[k, 0] * step, d[k, 1] * step, angles='xy', scale_units='xy', scale=1,
+                  color='tab:blue', width=0.006)
         ax.plot(*p[0], 'go', label='first (by timestamp)')
         ax.set_aspect('equal')
         ax.set_title(f'{scene}: ego path, arrows = ego +x', fontsize=9)
