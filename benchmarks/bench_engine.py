@@ -11,9 +11,8 @@ child's peak RSS. Prints one row per case and writes the rows to results/bench_e
     python benchmarks/bench_engine.py                      # 10/20/40 frames at 225x400, 40 at 450x800
     python benchmarks/bench_engine.py --cases 40x225x400
 
-Right after each default run and on the same input, the 0.1.0 computation (``--no-calibration
---no-ground-snap --no-front-test``: no depth self-calibration, no ground prior, no front test) is
-timed too, and the ratio printed (``--no-baseline`` skips it).
+Right after each default run and on the same input, the 0.1.0 computation (``--release-0.1.0``:
+``labelgen.ablations.RELEASE_0_1_0``) is timed too, and the ratio printed (``--no-baseline`` skips it).
 """
 import argparse
 import os
@@ -54,7 +53,7 @@ def main():
     p.add_argument('--static-fusion', nargs='+', default=['raycount'], choices=['raycount', 'tsdf'],
                    help='static fusions to time (each case runs them one after the other, same input)')
     p.add_argument('--no-baseline', action='store_true',
-                   help="do not also time 0.1.0's computation (no calibration, ground prior or front test)")
+                   help="do not also time 0.1.0's computation (--release-0.1.0)")
     add_arguments(p, 'bench_engine')
     args = p.parse_args()
     recorder = Recorder(args)
@@ -87,7 +86,7 @@ def main():
                    '--depth-root', os.path.join(seq, 'depth', 'sim'),
                    '--semantic-root', os.path.join(seq, 'semantics', 'sim'), '--out-dir', out, '--quiet',
                    '--overwrite'] + ([] if fusion == 'raycount' else ['--static-fusion', fusion])
-            cmd += ['--no-calibration', '--no-ground-snap', '--no-front-test'] if v010 else []
+            cmd += ['--release-0.1.0'] if v010 else []
             run(cmd, env)  # warm numba's cache
             shutil.rmtree(out, ignore_errors=True)
             secs, cpu, peak = run(cmd, env)
@@ -105,7 +104,7 @@ def main():
             if fusion != 'raycount':  # rows of the default keep their old keys
                 row['static_fusion'] = fusion
             if v010:
-                row['config'] = '0.1.0 (--no-calibration --no-ground-snap --no-front-test)'
+                row['config'] = '0.1.0 (--release-0.1.0)'
             rows.append(row)
     import numba
     recorder.save(dict(cameras=6, threads=env.get('NUMBA_NUM_THREADS', 'all'), rows=rows,

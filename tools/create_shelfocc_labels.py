@@ -13,7 +13,8 @@ import os
 import sys
 
 from shelfocc.fileio import InputError
-from shelfocc.labelgen.config import parse_cfg_options
+from shelfocc.labelgen.ablations import RELEASE_0_1_0
+from shelfocc.labelgen.config import merge_overrides, parse_cfg_options
 from shelfocc.runs import run_labels
 from shelfocc.runs.options import engine_config_from
 
@@ -38,6 +39,11 @@ def parse_args(argv=None):
                    help='ablation: no height-field prior on the ground (ground.snap=False)')
     p.add_argument('--no-front-test', action='store_true',
                    help='ablation: no consensus test in front of surfaces (conf_filter.front_test=False)')
+    p.add_argument('--no-subvoxel', action='store_true',
+                   help="ablation: the paper's voxel-level ray count, no sub-voxel evidence "
+                        '(conf_filter.subvoxel_div=0)')
+    p.add_argument('--release-0.1.0', dest='release_010', action='store_true',
+                   help="shelfocc 0.1.0's computation (labelgen.ablations.RELEASE_0_1_0), e.g. to compare speed")
     p.add_argument('--static-fusion', choices=['raycount', 'tsdf'], default=None,
                    help='static fusion (conf_filter.static_fusion): the paper\'s ray-count filter (default) '
                         'or a TSDF fused over the sequence')
@@ -81,6 +87,10 @@ def main(argv=None):
             overrides.setdefault('ground', {})['snap'] = False
         if args.no_front_test:
             overrides.setdefault('conf_filter', {})['front_test'] = False
+        if args.no_subvoxel:
+            overrides.setdefault('conf_filter', {})['subvoxel_div'] = 0
+        if args.release_010:
+            overrides = merge_overrides(RELEASE_0_1_0, overrides)
         if args.static_fusion:
             overrides.setdefault('conf_filter', {})['static_fusion'] = args.static_fusion
         cfg = engine_config_from(args.config, overrides)

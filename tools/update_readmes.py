@@ -334,7 +334,7 @@ def block_bench_disk(res, up=''):
 
 
 QUALITY_VARIANTS = ('full', 'no_temporal', 'no_dynamic', 'no_conf_filter', 'no_calibration', 'no_ground_snap',
-                    'no_front_test', 'literal_rule', 'naive')
+                    'no_front_test', 'no_subvoxel', 'literal_rule', 'naive')
 
 
 def block_bench_label_quality(res, up=''):

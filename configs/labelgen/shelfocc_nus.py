@@ -1,19 +1,23 @@
 # ShelfOcc label engine, full configuration (the paper's steps on the Occ3D-nuScenes grid).
-# Every key is documented in shelfocc/labelgen/config.py; this file spells out the defaults.
+# Every key is documented in shelfocc/labelgen/config.py; this file spells out the defaults
+# (tests/labelgen/test_options.py checks that it does).
 pc_range = (-40.0, -40.0, -1.0, 40.0, 40.0, 5.4)
 voxel_size = 0.4
 temporal = True
 inputs = dict(img_prefix='samples/{cam}', min_depth=0.5, max_depth=60.0, carve_beyond_max_depth=True,
               min_conf=0.0)
-depth_edges = dict(rel_threshold=0.1, apply_to='dynamic')
+depth_edges = dict(rel_threshold=0.1, apply_to='dynamic', side='far', radius=1)
 conf_filter = dict(enabled=True, band_abs=0.4, band_rel=0.04, grazing_max_rel=0.25, pass_ratio=1.0,
-                   class_pass_ratio=dict(traffic_cone=10.0, barrier=3.0), min_points=4,
-                   dynamic_rays_carve=True)
-dynamic = dict(enabled=True,
-               classes=('bicycle', 'bus', 'car', 'construction_vehicle', 'motorcycle', 'pedestrian',
-                        'trailer', 'truck'),
-               erode_px=1, ray_evidence=False, pass_ratio=3.0, ray_stride=2, min_points=2)
+                   class_pass_ratio=dict(traffic_cone=10.0, barrier=3.0), min_points=4, subvoxel_div=4,
+                   subvoxel_dilate=0, dynamic_rays_carve=True, front_test=True, front_voxels=1.0,
+                   front_stride=4, static_fusion='raycount', tsdf_sigmas=2.0, tsdf_pilot_stride=8,
+                   band_from_noise=False, band_sigmas=2.0, grazing_sigmas=None)
+dynamic = dict(enabled=True, classes=('bicycle', 'bus', 'car', 'construction_vehicle', 'motorcycle',
+               'pedestrian', 'trailer', 'truck'), erode_px=0, ray_evidence=False, pass_ratio=3.0,
+               ray_stride=2, min_points=2)
 voting = dict(priority=('pedestrian', 'bicycle', 'motorcycle', 'traffic_cone', 'barrier'),
               priority_min_share=0.2, class_weights=dict(), min_points=1)
+ground = dict(snap=True, classes=('driveable_surface', 'other_flat', 'sidewalk', 'terrain'), max_offset=0.8)
+calibration = dict(depth_scale=True, iterations=4, pilot_stride=8, min_rays=200, max_dev=0.25, min_cos=0.25)
 visibility = dict(enabled=True)
 mask_lidar = 'camera'

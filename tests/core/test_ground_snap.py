@@ -8,7 +8,8 @@ import pytest
 from shelfocc.core.classes import CLASS_TO_ID
 from shelfocc.core.fusion import snap_to_column_median
 from shelfocc.fileio.infos import group_scenes, load_infos
-from shelfocc.labelgen.config import build_config, config_hash
+from shelfocc.labelgen.ablations import RELEASE_0_1_0
+from shelfocc.labelgen.config import build_config, config_hash, merge_overrides
 from shelfocc.labelgen.labeler import SceneLabeler
 from tests.labelgen import toy_scene as ts
 
@@ -55,10 +56,11 @@ def test_noisy_road_is_one_layer_with_the_prior(tmp_path):
 
 
 def test_ground_snap_is_hashed_only_when_on():
-    base = {'calibration': {'depth_scale': False}, 'conf_filter': {'front_test': False}}
-    assert config_hash(build_config(None, {**base, 'ground': {'snap': False}})) == '901fb170ef86'  # 0.1.0
-    assert config_hash(build_config(None, {**base, 'ground': {'snap': False, 'max_offset': 2.0}})) == '901fb170ef86'
-    assert config_hash(build_config(None, base)) != '901fb170ef86'
+    assert config_hash(build_config(None, RELEASE_0_1_0)) == '901fb170ef86'  # 0.1.0
+    assert config_hash(build_config(None, merge_overrides(RELEASE_0_1_0, {'ground': {'max_offset': 2.0}}))) \
+        == '901fb170ef86'
+    assert config_hash(build_config(None, merge_overrides(RELEASE_0_1_0, {'ground': {'snap': True}}))) \
+        != '901fb170ef86'
     with pytest.raises(ValueError, match='ground'):
         build_config(None, {'ground': {'classes': ('road',)}})
     assert CLASS_TO_ID['sidewalk'] in [CLASS_TO_ID[c] for c in build_config(None).ground.classes]

@@ -5,7 +5,8 @@ import pytest
 
 from shelfocc.core.classes import CLASS_TO_ID
 from shelfocc.fileio.infos import group_scenes, load_infos
-from shelfocc.labelgen.config import build_config, config_hash
+from shelfocc.labelgen.ablations import RELEASE_0_1_0
+from shelfocc.labelgen.config import build_config, config_hash, merge_overrides
 from shelfocc.labelgen.labeler import SceneLabeler
 
 from . import toy_scene as ts
@@ -68,14 +69,13 @@ def test_calibrated_wall_sits_where_the_exact_one_does(tmp_path):
 
 
 def test_calibration_is_hashed_and_validated():
-    v010 = {'ground': {'snap': False}, 'calibration': {'depth_scale': False},
-            'conf_filter': {'front_test': False}}  # 0.1.0's computation
+    v010 = RELEASE_0_1_0  # 0.1.0's computation
     assert config_hash(build_config(None, v010)) == '901fb170ef86'
     on = config_hash(build_config(None))
     assert on != '901fb170ef86'
     assert config_hash(build_config(None, {'calibration': {'iterations': 2}})) != on
     # its parameters do nothing while it is off: the hash stays 0.1.0's
-    off2 = {**v010, 'calibration': {'depth_scale': False, 'iterations': 2}}
+    off2 = merge_overrides(v010, {'calibration': {'iterations': 2}})
     assert config_hash(build_config(None, off2)) == '901fb170ef86'
     for bad in ({'iterations': 0}, {'pilot_stride': 0}, {'max_dev': 1.5}, {'min_rays': 0}, {'min_cos': 1.5}):
         with pytest.raises(ValueError, match='calibration'):

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from shelfocc.fileio.infos import group_scenes, load_infos
-from shelfocc.labelgen.config import build_config, config_hash
+from shelfocc.labelgen.ablations import RELEASE_0_1_0
+from shelfocc.labelgen.config import build_config, config_hash, merge_overrides
 from shelfocc.labelgen.labeler import SceneLabeler
 
 from . import toy_scene as ts
@@ -45,8 +46,7 @@ def test_exact_wall_is_kept(tmp_path):
 
 
 def test_front_test_hash_and_validation():
-    v010 = {'calibration': {'depth_scale': False}, 'ground': {'snap': False}}
-    assert config_hash(build_config(None, {**v010, 'conf_filter': {'front_test': False, 'front_voxels': 2.0}})) \
+    assert config_hash(build_config(None, merge_overrides(RELEASE_0_1_0, {'conf_filter': {'front_voxels': 2.0}}))) \
         == '901fb170ef86'
     assert config_hash(build_config(None, {'conf_filter': {'front_voxels': 2.0}})) != config_hash(build_config(None))
     with pytest.raises(ValueError, match='front_voxels'):

@@ -17,6 +17,14 @@ def test_shipped_engine_configs_pass_and_build_the_same(path):
     assert engine_config_from(path).to_dict() == build_config(path).to_dict()
 
 
+def test_full_configuration_file_spells_out_the_defaults():
+    """configs/labelgen/shelfocc_nus.py says it is the defaults, key by key: it is (a changed default must
+    change the file, and a user reading it reads what runs)."""
+    path = os.path.join(REPO, 'configs', 'labelgen', 'shelfocc_nus.py')
+    assert set(read_config_file(path)) == set(build_config(None).to_dict())
+    assert build_config(path).to_dict() == build_config(None).to_dict()
+
+
 @pytest.mark.parametrize('opt', ['conf_filter.min_points=3', 'conf_filter.band_rel=1',       # int for a float
                                  'conf_filter.grazing_sigmas=None', 'conf_filter.grazing_sigmas=1.5',
                                  'voting.priority=["car"]', 'pc_range=[-40,-40,-1,40,40,5.4]', 'temporal=false',

@@ -2,7 +2,8 @@
 import pytest
 
 from shelfocc.core.classes import FREE
-from shelfocc.labelgen.config import build_config, config_hash
+from shelfocc.labelgen.ablations import RELEASE_0_1_0
+from shelfocc.labelgen.config import build_config, config_hash, merge_overrides
 
 from . import toy_scene as ts
 from .test_engine import _false_positive_rate, _ground_recall, _outliers, _run, _truth
@@ -42,8 +43,10 @@ def test_tsdf_removes_floating_outliers(tmp_path):
     assert tsdf < nofilt / 3, (tsdf, nofilt)
 
 
-#: 0.1.0's default configuration: the depth self-calibration and the ground prior (on by default since) off
-V010 = {'calibration': {'depth_scale': False}, 'ground': {'snap': False}, 'conf_filter': {'front_test': False}}
+#: 0.1.0's default configuration, written out by hand: what changed by default since, back as it was
+V010 = {'calibration': {'depth_scale': False}, 'ground': {'snap': False},
+        'conf_filter': {'front_test': False, 'subvoxel_div': 0}, 'depth_edges': {'side': 'both'},
+        'dynamic': {'erode_px': 1}}
 
 
 def test_regression_0_1_0_hash_unchanged():
@@ -53,6 +56,7 @@ def test_regression_0_1_0_hash_unchanged():
     tsdf. The default changed with the calibration and the ground prior, and so did its hash (new labels,
     a new folder)."""
     assert config_hash(build_config(None, V010)) == '901fb170ef86'
-    tsdf3 = {**V010, 'conf_filter': {'front_test': False, 'tsdf_sigmas': 3.0}}
+    assert config_hash(build_config(None, RELEASE_0_1_0)) == '901fb170ef86'   # the library's own copy
+    tsdf3 = merge_overrides(V010, {'conf_filter': {'tsdf_sigmas': 3.0, 'subvoxel_dilate': 2}})
     assert config_hash(build_config(None, tsdf3)) == '901fb170ef86'
     assert config_hash(build_config(None)) != '901fb170ef86'

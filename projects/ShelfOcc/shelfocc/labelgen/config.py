@@ -44,9 +44,11 @@ class DepthEdgeConfig:
     rel_threshold: float = 0.1
     #: Which points the rejection applies to: ``'all'``, ``'dynamic'`` or ``'none'``.
     apply_to: str = 'dynamic'
-    #: ``'both'`` sides of a jump go, or only the ``'far'`` (occluded) side: a pixel with a nearer
-    #: neighbour; the occluding surface keeps its silhouette (``core/fusion.depth_edge_mask``).
-    side: str = 'both'
+    #: ``'both'`` sides of a jump go (0.1.0), or only the ``'far'`` (occluded) side: a pixel with a nearer
+    #: neighbour; the occluding surface keeps its silhouette, and the pixels that straddle the jump or bled
+    #: onto the background (they lie behind it) go (``core/fusion.depth_edge_mask``). The suite: better on
+    #: every profile.
+    side: str = 'far'
     #: Neighbourhood radius (px) of the test.
     radius: int = 1
 
@@ -75,8 +77,8 @@ class ConfFilterConfig:
     #: its surface only partly fills (a wall off the grid's axes, the top of a barrier, a kerb) is no
     #: evidence against that surface; noise points scattered through free space still are. Geometry of
     #: the grid (a quarter voxel), not a noise level.
-    subvoxel_div: int = 0
-    subvoxel_dilate: int = 1
+    subvoxel_div: int = 4
+    subvoxel_dilate: int = 0
     #: Rays of dynamic-class pixels carve free space for the static map (their ends are not hits).
     dynamic_rays_carve: bool = True
     #: raycount: also drop static points (not of ``ground.classes``) whose voxel centre lies more than
@@ -117,8 +119,10 @@ class DynamicConfig:
     enabled: bool = True
     #: Classes treated as dynamic (re-introduced per frame from that frame's cameras only).
     classes: tuple = DYNAMIC_CLASSES
-    #: Drop dynamic-class pixels within this many pixels of a different label (label bleeding).
-    erode_px: int = 1
+    #: Drop dynamic-class pixels within this many pixels of a different label (label bleeding). 0 since
+    #: the far-side depth-edge test drops the bled pixels that lie behind the object; erosion also took
+    #: true silhouettes (small objects whole), 4.6 mIoU15 on clean input (0.1.0: 1).
+    erode_px: int = 0
     #: Use the frame's own rays: drop dynamic points in voxels the frame's rays pass through more
     #: than ``pass_ratio`` times as often as they end there (same bands as the static filter).
     #: Off by default: on the synthetic sequence it removes few flying points but many true
@@ -129,7 +133,8 @@ class DynamicConfig:
     pass_ratio: float = 3.0
     #: Subsample the frame's rays by this stride per image axis for the ray evidence.
     ray_stride: int = 2
-    #: Voxels with fewer dynamic points of one frame are dropped.
+    #: Voxels with fewer dynamic points of one frame are dropped: the guard against single flying or bled
+    #: points now that the far-side edge test replaces erosion (1 costs 1.7 mIoU15 on the suite's mean).
     min_points: int = 2
 
 
@@ -353,16 +358,18 @@ def read_config_file(path: str) -> dict:
     base = ns.pop('_base_', None)
     values: dict = {}
     for b in ([base] if isinstance(base, str) else (base or [])):
-        values = _deep_update(values, read_config_file(os.path.join(os.path.dirname(path), b)))
+        values = merge_overrides(values, read_config_file(os.path.join(os.path.dirname(path), b)))
     own = {k: v for k, v in ns.items() if not k.startswith('_') and not callable(v)
            and not isinstance(v, type(os))}
-    return _deep_update(values, own)
+    return merge_overrides(values, own)
 
 
-def _deep_update(a: dict, b: dict) -> dict:
+def merge_overrides(a: dict, b: dict) -> dict:
+    """Nested override dicts: ``a`` updated with ``b``, nested dicts merged (neither is changed)."""
     out = copy.deepcopy(a)
     for k, v in b.items():
-        out[k] = _deep_update(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+        out[k] = merge_overrides(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) \
+            else copy.deepcopy(v)
     return out
 
 

@@ -20,7 +20,6 @@ GT-free space, whole grid), per-class ``iou_15`` and ``recall_15``.
 """
 from __future__ import annotations
 
-import copy
 import dataclasses
 import hashlib
 import json
@@ -32,7 +31,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from shelfocc.labelgen.config import config_hash
+from shelfocc.labelgen.config import config_hash, merge_overrides
 
 if TYPE_CHECKING:
     from shelfocc.labelgen.config import EngineConfig
@@ -55,14 +54,6 @@ def _hash(obj: object) -> str:
 
 def _jsonable(obj: object) -> object:
     return json.loads(json.dumps(obj, default=list))
-
-
-def merge(a: dict, b: dict) -> dict:
-    """``a`` updated with ``b``, nested dicts merged (neither is changed)."""
-    out = copy.deepcopy(a)
-    for k, v in b.items():
-        out[k] = merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else copy.deepcopy(v)
-    return out
 
 
 @dataclasses.dataclass
@@ -153,7 +144,7 @@ def engine_config(variant: str, base_overrides: dict | None = None, config_file:
     from shelfocc.labelgen.config import build_config
     if variant not in VARIANTS:
         raise KeyError(f'unknown variant {variant!r}; known: {list(VARIANTS)}')
-    return build_config(config_file, merge(base_overrides or {}, VARIANTS[variant][1]))
+    return build_config(config_file, merge_overrides(base_overrides or {}, VARIANTS[variant][1]))
 
 
 def run_engine(case: Case, cfg: EngineConfig, out_dir: str, label_fn: LabelFn | None = None) -> dict:
