@@ -80,3 +80,24 @@ def test_offsets_unknown_outside_saturated_or_grazing():
     assert np.isnan(q[1])      # too grazing (min_cos 0.5)
     assert np.isnan(q[2])      # 5 m in front of the wall: no samples there
     assert np.isnan(q[3])      # outside the grid
+
+
+def test_field_at_reproduces_a_linear_field():
+    """Trilinear interpolation is exact on a linear field; unsampled centres and points beyond the
+    outermost centres give NaN."""
+    from shelfocc.core.selfcal import field_at
+    grid = VoxelGrid((-1.0, 0.0, -0.5, 2.2, 2.4, 1.1), 0.4)       # 8 x 6 x 4
+    idx = np.stack(np.meshgrid(*[np.arange(n) for n in grid.shape], indexing='ij'), -1)
+    centres = grid.lower + (idx + 0.5) * grid.voxel_size
+    lin = centres @ np.array([0.3, -0.7, 1.1]) + 0.25
+    fused = dict(weight=np.full(grid.shape, 2.0), sdf=2.0 * lin, count=np.full(grid.shape, 3, np.int32))
+    rng = np.random.default_rng(0)
+    lo, hi = grid.lower + 0.5 * grid.voxel_size, grid.upper - 0.5 * grid.voxel_size
+    pts = rng.uniform(lo, hi - 1e-6, (500, 3))
+    np.testing.assert_allclose(field_at(fused, grid, pts), pts @ np.array([0.3, -0.7, 1.1]) + 0.25, atol=1e-5)
+    out = np.array([[grid.lower[0] + 0.1, 1.0, 0.3], [1.0, 1.0, grid.upper[2] - 0.05]])
+    assert np.isnan(field_at(fused, grid, out)).all()
+    fused['count'][3, 2, 1] = 0
+    near = centres[3, 2, 1] + np.array([0.05, 0.05, 0.05])
+    assert np.isnan(field_at(fused, grid, near[None]))[0]
+    assert np.isfinite(field_at(fused, grid, near[None], min_samples=0))[0]

@@ -120,6 +120,35 @@ def _offsets_kernel(mean, count, shape, lower, vs, origins, origin_ids, ends, co
             q[r] = d / (c * length)
 
 
+@njit(cache=True, parallel=True, fastmath=False)
+def _field_at_kernel(mean, count, shape, lower, vs, points, min_samples, out):
+    for r in prange(points.shape[0]):
+        ok, d = _trilinear(mean, count, shape, lower, vs, np.float64(points[r, 0]), np.float64(points[r, 1]),
+                           np.float64(points[r, 2]), min_samples)
+        out[r] = d if ok else np.nan
+
+
+def field_at(fused: dict, grid: VoxelGrid, points: np.ndarray, min_samples: int = 1) -> np.ndarray:
+    """The fused mean distance ``D(p)`` at each point, trilinear between the 8 voxel centres around it.
+
+    Args:
+        fused: :func:`~shelfocc.core.raycast.tsdf.fuse_tsdf` output on ``grid`` (``weight``, ``sdf``, ``count``).
+        grid: the fusion grid; points: ``(N, 3)`` in its frame.
+        min_samples: each of the 8 centres needs this many samples.
+
+    Returns:
+        ``(N,) float32``, NaN where a centre lacks samples or the point is outside the grid's centres.
+    """
+    points = np.ascontiguousarray(points, dtype=np.float32)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise ValueError(f'points must be (N, 3), got {points.shape}')
+    mean, count = _field(fused, grid)
+    out = np.empty(len(points), np.float32)
+    _field_at_kernel(mean, count, np.array(grid.shape, np.int64), np.asarray(grid.lower, np.float64),
+                     float(grid.voxel_size), points, int(min_samples), out)
+    return out
+
+
 def _field(fused: dict, grid: VoxelGrid) -> tuple[np.ndarray, np.ndarray]:
     """``(mean distance (V,) float32, samples (V,) int32)`` of a fused field, flat."""
     weight, count = fused['weight'].reshape(-1), fused['count'].reshape(-1)

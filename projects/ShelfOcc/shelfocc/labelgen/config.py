@@ -90,6 +90,10 @@ class ConfFilterConfig:
     front_test: bool = True
     front_voxels: float = 1.0
     front_stride: int = 4
+    #: Where the front test reads the consensus distance: at the ``'voxel'`` centre (0.1.0's test), or at
+    #: each ``'point'`` (trilinear; the voxel centre where the 8 centres around it are not all sampled), so
+    #: that a true surface point is kept wherever the surface sits inside its voxel.
+    front_at: str = 'voxel'
     #: How the accumulated static points are fused (``--static-fusion``): ``'raycount'``, the
     #: paper's ray-count filter above; ``'tsdf'``, a truncated signed distance fused along every
     #: pixel ray over the sequence (core/raycast/tsdf.py): points are kept in the voxels the fused
@@ -239,6 +243,8 @@ class EngineConfig:
                              f'{self.conf_filter.subvoxel_div}')
         if int(self.conf_filter.subvoxel_dilate) < 0:
             raise ValueError(f'conf_filter.subvoxel_dilate must be >= 0, got {self.conf_filter.subvoxel_dilate}')
+        if self.conf_filter.front_at not in ('voxel', 'point'):
+            raise ValueError(f'conf_filter.front_at must be voxel|point, got {self.conf_filter.front_at!r}')
         if self.depth_edges.side not in ('both', 'far'):
             raise ValueError(f'depth_edges.side must be both|far, got {self.depth_edges.side!r}')
         if int(self.depth_edges.radius) < 1:
@@ -296,7 +302,9 @@ def hashed_dict(cfg: EngineConfig) -> dict:
     if not d['conf_filter']['subvoxel_div']:  # added after 0.1.0; off leaves the 0.1.0 computation
         drop += [('conf_filter', 'subvoxel_dilate')]
     if not d['conf_filter']['front_test']:  # added after 0.1.0; off leaves the 0.1.0 computation
-        drop += [('conf_filter', k) for k in ('front_test', 'front_voxels', 'front_stride')]
+        drop += [('conf_filter', k) for k in ('front_test', 'front_voxels', 'front_stride', 'front_at')]
+    elif d['conf_filter']['front_at'] == 'voxel':
+        drop += [('conf_filter', 'front_at')]
     for section, key in drop:
         d[section].pop(key)
     if not d['calibration']['depth_scale']:  # added after 0.1.0; off leaves the 0.1.0 computation

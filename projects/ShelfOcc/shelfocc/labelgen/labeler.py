@@ -34,7 +34,7 @@ from shelfocc.core.geometry import cam2grid, invert_rigid, scale_intrinsics, tra
 from shelfocc.core.grid import VoxelGrid, covering_grid
 from shelfocc.core.raycast import camera_visibility, count_ray_traversals
 from shelfocc.core.raycast.tsdf import estimate_relative_noise, fuse_tsdf, tsdf_surface
-from shelfocc.core.selfcal import ViewMedians, per_view_median, surface_offsets, view_scales
+from shelfocc.core.selfcal import ViewMedians, field_at, per_view_median, surface_offsets, view_scales
 from shelfocc.core.voting import vote, weight_vector
 from shelfocc.fileio import InputError, load_depth, load_semantics
 from shelfocc.fileio.infos import CameraView, Frame
@@ -210,12 +210,13 @@ class SceneLabeler:
         keep = fusion.confirmed_points(flat, labels, passes, hits, self.pass_ratio, cf.min_points)
         del passes, hits
         if cf.front_test:
-            keep &= self._in_front(ggrid, origins, ids, ends, hit, flat, labels, stats)
+            keep &= self._in_front(ggrid, origins, ids, ends, hit, flat, labels, stats,
+                                   points=points if cf.front_at == 'point' else None)
         stats['static_kept'] = int(keep.sum())
         return points[keep], labels[keep], stats
 
     def _in_front(self, ggrid: VoxelGrid, origins: np.ndarray, ids: np.ndarray, ends: np.ndarray, hit: np.ndarray,
-                  flat: np.ndarray, labels: np.ndarray, stats: dict) -> np.ndarray:
+                  flat: np.ndarray, labels: np.ndarray, stats: dict, points: np.ndarray | None = None) -> np.ndarray:
         """``conf_filter.front_test``: ``(N,) bool`` static points (not of the ground classes) whose voxel centre
         lies more than ``front_voxels`` voxels in front of the consensus surface: the along-ray truncated
         signed distance fused from every ``front_stride``-th ray of the calibrated depths (core/raycast/tsdf.py;
@@ -227,8 +228,12 @@ class SceneLabeler:
                           mu_rel=_PILOT_MU_REL, free=False)
         w = pilot['weight'].reshape(-1)
         d = np.where(w > 0, pilot['sdf'].reshape(-1) / np.where(w > 0, w, 1), 0.0)
+        dist = d[np.maximum(flat, 0)]
+        if points is not None:  # front_at='point': the field at the point itself where it is known
+            at = field_at(pilot, ggrid, points)
+            dist = np.where(np.isfinite(at), at, dist)
         del pilot, w
-        front = (flat >= 0) & (d[np.maximum(flat, 0)] > cf.front_voxels * ggrid.voxel_size)
+        front = (flat >= 0) & (dist > cf.front_voxels * ggrid.voxel_size)
         front &= ~class_mask(self.cfg.ground.classes)[labels]
         stats.update(front_dropped=int(front.sum()), front_s=round(time.perf_counter() - t0, 3))
         return ~front
