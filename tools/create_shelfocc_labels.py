@@ -15,7 +15,7 @@ import sys
 from shelfocc.fileio import InputError
 from shelfocc.labelgen.ablations import RELEASE_0_1_0
 from shelfocc.labelgen.config import merge_overrides, parse_cfg_options
-from shelfocc.runs import run_labels
+from shelfocc.runs import read_status, run_labels
 from shelfocc.runs.options import engine_config_from
 
 
@@ -53,6 +53,8 @@ def parse_args(argv=None):
     p.add_argument('--quiet', action='store_true', help='no progress bar, warnings only')
     p.add_argument('--estimate-quality', action='store_true',
                    help='record the GT-free label-quality estimate (per scene and overall) in meta.json')
+    p.add_argument('--debug', action='store_true',
+                   help='show the Python traceback of an error (and of each failed scene)')
     return p.parse_args(argv)
 
 
@@ -98,14 +100,19 @@ def main(argv=None):
                              args.out_dir, cfg, scenes=args.scenes, workers=args.workers,
                              overwrite=args.overwrite, progress=not args.quiet,
                              estimate_quality=args.estimate_quality)
-    except (InputError, KeyError, ValueError, TypeError, FileNotFoundError) as e:
-        # str(KeyError) quotes its message: print the message itself
+    except (InputError, KeyError, ValueError, TypeError, OSError) as e:
+        # OSError: a write that failed (a full disk), named by shelfocc.fileio; str(KeyError) quotes
+        # its message: print the message itself
+        if args.debug:
+            raise
         print(f'error: {e.args[0] if isinstance(e, KeyError) and e.args else e}', file=sys.stderr)
         return 2
     print(f"scenes finished: {len(summary['finished'])}, skipped (complete): {len(summary['skipped'])}, "
           f"failed: {len(summary['failed'])}")
     for scene, err in summary['failed'].items():
         print(f'  FAILED {scene}: {err}', file=sys.stderr)
+        if args.debug:
+            print((read_status(args.out_dir, scene) or {}).get('traceback', ''), file=sys.stderr)
     return 1 if summary['failed'] else 0
 
 

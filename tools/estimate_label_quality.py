@@ -25,6 +25,7 @@ def parse_args(argv=None):
     p.add_argument('--scenes', nargs='+', default=None, help='only these scenes')
     p.add_argument('--stride', type=int, default=QualityConfig.stride, help='pixel stride of the held-out views')
     p.add_argument('--json', default=None, help='write the estimate to this JSON file')
+    p.add_argument('--debug', action='store_true', help='show the Python traceback of an error')
     return p.parse_args(argv)
 
 
@@ -34,6 +35,8 @@ def main(argv=None):
         res = estimate_label_quality(args.data_root, args.info_file, args.depth_root, args.semantic_root,
                                      args.labels_root, cfg=QualityConfig(stride=args.stride), scenes=args.scenes)
     except InputError as e:
+        if args.debug:
+            raise
         print(f'error: {e}', file=sys.stderr)
         return 2
     short = {k: v for k, v in res.items() if k not in ('scenes', 'per_class_iou')}
@@ -42,7 +45,13 @@ def main(argv=None):
         sc = 'n/a' if s['score'] is None else f'{100 * s["score"]:.1f}'
         print(f'{name}: score {sc} ({s["frames_scored"]} frames, {s["seconds"]} s)')
     if args.json:
-        write_json(args.json, res)
+        try:
+            write_json(args.json, res)
+        except OSError as e:     # named by shelfocc.fileio (a folder in its place, a full disk)
+            if args.debug:
+                raise
+            print(f'error: --json {args.json}: cannot write ({e})', file=sys.stderr)
+            return 2
         print(f'wrote {args.json}')
     return 0
 

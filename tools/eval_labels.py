@@ -26,6 +26,7 @@ def parse_args(argv=None):
                    help='score the GT frames that have a prediction instead of failing')
     p.add_argument('--tokens', nargs='+', help='evaluate only these sample tokens')
     p.add_argument('--no-progress', action='store_true', help='no progress bar')
+    p.add_argument('--debug', action='store_true', help='show the Python traceback of an error')
     return p.parse_args(argv)
 
 
@@ -41,6 +42,8 @@ def main(argv=None):
                                      rayiou=args.rayiou, allow_missing=args.allow_missing,
                                      tokens=args.tokens, progress=not args.no_progress)
     except InputError as e:
+        if args.debug:
+            raise
         print(f'error: {e}', file=sys.stderr)
         return 2
     print(format_results(result))
@@ -48,6 +51,8 @@ def main(argv=None):
         try:
             save_results(args.json, result)
         except OSError as e:
+            if args.debug:
+                raise
             print(f'error: --json {args.json}: cannot write ({e.strerror or e})', file=sys.stderr)
             return 2
         print(f'\nwrote {args.json}')

@@ -29,6 +29,7 @@ def _common(p):
     p.add_argument('--device', default='auto', help='cuda, cpu or auto')
     p.add_argument('--overwrite', action='store_true', help='recompute existing files')
     p.add_argument('--quiet', action='store_true', help='no progress bars')
+    p.add_argument('--debug', action='store_true', help='show the Python traceback of an error')
 
 
 def parse_args(argv=None):
@@ -87,6 +88,8 @@ def main(argv=None):
             est = build_depth_estimator(args.model, args.checkpoint, device=args.device, **kw)
             counts = write_depth_cache(records, est, cache)
     except (InputError, ImportError, OSError, ValueError) as e:  # OSError: model folder or hub id not found
+        if args.debug:
+            raise
         print(f'error: {e}', file=sys.stderr)
         return 2
     print(f'{args.cmd}: {counts["done"]} images written, {counts["skipped"]} already done -> {args.out_root}')

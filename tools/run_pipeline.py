@@ -53,6 +53,8 @@ def parse_args(argv=None):
     p.add_argument('--num-workers', type=int, default=2, help='Ray actors')
     p.add_argument('--gpus-per-worker', type=float, default=None, help='default: 1 when the cluster has GPUs')
     p.add_argument('--quiet', action='store_true')
+    p.add_argument('--debug', action='store_true',
+                   help='show the Python traceback of an error (and of each failed scene)')
     return p.parse_args(argv)
 
 
@@ -91,12 +93,17 @@ def main(argv=None):
         kw = dict(workers=args.workers) if args.launcher == 'local' else dict(
             address=args.ray_address, num_workers=args.num_workers, gpus_per_worker=args.gpus_per_worker)
         summary = run_pipeline(cfg, args.scenes, launcher=args.launcher, **kw)
-    except (InputError, ImportError, ValueError) as e:
+    except (InputError, ImportError, ValueError, OSError) as e:   # OSError: a failed write, named
+        if args.debug:
+            raise
         print(f'error: {e}', file=sys.stderr)
         return 2
     print(f"scenes finished: {len(summary['finished'])}, failed: {len(summary['failed'])}")
     for scene, err in summary['failed'].items():
         print(f'  FAILED {scene}: {err}', file=sys.stderr)
+        if args.debug:
+            from shelfocc.runs import read_status
+            print((read_status(args.work_dir, scene) or {}).get('traceback', ''), file=sys.stderr)
     return 1 if summary['failed'] else 0
 
 

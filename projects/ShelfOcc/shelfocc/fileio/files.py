@@ -56,7 +56,9 @@ def atomic_path(path: str, mode: str = 'wb') -> Iterator[IO]:
     """Open a temporary file beside ``path`` and rename it to ``path`` when the block succeeds.
 
     ``tempfile.mkstemp`` creates the temporary file with mode ``0o600``; it is set to
-    ``0o666 & ~umask`` before the rename, as a plain ``open`` would create it.
+    ``0o666 & ~umask`` before the rename, as a plain ``open`` would create it. A failure removes the
+    temporary file; an ``OSError`` that names no file (``ENOSPC`` from a write) is raised again with
+    ``path`` as its file name, so the error says which file could not be written.
     """
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
@@ -71,9 +73,12 @@ def atomic_path(path: str, mode: str = 'wb') -> Iterator[IO]:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         with contextlib.suppress(FileNotFoundError):
             os.remove(tmp)
+        if isinstance(e, OSError) and e.filename is None and e.errno is not None:
+            # a failed write (a full disk: ENOSPC) names no file; name the one being written
+            raise OSError(e.errno, e.strerror or str(e), path) from e
         raise
 
 
@@ -116,6 +121,10 @@ def load_json(path: str, what: str = 'JSON file') -> Any:
         raise InputError(f'{path}: {what} not found') from None
     except json.JSONDecodeError as e:
         raise InputError(f'{path}: not valid JSON ({e})') from None
+    except UnicodeDecodeError as e:
+        raise InputError(f'{path}: not valid JSON (not UTF-8 text: {e.reason} at byte {e.start})') from None
+    except OSError as e:       # a directory, no read permission
+        raise InputError(f'{path}: cannot read the {what} ({e.strerror or e})') from None
 
 
 def _json_default(o):
@@ -134,13 +143,20 @@ def write_pickle(path: str, obj: Any) -> None:
 
 
 def load_pickle(path: str) -> Any:
+    """The object in the pickle ``path``; raises :class:`InputError` naming the file when it is
+    missing, unreadable or not a pickle.
+
+    Unpickling runs code named by the file: load only pickles you trust (README "Reliability").
+    """
     try:
         with open(path, 'rb') as f:
-            return pickle.load(f)
+            return pickle.load(f)  # noqa: S301 - trusted input, stated in the README
     except FileNotFoundError:
         raise InputError(f'{path}: file not found') from None
-    except (pickle.UnpicklingError, EOFError, AttributeError, ImportError) as e:
-        raise InputError(f'{path}: not a readable pickle ({e})') from None
+    except OSError as e:       # a directory, no read permission
+        raise InputError(f'{path}: cannot read the file ({e.strerror or e})') from None
+    except Exception as e:     # noqa: BLE001 - damaged pickle bytes raise almost any error
+        raise InputError(f'{path}: not a readable pickle ({type(e).__name__}: {e})') from None
 
 
 def save_npz(path: str, compress: bool = True, **arrays: np.ndarray) -> None:

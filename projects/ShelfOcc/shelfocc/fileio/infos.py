@@ -92,14 +92,40 @@ def _matrix(info_part: dict, key: str, where: str, kind: str) -> np.ndarray:
         raise InputError(f'{where}: {e}') from None
 
 
+def check_path_component(name: str, where: str) -> None:
+    """Refuse a scene name or token that would not stay one folder of an output path: empty, ``.``,
+    ``..``, or holding a path separator (``gts/<scene>/<token>/``, ``status/<scene>.json`` would then
+    be written outside the output folder)."""
+    seps = {'/', os.sep} | ({os.altsep} if os.altsep else set())
+    if name in ('', '.', '..') or any(c in name for c in seps) or '\0' in name:
+        raise InputError(f'{where} {name!r} is not a plain name (it becomes a folder of the output paths; '
+                         'no path separators, ".." or ".")')
+
+
+def check_inside(rel: str, where: str) -> None:
+    """Refuse an image path whose place relative to the data root leaves it (``..`` or absolute):
+    its cache files ``<cache root>/<rel>`` would be written outside the cache root."""
+    norm = os.path.normpath(rel)
+    if os.path.isabs(norm) or norm == '..' or norm.startswith('..' + os.sep):
+        raise InputError(f'{where} lies outside the data root; its cache files would be written outside '
+                         'the cache roots (give img_path relative to --data-root, without "..")')
+
+
 def parse_frame(info: dict, data_root: str, img_prefix: str = 'samples/{cam}', where: str = '') -> Frame:
     """Validate one info dict and resolve its camera paths against ``data_root``."""
     for key in ('token', 'scene_name', 'timestamp', 'ego2global', 'images'):
         if key not in info:
             raise InputError(f'{where}: info {info.get("token", "?")!r} misses key {key!r}')
+    try:
+        timestamp = int(info['timestamp'])
+    except (TypeError, ValueError):
+        raise InputError(f'{where}: info {info.get("token", "?")!r}: timestamp must be an integer '
+                         f'(microseconds), got {info["timestamp"]!r}') from None
     frame = Frame(token=str(info['token']), scene_name=str(info['scene_name']),
-                  timestamp=int(info['timestamp']), ego2global=None, info=info)
+                  timestamp=timestamp, ego2global=None, info=info)
     fw = f'{where}: {frame.where()}'
+    for key, name in (('scene_name', frame.scene_name), ('token', frame.token)):
+        check_path_component(name, f'{fw}: {key}')
     frame.ego2global = _matrix(info, 'ego2global', fw, 'rigid')
     if not isinstance(info['images'], dict) or not info['images']:
         raise InputError(f'{fw}: no cameras in "images"')
@@ -114,6 +140,7 @@ def parse_frame(info: dict, data_root: str, img_prefix: str = 'samples/{cam}', w
         else:
             rel = p if ('/' in p or os.sep in p) else os.path.join(img_prefix.format(cam=cam), p)
             abs_path = os.path.join(data_root, rel)
+        check_inside(rel, f'{cw}: img_path {p!r}')
         e2g = _matrix(ci, 'ego2global', cw, 'rigid') if 'ego2global' in ci else frame.ego2global
         frame.cameras.append(CameraView(
             name=str(cam), img_path=abs_path, rel_stem=os.path.splitext(os.path.normpath(rel))[0],

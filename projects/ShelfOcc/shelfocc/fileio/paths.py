@@ -40,11 +40,22 @@ def resolve_label_root(root: str) -> str:
     return sub if os.path.isdir(sub) else root
 
 
+def check_file_entry(path: str) -> None:
+    """Raise :class:`InputError` when something other than a regular file stands at ``path`` (a
+    directory, a dangling symbolic link); nothing there at all is not an error here."""
+    if not os.path.lexists(path) or os.path.isfile(path):
+        return
+    what = 'a directory' if os.path.isdir(path) else \
+        'a dangling symbolic link' if os.path.islink(path) else 'not a regular file'
+    raise InputError(f'{path}: {what} where a file should be')
+
+
 def find_label_files(root: str) -> dict:
     """``{(scene_name, token): path}`` of every ``<root>/<scene>/<token>/labels.npz``
     (``root/gts`` when it exists, :func:`resolve_label_root`).
 
-    Raises :class:`InputError` when the root is missing or holds no label file.
+    Raises :class:`InputError` when the root is missing or holds no label file, or when a directory
+    or a dangling symbolic link stands where a ``labels.npz`` should be.
     """
     if not os.path.isdir(root):
         raise InputError(f'{root}: label root not found')
@@ -55,6 +66,7 @@ def find_label_files(root: str) -> dict:
             continue
         for token in sorted(os.listdir(os.path.join(base, scene))):
             path = label_path(base, scene, token)
+            check_file_entry(path)
             if os.path.isfile(path):
                 out[(scene, token)] = path
     if not out:

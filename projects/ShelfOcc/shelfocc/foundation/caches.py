@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shelfocc.fileio import InputError, save_depth, save_semantics, write_json
-from shelfocc.fileio.paths import DEPTH_EXT, SEMANTIC_EXT, cache_path
+from shelfocc.fileio import InputError, load_json, save_depth, save_semantics, write_json
+from shelfocc.fileio.paths import DEPTH_EXT, SEMANTIC_EXT, cache_path, check_file_entry
 from shelfocc.foundation.base import DepthEstimator, ImageRecord, Segmenter
 from shelfocc.foundation.records import map_hw, map_intrinsics, read_rgb
 from shelfocc.version import __version__
@@ -54,9 +54,12 @@ def check_meta(cfg: CacheConfig, meta: dict) -> None:
     """Write ``<out_root>/meta.json``, or check that an existing one describes the same settings."""
     path = os.path.join(cfg.out_root, 'meta.json')
     meta = json.loads(json.dumps(dict(meta, map_size=cfg.map_size, map_scale=cfg.map_scale)))
-    if os.path.isfile(path) and not cfg.overwrite:
-        with open(path) as f:
-            old = json.load(f)
+    if os.path.lexists(path) and not cfg.overwrite:
+        check_file_entry(path)
+        old = load_json(path, 'cache meta.json')
+        if not isinstance(old, dict):
+            raise InputError(f'{path}: not a cache meta.json (a JSON {type(old).__name__}, not an object); '
+                             'use another --out-root or --overwrite')
         old_settings = {k: v for k, v in old.items() if k not in ('shelfocc_version',)}
         if old_settings != meta:
             diff = sorted(k for k in set(old_settings) | set(meta) if old_settings.get(k) != meta.get(k))

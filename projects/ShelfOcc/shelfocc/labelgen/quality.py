@@ -48,7 +48,7 @@ from shelfocc.core.raycast.counting import count_ray_traversals
 from shelfocc.core.raycast.render import labels_near_depth, pixel_grid, render_labels
 from shelfocc.fileio import InputError, load_depth, load_labels, load_semantics
 from shelfocc.fileio.infos import Frame, group_scenes, load_infos
-from shelfocc.fileio.paths import DEPTH_EXT, SEMANTIC_EXT, label_path, resolve_label_root
+from shelfocc.fileio.paths import DEPTH_EXT, SEMANTIC_EXT, check_file_entry, label_path, resolve_label_root
 
 logger = logging.getLogger(__name__)
 
@@ -351,6 +351,8 @@ def score_label_set(grouped: Mapping[str, Sequence[Frame]], depth_root: str, sem
     per_scene = {}
     for name, frames in grouped.items():
         files = {f.token: label_path(base, name, f.token) for f in frames}
+        for p in files.values():
+            check_file_entry(p)           # a directory or a dangling link is named, not skipped
         files = {k: p for k, p in files.items() if os.path.isfile(p)}
         if not files:
             if strict:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import datetime
 import logging
 import os
+import zlib
 from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING
 
@@ -58,6 +59,19 @@ def label_scene(engine: EngineConfig, depth_root: str, semantic_root: str, label
         save_labels(label_file(label_dir, scene, frame.token), **labels)
         stats[frame.token] = frame_stats
     return stats
+
+
+def file_digest(path: str) -> dict:
+    """``{'bytes', 'crc32'}`` of a file: what a status record keeps of each label file it vouches
+    for, so that a file damaged after the run (truncated, overwritten, bit-flipped) is not trusted."""
+    crc, n = 0, 0
+    with open(path, 'rb') as f:
+        while True:
+            chunk = f.read(1 << 20)
+            if not chunk:
+                break
+            crc, n = zlib.crc32(chunk, crc), n + len(chunk)
+    return {'bytes': n, 'crc32': crc}
 
 
 def write_outputs(plan: RunPlan, finished: Iterable[str], quality: dict | None = None) -> list:

@@ -8,8 +8,10 @@ inside a comparison, and an unknown key is named as it was typed. Errors are ``V
 from __future__ import annotations
 
 import dataclasses
+import os
 from typing import Any
 
+from shelfocc.fileio import InputError
 from shelfocc.labelgen.config import EngineConfig, build_config, read_config_file
 
 _KIND = {bool: 'true or false', int: 'an integer', float: 'a number', str: 'a string',
@@ -60,11 +62,35 @@ def check_engine_values(values: dict, where: str = '--cfg-options', node: Any = 
             raise ValueError(f'{where}: {dotted} must be {desc}, got {val!r} ({type(val).__name__})')
 
 
+def read_engine_config_file(path: str) -> dict:
+    """:func:`~shelfocc.labelgen.config.read_config_file` with every way a config file can fail named
+    as an :class:`~shelfocc.fileio.InputError` ``<path>: ...``: missing, a directory or unreadable,
+    not UTF-8, a syntax error (with its line), an exception while it runs.
+
+    A config file is Python and runs when it is read (as mmengine's do): use only files you trust.
+    """
+    if os.path.lexists(path) and not os.path.isfile(path):
+        raise InputError(f'{path}: {"a directory" if os.path.isdir(path) else "a dangling symbolic link"} '
+                         'where the engine config file should be')
+    try:
+        return read_config_file(path)
+    except FileNotFoundError:
+        raise InputError(f'{path}: engine config file not found') from None
+    except OSError as e:
+        raise InputError(f'{path}: cannot read the engine config file ({e.strerror or e})') from None
+    except SyntaxError as e:
+        raise InputError(f'{path}:{e.lineno}: not a valid Python config ({e.msg})') from None
+    except UnicodeDecodeError as e:
+        raise InputError(f'{path}: not a text config file (not UTF-8 at byte {e.start})') from None
+    except Exception as e:  # noqa: BLE001 - the file's own code failed: name the file and the error
+        raise InputError(f'{path}: the engine config file failed when run ({type(e).__name__}: {e})') from None
+
+
 def engine_config_from(config_file: str | None = None, overrides: dict | None = None) -> EngineConfig:
     """:func:`~shelfocc.labelgen.config.build_config` after :func:`check_engine_values` on the file's
-    values and on ``overrides``."""
+    values (read by :func:`read_engine_config_file`) and on ``overrides``."""
     if config_file:
-        check_engine_values(read_config_file(config_file), where=config_file)
+        check_engine_values(read_engine_config_file(config_file), where=config_file)
     if overrides:
         check_engine_values(overrides)
     return build_config(config_file, overrides)

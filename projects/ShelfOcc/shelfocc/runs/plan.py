@@ -15,11 +15,12 @@ from collections import OrderedDict
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
-from shelfocc.fileio import InputError
+from shelfocc.fileio import InputError, load_json
 from shelfocc.fileio.infos import Frame, group_scenes, load_infos
-from shelfocc.fileio.paths import DEPTH_EXT, LABELS_SUBDIR, SEMANTIC_EXT, label_path
+from shelfocc.fileio.paths import DEPTH_EXT, LABELS_SUBDIR, SEMANTIC_EXT, check_file_entry, label_path
 from shelfocc.labelgen.config import EngineConfig, config_hash
 from shelfocc.runs.config import PipelineConfig, engine_config
+from shelfocc.runs.labels import file_digest
 from shelfocc.runs.status import read_status
 from shelfocc.version import __version__
 
@@ -84,24 +85,40 @@ def labels_complete(record: dict | None, label_root: str, scene: str, tokens: It
     """Whether a scene's labels are complete: its status record says its ``labels`` stage finished
     under configuration ``chash`` and every keyframe's label file exists.
 
-    A record without ``stages`` (written by the label runner before the runs were merged) counts by
-    its ``state`` alone, so an existing output folder resumes.
+    When the record keeps each file's size and CRC-32 (``stages.labels.files``), every file must
+    match them: a label file damaged after the run is not trusted. A record without ``stages``
+    (written by the label runner before the runs were merged) counts by its ``state`` alone, so an
+    existing output folder resumes.
     """
     if not record or record.get('state') != 'finished' or record.get('config_hash') != chash:
         return False
     stages = record.get('stages')
-    if stages is not None and stages.get('labels', {}).get('state') not in DONE_STATES:
+    entry = (stages or {}).get('labels') or {}
+    if stages is not None and entry.get('state') not in DONE_STATES:
         return False
-    return all(os.path.isfile(label_path(label_root, scene, t)) for t in tokens)
+    files = entry.get('files')
+    for t in tokens:
+        path = label_path(label_root, scene, t)
+        if not os.path.isfile(path):
+            return False
+        if files is not None and files.get(t) != file_digest(path):
+            logger.warning('%s: differs from the file the run wrote (size or CRC-32); scene %s is done again',
+                           path, scene)
+            return False
+    return True
 
 
 def check_label_dir(cfg: PipelineConfig, chash: str) -> None:
     """Refuse a label folder holding labels of another configuration (unless ``overwrite``)."""
     meta_path = os.path.join(cfg.label_dir, 'meta.json')
-    if cfg.overwrite or not os.path.isfile(meta_path):
+    if cfg.overwrite or not os.path.lexists(meta_path):
         return
-    with open(meta_path) as f:
-        old = json.load(f).get('config_hash')
+    check_file_entry(meta_path)
+    meta = load_json(meta_path, 'label set meta.json')
+    if not isinstance(meta, dict):
+        raise InputError(f'{meta_path}: not a label set meta.json (a JSON {type(meta).__name__}, not an object); '
+                         'pass --overwrite or choose another --out-dir')
+    old = meta.get('config_hash')
     if old != chash:
         raise InputError(f'{cfg.label_dir} holds labels of another configuration (hash {old} != {chash}); '
                          'pass --overwrite or choose another --out-dir')

@@ -20,7 +20,7 @@ from shelfocc.fileio import InputError
 from shelfocc.fileio.paths import DEPTH_EXT, SEMANTIC_EXT
 from shelfocc.foundation.base import DepthEstimator, Segmenter
 from shelfocc.runs.config import PipelineConfig
-from shelfocc.runs.labels import label_scene
+from shelfocc.runs.labels import file_digest, label_file, label_scene
 from shelfocc.runs.plan import RunPlan, cache_files
 from shelfocc.runs.status import SceneStatus, status_path
 
@@ -81,14 +81,19 @@ def depth_stage(plan: RunPlan, scene: str, models: Models) -> dict:
 
 def labels_stage(plan: RunPlan, scene: str, models: Models = None) -> dict:
     """Label the scene (:func:`~shelfocc.runs.labels.label_scene`); its ``frame_stats`` go to the
-    top of the status record (a skipped scene keeps those of the attempt that made its labels)."""
+    top of the status record (a skipped scene keeps those of the attempt that made its labels), and
+    the stage entry keeps each label file's size and CRC-32 (``files``), which the next plan checks
+    before it trusts the files."""
     frames = plan.frames[scene]
     if plan.skip(scene, 'labels'):
-        old = (plan.previous.get(scene) or {}).get('frame_stats') or {}
-        return dict(state='skipped', frames=len(frames), frame_stats=old)
+        prev = plan.previous.get(scene) or {}
+        files = ((prev.get('stages') or {}).get('labels') or {}).get('files')
+        return dict(state='skipped', frames=len(frames), frame_stats=prev.get('frame_stats') or {},
+                    **({'files': files} if files is not None else {}))
     cfg = plan.cfg
     stats = label_scene(plan.engine, cfg.depth_root, cfg.semantic_root, cfg.label_dir, scene, frames)
-    return dict(state='finished', frames=len(frames), frame_stats=stats)
+    files = {f.token: file_digest(label_file(cfg.label_dir, scene, f.token)) for f in frames}
+    return dict(state='finished', frames=len(frames), frame_stats=stats, files=files)
 
 
 StageFn = Callable[[RunPlan, str, Models], dict]
@@ -114,7 +119,12 @@ def run_scene(plan: RunPlan, scene: str, models: Models, stage_funcs: Mapping[st
     ``running``, as after a killed worker).
     """
     funcs = STAGE_FUNCS if stage_funcs is None else stage_funcs
-    status = SceneStatus(plan.cfg.work_dir, scene, plan.config_hash, frames=len(plan.frames[scene]))
+    try:
+        status = SceneStatus(plan.cfg.work_dir, scene, plan.config_hash, frames=len(plan.frames[scene]))
+    except OSError as e:   # the record cannot be written (a directory in its place, a full disk)
+        error = f'status: cannot write the status record ({e})'
+        logger.warning('scene %s failed: %s', scene, error)
+        return SceneOutcome(scene, 'failed', error, retryable=False)
     stage = None
     try:
         remove_stale_temporaries(plan, scene)

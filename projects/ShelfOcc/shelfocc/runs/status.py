@@ -37,15 +37,17 @@ def status_path(work_dir: str, scene: str) -> str:
 
 
 def read_status(work_dir: str, scene: str) -> dict | None:
-    """The status record of ``scene``; None when there is none (or it cannot be read)."""
+    """The status record of ``scene``; None when there is none, or it cannot be read or is not a JSON
+    object (a damaged record is never trusted: the scene is done again)."""
     path = status_path(work_dir, scene)
     if not os.path.isfile(path):
         return None
     try:
         with open(path) as f:
-            return json.load(f)
+            record = json.load(f)
     except (OSError, ValueError):
         return None
+    return record if isinstance(record, dict) else None   # a damaged record is not trusted
 
 
 def _now() -> str:
