@@ -9,6 +9,7 @@ Example::
 """
 import argparse
 import os.path as osp
+import sys
 
 from mmengine.config import Config
 from mmengine.runner import Runner
@@ -23,6 +24,11 @@ def parse_args(argv=None):
     p.add_argument('--work-dir', help='the dir to save logs and metrics')
     p.add_argument('--out-dir', help='save predictions as <out-dir>/<scene>/<token>/labels.npz')
     p.add_argument('--json', help='also write the metrics to this JSON file')
+    p.add_argument('--trust-checkpoint', action='store_true',
+                   help='unpickle the checkpoint fully (weights_only=False): it may run code; only for files '
+                        'you trust. Default: a weights-only load (tensors and the plain types of mmengine '
+                        'checkpoints)')
+    p.add_argument('--debug', action='store_true', help='show the Python traceback of an error')
     add_launcher_args(p, 'test_dataloader.dataset.data_prefix.occ=gts')
     return parse_with_launcher(p, argv)
 
@@ -38,17 +44,31 @@ def build_cfg(args) -> Config:
 
 
 def main(argv=None):
+    """Test; returns the metrics dict, or 2 after a one-line error naming the bad file."""
     args = parse_args(argv)
     import shelfocc.mm  # noqa: F401
-    from shelfocc.fileio import write_json
-    from shelfocc.mm.engine import allow_trusted_checkpoints
-    allow_trusted_checkpoints()
-    runner = Runner.from_cfg(build_cfg(args))
-    metrics = runner.test()
-    if args.json:
-        write_json(args.json, {k: float(v) for k, v in metrics.items()})
+    from shelfocc.fileio import InputError, write_json
+    from shelfocc.mm.engine import allow_trusted_checkpoints, use_weights_only_checkpoints
+    if args.trust_checkpoint:
+        allow_trusted_checkpoints()
+    else:
+        use_weights_only_checkpoints()
+    try:
+        if not osp.isfile(args.checkpoint):     # before the runner is built: a typo costs no start-up
+            from shelfocc.mm.engine.checkpoint import load_from_local_weights_only
+            load_from_local_weights_only(args.checkpoint)        # raises the InputError naming it
+        runner = Runner.from_cfg(build_cfg(args))
+        metrics = runner.test()
+        if args.json:
+            write_json(args.json, {k: float(v) for k, v in metrics.items()})
+    except (InputError, OSError) as e:
+        if args.debug:
+            raise
+        print(f'error: {e}', file=sys.stderr)
+        return 2
     return metrics
 
 
 if __name__ == '__main__':
-    main()
+    rc = main()
+    sys.exit(rc if isinstance(rc, int) else 0)
