@@ -85,15 +85,16 @@ class ConfFilterConfig:
     #: ``front_voxels`` voxels in front of the consensus surface of all rays (the along-ray truncated signed
     #: distance of a pilot fusion of every ``front_stride``-th ray, positive in front): noise that scatters
     #: points in front of a surface within the band is passed by the rays that end on the surface, but
-    #: the band does not count those passes; the mean distance of the rays does. One voxel: the grid's
+    #: the band does not count those passes; the mean distance of the rays does. Half a voxel: the grid's
     #: resolution, not a noise level.
     front_test: bool = True
-    front_voxels: float = 1.0
+    front_voxels: float = 0.5
     front_stride: int = 4
-    #: Where the front test reads the consensus distance: at the ``'voxel'`` centre (0.1.0's test), or at
-    #: each ``'point'`` (trilinear; the voxel centre where the 8 centres around it are not all sampled), so
-    #: that a true surface point is kept wherever the surface sits inside its voxel.
-    front_at: str = 'voxel'
+    #: Where the front test reads the consensus distance: at the ``'voxel'`` centre, or at each ``'point'``
+    #: (trilinear; the voxel centre where the 8 centres around it are not all sampled), so that a true
+    #: surface point is kept wherever the surface sits inside its voxel, and the threshold can be half a
+    #: voxel (a voxel centre lies up to half a voxel and more in front of a surface crossing it).
+    front_at: str = 'point'
     #: How the accumulated static points are fused (``--static-fusion``): ``'raycount'``, the
     #: paper's ray-count filter above; ``'tsdf'``, a truncated signed distance fused along every
     #: pixel ray over the sequence (core/raycast/tsdf.py): points are kept in the voxels the fused

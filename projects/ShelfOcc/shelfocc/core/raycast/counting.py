@@ -30,19 +30,34 @@ def _sub_axis(o, d, b, h, t0, div):
 
 
 @njit(inline='always')
-def _crosses_mask(m, f, ox, oy, oz, dx, dy, dz, t0, t1, lower, vs, ny, nz, div):
+def _crosses_mask(m, f, ox, oy, oz, dx, dy, dz, t0, t1, lower, vs, ny, nz, div, box):
     """Whether the segment ``o + t d``, ``t0 <= t <= t1`` (its part inside voxel ``f``) crosses a set
     sub-cell of the voxel's mask ``m`` (``div^3`` bits, ``fusion.subvoxel_masks``): a DDA walk over the
-    voxel's sub-cells (at most ``3 div - 2`` of them)."""
+    voxel's sub-cells (at most ``3 div - 2`` of them), after a test of the chord's bounding box
+    (``box[axis, lo, hi]``: the bits of the sub-cells whose index along ``axis`` is in ``[lo, hi]``)."""
     stride_x = np.int64(ny) * nz
     ix = f // stride_x
     rem = f - ix * stride_x
     iy = rem // nz
     iz = rem - iy * nz
+    bx = lower[0] + ix * vs
+    by = lower[1] + iy * vs
+    bz = lower[2] + iz * vs
+    inv_h = div / vs
+    # box test first: the sub-cells of the chord's bounding box (box[axis, lo, hi]) hold no set one
+    ax0 = min(max(int((ox + t0 * dx - bx) * inv_h), 0), div - 1)
+    ax1 = min(max(int((ox + t1 * dx - bx) * inv_h), 0), div - 1)
+    ay0 = min(max(int((oy + t0 * dy - by) * inv_h), 0), div - 1)
+    ay1 = min(max(int((oy + t1 * dy - by) * inv_h), 0), div - 1)
+    az0 = min(max(int((oz + t0 * dz - bz) * inv_h), 0), div - 1)
+    az1 = min(max(int((oz + t1 * dz - bz) * inv_h), 0), div - 1)
+    if m & box[0, min(ax0, ax1), max(ax0, ax1)] & box[1, min(ay0, ay1), max(ay0, ay1)] \
+            & box[2, min(az0, az1), max(az0, az1)] == 0:
+        return False
     h = vs / div
-    cx, sx, tx, dtx = _sub_axis(ox, dx, lower[0] + ix * vs, h, t0, div)
-    cy, sy, ty, dty = _sub_axis(oy, dy, lower[1] + iy * vs, h, t0, div)
-    cz, sz, tz, dtz = _sub_axis(oz, dz, lower[2] + iz * vs, h, t0, div)
+    cx, sx, tx, dtx = _sub_axis(ox, dx, bx, h, t0, div)
+    cy, sy, ty, dty = _sub_axis(oy, dy, by, h, t0, div)
+    cz, sz, tz, dtz = _sub_axis(oz, dz, bz, h, t0, div)
     for _ in range(3 * div):
         if (m >> np.uint64((cx * div + cy) * div + cz)) & np.uint64(1):
             return True
@@ -72,7 +87,8 @@ def _crosses_mask(m, f, ox, oy, oz, dx, dy, dz, t0, t1, lower, vs, ny, nz, div):
 
 @njit(cache=True, fastmath=False)
 def _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_hit, use_hit_mask,
-                band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape, cp, ch, sub_mask, sub_div):
+                band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape, cp, ch, sub_mask, sub_div,
+                sub_box):
     """Serial work of one part: blocks ``part, part + num_parts, ...`` of ``_BLOCK`` rays.
     ``o_vox``, ``o_in``: ``(M, 3)`` floor voxel indices of the origins and whether they are inside.
     ``sub_div > 0``: a voxel whose ``sub_mask`` is set gets a pass only from rays crossing a set sub-cell."""
@@ -150,7 +166,7 @@ def _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_
                 if use_sub:
                     m = sub_mask[np.uint64(f)]
                     if m == 0 or _crosses_mask(m, f, ox, oy, oz, dx, dy, dz, t_in, t_out, lower, vs, ny, nz,
-                                               sub_div):
+                                               sub_div, sub_box):
                         cp[np.uint64(f)] += 1
                     t_in = t_out
                 else:
@@ -165,7 +181,7 @@ def _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_
                 if use_sub:
                     m = sub_mask[np.uint64(f)]
                     if m == 0 or _crosses_mask(m, f, ox, oy, oz, dx, dy, dz, t_in, s_exit, lower, vs, ny, nz,
-                                               sub_div):
+                                               sub_div, sub_box):
                         cp[np.uint64(f)] += 1
                 else:
                     cp[np.uint64(f)] += 1
@@ -174,7 +190,8 @@ def _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_
 
 @njit(cache=True, parallel=True, fastmath=False)
 def _count_kernel(origins, o_vox, o_in, origin_ids, ends, end_is_hit, use_hit_mask, band_abs, band_rel,
-                  lower, vs, shape, out_p, out_h, extra, num_parts, ray_band, use_ray_band, sub_mask, sub_div):
+                  lower, vs, shape, out_p, out_h, extra, num_parts, ray_band, use_ray_band, sub_mask, sub_div,
+                  sub_box):
     """Parallel over parts; part 0 counts into the outputs, part ``p`` into ``extra[p - 1]``.
     (The parallel function is kept tiny: numba's parfor passes compile slowly on big bodies.)"""
     bad = np.zeros(num_parts, dtype=np.int64)
@@ -183,11 +200,11 @@ def _count_kernel(origins, o_vox, o_in, origin_ids, ends, end_is_hit, use_hit_ma
         if part == 0:
             b, n = _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_hit,
                                use_hit_mask, band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape,
-                               out_p, out_h, sub_mask, sub_div)
+                               out_p, out_h, sub_mask, sub_div, sub_box)
         else:
             b, n = _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_hit,
                                use_hit_mask, band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape,
-                               extra[part - 1, 0], extra[part - 1, 1], sub_mask, sub_div)
+                               extra[part - 1, 0], extra[part - 1, 1], sub_mask, sub_div, sub_box)
         bad[part] = b
         steps[part] = n
     return bad.sum(), steps.sum()
@@ -201,6 +218,18 @@ def _merge_kernel(out, extra, which):
         for t in range(extra.shape[0]):
             acc += extra[t, which, v]
         out[v] = acc
+
+
+def _box_masks(div: int) -> np.ndarray:
+    """``(3, div, div) uint64``: ``[axis, lo, hi]`` the bits ``(cx * div + cy) * div + cz`` of the
+    sub-cells whose index along ``axis`` lies in ``[lo, hi]``."""
+    out = np.zeros((3, div, div), np.uint64)
+    for bit, c in enumerate(np.ndindex(div, div, div)):
+        for axis in range(3):
+            for lo in range(c[axis] + 1):
+                for hi in range(c[axis], div):
+                    out[axis, lo, hi] |= np.uint64(1) << np.uint64(bit)
+    return out
 
 
 def _per_ray(values, n: int, dtype, name: str) -> tuple:
@@ -319,7 +348,8 @@ def count_ray_traversals(origins: np.ndarray, origin_ids: np.ndarray, ends: np.n
     with _numba_threads(threads):
         n_bad, steps = _count_kernel(origins, o_vox, o_in, origin_ids, ends, hit_mask, use_hit_mask,
                                      band_abs, band_rel, grid.lower, grid.voxel_size, shape, out_p,
-                                     out_h, extra, parts, band_arr, use_ray_band, sub_arr, sub_div)
+                                     out_h, extra, parts, band_arr, use_ray_band, sub_arr, sub_div,
+                                     _box_masks(max(sub_div, 2)))
         if parts > 1:
             _merge_kernel(out_p, extra, 0)
             _merge_kernel(out_h, extra, 1)
