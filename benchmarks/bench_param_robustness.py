@@ -37,11 +37,13 @@ SWEEPS = {
                                      ({'traffic_cone': 1.0, 'barrier': 1.0}, {'traffic_cone': 10.0, 'barrier': 3.0},
                                       {'traffic_cone': 30.0, 'barrier': 9.0})),
     'conf_filter.min_points': (4, (2, 4, 8)),
-    'conf_filter.front_voxels': (1.0, (0.5, 1.0, 2.0)),
+    'conf_filter.subvoxel_div': (4, (0, 2, 4)),
+    'conf_filter.front_voxels': (0.5, (0.25, 0.5, 1.0)),
     'dynamic.min_points': (2, (1, 2, 4)),
-    'dynamic.erode_px': (1, (0, 1, 2)),
+    'dynamic.erode_px': (0, (0, 1, 2)),
     'depth_edges.rel_threshold': (0.1, (0.05, 0.1, 0.2)),
     'calibration.iterations': (4, (2, 4, 8)),
+    'calibration.min_cos': (0.25, (0.1, 0.25, 0.5)),
     'ground.max_offset': (0.8, (0.4, 0.8, 1.6)),
 }
 #: within this much mIoU15 of the best value on a case counts as robust there
