@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -63,6 +64,54 @@ def build_workspace(root: str, frames: int, models: bool = True) -> fh.Workspace
     return ws
 
 
+CHECKPOINT_CFG = """_base_ = [{tiny!r}]
+data_root = {root!r}
+cameras = ['CAM_FRONT', 'CAM_BACK_LEFT']
+pipe = [dict(type='LoadMultiViewImageFromFiles', to_float32=True, num_views=2),
+        dict(type='ShelfOccImageAug', final_dim=(32, 64), test_mode=True),
+        dict(type='LoadShelfOccLabels', eval_mask='mask_camera'), dict(type='PackShelfOccInputs', keys=['img'])]
+test_dataloader = dict(dataset=dict(data_root=data_root, ann_file='infos/shelfocc_synthetic_infos.pkl', cameras=cameras,
+                                    pipeline=pipe, sequence_file='infos/shelfocc_synthetic_infos.pkl'))
+test_evaluator = [dict(type='OccupancyMetric')]
+custom_hooks = []
+"""
+
+MAKE_CHECKPOINT = """
+import sys, torch
+from mmengine.config import Config
+from mmengine.logging import MessageHub
+from mmdet3d.registry import MODELS
+from mmdet3d.utils import register_all_modules
+import shelfocc.mm
+register_all_modules(init_default_scope=True)
+cfg = Config.fromfile(sys.argv[1])
+model = MODELS.build(cfg.model)
+hub = MessageHub.get_instance('bench_faults')
+hub.update_scalar('train/loss', 0.5)
+hub.update_info('iter', 1)
+torch.save({'meta': {'epoch': 1, 'iter': 1, 'cfg': cfg.pretty_text}, 'state_dict': model.state_dict(),
+            'message_hub': hub.state_dict()}, sys.argv[2])
+"""
+
+
+def checkpoint_env(ws: fh.Workspace) -> str | None:
+    """A test config on the synthetic root and an mmengine-style checkpoint of its model for the
+    ``checkpoint`` target (``ws.checkpoint_cmd``); returns why not, or None."""
+    cfg = os.path.join(ws.root, 'test_cfg.py')
+    tiny = os.path.join(REPO, 'configs', 'shelfocc', 'lss-c2h_r18-tiny_1xb1-16e_shelfocc-synth_synth.py')
+    with open(cfg, 'w') as f:
+        f.write(CHECKPOINT_CFG.format(tiny=tiny, root=ws.data_root + os.sep))
+    ck = os.path.join(ws.root, 'model.pth')
+    r = subprocess.run([sys.executable, '-c', MAKE_CHECKPOINT, cfg, ck], capture_output=True, text=True)
+    if r.returncode != 0:
+        return f'no mm stack to build a model ({(r.stderr.strip().splitlines() or ["?"])[-1]})'
+    good = ws.run('test', [cfg, ck, '--work-dir', os.path.join(ws.root, 'test_work')])
+    if good.rc != 0:
+        return f'tools/test.py fails on the good checkpoint: {good.stderr.strip()[-300:]}'
+    ws.checkpoint_cmd = [ck, cfg]
+    return None
+
+
 def pipeline_argv(ws: fh.Workspace, vocab: str):
     def argv(work):
         m = ws.tiny_models
@@ -93,8 +142,10 @@ def main(argv=None):
         skipped = {}
         if ws.tiny_models is None:
             skipped['cache_meta'] = 'no tiny models (transformers missing or --no-models)'
-        skipped['checkpoint'] = ('not run: tools/test.py needs a trained mm model and dataset per case; '
-                                 'checkpoint damages are covered by tests/mm (see README "Reliability")')
+        if args.targets is None or 'checkpoint' in args.targets:
+            why = checkpoint_env(ws)
+            if why:
+                skipped['checkpoint'] = why
         cases = [c for c in cases if c.target not in skipped]
         print(f'fault catalogue: {len(cases)} cases', flush=True)
         results = []
