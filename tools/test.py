@@ -44,11 +44,14 @@ def build_cfg(args) -> Config:
 
 
 def main(argv=None):
-    """Test; returns the metrics dict, or 2 after a one-line error naming the bad file."""
+    """Test; prints every score under its convention's name (``format_metric_summary``: mIoU over 17
+    classes, over 15 with GT others/other_flat removed, 17-class x 17/15; geometric IoU; RayIoU 17/15)
+    and returns the metrics dict, or 2 after a one-line error naming the bad file."""
     args = parse_args(argv)
     import shelfocc.mm  # noqa: F401
     from shelfocc.fileio import InputError, write_json
     from shelfocc.mm.engine import allow_trusted_checkpoints, use_weights_only_checkpoints
+    from shelfocc.mm.evaluation import format_metric_summary
     if args.trust_checkpoint:
         allow_trusted_checkpoints()
     else:
@@ -59,6 +62,9 @@ def main(argv=None):
             load_from_local_weights_only(args.checkpoint)        # raises the InputError naming it
         runner = Runner.from_cfg(build_cfg(args))
         metrics = runner.test()
+        summary = format_metric_summary(metrics)
+        if summary:
+            print(summary)
         if args.json:
             write_json(args.json, {k: float(v) for k, v in metrics.items()})
     except (InputError, OSError) as e:

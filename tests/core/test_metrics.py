@@ -145,3 +145,93 @@ def test_sum_records_hand_made():
     assert sum_records(iter([]), (2, 3)).tolist() == [[0, 0, 0], [0, 0, 0]]
     with pytest.raises(ValueError, match=r'widget has shape \(2,\), expected \(1, 2\)'):
         sum_records([[1, 2]], (1, 2), 'widget')
+
+
+# -- the three mIoU conventions of the literature, on one hand-made confusion matrix --------------
+
+OTHERS, CAR, ROAD, OTHER_FLAT = 0, 4, 11, 12
+FIFTEEN = [c for c in range(17) if c not in (OTHERS, OTHER_FLAT)]
+
+
+def _conventions_hist(others_predicted_as):
+    """Every class but others/other_flat: 10 voxels predicted right. Car: 2 more missed (predicted
+    free). GT others: 6 voxels predicted as ``others_predicted_as``; GT other_flat: 4 voxels predicted
+    driveable_surface. 100 free voxels predicted free."""
+    hist = np.zeros((18, 18), dtype=np.int64)
+    for c in FIFTEEN:
+        hist[c, c] = 10
+    hist[CAR, FREE] = 2
+    hist[OTHERS, others_predicted_as] = 6
+    hist[OTHER_FLAT, ROAD] = 4
+    hist[FREE, FREE] = 100
+    return hist
+
+
+def test_conventions_differ_when_gt_others_is_predicted_as_another_class():
+    """The prediction never predicts others/other_flat; their GT voxels are called car and road."""
+    s = occ3d_scores(_conventions_hist(others_predicted_as=CAR))
+    # 17-class protocol, by hand: car TP 10, FN 2 (free), FP 6 (GT others) -> 10/18;
+    # road TP 10, FP 4 (GT other_flat) -> 10/14; others and other_flat never predicted -> 0;
+    # the 13 remaining classes 10/10.
+    iou17 = {c: 1.0 for c in FIFTEEN}
+    iou17.update({CAR: 10 / 18, ROAD: 10 / 14, OTHERS: 0.0, OTHER_FLAT: 0.0})
+    for c, v in iou17.items():
+        assert s['iou'][OCC3D_CLASSES[c]] == pytest.approx(v)
+    assert s['miou_17'] == pytest.approx((13 + 10 / 18 + 10 / 14) / 17)
+    # 17/15 rescaling = the 17 IoUs summed over 15 = (others and other_flat being 0) the 15-class
+    # mean of the 17-protocol IoUs: the car and road false positives from GT others/other_flat count
+    rescaled = (13 + 10 / 18 + 10 / 14) / 15
+    assert s['miou_17_sum_over_15'] == pytest.approx(rescaled)
+    assert s['miou_17_sum_over_15'] == pytest.approx(np.mean([iou17[c] for c in FIFTEEN]))
+    # 15-class protocol: the GT others/other_flat voxels leave the mask, so their false positives
+    # go: car 10/12 (FN 2 only), road 10/10
+    assert s['iou_15']['car'] == pytest.approx(10 / 12)
+    assert s['iou_15']['driveable_surface'] == pytest.approx(1.0)
+    assert s['miou_15'] == pytest.approx((14 + 10 / 12) / 15)
+    # the three differ, in this order
+    assert s['miou_17'] < s['miou_17_sum_over_15'] < s['miou_15']
+    # geometry: occupied GT voxels 15 * 10 + 2 + 6 + 4 = 162, all but the 2 car misses predicted occupied
+    assert s['geo_iou'] == pytest.approx(160 / 162)
+    assert s['geo_iou_15'] == pytest.approx(150 / 152)
+
+
+def test_rescaling_counts_others_when_predicted():
+    """Predicting the GT others voxels right raises the rescaled number above the 15-class mean of the
+    17-protocol IoUs by IoU_others / 15; the 15-class protocol does not see them at all."""
+    s = occ3d_scores(_conventions_hist(others_predicted_as=OTHERS))
+    # car now TP 10, FN 2 -> 10/12; others TP 6 -> 1; road 10/14; other_flat 0
+    assert s['iou']['others'] == pytest.approx(1.0)
+    fifteen_mean = (13 + 10 / 12 + 10 / 14) / 15
+    assert s['miou_17'] == pytest.approx((13 + 10 / 12 + 10 / 14 + 1.0) / 17)
+    assert s['miou_17_sum_over_15'] == pytest.approx(fifteen_mean + 1.0 / 15)
+    assert s['miou_15'] == pytest.approx((14 + 10 / 12) / 15)
+    # a perfect prediction of all 17 classes: 1 under both protocols, 17/15 under the rescaling
+    perfect = np.diag(np.r_[np.full(17, 10), 100]).astype(np.int64)
+    p = occ3d_scores(perfect)
+    assert p['miou_17'] == pytest.approx(1.0) and p['miou_15'] == pytest.approx(1.0)
+    assert p['miou_17_sum_over_15'] == pytest.approx(17 / 15)
+
+
+def test_rescaling_with_absent_classes_is_the_published_conversion():
+    """Classes absent from GT and prediction (NaN) leave the 17-class mean; the rescaling stays x 17/15."""
+    s = occ3d_scores(occ3d_confusion(GT, PRED, MASK))         # the ten-voxel case above
+    assert s['miou_17_sum_over_15'] == pytest.approx((0.4 + 1 / 3 + 1.0 + 0.0) / 4 * 17 / 15)
+    # SelfOcc's and GaussTR's published 17-class numbers become the 15-class tables' rows
+    from shelfocc.core.metrics import miou17_sum_over_15
+    assert round(100 * miou17_sum_over_15(0.0930), 2) == 10.54
+    assert round(100 * miou17_sum_over_15(0.1170), 2) == 13.26
+    assert np.isnan(miou17_sum_over_15(float('nan')))
+
+
+def test_table_names_every_convention():
+    from shelfocc.core.metrics import MIOU_CONVENTIONS
+    s = occ3d_scores(_conventions_hist(others_predicted_as=CAR))
+    table = format_occ3d_table(s)
+    for key, label in MIOU_CONVENTIONS:
+        line = [x for x in table.splitlines() if x.startswith(label)]
+        assert len(line) == 1 and line[0].endswith(f'[{key}]'), key
+        assert f'{100 * s[key]:.2f}' in line[0]
+    assert 'geometric IoU' in table and '[geo_iou]' in table
+    # an older result without the new key still prints it, from its miou_17
+    old = {k: v for k, v in s.items() if k != 'miou_17_sum_over_15'}
+    assert f'{100 * s["miou_17_sum_over_15"]:.2f}' in format_occ3d_table(old)

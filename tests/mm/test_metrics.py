@@ -59,6 +59,59 @@ def test_occupancy_hand_counts(plugin):
     assert out['num_frames'] == 2
 
 
+def _frame_from_counts(counts):
+    """One frame whose masked voxels hold ``{(gt, pred): n}``; the rest is free, outside the mask."""
+    gt = np.full(SHAPE, 17, np.uint8).reshape(-1)
+    pred = gt.copy()
+    mask = np.zeros(gt.shape, bool)
+    i = 0
+    for (g, p), n in counts.items():
+        gt[i:i + n], pred[i:i + n], mask[i:i + n] = g, p, True
+        i += n
+    return pred.reshape(SHAPE), gt.reshape(SHAPE), mask.reshape(SHAPE)
+
+
+def test_occupancy_every_convention_named(plugin):
+    """17-class, 15-class (GT others/other_flat removed) and 17/15-rescaled mIoU, by hand.
+
+    Every class but others/other_flat has 10 right voxels; car 2 more missed; the 6 GT others voxels
+    are predicted car and the 4 GT other_flat voxels driveable_surface (neither is ever predicted).
+    """
+    from shelfocc.mm.evaluation import OccupancyMetric
+    fifteen = [c for c in range(17) if c not in (0, 12)]
+    counts = {(c, c): 10 for c in fifteen}
+    counts.update({(4, 17): 2, (0, 4): 6, (12, 11): 4, (17, 17): 100})
+    metric = OccupancyMetric(log_table=False)
+    metric.process({}, [_sample(*_frame_from_counts(counts))])
+    out = metric.compute_metrics(metric.results)
+    # 17-class IoUs: car 10/18, driveable 10/14, others 0, other_flat 0, 13 classes at 1
+    assert out['IoU_car'] == pytest.approx(100 * 10 / 18)
+    assert out['mIoU_17'] == out['mIoU'] == pytest.approx(100 * (13 + 10 / 18 + 10 / 14) / 17)
+    assert out['mIoU_17_sum_over_15'] == pytest.approx(100 * (13 + 10 / 18 + 10 / 14) / 15)
+    # 15 classes: the GT others/other_flat voxels leave the mask: car 10/12, driveable 1
+    assert out['mIoU_15'] == pytest.approx(100 * (14 + 10 / 12) / 15)
+    assert out['IoU'] == pytest.approx(100 * 160 / 162) and out['IoU_15'] == pytest.approx(100 * 150 / 152)
+
+
+def test_summary_prints_every_convention_by_name(plugin):
+    """What tools/test.py prints: one labelled line per convention, with its prefixed key and value."""
+    from shelfocc.core.metrics import MIOU_CONVENTIONS
+    from shelfocc.mm.evaluation import OccupancyMetric, format_metric_summary
+    metric = OccupancyMetric(log_table=False)
+    metric.process({}, [_sample(p, g, m, f't{i}') for i, (p, g, m) in enumerate(_hand_case())])
+    out = metric.evaluate(2)
+    lines = format_metric_summary(out).splitlines()
+    names = {'miou_17': 'mIoU_17', 'miou_15': 'mIoU_15', 'miou_17_sum_over_15': 'mIoU_17_sum_over_15'}
+    for key, label in MIOU_CONVENTIONS:
+        line = [x for x in lines if x.startswith(label)]
+        assert len(line) == 1 and line[0].endswith(f'[occ/{names[key]}]')
+        assert f'{out["occ/" + names[key]]:.2f}' in line[0]
+    # hand case: 17 classes (car 2/6, others 0, driveable 1) -> rescaled x 17/15; 15 classes 2/5 and 1
+    assert out['occ/mIoU_17_sum_over_15'] == pytest.approx(100 * (2 / 6 + 0 + 1) / 3 * 17 / 15)
+    assert [x for x in lines if x.startswith('geometric IoU (')][0].endswith('[occ/IoU]')
+    assert format_metric_summary({'loss': 1.0}) == ''
+
+
 def test_split_evaluation_is_exact(plugin):
     """Two 'ranks' each processing half the set give the same result as one process."""
     from shelfocc.mm.evaluation import OccupancyMetric
@@ -99,6 +152,10 @@ def test_rayiou_shifted_wall(plugin):
     assert out['RayIoU@1'] == 0.0
     assert out['RayIoU@2'] == pytest.approx(100.0) and out['RayIoU@4'] == pytest.approx(100.0)
     assert out['RayIoU'] == pytest.approx(200 / 3)
+    # every number named by its class set: 17 (as published) and 15; only manmade is present here
+    for t, v in (('1', 0.0), ('2', 100.0), ('4', 100.0)):
+        assert out[f'RayIoU_17@{t}'] == pytest.approx(v) and out[f'RayIoU_15@{t}'] == pytest.approx(v)
+    assert out['RayIoU_17'] == pytest.approx(200 / 3) and out['RayIoU_15'] == pytest.approx(200 / 3)
     assert out['num_rays'] > 0
     # class mismatch: same geometry, wrong class -> 0 everywhere
     metric = RayIoUMetric(log_table=False)

@@ -59,7 +59,7 @@ def _tool(name):
         sys.path.pop(0)
 
 
-def test_train_resume_test(tiny_root, tmp_path, plugin):
+def test_train_resume_test(tiny_root, tmp_path, plugin, capsys):
     import pickle
 
     import torch
@@ -86,6 +86,13 @@ def test_train_resume_test(tiny_root, tmp_path, plugin):
     metrics = test.main([str(cfg), str(work / 'epoch_2.pth'), '--work-dir', str(tmp_path / 'tw'),
                          '--out-dir', str(out), '--json', str(tmp_path / 'm.json')])
     assert 'occ/mIoU' in metrics and 'ray/RayIoU' in metrics
+    # every convention printed under its name (17, 15 with removal, 17 x 17/15; RayIoU 17 and 15)
+    printed = capsys.readouterr().out
+    for key in ('occ/mIoU_17', 'occ/mIoU_15', 'occ/mIoU_17_sum_over_15', 'occ/IoU', 'ray/RayIoU_17@1',
+                'ray/RayIoU_17@2', 'ray/RayIoU_17@4', 'ray/RayIoU_17', 'ray/RayIoU_15'):
+        line = [x for x in printed.splitlines() if x.endswith(f'[{key}]')]
+        assert len(line) == 1 and f'{metrics[key]:.2f}' in line[0], key
+    assert metrics['occ/mIoU_17_sum_over_15'] == pytest.approx(metrics['occ/mIoU_17'] * 17 / 15)
     from shelfocc.fileio import load_labels
     files = sorted(out.glob('*/*/labels.npz'))
     assert len(files) == 3

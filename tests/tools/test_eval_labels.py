@@ -65,6 +65,8 @@ def test_hand_counted_scores(roots):
     assert occ['iou']['bus'] is None                   # absent: NaN -> null
     assert occ['miou_17'] == pytest.approx((0.75 + 0.0 + 0.875) / 3)
     assert occ['miou_15'] == pytest.approx((0.75 + 0.0 + 0.875) / 3)
+    # the published baselines' rescaling of a 17-class number: x 17/15
+    assert occ['miou_17_sum_over_15'] == pytest.approx((0.75 + 0.0 + 0.875) / 3 * 17 / 15)
     assert occ['geo_iou'] == 1.0
     assert occ['num_voxels'] == 2 * 1600
     assert np.array(res['confusion'])[CAR, TRUCK] == 2
@@ -119,6 +121,12 @@ def test_cli_writes_json(roots, tmp_path):
     with open(out) as f:
         res = json.load(f)
     assert res['occ3d']['iou']['car'] == pytest.approx(0.75)
+    # every mIoU convention printed under its name and key, the same number as in the JSON
+    from shelfocc.core.metrics import MIOU_CONVENTIONS
+    for key, label in MIOU_CONVENTIONS:
+        line = [x for x in ok.stdout.splitlines() if x.startswith(label)]
+        assert len(line) == 1 and line[0].endswith(f'[{key}]'), key
+        assert f'{100 * res["occ3d"][key]:.2f}' in line[0]
     # --json naming a folder: refused before scoring, with the fix in the message, no traceback
     folder = tmp_path / 'scores_dir'
     folder.mkdir()

@@ -14,6 +14,15 @@ The official Occ3D-nuScenes protocol (CVPR 2023 occupancy challenge ``Metric_mIo
   Removing voxels by their GT class removes whole **rows** of the confusion matrix, so the
   per-sample 18 x 18 record below is enough for both variants (:func:`drop_gt_classes`).
 * geometric IoU: occupied (label != 17) versus free inside the same mask.
+* the 17-class mean rescaled to 15 classes (``miou_17_sum_over_15 = miou_17 * 17 / 15``): how the
+  baseline rows of the ShelfOcc / GaussianFlowOcc tables were made from their authors' 17-class
+  numbers (SelfOcc, OccNeRF, GaussianOcc, GaussTR, EasyOcc). With all 17 IoUs defined it is their
+  sum divided by 15, i.e. the 15-class mean of the 17-protocol IoUs **plus** the IoUs of others and
+  other_flat over 15 (0 for a method that never predicts them). It is not a 15-class mIoU: GT
+  others/other_flat voxels stay in the mask, so where the method predicts another class for them
+  those voxels are false positives of that class, which the 15-class protocol (``miou_15``) does not
+  count. With classes absent from GT and prediction (NaN IoU) it stays ``miou_17 * 17 / 15``, the
+  published conversion. Always name the convention of a number.
 
 Use for exact distributed evaluation (e.g. an mmengine ``BaseMetric``): per sample call
 :func:`occ3d_confusion` and keep the ``(18, 18) int64`` record; in the reduce step sum the records
@@ -34,6 +43,14 @@ MIOU17_CLASSES = tuple(range(17))
 MIOU15_CLASSES = tuple(c for c in range(17) if c not in (0, 12))
 #: GT classes whose voxels the 15-class protocol removes from the evaluation mask.
 MIOU15_DROPPED_GT = (0, 12)
+
+#: The mIoU conventions of the literature, keyed as :func:`occ3d_scores` returns them, with the label
+#: every table prints for them.
+MIOU_CONVENTIONS = (
+    ('miou_17', 'mIoU, 17 classes (Occ3D protocol)'),
+    ('miou_15', 'mIoU, 15 classes, GT others/other_flat voxels removed (GaussianFlowOcc, ShelfOcc)'),
+    ('miou_17_sum_over_15', 'mIoU-17 x 17/15 (published baselines; the 17 IoUs summed / 15)'),
+)
 
 
 def label_pair(gt: ArrayLike, pred: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
@@ -149,6 +166,15 @@ def _nanmean(values: np.ndarray) -> float:
     return float(values[ok].mean()) if ok.any() else float('nan')
 
 
+def miou17_sum_over_15(miou_17: float) -> float:
+    """The 17-class mIoU rescaled to 15 classes, ``miou_17 * 17 / 15`` (NaN stays NaN).
+
+    The conversion the baseline rows of the 15-class tables apply to their authors' 17-class numbers
+    (SelfOcc 9.30 -> 10.54, GaussTR 11.70 -> 13.26); not the 15-class protocol (``miou_15``).
+    """
+    return float(miou_17) * len(MIOU17_CLASSES) / len(MIOU15_CLASSES)
+
+
 def occ3d_scores(hist: np.ndarray, class_names: Sequence[str] = OCC3D_CLASSES) -> dict:
     """All Occ3D scores from an accumulated ``(18, 18)`` confusion matrix.
 
@@ -159,6 +185,8 @@ def occ3d_scores(hist: np.ndarray, class_names: Sequence[str] = OCC3D_CLASSES) -
     * ``iou_15``: ``{class_name: IoU}`` of the 15 classes under the 15-class protocol (GT
       others/other_flat voxels removed);
     * ``miou_15``: nanmean of ``iou_15``;
+    * ``miou_17_sum_over_15``: ``miou_17 * 17 / 15``, the published baselines' rescaling of their
+      17-class numbers (the sum of the 17 IoUs over 15 when all are defined; see the module docstring);
     * ``geo_iou``: occupied vs free over the full mask; ``geo_iou_15``: the same with GT
       others/other_flat voxels removed;
     * ``num_voxels``: number of evaluated voxels (full mask).
@@ -169,9 +197,11 @@ def occ3d_scores(hist: np.ndarray, class_names: Sequence[str] = OCC3D_CLASSES) -
     iou17 = per_class_iou(hist)
     hist15 = drop_gt_classes(hist)
     iou15 = per_class_iou(hist15)
+    miou17 = _nanmean(iou17[list(MIOU17_CLASSES)])
     return {
         'iou': {class_names[c]: float(iou17[c]) for c in range(NUM_CLASSES)},
-        'miou_17': _nanmean(iou17[list(MIOU17_CLASSES)]),
+        'miou_17': miou17,
+        'miou_17_sum_over_15': miou17_sum_over_15(miou17),
         'iou_15': {class_names[c]: float(iou15[c]) for c in MIOU15_CLASSES},
         'miou_15': _nanmean(iou15[list(MIOU15_CLASSES)]),
         'geo_iou': geometric_iou(hist),
@@ -196,4 +226,17 @@ def format_occ3d_table(scores: dict, num_frames: int | None = None, title: str =
     if num_frames is not None:
         lines.append(f'{"frames":<22}{num_frames:>8d}')
     lines.append(f'{"voxels":<22}{scores["num_voxels"]:>8d}')
+    lines.append('IoU-17: Occ3D protocol (all mask_camera voxels); IoU-15: GT others/other_flat voxels removed')
+    lines.append(format_conventions(scores))
     return '\n'.join(lines)
+
+
+def format_conventions(scores: dict) -> str:
+    """The mIoU of every convention (:data:`MIOU_CONVENTIONS`) and geometric IoU, one labelled line each,
+    with its key in :func:`occ3d_scores` output (percentages). Scores without
+    ``miou_17_sum_over_15`` (older result files) get it from their ``miou_17``."""
+    values = dict(scores)
+    values.setdefault('miou_17_sum_over_15', miou17_sum_over_15(scores['miou_17']))
+    rows = [*MIOU_CONVENTIONS, ('geo_iou', 'geometric IoU (occupied vs free, Occ3D protocol)')]
+    width = max(len(label) for _, label in rows)
+    return '\n'.join(f'{label:<{width}}  {_pct(values[key])}  [{key}]' for key, label in rows)

@@ -275,6 +275,9 @@ def format_rayiou_table(scores: dict) -> str:
     lines.append(f'{"RayIoU (15)":<22}' + ''.join(f'{pct(scores["rayiou_15"][t]):>8}' for t in ts)
                  + f'   mRayIoU {pct(scores["mrayiou_15"])}')
     lines.append(f'{"rays":<22}{scores["num_rays"]:>8d}')
+    lines.append('RayIoU (17): mean over the 17 non-free classes, as SparseOcc publishes it [rayiou, mrayiou]; '
+                 'RayIoU (15): the same per-class IoUs, others and other_flat left out of the mean '
+                 '[rayiou_15, mrayiou_15]')
     return '\n'.join(lines)
 
 

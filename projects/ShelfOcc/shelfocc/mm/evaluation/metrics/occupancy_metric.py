@@ -46,8 +46,14 @@ class OccupancyMetric(BaseMetric):
     :func:`shelfocc.core.metrics.occ3d_scores`, so multi-process evaluation is exact and nothing
     carries over between evaluations.
 
-    Returned keys (percent): ``mIoU`` (17 classes), ``mIoU_15``, ``IoU`` (geometric), ``IoU_15``,
-    ``IoU_<class>`` per class, and ``num_frames``.
+    Returned keys (percent), one per convention of the literature (:data:`~shelfocc.core.metrics.MIOU_CONVENTIONS`):
+
+    * ``mIoU_17`` (and ``mIoU``, the same number under its older name): mean over 17 classes;
+    * ``mIoU_15``: mean over 15 classes with the GT others/other_flat voxels removed
+      (GaussianFlowOcc, ShelfOcc);
+    * ``mIoU_17_sum_over_15``: ``mIoU_17 * 17 / 15``, the rescaling of the published baseline rows;
+    * ``IoU`` (geometric, Occ3D protocol), ``IoU_15`` (geometric, GT others/other_flat removed);
+    * ``IoU_<class>`` per class (17-class protocol) and ``num_frames``.
     """
 
     default_prefix = 'occ'
@@ -68,7 +74,9 @@ class OccupancyMetric(BaseMetric):
         scores = occ3d_scores(hist)
         if self.log_table:
             print_log('\n' + format_occ3d_table(scores, num_frames=len(results)), 'current')
-        out = dict(mIoU=100 * scores['miou_17'], mIoU_15=100 * scores['miou_15'],
+        out = dict(mIoU=100 * scores['miou_17'], mIoU_17=100 * scores['miou_17'],
+                   mIoU_15=100 * scores['miou_15'],
+                   mIoU_17_sum_over_15=100 * scores['miou_17_sum_over_15'],
                    IoU=100 * scores['geo_iou'], IoU_15=100 * scores['geo_iou_15'])
         for name in OCC3D_CLASSES[:17]:
             out[f'IoU_{name}'] = 100 * scores['iou'][name]

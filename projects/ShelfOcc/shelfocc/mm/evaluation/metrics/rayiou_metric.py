@@ -32,8 +32,11 @@ class RayIoUMetric(BaseMetric):
     through prediction and GT and the per-class counts (a ``(5, 18) int64`` record) go to
     ``self.results``; ``compute_metrics`` sums and scores them.
 
-    Returned keys (percent): ``RayIoU`` (17-class mean over thresholds), ``RayIoU_15``,
-    ``RayIoU@1``/``@2``/``@4`` and their ``_15`` variants, ``num_rays``.
+    Returned keys (percent): ``RayIoU_17`` (the mean over the thresholds of the 17-class means, as
+    SparseOcc publishes it; also under its older name ``RayIoU``), ``RayIoU_17@1``/``@2``/``@4``
+    (also ``RayIoU@1``/...), the 15-class means ``RayIoU_15`` and ``RayIoU_15@1``/... (the same
+    per-class IoUs, others and other_flat left out of the mean; their rays are not removed), and
+    ``num_rays``.
 
     Args:
         pc_range, voxel_size: the label grid (default Occ3D).
@@ -73,9 +76,11 @@ class RayIoUMetric(BaseMetric):
         scores = rayiou_scores(counts, self.thresholds)
         if self.log_table:
             print_log('\n' + format_rayiou_table(scores), 'current')
-        out = dict(RayIoU=100 * scores['mrayiou'], RayIoU_15=100 * scores['mrayiou_15'])
+        out = dict(RayIoU=100 * scores['mrayiou'], RayIoU_17=100 * scores['mrayiou'],
+                   RayIoU_15=100 * scores['mrayiou_15'])
         for t in self.thresholds:
             out[f'RayIoU@{t:g}'] = 100 * scores['rayiou'][t]
+            out[f'RayIoU_17@{t:g}'] = 100 * scores['rayiou'][t]
             out[f'RayIoU_15@{t:g}'] = 100 * scores['rayiou_15'][t]
         out['num_rays'] = scores['num_rays']
         return out
