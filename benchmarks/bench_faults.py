@@ -29,6 +29,7 @@ import tempfile
 import time
 
 from shelfocc.results import Recorder, add_arguments
+from shelfocc.robustness import crash_trials as ct
 from shelfocc.robustness import fault_harness as fh
 from shelfocc.robustness.faults import TARGETS, catalogue
 
@@ -163,7 +164,7 @@ def main(argv=None):
         kills = {}
         if args.trials:
             print(f'kill -9 trials: create_shelfocc_labels x {args.trials}', flush=True)
-            kills['create_shelfocc_labels'] = fh.kill_trials(
+            kills['create_shelfocc_labels'] = ct.kill_trials(
                 ws, 'create_shelfocc_labels', lambda out: ws.label_args(out), ws.ref_out, args.trials, seed=1)
             if ws.tiny_models is not None:
                 vocab = os.path.join(root, 'vocab.json')
@@ -176,14 +177,14 @@ def main(argv=None):
                     raise SystemExit(f'pipeline reference failed: {r.stderr[-2000:]}')
                 print(f'kill -9 trials: run_pipeline (semantics, depth, labels; tiny models) x {args.trials}',
                       flush=True)
-                kills['run_pipeline'] = fh.kill_trials(
+                kills['run_pipeline'] = ct.kill_trials(
                     ws, 'run_pipeline', pipeline_argv(ws, vocab), pref, args.trials, seed=2, label_sub='labels',
                     caches=('cache/semantics', 'cache/depth'))
             for k in kills.values():
                 print(f'{k["tool"]}: {k["identical"]}/{k["trials"]} resumed runs identical '
                       f'({k["killed"]} killed mid-run; phases {k["phases"]})', flush=True)
         print('full disk (ENOSPC) at each write of a label run', flush=True)
-        enospc = fh.enospc_sweep(ws, ws.ref_out)
+        enospc = ct.enospc_sweep(ws, ws.ref_out)
         print(f'ENOSPC: {enospc["handled"]}/{enospc["tried"]} writes handled', flush=True)
     finally:
         if not args.work_dir:

@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 from shelfocc.fileio import save_depth, save_labels, save_semantics, write_pickle
+from shelfocc.robustness import crash_trials as ct
 from shelfocc.robustness import fault_harness as fh
+from shelfocc.robustness import fault_outputs as fo
 from shelfocc.robustness import faults
 
 from ..labelgen import toy_scene as ts
@@ -165,12 +167,12 @@ def test_kill_trials_resume_to_identical_labels(ws):
     """Killed as soon as the first status record, then the first label file, appears; and once at a
     random moment."""
     first_status = lambda out: bool(glob.glob(os.path.join(out, 'status', '*.json')))       # noqa: E731
-    first_label = lambda out: bool(fh.label_files(out))                                      # noqa: E731
-    k = fh.kill_trials(ws, 'create_shelfocc_labels', ws.label_args, ws.ref_out, trials=2, seed=5,
+    first_label = lambda out: bool(fo.label_files(out))                                      # noqa: E731
+    k = ct.kill_trials(ws, 'create_shelfocc_labels', ws.label_args, ws.ref_out, trials=2, seed=5,
                        log=lambda m: None, triggers=[first_status, first_label])
     assert k['identical'] == 2 and k['killed'] == 2, k['rows']
     assert k['phases'].get('while writing labels', 0) >= 1, k['rows']
-    k = fh.kill_trials(ws, 'create_shelfocc_labels', ws.label_args, ws.ref_out, trials=1, seed=5, log=lambda m: None)
+    k = ct.kill_trials(ws, 'create_shelfocc_labels', ws.label_args, ws.ref_out, trials=1, seed=5, log=lambda m: None)
     assert k['identical'] == 1, k['rows']
 
 
@@ -181,7 +183,7 @@ def _first_of_each_kind(paths):
 
 
 def test_full_disk_while_writing_is_named_and_resumed(ws):
-    e = fh.enospc_sweep(ws, ws.ref_out, pick=_first_of_each_kind, log=lambda m: None)
+    e = ct.enospc_sweep(ws, ws.ref_out, pick=_first_of_each_kind, log=lambda m: None)
     assert e['writes'] >= 10 and e['tried'] == 4    # statuses, 4 label files, infos, meta
     bad = [r for r in e['rows'] if r['problems']]
     assert not bad, bad

@@ -1,4 +1,4 @@
-"""Running the fault catalogue (:mod:`.faults`) and the crash trials against the real tools.
+"""Running the fault catalogue (:mod:`.faults`) against the real tools.
 
 :class:`Workspace` holds a tiny input root (two scenes) and an uninterrupted reference label run.
 :func:`run_case` damages one file, runs the tool that reads it (``tools/<tool>.py``, in a subprocess
@@ -13,32 +13,26 @@ the damage hit one scene, resumes the run and compares its labels with the refer
 * ``lost``: anything else (the reasons are listed);
 * ``not_applicable``: the damage cannot be made here (a mode-000 file this process can read).
 
-:func:`kill_trials` kills a run with SIGKILL at random moments and resumes it; :func:`enospc_sweep`
-makes the disk full at each write of a run in turn. Both compare the resumed output with the
-reference (:func:`compare_outputs`: label arrays, ``meta.json`` without its time stamp, the infos,
-and the caches of a pipeline run).
+The checks of what a run left behind are in :mod:`.fault_outputs`; kill -9 trials and the full
+disk in :mod:`.crash_trials`.
 """
 from __future__ import annotations
 
 import contextlib
-import errno
-import glob
 import importlib.util
 import io
-import json
 import os
 import pickle
 import shutil
-import signal
 import subprocess
 import sys
 import time
 import traceback
-from collections.abc import Callable, Sequence
+import types
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-import numpy as np
-
+from shelfocc.robustness.fault_outputs import broken_outputs, compare_outputs
 from shelfocc.robustness.faults import TARGETS, Case, apply, restore
 
 ENV = {'NUMBA_NUM_THREADS': '1', 'OMP_NUM_THREADS': '1', 'HF_HUB_OFFLINE': '1', 'TRANSFORMERS_OFFLINE': '1'}
@@ -111,7 +105,7 @@ def run_subprocess(script: str, argv: list, timeout: float = 600) -> ToolRun:
 _MODULES: dict = {}
 
 
-def load_tool(script: str):
+def load_tool(script: str) -> types.ModuleType:
     """The module of a tool script (loaded once)."""
     if script not in _MODULES:
         name = 'shelfocc_tool_' + os.path.splitext(os.path.basename(script))[0]
@@ -136,130 +130,6 @@ def run_inprocess(script: str, argv: list) -> ToolRun:
             err.write(traceback.format_exc())
             rc = 1
     return ToolRun(int(rc or 0), out.getvalue(), err.getvalue(), time.perf_counter() - t0)
-
-
-# ----------------------------------------------------------------------------- output checks
-
-
-def label_files(root: str) -> dict:
-    """``{rel path: path}`` of every ``labels.npz`` under ``root``."""
-    return {os.path.relpath(p, root): p for p in glob.glob(os.path.join(root, '**', 'labels.npz'), recursive=True)}
-
-
-def temporaries(root: str) -> list:
-    return [os.path.join(d, f) for d, _, fs in os.walk(root) for f in fs if f.endswith('.tmp')]
-
-
-def broken_outputs(root: str) -> list:
-    """Files under ``root`` with a final name that do not read back: ``.tmp`` leftovers, label files
-    that do not load, JSON that does not parse, pickles that do not load."""
-    from shelfocc.fileio import InputError, load_labels
-    bad = [f'{p}: temporary file left behind' for p in temporaries(root)]
-    for p in label_files(root).values():
-        try:
-            load_labels(p)
-        except InputError as e:
-            bad.append(f'{p}: {e}')
-    for p in glob.glob(os.path.join(root, '**', '*.json'), recursive=True):
-        if not os.path.isfile(p):     # a damage's own directory or link in a file's place
-            continue
-        try:
-            with open(p) as f:
-                json.load(f)
-        except (OSError, ValueError) as e:
-            bad.append(f'{p}: {e}')
-    for p in glob.glob(os.path.join(root, '**', '*.pkl'), recursive=True):
-        if not os.path.isfile(p):
-            continue
-        try:
-            with open(p, 'rb') as f:
-                pickle.load(f)
-        except Exception as e:  # noqa: BLE001 - any failure to load is a broken output
-            bad.append(f'{p}: {e}')
-    return bad
-
-
-def _same(a, b) -> bool:
-    if isinstance(a, dict) and isinstance(b, dict):
-        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
-    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
-    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        return np.array_equal(np.asarray(a), np.asarray(b))
-    return a == b
-
-
-def _meta(path: str, root: str) -> dict:
-    with open(path) as f:
-        text = f.read()
-    meta = json.loads(text.replace(os.path.abspath(root), '<root>'))
-    meta.pop('written', None)
-    return meta
-
-
-def compare_outputs(out: str, ref: str, label_sub: str = '', caches: Sequence[str] = ()) -> list:
-    """Differences of a run's output ``out`` from the reference ``ref`` (empty: identical).
-
-    Compared: the set of label files and every array in them, and whether the files are byte-identical;
-    ``meta.json`` without ``written`` (paths under each root made equal), ``shelfocc_infos.pkl``; every
-    status record ``finished``; the files of each cache folder in ``caches`` (arrays of ``.npz``, bytes
-    of others).
-    """
-    diffs = []
-    lo, lr = os.path.join(out, label_sub), os.path.join(ref, label_sub)
-    a, b = label_files(lo), label_files(lr)
-    if a.keys() != b.keys():
-        diffs.append(f'label files differ: {sorted(set(a) ^ set(b))[:6]}')
-    for k in sorted(set(a) & set(b)):
-        with np.load(a[k]) as za, np.load(b[k]) as zb:
-            if za.files != zb.files or not all(np.array_equal(za[n], zb[n]) for n in za.files):
-                diffs.append(f'{k}: arrays differ')
-    for name in ('meta.json',):
-        pa, pb = os.path.join(lo, name), os.path.join(lr, name)
-        if not os.path.isfile(pa):
-            diffs.append(f'{name} missing')
-        elif _meta(pa, out) != _meta(pb, ref):
-            diffs.append(f'{name} differs')
-    pa, pb = os.path.join(lo, 'shelfocc_infos.pkl'), os.path.join(lr, 'shelfocc_infos.pkl')
-    if not os.path.isfile(pa):
-        diffs.append('shelfocc_infos.pkl missing')
-    else:
-        with open(pa, 'rb') as fa, open(pb, 'rb') as fb:
-            if not _same(pickle.load(fa), pickle.load(fb)):
-                diffs.append('shelfocc_infos.pkl differs')
-    for p in glob.glob(os.path.join(out, 'status', '*.json')):
-        with open(p) as f:
-            if json.load(f).get('state') != 'finished':
-                diffs.append(f'{os.path.relpath(p, out)} not finished')
-    for sub in caches:
-        ca, cb = os.path.join(out, sub), os.path.join(ref, sub)
-        fa = {os.path.relpath(p, ca) for p in glob.glob(os.path.join(ca, '**', '*.*'), recursive=True)}
-        fb = {os.path.relpath(p, cb) for p in glob.glob(os.path.join(cb, '**', '*.*'), recursive=True)}
-        if fa != fb:
-            diffs.append(f'{sub}: files differ {sorted(fa ^ fb)[:4]}')
-        for rel in sorted(fa & fb - {'meta.json'}):
-            if rel.endswith('.npz'):
-                with np.load(os.path.join(ca, rel)) as za, np.load(os.path.join(cb, rel)) as zb:
-                    same = za.files == zb.files and all(np.array_equal(za[n], zb[n]) for n in za.files)
-            else:
-                with open(os.path.join(ca, rel), 'rb') as x, open(os.path.join(cb, rel), 'rb') as y:
-                    same = x.read() == y.read()
-            if not same:
-                diffs.append(f'{sub}/{rel} differs')
-    for t in temporaries(out):
-        diffs.append(f'{t}: temporary file left behind')
-    return diffs
-
-
-def labels_byte_identical(out: str, ref: str, label_sub: str = '') -> bool:
-    a, b = label_files(os.path.join(out, label_sub)), label_files(os.path.join(ref, label_sub))
-    if a.keys() != b.keys():
-        return False
-    for k in a:
-        with open(a[k], 'rb') as x, open(b[k], 'rb') as y:
-            if x.read() != y.read():
-                return False
-    return True
 
 
 # ----------------------------------------------------------------------------- the cases
@@ -521,169 +391,3 @@ def summarize(results: Sequence[CaseResult]) -> dict:
         d['tried'] += 1
         d[r.outcome] += 1
     return dict(tried=len(results), **counts, per_target=per_target)
-
-
-# ----------------------------------------------------------------------------- crashes
-
-
-def _phase(out: str, label_sub: str = '') -> str:
-    """Where a killed run stood: nothing written, status only, some labels, or complete."""
-    if not os.path.isdir(out):
-        return 'before any output'
-    if os.path.isfile(os.path.join(out, label_sub, 'meta.json')):
-        return 'after the last write'
-    n = len(label_files(os.path.join(out, label_sub)))
-    caches = len(glob.glob(os.path.join(out, 'cache', '**', '*.*'), recursive=True))
-    if n:
-        return 'while writing labels'
-    if caches:
-        return 'while writing caches'
-    return 'before the first label'
-
-
-@dataclass
-class KillTrial:
-    trial: int
-    kill_at_s: float
-    killed: bool
-    phase: str
-    resume_rc: int
-    identical: bool
-    bytes_identical: bool
-    diffs: list
-
-    def to_dict(self) -> dict:
-        return dict(self.__dict__)
-
-
-def kill_trials(ws: Workspace, tool: str, argv_for: Callable[[str], list], ref: str, trials: int,
-                seed: int = 0, label_sub: str = '', caches: Sequence[str] = (),
-                log: Callable[[str], None] = print,
-                triggers: Sequence[Callable[[str], bool]] | None = None) -> dict:
-    """``trials`` runs of ``tool`` killed with SIGKILL at a random moment, each resumed to the end
-    and compared with the reference output ``ref`` (:func:`compare_outputs`).
-
-    ``argv_for(out)`` gives the command line of a run writing to ``out``. The moment is uniform over
-    the reference run's wall time (measured here, subprocess start included); with ``triggers``,
-    trial ``i`` is killed instead as soon as ``triggers[i % len(triggers)](out)`` holds (polled every
-    5 ms), e.g. when its first label file appears.
-    """
-    script = os.path.join(ws.tools_dir, tool + '.py')
-    t0 = time.perf_counter()
-    r = run_subprocess(script, argv_for(os.path.join(ws.root, 'kill', tool, 'timing')))
-    wall = time.perf_counter() - t0
-    if r.rc != 0:
-        raise RuntimeError(f'{tool} timing run failed: {r.stderr[-2000:]}')
-    rng = np.random.default_rng(seed)
-    rows = []
-    for i in range(trials):
-        out = os.path.join(ws.root, 'kill', tool, f'trial{i:02d}')
-        at = float(rng.uniform(0.02, 1.0) * wall)
-        p = subprocess.Popen([sys.executable, script, *argv_for(out)], stdout=subprocess.DEVNULL,
-                             stderr=subprocess.DEVNULL, env=dict(os.environ, **ENV), start_new_session=True)
-        if triggers:
-            t_start, cond = time.perf_counter(), triggers[i % len(triggers)]
-            while p.poll() is None and not cond(out):
-                time.sleep(0.005)
-            at = time.perf_counter() - t_start
-        killed = p.poll() is None
-        if killed:
-            try:
-                p.wait(timeout=0 if triggers else at)
-                killed = False
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait()
-        phase = _phase(out, label_sub) if killed else 'finished before the kill'
-        r2 = run_subprocess(script, argv_for(out))
-        diffs = [f'resume exit {r2.rc}: {r2.stderr.strip()[-300:]}'] if r2.rc != 0 else []
-        diffs += compare_outputs(out, ref, label_sub, caches)
-        row = KillTrial(i, round(at, 2), killed, phase, r2.rc, not diffs, labels_byte_identical(out, ref, label_sub),
-                        diffs)
-        rows.append(row)
-        log(f'  {tool} trial {i:2d}: kill at {at:5.2f} s ({phase}) -> resume exit {r2.rc}, '
-            f'{"identical" if row.identical else "DIFFERENT: " + "; ".join(diffs[:3])}')
-        shutil.rmtree(out, ignore_errors=True)
-    phases: dict = {}
-    for row in rows:
-        phases[row.phase] = phases.get(row.phase, 0) + 1
-    return dict(tool=tool, trials=trials, killed=sum(r.killed for r in rows),
-                identical=sum(r.identical for r in rows), bytes_identical=sum(r.bytes_identical for r in rows),
-                reference_wall_s=round(wall, 2), phases=phases, rows=[r.to_dict() for r in rows])
-
-
-class _FullDisk:
-    """A file object whose ``write`` stores half of the data, then raises ENOSPC."""
-
-    def __init__(self, f):
-        self._f = f
-
-    def write(self, data):
-        self._f.write(data[:len(data) // 2])
-        self._f.flush()
-        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-
-    def __getattr__(self, name):
-        return getattr(self._f, name)
-
-
-@contextlib.contextmanager
-def disk_full_from(nth: int, seen: list):
-    """Within the block, the ``nth`` atomic write of :mod:`shelfocc.fileio` (0-based) and every
-    later one fail with ENOSPC after writing half their bytes; ``seen`` collects the paths written."""
-    from shelfocc.fileio import files
-    real = files.atomic_path
-
-    @contextlib.contextmanager
-    def full(path, mode='wb'):
-        seen.append(path)
-        with real(path, mode) as f:
-            yield _FullDisk(f) if len(seen) > nth else f
-
-    files.atomic_path = full
-    try:
-        yield
-    finally:
-        files.atomic_path = real
-
-
-def enospc_sweep(ws: Workspace, ref: str, pick: Callable[[list], list] | None = None,
-                 log: Callable[[str], None] = print) -> dict:
-    """A full disk at each atomic write of a label run in turn (``create_shelfocc_labels.main`` in this
-    process): the run must fail with an error naming the path being written, leave no file under a
-    final name that does not read back, and a resume with space again must give the reference.
-
-    ``pick(paths)``: the indices of the writes to try, from the paths an undisturbed run writes in
-    order (default: every one)."""
-    script = os.path.join(ws.tools_dir, 'create_shelfocc_labels.py')
-    seen: list = []
-    with disk_full_from(10 ** 9, seen):
-        r = run_inprocess(script, ws.label_args(os.path.join(ws.root, 'enospc', 'count')))
-    if r.rc != 0:
-        raise RuntimeError(f'label run failed: {r.stderr[-2000:]}')
-    writes = len(seen)
-    rows = []
-    for n in (range(writes) if pick is None else pick(list(seen))):
-        out = os.path.join(ws.root, 'enospc', f'w{n:03d}')
-        paths: list = []
-        with disk_full_from(n, paths):
-            r = run_inprocess(script, ws.label_args(out))
-        problems = []
-        target = paths[n] if n < len(paths) else '?'
-        if r.rc == 0:
-            problems.append('exit 0 on a full disk')
-        if 'Traceback (most recent call last)' in r.stderr:
-            problems.append('traceback printed')
-        if not any(p in r.stderr for p in paths[n:]):
-            problems.append('no error names a path being written')
-        problems += broken_outputs(out)
-        r2 = run_inprocess(script, ws.label_args(out))
-        if r2.rc != 0:
-            problems.append(f'resume exit {r2.rc}')
-        problems += [f'resume: {d}' for d in compare_outputs(out, ref)]
-        rows.append(dict(write=n, path=os.path.relpath(target, out) if target != '?' else target, rc=r.rc,
-                         message=(error_line(r.stderr, out) or '').replace(out, '<out>'), problems=problems))
-        if problems:
-            log(f'  ENOSPC at write {n} ({rows[-1]["path"]}): {"; ".join(problems[:3])}')
-        shutil.rmtree(out, ignore_errors=True)
-    return dict(writes=writes, tried=len(rows), handled=sum(not r['problems'] for r in rows), rows=rows)
