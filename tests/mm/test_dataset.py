@@ -21,8 +21,9 @@ def _pipeline(final_dim=(32, 64), vis=False):
 
 def _dataset(root, **kw):
     from mmdet3d.registry import DATASETS
+    # these tests read the fixture's GT root in training mode: explicitly (see test_training_masks.py)
     cfg = dict(type='ShelfOccDataset', data_root=str(root), ann_file='infos/tiny_infos.pkl',
-               pipeline=_pipeline())
+               pipeline=_pipeline(), train_on_gt=True)
     cfg.update(kw)
     return DATASETS.build(cfg)
 

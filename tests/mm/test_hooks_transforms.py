@@ -172,7 +172,7 @@ def test_depth_targets(tiny_root, plugin):
     """Depth pixels land in the feature cells of the augmented image; the nearest one wins."""
     from mmdet3d.registry import DATASETS
     ds = DATASETS.build(dict(
-        type='ShelfOccDataset', data_root=str(tiny_root), ann_file='infos/tiny_infos.pkl',
+        type='ShelfOccDataset', data_root=str(tiny_root), ann_file='infos/tiny_infos.pkl', train_on_gt=True,
         pipeline=[dict(type='LoadMultiViewImageFromFiles', to_float32=True, num_views=2),
                   dict(type='ShelfOccImageAug', final_dim=(32, 64), test_mode=True),
                   dict(type='LoadShelfOccDepth', depth_root='depth/sim', downsample=16),

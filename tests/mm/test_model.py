@@ -82,7 +82,7 @@ def test_loss_falls_and_predicts(tiny_root, plugin):
     from mmengine.dataset import pseudo_collate
     torch.manual_seed(0)
     ds = DATASETS.build(dict(
-        type='ShelfOccDataset', data_root=str(tiny_root), ann_file='infos/tiny_infos.pkl',
+        type='ShelfOccDataset', data_root=str(tiny_root), ann_file='infos/tiny_infos.pkl', train_on_gt=True,
         pipeline=[dict(type='LoadMultiViewImageFromFiles', to_float32=True, num_views=2),
                   dict(type='ShelfOccImageAug', final_dim=(32, 64), test_mode=True),
                   dict(type='LoadShelfOccLabels'), dict(type='PackShelfOccInputs')]))

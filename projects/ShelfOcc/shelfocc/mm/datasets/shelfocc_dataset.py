@@ -11,6 +11,15 @@ Camera images: ``images[CAM]['img_path']`` is either a path relative to ``data_r
 ``data_prefix['img']`` (``samples/CAM_FRONT/x.jpg``), or a bare file name, which is looked up in
 ``data_prefix[CAM]`` (default ``<img>/samples/<CAM>``) as in mmdet3d's nuScenes infos.
 
+Training never reads the GT silently: the loss's mask is the ``mask_camera`` of the **training** label
+set (the engine's own visibility mask; ``LoadShelfOccLabels`` reads mask and semantics from one file)
+or ``ShelfOccVisibilityMask``'s, and the GT's ``mask_camera`` is for evaluation only. So a training
+dataset (``test_mode=False``) whose label root is the GT that its infos' ``occ_path`` names
+(``<data_root>/gts`` for nuScenes infos; the same folder reached through a symbolic link included) is
+an error, unless ``train_on_gt=True`` says so (a model trained on the Occ3D GT itself; a warning is
+logged). ``data_prefix['occ']`` defaults to ``'gts'``, the GT's place, so a training config that
+forgets to point it at a label set fails instead of training on the GT.
+
 Frames: the grid frame is the ego frame of the keyframe (``info['ego2global']``, LiDAR time). Each
 camera gets ``cam2grid = inv(ego2global) @ cam_ego2global @ cam2ego`` when the camera carries its own
 ``ego2global`` (camera-time ego pose), else ``cam2ego`` (:func:`shelfocc.core.geometry.cam2grid`);
@@ -20,6 +29,7 @@ camera gets ``cam2grid = inv(ego2global) @ cam_ego2global @ cam2ego`` when the c
 """
 from __future__ import annotations
 
+import logging
 import os.path as osp
 
 import numpy as np
@@ -54,6 +64,9 @@ class ShelfOccDataset(Det3DDataset):
         sequence_file: info file listing **all** keyframes of the scenes (e.g. the all-frames
             file when ``ann_file`` is a split of frames of the same scenes): the scene order,
             ``prev``/``next`` and scene poses come from it. Default: ``ann_file`` itself.
+        train_on_gt: allow a training dataset (``test_mode=False``) to read its labels and masks from
+            the GT root its infos' ``occ_path`` names (a model supervised by the GT itself); logged as a
+            warning. Without it that is an :class:`InputError`. No effect in test mode.
         filter_empty_gt: kept for the mmdet3d signature; occupancy frames are never filtered.
 
     Every item of ``data_list`` gains: ``label_path`` (str), ``scene_name``, ``token``,
@@ -67,10 +80,11 @@ class ShelfOccDataset(Det3DDataset):
 
     def __init__(self, data_root=None, ann_file='', data_prefix=None, cameras=None,
                  load_scene_poses=False, sequence_file=None, modality=None, filter_empty_gt=False,
-                 **kwargs):
+                 train_on_gt=False, **kwargs):
         prefix = dict(img='', occ=LABELS_SUBDIR)
         prefix.update(data_prefix or {})
         self.cameras = tuple(cameras) if cameras else None
+        self.train_on_gt = bool(train_on_gt)
         self.load_scene_poses = load_scene_poses
         self.sequence_file = sequence_file
         # Det3DDataset logs a per-category table of box instances when it initialises itself; an
@@ -124,10 +138,42 @@ class ShelfOccDataset(Det3DDataset):
                         next=o['next'])
             if self.load_scene_poses:
                 info['scene_ego2global'], info['scene_lidar2ego'] = o['poses']
+        if not self.test_mode:
+            self.check_training_labels(data_list)
         print_log(f'ShelfOccDataset: {len(data_list)} frames in '
                   f'{len({i["scene_name"] for i in data_list})} scenes from {self.ann_file}; '
                   f'labels from {self.data_prefix["occ"]}', 'current')
         return data_list
+
+    def gt_roots(self, data_list: list[dict]) -> dict:
+        """``{real path: as written}`` of the GT label roots the infos' ``occ_path`` name
+        (``<data_root>/<occ_path without scene/token>``; an ``occ_path`` starting with ``./`` or ``../``
+        is also taken relative to the working directory, as BEVDet-lineage infos write it)."""
+        roots = {}
+        for parent in {osp.dirname(osp.dirname(str(i['occ_path']).replace('\\', '/').rstrip('/')))
+                       for i in data_list}:
+            cands = [osp.join(self.data_root or '', parent)]
+            if parent.startswith(('./', '../')):
+                cands.append(parent)
+            for c in cands:
+                roots.setdefault(osp.realpath(c), c)
+        return roots
+
+    def check_training_labels(self, data_list: list[dict]) -> None:
+        """Refuse (or, with ``train_on_gt``, warn about) training labels read from the GT root."""
+        label_root = str(self.data_prefix['occ'])
+        gt = self.gt_roots(data_list).get(osp.realpath(label_root))
+        if gt is None:
+            return
+        if not self.train_on_gt:
+            raise InputError(
+                f'{self.ann_file}: the training labels {label_root} are the GT that the infos\' occ_path '
+                f'names ({gt}); the GT\'s mask_camera is for evaluation only. Point the training '
+                f'dataset\'s data_prefix.occ at a label set (e.g. shelfocc/v1/gts, whose own '
+                f'mask_camera the engine wrote), or set train_on_gt=True in it to train on the GT itself')
+        print_log(f'ShelfOccDataset: TRAINING ON THE GT: the training labels and their mask_camera come '
+                  f'from {label_root}, the GT root of {self.ann_file} (train_on_gt=True)', 'current',
+                  level=logging.WARNING)
 
     def _where(self, info) -> str:
         tag = info.get('token', info.get('sample_idx', '?'))
