@@ -51,3 +51,22 @@ def test_front_test_hash_and_validation():
     assert config_hash(build_config(None, {'conf_filter': {'front_voxels': 2.0}})) != config_hash(build_config(None))
     with pytest.raises(ValueError, match='front_voxels'):
         build_config(None, {'conf_filter': {'front_voxels': 0.0}})
+
+
+
+def test_exact_wall_is_kept_wherever_it_sits_in_its_voxel(tmp_path, monkeypatch):
+    """At a quarter voxel, the point-wise test keeps an exact wall wherever the wall plane sits inside its
+    voxels; read at the voxel centres, a wall near the back of its voxels lies more than a quarter voxel
+    behind their centres, and the voxel-centre test drops it for some of the shifts. (The point-wise test
+    falls back to the voxel centre where the field around a point is incomplete: the wall's edges.)"""
+    tight = {'conf_filter': {'front_voxels': 0.25}}
+    worst_voxel = 0.0
+    for shift in (0.0, 0.13, 0.27):
+        monkeypatch.setattr(ts, 'WALL_X', 36.1 + shift)
+        root = tmp_path / f's{shift}'
+        point, _ = _wall_rows(root / 'p', merge_overrides(tight, {'conf_filter': {'front_at': 'point'}}), 0.0)
+        off, _ = _wall_rows(root / 'off', {'conf_filter': {'front_test': False}}, 0.0)
+        voxel, _ = _wall_rows(root / 'v', merge_overrides(tight, {'conf_filter': {'front_at': 'voxel'}}), 0.0)
+        assert point.sum() >= 0.9 * off.sum(), (shift, point.sum(), off.sum())
+        worst_voxel = max(worst_voxel, 1 - voxel.sum() / off.sum())
+    assert worst_voxel > 0.5, worst_voxel
