@@ -113,6 +113,15 @@ def checkpoint_env(ws: fh.Workspace) -> str | None:
     return None
 
 
+def ray_argv(ws: fh.Workspace, launcher: str):
+    """run_pipeline on the simulated caches (labels only), two workers, one retry."""
+    def argv(work):
+        return ['--data-root', ws.data_root, '--info-file', ws.info_file, '--work-dir', work, '--semantic-root',
+                ws.semantic_root, '--depth-root', ws.depth_root, '--quiet', '--max-retries', '1', '--launcher',
+                launcher, '--workers', '1', '--num-workers', '2']
+    return argv
+
+
 def pipeline_argv(ws: fh.Workspace, vocab: str):
     def argv(work):
         m = ws.tiny_models
@@ -127,6 +136,8 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--trials', type=int, default=20, help='kill -9 trials per tool')
     p.add_argument('--frames', type=int, default=2, help='keyframes per scene of the synthetic sequence')
+    p.add_argument('--ray-trials', type=int, default=3,
+                   help='runs of run_pipeline --launcher ray whose scene worker is killed (when Ray is installed)')
     p.add_argument('--flip-seeds', type=int, default=3, help='bit-flip cases per target')
     p.add_argument('--targets', nargs='+', default=None, choices=sorted(TARGETS) + ['cfg_options'],
                    help='only these catalogue targets')
@@ -180,9 +191,23 @@ def main(argv=None):
                 kills['run_pipeline'] = ct.kill_trials(
                     ws, 'run_pipeline', pipeline_argv(ws, vocab), pref, args.trials, seed=2, label_sub='labels',
                     caches=('cache/semantics', 'cache/depth'))
+        ray_note = None
+        if args.ray_trials:
+            try:
+                import ray  # noqa: F401
+            except ImportError:
+                ray_note = 'not run: Ray is not installed'
+            else:
+                print(f'Ray: a scene worker killed with SIGKILL mid-scene x {args.ray_trials}', flush=True)
+                rref = os.path.join(root, 'ray_ref')
+                r = fh.run_subprocess(os.path.join(ws.tools_dir, 'run_pipeline.py'), ray_argv(ws, 'local')(rref))
+                if r.rc != 0:
+                    raise SystemExit(f'ray reference failed: {r.stderr[-2000:]}')
+                kills['ray'] = ct.ray_worker_kills(ws, ray_argv(ws, 'ray'), rref, args.ray_trials)
+        if kills:
             for k in kills.values():
                 print(f'{k["tool"]}: {k["identical"]}/{k["trials"]} resumed runs identical '
-                      f'({k["killed"]} killed mid-run; phases {k["phases"]})', flush=True)
+                      f'({k["killed"]} killed mid-run; {k.get("phases", "")})', flush=True)
         print('full disk (ENOSPC) at each write of a label run', flush=True)
         enospc = ct.enospc_sweep(ws, ws.ref_out)
         print(f'ENOSPC: {enospc["handled"]}/{enospc["tried"]} writes handled', flush=True)
@@ -196,7 +221,7 @@ def main(argv=None):
         frames=args.frames, scenes=2, cameras=2, catalogue=summary,
         cases=[_portable(r.to_dict(), root) for r in results], skipped_targets=skipped,
         kill_trials={k: _portable(v, root) for k, v in kills.items()},
-        ray='not run: a Ray worker killed mid-scene is tests/pipeline/test_pipeline.py::test_ray_two_workers_retry',
+        **({'ray': ray_note} if ray_note else {}),
         enospc=_portable(enospc, root), wall_s=round(wall, 1)))
     return 1 if summary['lost'] or enospc['handled'] < enospc['tried'] or any(
         k['identical'] < k['trials'] for k in kills.values()) else 0

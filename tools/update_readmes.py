@@ -416,6 +416,48 @@ def block_bench_quality_estimate(res, up=''):
         table(['estimate or component', 'Spearman over all sets', 'mean within a case'], rows)])
 
 
+def block_bench_faults(res, up=''):
+    """The fault catalogue, kill -9 trials and full-disk sweep of benchmarks/bench_faults.py."""
+    rec = res.get('bench_faults')
+    if rec is None:
+        return missing('bench_faults', 'python benchmarks/bench_faults.py')
+    d = rec['data']
+    c = d['catalogue']
+    rows = [[f'`{t}`', f'`{v["tool"]}`', v['tried'], v['handled'], v['lost'], v['not_applicable']]
+            for t, v in c['per_target'].items()]
+    parts = [
+        provenance(rec, 'bench_faults', up),
+        f'Fault catalogue (`shelfocc/robustness/faults.py`) on a tiny synthetic sequence ({d["scenes"]} scenes x '
+        f'{d["frames"]} keyframes x {d["cameras"]} cameras): **{c["tried"]} cases tried, {c["handled"]} handled, '
+        f'{c["lost"]} lost**, {c["not_applicable"]} not applicable (a mode-000 file that this process reads '
+        f'anyway: it runs as root).',
+        table(['file damaged', 'tool', 'tried', 'handled', 'lost', 'not applicable'], rows)]
+    kills = dict(d.get('kill_trials') or {})
+    ray = kills.pop('ray', None)
+    if kills:
+        krows = [[f'`{k["tool"]}`', k['trials'], k['killed'], k['identical'], k['bytes_identical'],
+                  ', '.join(f'{ph} {n}' for ph, n in sorted(k['phases'].items()))] for k in kills.values()]
+        parts += ['kill -9 at a random moment of a run, then a resume, compared with an uninterrupted run '
+                  '(label arrays, `meta.json` without its time stamp, the infos; the pipeline also its caches):',
+                  table(['run', 'trials', 'killed mid-run', 'resumed identical', 'label files byte-identical',
+                         'where the kills landed'], krows)]
+    if ray:
+        parts.append(f'Ray (`{ray["tool"]}`, 2 workers, 1 retry): in each of {ray["trials"]} runs the worker process '
+                     f'running a scene was killed with SIGKILL ({ray["killed"]} killed); {ray["retried"]} runs '
+                     f'replaced the worker and retried the scene, {ray["identical"]} ended with the output of an '
+                     f'uninterrupted run.')
+    e = d.get('enospc')
+    if e:
+        parts.append(f'Full disk (ENOSPC) from each of the {e["writes"]} writes of a label run on: '
+                     f'{e["handled"]} of {e["tried"]} handled (an error naming the file, nothing half-written, '
+                     f'the resume identical).')
+    skipped = d.get('skipped_targets') or {}
+    if skipped or d.get('ray'):
+        notes = [f'`{t}`: {why}' for t, why in skipped.items()] + ([f'Ray: {d["ray"]}'] if d.get('ray') else [])
+        parts.append('Not run here: ' + '; '.join(notes) + '.')
+    return '\n\n'.join(parts)
+
+
 BLOCKS = {
     'demo': block_demo,
     'train_demo': block_train_demo,
@@ -425,6 +467,7 @@ BLOCKS = {
     'bench_rayiou': block_bench_rayiou,
     'bench_octomap': block_bench_octomap,
     'bench_disk': block_bench_disk,
+    'bench_faults': block_bench_faults,
     'bench_label_quality': block_bench_label_quality,
     'bench_param_robustness': block_bench_param_robustness,
     'bench_quality_estimate': block_bench_quality_estimate,

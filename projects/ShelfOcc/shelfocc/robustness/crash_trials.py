@@ -34,7 +34,7 @@ def _phase(out: str, label_sub: str = '') -> str:
         return 'while writing labels'
     if caches:
         return 'while writing caches'
-    return 'before the first label'
+    return 'before the first cache or label file'
 
 
 @dataclass
@@ -183,3 +183,54 @@ def enospc_sweep(ws: Workspace, ref: str, pick: Callable[[list], list] | None = 
             log(f'  ENOSPC at write {n} ({rows[-1]["path"]}): {"; ".join(problems[:3])}')
         shutil.rmtree(out, ignore_errors=True)
     return dict(writes=writes, tried=len(rows), handled=sum(not r['problems'] for r in rows), rows=rows)
+
+
+def _running_worker(out: str, driver: int) -> int | None:
+    """The pid of a worker process (not ``driver``) that a status record under ``out`` shows running a scene."""
+    import json
+    for p in glob.glob(os.path.join(out, 'status', '*.json')):
+        try:
+            with open(p) as f:
+                st = json.load(f)
+        except (OSError, ValueError):
+            continue
+        if st.get('state') == 'running' and st.get('pid') not in (None, driver):
+            return int(st['pid'])
+    return None
+
+
+def ray_worker_kills(ws: Workspace, argv_for: Callable[[str], list], ref: str, trials: int,
+                     label_sub: str = 'labels', timeout: float = 600, log: Callable[[str], None] = print) -> dict:
+    """``trials`` runs of ``tools/run_pipeline.py --launcher ray`` in which the Ray worker process
+    running a scene is killed with SIGKILL as soon as its status record says ``running``; the launcher
+    must replace the actor, retry the scene and finish with the output of an uninterrupted run."""
+    script = os.path.join(ws.tools_dir, 'run_pipeline.py')
+    rows = []
+    for i in range(trials):
+        out = os.path.join(ws.root, 'ray_kill', f'trial{i:02d}')
+        p = subprocess.Popen([sys.executable, script, *argv_for(out)], stdout=subprocess.DEVNULL,
+                             stderr=subprocess.PIPE, text=True, env=dict(os.environ, **ENV), start_new_session=True)
+        victim, t0 = None, time.perf_counter()
+        while p.poll() is None and victim is None and time.perf_counter() - t0 < timeout:
+            victim = _running_worker(out, p.pid)
+            time.sleep(0.005)
+        if victim is not None:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(victim, signal.SIGKILL)
+        try:
+            _, err = p.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            _, err = p.communicate()
+        diffs = [f'exit {p.returncode}: {err.strip()[-300:]}'] if p.returncode != 0 else []
+        diffs += compare_outputs(out, ref, label_sub)
+        from shelfocc.runs import read_status
+        attempts = {s: (read_status(out, s) or {}).get('attempt') for s in ws.scenes}
+        rows.append(dict(trial=i, killed_pid=victim is not None, rc=p.returncode, identical=not diffs, diffs=diffs,
+                         attempts=attempts))
+        log(f'  ray trial {i}: worker {"killed" if victim else "NOT killed"} -> exit {p.returncode}, '
+            f'{"identical" if not diffs else "DIFFERENT: " + "; ".join(diffs[:3])}')
+        shutil.rmtree(out, ignore_errors=True)
+    return dict(tool='run_pipeline --launcher ray', trials=trials, killed=sum(r['killed_pid'] for r in rows),
+                retried=sum(any((a or 0) >= 2 for a in r['attempts'].values()) for r in rows),
+                identical=sum(r['identical'] for r in rows), rows=rows)
