@@ -22,6 +22,9 @@ def parse_args(argv=None):
                    help='resume from a checkpoint; without a path, from the latest one in the work dir')
     p.add_argument('--amp', action='store_true', help='automatic mixed precision')
     p.add_argument('--auto-scale-lr', action='store_true', help='scale the lr by the batch size')
+    p.add_argument('--trust-checkpoint', action='store_true',
+                   help='unpickle --resume / load_from checkpoints fully (weights_only=False): they may run code; '
+                        'only for files you trust. Default: a weights-only load (what mmengine checkpoints hold)')
     add_launcher_args(p, 'train_cfg.max_epochs=2')
     return parse_with_launcher(p, argv)
 
@@ -43,8 +46,13 @@ def build_cfg(args) -> Config:
 def main(argv=None):
     args = parse_args(argv)
     import shelfocc.mm  # noqa: F401  registers the modules even if the config omits custom_imports
-    from shelfocc.mm.engine import allow_trusted_checkpoints
-    allow_trusted_checkpoints()   # our own checkpoints: torch>=2.6 weights_only default breaks resume
+    from shelfocc.mm.engine import allow_trusted_checkpoints, use_weights_only_checkpoints
+    # torch >= 2.6 refuses mmengine's checkpoints with its default weights_only load; ours accepts the
+    # few types they hold (shelfocc.mm.engine.checkpoint), or everything with --trust-checkpoint
+    if args.trust_checkpoint:
+        allow_trusted_checkpoints()
+    else:
+        use_weights_only_checkpoints()
     cfg = build_cfg(args)
     runner = Runner.from_cfg(cfg)
     runner.train()

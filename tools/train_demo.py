@@ -83,11 +83,11 @@ def main(argv=None):
     args = parse_args(argv)
     from shelfocc.results import Recorder
     recorder = Recorder(args, argv)
-    import torch
     from mmengine.config import Config
 
     from shelfocc.core.classes import OCC3D_CLASSES
     from shelfocc.fileio import write_bytes, write_json
+    from shelfocc.mm.engine.checkpoint import load_from_local_weights_only
     from shelfocc.scoring import evaluate_label_dirs
 
     seq = os.path.abspath(args.seq_dir)
@@ -142,7 +142,7 @@ def main(argv=None):
             run(train + ['--cfg-options', f'train_cfg.max_epochs={resume_at}'] + root_opts, log)
         run(train + ['--resume', '--cfg-options'] + root_opts, log)
     times['train'] = time.perf_counter() - t
-    ck = torch.load(last, map_location='cpu', weights_only=False)
+    ck = load_from_local_weights_only(last, map_location='cpu')   # no code runs (shelfocc.mm.engine.checkpoint)
     losses = read_losses(work)
 
     t = time.perf_counter()

@@ -6,13 +6,13 @@ than tensors (the message hub with numpy scalars and ``HistoryBuffer`` objects, 
 optimizer state), so ``--resume`` and ``load_from`` fail with an ``UnpicklingError``.
 :func:`allow_trusted_checkpoints` re-registers mmengine's local-file scheme with a loader that
 passes ``weights_only=False``. Only call it for checkpoints you trust (your own work dirs):
-unpickling can run arbitrary code. ``tools/train.py`` uses it (``--resume`` restores the message
-hub and optimizer state).
+unpickling can run arbitrary code. ``tools/train.py`` and ``tools/test.py`` use it with
+``--trust-checkpoint``.
 
 :func:`use_weights_only_checkpoints` registers the safe loader instead,
 :func:`load_from_local_weights_only`: ``weights_only=True`` with an allowlist of the few non-tensor
-types an mmengine checkpoint holds, and errors that name the file. ``tools/test.py`` uses it unless
-``--trust-checkpoint`` is given.
+types an mmengine checkpoint holds (enough for ``--resume``: message hub, optimizer and scheduler
+states), and errors that name the file. Both tools use it by default.
 """
 from __future__ import annotations
 
