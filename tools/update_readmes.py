@@ -437,7 +437,10 @@ def block_bench_faults(res, up=''):
     if kills:
         krows = [[f'`{k["tool"]}`', k['trials'], k['killed'], k['identical'], k['bytes_identical'],
                   ', '.join(f'{ph} {n}' for ph, n in sorted(k['phases'].items()))] for k in kills.values()]
-        parts += ['kill -9 at a random moment of a run, then a resume, compared with an uninterrupted run '
+        win = ', '.join(f'`{k["tool"]}` {k["window_s"][0]:.1f} to {k["window_s"][1]:.1f} s'
+                        for k in kills.values() if k.get('window_s'))
+        when = (f' (uniform over a timing run from its first status record to its end: {win})' if win else '')
+        parts += [f'kill -9 at a random moment of a run{when}, then a resume, compared with an uninterrupted run '
                   '(label arrays, `meta.json` without its time stamp, the infos; the pipeline also its caches):',
                   table(['run', 'trials', 'killed mid-run', 'resumed identical', 'label files byte-identical',
                          'where the kills landed'], krows)]

@@ -55,26 +55,40 @@ class KillTrial:
 def kill_trials(ws: Workspace, tool: str, argv_for: Callable[[str], list], ref: str, trials: int,
                 seed: int = 0, label_sub: str = '', caches: Sequence[str] = (),
                 log: Callable[[str], None] = print,
-                triggers: Sequence[Callable[[str], bool]] | None = None) -> dict:
+                triggers: Sequence[Callable[[str], bool]] | None = None, window: str = 'work') -> dict:
     """``trials`` runs of ``tool`` killed with SIGKILL at a random moment, each resumed to the end
     and compared with the reference output ``ref`` (:func:`compare_outputs`).
 
     ``argv_for(out)`` gives the command line of a run writing to ``out``. The moment is uniform over
-    the reference run's wall time (measured here, subprocess start included); with ``triggers``,
+    a timing run's wall time (measured here): with ``window='work'`` from the moment its first status
+    record appeared (the interpreter start and imports excluded), with ``'run'`` from the start; with ``triggers``,
     trial ``i`` is killed instead as soon as ``triggers[i % len(triggers)](out)`` holds (polled every
     5 ms), e.g. when its first label file appears.
     """
     script = os.path.join(ws.tools_dir, tool + '.py')
+    timing = os.path.join(ws.root, 'kill', tool, 'timing')
     t0 = time.perf_counter()
-    r = run_subprocess(script, argv_for(os.path.join(ws.root, 'kill', tool, 'timing')))
+    os.makedirs(os.path.dirname(timing), exist_ok=True)
+    err = open(timing + '.stderr', 'w+')    # a file, not a pipe: a chatty tool never blocks on it
+    p = subprocess.Popen([sys.executable, script, *argv_for(timing)], stdout=subprocess.DEVNULL,
+                         stderr=err, text=True, env=dict(os.environ, **ENV))
+    first = None                     # when the first status record appeared: the work begins
+    while p.poll() is None:
+        if first is None and glob.glob(os.path.join(timing, 'status', '*.json')):
+            first = time.perf_counter() - t0
+        time.sleep(0.005)
     wall = time.perf_counter() - t0
-    if r.rc != 0:
-        raise RuntimeError(f'{tool} timing run failed: {r.stderr[-2000:]}')
+    err.seek(0)
+    tail = err.read()[-2000:]
+    err.close()
+    if p.returncode != 0:
+        raise RuntimeError(f'{tool} timing run failed: {tail}')
+    lo = 0.02 * wall if window == 'run' or first is None else first
     rng = np.random.default_rng(seed)
     rows = []
     for i in range(trials):
         out = os.path.join(ws.root, 'kill', tool, f'trial{i:02d}')
-        at = float(rng.uniform(0.02, 1.0) * wall)
+        at = float(rng.uniform(lo, wall))
         p = subprocess.Popen([sys.executable, script, *argv_for(out)], stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL, env=dict(os.environ, **ENV), start_new_session=True)
         if triggers:
@@ -105,7 +119,8 @@ def kill_trials(ws: Workspace, tool: str, argv_for: Callable[[str], list], ref: 
         phases[row.phase] = phases.get(row.phase, 0) + 1
     return dict(tool=tool, trials=trials, killed=sum(r.killed for r in rows),
                 identical=sum(r.identical for r in rows), bytes_identical=sum(r.bytes_identical for r in rows),
-                reference_wall_s=round(wall, 2), phases=phases, rows=[r.to_dict() for r in rows])
+                reference_wall_s=round(wall, 2), window_s=[round(lo, 2), round(wall, 2)], phases=phases,
+                rows=[r.to_dict() for r in rows])
 
 
 class _FullDisk:
