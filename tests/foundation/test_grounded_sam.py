@@ -91,7 +91,8 @@ def _capture(seg):
 
 def test_sky_grounding_plumbing(tiny_models, small_vocab, image, monkeypatch):
     monkeypatch.setenv('HF_HUB_OFFLINE', '1')
-    seg = _build(tiny_models, small_vocab, prompt_batch=2)
+    # the protocol, checked on the model's own forward; the shared path is held to it below
+    seg = _build(tiny_models, small_vocab, prompt_batch=2, reference_protocol=True)
     calls = _capture(seg)
     n_emb = []
     orig_emb = seg.sam.get_image_embeddings
@@ -139,7 +140,7 @@ def test_threshold_applies(tiny_models, small_vocab, image):
 
 
 def test_no_sky_grounding_queries_all_at_once(tiny_models, small_vocab, image):
-    seg = _build(tiny_models, small_vocab, sky_grounding=False)
+    seg = _build(tiny_models, small_vocab, sky_grounding=False, reference_protocol=True)
     calls = _capture(seg)
     res = seg.segment(image, (45, 80))
     tok = seg.gd_processor.tokenizer
@@ -153,3 +154,116 @@ def test_bad_image(tiny_models, small_vocab):
     seg = _build(tiny_models, small_vocab)
     with pytest.raises(ValueError, match='uint8'):
         seg.segment(np.zeros((10, 10, 3), np.float32), (5, 5))
+
+
+# -- shared image features vs the per-prompt protocol -------------------------------------------
+# Tolerance: the shared path runs the Swin backbone once on the image, the reference on B copies;
+# float32 GEMMs of another batch size may sum in another order, so values agree to a few float32
+# ulps, not bit for bit (seen: <= 1e-6 on probabilities in [0, 1], 0 on boxes). 1e-5 is ten times
+# that and far below any threshold margin; kept boxes, classes and semantic maps must be equal.
+ATOL = 1e-5
+
+
+@pytest.fixture(scope='module')
+def lively_models(tiny_models, tmp_path_factory):
+    """``tiny_models`` with seeded noise on every Grounding DINO weight.
+
+    The default init zeroes the deformable attention's offset and weight projections (Deformable
+    DETR init), which leaves the vision position and level embeddings without any effect on the
+    outputs; a shared path that dropped them would pass on the plain tiny model.
+    """
+    import torch
+    import transformers
+    src = tiny_models['grounding_dino']
+    gd = transformers.GroundingDinoForObjectDetection.from_pretrained(src, local_files_only=True)
+    gen = torch.Generator().manual_seed(0)
+    with torch.no_grad():
+        for p in gd.parameters():
+            p.add_(torch.randn(p.shape, generator=gen) * 0.1)
+    out = str(tmp_path_factory.mktemp('lively') / 'grounding_dino')
+    transformers.AutoProcessor.from_pretrained(src, local_files_only=True).save_pretrained(out)
+    gd.save_pretrained(out)
+    return dict(tiny_models, grounding_dino=out)
+
+
+def _count_backbone(seg):
+    calls = []
+    seg.gd.model.backbone.register_forward_hook(lambda m, a, o: calls.append(a[0].shape[0]))
+    return calls
+
+
+@pytest.mark.parametrize('vocab', ['small', 'paper'])
+def test_shared_features_match_reference_protocol(lively_models, small_vocab, vocab):
+    voc = small_vocab if vocab == 'small' else None        # paper: 36 prompts, 5 batches of <= 8
+    rng = np.random.default_rng(3)
+    images = [(rng.random((90, 160, 3)) * 255).astype(np.uint8),
+              (rng.random((120, 100, 3)) * 255).astype(np.uint8)]    # portrait: other padding/shape
+    ref = _build(lively_models, voc, reference_protocol=True, prompt_batch=8)
+    shared = _build(lively_models, voc, prompt_batch=8, verify_shared=False)
+    n_ref, n_shared = _count_backbone(ref), _count_backbone(shared)
+    kept = 0
+    for img in images:
+        a, b = ref.segment(img, (45, 80)), shared.segment(img, (45, 80))
+        np.testing.assert_array_equal(a.box_classes, b.box_classes)
+        np.testing.assert_allclose(b.box_scores, a.box_scores, rtol=0, atol=ATOL)
+        np.testing.assert_allclose(b.boxes, a.boxes, rtol=0, atol=ATOL * 160)   # pixels
+        np.testing.assert_array_equal(b.labels, a.labels)
+        np.testing.assert_allclose(b.scores, a.scores, rtol=0, atol=ATOL)
+        kept += len(a.box_scores)
+    assert kept > 0 and (vocab == 'small' or len(set(np.unique(a.labels).tolist()) - {255}) > 1)
+    n_batches = -(-len(ref.texts) // 8)
+    assert n_ref == [len(c) for c in [ref.texts[i:i + 8] for i in range(0, len(ref.texts), 8)]] * 2
+    assert n_shared == [1, 1] and len(n_ref) == 2 * n_batches      # backbone once per image
+
+
+def test_shared_raw_outputs_match_model_forward(lively_models):
+    """Every query and token (padding included), not only the kept boxes, on a batch of mixed lengths."""
+    import torch
+
+    from shelfocc.foundation.grounded_sam import gd_detect_shared, gd_image_features
+    seg = _build(lively_models, None, verify_shared=False)
+    img = (np.random.default_rng(5).random((70, 130, 3)) * 255).astype(np.uint8)
+    pix = seg.gd_processor.image_processor(images=img, return_tensors='pt')
+    chunk = [t for t in seg.texts if t[0].startswith(('traffic-cone', 'car', 'roadmarking'))]
+    enc = seg.encode_texts(chunk)
+    assert len(set(enc['attention_mask'].sum(1).tolist())) > 1           # padded texts in the batch
+    with torch.no_grad():
+        ref_logits, ref_boxes = seg.gd_reference(pix, enc)
+        feats = gd_image_features(seg.gd, pix['pixel_values'], pix['pixel_mask'])
+        logits, boxes = gd_detect_shared(seg.gd, feats, enc['input_ids'], enc['attention_mask'],
+                                         enc['token_type_ids'])
+    assert logits.shape == ref_logits.shape and boxes.shape == ref_boxes.shape
+    valid = torch.zeros(logits.shape[0], logits.shape[2], dtype=torch.bool)   # logits padded to max_text_len
+    valid[:, :enc['attention_mask'].shape[1]] = enc['attention_mask'].bool()
+    valid = valid[:, None, :].expand_as(logits)
+    assert torch.isfinite(ref_logits[valid]).all() and torch.isinf(ref_logits[~valid]).all()
+    np.testing.assert_allclose(logits.sigmoid()[valid], ref_logits.sigmoid()[valid], rtol=0, atol=ATOL)
+    assert torch.isinf(logits[~valid]).all()                              # masked tokens stay -inf
+    np.testing.assert_allclose(boxes, ref_boxes, rtol=0, atol=ATOL)
+
+
+def test_verify_shared_checks_first_image_only(tiny_models, small_vocab, image):
+    seg = _build(tiny_models, small_vocab, prompt_batch=2)
+    calls = _capture(seg)                                # whole-model forwards (reference protocol)
+    seg.segment(image, (45, 80))
+    seg.segment(image, (45, 80))
+    assert len(calls) == 1 and len(calls[0][0]) == 2     # first image's first batch, then never again
+
+
+def test_shared_path_fails_loudly(tiny_models, small_vocab, image, monkeypatch):
+    from types import SimpleNamespace
+
+    from shelfocc.foundation import grounded_sam
+    seg = _build(tiny_models, small_vocab)
+    broken = SimpleNamespace(model=SimpleNamespace(**{k: getattr(seg.gd.model, k) for k in
+                                                      ('backbone', 'level_embed', 'encoder', 'decoder')}))
+    with pytest.raises(RuntimeError, match=r'follows transformers .*input_proj_vision.*--reference-protocol'):
+        grounded_sam.check_gd_layout(broken)
+    orig = grounded_sam.gd_detect_shared
+
+    def drifted(*a, **k):                               # a computation that changed behind the same names
+        logits, boxes = orig(*a, **k)
+        return logits, (boxes + 0.01).clamp(0, 1)
+    monkeypatch.setattr(grounded_sam, 'gd_detect_shared', drifted)
+    with pytest.raises(RuntimeError, match='differs from the whole model'):
+        seg.segment(image, (45, 80))

@@ -8,11 +8,20 @@ written to its mask's pixels; per pixel the highest probability wins; no mask ->
 ``sky_grounding=False`` (the paper's ablation) queries every prompt at once, without ``sky``; a
 box then takes the phrase with the highest token probability.
 
+Shared image features (default): the text-independent part of Grounding DINO (Swin backbone,
+position embeddings, input projections, flattening) runs once per image
+(:func:`gd_image_features`) and every prompt batch reuses it (:func:`gd_detect_shared`); the
+rest of the model (BERT, the fusion encoder, the decoder, the heads) depends on the text and runs
+per prompt as before, so the boxes and scores are those of the per-prompt protocol. That protocol
+itself (the whole model per prompt batch, the backbone on ``B`` copies of the image) stays
+available as ``reference_protocol=True``.
+
 "Logit" follows the paper and is the sigmoid of Grounding DINO's token logits, as in
 ``post_process_grounded_object_detection``.
 """
 from __future__ import annotations
 
+import inspect
 import logging
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -41,6 +50,10 @@ class GroundedSAMConfig:
         prompt_batch: prompts per Grounding DINO forward pass.
         sam_batch: boxes per SAM mask-decoder pass.
         device: ``cuda``, ``cpu`` or ``auto``.
+        reference_protocol: run the whole Grounding DINO per prompt batch (the paper's protocol,
+            backbone included) instead of sharing the image features of each image.
+        verify_shared: on the first image, check the shared-features path against the reference
+            protocol on the first prompt batch (one extra pass per run) and raise when they differ.
     """
 
     grounding_dino: str = 'IDEA-Research/grounding-dino-base'
@@ -51,6 +64,8 @@ class GroundedSAMConfig:
     prompt_batch: int = 8
     sam_batch: int = 64
     device: str = 'auto'
+    reference_protocol: bool = False
+    verify_shared: bool = True
 
 
 def phrase_spans(input_ids: Sequence[int], dot_id: int, special_ids: Iterable[int]) -> list:
@@ -138,6 +153,154 @@ def cxcywh_to_xyxy(boxes: np.ndarray, height: int, width: int) -> np.ndarray:
     return xyxy.astype(np.float32)
 
 
+# -- Grounding DINO with shared image features ----------------------------------------------------
+#: transformers release whose ``GroundingDinoModel.forward`` and ``GroundingDinoForObjectDetection
+#: .forward`` the two functions below split into an image part and a text part (read from its
+#: ``models/grounding_dino/modeling_grounding_dino.py``). Another release runs them only when its
+#: module layout has every piece used here (:func:`check_gd_layout`); a changed computation behind
+#: the same names is caught by ``verify_shared`` (first image checked against the whole model).
+GD_FOLLOWS_TRANSFORMERS = '5.27.1'
+
+_GD_MODEL_PARTS = ('backbone', 'input_proj_vision', 'level_embed', 'text_backbone', 'text_projection',
+                   'encoder', 'decoder', 'special_tokens', 'get_valid_ratio', 'generate_encoder_output_proposals')
+_GD_ENCODER_ARGS = ('vision_features', 'vision_attention_mask', 'vision_position_embedding', 'spatial_shapes',
+                    'spatial_shapes_list', 'level_start_index', 'valid_ratios', 'text_features',
+                    'text_attention_mask', 'text_position_embedding', 'text_self_attention_masks',
+                    'text_position_ids')
+_GD_DECODER_ARGS = ('inputs_embeds', 'vision_encoder_hidden_states', 'vision_encoder_attention_mask',
+                    'text_encoder_hidden_states', 'text_encoder_attention_mask', 'reference_points',
+                    'spatial_shapes', 'spatial_shapes_list', 'level_start_index', 'valid_ratios', 'self_attn_mask')
+
+
+def check_gd_layout(det) -> None:
+    """Raise ``RuntimeError`` unless ``det`` (a ``GroundingDinoForObjectDetection``) has the layout
+    :func:`gd_image_features` / :func:`gd_detect_shared` were written against."""
+    import sys
+
+    import transformers
+    model = getattr(det, 'model', None)
+    problems = [f'model.{a}' for a in _GD_MODEL_PARTS if not hasattr(model, a)]
+    problems += [a for a in ('class_embed', 'bbox_embed') if not hasattr(det, a)]
+    if not problems:
+        if not (hasattr(model.backbone, 'conv_encoder') and hasattr(model.backbone, 'position_embedding')):
+            problems.append('model.backbone.{conv_encoder,position_embedding}')
+        if not hasattr(sys.modules[type(model).__module__], 'generate_masks_with_special_tokens_and_transfer_map'):
+            problems.append('generate_masks_with_special_tokens_and_transfer_map')
+        for name, part, args in (('encoder', model.encoder, _GD_ENCODER_ARGS),
+                                 ('decoder', model.decoder, _GD_DECODER_ARGS)):
+            params = inspect.signature(part.forward).parameters
+            problems += [f'model.{name}.forward({a}=)' for a in args if a not in params]
+        cfg = model.config
+        if cfg.two_stage and not cfg.embedding_init_target:
+            problems.append('config two_stage without embedding_init_target')
+    if problems:
+        raise RuntimeError(f'the shared-image-features Grounding DINO path follows transformers '
+                           f'{GD_FOLLOWS_TRANSFORMERS}; the installed {transformers.__version__} lacks '
+                           f'{", ".join(problems)}; run with reference_protocol=True (--reference-protocol)')
+
+
+def gd_image_features(det, pixel_values, pixel_mask=None) -> dict:
+    """The text-independent part of ``GroundingDinoModel.forward`` for ``pixel_values (1, 3, H, W)``.
+
+    Backbone feature maps and their position embeddings, the input projections to ``d_model``
+    (extra levels by strided convolution), level embeddings, flattening, spatial shapes and valid
+    ratios: everything the model computes before the text meets the image.
+    """
+    import torch
+    from torch import nn
+    model = det.model
+    if pixel_mask is None:
+        b, _, h, w = pixel_values.shape
+        pixel_mask = torch.ones((b, h, w), dtype=torch.long, device=pixel_values.device)
+    vision_features, pos_list = model.backbone(pixel_values, pixel_mask)
+    feature_maps, masks = [], []
+    for level, (source, mask) in enumerate(vision_features):
+        feature_maps.append(model.input_proj_vision[level](source))
+        masks.append(mask)
+    n_backbone = len(feature_maps)
+    for level in range(n_backbone, model.config.num_feature_levels):
+        source = model.input_proj_vision[level](vision_features[-1][0] if level == n_backbone else feature_maps[-1])
+        mask = nn.functional.interpolate(pixel_mask[None].float(), size=source.shape[-2:]).to(torch.bool)[0]
+        pos_list.append(model.backbone.position_embedding(source, mask).to(source.dtype))
+        feature_maps.append(source)
+        masks.append(mask)
+    source_flatten, mask_flatten, pos_flatten, shapes = [], [], [], []
+    for level, (source, mask, pos) in enumerate(zip(feature_maps, masks, pos_list)):
+        shapes.append(tuple(source.shape[-2:]))
+        source_flatten.append(source.flatten(2).transpose(1, 2))
+        mask_flatten.append(mask.flatten(1))
+        pos_flatten.append(pos.flatten(2).transpose(1, 2) + model.level_embed[level].view(1, 1, -1))
+    source_flatten = torch.cat(source_flatten, 1)
+    spatial_shapes = torch.as_tensor(shapes, dtype=torch.long, device=source_flatten.device)
+    return dict(source_flatten=source_flatten, mask_flatten=torch.cat(mask_flatten, 1),
+                lvl_pos_embed_flatten=torch.cat(pos_flatten, 1), spatial_shapes=spatial_shapes,
+                spatial_shapes_list=shapes,
+                level_start_index=torch.cat((spatial_shapes.new_zeros((1,)), spatial_shapes.prod(1).cumsum(0)[:-1])),
+                valid_ratios=torch.stack([model.get_valid_ratio(m, dtype=source_flatten.dtype) for m in masks], 1))
+
+
+def gd_detect_shared(det, image: dict, input_ids, attention_mask, token_type_ids=None) -> tuple:
+    """The text-dependent rest of the forward for ``B`` texts on one image's :func:`gd_image_features`.
+
+    Returns ``(logits (B, Q, T), pred_boxes (B, Q, 4))`` as ``GroundingDinoForObjectDetection``
+    gives them (its last decoder level; the earlier levels only feed training losses).
+    """
+    import sys
+
+    import torch
+    model, cfg = det.model, det.model.config
+    masks_fn = sys.modules[type(model).__module__].generate_masks_with_special_tokens_and_transfer_map
+    b = input_ids.shape[0]
+    if input_ids.shape[1] > cfg.max_text_len:
+        raise ValueError(f'{input_ids.shape[1]} text tokens exceed max_text_len {cfg.max_text_len}')
+    if token_type_ids is None:
+        token_type_ids = torch.zeros_like(input_ids)
+    text_self_attention_masks, position_ids = masks_fn(input_ids, special_tokens=model.special_tokens)
+    text_token_mask = attention_mask.bool()
+    text_features = model.text_backbone(input_ids, text_self_attention_masks[:, None], token_type_ids, position_ids,
+                                        return_dict=True).last_hidden_state
+    text_features = model.text_projection(text_features)
+
+    def rep(t):   # the reference runs the backbone on B copies: same values, contiguous like there
+        return t.expand(b, *t.shape[1:]).contiguous()
+    source, mask, pos, valid_ratios = (rep(image[k]) for k in ('source_flatten', 'mask_flatten',
+                                                                 'lvl_pos_embed_flatten', 'valid_ratios'))
+    geometry = dict(spatial_shapes=image['spatial_shapes'], spatial_shapes_list=image['spatial_shapes_list'],
+                    level_start_index=image['level_start_index'], valid_ratios=valid_ratios)
+    enc = model.encoder(vision_features=source, vision_attention_mask=~mask, vision_position_embedding=pos,
+                        text_features=text_features, text_attention_mask=~text_token_mask,
+                        text_position_embedding=None, text_self_attention_masks=~text_self_attention_masks,
+                        text_position_ids=position_ids, return_dict=True, **geometry)
+    query_embeds = model.query_position_embeddings.weight if (cfg.embedding_init_target or cfg.two_stage) else None
+    if cfg.two_stage:
+        object_query, proposals = model.generate_encoder_output_proposals(enc[0], ~mask, image['spatial_shapes_list'])
+        enc_class = model.encoder_output_class_embed(object_query, enc[1], text_token_mask)
+        enc_coord_logits = model.encoder_output_bbox_embed(object_query) + proposals
+        topk = torch.topk(enc_class.max(-1)[0], cfg.num_queries, dim=1)[1]
+        reference_points = torch.gather(enc_coord_logits, 1, topk.unsqueeze(-1).repeat(1, 1, 4)).detach().sigmoid()
+    else:
+        reference_points = model.reference_points.weight.unsqueeze(0).repeat(b, 1, 1).sigmoid()
+    target = query_embeds.unsqueeze(0).repeat(b, 1, 1)
+    dec = model.decoder(inputs_embeds=target, vision_encoder_hidden_states=enc[0], vision_encoder_attention_mask=mask,
+                        text_encoder_hidden_states=enc[1], text_encoder_attention_mask=~text_token_mask,
+                        reference_points=reference_points, self_attn_mask=None, return_dict=True, **geometry)
+    hidden = dec.intermediate_hidden_states
+    last = hidden.shape[1] - 1
+    reference = reference_points if last == 0 else dec.intermediate_reference_points[:, last - 1]
+    reference = torch.special.logit(reference, eps=1e-5)
+    logits = det.class_embed[last](vision_hidden_state=hidden[:, last], text_hidden_state=enc[1],
+                                   text_token_mask=attention_mask.bool())
+    delta = det.bbox_embed[last](hidden[:, last])
+    if reference.shape[-1] == 4:
+        coord_logits = delta + reference
+    elif reference.shape[-1] == 2:
+        delta[..., :2] += reference
+        coord_logits = delta
+    else:
+        raise ValueError(f'reference.shape[-1] should be 4 or 2, got {reference.shape[-1]}')
+    return logits, coord_logits.sigmoid()
+
+
 class GroundedSAM:
     """Grounding DINO + SAM segmenter (implements :class:`~shelfocc.foundation.base.Segmenter`)."""
 
@@ -157,6 +320,9 @@ class GroundedSAM:
         self.special_ids = set(tok.all_special_ids)
         self.max_text_len = int(getattr(self.gd.config, 'max_text_len', 256))
         self.texts = self.build_texts()
+        self._verified = False
+        if not cfg.reference_protocol:
+            check_gd_layout(self.gd)
 
     # -- prompts -------------------------------------------------------------------------------
     def build_texts(self) -> list:
@@ -168,38 +334,77 @@ class GroundedSAM:
         return [(' . '.join(v.prompts) + ' .', [int(c) for c in v.class_ids], None)]
 
     # -- detection -----------------------------------------------------------------------------
+    def encode_texts(self, chunk: Sequence) -> dict:
+        """Tokenized texts of one prompt batch (``input_ids``, ``attention_mask``, ...), on CPU."""
+        enc = self.gd_processor.tokenizer([t for t, _, _ in chunk], padding='longest', return_tensors='pt')
+        if enc['input_ids'].shape[1] > self.max_text_len:
+            raise ValueError(f'prompt text of {enc["input_ids"].shape[1]} tokens exceeds Grounding '
+                             f'DINO max_text_len {self.max_text_len}; shorten the vocabulary')
+        return dict(enc)
+
+    def gd_reference(self, pix: dict, enc: dict) -> tuple:
+        """The per-prompt protocol: the whole model on ``B`` copies of the image, one per text."""
+        b = enc['input_ids'].shape[0]
+        inputs = {k: v.to(self.device) for k, v in enc.items()}
+        inputs['pixel_values'] = pix['pixel_values'].expand(b, -1, -1, -1).to(self.device)
+        if 'pixel_mask' in pix:
+            inputs['pixel_mask'] = pix['pixel_mask'].expand(b, -1, -1).to(self.device)
+        out = self.gd(**inputs)
+        return out.logits, out.pred_boxes
+
+    def gd_shared(self, image_features: dict, enc: dict) -> tuple:
+        """The same outputs from one image's shared features (:func:`gd_detect_shared`)."""
+        enc = {k: v.to(self.device) for k, v in enc.items()}
+        return gd_detect_shared(self.gd, image_features, enc['input_ids'], enc['attention_mask'],
+                                enc.get('token_type_ids'))
+
+    def _verify(self, got: tuple, ref: tuple) -> None:
+        diff = max(float((a.float() - b.float()).abs().max()) for a, b in
+                   ((got[0].sigmoid(), ref[0].sigmoid()), (got[1], ref[1])))
+        logger.info('shared image features vs reference protocol: max |diff| %.3g (probabilities, boxes)', diff)
+        if not diff <= self.VERIFY_ATOL:
+            raise RuntimeError(f'shared-image-features Grounding DINO differs from the whole model by {diff:.3g} '
+                               f'(> {self.VERIFY_ATOL}); transformers changed the computation '
+                               f'(path written for {GD_FOLLOWS_TRANSFORMERS}): use reference_protocol=True')
+        self._verified = True
+
+    #: ``verify_shared`` tolerance on probabilities and normalized boxes (float32 on CPU agrees to
+    #: ~1e-6; GPU kernels chosen per batch size, TF32 convolutions included, stay well below this)
+    VERIFY_ATOL = 1e-3
+
     def detect(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Kept boxes of ``image`` over all prompts: ``(boxes (N,4) px, scores (N,), classes (N,))``."""
         torch = self.torch
         h, w = image.shape[:2]
         pix = self.gd_processor.image_processor(images=image, return_tensors='pt')
         boxes, scores, classes = [], [], []
-        for start in range(0, len(self.texts), self.cfg.prompt_batch):
-            chunk = self.texts[start:start + self.cfg.prompt_batch]
-            enc = self.gd_processor.tokenizer([t for t, _, _ in chunk], padding='longest', return_tensors='pt')
-            if enc['input_ids'].shape[1] > self.max_text_len:
-                raise ValueError(f'prompt text of {enc["input_ids"].shape[1]} tokens exceeds Grounding '
-                                 f'DINO max_text_len {self.max_text_len}; shorten the vocabulary')
-            b = len(chunk)
-            inputs = {k: v.to(self.device) for k, v in enc.items()}
-            inputs['pixel_values'] = pix['pixel_values'].expand(b, -1, -1, -1).to(self.device)
-            if 'pixel_mask' in pix:
-                inputs['pixel_mask'] = pix['pixel_mask'].expand(b, -1, -1).to(self.device)
-            with torch.no_grad():
-                out = self.gd(**inputs)
-            probs = out.logits.sigmoid().float().cpu().numpy()          # (B, Q, T)
-            pred = out.pred_boxes.float().cpu().numpy()                 # (B, Q, 4) cxcywh
-            for j, (_, phrase_classes, bg) in enumerate(chunk):
-                spans = phrase_spans(enc['input_ids'][j].tolist(), self.dot_id, self.special_ids)
-                if len(spans) != len(phrase_classes):
-                    raise ValueError(f'text {chunk[j][0]!r}: found {len(spans)} phrases, '
-                                     f'expected {len(phrase_classes)}')
-                keep, phrase, score = select_boxes(phrase_scores(probs[j], spans),
-                                                   self.cfg.box_threshold, bg)
-                if keep.any():
-                    boxes.append(cxcywh_to_xyxy(pred[j][keep], h, w))
-                    scores.append(score[keep])
-                    classes.append(np.array([phrase_classes[p] for p in phrase[keep]], dtype=np.int64))
+        with torch.no_grad():
+            features = None
+            if not self.cfg.reference_protocol:
+                features = gd_image_features(self.gd, pix['pixel_values'].to(self.device),
+                                             pix['pixel_mask'].to(self.device) if 'pixel_mask' in pix else None)
+            for start in range(0, len(self.texts), self.cfg.prompt_batch):
+                chunk = self.texts[start:start + self.cfg.prompt_batch]
+                enc = self.encode_texts(chunk)
+                if features is None:
+                    logits, pred_boxes = self.gd_reference(pix, enc)
+                else:
+                    logits, pred_boxes = self.gd_shared(features, enc)
+                    if self.cfg.verify_shared and not self._verified:
+                        self._verify((logits, pred_boxes), self.gd_reference(pix, enc))
+                probs = logits.sigmoid().float().cpu().numpy()          # (B, Q, T)
+                pred = pred_boxes.float().cpu().numpy()                 # (B, Q, 4) cxcywh
+                for j, (_, phrase_classes, bg) in enumerate(chunk):
+                    spans = phrase_spans(enc['input_ids'][j].tolist(), self.dot_id, self.special_ids)
+                    if len(spans) != len(phrase_classes):
+                        raise ValueError(f'text {chunk[j][0]!r}: found {len(spans)} phrases, '
+                                         f'expected {len(phrase_classes)}')
+                    keep, phrase, score = select_boxes(phrase_scores(probs[j], spans),
+                                                       self.cfg.box_threshold, bg)
+                    if keep.any():
+                        boxes.append(cxcywh_to_xyxy(pred[j][keep], h, w))
+                        scores.append(score[keep])
+                        classes.append(np.array([phrase_classes[p] for p in phrase[keep]], dtype=np.int64))
         if not boxes:
             return np.zeros((0, 4), np.float32), np.zeros(0, np.float32), np.zeros(0, np.int64)
         return np.concatenate(boxes), np.concatenate(scores), np.concatenate(classes)
