@@ -48,6 +48,17 @@ def test_depth_edge_mask_matches_reference(side, radius):
     np.testing.assert_array_equal(fusion.depth_edge_mask(d, 0.2, side, radius), _edge_reference(d, 0.2, side, radius))
 
 
+def test_spikes_are_isolated_near_pixels():
+    d = np.full((7, 7), 20.0, np.float32)
+    d[3, 3] = 10.0                                   # a lone near pixel (a mixed pixel in the model)
+    d[1:3, 0:2] = 12.0                               # a 2x2 near patch: a surface, not a spike
+    far = fusion.depth_edge_mask(d, 0.1, 'far')
+    spiky = fusion.depth_edge_mask(d, 0.1, 'far', spikes=True)
+    assert not far[3, 3] and spiky[3, 3]
+    assert not spiky[1:3, 0:2].any()
+    assert np.array_equal(spiky & ~far, np.eye(7, dtype=bool) & (np.arange(7) == 3)[:, None])
+
+
 def test_far_side_edges_keep_the_occluder():
     d = np.full((6, 8), 20.0, np.float32)
     d[:, :4] = 10.0                                  # the occluder on the left

@@ -13,7 +13,8 @@ from shelfocc.core.geometry import invert_intrinsics, invert_rigid
 from shelfocc.core.grid import VoxelGrid
 
 
-def depth_edge_mask(depth: np.ndarray, rel_threshold: float, side: str = 'both', radius: int = 1) -> np.ndarray:
+def depth_edge_mask(depth: np.ndarray, rel_threshold: float, side: str = 'both', radius: int = 1,
+                    spikes: bool = False) -> np.ndarray:
     """Pixels at depth discontinuities (flying pixels).
 
     Args:
@@ -26,6 +27,9 @@ def depth_edge_mask(depth: np.ndarray, rel_threshold: float, side: str = 'both',
             straddle the jump, mixed or bled onto the background, lie behind it), and so are pixels
             beside invalid ones (sky, no depth: farther than anything).
         radius: the neighbourhood is ``(2 radius + 1)^2`` pixels (Chebyshev radius; 1 = 8 neighbours).
+        spikes: also mark isolated spikes, pixels nearer than every neighbour by more than the threshold
+            (invalid neighbours count as farther): a continuous surface has none, a mixed pixel between
+            two depths may.
 
     Returns:
         ``(H, W) bool``, True at edges.
@@ -51,7 +55,14 @@ def depth_edge_mask(depth: np.ndarray, rel_threshold: float, side: str = 'both',
             # an invalid pixel in the neighbourhood is a discontinuity
             holes = cv2.dilate((~valid).astype(np.uint8), k, borderType=cv2.BORDER_REPLICATE) > 0
             rel = np.where(holes, np.inf, rel)
-    return valid & (rel > rel_threshold)
+    out = valid & (rel > rel_threshold)
+    if spikes:
+        ring = k.copy()
+        ring[int(radius), int(radius)] = 0
+        others = cv2.erode(np.where(valid, d, big).astype(np.float32), ring, borderType=cv2.BORDER_REPLICATE)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            out |= valid & ((others - dv) / dv > rel_threshold)
+    return out
 
 
 def label_border_mask(sem: np.ndarray, class_lut: np.ndarray, radius: int) -> np.ndarray:

@@ -51,6 +51,8 @@ class DepthEdgeConfig:
     side: str = 'far'
     #: Neighbourhood radius (px) of the test.
     radius: int = 1
+    #: Also reject isolated spikes: pixels nearer than every neighbour by more than the threshold.
+    spikes: bool = False
 
 
 @dataclass
@@ -285,7 +287,8 @@ class EngineConfig:
 #: upgrade. The tsdf parameters have no effect unless ``static_fusion`` is ``'tsdf'`` (or, for the pilot
 #: stride, ``band_from_noise``); ``band_sigmas`` and ``grazing_sigmas`` none unless ``band_from_noise``.
 _HASH_NEUTRAL = {('conf_filter', 'static_fusion'): 'raycount', ('conf_filter', 'band_from_noise'): False,
-                 ('depth_edges', 'side'): 'both', ('depth_edges', 'radius'): 1, ('conf_filter', 'subvoxel_div'): 0,
+                 ('depth_edges', 'side'): 'both', ('depth_edges', 'radius'): 1, ('depth_edges', 'spikes'): False,
+                 ('conf_filter', 'subvoxel_div'): 0,
                  ('conf_filter', 'band_sigmas'): 2.0, ('conf_filter', 'grazing_sigmas'): None}
 _TSDF_ONLY = (('conf_filter', 'tsdf_sigmas'), ('conf_filter', 'tsdf_pilot_stride'))
 _BAND_FROM_NOISE_ONLY = (('conf_filter', 'band_sigmas'), ('conf_filter', 'grazing_sigmas'))

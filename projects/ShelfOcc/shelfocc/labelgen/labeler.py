@@ -115,7 +115,8 @@ class SceneLabeler:
             point_pix = near & ~beyond
         dyn_pix = self.dyn_lut[sem]
         if ecfg.apply_to != 'none':
-            edges = fusion.depth_edge_mask(depth, ecfg.rel_threshold, side=ecfg.side, radius=int(ecfg.radius))
+            edges = fusion.depth_edge_mask(depth, ecfg.rel_threshold, side=ecfg.side, radius=int(ecfg.radius),
+                                            spikes=bool(ecfg.spikes))
             if ecfg.apply_to == 'dynamic':
                 edges &= dyn_pix
             point_pix &= ~edges
