@@ -2,7 +2,7 @@
 
     python tools/run_foundation_models.py semantics --data-root D --info-file F --out-root SR \\
         --grounding-dino IDEA-Research/grounding-dino-base --sam facebook/sam-vit-huge \\
-        [--no-sky-grounding] [--device cuda|cpu] [--map-scale 0.5 | --map-size H W]
+        [--no-sky-grounding] [--reference-protocol] [--device cuda|cpu] [--map-scale 0.5 | --map-size H W]
     python tools/run_foundation_models.py depth --data-root D --info-file F --out-root DR \\
         --model mapanything|depth-anything|depth-pro --checkpoint NAME_OR_DIR
     python tools/run_foundation_models.py make-tiny --out-dir T    # random tiny models (smoke tests)
@@ -43,6 +43,9 @@ def parse_args(argv=None):
     s.add_argument('--no-sky-grounding', action='store_true', help='ablation: all prompts at once, no sky')
     s.add_argument('--box-threshold', type=float, default=0.2)
     s.add_argument('--prompt-batch', type=int, default=8, help='prompts per Grounding DINO pass')
+    s.add_argument('--reference-protocol', action='store_true',
+                   help='the whole Grounding DINO per prompt batch, backbone included (the paper\'s protocol; '
+                        'default: image features once per image, same boxes)')
     d = sub.add_parser('depth', help='metric depth cache (npz per image)')
     _common(d)
     d.add_argument('--model', default='mapanything', choices=['mapanything', 'depth-anything', 'depth-pro'])
@@ -81,7 +84,8 @@ def main(argv=None):
             seg = GroundedSAM(GroundedSAMConfig(
                 grounding_dino=args.grounding_dino, sam=args.sam, vocabulary=args.vocabulary,
                 sky_grounding=not args.no_sky_grounding, box_threshold=args.box_threshold,
-                prompt_batch=args.prompt_batch, device=args.device))
+                prompt_batch=args.prompt_batch, device=args.device,
+                reference_protocol=args.reference_protocol))
             counts = write_semantic_cache(records, seg, cache)
         else:
             kw = {'window': args.window} if args.window and args.model == 'mapanything' else {}

@@ -175,3 +175,34 @@ def test_cli_semantics_and_depth_with_tiny_models(root, tmp_path, tiny_models, s
     monkeypatch.setitem(sys.modules, 'mapanything', None)
     assert tool.main(['depth', '--out-root', dep, '--model', 'mapanything'] + common) == 2
     assert 'git clone' in capsys.readouterr().err
+
+
+def test_cli_reference_protocol_writes_the_same_semantics(root, tmp_path, tiny_models, small_vocab, monkeypatch):
+    from shelfocc.fileio import write_pickle
+    from shelfocc.foundation import grounded_sam
+    monkeypatch.setenv('HF_HUB_OFFLINE', '1')
+    data_root, infos = root
+    info_file = str(tmp_path / 'infos.pkl')
+    write_pickle(info_file, {'metainfo': {}, 'data_list': infos})
+    rng = np.random.default_rng(0)
+    for rec in image_records(infos, data_root, scenes=['scene-0']):         # textured, not uniform frames
+        cv2.imwrite(os.path.join(data_root, rec.rel), rng.integers(0, 256, (30, 40, 3), dtype=np.uint8))
+    shared_calls = []
+    orig = grounded_sam.gd_detect_shared
+    monkeypatch.setattr(grounded_sam, 'gd_detect_shared', lambda *a, **k: shared_calls.append(1) or orig(*a, **k))
+    tool = _tool()
+    args = ['semantics', '--data-root', data_root, '--info-file', info_file, '--scenes', 'scene-0', '--device', 'cpu',
+            '--map-size', '12', '16', '--quiet', '--vocabulary', small_vocab, '--box-threshold', '0.05',
+            '--grounding-dino', tiny_models['grounding_dino'], '--sam', tiny_models['sam']]
+    assert tool.main(args + ['--out-root', str(tmp_path / 'ref'), '--reference-protocol']) == 0
+    assert shared_calls == []
+    assert tool.main(args + ['--out-root', str(tmp_path / 'shared')]) == 0
+    assert len(shared_calls) == 1 + 6     # first-image check, then 6 images x 1 batch (3 prompts, batch 8)
+    labelled = 0
+    for rec in image_records(infos, data_root, scenes=['scene-0']):
+        stem = os.path.splitext(rec.rel)[0] + '.png'
+        ref = load_semantics(os.path.join(tmp_path, 'ref', stem))
+        got = load_semantics(os.path.join(tmp_path, 'shared', stem))
+        np.testing.assert_array_equal(got, ref)
+        labelled += int((ref != IGNORE).sum())
+    assert labelled > 0

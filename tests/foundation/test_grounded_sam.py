@@ -243,11 +243,20 @@ def test_shared_raw_outputs_match_model_forward(lively_models):
 
 
 def test_verify_shared_checks_first_image_only(tiny_models, small_vocab, image):
+    import torch
     seg = _build(tiny_models, small_vocab, prompt_batch=2)
     calls = _capture(seg)                                # whole-model forwards (reference protocol)
     seg.segment(image, (45, 80))
     seg.segment(image, (45, 80))
     assert len(calls) == 1 and len(calls[0][0]) == 2     # first image's first batch, then never again
+    # a uniform image: tied proposals may be selected differently; the encoder is still compared
+    flat = np.full((40, 50, 3), 10, np.uint8)
+    pix = seg.gd_processor.image_processor(images=flat, return_tensors='pt')
+    from shelfocc.foundation.grounded_sam import gd_image_features
+    with torch.no_grad():
+        diffs = seg.verify_shared_path(gd_image_features(seg.gd, pix['pixel_values'], pix['pixel_mask']), pix,
+                                       seg.encode_texts(seg.texts[:2]))
+    assert {'encoder vision states', 'proposal logits'} <= set(diffs) and max(diffs.values()) <= 1e-5
 
 
 def test_shared_path_fails_loudly(tiny_models, small_vocab, image, monkeypatch):

@@ -239,11 +239,13 @@ def gd_image_features(det, pixel_values, pixel_mask=None) -> dict:
                 valid_ratios=torch.stack([model.get_valid_ratio(m, dtype=source_flatten.dtype) for m in masks], 1))
 
 
-def gd_detect_shared(det, image: dict, input_ids, attention_mask, token_type_ids=None) -> tuple:
+def gd_detect_shared(det, image: dict, input_ids, attention_mask, token_type_ids=None,
+                     extras: dict | None = None) -> tuple:
     """The text-dependent rest of the forward for ``B`` texts on one image's :func:`gd_image_features`.
 
     Returns ``(logits (B, Q, T), pred_boxes (B, Q, 4))`` as ``GroundingDinoForObjectDetection``
-    gives them (its last decoder level; the earlier levels only feed training losses).
+    gives them (its last decoder level; the earlier levels only feed training losses). ``extras``
+    (a dict) receives the encoder's vision output and, with two-stage, ``enc_outputs_class``.
     """
     import sys
 
@@ -277,9 +279,13 @@ def gd_detect_shared(det, image: dict, input_ids, attention_mask, token_type_ids
         enc_class = model.encoder_output_class_embed(object_query, enc[1], text_token_mask)
         enc_coord_logits = model.encoder_output_bbox_embed(object_query) + proposals
         topk = torch.topk(enc_class.max(-1)[0], cfg.num_queries, dim=1)[1]
+        if extras is not None:
+            extras['enc_outputs_class'] = enc_class
         reference_points = torch.gather(enc_coord_logits, 1, topk.unsqueeze(-1).repeat(1, 1, 4)).detach().sigmoid()
     else:
         reference_points = model.reference_points.weight.unsqueeze(0).repeat(b, 1, 1).sigmoid()
+    if extras is not None:
+        extras['encoder_last_hidden_state_vision'] = enc[0]
     target = query_embeds.unsqueeze(0).repeat(b, 1, 1)
     dec = model.decoder(inputs_embeds=target, vision_encoder_hidden_states=enc[0], vision_encoder_attention_mask=mask,
                         text_encoder_hidden_states=enc[1], text_encoder_attention_mask=~text_token_mask,
@@ -342,35 +348,73 @@ class GroundedSAM:
                              f'DINO max_text_len {self.max_text_len}; shorten the vocabulary')
         return dict(enc)
 
-    def gd_reference(self, pix: dict, enc: dict) -> tuple:
-        """The per-prompt protocol: the whole model on ``B`` copies of the image, one per text."""
+    def gd_reference(self, pix: dict, enc: dict, full: bool = False):
+        """The per-prompt protocol: the whole model on ``B`` copies of the image, one per text.
+
+        Returns ``(logits, pred_boxes)``, or with ``full`` the model's whole output.
+        """
         b = enc['input_ids'].shape[0]
         inputs = {k: v.to(self.device) for k, v in enc.items()}
         inputs['pixel_values'] = pix['pixel_values'].expand(b, -1, -1, -1).to(self.device)
         if 'pixel_mask' in pix:
             inputs['pixel_mask'] = pix['pixel_mask'].expand(b, -1, -1).to(self.device)
         out = self.gd(**inputs)
-        return out.logits, out.pred_boxes
+        return out if full else (out.logits, out.pred_boxes)
 
-    def gd_shared(self, image_features: dict, enc: dict) -> tuple:
+    def gd_shared(self, image_features: dict, enc: dict, extras: dict | None = None) -> tuple:
         """The same outputs from one image's shared features (:func:`gd_detect_shared`)."""
         enc = {k: v.to(self.device) for k, v in enc.items()}
         return gd_detect_shared(self.gd, image_features, enc['input_ids'], enc['attention_mask'],
-                                enc.get('token_type_ids'))
+                                enc.get('token_type_ids'), extras=extras)
 
-    def _verify(self, got: tuple, ref: tuple) -> None:
-        diff = max(float((a.float() - b.float()).abs().max()) for a, b in
-                   ((got[0].sigmoid(), ref[0].sigmoid()), (got[1], ref[1])))
-        logger.info('shared image features vs reference protocol: max |diff| %.3g (probabilities, boxes)', diff)
-        if not diff <= self.VERIFY_ATOL:
-            raise RuntimeError(f'shared-image-features Grounding DINO differs from the whole model by {diff:.3g} '
-                               f'(> {self.VERIFY_ATOL}); transformers changed the computation '
-                               f'(path written for {GD_FOLLOWS_TRANSFORMERS}): use reference_protocol=True')
+    #: ``verify_shared`` tolerance, relative to the reference's largest magnitude (float32 on CPU
+    #: agrees to ~1e-6; GPU kernels chosen per batch size, TF32 convolutions included, stay below)
+    VERIFY_RTOL = 1e-3
+
+    def verify_shared_path(self, features: dict, pix: dict, enc: dict) -> dict:
+        """Compare the shared path with the whole model on one prompt batch; RuntimeError if they differ.
+
+        Encoder outputs (vision states, two-stage proposal logits) are compared position by
+        position. The decoder's queries are the top-``num_queries`` proposals (``torch.topk``):
+        where proposals tie (a uniform image), float rounding decides the selection in either
+        path, so the final logits and boxes are compared only when both selected the same ones.
+        Returns the differences found.
+        """
+        torch = self.torch
+        extras = {}
+        logits, boxes = self.gd_shared(features, enc, extras)
+        ref = self.gd_reference(pix, enc, full=True)
+        pairs = [('encoder vision states', extras['encoder_last_hidden_state_vision'],
+                  ref.encoder_last_hidden_state_vision)]
+        same_queries = True
+        if 'enc_outputs_class' in extras:
+            got_c, ref_c = extras['enc_outputs_class'], ref.enc_outputs_class
+            if not torch.equal(torch.isfinite(got_c), torch.isfinite(ref_c)):
+                raise RuntimeError(self._drift_msg('masked proposal logits differ'))
+            fin = torch.isfinite(ref_c)
+            pairs.append(('proposal logits', got_c[fin], ref_c[fin]))
+            k = self.gd.config.num_queries
+            same_queries = torch.equal(torch.topk(got_c.max(-1)[0], k, dim=1)[1],
+                                       torch.topk(ref_c.max(-1)[0], k, dim=1)[1])
+        if same_queries:
+            pairs += [('probabilities', logits.sigmoid(), ref.logits.sigmoid()), ('boxes', boxes, ref.pred_boxes)]
+        diffs = {}
+        for name, got, want in pairs:
+            got, want = got.float(), want.float()
+            diffs[name] = float((got - want).abs().max()) / max(1.0, float(want.abs().max()))
+            if not diffs[name] <= self.VERIFY_RTOL:
+                raise RuntimeError(self._drift_msg(f'{name} differ by {diffs[name]:.3g} (> {self.VERIFY_RTOL})'))
+        logger.info('shared image features vs reference protocol (first image, first prompt batch): %s%s',
+                    ', '.join(f'{k} {v:.2g}' for k, v in diffs.items()),
+                    '' if same_queries else '; tied proposals selected differently, final outputs not compared')
         self._verified = True
+        return diffs
 
-    #: ``verify_shared`` tolerance on probabilities and normalized boxes (float32 on CPU agrees to
-    #: ~1e-6; GPU kernels chosen per batch size, TF32 convolutions included, stay well below this)
-    VERIFY_ATOL = 1e-3
+    def _drift_msg(self, what: str) -> str:
+        import transformers
+        return (f'shared-image-features Grounding DINO differs from the whole model: {what}; transformers '
+                f'{transformers.__version__} computes differently from {GD_FOLLOWS_TRANSFORMERS}, which the '
+                f'shared path follows: use reference_protocol=True (--reference-protocol)')
 
     def detect(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Kept boxes of ``image`` over all prompts: ``(boxes (N,4) px, scores (N,), classes (N,))``."""
@@ -389,9 +433,9 @@ class GroundedSAM:
                 if features is None:
                     logits, pred_boxes = self.gd_reference(pix, enc)
                 else:
-                    logits, pred_boxes = self.gd_shared(features, enc)
                     if self.cfg.verify_shared and not self._verified:
-                        self._verify((logits, pred_boxes), self.gd_reference(pix, enc))
+                        self.verify_shared_path(features, pix, enc)
+                    logits, pred_boxes = self.gd_shared(features, enc)
                 probs = logits.sigmoid().float().cpu().numpy()          # (B, Q, T)
                 pred = pred_boxes.float().cpu().numpy()                 # (B, Q, 4) cxcywh
                 for j, (_, phrase_classes, bg) in enumerate(chunk):
