@@ -333,6 +333,43 @@ def block_bench_disk(res, up=''):
         table(['item', 'per file', 'per scene', f'{d["scenes"]} scenes'], rows)])
 
 
+def block_bench_foundation(res, up=''):
+    """GroundedSAM images/s: image features once per image vs the per-prompt protocol, and agreement."""
+    rec = res.get('bench_foundation')
+    if rec is None:
+        return missing('bench_foundation', 'python benchmarks/bench_foundation.py')
+    d = rec['data']
+    s = d['summary']
+    dev = d['device'] if d['device'] == 'cpu' else f'{d["device"]} ({d["device_name"]})'
+    rows = [['per-prompt protocol (`--reference-protocol`)', f'{s["images_per_s_reference"]:.4f}',
+             f'{1 / s["images_per_s_reference"]:.2f}', '1.00 x'],
+            ['image features once per image (default)', f'{s["images_per_s_shared"]:.4f}',
+             f'{1 / s["images_per_s_shared"]:.2f}', f'{s["speedup"]:.2f} x']]
+    parts = [provenance(rec, 'bench_foundation', up),
+             f'Grounding DINO {d["grounding_dino"]} + SAM {d["sam"]}, real architectures with random weights; '
+             f'{d["image_hw"][1]}x{d["image_hw"][0]} images (Grounding DINO input {d["gd_input_hw"][1]}x'
+             f'{d["gd_input_hw"][0]}), semantic maps {d["map_hw"][1]}x{d["map_hw"][0]}; {d["prompts"]} prompts '
+             f'as `"QUERY . sky ."` in batches of {d["prompt_batch"]}; device {dev}, {d["torch_threads"]} torch '
+             f'threads; {d["images"]} timed image(s) per path after {d["warmup"]} untimed.',
+             table(['path', 'images / s', 's / image', 'speed-up'], rows),
+             f'Per image: shared image features {s["image_features_s"]:.2f} s, text-dependent rest '
+             f'{s["text_part_s_per_prompt"]:.2f} s per prompt, SAM {s["sam_s"]:.2f} s. Agreement: same kept '
+             f'boxes and classes on every image: {"yes" if s["all_same_kept_boxes"] else "**no**"}; largest score '
+             f'difference {s["max_score_diff"]:.2g}; semantic-map pixels differing: {s["label_pixels_differing"]}.']
+    pr = s.get('projected_full_vocabulary')
+    if pr:
+        parts.append(f'Projected for all {pr["prompts"]} prompts of the vocabulary from the parts measured above '
+                     f'(a projection, not a run): per-prompt protocol {pr["reference_s"]:.1f} s, shared '
+                     f'{pr["shared_s"]:.1f} s per image, {pr["speedup"]:.2f} x.')
+    ma = d.get('mapanything') or {}
+    if ma.get('skipped'):
+        parts.append(f'MapAnything windows: not measured: {ma["skipped"]}.')
+    elif ma.get('rows'):
+        parts.append(table(['MapAnything window', 'images / s'],
+                           [[r['window'], f'{r["images_per_s"]:.3f}'] for r in ma['rows']]))
+    return '\n\n'.join(parts)
+
+
 QUALITY_VARIANTS = ('full', 'no_temporal', 'no_dynamic', 'no_conf_filter', 'no_calibration', 'no_ground_snap',
                     'no_front_test', 'no_subvoxel', 'literal_rule', 'naive')
 
@@ -470,6 +507,7 @@ BLOCKS = {
     'bench_rayiou': block_bench_rayiou,
     'bench_octomap': block_bench_octomap,
     'bench_disk': block_bench_disk,
+    'bench_foundation': block_bench_foundation,
     'bench_faults': block_bench_faults,
     'bench_label_quality': block_bench_label_quality,
     'bench_param_robustness': block_bench_param_robustness,
