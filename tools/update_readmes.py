@@ -353,7 +353,8 @@ def block_bench_foundation(res, up=''):
              f'threads; {d["images"]} timed image(s) per path after {d["warmup"]} untimed.',
              table(['path', 'images / s', 's / image', 'speed-up'], rows),
              f'Per image: shared image features {s["image_features_s"]:.2f} s, text-dependent rest '
-             f'{s["text_part_s_per_prompt"]:.2f} s per prompt, SAM {s["sam_s"]:.2f} s. Agreement: same kept '
+             f'{s["text_part_s_per_prompt"]:.2f} s per prompt, SAM {s["sam_s"]:.2f} s for '
+             f'{sum(r["kept_ref"] for r in d["rows"]) / len(d["rows"]):.0f} kept boxes. Agreement: same kept '
              f'boxes and classes on every image: {"yes" if s["all_same_kept_boxes"] else "**no**"}; largest score '
              f'difference {s["max_score_diff"]:.2g}; semantic-map pixels differing: {s["label_pixels_differing"]}.']
     pr = s.get('projected_full_vocabulary')
