@@ -193,6 +193,9 @@ def check_gd_layout(det) -> None:
         cfg = model.config
         if cfg.two_stage and not cfg.embedding_init_target:
             problems.append('config two_stage without embedding_init_target')
+        heads = (('encoder_output_class_embed', 'encoder_output_bbox_embed') if cfg.two_stage
+                 else ('reference_points',)) + ('query_position_embeddings',)
+        problems += [f'model.{a}' for a in heads if not hasattr(model, a)]
     if problems:
         raise RuntimeError(f'the shared-image-features Grounding DINO path follows transformers '
                            f'{GD_FOLLOWS_TRANSFORMERS}; the installed {transformers.__version__} lacks '
