@@ -285,7 +285,7 @@ def gd_detect_shared(det, image: dict, input_ids, attention_mask, token_type_ids
         if extras is not None:
             extras['enc_outputs_class'] = enc_class
         reference_points = torch.gather(enc_coord_logits, 1, topk.unsqueeze(-1).repeat(1, 1, 4)).detach().sigmoid()
-    else:
+    else:   # as in 5.27.1, whose own init cannot build a two_stage=False model (no test reaches this branch)
         reference_points = model.reference_points.weight.unsqueeze(0).repeat(b, 1, 1).sigmoid()
     if extras is not None:
         extras['encoder_last_hidden_state_vision'] = enc[0]
