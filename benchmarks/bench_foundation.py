@@ -200,6 +200,7 @@ def main():
               f'batches of {args.prompt_batch}', flush=True)
     timer = Timer(torch, device)
     timer.wrap(seg, 'masks', 'sam')
+    timer.wrap(seg, 'detect', 'gd')
     from shelfocc.foundation import grounded_sam as gs_mod
     orig_features = gs_mod.gd_image_features
 
@@ -226,14 +227,19 @@ def main():
     timer.total.clear()
     times = dict(reference=[], shared=[])
     rows = []
+    gd_times = dict(reference=[], shared=[])
     for i, img in enumerate(images[args.warmup:]):
-        sam_before = timer.total.get('sam', 0.0)
+        sam_before, gd_before = timer.total.get('sam', 0.0), timer.total.get('gd', 0.0)
         ref, t_ref = run(img, True)
-        sam_ref = timer.total.get('sam', 0.0) - sam_before
+        sam_ref, gd_mid = timer.total.get('sam', 0.0) - sam_before, timer.total.get('gd', 0.0)
         got, t_sh = run(img, False)
         times['reference'].append(t_ref)
         times['shared'].append(t_sh)
-        rows.append(dict(image=i, reference_s=t_ref, shared_s=t_sh, sam_s_reference=sam_ref, **agreement(ref, got)))
+        gd_times['reference'].append(gd_mid - gd_before)
+        gd_times['shared'].append(timer.total['gd'] - gd_mid)
+        rows.append(dict(image=i, reference_s=t_ref, shared_s=t_sh, sam_s_reference=sam_ref,
+                         gd_s_reference=gd_times['reference'][-1], gd_s_shared=gd_times['shared'][-1],
+                         **agreement(ref, got)))
         print(f'image {i}: reference {t_ref:.2f} s, shared {t_sh:.2f} s ({t_ref / t_sh:.2f}x); '
               f'kept boxes {rows[-1]["kept_ref"]} / {rows[-1]["kept_shared"]}, same {rows[-1]["same_kept_boxes"]}, '
               f'max score diff {rows[-1]["max_score_diff"]}, label pixels differing '
@@ -242,11 +248,14 @@ def main():
     n = args.images
     feat_s = timer.total.get('gd_image_features', 0.0) / n
     sam_s = timer.total.get('sam', 0.0) / (2 * n)
-    # per image: reference = sam + P * (f + e), shared = sam + f + P * e  ->  e per prompt from shared
+    # Grounding DINO per image (GroundedSAM.detect, timed on its own): reference = P * r,
+    # shared = f + P * e; SAM (the same boxes in both paths) is timed apart
     p_count = len(vocab.prompts)
-    per_prompt_text = (sum(times['shared']) / n - sam_s - feat_s) / p_count
+    gd_ref, gd_sh = sum(gd_times['reference']) / n, sum(gd_times['shared']) / n
+    per_prompt_text = (gd_sh - feat_s) / p_count
     summary = dict(images_per_s_reference=ips['reference'], images_per_s_shared=ips['shared'],
                    speedup=ips['shared'] / ips['reference'], image_features_s=feat_s, sam_s=sam_s,
+                   gd_s_reference=gd_ref, gd_s_shared=gd_sh, gd_speedup=gd_ref / gd_sh,
                    text_part_s_per_prompt=per_prompt_text,
                    all_same_kept_boxes=all(r['same_kept_boxes'] for r in rows),
                    max_score_diff=max((r['max_score_diff'] or 0.0) for r in rows),
@@ -254,14 +263,15 @@ def main():
     if args.prompts:
         # what the whole vocabulary would take, from the parts measured here (a projection, not a run)
         pf = len(full.prompts)
-        ref_s = sam_s + pf * (feat_s + per_prompt_text)
-        sh_s = sam_s + feat_s + pf * per_prompt_text
-        summary['projected_full_vocabulary'] = dict(prompts=pf, reference_s=ref_s, shared_s=sh_s,
-                                                    speedup=ref_s / sh_s)
+        ref_gd, sh_gd = pf * gd_ref / p_count, feat_s + pf * per_prompt_text
+        summary['projected_full_vocabulary'] = dict(prompts=pf, reference_s=sam_s + ref_gd, shared_s=sam_s + sh_gd,
+                                                    speedup=(sam_s + ref_gd) / (sam_s + sh_gd),
+                                                    gd_speedup=ref_gd / sh_gd)
     print(f'\n| path | images/s | s/image |\n|---|---|---|\n'
           f'| per-prompt protocol (reference) | {ips["reference"]:.4f} | {1 / ips["reference"]:.2f} |\n'
           f'| image features once per image | {ips["shared"]:.4f} | {1 / ips["shared"]:.2f} |\n'
           f'ratio {summary["speedup"]:.2f}x ({args.gd} + SAM {args.sam}, {p_count} prompts, device {device}); '
+          f'Grounding DINO alone {gd_ref:.2f} -> {gd_sh:.2f} s per image ({gd_ref / gd_sh:.2f}x); '
           f'parts per image: image features {feat_s:.2f} s, text part {per_prompt_text:.2f} s per prompt, '
           f'SAM {sam_s:.2f} s; same kept boxes on every image: {summary["all_same_kept_boxes"]}, '
           f'max score diff {summary["max_score_diff"]:.2g}, label pixels differing '
@@ -269,7 +279,8 @@ def main():
     if 'projected_full_vocabulary' in summary:
         pr = summary['projected_full_vocabulary']
         print(f'projected for all {pr["prompts"]} prompts (from the measured parts): reference '
-              f'{pr["reference_s"]:.1f} s, shared {pr["shared_s"]:.1f} s per image, {pr["speedup"]:.2f}x')
+              f'{pr["reference_s"]:.1f} s, shared {pr["shared_s"]:.1f} s per image, {pr["speedup"]:.2f}x '
+              f'(Grounding DINO alone {pr["gd_speedup"]:.2f}x)')
     mapanything = bench_mapanything(args)
     if 'skipped' in mapanything:
         print(f'MapAnything windows: skipped: {mapanything["skipped"]}')

@@ -352,6 +352,9 @@ def block_bench_foundation(res, up=''):
              f'as `"QUERY . sky ."` in batches of {d["prompt_batch"]}; device {dev}, {d["torch_threads"]} torch '
              f'threads; {d["images"]} timed image(s) per path after {d["warmup"]} untimed.',
              table(['path', 'images / s', 's / image', 'speed-up'], rows),
+             (f'Grounding DINO alone (its part of each image, timed apart): {s["gd_s_reference"]:.2f} s with the '
+              f'per-prompt protocol, {s["gd_s_shared"]:.2f} s shared, {s["gd_speedup"]:.2f} x. '
+              if 'gd_speedup' in s else '') +
              f'Per image: shared image features {s["image_features_s"]:.2f} s, text-dependent rest '
              f'{s["text_part_s_per_prompt"]:.2f} s per prompt, SAM {s["sam_s"]:.2f} s for '
              f'{sum(r["kept_ref"] for r in d["rows"]) / len(d["rows"]):.0f} kept boxes. Agreement: same kept '
@@ -361,7 +364,8 @@ def block_bench_foundation(res, up=''):
     if pr:
         parts.append(f'Projected for all {pr["prompts"]} prompts of the vocabulary from the parts measured above '
                      f'(a projection, not a run): per-prompt protocol {pr["reference_s"]:.1f} s, shared '
-                     f'{pr["shared_s"]:.1f} s per image, {pr["speedup"]:.2f} x.')
+                     f'{pr["shared_s"]:.1f} s per image, {pr["speedup"]:.2f} x'
+                     + (f' (Grounding DINO alone {pr["gd_speedup"]:.2f} x).' if 'gd_speedup' in pr else '.'))
     ma = d.get('mapanything') or {}
     if ma.get('skipped'):
         parts.append(f'MapAnything windows: not measured: {ma["skipped"]}.')
