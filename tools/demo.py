@@ -25,6 +25,21 @@ import time
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
+def stale_labels(label_dir: str, chash: str) -> bool:
+    """Whether the demo's own ``label_dir`` holds labels of another engine configuration (the defaults
+    changed since it was written): the demo then replaces them rather than refusing, as a user's run does."""
+    import json
+    try:
+        with open(os.path.join(label_dir, 'meta.json')) as f:
+            old = json.load(f).get('config_hash')
+    except (OSError, ValueError, AttributeError):
+        return False
+    if old is not None and old != chash:
+        print(f'      {label_dir}: labels of configuration {old} replaced by {chash}', flush=True)
+        return True
+    return False
+
+
 def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--out-dir', default='work_dirs/demo')
@@ -49,7 +64,7 @@ def main(argv=None):
     from shelfocc.core.classes import EVAL15_CLASSES
     from shelfocc.fileio import load_labels, write_bytes, write_json
     from shelfocc.labelgen.ablations import VARIANTS, dynamic_in_free_share
-    from shelfocc.labelgen.config import build_config
+    from shelfocc.labelgen.config import build_config, config_hash
     from shelfocc.runs import label_file, run_labels
     from shelfocc.scoring import evaluate_label_dirs, find_label_files
     from shelfocc.vis.runner import visualize_label_dirs
@@ -79,9 +94,11 @@ def main(argv=None):
     for name in names:
         desc, overrides = VARIANTS[name]
         dst = variant_dir(out, name)
+        cfg = build_config(None, overrides)
         t1 = time.perf_counter()
         summary = run_labels(seq, info_file, os.path.join(seq, 'depth', 'sim'), os.path.join(seq, 'semantics', 'sim'),
-                             dst, build_config(None, overrides), overwrite=args.overwrite, progress=False)
+                             dst, cfg, overwrite=args.overwrite or stale_labels(dst, config_hash(cfg)),
+                             progress=False)
         if summary['failed']:
             raise SystemExit(f'variant {name} failed: {summary["failed"]}')
         secs, reused = engine_seconds(dst, time.perf_counter() - t1, summary)
