@@ -25,6 +25,7 @@ import inspect
 import logging
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -172,7 +173,7 @@ _GD_DECODER_ARGS = ('inputs_embeds', 'vision_encoder_hidden_states', 'vision_enc
                     'spatial_shapes', 'spatial_shapes_list', 'level_start_index', 'valid_ratios', 'self_attn_mask')
 
 
-def check_gd_layout(det) -> None:
+def check_gd_layout(det: Any) -> None:
     """Raise ``RuntimeError`` unless ``det`` (a ``GroundingDinoForObjectDetection``) has the layout
     :func:`gd_image_features` / :func:`gd_detect_shared` were written against."""
     import sys
@@ -202,7 +203,7 @@ def check_gd_layout(det) -> None:
                            f'{", ".join(problems)}; run with reference_protocol=True (--reference-protocol)')
 
 
-def gd_image_features(det, pixel_values, pixel_mask=None) -> dict:
+def gd_image_features(det: Any, pixel_values: Any, pixel_mask: Any = None) -> dict:
     """The text-independent part of ``GroundingDinoModel.forward`` for ``pixel_values (1, 3, H, W)``.
 
     Backbone feature maps and their position embeddings, the input projections to ``d_model``
@@ -242,7 +243,7 @@ def gd_image_features(det, pixel_values, pixel_mask=None) -> dict:
                 valid_ratios=torch.stack([model.get_valid_ratio(m, dtype=source_flatten.dtype) for m in masks], 1))
 
 
-def gd_detect_shared(det, image: dict, input_ids, attention_mask, token_type_ids=None,
+def gd_detect_shared(det: Any, image: dict, input_ids: Any, attention_mask: Any, token_type_ids: Any = None,
                      extras: dict | None = None) -> tuple:
     """The text-dependent rest of the forward for ``B`` texts on one image's :func:`gd_image_features`.
 
@@ -351,7 +352,7 @@ class GroundedSAM:
                              f'DINO max_text_len {self.max_text_len}; shorten the vocabulary')
         return dict(enc)
 
-    def gd_reference(self, pix: dict, enc: dict, full: bool = False):
+    def gd_reference(self, pix: dict, enc: dict, full: bool = False) -> Any:
         """The per-prompt protocol: the whole model on ``B`` copies of the image, one per text.
 
         Returns ``(logits, pred_boxes)``, or with ``full`` the model's whole output.
