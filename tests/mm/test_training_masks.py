@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from tests._deps import require
+from tests.mm.test_configs import _retarget
 
 require('mmdet3d')
 
@@ -44,25 +45,6 @@ def mask_root(tiny_root, tmp_path_factory):
         rel = path.relative_to(tiny_root / 'gts')
         save_labels(str(root / 'shelfocc' / 'gts' / rel), gt['semantics'], own, gt['mask_lidar'])
     return root
-
-
-def _retarget(ds_cfg, root):
-    """Point a dataset config at ``root``, keeping its label prefix (linked to the pseudo-labels when
-    it names a ShelfOcc set, else left to the GT)."""
-    occ = ds_cfg.data_prefix['occ']
-    link = root / occ
-    if not link.exists():
-        os.makedirs(link.parent, exist_ok=True)
-        os.symlink(root / 'shelfocc' / 'gts' if 'shelfocc' in occ else root / 'gts', link)
-    ds_cfg.data_root = str(root)
-    ds_cfg.ann_file = 'infos/tiny_infos.pkl'
-    ds_cfg.sequence_file = None
-    ds_cfg.cameras = ['CAM_FRONT', 'CAM_BACK']
-    for t in ds_cfg.pipeline:
-        if t['type'] == 'LoadMultiViewImageFromFiles':
-            t['num_views'] = 2
-        if t['type'] == 'ShelfOccImageAug':
-            t['final_dim'] = (32, 64)
 
 
 def _train_part(path):
