@@ -61,31 +61,25 @@ def _nerfstudio(args) -> dict:
     return create_nerfstudio_infos(args.root, args.out_dir, args.extra_tag, cfg, transforms=args.transforms)
 
 
-def main(argv=None):
-    logging.basicConfig(level=logging.INFO, format='%(levelname)s %(name)s: %(message)s')
-    args = parse_args(argv)
-    if args.dataset == 'nerfstudio':
-        try:
-            written = _nerfstudio(args)
-        except InputError as e:
-            print(f'error: {e}', file=sys.stderr)
-            return 2
-        for split, path in written.items():
-            print(f'{split:6s} {path}')
-        return 0
+def _nuscenes(args):
     cfg = NuScenesConverterConfig(max_sweeps=args.max_sweeps, cam_sweeps=args.cam_sweeps,
                                   occ_dir=args.occ_dir, check_files=args.check_files)
     use_devkit = {'auto': None, 'devkit': True, 'builtin': False}[args.reader]
+    return create_nuscenes_infos(args.root_path, args.version, args.out_dir, args.extra_tag, cfg,
+                                 scenes=args.scenes, table_dir=args.table_dir, use_devkit=use_devkit)
+
+
+def main(argv=None):
+    logging.basicConfig(level=logging.INFO, format='%(levelname)s %(name)s: %(message)s')
+    args = parse_args(argv)
     try:
-        written = create_nuscenes_infos(args.root_path, args.version, args.out_dir, args.extra_tag, cfg,
-                                        scenes=args.scenes, table_dir=args.table_dir, use_devkit=use_devkit)
+        written = (_nerfstudio if args.dataset == 'nerfstudio' else _nuscenes)(args)
     except InputError as e:
         print(f'error: {e}', file=sys.stderr)
         return 2
     for split, path in written.items():
         print(f'{split:6s} {path}')
     return 0
-
 
 if __name__ == '__main__':
     sys.exit(main())
