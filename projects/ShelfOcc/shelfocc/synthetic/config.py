@@ -80,6 +80,11 @@ class FMConfig:
     """Class-name pairs confused at region level (both directions)."""
 
 
+#: SyntheticConfig fields a scene of ``scene_layouts`` may override: what draws its layout and ego path.
+LAYOUT_FIELDS = ('seed', 'ego_speed', 'ego_start_s', 'ego_lane_d', 'straight_len', 'turn_radius', 'turn_deg',
+                 'ground_profile', 'building_spacing', 'tree_spacing', 'pole_spacing', 'parked_car_spacing',
+                 'num_moving_cars', 'num_pedestrians', 'with_bus', 'with_bicycle', 'with_works')
+
 #: FMConfig fields left out of :meth:`SyntheticConfig.to_dict` while their switch (the key) is
 #: off, so that roots and meta files written before these corruptions existed keep their config.
 FM_OPTIONAL_FIELDS = {'range_noise': ('range_noise', 'range_noise_corr_px'),
@@ -160,6 +165,11 @@ class SyntheticConfig:
     """Write ``depth/sim`` and ``semantics/sim`` from the simulated foundation model."""
     fm: FMConfig = field(default_factory=FMConfig)
     """Simulated foundation model parameters."""
+    scene_layouts: tuple = ()
+    """Per-scene layout overrides: empty (every scene takes the fields above), or one dict per scene
+    of :data:`LAYOUT_FIELDS` values (seed, road shape, spacing, traffic) that replace the fields above
+    for that scene's layout, agents and ego path. The simulated foundation model, the tokens and the
+    rendering keep the master fields."""
 
     def __post_init__(self):
         if isinstance(self.fm, dict):
@@ -173,11 +183,27 @@ class SyntheticConfig:
             raise ValueError('num_frames and num_scenes must be >= 1')
         self.cameras = tuple(self.cameras)
         self.ground_profile = tuple(tuple(b) for b in self.ground_profile)
+        self.scene_layouts = tuple(dict(d) for d in self.scene_layouts)
+        if self.scene_layouts and len(self.scene_layouts) != self.num_scenes:
+            raise ValueError(f'scene_layouts has {len(self.scene_layouts)} entries for {self.num_scenes} scenes; '
+                             'give one per scene or none')
+        for i, d in enumerate(self.scene_layouts):
+            bad = sorted(set(d) - set(LAYOUT_FIELDS))
+            if bad:
+                raise KeyError(f'scene_layouts[{i}]: keys {bad} are not layout fields; known: {list(LAYOUT_FIELDS)}')
+
+    def scene_config(self, index: int) -> SyntheticConfig:
+        """The config that draws scene ``index``: this one with ``scene_layouts[index]`` applied."""
+        if not self.scene_layouts:
+            return self
+        return dataclasses.replace(self, scene_layouts=(), **self.scene_layouts[index])
 
     def to_dict(self) -> dict:
         """Plain-python (JSON-able) dict of every field (the FM fields of an optional corruption
-        that is off are left out, see ``FM_OPTIONAL_FIELDS``)."""
+        that is off are left out, see ``FM_OPTIONAL_FIELDS``, and so is an empty ``scene_layouts``)."""
         d = dataclasses.asdict(self)
+        if not d['scene_layouts']:      # roots written before per-scene layouts existed keep their config
+            del d['scene_layouts']
         for switch, names in FM_OPTIONAL_FIELDS.items():
             if not d['fm'][switch]:
                 for name in names:

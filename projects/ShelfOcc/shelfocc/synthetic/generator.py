@@ -202,7 +202,7 @@ def generate(cfg: SyntheticConfig, out_dir: str, overwrite: bool = False, progre
     for si in range(cfg.num_scenes):
         t0 = time.perf_counter()
         timer.mark()
-        scene = SyntheticScene(cfg, si)
+        scene = SyntheticScene(cfg.scene_config(si), si)
         timer.add('layout', t0)
         scene_infos = []
         for fi in range(cfg.num_frames):
