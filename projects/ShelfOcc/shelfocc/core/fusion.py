@@ -89,14 +89,14 @@ def label_border_mask(sem: np.ndarray, class_lut: np.ndarray, radius: int) -> np
     return sel & ((lo != s16) | (hi != s16))
 
 
-def _labelled_points(points, labels):
-    """Checked ``(N, 3) float32`` points and ``(N,) uint8`` class ids 0..16, C-contiguous."""
+def _labelled_points(points, labels, width=NUM_SEMANTIC):
+    """Checked ``(N, 3) float32`` points and ``(N,) uint8`` class ids ``0 .. width - 1``, C-contiguous."""
     points = np.ascontiguousarray(points, dtype=np.float32)
     labels = np.ascontiguousarray(labels, dtype=np.uint8)
     if points.ndim != 2 or points.shape[1] != 3 or labels.shape != (points.shape[0],):
         raise ValueError(f'points (N, 3) and labels (N,) expected, got {points.shape}, {labels.shape}')
-    if labels.size and labels.max() >= NUM_SEMANTIC:
-        raise ValueError('labels must be class ids 0..16')
+    if labels.size and labels.max() >= width:
+        raise ValueError(f'labels must be class ids 0..{width - 1}')
     return points, labels
 
 
@@ -119,22 +119,23 @@ def _bin_points(points, labels, rot, trans, lower, inv_vs, nx, ny, nz, hist):
 
 
 def bin_points(points: np.ndarray, labels: np.ndarray, src2grid: np.ndarray, grid: VoxelGrid,
-               hist: np.ndarray | None = None) -> np.ndarray:
+               hist: np.ndarray | None = None, width: int = NUM_SEMANTIC) -> np.ndarray:
     """Add points to a per-voxel class histogram of ``grid``.
 
     Args:
         points: ``(N, 3) float32`` points in a source frame (e.g. global).
-        labels: ``(N,) uint8`` class ids 0..16.
+        labels: ``(N,) uint8`` class ids ``0 .. K - 1`` (Occ3D-nuScenes: 0..16).
         src2grid: ``(4, 4)`` transform from the source frame to the grid's frame (e.g. global2ego).
         grid: the target grid; points outside it are ignored.
-        hist: optional ``(V, 17) int32`` histogram to add to (in place).
+        hist: optional ``(V, K) int32`` histogram to add to (in place).
+        width: ``K`` of a new histogram (:attr:`~shelfocc.core.classes.ClassSet.hist_width`).
 
     Returns:
-        ``(V, 17) int32`` histogram, ``V = grid.num_voxels`` in C order of ``grid.shape``.
+        ``(V, K) int32`` histogram, ``V = grid.num_voxels`` in C order of ``grid.shape``.
     """
-    points, labels = _labelled_points(points, labels)
     if hist is None:
-        hist = np.zeros((grid.num_voxels, NUM_SEMANTIC), dtype=np.int32)
+        hist = np.zeros((grid.num_voxels, width), dtype=np.int32)
+    points, labels = _labelled_points(points, labels, hist.shape[1])
     m = np.asarray(src2grid, dtype=np.float64)
     nx, ny, nz = grid.shape
     _bin_points(points, labels, np.ascontiguousarray(m[:3, :3]), np.ascontiguousarray(m[:3, 3]),
@@ -190,7 +191,7 @@ class TiledPoints:
     """
 
     def __init__(self, points: np.ndarray, labels: np.ndarray, tile: float = 3.2):
-        points, labels = _labelled_points(points, labels)
+        points, labels = _labelled_points(points, labels, 255)  # the histogram width is checked at binning
         self.tile = float(tile)
         self.points, self.labels, self.start, self.lo, self.ntx, self.nty = _tile_sort(points, labels, self.tile)
 
@@ -219,7 +220,8 @@ def _bin_tiled_batch(points, labels, start, lo, tile, ntx, nty, rots, transs, co
             _bin_points(points[a:b], labels[a:b], rots[f], transs[f], lower, inv_vs, nx, ny, nz, hist[f])
 
 
-def bin_points_batch(tiled: TiledPoints, src2grids: np.ndarray, grid: VoxelGrid) -> np.ndarray:
+def bin_points_batch(tiled: TiledPoints, src2grids: np.ndarray, grid: VoxelGrid,
+                     width: int = NUM_SEMANTIC) -> np.ndarray:
     """:func:`bin_points` of one point set into several frames' grids at once, a thread a frame.
 
     Exact: every point is transformed into every frame whose grid box its tile overlaps.
@@ -228,11 +230,15 @@ def bin_points_batch(tiled: TiledPoints, src2grids: np.ndarray, grid: VoxelGrid)
         tiled: the points, see :class:`TiledPoints`.
         src2grids: ``(F, 4, 4)`` source-to-grid transforms, one per frame.
 
+        width: ``K``, histogram columns (17 for Occ3D-nuScenes); the labels must lie below it.
+
     Returns:
-        ``(F, V, 17) int32`` histograms (``F * V * 68`` bytes: batch frames by the thread count).
+        ``(F, V, K) int32`` histograms (``F * V * 4K`` bytes: batch frames by the thread count).
     """
     m = np.asarray(src2grids, dtype=np.float64).reshape(-1, 4, 4)
-    hist = np.zeros((len(m), grid.num_voxels, NUM_SEMANTIC), dtype=np.int32)
+    if len(tiled) and int(tiled.labels.max()) >= width:
+        raise ValueError(f'labels must be class ids 0..{width - 1}')
+    hist = np.zeros((len(m), grid.num_voxels, width), dtype=np.int32)
     if len(tiled) == 0:
         return hist
     lo, hi = grid.lower, grid.upper
@@ -299,7 +305,7 @@ def confirmed_points(flat: np.ndarray, labels: np.ndarray, passes: np.ndarray, h
     Args:
         flat: ``(N,) int64`` flat voxel index of each point, -1 outside the grid (dropped).
         labels: ``(N,) uint8`` class ids; passes, hits: per-voxel counts (any shape, C order).
-        pass_ratio: ``(17,)`` per-class ratio.
+        pass_ratio: ``(K,)`` per-class ratio (K > every label).
         min_points: pruning threshold.
 
     Returns:

@@ -5,6 +5,12 @@ of ``voxel_size``. Voxel ``(i, j, k)`` covers ``lower + [i, j, k] * voxel_size``
 ``lower + ([i, j, k] + 1) * voxel_size``; its centre is ``lower + ([i, j, k] + 0.5) * voxel_size``.
 Arrays over a grid are indexed ``[x, y, z]``. The default is the Occ3D-nuScenes grid
 (``[-40, -40, -1, 40, 40, 5.4]``, 0.4 m, 200 x 200 x 16) in the ego frame of a keyframe.
+
+Presets (:data:`GRID_PRESETS`), from the Occ3D README (github.com/Tsinghua-MARS-Lab/Occ3D, tables
+"Occ3D-nuScenes" and "Occ3D-Waymo"): ``occ3d-nuscenes`` as above; ``occ3d-waymo`` its 0.4 m release
+(``*_04.npz``: range ``[-40, -40, -1, 40, 40, 5.4]``, 200 x 200 x 16; the same box as nuScenes, in
+Waymo's vehicle frame). The Waymo 0.1 x 0.1 x 0.2 m release has non-cubic voxels, which
+:class:`VoxelGrid` does not represent.
 """
 from __future__ import annotations
 
@@ -63,6 +69,10 @@ class VoxelGrid:
         x, y, z = self.shape
         return x * y * z
 
+    def to_dict(self) -> dict:
+        """JSON-ready record: ``pc_range``, ``voxel_size``, ``shape``."""
+        return {'pc_range': list(self.pc_range), 'voxel_size': self.voxel_size, 'shape': list(self.shape)}
+
     def points_to_indices(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Voxel indices of points.
 
@@ -92,6 +102,16 @@ class VoxelGrid:
 
 
 OCC3D_GRID = VoxelGrid()
+OCC3D_WAYMO_GRID = VoxelGrid((-40.0, -40.0, -1.0, 40.0, 40.0, 5.4), 0.4)
+#: The grid presets by name (the names of :data:`shelfocc.core.classes.CLASS_SETS`).
+GRID_PRESETS = {'occ3d-nuscenes': OCC3D_GRID, 'occ3d-waymo': OCC3D_WAYMO_GRID}
+
+
+def get_grid(name: str) -> VoxelGrid:
+    """The preset grid called ``name``; ``KeyError`` listing the presets."""
+    if name not in GRID_PRESETS:
+        raise KeyError(f'unknown grid preset {name!r}; presets: {", ".join(GRID_PRESETS)}')
+    return GRID_PRESETS[name]
 
 
 def covering_grid(bounds_min: ArrayLike, bounds_max: ArrayLike, voxel_size: float,

@@ -24,6 +24,12 @@ The official Occ3D-nuScenes protocol (CVPR 2023 occupancy challenge ``Metric_mIo
   count. With classes absent from GT and prediction (NaN IoU) it stays ``miou_17 * 17 / 15``, the
   published conversion. Always name the convention of a number.
 
+Other class lists (:class:`~shelfocc.core.classes.ClassSet`, e.g. Occ3D-Waymo): pass ``class_set``; the
+matrix is ``num_classes`` square, free is that list's free id, ``miou`` averages its ``averaged_ids``
+(every non-free class unless the list names some) and geometric IoU counts every non-free label as
+occupied. The 15-class variant and the 17/15 rescaling are Occ3D-nuScenes conventions and exist only
+for that list.
+
 Use for exact distributed evaluation (e.g. an mmengine ``BaseMetric``): per sample call
 :func:`occ3d_confusion` and keep the ``(18, 18) int64`` record; in the reduce step sum the records
 (:func:`sum_confusions`) and call :func:`occ3d_scores`. Pure numpy, no I/O.
@@ -35,7 +41,7 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from shelfocc.core.classes import FREE, NUM_CLASSES, OCC3D_CLASSES
+from shelfocc.core.classes import FREE, NUM_CLASSES, OCC3D_CLASSES, ClassSet
 
 #: Classes averaged by the 17-class mIoU (all but free).
 MIOU17_CLASSES = tuple(range(17))
@@ -175,12 +181,14 @@ def miou17_sum_over_15(miou_17: float) -> float:
     return float(miou_17) * len(MIOU17_CLASSES) / len(MIOU15_CLASSES)
 
 
-def occ3d_scores(hist: np.ndarray, class_names: Sequence[str] = OCC3D_CLASSES) -> dict:
-    """All Occ3D scores from an accumulated ``(18, 18)`` confusion matrix.
+def occ3d_scores(hist: np.ndarray, class_names: Sequence[str] = OCC3D_CLASSES,
+                 class_set: ClassSet | None = None) -> dict:
+    """All Occ3D scores from an accumulated ``(18, 18)`` confusion matrix (``(C, C)`` for ``class_set``).
 
     Returns a dict (fractions in [0, 1], NaN where undefined):
 
     * ``iou``: ``{class_name: IoU}`` for the 18 labels (17-class protocol, free included);
+    * ``miou``: the class list's main mean (Occ3D-nuScenes: ``miou_17``);
     * ``miou_17``: nanmean of classes 0..16;
     * ``iou_15``: ``{class_name: IoU}`` of the 15 classes under the 15-class protocol (GT
       others/other_flat voxels removed);
@@ -190,8 +198,13 @@ def occ3d_scores(hist: np.ndarray, class_names: Sequence[str] = OCC3D_CLASSES) -
     * ``geo_iou``: occupied vs free over the full mask; ``geo_iou_15``: the same with GT
       others/other_flat voxels removed;
     * ``num_voxels``: number of evaluated voxels (full mask).
+
+    With a ``class_set`` other than Occ3D-nuScenes: ``classes`` (its name), ``iou`` over its labels,
+    ``miou`` over its ``averaged_ids``, ``geo_iou`` (occupied = not its free id) and ``num_voxels``.
     """
     hist = np.asarray(hist, dtype=np.int64)
+    if class_set is not None and class_set.names != OCC3D_CLASSES:
+        return class_set_scores(hist, class_set)
     if hist.shape != (NUM_CLASSES, NUM_CLASSES):
         raise ValueError(f'expected an ({NUM_CLASSES}, {NUM_CLASSES}) confusion matrix, got {hist.shape}')
     iou17 = per_class_iou(hist)
@@ -200,6 +213,7 @@ def occ3d_scores(hist: np.ndarray, class_names: Sequence[str] = OCC3D_CLASSES) -
     miou17 = _nanmean(iou17[list(MIOU17_CLASSES)])
     return {
         'iou': {class_names[c]: float(iou17[c]) for c in range(NUM_CLASSES)},
+        'miou': miou17,
         'miou_17': miou17,
         'miou_17_sum_over_15': miou17_sum_over_15(miou17),
         'iou_15': {class_names[c]: float(iou15[c]) for c in MIOU15_CLASSES},
@@ -210,12 +224,32 @@ def occ3d_scores(hist: np.ndarray, class_names: Sequence[str] = OCC3D_CLASSES) -
     }
 
 
+def class_set_scores(hist: np.ndarray, class_set: ClassSet) -> dict:
+    """The scores of a ``(C, C)`` confusion matrix of ``class_set`` (see :func:`occ3d_scores`)."""
+    c = class_set.num_classes
+    if hist.shape != (c, c):
+        raise ValueError(f'expected a ({c}, {c}) confusion matrix for the {class_set.name} class list, '
+                         f'got {hist.shape}')
+    iou = per_class_iou(hist)
+    return {'classes': class_set.name, 'iou': {class_set.names[i]: float(iou[i]) for i in range(c)},
+            'miou': _nanmean(iou[list(class_set.averaged_ids)]), 'geo_iou': geometric_iou(hist, class_set.free),
+            'num_voxels': int(hist.sum())}
+
+
 def _pct(v: float) -> str:
     return '   nan' if v != v else f'{100.0 * v:6.2f}'
 
 
 def format_occ3d_table(scores: dict, num_frames: int | None = None, title: str = 'Occ3D (mask_camera)') -> str:
     """A plain-text table of :func:`occ3d_scores` output (percentages)."""
+    if 'iou_15' not in scores:  # another class list: one IoU column, its mean
+        lines = [f'{title}, {scores.get("classes", "")} classes', f'{"class":<22}{"IoU":>8}', '-' * 30]
+        lines += [f'{name:<22}{_pct(v):>8}' for name, v in scores['iou'].items()]
+        lines += ['-' * 30, f'{"mIoU":<22}{_pct(scores["miou"]):>8}',
+                  f'{"geometric IoU":<22}{_pct(scores["geo_iou"]):>8}']
+        if num_frames is not None:
+            lines.append(f'{"frames":<22}{num_frames:>8d}')
+        return '\n'.join(lines + [f'{"voxels":<22}{scores["num_voxels"]:>8d}'])
     lines = [f'{title}', f'{"class":<22}{"IoU-17":>8}{"IoU-15":>8}', '-' * 38]
     for name, v in scores['iou'].items():
         v15 = scores['iou_15'].get(name)
