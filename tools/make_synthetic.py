@@ -6,6 +6,8 @@ Example::
 
     python tools/make_synthetic.py --out-dir work_dirs/synthetic
     python tools/make_synthetic.py --out-dir work_dirs/synth_tiny --config configs/synthetic/tiny.py
+    # also in Occ3D-Waymo ids: <out>/gts_occ3d-waymo, <out>/semantics/{gt,sim}_occ3d-waymo
+    python tools/make_synthetic.py --out-dir work_dirs/synthetic --class-list occ3d-waymo
 """
 import argparse
 import logging
@@ -14,6 +16,7 @@ import sys
 
 from shelfocc.fileio import InputError
 from shelfocc.synthetic import SyntheticConfig, generate, load_config
+from shelfocc.synthetic.relabel import CLASS_TABLES, relabel_root
 
 
 def parse_args(argv=None):
@@ -27,6 +30,9 @@ def parse_args(argv=None):
     p.add_argument('--seed', type=int, default=None, help='master seed (overrides the config)')
     p.add_argument('--no-fm', action='store_true', help='skip the simulated foundation-model caches')
     p.add_argument('--overwrite', action='store_true', help='rewrite every file')
+    p.add_argument('--class-list', choices=sorted(CLASS_TABLES), default=None,
+                   help='also write the GT and semantic caches in the ids of this class list '
+                        '(gts_<list>/, semantics/<source>_<list>/; shelfocc/synthetic/relabel.py)')
     p.add_argument('--quiet', action='store_true', help='no progress bar')
     return p.parse_args(argv)
 
@@ -44,6 +50,9 @@ def main(argv=None):
             cfg = SyntheticConfig(**{k: v for k, v in overrides.items() if v is not None})
         print('config:', cfg.to_dict())
         s = generate(cfg, args.out_dir, overwrite=args.overwrite, progress=not args.quiet)
+        if args.class_list:
+            n = relabel_root(args.out_dir, args.class_list)
+            print(f'relabelled to {args.class_list}: {n["labels"]} label files, {n["semantics"]} semantic maps')
     except (InputError, KeyError, ValueError, FileNotFoundError) as e:
         print(f'error: {e}', file=sys.stderr)
         return 2

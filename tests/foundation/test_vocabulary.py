@@ -27,8 +27,8 @@ def test_default_is_the_papers():
 
 
 @pytest.mark.parametrize('classes,match', [
-    ({'car': ['car'], 'free': ['air']}, 'not an Occ3D semantic class'),
-    ({'cars': ['car']}, 'not an Occ3D semantic class'),
+    ({'car': ['car'], 'free': ['air']}, 'not a semantic class of the occ3d-nuscenes'),
+    ({'cars': ['car']}, 'not a semantic class of the occ3d-nuscenes'),
     ({'car': ['car'], 'truck': ['car']}, 'already maps'),
     ({'car': ['sky']}, 'background'),
     ({'car': ['Car']}, 'lower-case'),
@@ -50,3 +50,24 @@ def test_file_errors(tmp_path):
     good = tmp_path / 'v.json'
     good.write_text(json.dumps({'classes': {'car': ['car']}, 'background': ['sky']}))
     assert load_vocabulary(str(good)).prompts == ('car',)
+
+
+def test_waymo_vocabulary_maps_to_its_class_list():
+    from shelfocc.core.classes import OCC3D_NUSCENES, OCC3D_WAYMO
+    from shelfocc.synthetic.relabel import NUSCENES_TO_WAYMO
+    w = load_vocabulary(class_set=OCC3D_WAYMO)
+    assert w.class_list == 'occ3d-waymo' and w.background == ('sky',)
+    assert set(w.class_ids.tolist()) == set(OCC3D_WAYMO.semantic_ids)   # every class has a prompt
+    # a prompt of both vocabularies names the class the nuScenes-to-Waymo table sends its nuScenes class to,
+    # where that class is one the table keeps whole (manmade's 'pole', 'sign', 'light' split in Waymo)
+    paper = load_vocabulary()
+    for p in set(paper.prompts) & set(w.prompts):
+        src = OCC3D_NUSCENES.names[paper.class_of(p)]
+        if src != 'manmade':
+            assert OCC3D_WAYMO.names[w.class_of(p)] == NUSCENES_TO_WAYMO[src], p
+    with pytest.raises(InputError, match='occ3d-waymo class list, but the labels are configured for occ3d-nuscenes'):
+        load_vocabulary(w.source, class_set=OCC3D_NUSCENES)
+    with pytest.raises(InputError, match='not a semantic class of the occ3d-waymo class list'):
+        vocabulary_from_dict({'class_list': 'occ3d-waymo', 'classes': {'car': ['car']}}, 'v.json')
+    with pytest.raises(InputError, match='not a class-list preset'):
+        vocabulary_from_dict({'class_list': 'kitti', 'classes': {'car': ['car']}}, 'v.json')

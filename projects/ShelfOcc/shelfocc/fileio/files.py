@@ -22,7 +22,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from shelfocc.core.classes import IGNORE, NUM_SEMANTIC
+from shelfocc.core.classes import IGNORE, NUM_CLASSES, NUM_SEMANTIC
 from shelfocc.core.occ3d_io import OCC3D_SHAPE, check_labels
 
 logger = logging.getLogger(__name__)
@@ -166,15 +166,18 @@ def save_npz(path: str, compress: bool = True, **arrays: np.ndarray) -> None:
     write_bytes(path, buf.getvalue())
 
 
-def save_labels(path: str, semantics: np.ndarray, mask_camera: np.ndarray, mask_lidar: np.ndarray) -> None:
-    """Write an Occ3D ``labels.npz`` (uint8 ``semantics``, ``mask_lidar``, ``mask_camera``)."""
+def save_labels(path: str, semantics: np.ndarray, mask_camera: np.ndarray, mask_lidar: np.ndarray,
+                num_classes: int = NUM_CLASSES) -> None:
+    """Write an Occ3D ``labels.npz`` (uint8 ``semantics``, ``mask_lidar``, ``mask_camera``); ``num_classes``
+    bounds the labels (free included; 18 for Occ3D-nuScenes)."""
     lab = check_labels(dict(semantics=semantics, mask_camera=mask_camera, mask_lidar=mask_lidar),
-                       shape=np.shape(semantics), where=path)
+                       shape=np.shape(semantics), where=path, num_classes=num_classes)
     save_npz(path, **lab)
 
 
-def load_labels(path: str, shape: tuple[int, ...] = OCC3D_SHAPE) -> dict:
-    """Read and validate an Occ3D ``labels.npz``; raises :class:`InputError` naming the file."""
+def load_labels(path: str, shape: tuple[int, ...] = OCC3D_SHAPE, num_classes: int = NUM_CLASSES) -> dict:
+    """Read and validate an Occ3D ``labels.npz`` of ``shape`` with labels below ``num_classes``;
+    raises :class:`InputError` naming the file."""
     try:
         with np.load(path) as z:
             data = {k: z[k] for k in z.files}
@@ -183,7 +186,7 @@ def load_labels(path: str, shape: tuple[int, ...] = OCC3D_SHAPE) -> dict:
     except NPZ_ERRORS as e:
         raise InputError(f'{path}: unreadable label file ({e})') from None
     try:
-        return check_labels(data, shape=shape, where=path)
+        return check_labels(data, shape=shape, where=path, num_classes=num_classes)
     except (KeyError, ValueError) as e:
         raise InputError(str(e).strip('"')) from None
 
@@ -232,8 +235,10 @@ def save_depth(path: str, depth: np.ndarray, conf: np.ndarray | None = None, com
     save_npz(path, compress=compress, **arrays)
 
 
-def load_semantics(path: str, where: str = '') -> np.ndarray:
-    """Read a semantic cache PNG: ``(H, W) uint8`` Occ3D ids 0..16, 255 = no class."""
+def load_semantics(path: str, where: str = '', num_ids: int = NUM_SEMANTIC, free: int | None = None) -> np.ndarray:
+    """Read a semantic cache PNG: ``(H, W) uint8`` class ids ``0 .. num_ids - 1`` (Occ3D-nuScenes:
+    0..16), 255 = no class; a ``free`` id below ``num_ids`` (a class list whose free label is not
+    the last) is refused too."""
     import cv2
     tag = f'{where}: ' if where else ''
     if not os.path.isfile(path):
@@ -244,10 +249,11 @@ def load_semantics(path: str, where: str = '') -> np.ndarray:
     if sem.ndim != 2 or sem.dtype != np.uint8:
         raise InputError(f'{tag}{path}: semantics must be a single-channel uint8 PNG, '
                          f'got shape {sem.shape} dtype {sem.dtype}')
-    bad = (sem >= NUM_SEMANTIC) & (sem != IGNORE)
+    bad = ((sem >= num_ids) | (sem == (IGNORE if free is None else free))) & (sem != IGNORE)
     if bad.any():
         vals = np.unique(sem[bad])[:8].tolist()
-        raise InputError(f'{tag}{path}: class ids {vals} outside 0..16 and 255')
+        free_note = f' (free {free} is no pixel class)' if free is not None and free < num_ids else ''
+        raise InputError(f'{tag}{path}: class ids {vals} outside 0..{num_ids - 1} and 255{free_note}')
     return sem
 
 

@@ -486,4 +486,6 @@ class GroundedSAM:
     def describe(self) -> dict:
         return dict(kind='grounded_sam', grounding_dino=self.cfg.grounding_dino, sam=self.cfg.sam,
                     sky_grounding=self.cfg.sky_grounding, box_threshold=self.cfg.box_threshold,
-                    vocabulary=self.vocab.source, prompts=list(self.vocab.prompts))
+                    vocabulary=self.vocab.source, prompts=list(self.vocab.prompts),
+                    # recorded off the default only: caches written before the presets keep their meta
+                    **({} if self.vocab.class_list == 'occ3d-nuscenes' else {'class_list': self.vocab.class_list}))

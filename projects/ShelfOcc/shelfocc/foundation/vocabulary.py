@@ -1,9 +1,12 @@
-"""The open-vocabulary prompt table: Grounding DINO prompts -> Occ3D class ids.
+"""The open-vocabulary prompt table: Grounding DINO prompts -> class ids of a class list.
 
-Kept as data (``shelfocc/data/vocabulary.json``, editable) and validated at load: every class is an
-Occ3D semantic class (0..16, not ``free``), every prompt is lower-case text without ``.`` (the
-Grounding DINO phrase separator), no prompt maps to two classes, and background prompts
-(``sky``) are never class prompts.
+Kept as data (``shelfocc/data/vocabulary.json``, editable) and validated at load: the file names its
+class list (``"class_list"``, a preset of :data:`shelfocc.core.classes.CLASS_SETS`; default
+``occ3d-nuscenes``), every class is a non-free class of that list, every prompt is lower-case text
+without ``.`` (the Grounding DINO phrase separator), no prompt maps to two classes, and background
+prompts (``sky``) are never class prompts. A caller that knows the label engine's class list passes
+it (``class_set``), and a vocabulary of another list is refused. Shipped:
+``vocabulary.json`` (the paper's, Occ3D-nuScenes) and ``vocabulary_occ3d-waymo.json``.
 """
 from __future__ import annotations
 
@@ -12,11 +15,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shelfocc.core.classes import CLASS_TO_ID, FREE, OCC3D_CLASSES
+from shelfocc.core.classes import CLASS_SETS, ClassSet
 from shelfocc.fileio import InputError, load_json
 
-DEFAULT_VOCABULARY = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                                  'data', 'vocabulary.json')
+DATA_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'data')
+DEFAULT_VOCABULARY = os.path.join(DATA_DIR, 'vocabulary.json')
+#: The shipped vocabulary of each class-list preset.
+PRESET_VOCABULARIES = {'occ3d-nuscenes': DEFAULT_VOCABULARY,
+                       'occ3d-waymo': os.path.join(DATA_DIR, 'vocabulary_occ3d-waymo.json')}
 
 
 @dataclass(frozen=True)
@@ -25,15 +31,17 @@ class Vocabulary:
 
     Attributes:
         prompts: ``(K,)`` prompt strings in file order.
-        class_ids: ``(K,) int64`` Occ3D id of each prompt.
+        class_ids: ``(K,) int64`` id of each prompt in the class list.
         background: prompts whose boxes are discarded (``('sky',)``).
         source: the file it came from.
+        class_list: name of the class list the ids belong to.
     """
 
     prompts: tuple
     class_ids: np.ndarray
     background: tuple = ('sky',)
     source: str = ''
+    class_list: str = 'occ3d-nuscenes'
 
     def class_of(self, prompt: str) -> int:
         return int(self.class_ids[self.prompts.index(prompt)])
@@ -46,10 +54,18 @@ def _check_prompt(p, where):
         raise InputError(f'{where}: prompt {p!r} must be lower-case, trimmed and contain no "."')
 
 
-def vocabulary_from_dict(data: dict, source: str = '<dict>') -> Vocabulary:
-    """Validate a vocabulary mapping (the JSON file's content); raises :class:`InputError`."""
+def vocabulary_from_dict(data: dict, source: str = '<dict>', class_set: ClassSet | None = None) -> Vocabulary:
+    """Validate a vocabulary mapping (the JSON file's content) against its class list and, when given,
+    the configured ``class_set``; raises :class:`InputError` naming ``source``."""
     if not isinstance(data, dict) or not isinstance(data.get('classes'), dict) or not data['classes']:
         raise InputError(f'{source}: needs a non-empty "classes" object (class name -> prompts)')
+    list_name = data.get('class_list', 'occ3d-nuscenes')
+    if list_name not in CLASS_SETS:
+        raise InputError(f'{source}: "class_list" {list_name!r} is not a class-list preset ({", ".join(CLASS_SETS)})')
+    own = CLASS_SETS[list_name]
+    if class_set is not None and class_set.names != own.names:
+        raise InputError(f'{source}: its prompts map to the {list_name} class list, but the labels are configured '
+                         f'for {class_set.name}; use a vocabulary of that list (class_list "{class_set.name}")')
     background = data.get('background', ['sky'])
     if not isinstance(background, list) or not background:
         raise InputError(f'{source}: "background" must be a non-empty list (e.g. ["sky"])')
@@ -58,8 +74,9 @@ def vocabulary_from_dict(data: dict, source: str = '<dict>') -> Vocabulary:
     prompts, ids, owner = [], [], {}
     for name, plist in data['classes'].items():
         where = f'{source} class {name!r}'
-        if name not in CLASS_TO_ID or CLASS_TO_ID[name] == FREE:
-            raise InputError(f'{where}: not an Occ3D semantic class ({", ".join(OCC3D_CLASSES[:FREE])})')
+        if name not in own.semantic_names:
+            raise InputError(f'{where}: not a semantic class of the {list_name} class list '
+                             f'({", ".join(own.semantic_names)})')
         if not isinstance(plist, list) or not plist:
             raise InputError(f'{where}: prompts must be a non-empty list')
         for p in plist:
@@ -70,11 +87,16 @@ def vocabulary_from_dict(data: dict, source: str = '<dict>') -> Vocabulary:
                 raise InputError(f'{where}: prompt {p!r} already maps to class {owner[p]!r}')
             owner[p] = name
             prompts.append(p)
-            ids.append(CLASS_TO_ID[name])
-    return Vocabulary(tuple(prompts), np.array(ids, dtype=np.int64), tuple(background), source)
+            ids.append(own.names.index(name))
+    return Vocabulary(tuple(prompts), np.array(ids, dtype=np.int64), tuple(background), source, list_name)
 
 
-def load_vocabulary(path: str | None = None) -> Vocabulary:
-    """Load and validate a vocabulary JSON file (default: the paper's, shipped with the package)."""
-    path = path or DEFAULT_VOCABULARY
-    return vocabulary_from_dict(load_json(path, 'vocabulary file'), path)
+def load_vocabulary(path: str | None = None, class_set: ClassSet | None = None) -> Vocabulary:
+    """Load and validate a vocabulary JSON file (default: the shipped one of ``class_set``'s preset, the
+    paper's without one); a vocabulary of another class list than ``class_set`` is refused."""
+    if path is None:
+        name = 'occ3d-nuscenes' if class_set is None else class_set.name
+        if name not in PRESET_VOCABULARIES:
+            raise InputError(f'no shipped vocabulary for the class list {name!r}; pass one')
+        path = PRESET_VOCABULARIES[name]
+    return vocabulary_from_dict(load_json(path, 'vocabulary file'), path, class_set)

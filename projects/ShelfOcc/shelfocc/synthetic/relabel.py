@@ -1,0 +1,95 @@
+"""The synthetic sequence in another class list: its GT and semantic caches relabelled by a class table.
+
+The synthetic world is built in Occ3D-nuScenes classes. :func:`relabel_root` writes the same
+sequence's GT labels and simulated semantic caches with the ids of another class list
+(:data:`shelfocc.core.classes.CLASS_SETS`) through a name-to-name table (:data:`CLASS_TABLES`), so the
+label engine, the evaluation and training run on that list end to end::
+
+    <root>/gts_<list>/<scene>/<token>/labels.npz           GT in the list's ids (masks unchanged)
+    <root>/semantics/<source>_<list>/<same paths>.png      class maps in the list's ids
+
+Images, infos and depth caches are shared; instance maps and other files of a semantic cache are
+copied as they are. The table is a reading of the class definitions, not data: a nuScenes class goes
+to the class of the other list that holds it (barrier and others to general_object, manmade to
+building, driveable_surface and other_flat to road, sidewalk and terrain to walkable).
+"""
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+
+import numpy as np
+
+from shelfocc.core.classes import CLASS_SETS, IGNORE, OCC3D_NUSCENES, ClassSet
+from shelfocc.fileio import InputError, load_labels, load_semantics, save_labels, save_semantics
+from shelfocc.fileio.paths import INSTANCE_EXT, SEMANTIC_EXT, find_label_files, label_path
+
+logger = logging.getLogger(__name__)
+
+#: Occ3D-nuScenes class name -> Occ3D-Waymo class name.
+NUSCENES_TO_WAYMO = {
+    'others': 'general_object', 'barrier': 'general_object', 'bicycle': 'bicycle', 'bus': 'vehicle',
+    'car': 'vehicle', 'construction_vehicle': 'vehicle', 'motorcycle': 'motorcycle', 'pedestrian': 'pedestrian',
+    'traffic_cone': 'construction_cone', 'trailer': 'vehicle', 'truck': 'vehicle', 'driveable_surface': 'road',
+    'other_flat': 'road', 'sidewalk': 'walkable', 'terrain': 'walkable', 'manmade': 'building',
+    'vegetation': 'vegetation', 'free': 'free'}
+#: class list name -> its table from Occ3D-nuScenes names
+CLASS_TABLES = {'occ3d-waymo': NUSCENES_TO_WAYMO}
+
+
+def class_lut(table: dict, dst: ClassSet, src: ClassSet = OCC3D_NUSCENES) -> np.ndarray:
+    """``(256,) uint8`` id map ``src -> dst`` from a name table (free to free, 255 stays 255).
+
+    ``ValueError`` naming a ``src`` class the table leaves out or a target that is not a ``dst`` label,
+    or a table that sends free elsewhere."""
+    lut = np.full(256, IGNORE, dtype=np.uint8)
+    for i, name in enumerate(src.names):
+        if name not in table:
+            raise ValueError(f'class table to {dst.name}: no entry for {src.name} class {name!r}')
+        if table[name] not in dst.names:
+            raise ValueError(f'class table to {dst.name}: {name!r} -> {table[name]!r} is not a {dst.name} label')
+        lut[i] = dst.names.index(table[name])
+    if lut[src.free] != dst.free:
+        raise ValueError(f'class table to {dst.name}: free must map to free')
+    return lut
+
+
+def relabel_root(root: str, class_list: str = 'occ3d-waymo', sources: tuple | None = None) -> dict:
+    """Write the GT and the semantic caches of the synthetic root ``root`` in ``class_list`` ids (see the
+    module docstring); ``sources``: the semantic cache folders to relabel (default every folder under
+    ``<root>/semantics`` not already a relabelled one). Returns ``{'labels': n, 'semantics': n}``."""
+    if class_list not in CLASS_TABLES:
+        raise InputError(f'no class table from Occ3D-nuScenes to {class_list!r} (have {", ".join(CLASS_TABLES)})')
+    dst = CLASS_SETS[class_list]
+    lut = class_lut(CLASS_TABLES[class_list], dst)
+    suffix = f'_{class_list}'
+    counts = {'labels': 0, 'semantics': 0}
+    for (scene, token), path in find_label_files(os.path.join(root, 'gts')).items():
+        lab = load_labels(path)
+        lab['semantics'] = lut[lab['semantics']]
+        save_labels(label_path(os.path.join(root, 'gts' + suffix), scene, token), **lab,
+                    num_classes=dst.num_classes)
+        counts['labels'] += 1
+    sem_root = os.path.join(root, 'semantics')
+    if sources is None:
+        sources = tuple(d for d in sorted(os.listdir(sem_root)) if os.path.isdir(os.path.join(sem_root, d))
+                        and not any(d.endswith(f'_{n}') for n in CLASS_SETS)) if os.path.isdir(sem_root) else ()
+    for src in sources:
+        base = os.path.join(sem_root, src)
+        if not os.path.isdir(base):
+            raise InputError(f'{base}: semantic cache not found')
+        for folder, _, files in os.walk(base):
+            out_dir = os.path.join(sem_root, src + suffix, os.path.relpath(folder, base))
+            for name in files:
+                path, out = os.path.join(folder, name), os.path.join(out_dir, name)
+                if name.endswith('.' + SEMANTIC_EXT) and not name.endswith('.' + INSTANCE_EXT):
+                    save_semantics(out, lut[load_semantics(path)])
+                    counts['semantics'] += 1
+                else:
+                    os.makedirs(out_dir, exist_ok=True)
+                    shutil.copyfile(path, out + '.tmp')
+                    os.replace(out + '.tmp', out)
+    logger.info('%s: %d label files and %d semantic maps relabelled to %s', root, counts['labels'],
+                counts['semantics'], class_list)
+    return counts
