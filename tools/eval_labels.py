@@ -1,7 +1,8 @@
 """Score Occ3D-layout label folders against Occ3D GT (official mask_camera protocol, optional RayIoU).
 
     python tools/eval_labels.py --pred-root outputs/shelfocc/v1 --gt-root data/occ3d \
-        [--json results.json] [--info-file infos_val.pkl --rayiou] [--allow-missing]
+        [--json results.json] [--info-file infos_val.pkl --rayiou] [--allow-missing] \
+        [--preset occ3d-waymo | --meta <label set>/meta.json]
 
 Both roots hold ``<root>/<scene>/<token>/labels.npz`` (a root with a ``gts/`` folder works too).
 """
@@ -10,8 +11,10 @@ import logging
 import os
 import sys
 
+from shelfocc.core.classes import CLASS_SETS, get_class_set
+from shelfocc.core.grid import get_grid
 from shelfocc.fileio import InputError
-from shelfocc.scoring import evaluate_label_dirs, format_results, save_results
+from shelfocc.scoring import evaluate_label_dirs, format_results, save_results, target_from_meta
 
 
 def parse_args(argv=None):
@@ -25,6 +28,9 @@ def parse_args(argv=None):
     p.add_argument('--allow-missing', action='store_true',
                    help='score the GT frames that have a prediction instead of failing')
     p.add_argument('--tokens', nargs='+', help='evaluate only these sample tokens')
+    p.add_argument('--preset', choices=sorted(CLASS_SETS), default='occ3d-nuscenes',
+                   help='grid and class list of the labels (default occ3d-nuscenes)')
+    p.add_argument('--meta', help="take grid and class list from a label set's meta.json instead of --preset")
     p.add_argument('--no-progress', action='store_true', help='no progress bar')
     p.add_argument('--debug', action='store_true', help='show the Python traceback of an error')
     return p.parse_args(argv)
@@ -38,9 +44,12 @@ def main(argv=None):
               f'{os.path.join(args.json, "scores.json")}', file=sys.stderr)
         return 2
     try:
+        classes, shape = (target_from_meta(args.meta) if args.meta
+                          else (get_class_set(args.preset), get_grid(args.preset).shape))
         result = evaluate_label_dirs(args.pred_root, args.gt_root, info_file=args.info_file,
                                      rayiou=args.rayiou, allow_missing=args.allow_missing,
-                                     tokens=args.tokens, progress=not args.no_progress)
+                                     tokens=args.tokens, progress=not args.no_progress,
+                                     class_set=classes, grid_shape=shape)
     except InputError as e:
         if args.debug:
             raise

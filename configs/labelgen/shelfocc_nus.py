@@ -3,6 +3,12 @@
 # (tests/labelgen/test_options.py checks that it does).
 pc_range = (-40.0, -40.0, -1.0, 40.0, 40.0, 5.4)
 voxel_size = 0.4
+# the output class list (target.preset picks a published grid and class list: labelgen/target.py)
+target = dict(preset='occ3d-nuscenes',
+              class_names=('others', 'barrier', 'bicycle', 'bus', 'car', 'construction_vehicle', 'motorcycle',
+                           'pedestrian', 'traffic_cone', 'trailer', 'truck', 'driveable_surface', 'other_flat',
+                           'sidewalk', 'terrain', 'manmade', 'vegetation', 'free'),
+              free=17)
 temporal = True
 inputs = dict(img_prefix='samples/{cam}', min_depth=0.5, max_depth=60.0, carve_beyond_max_depth=True,
               min_conf=0.0)

@@ -171,3 +171,38 @@ def test_infos_without_poses_named(roots, tmp_path):
     with pytest.raises(InputError, match='no info for 1 evaluated frames'):
         evaluate_label_dirs(pred_root, gt_root, info_file=bad, rayiou=True, allow_missing=True,
                             progress=False)
+
+
+def test_cli_scores_another_class_list(tmp_path, capsys):
+    """--preset occ3d-waymo and --meta: a 16 x 16 matrix over Waymo ids (free 15), hand-counted."""
+    sys.path.insert(0, os.path.join(ROOT, 'tools'))
+    import eval_labels
+
+    from shelfocc.core.classes import OCC3D_WAYMO
+    vehicle, road, free = 1, 13, 15
+    gt = np.full((200, 200, 16), free, np.uint8)
+    gt[0:10, 0:10, 1] = road                   # 100 road voxels
+    gt[0:2, 0:2, 2] = vehicle                  # 4 vehicle voxels
+    pred = gt.copy()
+    pred[0, 0:2, 2] = free                     # 2 vehicle voxels missed
+    mask = np.zeros_like(gt)
+    mask[0:10, 0:10, 0:4] = 1
+    save_labels(str(tmp_path / 'gt' / 's' / 't' / 'labels.npz'), gt, mask, mask, num_classes=16)
+    save_labels(str(tmp_path / 'pred' / 's' / 't' / 'labels.npz'), pred, mask, mask, num_classes=16)
+    out = str(tmp_path / 'r.json')
+    base = ['--pred-root', str(tmp_path / 'pred'), '--gt-root', str(tmp_path / 'gt'), '--no-progress']
+    assert eval_labels.main(base + ['--preset', 'occ3d-waymo', '--json', out]) == 0
+    res = json.load(open(out))
+    assert np.array(res['confusion']).shape == (16, 16)
+    assert res['occ3d']['iou']['vehicle'] == pytest.approx(2 / 4) and res['occ3d']['iou']['road'] == 1.0
+    assert res['occ3d']['miou'] == pytest.approx((0.5 + 1.0) / 2)   # the other 13 classes are absent: NaN
+    assert 'occ3d-waymo classes' in capsys.readouterr().out
+    meta = tmp_path / 'meta.json'
+    meta.write_text(json.dumps({'grid': {'shape': [200, 200, 16]}, 'classes': OCC3D_WAYMO.to_dict()}))
+    assert eval_labels.main(base + ['--meta', str(meta), '--json', out]) == 0
+    assert json.load(open(out))['occ3d']['miou'] == pytest.approx(0.75)
+    # read as Occ3D-nuScenes labels the files are valid ids but a different list: the default scores 18 x 18
+    assert eval_labels.main(base + ['--json', out]) == 0 and len(json.load(open(out))['confusion']) == 18
+    meta.write_text(json.dumps({'grid': {'shape': [200, 200, 16]}}))
+    assert eval_labels.main(base + ['--meta', str(meta)]) == 2
+    assert 'no valid "classes"' in capsys.readouterr().err

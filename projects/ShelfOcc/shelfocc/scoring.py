@@ -19,7 +19,7 @@ from collections.abc import Iterable
 import numpy as np
 from tqdm import tqdm
 
-from shelfocc.core.classes import FREE
+from shelfocc.core.classes import NUM_CLASSES, OCC3D_NUSCENES, ClassSet
 from shelfocc.core.metrics import format_occ3d_table, occ3d_confusion, occ3d_scores, sum_confusions
 from shelfocc.core.occ3d_io import LABEL_KEYS, OCC3D_SHAPE
 from shelfocc.core.rayiou import (
@@ -29,7 +29,7 @@ from shelfocc.core.rayiou import (
     rayiou_scores,
     sum_ray_counts,
 )
-from shelfocc.fileio import NPZ_ERRORS, InputError, load_labels, write_json
+from shelfocc.fileio import NPZ_ERRORS, InputError, load_json, load_labels, write_json
 from shelfocc.fileio.infos import load_infos
 from shelfocc.fileio.paths import find_label_files
 
@@ -38,8 +38,9 @@ logger = logging.getLogger(__name__)
 LABEL_KEYS_SET = set(LABEL_KEYS)
 
 
-def load_prediction(path: str) -> np.ndarray:
-    """``(200, 200, 16) uint8`` predicted labels of a ``labels.npz``.
+def load_prediction(path: str, shape: tuple = OCC3D_SHAPE, num_classes: int = NUM_CLASSES) -> np.ndarray:
+    """``(200, 200, 16) uint8`` predicted labels of a ``labels.npz`` (``shape``, labels below
+    ``num_classes``, for another grid or class list).
 
     A full Occ3D file (``semantics``, ``mask_lidar``, ``mask_camera``) is read with
     :func:`shelfocc.fileio.load_labels`; a network prediction holding only ``semantics`` (or ``pred``,
@@ -56,14 +57,28 @@ def load_prediction(path: str) -> np.ndarray:
     except NPZ_ERRORS as e:
         raise InputError(f'{path}: unreadable prediction file ({e})') from None
     if LABEL_KEYS_SET <= keys:
-        return load_labels(path)['semantics']
+        return load_labels(path, tuple(shape), num_classes)['semantics']
     if key is None:
         raise InputError(f'{path}: no "semantics" (or "pred") array (has {sorted(keys)})')
-    if sem.shape != OCC3D_SHAPE or not np.issubdtype(sem.dtype, np.integer):
-        raise InputError(f'{path}: {key} must be integer {OCC3D_SHAPE}, got {sem.dtype} {sem.shape}')
-    if sem.size and (sem.min() < 0 or sem.max() > FREE):
-        raise InputError(f'{path}: {key} has labels outside 0..{FREE} (max {sem.max()})')
+    if sem.shape != tuple(shape) or not np.issubdtype(sem.dtype, np.integer):
+        raise InputError(f'{path}: {key} must be integer {tuple(shape)}, got {sem.dtype} {sem.shape}')
+    if sem.size and (sem.min() < 0 or sem.max() >= num_classes):
+        raise InputError(f'{path}: {key} has labels outside 0..{num_classes - 1} (max {sem.max()})')
     return sem.astype(np.uint8)
+
+
+def target_from_meta(path: str) -> tuple[ClassSet, tuple]:
+    """``(class list, grid shape)`` a label set's ``meta.json`` records (its ``classes`` and ``grid``);
+    :class:`InputError` naming the file when they are missing or invalid (sets of older versions hold
+    Occ3D-nuScenes labels: evaluate them without it)."""
+    meta = load_json(path, 'label set meta.json')
+    try:
+        c, g = meta['classes'], meta['grid']
+        return (ClassSet(c['name'], tuple(c['names']), c['free'], tuple(c.get('dynamic', ())),
+                         tuple(c.get('averaged', ()))), tuple(int(v) for v in g['shape']))
+    except (KeyError, TypeError, ValueError) as e:
+        raise InputError(f'{path}: no valid "classes" / "grid" record ({e}); label sets of older versions '
+                         'hold Occ3D-nuScenes labels') from None
 
 
 def _nan_to_none(obj):
@@ -78,7 +93,8 @@ def _nan_to_none(obj):
 
 def evaluate_label_dirs(pred_root: str, gt_root: str, *, info_file: str | None = None,
                         rayiou: bool = False, allow_missing: bool = False, tokens: Iterable[str] | None = None,
-                        progress: bool = True, json_ready: bool = True) -> dict:
+                        progress: bool = True, json_ready: bool = True, class_set: ClassSet = OCC3D_NUSCENES,
+                        grid_shape: tuple = OCC3D_SHAPE) -> dict:
     """Score the predicted label folder against the GT folder.
 
     Args:
@@ -92,6 +108,9 @@ def evaluate_label_dirs(pred_root: str, gt_root: str, *, info_file: str | None =
         progress: show a tqdm bar.
         json_ready: NaN scores become ``None`` (strict JSON); False keeps them NaN, as
             :func:`~shelfocc.core.metrics.format_occ3d_table` wants them.
+        class_set: the labels' class list (e.g. ``shelfocc.core.classes.OCC3D_WAYMO``): the confusion
+            matrix is its ``num_classes`` square and the scores follow it (RayIoU: Occ3D-nuScenes only).
+        grid_shape: ``(X, Y, Z)`` of every label file.
 
     Returns:
         A dict: ``num_frames``, ``missing`` (list of ``scene/token``), ``occ3d``
@@ -100,6 +119,8 @@ def evaluate_label_dirs(pred_root: str, gt_root: str, *, info_file: str | None =
     """
     if rayiou and not info_file:
         raise InputError('RayIoU needs --info-file (ego poses and LiDAR calibration of every frame)')
+    if rayiou and (class_set.names != OCC3D_NUSCENES.names or tuple(grid_shape) != OCC3D_SHAPE):
+        raise InputError(f'RayIoU is implemented for the Occ3D-nuScenes grid and classes only, not {class_set.name}')
     gt_files = find_label_files(gt_root)
     pred_files = find_label_files(pred_root)
     if tokens is not None:
@@ -135,9 +156,9 @@ def evaluate_label_dirs(pred_root: str, gt_root: str, *, info_file: str | None =
 
     confusions, ray_records = [], []
     for scene, token in tqdm(keys, desc='eval', disable=not progress, unit='frame'):
-        gt = load_labels(gt_files[(scene, token)])
-        pred = load_prediction(pred_files[(scene, token)])
-        confusions.append(occ3d_confusion(gt['semantics'], pred, gt['mask_camera']))
+        gt = load_labels(gt_files[(scene, token)], tuple(grid_shape), class_set.num_classes)
+        pred = load_prediction(pred_files[(scene, token)], grid_shape, class_set.num_classes)
+        confusions.append(occ3d_confusion(gt['semantics'], pred, gt['mask_camera'], class_set.num_classes))
         if origins is not None:
             ray_records.append(rayiou_counts(pred, gt['semantics'], origins[token]))
 
@@ -145,7 +166,7 @@ def evaluate_label_dirs(pred_root: str, gt_root: str, *, info_file: str | None =
     result = {
         'pred_root': os.path.abspath(pred_root), 'gt_root': os.path.abspath(gt_root),
         'num_frames': len(keys), 'missing': [f'{s}/{t}' for s, t in missing],
-        'occ3d': occ3d_scores(hist), 'confusion': hist.tolist(),
+        'occ3d': occ3d_scores(hist, class_set=class_set), 'confusion': hist.tolist(),
     }
     if origins is not None:
         counts = sum_ray_counts(ray_records)

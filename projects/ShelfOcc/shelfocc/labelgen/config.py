@@ -16,8 +16,9 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from shelfocc.core.classes import DYNAMIC_CLASSES, OCC3D_CLASSES
-from shelfocc.core.grid import OCC3D_RANGE, OCC3D_VOXEL_SIZE
+from shelfocc.core.classes import DYNAMIC_CLASSES
+from shelfocc.core.grid import OCC3D_RANGE, OCC3D_VOXEL_SIZE, VoxelGrid
+from shelfocc.labelgen.target import DEFAULT_PRESET, PRESETS, TargetConfig, apply_preset, preset_of
 
 #: the static fusions of ``conf_filter.static_fusion``
 STATIC_FUSIONS = ('raycount', 'tsdf')
@@ -205,9 +206,11 @@ class VisibilityConfig:
 @dataclass
 class EngineConfig:
     """The whole label engine."""
-    #: Output grid in each keyframe's ego frame: Occ3D-nuScenes.
+    #: Output grid in each keyframe's ego frame: Occ3D-nuScenes (``target.preset`` sets another).
     pc_range: tuple = OCC3D_RANGE
     voxel_size: float = OCC3D_VOXEL_SIZE
+    #: Output class list (labelgen/target.py).
+    target: TargetConfig = field(default_factory=TargetConfig)
     #: Accumulate static points over all frames of a scene (False: each frame on its own).
     temporal: bool = True
     inputs: InputConfig = field(default_factory=InputConfig)
@@ -223,20 +226,28 @@ class EngineConfig:
     mask_lidar: str = 'camera'
 
     def validate(self) -> EngineConfig:
+        if self.target.preset not in PRESETS:
+            raise ValueError(f'target.preset: unknown preset {self.target.preset!r}; presets: {", ".join(PRESETS)}')
+        try:
+            known = set(self.target.class_set().semantic_names)
+            VoxelGrid(self.pc_range, self.voxel_size)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f'target / pc_range / voxel_size: {e}') from None
+        self.target.class_names = tuple(self.target.class_names)
         for key, names in (('dynamic.classes', self.dynamic.classes), ('voting.priority', self.voting.priority),
                            ('ground.classes', self.ground.classes)):
-            unknown = set(names) - set(OCC3D_CLASSES[:17])
+            unknown = set(names) - known
             if unknown:
-                raise ValueError(f'{key}: unknown classes {sorted(unknown)}')
+                raise ValueError(f'{key}: unknown classes {sorted(unknown)} for the {self.target.preset} class list')
         self.voting.priority = tuple(self.voting.priority)
         self.ground.classes = tuple(self.ground.classes)
         if not self.ground.max_offset >= 0:
             raise ValueError('ground.max_offset must be >= 0')
         for key, table in (('voting.class_weights', self.voting.class_weights),
                            ('conf_filter.class_pass_ratio', self.conf_filter.class_pass_ratio)):
-            unknown = set(table) - set(OCC3D_CLASSES[:17])
+            unknown = set(table) - known
             if unknown:
-                raise ValueError(f'{key}: unknown classes {sorted(unknown)}')
+                raise ValueError(f'{key}: unknown classes {sorted(unknown)} for the {self.target.preset} class list')
             if any(not w > 0 for w in table.values()):
                 raise ValueError(f'{key}: values must be positive')
         if self.depth_edges.apply_to not in ('all', 'dynamic', 'none'):
@@ -315,6 +326,8 @@ def hashed_dict(cfg: EngineConfig) -> dict:
         d.pop('calibration')
     if not d['ground']['snap']:  # likewise
         d.pop('ground')
+    if d['target'] == json.loads(json.dumps(dataclasses.asdict(TargetConfig()))):
+        d.pop('target')  # added with the presets; the default (Occ3D-nuScenes) keeps the hash it had
     return d
 
 
@@ -386,10 +399,15 @@ def merge_overrides(a: dict, b: dict) -> dict:
 
 
 def build_config(config_file: str | None = None, overrides: dict | None = None) -> EngineConfig:
-    """An :class:`EngineConfig` from defaults, an optional file and override dicts (in that order)."""
+    """An :class:`EngineConfig` from defaults, the preset ``target.preset`` names (in the file or the
+    overrides; labelgen/target.py), an optional file and override dicts (in that order)."""
     cfg = EngineConfig()
-    if config_file:
-        _merge(cfg, read_config_file(config_file), '')
+    file_values = read_config_file(config_file) if config_file else {}
+    preset = preset_of(file_values, overrides)  # the preset's values first (labelgen/target.py)
+    if preset != DEFAULT_PRESET:
+        apply_preset(cfg, preset)
+    if file_values:
+        _merge(cfg, file_values, '')
     if overrides:
         _merge(cfg, overrides, '')
     return cfg.validate()

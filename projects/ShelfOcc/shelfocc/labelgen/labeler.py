@@ -29,7 +29,7 @@ import numba
 import numpy as np
 
 from shelfocc.core import fusion
-from shelfocc.core.classes import FREE, IGNORE, class_ids, class_mask
+from shelfocc.core.classes import IGNORE, class_ids, class_mask
 from shelfocc.core.geometry import cam2grid, invert_rigid, scale_intrinsics, transform_points, unproject_depth
 from shelfocc.core.grid import VoxelGrid, covering_grid
 from shelfocc.core.raycast import camera_visibility, count_ray_traversals
@@ -80,14 +80,16 @@ class SceneLabeler:
         self.depth_root = depth_root
         self.semantic_root = semantic_root
         self.grid = VoxelGrid(cfg.pc_range, cfg.voxel_size)
+        #: the output class list (``cfg.target``); histograms have ``classes.hist_width`` columns
+        self.classes = cs = cfg.target.class_set(cfg.dynamic.classes)
         lut = np.zeros(256, dtype=bool)
         if cfg.dynamic.enabled:
-            lut[:18] = class_mask(cfg.dynamic.classes)
+            lut[:cs.num_classes] = class_mask(cfg.dynamic.classes, cs)
         self.dyn_lut = lut
-        self.weights = weight_vector(cfg.voting.class_weights)
-        self.priority = class_ids(cfg.voting.priority)
+        self.weights = weight_vector(cfg.voting.class_weights, cs)
+        self.priority = class_ids(cfg.voting.priority, cs)
         self.pass_ratio = (cfg.conf_filter.pass_ratio
-                           * weight_vector(cfg.conf_filter.class_pass_ratio)).astype(np.float32)
+                           * weight_vector(cfg.conf_filter.class_pass_ratio, cs)).astype(np.float32)
         #: band_rel of the scene (group) being labelled: set by ``static_points`` with ``band_from_noise``
         self._band_rel = float(cfg.conf_filter.band_rel)
 
@@ -98,7 +100,7 @@ class SceneLabeler:
         dpath = cam.cache_path(self.depth_root, DEPTH_EXT)
         spath = cam.cache_path(self.semantic_root, SEMANTIC_EXT)
         depth, conf = load_depth(dpath, where)
-        sem = load_semantics(spath, where)
+        sem = load_semantics(spath, where, self.classes.hist_width, self.classes.free)
         if sem.shape != depth.shape:
             raise InputError(f'{where}: semantic map {spath} is {sem.shape[1]}x{sem.shape[0]} but depth '
                              f'map {dpath} is {depth.shape[1]}x{depth.shape[0]}; both must match')
@@ -235,7 +237,7 @@ class SceneLabeler:
             dist = np.where(np.isfinite(at), at, dist)
         del pilot, w
         front = (flat >= 0) & (dist > cf.front_voxels * ggrid.voxel_size)
-        front &= ~class_mask(self.cfg.ground.classes)[labels]
+        front &= ~class_mask(self.cfg.ground.classes, self.classes)[labels]
         stats.update(front_dropped=int(front.sum()), front_s=round(time.perf_counter() - t0, 3))
         return ~front
 
@@ -424,8 +426,8 @@ class SceneLabeler:
             sp, sl, stats = self.static_points([frames[i] for i in group], [views[i] for i in group])
             stats.update(cal_stats)
             if self.cfg.ground.snap:
-                sp = fusion.snap_to_column_median(sp, class_mask(self.cfg.ground.classes)[sl], self.grid.voxel_size,
-                                                  self.cfg.ground.max_offset)
+                sp = fusion.snap_to_column_median(sp, class_mask(self.cfg.ground.classes, self.classes)[sl],
+                                                  self.grid.voxel_size, self.cfg.ground.max_offset)
             stats['load_s'] = round(t_load, 3)
             tiled = fusion.TiledPoints(sp, sl)
             del sp, sl
@@ -433,7 +435,7 @@ class SceneLabeler:
                 ids = group[b:b + batch]
                 t1 = time.perf_counter()
                 g2e = [invert_rigid(frames[i].ego2global) for i in ids]
-                hists = fusion.bin_points_batch(tiled, np.stack(g2e), self.grid)
+                hists = fusion.bin_points_batch(tiled, np.stack(g2e), self.grid, self.classes.hist_width)
                 t_bin = (time.perf_counter() - t1) / len(ids)
                 for i, hist, m in zip(ids, hists, g2e):
                     yield self._label_frame(frames[i], views[i], hist, m, dict(stats, static_bin_s=round(t_bin, 3)))
@@ -445,8 +447,9 @@ class SceneLabeler:
         dpts, dlab, observed = self.dynamic_points(frame, fviews, global2ego)
         fusion.bin_points(dpts, dlab, global2ego, grid, hist=hist)
         vc = self.cfg.voting
-        sem = vote(hist, self.weights, vc.min_points, self.priority, vc.priority_min_share).reshape(grid.shape)
-        occupied = sem != FREE
+        sem = vote(hist, self.weights, vc.min_points, self.priority, vc.priority_min_share,
+                   free=self.classes.free).reshape(grid.shape)
+        occupied = sem != self.classes.free
         t1 = time.perf_counter()
         if self.cfg.visibility.enabled:
             c2g = cam2grid(frame.ego2global, np.stack([c.ego2global for c in frame.cameras]),

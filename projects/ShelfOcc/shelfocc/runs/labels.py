@@ -5,7 +5,8 @@ Output layout under the label folder (``label_dir``; the output folder of the la
     gts/<scene_name>/<token>/labels.npz   Occ3D labels of each keyframe (:func:`label_scene`,
                                           :func:`label_file`)
     shelfocc_infos.pkl                    the input infos of finished scenes, occ_path -> gts/...
-    meta.json                             full config, input roots, package version, scenes
+    meta.json                             full config, its grid and class list, input roots, package
+                                          version, scenes
                                           (both :func:`write_outputs`, once at the end of a run)
 """
 from __future__ import annotations
@@ -17,6 +18,7 @@ import zlib
 from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING
 
+from shelfocc.core.grid import VoxelGrid
 from shelfocc.fileio import save_labels, write_json, write_pickle
 from shelfocc.fileio.infos import Frame
 from shelfocc.fileio.paths import LABELS_SUBDIR, label_path, occ_rel_path
@@ -56,9 +58,16 @@ def label_scene(engine: EngineConfig, depth_root: str, semantic_root: str, label
     labeler = SceneLabeler(engine, depth_root, semantic_root)
     stats = {}
     for frame, labels, frame_stats in labeler.label_scene(frames):
-        save_labels(label_file(label_dir, scene, frame.token), **labels)
+        save_labels(label_file(label_dir, scene, frame.token), **labels, num_classes=labeler.classes.num_classes)
         stats[frame.token] = frame_stats
     return stats
+
+
+def target_record(engine: EngineConfig) -> dict:
+    """``meta.json``'s record of what the labels are: ``preset``, ``grid`` (``pc_range``, ``voxel_size``,
+    ``shape``) and ``classes`` (``names`` by label id, ``free``, ``dynamic``, the ``averaged`` classes)."""
+    return {'preset': engine.target.preset, 'grid': VoxelGrid(engine.pc_range, engine.voxel_size).to_dict(),
+            'classes': engine.target.class_set(engine.dynamic.classes).to_dict()}
 
 
 def file_digest(path: str) -> dict:
@@ -103,7 +112,7 @@ def write_outputs(plan: RunPlan, finished: Iterable[str], quality: dict | None =
     write_pickle(os.path.join(cfg.label_dir, OUT_INFOS), {'metainfo': meta, 'data_list': data_list})
     write_json(os.path.join(cfg.label_dir, OUT_META), {
         'generator': 'shelfocc', 'version': __version__, 'format': 'occ3d-nuscenes',
-        'config_hash': chash, 'config': plan.engine.to_dict(),
+        'config_hash': chash, 'config': plan.engine.to_dict(), **target_record(plan.engine),
         'inputs': {'data_root': os.path.abspath(cfg.data_root), 'info_file': os.path.abspath(cfg.info_file),
                    'depth_root': os.path.abspath(cfg.depth_root),
                    'semantic_root': os.path.abspath(cfg.semantic_root)},

@@ -15,6 +15,7 @@ from collections import OrderedDict
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
+from shelfocc.core.classes import CLASS_SETS
 from shelfocc.fileio import InputError, load_json
 from shelfocc.fileio.infos import Frame, group_scenes, load_infos
 from shelfocc.fileio.paths import DEPTH_EXT, LABELS_SUBDIR, SEMANTIC_EXT, check_file_entry, label_path
@@ -124,6 +125,23 @@ def check_label_dir(cfg: PipelineConfig, chash: str) -> None:
                          'pass --overwrite or choose another --out-dir')
 
 
+def check_semantic_class_list(semantic_root: str, engine: EngineConfig) -> None:
+    """Refuse a GroundedSAM semantic cache whose vocabulary maps to another class list than the engine's
+    ``target`` (its ``meta.json`` records ``class_list`` off the default, Occ3D-nuScenes): the ids of one
+    list read as classes of another would be labelled without an error."""
+    path = os.path.join(semantic_root, 'meta.json')
+    if not os.path.isfile(path):
+        return
+    meta = load_json(path, 'semantic cache meta.json')
+    if not isinstance(meta, dict) or meta.get('kind') != 'grounded_sam':
+        return
+    name = meta.get('class_list', 'occ3d-nuscenes')
+    if name not in CLASS_SETS or CLASS_SETS[name].names != tuple(engine.target.class_names):
+        raise InputError(f'{path}: the semantic cache holds {name} class ids, but the label engine is configured '
+                         f'for the {engine.target.preset} class list (target.*); segment with a vocabulary of that '
+                         'list or set the matching target.preset')
+
+
 def build_plan(cfg: PipelineConfig, scenes: Sequence[str] | None = None) -> RunPlan:
     """Read and parse ``cfg.info_file`` once and find what is complete.
 
@@ -144,6 +162,7 @@ def build_plan(cfg: PipelineConfig, scenes: Sequence[str] | None = None) -> RunP
         raise InputError(f'{cfg.info_file}: no frames to process')
     if 'labels' in cfg.stages:
         check_label_dir(cfg, chash)
+        check_semantic_class_list(cfg.semantic_root, engine)
         logger.info('ShelfOcc %s label engine, config %s:\n%s', __version__, chash,
                     json.dumps(engine.to_dict(), indent=1, sort_keys=True))
     tokens: OrderedDict = OrderedDict()          # every scene of the file, for the output writer

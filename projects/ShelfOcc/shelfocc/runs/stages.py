@@ -37,10 +37,14 @@ class Models:
 
     @property
     def segmenter(self) -> Segmenter:
-        """The GroundedSAM segmenter (built on first use)."""
+        """The GroundedSAM segmenter (built on first use), its vocabulary checked against (and by default
+        the shipped one of) the label engine's class list."""
         if self._segmenter is None:
             from shelfocc.foundation.grounded_sam import GroundedSAM
-            self._segmenter = GroundedSAM(self.cfg.semantics)
+            from shelfocc.foundation.vocabulary import load_vocabulary
+            from shelfocc.runs.config import engine_config
+            classes = engine_config(self.cfg).target.class_set()
+            self._segmenter = GroundedSAM(self.cfg.semantics, load_vocabulary(self.cfg.semantics.vocabulary, classes))
         return self._segmenter
 
     @property

@@ -8,8 +8,9 @@ label engine, the evaluation and training run on that list end to end::
     <root>/gts_<list>/<scene>/<token>/labels.npz           GT in the list's ids (masks unchanged)
     <root>/semantics/<source>_<list>/<same paths>.png      class maps in the list's ids
 
-Images, infos and depth caches are shared; instance maps and other files of a semantic cache are
-copied as they are. The table is a reading of the class definitions, not data: a nuScenes class goes
+Images, infos and depth caches are shared. The class maps are the files the label engine reads for
+the infos' images (``CameraView.cache_path``); other files of a semantic cache (instance maps, its
+``meta.json``) are copied as they are. The table is a reading of the class definitions, not data: a nuScenes class goes
 to the class of the other list that holds it (barrier and others to general_object, manmade to
 building, driveable_surface and other_flat to road, sidewalk and terrain to walkable).
 """
@@ -23,7 +24,9 @@ import numpy as np
 
 from shelfocc.core.classes import CLASS_SETS, IGNORE, OCC3D_NUSCENES, ClassSet
 from shelfocc.fileio import InputError, load_labels, load_semantics, save_labels, save_semantics
-from shelfocc.fileio.paths import INSTANCE_EXT, SEMANTIC_EXT, find_label_files, label_path
+from shelfocc.fileio.infos import group_scenes, load_infos
+from shelfocc.fileio.paths import SEMANTIC_EXT, find_label_files, label_path
+from shelfocc.synthetic.generator import INFO_STEM
 
 logger = logging.getLogger(__name__)
 
@@ -75,15 +78,19 @@ def relabel_root(root: str, class_list: str = 'occ3d-waymo', sources: tuple | No
     if sources is None:
         sources = tuple(d for d in sorted(os.listdir(sem_root)) if os.path.isdir(os.path.join(sem_root, d))
                         and not any(d.endswith(f'_{n}') for n in CLASS_SETS)) if os.path.isdir(sem_root) else ()
+    info = os.path.join(root, 'infos', f'{INFO_STEM}.pkl')
+    cams = [c for frames in group_scenes(load_infos(info)[1], root, where=info).values() for f in frames
+            for c in f.cameras]
     for src in sources:
         base = os.path.join(sem_root, src)
         if not os.path.isdir(base):
             raise InputError(f'{base}: semantic cache not found')
+        class_maps = {os.path.normpath(c.cache_path(base, SEMANTIC_EXT)) for c in cams}
         for folder, _, files in os.walk(base):
             out_dir = os.path.join(sem_root, src + suffix, os.path.relpath(folder, base))
             for name in files:
                 path, out = os.path.join(folder, name), os.path.join(out_dir, name)
-                if name.endswith('.' + SEMANTIC_EXT) and not name.endswith('.' + INSTANCE_EXT):
+                if os.path.normpath(path) in class_maps:
                     save_semantics(out, lut[load_semantics(path)])
                     counts['semantics'] += 1
                 else:
