@@ -30,7 +30,7 @@ LIGHT_INPUTS := setup.py requirements/runtime.txt requirements/constraints.txt
 FULL_INPUTS := $(LIGHT_INPUTS) requirements/mminstall.txt requirements/mm-deps.txt requirements/mm-nodeps.txt \
 	requirements/tests.txt requirements/labelgen.txt tools/install_mmcv.sh
 
-.PHONY: demo test train-demo bench readme setup-light setup-full check-python lint clean clean-setup
+.PHONY: demo test train-demo train-bench bench readme setup-light setup-full check-python lint clean clean-setup
 
 # torch 2.13.0 and the mm stack have no wheels for Python 3.9; setup.py says the same (python_requires).
 check-python:
@@ -78,6 +78,11 @@ test: setup-full lint
 
 train-demo: setup-full
 	$(PYTHON) tools/train_demo.py
+
+# 8 + 2 synthetic scenes, their labels, the tiny network trained on the labels and on the GT, scored on
+# the 2 held-out scenes (work_dirs/train_bench/results.json, results/train_bench.json); resumable.
+train-bench: setup-full
+	$(PYTHON) tools/train_bench.py
 
 # Each benchmark writes results/<name>.json and re-renders the README tables from it.
 bench: setup-light

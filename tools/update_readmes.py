@@ -229,6 +229,35 @@ def block_train_demo_summary(res, up=''):
             f'{pct(lab["occ3d"]["geo_iou"], 1)}.')
 
 
+def block_train_bench(res, up=''):
+    rec = res.get('train_bench')
+    if rec is None:
+        return missing('train_bench', 'make train-bench')
+    d = rec['data']
+    c, val, t, ran = d['config'], d['val'], d['times_s'], d.get('ran', {})
+    frames = c['data']['num_frames']
+    curve = {n: {r['epoch']: r for r in d['learning_curve'][n]} for n in ('model', 'model_gt')}
+    rows = [[e, curve['model'][e]['iter'], pct(curve['model'][e]['mIoU15']), pct(curve['model'][e]['IoU']),
+             pct(curve['model_gt'].get(e, {}).get('mIoU15')), pct(curve['model_gt'].get(e, {}).get('IoU'))]
+            for e in sorted(curve['model'])]
+    beats = ', '.join(f'{k} {"yes" if v else "no"}' for k, v in d['beats_labels'].items())
+    gap = {k: 100 * (val['model'][k] - val['labels'][k]) for k in ('mIoU15', 'IoU')}
+    return '\n\n'.join([
+        provenance(rec, 'train_bench', up),
+        f'{len(c["scenes"]["train"])} training and {len(c["scenes"]["val"])} validation scenes of {frames} '
+        f'keyframes (`{c["data_config"]}`, simulated foundation model `{c["fm_profile"]}`); config '
+        f'`{os.path.basename(c["train_config"])}`, {c["epochs"]} epochs = {c["iterations"]["model"]} iterations '
+        f'per training; scores in % on the validation scenes (labels `{d["label_root"]}`, predictions '
+        f'`{d["pred_root"]}` and `{d["pred_root_gt"]}`, GT `{d["gt_root"]}`):',
+        table(d['table']['head'], d['table']['rows']),
+        f'The model beats its labels: {beats} (model - labels: mIoU15 {gap["mIoU15"]:+.2f}, IoU {gap["IoU"]:+.2f}). '
+        'Learning curve (validation after every epoch, Occ3D protocol, %):',
+        table(['epoch', 'iteration', 'model mIoU15', 'model IoU', 'model on GT mIoU15', 'model on GT IoU'], rows),
+        'Wall time (s): ' + ', '.join(f'{k} {v:.0f}' + ('' if ran.get(k.removeprefix('train_'), True) else ' (reused)')
+                                      for k, v in t.items())
+        + f'; {sum(t.values()) / 60:.1f} min in all (a stage marked reused was made by an earlier run).'])
+
+
 def block_bench_engine(res, up=''):
     rec = res.get('bench_engine')
     if rec is None:
@@ -507,6 +536,7 @@ BLOCKS = {
     'demo': block_demo,
     'train_demo': block_train_demo,
     'train_demo-summary': block_train_demo_summary,
+    'train_bench': block_train_bench,
     'bench_engine': block_bench_engine,
     'bench_raycast': block_bench_raycast,
     'bench_rayiou': block_bench_rayiou,

@@ -13,13 +13,32 @@ REPO = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
 CONFIGS = sorted(glob.glob(osp.join(REPO, 'configs', 'shelfocc', '*.py')))
 
 
+def _relabelled(root, src, class_list):
+    """``src`` (a label root of the fixture) in the ids of ``class_list``, written once beside it."""
+    from shelfocc.core.classes import CLASS_SETS
+    from shelfocc.fileio import load_labels, save_labels
+    from shelfocc.fileio.paths import find_label_files, label_path
+    from shelfocc.synthetic.relabel import CLASS_TABLES, class_lut
+    out = root / f'{src.name}_{class_list}_{src.parent.name}'
+    if not out.exists():
+        lut = class_lut(CLASS_TABLES[class_list], CLASS_SETS[class_list])
+        for (scene, token), path in find_label_files(str(src)).items():
+            lab = load_labels(path)
+            save_labels(label_path(str(out), scene, token), **dict(lab, semantics=lut[lab['semantics']]),
+                        num_classes=CLASS_SETS[class_list].num_classes)
+    return out
+
+
 def _retarget(ds_cfg, root):
-    """Point a dataset config at the fixture, keeping its label prefix (linked into the fixture)."""
+    """Point a dataset config at the fixture, keeping its label prefix (linked into the fixture; a
+    dataset of another ``class_list`` gets the fixture's labels in that list's ids)."""
     occ = ds_cfg.data_prefix['occ']
     link = root / occ
     if not link.exists():
         os.makedirs(link.parent, exist_ok=True)
-        os.symlink(root / 'shelfocc' / 'gts' if 'shelfocc' in occ else root / 'gts', link)
+        src = root / 'shelfocc' / 'gts' if 'shelfocc' in occ else root / 'gts'
+        class_list = ds_cfg.get('class_list', 'occ3d-nuscenes')
+        os.symlink(src if class_list == 'occ3d-nuscenes' else _relabelled(root, src, class_list), link)
     ds_cfg.data_root = str(root)
     ds_cfg.ann_file = 'infos/tiny_infos.pkl'
     ds_cfg.sequence_file = None
@@ -50,10 +69,11 @@ def test_config_builds(path, tiny_root, plugin):
         item = ds[0]
         assert tuple(item['inputs']['img'].shape) == (2, 3, 32, 64)
         assert tuple(item['data_samples'].gt_occ.voxel_semantics.shape) == (200, 200, 16)
+        assert item['data_samples'].gt_occ.voxel_semantics.max() < len(ds.metainfo['classes'])
     if 'shelfocc-nus' in path or 'shelfocc-synth' in path:
         # trains on pseudo-labels, validates on GT
         assert 'shelfocc' in cfg.train_dataloader.dataset.data_prefix['occ']
-        assert cfg.val_dataloader.dataset.data_prefix['occ'] == 'gts'
+        assert cfg.val_dataloader.dataset.data_prefix['occ'].split('_')[0] == 'gts'
     model_cfg = cfg.model.copy()
     model_cfg.img_backbone.init_cfg = None          # no weight download in tests
     model = MODELS.build(model_cfg)

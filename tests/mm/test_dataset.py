@@ -193,3 +193,19 @@ def test_no_per_category_instance_table(tiny_root, plugin):
     assert len(ds) == 6 and not lazy._fully_initialized
     assert not [m for m in seen if 'instances per category' in m]
     assert [m for m in seen if m.startswith('ShelfOccDataset: 6 frames in 2 scenes')]
+
+
+def test_class_list_sets_metainfo_and_checks_labels(tiny_root, plugin):
+    """class_list='occ3d-waymo': metainfo and items carry its 16 labels and free 15; the fixture's
+    Occ3D-nuScenes GT (free 17) is refused, naming the file."""
+    from shelfocc.core.classes import OCC3D_WAYMO
+    from shelfocc.fileio import InputError
+    ds = _dataset(tiny_root, class_list='occ3d-waymo')
+    assert ds.metainfo['classes'] == OCC3D_WAYMO.names and ds.metainfo['free_index'] == 15
+    assert ds.metainfo['class_list'] == 'occ3d-waymo'
+    info = ds.get_data_info(0)
+    assert info['num_classes'] == 16 and info['free_index'] == 15
+    with pytest.raises(InputError, match=r'labels.npz: semantics has values outside 0..15'):
+        ds[0]
+    default = _dataset(tiny_root)
+    assert default.metainfo['class_list'] == 'occ3d-nuscenes' and default.get_data_info(0)['num_classes'] == 18

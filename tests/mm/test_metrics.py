@@ -169,3 +169,34 @@ def test_rayiou_needs_scene_poses(plugin):
     gt = np.full(SHAPE, 17, np.uint8)
     with pytest.raises(KeyError, match='load_scene_poses'):
         RayIoUMetric().process({}, [_sample(gt, gt, gt == 17)])
+
+
+def test_occupancy_metric_follows_the_class_list(plugin):
+    """Occ3D-Waymo ids (15 = free, 16 labels), by hand: the class list from the dataset's metainfo."""
+    from shelfocc.mm.evaluation import OccupancyMetric
+    gt = np.full(SHAPE, 15, np.uint8)
+    pred = gt.copy()
+    mask = np.zeros(SHAPE, bool)
+    mask[:4, :4, :2] = True                      # 32 visible
+    gt[0, 0:3, 0] = 1                            # 3 vehicle voxels
+    pred[0, 0:2, 0] = 1                          # 2 right, 1 predicted free
+    pred[3, 3, 1] = 1                            # 1 vehicle FP in free
+    gt[1, 1, 0] = pred[1, 1, 0] = 13             # road TP
+    gt[2, 2, 0], pred[2, 2, 0] = 14, 13          # walkable predicted road
+    metric = OccupancyMetric(log_table=False)
+    metric.dataset_meta = dict(class_list='occ3d-waymo')
+    metric.process({}, [_sample(pred, gt, mask)])
+    assert metric.results[0]['hist'].shape == (16, 16)
+    out = metric.compute_metrics(metric.results)
+    assert out['IoU_vehicle'] == pytest.approx(100 * 2 / 4)
+    assert out['IoU_road'] == pytest.approx(100 * 1 / 2) and out['IoU_walkable'] == 0.0
+    assert out['mIoU'] == pytest.approx(100 * (2 / 4 + 1 / 2 + 0) / 3)
+    # geometric: GT occupied 5, pred occupied 5 in the mask; TP 4 (2 vehicle, road, walkable->road)
+    assert out['IoU'] == pytest.approx(100 * 4 / 6)
+    assert 'mIoU_15' not in out and 'IoU_free' not in out and out['num_frames'] == 1
+    mismatch = OccupancyMetric(class_list='occ3d-nuscenes', log_table=False)
+    mismatch.dataset_meta = dict(class_list='occ3d-waymo')
+    with pytest.raises(ValueError, match="class_list 'occ3d-nuscenes' but the dataset holds 'occ3d-waymo'"):
+        mismatch.process({}, [_sample(pred, gt, mask)])
+    with pytest.raises(KeyError, match='presets'):
+        OccupancyMetric(class_list='kitti')

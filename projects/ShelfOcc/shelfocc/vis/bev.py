@@ -62,7 +62,7 @@ def height_shade(z: np.ndarray, num_z: int, low: float = 0.45) -> np.ndarray:
 
 
 def render_bev(semantics: np.ndarray, mask: ArrayLike | None = None, scale: int = 2, shade: bool = True,
-               draw_ego: bool = False) -> np.ndarray:
+               draw_ego: bool = False, free: int = FREE) -> np.ndarray:
     """BEV render: the top voxel of every column in its class colour, shaded by height.
 
     Args:
@@ -72,11 +72,13 @@ def render_bev(semantics: np.ndarray, mask: ArrayLike | None = None, scale: int 
         shade: darken lower voxels (:func:`height_shade`); False draws the plain palette colour.
         draw_ego: mark the grid centre (the ego for the Occ3D grid) with a white triangle
             pointing forward.
+        free: label not drawn (17; another class list's free id). Colours are the Occ3D-nuScenes
+            palette's by label id.
 
     Returns:
         ``(X * scale, Y * scale, 3) uint8`` BGR.
     """
-    label, z = top_voxels(semantics, mask)
+    label, z = top_voxels(semantics, mask, free)
     colour = OCC3D_PALETTE_BGR[np.clip(label, 0, NUM_CLASSES - 1)].astype(np.float64)
     if shade:
         colour *= height_shade(np.maximum(z, 0), np.shape(semantics)[2])[..., None]

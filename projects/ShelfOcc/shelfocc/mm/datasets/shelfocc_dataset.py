@@ -37,7 +37,7 @@ from mmdet3d.datasets import Det3DDataset
 from mmdet3d.registry import DATASETS
 from mmengine.logging import print_log
 
-from shelfocc.core.classes import OCC3D_CLASSES
+from shelfocc.core.classes import OCC3D_CLASSES, get_class_set
 from shelfocc.core.geometry import cam2grid
 from shelfocc.core.sequences import group_by_scene
 from shelfocc.fileio import InputError
@@ -68,6 +68,11 @@ class ShelfOccDataset(Det3DDataset):
             the GT root its infos' ``occ_path`` names (a model supervised by the GT itself); logged as a
             warning. Without it that is an :class:`InputError`. No effect in test mode.
         filter_empty_gt: kept for the mmdet3d signature; occupancy frames are never filtered.
+        class_list: the labels' class list, a preset of :data:`shelfocc.core.classes.CLASS_SETS`
+            (default ``'occ3d-nuscenes'``; ``'occ3d-waymo'``): ``metainfo`` gets its ``classes`` (names
+            by label id, free included), ``free_index`` and ``class_list`` (``OccupancyMetric`` scores by
+            it), and every item its ``num_classes`` and ``free_index`` (``LoadShelfOccLabels`` checks the
+            labels against them).
 
     Every item of ``data_list`` gains: ``label_path`` (str), ``scene_name``, ``token``,
     ``frame_idx`` (int, order in the scene by ``timestamp``), ``num_frames`` (frames in the scene),
@@ -76,11 +81,12 @@ class ShelfOccDataset(Det3DDataset):
     ``cam2grid`` ``(C, 4, 4) float64``, ``lidar2ego`` ``(4, 4)``, ``ego2global`` ``(4, 4)``.
     """
 
-    METAINFO = dict(classes=OCC3D_CLASSES)
+    METAINFO = dict(classes=OCC3D_CLASSES, free_index=17, class_list='occ3d-nuscenes')
 
     def __init__(self, data_root=None, ann_file='', data_prefix=None, cameras=None,
                  load_scene_poses=False, sequence_file=None, modality=None, filter_empty_gt=False,
-                 train_on_gt=False, **kwargs):
+                 train_on_gt=False, class_list='occ3d-nuscenes', **kwargs):
+        self.class_set = get_class_set(class_list)
         prefix = dict(img='', occ=LABELS_SUBDIR)
         prefix.update(data_prefix or {})
         self.cameras = tuple(cameras) if cameras else None
@@ -94,6 +100,9 @@ class ShelfOccDataset(Det3DDataset):
         super().__init__(data_root=data_root, ann_file=ann_file, data_prefix=prefix,
                          modality=modality or dict(use_camera=True, use_lidar=False),
                          filter_empty_gt=False, lazy_init=True, **kwargs)
+        # after Det3DDataset's init, whose box-label mapping knows only METAINFO's class names
+        self._metainfo.update(classes=self.class_set.names, free_index=self.class_set.free,
+                              class_list=self.class_set.name)
         self.show_ins_var = show_ins_var
         if not lazy:
             self.full_init()
@@ -235,7 +244,8 @@ class ShelfOccDataset(Det3DDataset):
             images=images, cam_names=list(cams), cam2grid=np.stack(grids),
             ego2global=ego2global, lidar2ego=lidar2ego,
             timestamp=info.get('timestamp', 0), data_root=self.data_root,
-            label_path=label_path(self.data_prefix['occ'], info['scene_name'], info['token']))
+            label_path=label_path(self.data_prefix['occ'], info['scene_name'], info['token']),
+            num_classes=self.class_set.num_classes, free_index=self.class_set.free)
         if not self.test_mode:
             out['ann_info'] = self.parse_ann_info(out)
         return out

@@ -12,7 +12,7 @@ META_KEYS = ('img_path', 'ori_shape', 'img_shape', 'pad_shape', 'scale_factor', 
              'cam2img', 'ori_cam2img', 'cam2grid', 'cam2ego', 'lidar2cam', 'img_aug_matrix',
              'ego2global', 'lidar2ego', 'scene_name', 'token', 'sample_idx', 'timestamp',
              'frame_idx', 'num_frames', 'prev', 'next', 'label_path', 'scene_ego2global', 'scene_lidar2ego',
-             'cam_names', 'box_type_3d')
+             'cam_names', 'box_type_3d', 'num_classes', 'free_index')
 
 
 @TRANSFORMS.register_module()

@@ -8,6 +8,7 @@ from mmcv.transforms import BaseTransform
 from mmdet3d.registry import TRANSFORMS
 from mmengine.fileio import get
 
+from shelfocc.core.classes import NUM_CLASSES
 from shelfocc.core.occ3d_io import OCC3D_SHAPE, check_labels
 from shelfocc.fileio import NPZ_ERRORS, InputError
 
@@ -22,11 +23,13 @@ class LoadShelfOccLabels(BaseTransform):
 
     - label_path (str): ``<occ root>/<scene_name>/<token>/labels.npz`` (set by ``ShelfOccDataset``)
     - token (str), optional, for error messages
+    - num_classes (int), optional (``ShelfOccDataset`` sets it from its ``class_list``; default 18):
+      labels must lie below it
 
     Added Keys:
 
-    - voxel_semantics (np.uint8, ``(X, Y, Z)``): labels 0..17, 17 = free, axes ``[x, y, z]`` in the
-      keyframe's ego frame
+    - voxel_semantics (np.uint8, ``(X, Y, Z)``): labels 0..17, 17 = free (Occ3D-nuScenes; another
+      class list's ids), axes ``[x, y, z]`` in the keyframe's ego frame
     - mask_camera, mask_lidar (np.uint8, ``(X, Y, Z)``): 0/1 masks as stored
     - mask_train (np.bool_, ``(X, Y, Z)``): the mask the loss uses (``train_mask``; all True for
       ``'none'``)
@@ -68,7 +71,8 @@ class LoadShelfOccLabels(BaseTransform):
         except NPZ_ERRORS as e:
             raise InputError(f'{where}: unreadable label file ({e})') from None
         try:
-            labels = check_labels(raw, shape=self.grid_shape, where=where)
+            labels = check_labels(raw, shape=self.grid_shape, where=where,
+                                  num_classes=int(results.get('num_classes', NUM_CLASSES)))
         except (KeyError, ValueError) as e:
             raise InputError(str(e).strip('"')) from None
         results['voxel_semantics'] = labels['semantics']

@@ -32,6 +32,7 @@ class ShelfOccVisibilityMask(BaseTransform):
     - cam2grid (np.float64, ``(C, 4, 4)``): camera to keyframe-ego (grid) frame
     - cam2img (list of C ``(3, 3)`` arrays): current intrinsics (after resizing/cropping)
     - img (list of C ``(H, W, 3)`` arrays) or img_shape ``(H, W)``
+    - free_index (int), optional: label of free voxels (``ShelfOccDataset`` sets it; default 17)
 
     Modified Keys:
 
@@ -65,7 +66,8 @@ class ShelfOccVisibilityMask(BaseTransform):
         cam2grid = np.asarray(results['cam2grid'], dtype=np.float64)
         cam2img = np.stack([np.asarray(k, dtype=np.float64)[:3, :3] for k in results['cam2img']])
         hw = _views_hw(results, len(cam2grid))
-        vis = np.asarray(camera_visibility(sem != FREE, self.grid, cam2grid, cam2img, hw), dtype=bool)
+        free = int(results.get('free_index', FREE))
+        vis = np.asarray(camera_visibility(sem != free, self.grid, cam2grid, cam2img, hw), dtype=bool)
         results['mask_visible'] = vis
         if self.out_key == 'mask_camera':
             results['mask_camera'] = vis.astype(np.uint8)

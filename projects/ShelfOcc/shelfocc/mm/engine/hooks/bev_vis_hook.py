@@ -77,20 +77,21 @@ class ShelfOccBEVVisHook(Hook):
             meta = ds.metainfo
             pred = ds.pred_occ.semantics.cpu().numpy()
             ann = ds.eval_ann_info or {}
-            panels = [render_bev(pred, scale=self.scale)]
+            free = int(meta.get('free_index', 17))  # ShelfOccDataset's class list
+            panels = [render_bev(pred, scale=self.scale, free=free)]
             titles = ['prediction']
             root = self.label_root_for(runner, mode)
             if root is not None:
                 path = label_path(root, meta['scene_name'], meta['token'])
                 try:
                     panels.append(render_bev(load_labels(path, shape=pred.shape)['semantics'],
-                                             scale=self.scale))
+                                             scale=self.scale, free=free))
                     titles.append('training labels' if self.label_root is None else 'labels')
                 except InputError as e:
                     runner.logger.warning(f'ShelfOccBEVVisHook: {e}')
             if 'voxel_semantics' in ann:
                 panels.append(render_bev(ann['voxel_semantics'], mask=ann.get('mask_eval'),
-                                         scale=self.scale))
+                                         scale=self.scale, free=free))
                 titles.append('GT (eval mask)')
             token = meta.get('token', self._count)
             frame = meta.get('frame_idx')

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 from mmdet3d.registry import HOOKS
 from mmengine.hooks import Hook
 
+from shelfocc.core.classes import OCC3D_NUSCENES
 from shelfocc.core.metrics import format_occ3d_table
 from shelfocc.fileio import write_json
 from shelfocc.mm.engine.hooks.roots import resolve_root, same_root
@@ -30,8 +31,8 @@ class ShelfOccLabelQualityHook(Hook):
     (``data_root`` + ``data_prefix['occ']`` of each). When the two are the same folder (a model
     trained on the GT itself) there is nothing to score and the hook logs that. Explicit roots are
     Occ3D layouts, relative to the ``split`` dataset's ``data_root`` unless absolute. Scoring is
-    :func:`shelfocc.scoring.evaluate_label_dirs` (a frame without labels or GT is an
-    :class:`~shelfocc.fileio.InputError`).
+    :func:`shelfocc.scoring.evaluate_label_dirs` with the ``split`` dataset's class list (``class_set`` of a
+    ``ShelfOccDataset``; a frame without labels or GT is an :class:`~shelfocc.fileio.InputError`).
 
     Args:
         label_root: the labels to score (default: the training dataset's label root).
@@ -75,7 +76,8 @@ class ShelfOccLabelQualityHook(Hook):
         dataset = getattr(runner, f'{self.split}_dataloader').dataset
         n = len(dataset) if not self.max_frames else min(len(dataset), self.max_frames)
         tokens = [dataset.get_data_info(i)['token'] for i in range(n)]
-        res = evaluate_label_dirs(lab, gt, tokens=tokens, progress=False, json_ready=False)
+        classes = getattr(dataset, 'class_set', OCC3D_NUSCENES)  # ShelfOccDataset's class_list
+        res = evaluate_label_dirs(lab, gt, tokens=tokens, progress=False, json_ready=False, class_set=classes)
         self.scores, n = res['occ3d'], res['num_frames']
         table = format_occ3d_table(self.scores, num_frames=n, title=f'labels {lab} vs GT {gt}')
         runner.logger.info('ShelfOccLabelQualityHook:\n' + table)

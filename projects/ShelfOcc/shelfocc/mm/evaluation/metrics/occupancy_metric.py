@@ -10,7 +10,7 @@ from mmdet3d.registry import METRICS
 from mmengine.evaluator import BaseMetric
 from mmengine.logging import print_log
 
-from shelfocc.core.classes import OCC3D_CLASSES
+from shelfocc.core.classes import OCC3D_CLASSES, ClassSet, get_class_set
 from shelfocc.core.metrics import format_occ3d_table, occ3d_confusion, occ3d_scores, sum_confusions
 
 
@@ -54,26 +54,51 @@ class OccupancyMetric(BaseMetric):
     * ``mIoU_17_sum_over_15``: ``mIoU_17 * 17 / 15``, the rescaling of the published baseline rows;
     * ``IoU`` (geometric, Occ3D protocol), ``IoU_15`` (geometric, GT others/other_flat removed);
     * ``IoU_<class>`` per class (17-class protocol) and ``num_frames``.
+
+    Another class list (``class_list``, a preset name of :data:`shelfocc.core.classes.CLASS_SETS`, e.g.
+    ``'occ3d-waymo'``; by default the dataset's ``metainfo['class_list']``, else Occ3D-nuScenes): the
+    matrices are its ``num_classes`` square and the keys ``mIoU`` (its averaged classes), ``IoU``
+    (geometric, its free id), ``IoU_<class>`` and ``num_frames``. A ``class_list`` other than the
+    dataset's is an error.
     """
 
     default_prefix = 'occ'
 
-    def __init__(self, collect_device: str = 'cpu', prefix=None, log_table: bool = True):
+    def __init__(self, collect_device: str = 'cpu', prefix=None, log_table: bool = True,
+                 class_list: str | None = None):
         super().__init__(collect_device=collect_device, prefix=prefix)
         self.log_table = log_table
+        self.class_list = class_list
+        if class_list is not None:
+            get_class_set(class_list)  # an unknown name fails at build time
+
+    @property
+    def classes(self) -> ClassSet:
+        """The class list scored: ``class_list``, else the dataset's, else Occ3D-nuScenes."""
+        meta = (self.dataset_meta or {}).get('class_list')
+        if self.class_list is not None and meta is not None and meta != self.class_list:
+            raise ValueError(f'OccupancyMetric: class_list {self.class_list!r} but the dataset holds {meta!r} labels')
+        return get_class_set(self.class_list or meta or 'occ3d-nuscenes')
 
     def process(self, data_batch: Any, data_samples: Sequence[dict]) -> None:
+        n = self.classes.num_classes
         for ds in data_samples:
             token, pred, gt, mask = sample_arrays(ds)
             if pred.shape != gt.shape:
                 raise ValueError(f'sample {token!r}: prediction {pred.shape} != GT {gt.shape}')
-            self.results.append(dict(token=token, hist=occ3d_confusion(gt, pred, mask)))
+            self.results.append(dict(token=token, hist=occ3d_confusion(gt, pred, mask, n)))
 
     def compute_metrics(self, results: list) -> dict:
+        cs = self.classes
         hist = sum_confusions(r['hist'] for r in results)
-        scores = occ3d_scores(hist)
+        scores = occ3d_scores(hist, class_set=cs)
         if self.log_table:
             print_log('\n' + format_occ3d_table(scores, num_frames=len(results)), 'current')
+        if cs.names != OCC3D_CLASSES:
+            out = dict(mIoU=100 * scores['miou'], IoU=100 * scores['geo_iou'])
+            out.update({f'IoU_{cs.names[c]}': 100 * scores['iou'][cs.names[c]] for c in cs.semantic_ids})
+            out['num_frames'] = len(results)
+            return out
         out = dict(mIoU=100 * scores['miou_17'], mIoU_17=100 * scores['miou_17'],
                    mIoU_15=100 * scores['miou_15'],
                    mIoU_17_sum_over_15=100 * scores['miou_17_sum_over_15'],

@@ -1,0 +1,128 @@
+"""tools/train_bench.py's plumbing on a tiny setting: 3 scenes (2 train, 1 val) of 3 keyframes, 2
+cameras, one epoch of each training. The scores it writes are checked against a confusion matrix
+counted here by hand from the files; every stage is skipped on a second run."""
+import importlib.util
+import json
+import os
+import pickle
+
+import numpy as np
+import pytest
+
+from tests._deps import require
+
+require('mmdet3d')
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+DATA = """
+seed = 7
+num_scenes = 3
+num_frames = 3
+cameras = ('CAM_FRONT', 'CAM_BACK')
+image_hw = (60, 100)
+map_hw = (60, 100)
+lidar_azimuths = 600
+val_every = 1
+scene_layouts = (dict(seed=7), dict(seed=8, turn_deg=-60.0, num_pedestrians=14), dict(seed=9, straight_len=150.0))
+"""
+
+TRAIN = """
+_base_ = [{base!r}]
+cameras = ['CAM_FRONT', 'CAM_BACK']
+max_epochs = 1
+train_cfg = dict(max_epochs=1, val_interval=1)
+param_scheduler = [dict(type='LinearLR', start_factor=0.5, by_epoch=False, begin=0, end=2)]
+pipe = [
+    dict(type='LoadMultiViewImageFromFiles', to_float32=True, num_views=2),
+    dict(type='ShelfOccImageAug', final_dim=(32, 64), test_mode=True),
+]
+train_dataloader = dict(dataset=dict(cameras=cameras, pipeline=pipe + [
+    dict(type='LoadShelfOccLabels', train_mask='mask_camera'),
+    dict(type='LoadShelfOccDepth', depth_root='depth/sim', downsample=16, max_depth=60.0),
+    dict(type='PackShelfOccInputs', keys=['img'])]))
+val_dataloader = dict(dataset=dict(cameras=cameras, pipeline=pipe + [
+    dict(type='LoadShelfOccLabels', eval_mask='mask_camera'), dict(type='PackShelfOccInputs', keys=['img'])]))
+test_dataloader = val_dataloader
+default_hooks = dict(logger=dict(interval=1))
+custom_hooks = []
+"""
+
+
+def _tool():
+    spec = importlib.util.spec_from_file_location('train_bench', os.path.join(REPO, 'tools', 'train_bench.py'))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _hand_scores(pred_root, gt_root, tokens):
+    """mIoU15 and geometric IoU counted here: GT mask_camera voxels, GT others/other_flat removed for
+    the 15-class mean, one confusion over all frames."""
+    hist = np.zeros((18, 18), np.int64)
+    for scene in os.listdir(gt_root):
+        for tok in os.listdir(os.path.join(gt_root, scene)):
+            if tok not in tokens:
+                continue
+            gt = np.load(os.path.join(gt_root, scene, tok, 'labels.npz'))
+            pred = np.load(os.path.join(pred_root, scene, tok, 'labels.npz'))['semantics']
+            m = gt['mask_camera'].astype(bool)
+            for g, p in zip(gt['semantics'][m].ravel(), pred[m].ravel()):
+                hist[g, p] += 1
+    occ = np.arange(18) != 17
+    tp = hist[np.ix_(occ, occ)].sum()
+    geo = tp / (hist[occ].sum() + hist[:, occ].sum() - tp)
+    h = hist.copy()
+    h[[0, 12], :] = 0
+    ious = []
+    for c in [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 13, 14, 15, 16]:
+        den = h[c].sum() + h[:, c].sum() - h[c, c]
+        if den:
+            ious.append(h[c, c] / den)
+    return np.mean(ious), geo
+
+
+def test_tiny_bench_end_to_end_and_resume(tmp_path, capsys):
+    (tmp_path / 'data.py').write_text(DATA)
+    bench_cfg = os.path.join(REPO, 'configs', 'shelfocc',
+                             'lss-c2h_r18-tiny-depth_1xb1-5e_shelfocc-synthbench_synthbench.py')
+    (tmp_path / 'train.py').write_text(TRAIN.format(base=bench_cfg))
+    out = tmp_path / 'bench'
+    argv = ['--out-dir', str(out), '--data-config', str(tmp_path / 'data.py'), '--val-scenes', '1',
+            '--config', str(tmp_path / 'train.py'), '--no-results']
+    tool = _tool()
+    rec = tool.main(argv)
+
+    data = out / 'data'
+    splits = {s: pickle.load(open(data / 'infos' / f'train_bench_{s}.pkl', 'rb'))['data_list']
+              for s in ('train', 'val')}
+    assert {d['scene_name'] for d in splits['train']} == {'synth-0000', 'synth-0001'}
+    assert {d['scene_name'] for d in splits['val']} == {'synth-0002'}
+    tokens = {d['token'] for d in splits['val']}
+    # labels of every scene; predictions of both models on every validation frame, Occ3D layout
+    assert len(list((data / 'shelfocc' / 'gts').glob('*/*/labels.npz'))) == 9
+    for name in ('pred_root', 'pred_root_gt'):
+        got = {p.parent.name for p in (out / 'predictions' / os.path.basename(rec[name])).glob('*/*/labels.npz')}
+        assert got == tokens
+    saved = json.loads((out / 'results.json').read_text())
+    for key in ('gt_root', 'label_root', 'pred_root'):
+        assert os.path.isdir(saved[key])
+    for name, root in (('labels', saved['label_root']), ('model', saved['pred_root']),
+                       ('model_gt', saved['pred_root_gt'])):
+        miou15, iou = _hand_scores(root, saved['gt_root'], tokens)
+        assert saved['val'][name]['mIoU15'] == pytest.approx(miou15, abs=1e-9)
+        assert saved['val'][name]['IoU'] == pytest.approx(iou, abs=1e-9)
+        assert 0.0 <= saved['val'][name]['RayIoU'] <= 1.0
+    # the labels model trained on the labels (and their own mask), the reference on the GT
+    runs = {n: json.loads((out / f'work_{n}' / 'bench_run.json').read_text())['options'] for n in ('model', 'model_gt')}
+    assert runs['model'] == [] and 'train_dataloader.dataset.train_on_gt=True' in runs['model_gt']
+    assert [len(saved['learning_curve'][n]) for n in ('model', 'model_gt')] == [1, 1]
+    assert saved['ran'] == {'data': True, 'labels': True, 'model': True, 'model_gt': True}
+    assert [r['iter'] for r in saved['learning_curve']['model']] == [len(splits['train'])]
+    # a second run redoes nothing: same checkpoints, predictions reused, same scores
+    capsys.readouterr()
+    again = tool.main(argv)
+    log = capsys.readouterr().out
+    assert again['ran'] == {'data': False, 'labels': False, 'model': False, 'model_gt': False}
+    assert log.count('predictions reused') == 2 and 'tools/train.py' not in log and 'tools/test.py' not in log
+    assert again['val'] == rec['val']

@@ -1,0 +1,317 @@
+#!/usr/bin/env python
+"""`make train-bench`: does the reference network trained on ShelfOcc labels beat those labels?
+
+Stages (each resumable: a finished stage whose inputs are unchanged is skipped, an interrupted one
+continues):
+
+1. data: the synthetic scenes of ``--data-config`` (default configs/synthetic/train_bench.py: 10
+   scenes, each its own seed and layout) with the simulated foundation model of ``--fm-profile``
+   (a robustness profile of shelfocc.synthetic.profiles) and their Occ3D GT, in <out-dir>/data;
+   the last ``--val-scenes`` scenes are the validation set (infos/train_bench_{train,val}.pkl);
+2. labels: the engine's labels of every scene (tools/create_shelfocc_labels.py, default engine
+   configuration) in <out-dir>/data/shelfocc/gts; finished scenes of the same configuration hash
+   are kept, a label set of another configuration is replaced;
+3. training: ``--config`` on the labels (the loss mask is the labels' own mask_camera, the engine's
+   visibility mask), then the same config on the GT (``data_prefix.occ='gts'``, ``train_on_gt=True``:
+   the upper reference), each in its own work dir, resumed from its last checkpoint;
+4. predictions of both models on the validation scenes (tools/test.py --out-dir, Occ3D layout);
+5. scores on the validation scenes of the labels, the model and the GT-trained model (one code path,
+   shelfocc.scoring: Occ3D protocol over the GT mask_camera, RayIoU), with the learning curve of both
+   trainings (validation after every epoch); <out-dir>/results.json and table.md, and the results
+   file results/train_bench.json (default workload only, see shelfocc.results) with its README block.
+
+The GT is read for validation only: the training on labels never sees it.
+"""
+import argparse
+import glob
+import hashlib
+import json
+import os
+import pickle
+import shutil
+import sys
+import time
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(REPO, 'tools'))
+from train_demo import fmt, read_losses, run  # noqa: E402
+
+CONFIG = os.path.join(REPO, 'configs', 'shelfocc', 'lss-c2h_r18-tiny-depth_1xb1-5e_shelfocc-synthbench_synthbench.py')
+DATA_CONFIG = os.path.join(REPO, 'configs', 'synthetic', 'train_bench.py')
+SPLITS = ('train', 'val')
+#: the two trainings: name -> cfg-options on top of the config (besides the data root)
+RUNS = {'model': [], 'model_gt': ['train_dataloader.dataset.data_prefix.occ=gts',
+                                  'train_dataloader.dataset.train_on_gt=True']}
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('--out-dir', default='work_dirs/train_bench', help='everything goes here')
+    p.add_argument('--data-config', default=DATA_CONFIG, help='synthetic data config (shelfocc.synthetic)')
+    p.add_argument('--fm-profile', default='default', help='simulated foundation-model profile')
+    p.add_argument('--val-scenes', type=int, default=2, help='the last N scenes are the validation set')
+    p.add_argument('--config', default=CONFIG, help='training config (trained on labels, then on the GT)')
+    p.add_argument('--overwrite', action='store_true', help='redo every stage')
+    from shelfocc.results import add_arguments
+    add_arguments(p, 'train_bench')
+    return p.parse_args(argv)
+
+
+def digest(obj) -> str:
+    return hashlib.sha1(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+
+def split_infos(all_infos: dict, val_scenes: int) -> dict:
+    """``{'train': infos, 'val': infos}``: whole scenes, the last ``val_scenes`` (info order) for val."""
+    scenes = list(dict.fromkeys(d['scene_name'] for d in all_infos['data_list']))
+    if not 0 < val_scenes < len(scenes):
+        raise SystemExit(f'--val-scenes {val_scenes}: the data has {len(scenes)} scenes; leave at least '
+                         'one for training and one for validation')
+    val = set(scenes[-val_scenes:])
+    out = {}
+    for split in SPLITS:
+        keep = [d for d in all_infos['data_list'] if (d['scene_name'] in val) == (split == 'val')]
+        out[split] = dict(metainfo=dict(all_infos['metainfo'], split=split), data_list=keep)
+    return out
+
+
+def make_data(args, data):
+    """Stage 1: the synthetic root (regenerated when its config changed) and the scene split."""
+    from shelfocc.fileio import InputError, write_pickle
+    from shelfocc.synthetic import generate, load_config
+    from shelfocc.synthetic.generator import INFO_STEM
+    from shelfocc.synthetic.profiles import fm_profile
+    cfg = load_config(args.data_config, fm=fm_profile(args.fm_profile))
+    try:
+        s = generate(cfg, data, overwrite=args.overwrite, progress=False)
+    except InputError as e:          # a root of another config (an older bench): make it again
+        print(f'  {e}: regenerating', flush=True)
+        s = generate(cfg, data, overwrite=True, progress=False)
+    with open(os.path.join(data, 'infos', f'{INFO_STEM}.pkl'), 'rb') as fh:
+        infos = pickle.load(fh)
+    split = split_infos(infos, args.val_scenes)
+    for name, d in split.items():
+        write_pickle(os.path.join(data, 'infos', f'train_bench_{name}.pkl'), d)
+    scenes = {k: sorted({d['scene_name'] for d in v['data_list']}) for k, v in split.items()}
+    print(f'  {cfg.num_scenes} scenes x {cfg.num_frames} keyframes ({"reused" if s["skipped"] else "generated"});'
+          f' train {scenes["train"]}, val {scenes["val"]}', flush=True)
+    return cfg, split, scenes, not s['skipped']
+
+
+def make_labels(data, overwrite, frames):
+    """Stage 2: the engine's labels of every scene; returns ``(configuration hash, whether any scene was
+    labelled)``."""
+    from shelfocc.labelgen.config import config_hash
+    from shelfocc.runs.options import engine_config_from
+    chash = config_hash(engine_config_from(None, {}))     # what create_shelfocc_labels.py runs
+    out = os.path.join(data, 'shelfocc')
+    try:
+        with open(os.path.join(out, 'meta.json')) as fh:
+            old = json.load(fh).get('config_hash')
+    except (OSError, ValueError):
+        old = None
+    stale = old is not None and old != chash
+    if stale:
+        print(f'  {out}: labels of configuration {old} replaced by {chash}', flush=True)
+    present = 0 if stale or overwrite else len(glob.glob(os.path.join(out, 'gts', '*', '*', 'labels.npz')))
+    run([sys.executable, os.path.join(REPO, 'tools', 'create_shelfocc_labels.py'), '--data-root', data,
+         '--info-file', os.path.join(data, 'infos', 'shelfocc_synthetic_infos.pkl'),
+         '--depth-root', os.path.join(data, 'depth', 'sim'), '--semantic-root', os.path.join(data, 'semantics', 'sim'),
+         '--out-dir', out, '--quiet'] + (['--overwrite'] if overwrite or stale else []))
+    with open(os.path.join(out, 'meta.json')) as fh:      # the hash the labels were made with
+        return json.load(fh)['config_hash'], present < frames
+
+
+def train(name, args, cfg, work, key, log):
+    """Stage 3: one training run in ``work``; a run of another key (config, data, labels) is removed,
+    a finished one skipped, an interrupted one resumed. Returns ``(last checkpoint, ran)``."""
+    from shelfocc.fileio import write_json
+    marker = os.path.join(work, 'bench_run.json')
+    try:
+        with open(marker) as fh:
+            same = json.load(fh).get('key') == key
+    except (OSError, ValueError):
+        same = False
+    if (args.overwrite or not same) and os.path.isdir(work):
+        shutil.rmtree(work)
+    os.makedirs(work, exist_ok=True)
+    write_json(marker, dict(key=key, run=name, options=RUNS[name]))
+    epochs = int(cfg.train_cfg.max_epochs)
+    last = os.path.join(work, f'epoch_{epochs}.pth')
+    if os.path.isfile(last):
+        print(f'  {name}: finished run reused ({os.path.relpath(last, REPO)})', flush=True)
+        return last, False
+    resume = ['--resume'] if os.path.isfile(os.path.join(work, 'last_checkpoint')) else []
+    run([sys.executable, os.path.join(REPO, 'tools', 'train.py'), args.config, '--work-dir', work] + resume
+        + ['--cfg-options'] + root_options(cfg) + RUNS[name], log)
+    return last, True
+
+
+def root_options(cfg):
+    return [f'{s}.dataset.data_root={cfg.bench_data_root}/' for s in ('train_dataloader', 'val_dataloader',
+                                                                       'test_dataloader')]
+
+
+def predict(name, args, cfg, ckpt, pred, tokens, log):
+    """Stage 4: the model's predictions on the validation scenes (skipped when complete for ``ckpt``)."""
+    from shelfocc.fileio import write_json
+    from shelfocc.fileio.paths import find_label_files
+    st = os.stat(ckpt)
+    key = dict(checkpoint=os.path.abspath(ckpt), size=st.st_size, mtime=st.st_mtime_ns)
+    marker = pred.rstrip('/') + '.json'
+    try:
+        with open(marker) as fh:
+            done = json.load(fh) == key
+    except (OSError, ValueError):
+        done = False
+    if done and {k[1] for k in find_label_files(pred)} >= set(tokens):
+        print(f'  {name}: predictions reused', flush=True)
+        return
+    if os.path.isdir(pred):
+        shutil.rmtree(pred)
+    run([sys.executable, os.path.join(REPO, 'tools', 'test.py'), args.config, ckpt, '--work-dir',
+         os.path.join(os.path.dirname(pred), f'test_{name}'), '--out-dir', pred, '--cfg-options']
+        + root_options(cfg), log)
+    write_json(marker, key)
+
+
+def learning_curve(work, iters_per_epoch):
+    """``[{epoch, iter, mIoU15, IoU}]`` of the validation after every epoch (the training's scalars;
+    a resumed run's logs included)."""
+    rows = {}
+    for path in sorted(glob.glob(os.path.join(work, '*', 'vis_data', 'scalars.json'))):
+        with open(path) as fh:
+            for line in fh:
+                rec = json.loads(line)
+                if 'occ/mIoU_15' in rec:
+                    e = int(rec['step'])
+                    rows[e] = dict(epoch=e, iter=e * iters_per_epoch, mIoU15=rec['occ/mIoU_15'] / 100,
+                                   IoU=rec['occ/IoU'] / 100)
+    return [rows[e] for e in sorted(rows)]
+
+
+def iters_per_epoch(cfg, n_frames):
+    """Training iterations per epoch: the training frames (or the dataset's ``indices``) per batch."""
+    ind = cfg.train_dataloader.dataset.get('indices')
+    n = ind if isinstance(ind, int) else len(ind) if ind is not None else n_frames
+    return -(-n // int(cfg.train_dataloader.batch_size))
+
+
+def portable_path(path):
+    """``path`` relative to the repository or the working directory (results files hold no
+    machine-local paths), else its base name."""
+    for base in (REPO, os.getcwd()):
+        rel = os.path.relpath(os.path.abspath(path), base)
+        if not rel.startswith('..'):
+            return rel
+    return os.path.basename(path)
+
+
+def summarize(res):
+    """The results.json entry of one scored folder: headline figures and the details."""
+    o, r = res['occ3d'], res['rayiou']
+    return dict(mIoU15=o['miou_15'], IoU=o['geo_iou'], RayIoU=r['mrayiou'], mIoU17=o['miou_17'],
+                mIoU17_sum_over_15=o['miou_17_sum_over_15'], RayIoU15=r['mrayiou_15'],
+                RayIoU_at=r['rayiou'], iou=o['iou'], num_frames=res['num_frames'])
+
+
+ROWS = (('mIoU (15 classes, GT others/other_flat removed)', 'mIoU15'), ('mIoU (17 classes)', 'mIoU17'),
+        ('geometric IoU', 'IoU'), ('mRayIoU (17 classes, 1/2/4 m)', 'RayIoU'), ('mRayIoU (15 classes)', 'RayIoU15'))
+COLUMNS = (('labels', 'ShelfOcc labels'), ('model', 'model on labels'), ('model_gt', 'model on GT'))
+
+
+def table(val, classes=('driveable_surface', 'sidewalk', 'terrain', 'manmade', 'vegetation', 'car',
+                        'pedestrian')):
+    """``{'head', 'rows'}`` of the validation scores in %, cells formatted (the README block's table)."""
+    rows = [[label] + [fmt(val[k][key]).strip() for k, _ in COLUMNS] for label, key in ROWS]
+    rows += [[f'IoU {c}'] + [fmt(val[k]['iou'][c]).strip() for k, _ in COLUMNS] for c in classes]
+    return dict(head=[f'validation ({val["labels"]["num_frames"]} frames, 2 held-out scenes)']
+                + [c for _, c in COLUMNS], rows=rows)
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    from shelfocc.results import Recorder
+    recorder = Recorder(args, argv)
+    from mmengine.config import Config
+
+    from shelfocc.fileio import write_bytes, write_json
+    from shelfocc.scoring import evaluate_label_dirs
+    out = os.path.abspath(args.out_dir)
+    data = os.path.join(out, 'data')
+    os.makedirs(out, exist_ok=True)
+    log = os.path.join(out, 'train_bench.log')
+    times, ran = {}, {}
+
+    t = time.perf_counter()
+    print(f'[1/5] synthetic scenes -> {data}', flush=True)
+    dcfg, split, scenes, ran['data'] = make_data(args, data)
+    times['data'] = time.perf_counter() - t
+    t = time.perf_counter()
+    print(f'[2/5] ShelfOcc labels -> {os.path.join(data, "shelfocc")}', flush=True)
+    chash, ran['labels'] = make_labels(data, args.overwrite, dcfg.num_scenes * dcfg.num_frames)
+    times['labels'] = time.perf_counter() - t
+
+    cfg = Config.fromfile(args.config)
+    cfg.bench_data_root = data
+    occ = cfg.train_dataloader.dataset.data_prefix['occ']
+    if os.path.normpath(occ) != os.path.join('shelfocc', 'gts'):
+        raise SystemExit(f'{args.config}: the bench writes the labels to <data>/shelfocc/gts; the config '
+                         f'trains on {occ}')
+    with open(args.config) as fh:
+        cfg_key = dict(config=os.path.abspath(args.config), text=fh.read(), dump=cfg.pretty_text,
+                       data=digest(dcfg.to_dict()), labels=chash, val_scenes=scenes['val'])
+    tokens = [d['token'] for d in split['val']['data_list']]
+    ckpts, curves, losses = {}, {}, {}
+    for name in RUNS:
+        t = time.perf_counter()
+        work = os.path.join(out, f'work_{name}')
+        print(f'[3/5] train {name} ({os.path.relpath(args.config, REPO)} {" ".join(RUNS[name])})', flush=True)
+        ckpts[name], ran[name] = train(name, args, cfg, work, digest(dict(cfg_key, run=RUNS[name])), log)
+        times[f'train_{name}'] = time.perf_counter() - t
+        curves[name] = learning_curve(work, iters_per_epoch(cfg, len(split['train']['data_list'])))
+        losses[name] = read_losses(work)
+    roots = dict(gt_root=os.path.join(data, 'gts'), label_root=os.path.join(data, 'shelfocc', 'gts'),
+                 pred_root=os.path.join(out, 'predictions', 'model'),
+                 pred_root_gt=os.path.join(out, 'predictions', 'model_gt'))
+    t = time.perf_counter()
+    print('[4/5] predictions on the validation scenes', flush=True)
+    predict('model', args, cfg, ckpts['model'], roots['pred_root'], tokens, log)
+    predict('model_gt', args, cfg, ckpts['model_gt'], roots['pred_root_gt'], tokens, log)
+    times['test'] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    print('[5/5] scores on the validation scenes', flush=True)
+    info_all = os.path.join(data, 'infos', 'shelfocc_synthetic_infos.pkl')
+    val = {}
+    for name, root in (('labels', roots['label_root']), ('model', roots['pred_root']),
+                       ('model_gt', roots['pred_root_gt'])):
+        val[name] = summarize(evaluate_label_dirs(root, roots['gt_root'], info_file=info_all, rayiou=True,
+                                                  tokens=tokens, allow_missing=False, progress=False))
+    times['eval'] = time.perf_counter() - t
+    beats = {k: val['model'][k] > val['labels'][k] for k in ('mIoU15', 'IoU')}
+    iters = {name: (losses[name][-1][1] if losses[name] else None) for name in RUNS}
+    config = dict(data_config=os.path.relpath(os.path.abspath(args.data_config), REPO), fm_profile=args.fm_profile,
+                  data=dcfg.to_dict(), scenes=scenes, train_config=os.path.relpath(os.path.abspath(args.config), REPO),
+                  runs=RUNS, epochs=int(cfg.train_cfg.max_epochs), iterations=iters, label_config_hash=chash,
+                  train_mask='mask_camera of the training label files (the engine\'s visibility mask for '
+                             '"model"; the GT\'s for "model_gt", train_on_gt=True)',
+                  budget='about 30 min wall for the whole bench on 2 quiet CPU cores (see the config\'s header)')
+    record = dict(roots, val=val, beats_labels=beats, learning_curve=curves, config=config, times_s=times,
+                  ran=ran, losses={k: [list(r) for r in v] for k, v in losses.items()})
+    write_json(os.path.join(out, 'results.json'), record)
+    tab = table(val)
+    lines = ['| ' + ' | '.join(tab['head']) + ' |', '|---|' + '---|' * len(COLUMNS)]
+    lines += ['| ' + ' | '.join(r) + ' |' for r in tab['rows']]
+    text = '\n'.join(lines) + '\n\nmodel beats its labels: ' + ', '.join(f'{k} {v}' for k, v in beats.items()) \
+        + '\ntime (s): ' + ', '.join(f'{k} {v:.0f}' for k, v in times.items()) + '\n'
+    print('\n' + text, flush=True)
+    write_bytes(os.path.join(out, 'table.md'), text.encode())
+    portable = {k: portable_path(v) for k, v in roots.items()}
+    recorder.save(dict(portable, val=val, beats_labels=beats, learning_curve=curves, config=config, table=tab,
+                       times_s=times, ran=ran, losses={k: [list(r) for r in v] for k, v in losses.items()}))
+    return record
+
+
+if __name__ == '__main__':
+    main()
