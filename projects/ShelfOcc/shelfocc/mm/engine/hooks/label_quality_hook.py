@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 from mmdet3d.registry import HOOKS
 from mmengine.hooks import Hook
 
-from shelfocc.core.classes import OCC3D_NUSCENES
+from shelfocc.core.classes import OCC3D_NUSCENES, ClassSet
 from shelfocc.core.metrics import format_occ3d_table
 from shelfocc.fileio import write_json
 from shelfocc.mm.engine.hooks.roots import resolve_root, same_root
@@ -76,7 +76,8 @@ class ShelfOccLabelQualityHook(Hook):
         dataset = getattr(runner, f'{self.split}_dataloader').dataset
         n = len(dataset) if not self.max_frames else min(len(dataset), self.max_frames)
         tokens = [dataset.get_data_info(i)['token'] for i in range(n)]
-        classes = getattr(dataset, 'class_set', OCC3D_NUSCENES)  # ShelfOccDataset's class_list
+        classes = getattr(dataset, 'class_set', None)  # ShelfOccDataset's class_list; other datasets: the default
+        classes = classes if isinstance(classes, ClassSet) else OCC3D_NUSCENES
         res = evaluate_label_dirs(lab, gt, tokens=tokens, progress=False, json_ready=False, class_set=classes)
         self.scores, n = res['occ3d'], res['num_frames']
         table = format_occ3d_table(self.scores, num_frames=n, title=f'labels {lab} vs GT {gt}')
