@@ -80,6 +80,32 @@ def test_config_builds(path, tiny_root, plugin):
     assert sum(p.numel() for p in model.parameters()) > 0
 
 
+def test_waymo_config_trains_and_predicts_its_labels(tiny_root, plugin):
+    """The retargeted config's head, losses and data agree on 16 labels: the losses (class weights of 16,
+    SCAL's free index 15) run on the Waymo-id targets and are finite, and the head predicts 16 labels."""
+    import torch
+    from mmdet3d.registry import DATASETS, MODELS
+    from mmengine.config import Config
+    from mmengine.dataset import pseudo_collate
+    cfg = Config.fromfile(osp.join(REPO, 'configs', 'shelfocc',
+                                   'lss-c2h_r18-tiny_1xb1-16e_shelfocc-synth-waymo_synth-waymo.py'))
+    _retarget(cfg.train_dataloader.dataset, tiny_root)
+    ds = DATASETS.build(cfg.train_dataloader.dataset)
+    assert ds.metainfo['class_list'] == 'occ3d-waymo'
+    model_cfg = cfg.model.copy()
+    model_cfg.img_backbone.init_cfg = None
+    torch.manual_seed(0)
+    model = MODELS.build(model_cfg)
+    batch = model.data_preprocessor(pseudo_collate([ds[0]]), training=True)
+    losses = model(**batch, mode='loss')
+    assert all(torch.isfinite(v) for v in losses.values())
+    model.eval()
+    with torch.no_grad():
+        out = model(**model.data_preprocessor(pseudo_collate([ds[1]])), mode='predict')
+    assert tuple(out[0].pred_occ.semantics.shape) == (200, 200, 16)
+    assert model.occ_head.num_classes == len(ds.metainfo['classes']) == 16
+
+
 @pytest.mark.parametrize('path', CONFIGS, ids=osp.basename)
 def test_hooks_restate_no_label_root(path):
     """Retargeting is one knob: no shipped hook repeats a label root that data_prefix.occ sets."""

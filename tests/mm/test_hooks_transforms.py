@@ -31,6 +31,28 @@ def test_visibility_wall_hides_what_is_behind(plugin, cam2ego_matrix):
     assert out['mask_train'] is vis and out['mask_camera'].dtype == np.uint8
 
 
+def test_visibility_follows_the_free_index(plugin, cam2ego_matrix):
+    """The same scene in Occ3D-Waymo ids (free 15, the wall building 10, the car vehicle 1) with the
+    dataset's ``free_index``: the mask the Occ3D-nuScenes ids give, voxel for voxel."""
+    from shelfocc.mm.datasets.transforms import ShelfOccVisibilityMask
+    nus = np.full((200, 200, 16), 17, np.uint8)
+    nus[125, 90:110, 0:14] = 15
+    nus[140, 98:102, 3] = 4
+    way = np.full_like(nus, 15)
+    way[nus == 15], way[nus == 4] = 10, 1
+    cam = cam2ego_matrix(0.0, 1.6)
+    cam[:3, 3] = [0.0, 0.0, 1.6]
+    k = np.array([[200.0, 0, 200], [0, 200.0, 100], [0, 0, 1]])
+
+    def mask(sem, **extra):
+        res = dict(voxel_semantics=sem, cam2grid=cam[None], cam2img=[k], img=[np.zeros((200, 400, 3), np.float32)],
+                   **extra)
+        return ShelfOccVisibilityMask().transform(res)['mask_visible']
+    ref = mask(nus)
+    assert np.array_equal(mask(way, free_index=15), ref) and not ref[140, 100, 3]
+    assert not np.array_equal(mask(way), ref)   # read with free 17, Waymo's free voxels would occlude
+
+
 def _runner(tmp_path, data_root, train_occ='shelfocc/gts', val_occ='gts'):
     """A Mock runner whose config trains on ``train_occ`` and validates on ``val_occ``."""
     from mmengine.config import Config
