@@ -36,7 +36,7 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(REPO, 'tools'))
 from train_demo import fmt, read_losses, run  # noqa: E402
 
-CONFIG = os.path.join(REPO, 'configs', 'shelfocc', 'lss-c2h_r18-tiny-depth_1xb1-5e_shelfocc-synthbench_synthbench.py')
+CONFIG = os.path.join(REPO, 'configs', 'shelfocc', 'lss-c2h_r18-tiny-depth_1xb1-3e_shelfocc-synthbench_synthbench.py')
 DATA_CONFIG = os.path.join(REPO, 'configs', 'synthetic', 'train_bench.py')
 SPLITS = ('train', 'val')
 #: the two trainings: name -> cfg-options on top of the config (besides the data root)

@@ -85,7 +85,7 @@ def _hand_scores(pred_root, gt_root, tokens):
 def test_tiny_bench_end_to_end_and_resume(tmp_path, capsys):
     (tmp_path / 'data.py').write_text(DATA)
     bench_cfg = os.path.join(REPO, 'configs', 'shelfocc',
-                             'lss-c2h_r18-tiny-depth_1xb1-5e_shelfocc-synthbench_synthbench.py')
+                             'lss-c2h_r18-tiny-depth_1xb1-3e_shelfocc-synthbench_synthbench.py')
     (tmp_path / 'train.py').write_text(TRAIN.format(base=bench_cfg))
     out = tmp_path / 'bench'
     argv = ['--out-dir', str(out), '--data-config', str(tmp_path / 'data.py'), '--val-scenes', '1',

@@ -3,18 +3,20 @@
 # train_bench.py). tools/train_bench.py also trains this config on the synthetic GT (the upper
 # reference: data_prefix.occ='gts' with train_on_gt=True on the command line, nothing else changed).
 #
-# Budget and choice (2 CPU cores, about 30 min wall for the whole bench on a quiet machine, data,
-# labels, both trainings and the evaluation together; the issue allows about 45 min for one training):
+# Budget and choice (2 CPU cores shared with other engineers' jobs; the whole bench, data, labels, both
+# trainings and the scoring, meant to take about 30 min wall on a quiet machine, within the issue's
+# allowance of about 45 min for one training):
 # - model: the tiny config's (ResNet-18 at a quarter width, 0.8 m BEV cells, 128x224 input, 6 cameras),
-#   about 0.5 s per iteration on 2 cores, so a training of ~8 min is ~1000 iterations;
-# - data: 8 x 24 = 192 training keyframes, 5 epochs = 960 iterations at batch 1 (each frame seen 5
-#   times; 10 more scenes would cost labels and data time but no training time);
-# - schedule: the tiny config's AdamW 2e-3 with 20 warm-up iterations and a per-iteration cosine decay
-#   to 1 %; validation (Occ3D mIoU/IoU only, no RayIoU) after every epoch for the learning curve.
+#   about 0.6 s per iteration on 2 quiet cores (several seconds when the cores are shared);
+# - data: 8 x 24 = 192 training keyframes (more scenes cost data and label time, not training time);
+# - schedule: 3 epochs = 576 iterations at batch 1 per training (about 6 min quiet each; 5 epochs fit
+#   the quiet budget too, but not the loaded machine the committed run had to finish on); the tiny
+#   config's AdamW 2e-3, 20 warm-up iterations, per-iteration cosine decay to 1 %; validation (Occ3D
+#   mIoU/IoU only, no RayIoU) after every epoch for the learning curve.
 _base_ = ['./lss-c2h_r18-tiny-depth_1xb1-16e_shelfocc-synth_synth.py']
 
 data_root = 'work_dirs/train_bench/data/'
-max_epochs = 5
+max_epochs = 3
 train_dataloader = dict(dataset=dict(data_root=data_root, ann_file='infos/train_bench_train.pkl',
                                      sequence_file='infos/shelfocc_synthetic_infos.pkl'))
 val_dataloader = dict(dataset=dict(data_root=data_root, ann_file='infos/train_bench_val.pkl',
