@@ -9,8 +9,11 @@ from __future__ import annotations
 
 import numba as nb
 import numpy as np
+from numba.cpython.unsafe.numbers import trailing_zeros
 
 from shelfocc.core.grid import VoxelGrid
+
+_INF = np.inf
 
 
 @nb.njit(cache=True)
@@ -67,3 +70,130 @@ def subvoxel_masks(points: np.ndarray, grid: VoxelGrid, div: int = 4, dilate: in
     _subvoxel_masks(points, np.asarray(grid.lower, np.float64), float(grid.voxel_size), nx, ny, nz, div,
                     dilate, out)
     return out
+
+
+def box_masks(div: int) -> np.ndarray:
+    """``(3, div, div) uint64``: ``[axis, lo, hi]`` the bits ``(cx * div + cy) * div + cz`` of the
+    sub-cells whose index along ``axis`` lies in ``[lo, hi]`` (the boxes of :func:`chord_crosses_marks`)."""
+    out = np.zeros((3, div, div), np.uint64)
+    for bit, c in enumerate(np.ndindex(div, div, div)):
+        for axis in range(3):
+            for lo in range(c[axis] + 1):
+                for hi in range(c[axis], div):
+                    out[axis, lo, hi] |= np.uint64(1) << np.uint64(bit)
+    return out
+
+
+@nb.njit(inline='always')
+def _sub_axis(o, d, b, h, t0, div):
+    """Mini-walk set-up along one axis inside a voxel of lower face ``b`` and sub-cell size ``h``: the
+    sub-cell index at ``t0``, its step, the parameter of its next boundary and the spacing."""
+    c = min(max(int(np.floor((o + t0 * d - b) / h)), 0), div - 1)
+    if d > 0.0:
+        return c, 1, (b + (c + 1) * h - o) / d, h / d
+    if d < 0.0:
+        return c, -1, (b + c * h - o) / d, -h / d
+    return c, 0, _INF, _INF
+
+
+@nb.njit(inline='always')
+def _walk_marks(m, bx, by, bz, ox, oy, oz, dx, dy, dz, t0, t1, vs, div):
+    """Exact test of :func:`chord_crosses_marks`: a DDA walk over the voxel's sub-cells (at most
+    ``3 div - 2`` of them) from the one at ``t0``, up to the boundary at or beyond ``t1``."""
+    h = vs / div
+    cx, sx, tx, dtx = _sub_axis(ox, dx, bx, h, t0, div)
+    cy, sy, ty, dty = _sub_axis(oy, dy, by, h, t0, div)
+    cz, sz, tz, dtz = _sub_axis(oz, dz, bz, h, t0, div)
+    for _ in range(3 * div):
+        if (m >> np.uint64((cx * div + cy) * div + cz)) & np.uint64(1):
+            return True
+        if tx <= ty and tx <= tz:
+            if tx >= t1:
+                return False
+            cx += sx
+            tx += dtx
+            if cx < 0 or cx >= div:
+                return False
+        elif ty <= tz:
+            if ty >= t1:
+                return False
+            cy += sy
+            ty += dty
+            if cy < 0 or cy >= div:
+                return False
+        else:
+            if tz >= t1:
+                return False
+            cz += sz
+            tz += dtz
+            if cz < 0 or cz >= div:
+                return False
+    return False
+
+
+@nb.njit(inline='always')
+def _slab(o, d, lo, h, a, z):
+    """The interval ``[a, z]`` of ray parameters clipped to the slab ``lo <= o + t d <= lo + h`` of one axis."""
+    if d == 0.0:
+        if not lo <= o < lo + h:
+            return 1.0, 0.0
+        return a, z
+    u = (lo - o) / d
+    w = (lo + h - o) / d
+    return max(a, min(u, w)), min(z, max(u, w))
+
+
+@nb.njit(inline='always')
+def _cells_crossed(c, bx, by, bz, ox, oy, oz, dx, dy, dz, t0, t1, vs, div):
+    """Whether the chord ``[t0, t1]`` crosses one of the sub-cells of the bits ``c`` over a positive
+    length: a slab test per set bit (the candidates of :func:`chord_crosses_marks`, a few)."""
+    h = vs / div
+    while c:
+        bit = np.int64(trailing_zeros(c))
+        c &= c - np.uint64(1)
+        cx = bit // (div * div)
+        cy = (bit // div) % div
+        cz = bit % div
+        a, z = _slab(ox, dx, bx + cx * h, h, t0, t1)
+        a, z = _slab(oy, dy, by + cy * h, h, a, z)
+        a, z = _slab(oz, dz, bz + cz * h, h, a, z)
+        if a < z:
+            return True
+    return False
+
+
+@nb.njit(inline='always')
+def chord_crosses_marks(m: np.uint64, bx: float, by: float, bz: float, ox: float, oy: float, oz: float, dx: float,
+                        dy: float, dz: float, t0: float, t1: float, vs: float, div: int, box: np.ndarray) -> bool:
+    """Whether the chord ``o + t d``, ``t0 <= t <= t1``, of a voxel of lower corner ``b`` crosses a set
+    sub-cell of the voxel's mask ``m`` (``div^3`` bits, :func:`subvoxel_masks`).
+
+    Cheap exact cases first, from the sub-cells of the chord's two ends and the box they span
+    (``box[axis, lo, hi]``, :func:`box_masks`): a marked end cell (the walk visits both ends' cells);
+    no mark in the box (the chord stays inside it); a box one cell wide along all but at most one axis
+    (the chord crosses every cell of such a box). Only a chord that changes cells along two or three
+    axes, with marks in its box but not at its ends, takes the sub-cell walk (:func:`_walk_marks`)."""
+    inv_h = div / vs
+    # the box, one axis at a time (z first: it rejects most, e.g. rays over the marks of the ground)
+    az0 = min(max(int((oz + t0 * dz - bz) * inv_h), 0), div - 1)
+    az1 = min(max(int((oz + t1 * dz - bz) * inv_h), 0), div - 1)
+    c = m & box[2, min(az0, az1), max(az0, az1)]
+    if c == 0:
+        return False
+    ay0 = min(max(int((oy + t0 * dy - by) * inv_h), 0), div - 1)
+    ay1 = min(max(int((oy + t1 * dy - by) * inv_h), 0), div - 1)
+    c &= box[1, min(ay0, ay1), max(ay0, ay1)]
+    if c == 0:
+        return False
+    ax0 = min(max(int((ox + t0 * dx - bx) * inv_h), 0), div - 1)
+    ax1 = min(max(int((ox + t1 * dx - bx) * inv_h), 0), div - 1)
+    c &= box[0, min(ax0, ax1), max(ax0, ax1)]
+    if c == 0:
+        return False
+    if (c >> np.uint64((ax0 * div + ay0) * div + az0)) & np.uint64(1):
+        return True
+    if (c >> np.uint64((ax1 * div + ay1) * div + az1)) & np.uint64(1):
+        return True
+    if (ax0 != ax1) + (ay0 != ay1) + (az0 != az1) <= 1:
+        return True
+    return _cells_crossed(c, bx, by, bz, ox, oy, oz, dx, dy, dz, t0, t1, vs, div)

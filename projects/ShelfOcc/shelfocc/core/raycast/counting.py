@@ -13,76 +13,43 @@ from shelfocc.core.grid import VoxelGrid
 from shelfocc.core.raycast.checks import _check_points
 from shelfocc.core.raycast.threads import _numba_threads, _resolve_threads
 from shelfocc.core.raycast.walk import _INF, _axis_index, _exit_voxel, _flat_start, _setup, _step, _walk_start
+from shelfocc.core.subvoxel import box_masks, chord_crosses_marks
 
 _BLOCK = 2048  # rays per work block
 
 
-@njit(inline='always')
-def _sub_axis(o, d, b, h, t0, div):
-    """Mini-walk set-up along one axis inside a voxel of lower face ``b`` and sub-cell size ``h``: the
-    sub-cell index at ``t0``, its step, the parameter of its next boundary and the spacing."""
-    c = min(max(int(np.floor((o + t0 * d - b) / h)), 0), div - 1)
-    if d > 0.0:
-        return c, 1, (b + (c + 1) * h - o) / d, h / d
-    if d < 0.0:
-        return c, -1, (b + c * h - o) / d, -h / d
-    return c, 0, _INF, _INF
+@njit(cache=True, fastmath=False)
+def _walk_sub(f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz, ix, iy, iz, stx, sty, stz, s_lim, ox, oy, oz,
+              dx, dy, dz, lower, vs, cp, sub_mask, sub_div, sub_box):
+    """The walk of one ray with the sub-voxel test: like the plain walk (a pass per voxel left before the
+    band), but a voxel with a mask gets its pass only where the chord crosses one of its marks
+    (:func:`~shelfocc.core.subvoxel.chord_crosses_marks`, on the chord from where the walk enters the voxel
+    to where it leaves it). The voxel's indices are the start's plus the steps taken per axis
+    (``i + st * (r0 - r)``), so no division of the flat index is needed.
 
-
-@njit(inline='always')
-def _crosses_mask(m, f, ox, oy, oz, dx, dy, dz, t0, t1, lower, vs, ny, nz, div, box):
-    """Whether the segment ``o + t d``, ``t0 <= t <= t1`` (its part inside voxel ``f``) crosses a set
-    sub-cell of the voxel's mask ``m`` (``div^3`` bits, ``fusion.subvoxel_masks``): a DDA walk over the
-    voxel's sub-cells (at most ``3 div - 2`` of them), after a test of the chord's bounding box
-    (``box[axis, lo, hi]``: the bits of the sub-cells whose index along ``axis`` is in ``[lo, hi]``)."""
-    stride_x = np.int64(ny) * nz
-    ix = f // stride_x
-    rem = f - ix * stride_x
-    iy = rem // nz
-    iz = rem - iy * nz
-    bx = lower[0] + ix * vs
-    by = lower[1] + iy * vs
-    bz = lower[2] + iz * vs
-    inv_h = div / vs
-    # box test first: the sub-cells of the chord's bounding box (box[axis, lo, hi]) hold no set one
-    ax0 = min(max(int((ox + t0 * dx - bx) * inv_h), 0), div - 1)
-    ax1 = min(max(int((ox + t1 * dx - bx) * inv_h), 0), div - 1)
-    ay0 = min(max(int((oy + t0 * dy - by) * inv_h), 0), div - 1)
-    ay1 = min(max(int((oy + t1 * dy - by) * inv_h), 0), div - 1)
-    az0 = min(max(int((oz + t0 * dz - bz) * inv_h), 0), div - 1)
-    az1 = min(max(int((oz + t1 * dz - bz) * inv_h), 0), div - 1)
-    if m & box[0, min(ax0, ax1), max(ax0, ax1)] & box[1, min(ay0, ay1), max(ay0, ay1)] \
-            & box[2, min(az0, az1), max(az0, az1)] == 0:
-        return False
-    h = vs / div
-    cx, sx, tx, dtx = _sub_axis(ox, dx, bx, h, t0, div)
-    cy, sy, ty, dty = _sub_axis(oy, dy, by, h, t0, div)
-    cz, sz, tz, dtz = _sub_axis(oz, dz, bz, h, t0, div)
-    for _ in range(3 * div):
-        if (m >> np.uint64((cx * div + cy) * div + cz)) & np.uint64(1):
-            return True
-        if tx <= ty and tx <= tz:
-            if tx >= t1:
-                return False
-            cx += sx
-            tx += dtx
-            if cx < 0 or cx >= div:
-                return False
-        elif ty <= tz:
-            if ty >= t1:
-                return False
-            cy += sy
-            ty += dty
-            if cy < 0 or cy >= div:
-                return False
-        else:
-            if tz >= t1:
-                return False
-            cz += sz
-            tz += dtz
-            if cz < 0 or cz >= div:
-                return False
-    return False
+    Returns ``(done, f, t_in)``: whether the walk reached its end voxel, the voxel it stopped in, and the
+    parameter where it entered that voxel."""
+    t_in = 0.0  # where the walk enters its first voxel (the origin, or the grid's face)
+    if stx != 0:
+        t_in = max(t_in, tx - dtx)
+    if sty != 0:
+        t_in = max(t_in, ty - dty)
+    if stz != 0:
+        t_in = max(t_in, tz - dtz)
+    rx0, ry0, rz0 = rx, ry, rz
+    for _ in range(rx + ry + rz):
+        t_out = min(tx, min(ty, tz))  # the axis _step takes has this parameter (see walk._step)
+        if t_out > s_lim:  # the voxel is left inside the band: no pass, nor for the voxels after it
+            return False, f, t_in
+        m = sub_mask[np.uint64(f)]
+        if m == 0 or chord_crosses_marks(m, lower[0] + (ix + stx * (rx0 - rx)) * vs,
+                                         lower[1] + (iy + sty * (ry0 - ry)) * vs,
+                                         lower[2] + (iz + stz * (rz0 - rz)) * vs,
+                                         ox, oy, oz, dx, dy, dz, t_in, t_out, vs, sub_div, sub_box):
+            cp[np.uint64(f)] += 1
+        t_in = t_out
+        _, f, tx, ty, tz, rx, ry, rz = _step(f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz, _INF)
+    return True, f, t_in
 
 
 @njit(cache=True, fastmath=False)
@@ -148,30 +115,19 @@ def _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_
             n = rx + ry + rz
             f, mx, my, mz = _flat_start(ix, iy, iz, stx, sty, stz, ny, nz)
             done = True
-            t_in = 0.0
-            if use_sub:  # where the walk enters its first voxel (the origin, or the grid's face)
-                if stx != 0:
-                    t_in = max(t_in, tx - dtx)
-                if sty != 0:
-                    t_in = max(t_in, ty - dty)
-                if stz != 0:
-                    t_in = max(t_in, tz - dtz)
-            for _ in range(n):
-                t_out = min(tx, min(ty, tz))
-                stepped, g, tx, ty, tz, rx, ry, rz = _step(f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz,
-                                                           s_lim)
-                if not stepped:  # the voxel is left inside the band: no pass, nor for the voxels after it
-                    done = False
-                    break
-                if use_sub:
-                    m = sub_mask[np.uint64(f)]
-                    if m == 0 or _crosses_mask(m, f, ox, oy, oz, dx, dy, dz, t_in, t_out, lower, vs, ny, nz,
-                                               sub_div, sub_box):
-                        cp[np.uint64(f)] += 1
-                    t_in = t_out
-                else:
+            if use_sub:  # the walk of the sub-voxel test: a voxel with a mask is passed only through its marks
+                done, f, t_in = _walk_sub(f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz, ix, iy, iz, stx,
+                                          sty, stz, s_lim, ox, oy, oz, dx, dy, dz, lower, vs, cp, sub_mask, sub_div,
+                                          sub_box)
+            else:
+                for _ in range(n):
+                    stepped, g, tx, ty, tz, rx, ry, rz = _step(f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, rx, ry,
+                                                               rz, s_lim)
+                    if not stepped:  # the voxel is left inside the band: no pass, nor for the voxels after it
+                        done = False
+                        break
                     cp[np.uint64(f)] += 1
-                f = g
+                    f = g
             n_steps += n
             if end_inside:
                 # the end voxel gets its hit even when the band stopped the passes early
@@ -180,8 +136,8 @@ def _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_
             elif done and s_exit <= s_lim:
                 if use_sub:
                     m = sub_mask[np.uint64(f)]
-                    if m == 0 or _crosses_mask(m, f, ox, oy, oz, dx, dy, dz, t_in, s_exit, lower, vs, ny, nz,
-                                               sub_div, sub_box):
+                    if m == 0 or chord_crosses_marks(m, lower[0] + jx * vs, lower[1] + jy * vs, lower[2] + jz * vs,
+                                                     ox, oy, oz, dx, dy, dz, t_in, s_exit, vs, sub_div, sub_box):
                         cp[np.uint64(f)] += 1
                 else:
                     cp[np.uint64(f)] += 1
@@ -218,18 +174,6 @@ def _merge_kernel(out, extra, which):
         for t in range(extra.shape[0]):
             acc += extra[t, which, v]
         out[v] = acc
-
-
-def _box_masks(div: int) -> np.ndarray:
-    """``(3, div, div) uint64``: ``[axis, lo, hi]`` the bits ``(cx * div + cy) * div + cz`` of the
-    sub-cells whose index along ``axis`` lies in ``[lo, hi]``."""
-    out = np.zeros((3, div, div), np.uint64)
-    for bit, c in enumerate(np.ndindex(div, div, div)):
-        for axis in range(3):
-            for lo in range(c[axis] + 1):
-                for hi in range(c[axis], div):
-                    out[axis, lo, hi] |= np.uint64(1) << np.uint64(bit)
-    return out
 
 
 def _per_ray(values, n: int, dtype, name: str) -> tuple:
@@ -281,7 +225,7 @@ def count_ray_traversals(origins: np.ndarray, origin_ids: np.ndarray, ends: np.n
             the counts into (accumulating over several calls without new output buffers).
         sub_mask: optional ``(X * Y * Z,) uint64`` sub-voxel masks (``fusion.subvoxel_masks`` with
             ``div=sub_div``): a voxel whose mask is set gets a pass only from rays that cross one of
-            its set sub-cells (sampled once per sub-cell length along the chord), so a ray that skims
+            its set sub-cells (exactly: ``subvoxel.chord_crosses_marks``), so a ray that skims
             a voxel its surface only partly fills (a wall off the grid's axes, a barrier's top) does
             not count against it. Voxels with an empty mask count every pass. Hits are unchanged.
         sub_div: sub-cells per voxel edge of ``sub_mask``.
@@ -349,7 +293,7 @@ def count_ray_traversals(origins: np.ndarray, origin_ids: np.ndarray, ends: np.n
         n_bad, steps = _count_kernel(origins, o_vox, o_in, origin_ids, ends, hit_mask, use_hit_mask,
                                      band_abs, band_rel, grid.lower, grid.voxel_size, shape, out_p,
                                      out_h, extra, parts, band_arr, use_ray_band, sub_arr, sub_div,
-                                     _box_masks(max(sub_div, 2)))
+                                     box_masks(max(sub_div, 2)))
         if parts > 1:
             _merge_kernel(out_p, extra, 0)
             _merge_kernel(out_h, extra, 1)
