@@ -42,6 +42,8 @@ def parse_args(argv=None):
     p.add_argument('--no-subvoxel', action='store_true',
                    help="ablation: the paper's voxel-level ray count, no sub-voxel evidence "
                         '(conf_filter.subvoxel_div=0)')
+    p.add_argument('--no-motion-split', action='store_true',
+                   help="ablation: every dynamic-class object per frame, as in the paper (motion.enabled=False)")
     p.add_argument('--release-0.1.0', dest='release_010', action='store_true',
                    help="shelfocc 0.1.0's computation (labelgen.ablations.RELEASE_0_1_0), e.g. to compare speed")
     p.add_argument('--static-fusion', choices=['raycount', 'tsdf'], default=None,
@@ -91,6 +93,8 @@ def main(argv=None):
             overrides.setdefault('conf_filter', {})['front_test'] = False
         if args.no_subvoxel:
             overrides.setdefault('conf_filter', {})['subvoxel_div'] = 0
+        if args.no_motion_split:
+            overrides.setdefault('motion', {})['enabled'] = False
         if args.release_010:
             overrides = merge_overrides(RELEASE_0_1_0, overrides)
         if args.static_fusion:

@@ -39,6 +39,7 @@ def _overlay_brute(masks, scores, classes):
     n, h, w = masks.shape
     lab = np.full((h, w), 255, np.uint8)
     sc = np.zeros((h, w), np.float32)
+    inst = np.zeros((h, w), np.uint16)
     for r in range(h):
         for c in range(w):
             best = None
@@ -46,8 +47,8 @@ def _overlay_brute(masks, scores, classes):
                 if masks[i, r, c] and (best is None or scores[i] > scores[best]):
                     best = i
             if best is not None:
-                lab[r, c], sc[r, c] = classes[best], scores[best]
-    return lab, sc
+                lab[r, c], sc[r, c], inst[r, c] = classes[best], scores[best], best + 1
+    return lab, sc, inst
 
 
 def test_overlay_highest_wins_matches_brute_force():
@@ -56,11 +57,17 @@ def test_overlay_highest_wins_matches_brute_force():
     scores = np.array([0.3, 0.9, 0.3, 0.5, 0.25], np.float32)   # a tie between boxes 0 and 2
     classes = np.array([4, 16, 8, 11, 4])
     lab, sc = overlay_masks(masks, scores, classes)
-    ref_lab, ref_sc = _overlay_brute(masks, scores, classes)
+    ref_lab, ref_sc, ref_inst = _overlay_brute(masks, scores, classes)
     np.testing.assert_array_equal(lab, ref_lab)
     np.testing.assert_array_equal(sc, ref_sc)
+    lab1, sc1, inst = overlay_masks(masks, scores, classes, with_instances=True)
+    np.testing.assert_array_equal(lab1, ref_lab)
+    np.testing.assert_array_equal(inst, ref_inst)  # the winning box's index + 1, 0 where no mask
+    assert inst.dtype == np.uint16
     lab0, sc0 = overlay_masks(np.zeros((0, 3, 4), bool), np.zeros(0), np.zeros(0, int))
     assert lab0.shape == (3, 4) and (lab0 == 255).all() and (sc0 == 0).all()
+    _, _, inst0 = overlay_masks(np.zeros((0, 3, 4), bool), np.zeros(0), np.zeros(0, int), with_instances=True)
+    assert inst0.shape == (3, 4) and (inst0 == 0).all()
 
 
 def test_cxcywh_to_xyxy():
@@ -128,8 +135,9 @@ def test_sky_grounding_plumbing(tiny_models, small_vocab, image, monkeypatch):
     assert res.labels.shape == (45, 80) and res.labels.dtype == np.uint8
     assert set(np.unique(res.labels).tolist()) <= {4, 8, 16, 255}
     assert res.scores.dtype == np.float32 and (res.scores[res.labels == 255] == 0).all()
-    ref_lab, ref_sc = _overlay_brute(got_masks[0], res.box_scores, res.box_classes)
+    ref_lab, ref_sc, ref_inst = _overlay_brute(got_masks[0], res.box_scores, res.box_classes)
     np.testing.assert_array_equal(res.labels, ref_lab)
+    np.testing.assert_array_equal(res.instances, ref_inst)   # one instance id per kept mask
     assert np.all((res.boxes[:, 2] >= res.boxes[:, 0]) & (res.boxes[:, 2] <= 160) & (res.boxes[:, 3] <= 90))
 
 

@@ -44,8 +44,9 @@ def _box_hit(o, d, lo, hi):
     return np.where((tmax >= tmin) & (tmin > 0), tmin, np.inf)
 
 
-def render(c2g, car_lo=None, car_hi=None):
-    """``(depth, sem)`` of one camera: ``(H, W)`` z-depth and class ids (255 = sky)."""
+def render(c2g, car_lo=None, car_hi=None, boxes=()):
+    """``(depth, sem)`` of one camera: ``(H, W)`` z-depth and class ids (255 = sky); ``boxes``: more
+    ``(lo, hi)`` car boxes (a parked car)."""
     u, v = np.meshgrid(np.arange(W) + 0.5, np.arange(H) + 0.5)
     rays_cam = np.stack([u, v, np.ones_like(u)], -1) @ np.linalg.inv(K).T  # z_cam = 1
     d = rays_cam @ c2g[:3, :3].T
@@ -56,6 +57,8 @@ def render(c2g, car_lo=None, car_hi=None):
     pw = o + t_wall[..., None] * d
     t_wall = np.where((np.abs(pw[..., 1]) <= 15) & (pw[..., 2] >= 0) & (pw[..., 2] <= 4), t_wall, np.inf)
     t_car = _box_hit(o, d, car_lo, car_hi) if car_lo is not None else np.full(t_ground.shape, np.inf)
+    for lo, hi in boxes:
+        t_car = np.minimum(t_car, _box_hit(o, d, np.asarray(lo, float), np.asarray(hi, float)))
     ts = np.stack([t_ground, t_wall, t_car])
     best = np.argmin(ts, 0)
     t = np.min(ts, 0)
@@ -70,8 +73,10 @@ def car_box(frame):
     return lo, lo + [4.4, 1.8, 1.6]
 
 
-def make_scene(root, n_frames=3, with_car=False, step=2.0, corrupt=None, scene='toy'):
+def make_scene(root, n_frames=3, with_car=False, step=2.0, corrupt=None, scene='toy', parked=()):
     """Write images-free inputs of the contract (infos, depth, semantics) under ``root``.
+
+    ``parked``: ``(lo, hi)`` global boxes of parked cars (class car, the same in every frame).
 
     ``corrupt(frame, cam, depth, sem) -> (depth, sem)`` may alter the caches.
     Returns the info file path.
@@ -83,7 +88,7 @@ def make_scene(root, n_frames=3, with_car=False, step=2.0, corrupt=None, scene='
         for cam, yaw in CAMS.items():
             c2e = cam2ego(yaw)
             lo, hi = car_box(f) if with_car else (None, None)
-            depth, sem = render(e2g @ c2e, lo, hi)
+            depth, sem = render(e2g @ c2e, lo, hi, boxes=parked)
             if corrupt is not None:
                 depth, sem = corrupt(f, cam, depth, sem)
             rel = f'samples/{cam}/{scene}_{cam}_{f}'

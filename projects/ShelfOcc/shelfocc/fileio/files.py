@@ -257,6 +257,39 @@ def load_semantics(path: str, where: str = '', num_ids: int = NUM_SEMANTIC, free
     return sem
 
 
+def load_instances(path: str, where: str = '', shape: tuple | None = None) -> np.ndarray:
+    """Read an instance-id cache PNG: ``(H, W) uint16``, one id per kept mask, 0 = none.
+
+    ``shape``: the ``(H, W)`` its class map has; a different size is an error naming both."""
+    import cv2
+    tag = f'{where}: ' if where else ''
+    if not os.path.isfile(path):
+        what = 'a directory where a file should be' if os.path.isdir(path) else 'instance file not found'
+        raise InputError(f'{tag}{path}: {what}')
+    inst = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+    if inst is None:
+        raise InputError(f'{tag}{path}: unreadable instance PNG')
+    if inst.ndim != 2 or inst.dtype not in (np.uint8, np.uint16):
+        raise InputError(f'{tag}{path}: instance ids must be a single-channel uint16 PNG, '
+                         f'got shape {inst.shape} dtype {inst.dtype}')
+    if shape is not None and inst.shape != tuple(shape):
+        raise InputError(f'{tag}{path}: instance map is {inst.shape[1]}x{inst.shape[0]} but its class map is '
+                         f'{shape[1]}x{shape[0]}')
+    return inst.astype(np.uint16, copy=False)
+
+
+def save_instances(path: str, inst: np.ndarray) -> None:
+    """Write an instance-id map as a ``uint16`` PNG (atomically, see :func:`write_bytes`)."""
+    import cv2
+    inst = np.asarray(inst)
+    if inst.ndim != 2 or inst.min(initial=0) < 0 or inst.max(initial=0) > 65535:
+        raise ValueError(f'{path}: instance ids must be a 2-D array of 0..65535')
+    ok, buf = cv2.imencode('.png', inst.astype(np.uint16))
+    if not ok:
+        raise OSError(f'{path}: PNG encoding failed')
+    write_bytes(path, buf.tobytes())
+
+
 def save_semantics(path: str, sem: np.ndarray) -> None:
     import cv2
     sem = np.asarray(sem, dtype=np.uint8)

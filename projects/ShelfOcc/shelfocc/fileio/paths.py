@@ -5,7 +5,8 @@
   dataset root does, and infos point at them with ``occ_path = gts/<scene>/<token>``
   (:func:`occ_rel_path`). :func:`find_label_files` lists the labels of a root.
 * Foundation-model caches: image ``<rel>/<stem>.<ext>`` under the data root -> ``<cache
-  root>/<rel>/<stem>.<cache ext>`` (:func:`cache_path`): ``.npz`` depth, ``.png`` semantics.
+  root>/<rel>/<stem>.<cache ext>`` (:func:`cache_path`): ``.npz`` depth, ``.png`` semantics,
+  ``.inst.png`` instance ids beside the semantics (optional).
 """
 from __future__ import annotations
 
@@ -17,6 +18,8 @@ LABEL_FILE = 'labels.npz'
 LABELS_SUBDIR = 'gts'
 DEPTH_EXT = 'npz'
 SEMANTIC_EXT = 'png'
+#: instance-id map beside a class map: ``uint16`` PNG, one id per kept mask, 0 = none
+INSTANCE_EXT = 'inst.png'
 
 
 def label_dir(root: str, scene: str, token: str) -> str:

@@ -22,6 +22,8 @@ class SegmentationResult:
         boxes: ``(N, 4) float32`` kept boxes ``x0, y0, x1, y1`` in original image pixels.
         box_scores: ``(N,) float32`` their query logits (sigmoid probabilities).
         box_classes: ``(N,) int64`` their Occ3D ids.
+        instances: optional ``(H, W) uint16`` instance ids: ``k + 1`` where box ``k``'s mask won the pixel,
+            0 where no mask did (written beside the class map as ``<stem>.inst.png``).
     """
 
     labels: np.ndarray
@@ -29,6 +31,7 @@ class SegmentationResult:
     boxes: np.ndarray
     box_scores: np.ndarray
     box_classes: np.ndarray
+    instances: np.ndarray | None = None
 
 
 @runtime_checkable

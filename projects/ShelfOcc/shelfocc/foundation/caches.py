@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shelfocc.fileio import InputError, load_json, save_depth, save_semantics, write_json
-from shelfocc.fileio.paths import DEPTH_EXT, SEMANTIC_EXT, cache_path, check_file_entry
+from shelfocc.fileio import InputError, load_json, save_depth, save_instances, save_semantics, write_json
+from shelfocc.fileio.paths import DEPTH_EXT, INSTANCE_EXT, SEMANTIC_EXT, cache_path, check_file_entry
 from shelfocc.foundation.base import DepthEstimator, ImageRecord, Segmenter
 from shelfocc.foundation.records import map_hw, map_intrinsics, read_rgb
 from shelfocc.version import __version__
@@ -80,6 +80,11 @@ def write_semantic_cache(records: Sequence[ImageRecord], segmenter: Segmenter, c
         if res.labels.shape != hw or res.labels.dtype != np.uint8:
             raise RuntimeError(f'{rec.rel}: segmenter returned {res.labels.shape} {res.labels.dtype}, '
                                f'expected {hw} uint8')
+        if res.instances is not None:  # first: the class map marks the image done on resume
+            if res.instances.shape != hw:
+                raise RuntimeError(f'{rec.rel}: segmenter returned a {res.instances.shape} instance map, '
+                                   f'expected {hw}')
+            save_instances(cache_path(cfg.out_root, rec.rel, INSTANCE_EXT), res.instances)
         save_semantics(cache_path(cfg.out_root, rec.rel, SEMANTIC_EXT), res.labels)
     return dict(done=len(todo), skipped=len(records) - len(todo))
 

@@ -119,28 +119,35 @@ def select_boxes(scores: np.ndarray, threshold: float,
     return best >= threshold, phrase.astype(np.int64), best.astype(np.float32)
 
 
-def overlay_masks(masks: np.ndarray, scores: np.ndarray, classes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def overlay_masks(masks: np.ndarray, scores: np.ndarray, classes: np.ndarray,
+                  with_instances: bool = False) -> tuple:
     """Per-pixel highest-score overlay of box masks.
 
     Args:
         masks: ``(N, H, W) bool``.
         scores: ``(N,)`` box scores.
         classes: ``(N,)`` class id per box.
+        with_instances: also return the instance map.
 
     Returns:
-        ``(labels (H, W) uint8, 255 where no mask; score (H, W) float32, 0 where no mask)``;
+        ``(labels (H, W) uint8, 255 where no mask; score (H, W) float32, 0 where no mask)``, and with
+        ``with_instances`` ``instances (H, W) uint16``: ``k + 1`` where box ``k`` won, 0 where no mask;
         ties go to the earlier box.
     """
     masks = np.asarray(masks, dtype=bool)
     n, h, w = masks.shape if masks.ndim == 3 else (0,) + tuple(masks.shape[-2:])
+    if n > 65535:
+        raise ValueError(f'{n} masks: instance ids are uint16')
     if n == 0:
-        return np.full((h, w), IGNORE, np.uint8), np.zeros((h, w), np.float32)
+        out = (np.full((h, w), IGNORE, np.uint8), np.zeros((h, w), np.float32))
+        return out + (np.zeros((h, w), np.uint16),) if with_instances else out
     s = np.where(masks, np.asarray(scores, np.float32)[:, None, None], -np.inf)
     win = s.argmax(axis=0)
     best = np.take_along_axis(s, win[None], axis=0)[0]
     hit = np.isfinite(best)
     labels = np.where(hit, np.asarray(classes)[win], IGNORE).astype(np.uint8)
-    return labels, np.where(hit, best, 0).astype(np.float32)
+    out = (labels, np.where(hit, best, 0).astype(np.float32))
+    return out + (np.where(hit, win + 1, 0).astype(np.uint16),) if with_instances else out
 
 
 def cxcywh_to_xyxy(boxes: np.ndarray, height: int, width: int) -> np.ndarray:
@@ -480,8 +487,9 @@ class GroundedSAM:
         if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
             raise ValueError(f'image must be (H, W, 3) uint8, got {image.shape} {image.dtype}')
         boxes, scores, classes = self.detect(image)
-        labels, score_map = overlay_masks(self.masks(image, boxes, out_hw), scores, classes)
-        return SegmentationResult(labels, score_map, boxes, scores, classes)
+        labels, score_map, inst = overlay_masks(self.masks(image, boxes, out_hw), scores, classes,
+                                                with_instances=True)
+        return SegmentationResult(labels, score_map, boxes, scores, classes, instances=inst)
 
     def describe(self) -> dict:
         return dict(kind='grounded_sam', grounding_dino=self.cfg.grounding_dino, sam=self.cfg.sam,

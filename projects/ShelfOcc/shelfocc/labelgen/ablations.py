@@ -9,12 +9,12 @@ import numpy as np
 from shelfocc.core.classes import DYNAMIC_CLASSES, FREE, class_ids
 
 #: The overrides of today's defaults that give shelfocc 0.1.0's computation (config hash
-#: ``901fb170ef86``): no self-calibration, ground prior, front test or sub-voxel evidence, both sides of
-#: depth jumps dropped, dynamic pixels eroded by one pixel.
+#: ``901fb170ef86``): no self-calibration, ground prior, front test, sub-voxel evidence or motion split, both
+#: sides of depth jumps dropped, dynamic pixels eroded by one pixel.
 RELEASE_0_1_0 = {
     'calibration': {'depth_scale': False}, 'ground': {'snap': False},
     'conf_filter': {'front_test': False, 'subvoxel_div': 0},
-    'depth_edges': {'side': 'both'}, 'dynamic': {'erode_px': 1},
+    'depth_edges': {'side': 'both'}, 'dynamic': {'erode_px': 1}, 'motion': {'enabled': False},
 }
 
 #: name -> (description, overrides of the full configuration)
@@ -29,11 +29,13 @@ VARIANTS = {
                       {'conf_filter': {'front_test': False}}),
     'no_subvoxel': ('--no-subvoxel: the ray-count filter counts every ray through a voxel, as in the paper',
                     {'conf_filter': {'subvoxel_div': 0}}),
+    'no_motion_split': ('--no-motion-split: every dynamic-class object per frame, as in the paper',
+                        {'motion': {'enabled': False}}),
     'literal_rule': ("the paper's literal rule: voxel-level filter without tolerance band, no self-calibration, "
                      "no ground prior",
                      {'conf_filter': {'band_abs': 0.0, 'band_rel': 0.0, 'grazing_max_rel': 0.0, 'front_test': False,
                                       'subvoxel_div': 0},
-                      'calibration': {'depth_scale': False}, 'ground': {'snap': False}}),
+                      'calibration': {'depth_scale': False}, 'ground': {'snap': False}, 'motion': {'enabled': False}}),
     'naive': ('naive: per frame, no filter, plain majority', {
         'temporal': False, 'depth_edges': {'apply_to': 'none'}, 'conf_filter': {'enabled': False},
         'dynamic': {'enabled': False}, 'calibration': {'depth_scale': False}, 'ground': {'snap': False},

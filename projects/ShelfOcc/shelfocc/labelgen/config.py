@@ -147,6 +147,36 @@ class DynamicConfig:
 
 
 @dataclass
+class MotionConfig:
+    """Motion-aware split of the dynamic classes (``core/motion.py``): each dynamic-class object of each
+    frame (an instance mask of the segmenter where the semantic cache has instance maps, else a 26-connected
+    component of the frame's dynamic voxels) is scored against the other frames' rays, on the
+    ``dynamic.ray_stride`` lattice, with the static filter's bands. Objects judged stationary (parked cars,
+    a waiting truck) leave the per-frame path: they join the static points of the sequence with their class,
+    so the static accumulation, filter and density apply to them. The rest stay per frame.
+    ``enabled=False`` (``--no-motion-split``) is the paper's per-frame handling."""
+    enabled: bool = True
+    #: Stationary when the mean over the object's points of ``h / (h + p)`` (other frames' dynamic hits and all
+    #: frames' passes in the point's voxel) reaches this: about 1 for a stationary object, 0 for one that moved.
+    min_score: float = 0.2
+    #: ... and at least this share of the object's points lie in voxels with some evidence (``h + p > 0``) ...
+    min_evidence: float = 0.5
+    #: ... and at least this many other frames have dynamic points in one of its voxels.
+    min_frames: int = 2
+    #: Hits of frames closer in time than this (s) do not count: a slow, long object (a bus at 8 m/s is 11.5 m
+    #: long) still covers part of its place a frame later. Physical, not noise-dependent: the time in which a
+    #: moving road user leaves a place the size of itself.
+    min_gap_s: float = 1.0
+    #: Hits confirm an object only from points of its own group (a parked car does not confirm the cyclist
+    #: riding past it; a car named truck in another frame does); a dynamic class in no group is its own group.
+    #: Classes the configured class list lacks are left out.
+    class_groups: tuple = (('car', 'truck', 'bus', 'trailer', 'construction_vehicle'), ('bicycle', 'motorcycle'),
+                           ('pedestrian',))
+    #: Use the segmenter's instance maps (``<stem>.inst.png`` beside each class map) where they exist.
+    instance_maps: bool = True
+
+
+@dataclass
 class GroundConfig:
     """Height-field prior of the static ground (``core/fusion.py: snap_to_column_median``): after the
     static fusion, the points of ``classes`` in each voxel-sized global column take the median height of
@@ -217,6 +247,7 @@ class EngineConfig:
     depth_edges: DepthEdgeConfig = field(default_factory=DepthEdgeConfig)
     conf_filter: ConfFilterConfig = field(default_factory=ConfFilterConfig)
     dynamic: DynamicConfig = field(default_factory=DynamicConfig)
+    motion: MotionConfig = field(default_factory=MotionConfig)
     voting: VotingConfig = field(default_factory=VotingConfig)
     ground: GroundConfig = field(default_factory=GroundConfig)
     calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
@@ -279,6 +310,16 @@ class EngineConfig:
                 and 0 < cal.max_dev < 1 and 0 <= cal.min_cos <= 1):
             raise ValueError('calibration: need iterations >= 1, pilot_stride >= 1, min_rays >= 1, 0 < max_dev < 1, '
                              '0 <= min_cos <= 1')
+        mo = self.motion
+        # classes the configured list lacks drop out of the groups (the default names nuScenes' vehicles)
+        mo.class_groups = tuple(g for g in (tuple(c for c in g if c in known) for g in mo.class_groups) if g)
+        grouped = [c for g in mo.class_groups for c in g]
+        if len(grouped) != len(set(grouped)):
+            raise ValueError(f'motion.class_groups: a class in more than one group: {mo.class_groups}')
+        if not (0 <= mo.min_score <= 1 and 0 <= mo.min_evidence <= 1 and mo.min_frames >= 0
+                and mo.min_gap_s >= 0):
+            raise ValueError('motion: need 0 <= min_score <= 1, 0 <= min_evidence <= 1, min_frames >= 0, '
+                             'min_gap_s >= 0')
         if self.mask_lidar not in ('camera', 'observed'):
             raise ValueError(f'mask_lidar must be camera|observed, got {self.mask_lidar!r}')
         if not 0 < self.inputs.min_depth < self.inputs.max_depth:
@@ -328,6 +369,8 @@ def hashed_dict(cfg: EngineConfig) -> dict:
         d.pop('ground')
     if d['target'] == json.loads(json.dumps(dataclasses.asdict(TargetConfig()))):
         d.pop('target')  # added with the presets; the default (Occ3D-nuScenes) keeps the hash it had
+    if not (d['motion']['enabled'] and d['dynamic']['enabled'] and d['temporal']):  # likewise; no effect then
+        d.pop('motion')
     return d
 
 

@@ -21,6 +21,7 @@ Pixels beyond ``max_depth`` carve up to ``max_depth`` without a hit.
 from __future__ import annotations
 
 import logging
+import os
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -36,10 +37,11 @@ from shelfocc.core.raycast import camera_visibility, count_ray_traversals
 from shelfocc.core.raycast.tsdf import estimate_relative_noise, fuse_tsdf, tsdf_surface
 from shelfocc.core.selfcal import ViewMedians, field_at, per_view_median, surface_offsets, view_scales
 from shelfocc.core.voting import vote, weight_vector
-from shelfocc.fileio import InputError, load_depth, load_semantics
+from shelfocc.fileio import InputError, load_depth, load_instances, load_semantics
 from shelfocc.fileio.infos import CameraView, Frame
-from shelfocc.fileio.paths import DEPTH_EXT, SEMANTIC_EXT
+from shelfocc.fileio.paths import DEPTH_EXT, INSTANCE_EXT, SEMANTIC_EXT
 from shelfocc.labelgen.config import EngineConfig
+from shelfocc.labelgen.motion import split_motion
 
 logger = logging.getLogger(__name__)
 
@@ -65,6 +67,7 @@ class ViewPoints:
     cam2global: np.ndarray  #: (4, 4)
     hw: tuple               #: depth-map (H, W)
     cos: np.ndarray | None = None  #: (N,) float32 |cos| ray to surface normal (tsdf fusion only)
+    instance: np.ndarray | None = None  #: (N,) uint16 segmenter instance id (0 = none); None without a map
 
 
 class SceneLabeler:
@@ -136,6 +139,11 @@ class SceneLabeler:
         else:
             carve, cpix = np.zeros((0, 3), np.float32), np.zeros(0, np.int64)
         labels = sem.reshape(-1)[pix]
+        instance = None
+        if self.cfg.motion.enabled and self.cfg.motion.instance_maps:
+            ipath = cam.cache_path(self.semantic_root, INSTANCE_EXT)
+            if os.path.lexists(ipath):
+                instance = load_instances(ipath, where, sem.shape).reshape(-1)[pix]
         cf = self.cfg.conf_filter
         tsdf = cf.enabled and cf.static_fusion == 'tsdf'
         if ((cf.enabled and not tsdf) or self.cfg.dynamic.ray_evidence) and cf.grazing_max_rel > 0:
@@ -147,7 +155,8 @@ class SceneLabeler:
             # 1 / (band of a unit slab, uncapped) = |cos|; 1 where the depth map gives no normal
             inv = fusion.grazing_band(depth, cam2img, 1.0, 1e9).reshape(-1)[pix]
             cos = np.where(inv > 0, 1.0 / np.maximum(inv, 1.0), 1.0).astype(np.float32)
-        return ViewPoints(cos=cos, band=band, origin=cam2global[:3, 3].copy(), points=pts, labels=labels,
+        return ViewPoints(instance=instance, cos=cos, band=band,
+                          origin=cam2global[:3, 3].copy(), points=pts, labels=labels,
                           dynamic=self.dyn_lut[labels], strided=lattice.reshape(-1)[pix],
                           carve=carve, carve_strided=lattice.reshape(-1)[cpix], cam2img=cam2img,
                           cam2global=cam2global, hw=(h, w))
@@ -422,9 +431,11 @@ class SceneLabeler:
         groups = [list(range(len(frames)))] if self.cfg.temporal else [[i] for i in range(len(frames))]
         batch = max(1, numba.get_num_threads())
         for group in groups:
+            motion_stats = split_motion(self, [frames[i] for i in group], [views[i] for i in group])
             cal_stats, _ = self.calibrate_depth([frames[i] for i in group], [views[i] for i in group])
             sp, sl, stats = self.static_points([frames[i] for i in group], [views[i] for i in group])
             stats.update(cal_stats)
+            stats.update(motion_stats)
             if self.cfg.ground.snap:
                 sp = fusion.snap_to_column_median(sp, class_mask(self.cfg.ground.classes, self.classes)[sl],
                                                   self.grid.voxel_size, self.cfg.ground.max_offset)

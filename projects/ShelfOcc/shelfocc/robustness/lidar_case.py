@@ -262,8 +262,8 @@ def _params(map_hw, splat_radius, profiles):
 
 
 def _fm_json(fm):
-    import dataclasses
-    return json.loads(json.dumps(dataclasses.asdict(fm), default=list))
+    from shelfocc.synthetic.config import fm_asdict
+    return json.loads(json.dumps(fm_asdict(fm), default=list))
 
 
 def case_hash(map_hw: tuple = (225, 400), splat_radius: float = SPLAT_RADIUS, profiles: dict | None = None) -> str:

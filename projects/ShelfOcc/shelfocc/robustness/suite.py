@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from shelfocc.labelgen.config import config_hash, merge_overrides
+from shelfocc.synthetic.config import fm_asdict
 
 if TYPE_CHECKING:
     from shelfocc.labelgen.config import EngineConfig
@@ -90,12 +91,12 @@ def profile_caches(root: str, seed: int, profile: str) -> tuple[str, str]:
     from shelfocc.synthetic.generator import resimulate_fm
     from shelfocc.synthetic.profiles import fm_profile
     fm = fm_profile(profile)
-    dst = os.path.join(root, 'fm', f'{profile}-{_hash(dataclasses.asdict(fm))}')
+    dst = os.path.join(root, 'fm', f'{profile}-{_hash(fm_asdict(fm))}')
     depth, sem = os.path.join(dst, 'depth'), os.path.join(dst, 'semantics')
     done = os.path.join(dst, 'done.json')
     if not os.path.isfile(done):
         n = resimulate_fm(root, fm, depth, sem, seed=seed, overwrite=True)
-        write_json(done, dict(profile=profile, fm=_jsonable(dataclasses.asdict(fm)), images=n))
+        write_json(done, dict(profile=profile, fm=_jsonable(fm_asdict(fm)), images=n))
     return depth, sem
 
 
@@ -261,7 +262,7 @@ def run_suite(work_dir: str, profiles: Sequence[str], layouts: Sequence[str], va
         engine_overrides=_jsonable(base_overrides or {}), engine_config_file=_portable(config_file),
         variants={v: VARIANTS[v][0] for v in variants},
         profiles={p: dict(description=PROFILE_DESCRIPTIONS[p], overrides=_jsonable(FM_PROFILES[p]),
-                          fm=_jsonable(dataclasses.asdict(fm_profile(p))))
+                          fm=_jsonable(fm_asdict(fm_profile(p))))
                   for p in sorted(set(profiles) | (set(real_profiles) if real else set()),
                                   key=list(FM_PROFILES).index)},
         layouts={k: dict(description=LAYOUT_DESCRIPTIONS[k], overrides=_jsonable(LAYOUTS[k])) for k in layouts},

@@ -78,6 +78,13 @@ class FMConfig:
     default."""
     region_confusion_pairs: tuple = (('car', 'truck'), ('sidewalk', 'terrain'))
     """Class-name pairs confused at region level (both directions)."""
+    inst_merge: float = 0.0
+    """Instance maps: probability that an object's mask merges with a touching object's (one id for both)."""
+    inst_split: float = 0.0
+    """Instance maps: probability that an object's mask is split in two along a random line through its
+    centre (objects of at least ``2 * small_object_px`` pixels, or 50)."""
+    inst_miss: float = 0.0
+    """Instance maps: probability that an object keeps its class but gets no instance id (0)."""
 
 
 #: SyntheticConfig fields a scene of ``scene_layouts`` may override: what draws its layout and ego path.
@@ -88,7 +95,22 @@ LAYOUT_FIELDS = ('seed', 'ego_speed', 'ego_start_s', 'ego_lane_d', 'straight_len
 #: FMConfig fields left out of :meth:`SyntheticConfig.to_dict` while their switch (the key) is
 #: off, so that roots and meta files written before these corruptions existed keep their config.
 FM_OPTIONAL_FIELDS = {'range_noise': ('range_noise', 'range_noise_corr_px'),
-                      'region_confusion': ('region_confusion', 'region_confusion_pairs')}
+                      'region_confusion': ('region_confusion', 'region_confusion_pairs'),
+                      'inst_merge': ('inst_merge',), 'inst_split': ('inst_split',), 'inst_miss': ('inst_miss',)}
+
+
+#: FMConfig fields added after the robustness suite's caches were keyed by the whole FMConfig: left out of
+#: :func:`fm_asdict` at these (off) values, so those caches keep their keys.
+FM_HASH_NEUTRAL = {'inst_merge': 0.0, 'inst_split': 0.0, 'inst_miss': 0.0}
+
+
+def fm_asdict(fm: FMConfig) -> dict:
+    """``dataclasses.asdict(fm)`` without the :data:`FM_HASH_NEUTRAL` fields at their off values (for keys)."""
+    d = dataclasses.asdict(fm)
+    for k, off in FM_HASH_NEUTRAL.items():
+        if d.get(k) == off:
+            del d[k]
+    return d
 
 
 @dataclass

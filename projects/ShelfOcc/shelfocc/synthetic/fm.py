@@ -181,6 +181,46 @@ def corrupt_semantics(sem: np.ndarray, cfg: FMConfig, rng: np.random.Generator) 
     return out
 
 
+def corrupt_instances(inst: np.ndarray, sem_sim: np.ndarray, cfg: FMConfig, rng: np.random.Generator
+                      ) -> np.ndarray:
+    """Simulated instance map: ``(H, W) uint16`` ids (0 = none) from the perfect one and the simulated
+    semantics. Pixels the segmenter left without a class get no id; object pixels it gained by bleeding take
+    the id of the object they bled from (the same dilation); then, per object in id order, a missed id
+    (``inst_miss``), a split in two (``inst_split``) and a merge with a touching object (``inst_merge``).
+    Ids are renumbered 1..K. Uses its own random stream: the depth and class maps do not change."""
+    ids = np.asarray(inst, np.uint16).copy()
+    ids[sem_sim == IGNORE] = 0
+    if cfg.bleed_px > 0:
+        dil = cv2.dilate(ids, np.ones((2 * cfg.bleed_px + 1,) * 2, np.uint8))
+        gained = (ids == 0) & (sem_sim <= OBJECT_MAX) & (dil > 0)
+        ids[gained] = dil[gained]
+    out = ids.astype(np.int64)
+    objs = np.unique(out[out > 0])
+    nxt = int(objs.max(initial=0)) + 1
+    min_split = max(2 * int(cfg.small_object_px), 50)
+    for o in objs:
+        u = rng.random(3)
+        m = out == o
+        if not m.any():  # merged into another already
+            continue
+        if u[0] < cfg.inst_miss:
+            out[m] = 0
+            continue
+        if u[1] < cfg.inst_split and m.sum() >= min_split:
+            r, c = np.nonzero(m)
+            a = rng.uniform(0, np.pi)
+            side = (r - r.mean()) * np.cos(a) + (c - c.mean()) * np.sin(a) > 0
+            out[r[side], c[side]] = nxt
+            nxt += 1
+        if u[2] < cfg.inst_merge:
+            ring = (cv2.dilate(m.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0) & ~m
+            other = np.unique(out[ring & (out > 0) & (out != o)])
+            if len(other):
+                out[out == other[0]] = o
+    vals, inv = np.unique(out, return_inverse=True)
+    return (inv.reshape(out.shape) + (1 if vals[0] > 0 else 0)).astype(np.uint16)
+
+
 def _sky_label_depth(depth_gt, sem_sim, depth_sim, reach):
     """Sky pixels (perfect depth 0) that the simulated segmentation labels take the depth of the
     farthest structure within ``reach`` px (the model extends that structure into the sky)."""

@@ -6,6 +6,7 @@ Layout under ``out_dir``::
     infos/shelfocc_synthetic_infos{,_train,_val}.pkl  mmdet3d v2 style infos (all / split)
     depth/gt/samples/CAM_*/<stem>.npz                 perfect z-depth (map_hw), 0 = sky
     semantics/gt/samples/CAM_*/<stem>.png             perfect semantics, 255 = sky
+    semantics/gt/samples/CAM_*/<stem>.inst.png        perfect instance ids (uint16, one per solid, 0 = none)
     depth/sim/..., semantics/sim/...                  simulated foundation model (simulate_fm)
     gts/<scene>/<token>/labels.npz                    Occ3D GT in the keyframe's ego frame
     meta.json                                         config, seed, versions, timings (written last)
@@ -34,10 +35,18 @@ from shelfocc.core.classes import OCC3D_CLASSES
 from shelfocc.core.geometry import cam2grid, scale_intrinsics
 from shelfocc.core.grid import OCC3D_GRID
 from shelfocc.fileio.infos import load_infos
-from shelfocc.fileio.paths import DEPTH_EXT, LABELS_SUBDIR, SEMANTIC_EXT, cache_path, label_path, occ_rel_path
+from shelfocc.fileio.paths import (
+    DEPTH_EXT,
+    INSTANCE_EXT,
+    LABELS_SUBDIR,
+    SEMANTIC_EXT,
+    cache_path,
+    label_path,
+    occ_rel_path,
+)
 from shelfocc.synthetic.cameras import LIDAR2EGO, cam2ego, cam2img, get_cameras
 from shelfocc.synthetic.config import FMConfig, SyntheticConfig
-from shelfocc.synthetic.fm import simulate_fm
+from shelfocc.synthetic.fm import corrupt_instances, simulate_fm
 from shelfocc.synthetic.labels import frame_labels
 from shelfocc.synthetic.scene import SyntheticScene
 from shelfocc.synthetic.views import SceneSnapshot
@@ -114,10 +123,12 @@ def _write_view(out_dir, cfg, rel_img, snapshot, ci, scene_idx, frame, cam_idx, 
     """Render and write one camera's image, depth/semantic caches (gt and sim) if missing."""
     paths = dict(img=os.path.join(out_dir, rel_img),
                  depth=cache_path(os.path.join(out_dir, 'depth', 'gt'), rel_img, DEPTH_EXT),
-                 sem=cache_path(os.path.join(out_dir, 'semantics', 'gt'), rel_img, SEMANTIC_EXT))
+                 sem=cache_path(os.path.join(out_dir, 'semantics', 'gt'), rel_img, SEMANTIC_EXT),
+                 inst=cache_path(os.path.join(out_dir, 'semantics', 'gt'), rel_img, INSTANCE_EXT))
     if cfg.simulate_fm:
         paths['depth_sim'] = cache_path(os.path.join(out_dir, 'depth', 'sim'), rel_img, DEPTH_EXT)
         paths['sem_sim'] = cache_path(os.path.join(out_dir, 'semantics', 'sim'), rel_img, SEMANTIC_EXT)
+        paths['inst_sim'] = cache_path(os.path.join(out_dir, 'semantics', 'sim'), rel_img, INSTANCE_EXT)
     if not overwrite and all(os.path.isfile(p) for p in paths.values()):
         return 0
     t0 = time.perf_counter()
@@ -126,7 +137,7 @@ def _write_view(out_dir, cfg, rel_img, snapshot, ci, scene_idx, frame, cam_idx, 
     mh, mw = cfg.map_hw
     k_map = scale_intrinsics(k_img, mw / ci['width'], mh / ci['height'])
     cam2global = np.asarray(ci['ego2global']) @ np.asarray(ci['cam2ego'])
-    depth, sem, rgb = snapshot.render(cam2global, k_map, cfg.map_hw, cfg.max_depth)
+    depth, sem, rgb, inst = snapshot.render(cam2global, k_map, cfg.map_hw, cfg.max_depth, instances=True)
     timer.add('render', t0)
     t0 = time.perf_counter()
     if (mh, mw) != tuple(cfg.image_hw):
@@ -136,6 +147,7 @@ def _write_view(out_dir, cfg, rel_img, snapshot, ci, scene_idx, frame, cam_idx, 
         raise OSError(f'{paths["img"]}: JPEG encoding failed')
     sio.write_bytes(paths['img'], buf.tobytes())
     sio.save_depth(paths['depth'], depth)
+    sio.save_instances(paths['inst'], inst)
     sio.save_semantics(paths['sem'], sem)
     timer.add('write', t0)
     if cfg.simulate_fm:
@@ -144,6 +156,8 @@ def _write_view(out_dir, cfg, rel_img, snapshot, ci, scene_idx, frame, cam_idx, 
         rng = np.random.default_rng([cfg.seed, scene_idx, frame, cam_idx, 7])
         d_sim, conf, s_sim = simulate_fm(depth, sem, cfg.fm, rng)
         sio.save_depth(paths['depth_sim'], d_sim, conf)
+        sio.save_instances(paths['inst_sim'], corrupt_instances(inst, s_sim, cfg.fm, _instance_rng(
+            cfg.seed, scene_idx, frame, cam_idx)))
         sio.save_semantics(paths['sem_sim'], s_sim)
         timer.add('fm', t0)
     return 1
@@ -283,9 +297,19 @@ def resimulate_fm(data_root: str, fm: FMConfig, depth_out: str, semantic_out: st
             rng = np.random.default_rng([seed, si, int(info['frame_idx']), ci_idx, 7])
             d_sim, conf, s_sim = simulate_fm(depth, sem, fm, rng)
             sio.save_depth(d_path, d_sim, conf)
+            gt_inst = cache_path(os.path.join(data_root, 'semantics', 'gt'), rel, INSTANCE_EXT)
+            if os.path.isfile(gt_inst):  # roots generated before instance maps existed have none
+                inst = sio.load_instances(gt_inst, where, sem.shape)
+                sio.save_instances(cache_path(semantic_out, rel, INSTANCE_EXT), corrupt_instances(
+                    inst, s_sim, fm, _instance_rng(seed, si, int(info['frame_idx']), ci_idx)))
             sio.save_semantics(s_path, s_sim)
             n += 1
     return n
+
+
+def _instance_rng(seed: int, scene_idx: int, frame: int, cam_idx: int) -> np.random.Generator:
+    """The random stream of one image's simulated instance map (apart from the depth and class maps')."""
+    return np.random.default_rng([seed, scene_idx, frame, cam_idx, 9])
 
 
 def _write_infos(out_dir: str, cfg: SyntheticConfig, infos: list):

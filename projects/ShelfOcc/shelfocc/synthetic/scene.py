@@ -139,9 +139,14 @@ class SyntheticScene:
         self.s_hi = cfg.ego_start_s + cfg.ego_speed * self.duration + 90.0
         self._discs = []  # (x, y, r) footprints of placed static solids
         self._rows = []
+        self._groups = []  # (first row, rows) of each multi-primitive solid placed with _add
         self._analyse_profile()
         self._place_static()
         self.static = np.array(self._rows, dtype=np.float64).reshape(-1, NCOL)
+        #: ``(P,) int32`` object id (1..) of each static row: the rows of one solid (a car's body and cabin) share it
+        self.static_objects = np.arange(1, len(self.static) + 1, dtype=np.int32)
+        for first, n in self._groups:
+            self.static_objects[first:first + n] = first + 1
         self.agents = self._make_agents()
 
     # ----------------------------------------------------------------------------- layout helpers
@@ -173,6 +178,7 @@ class SyntheticScene:
         return True
 
     def _add(self, rows, x, y, r):
+        self._groups.append((len(self._rows), len(rows)))
         self._rows.extend(rows)
         self._discs.append((x, y, r))
 
@@ -363,6 +369,15 @@ class SyntheticScene:
             yaw = h + (math.pi if a.speed < 0 else 0.0)
             rows.extend(_car_rows(a.kind, x, y, self._top(a.d), yaw, a.size, a.color))
         return np.array(rows, dtype=np.float64).reshape(-1, NCOL)
+
+    def objects_at(self, t: float) -> np.ndarray:
+        """``(P,) int32`` object id (1..) of each row of :meth:`primitives_at`: static solids first (see
+        ``static_objects``), then one id per agent."""
+        ids = [self.static_objects]
+        for k, a in enumerate(self.agents):
+            n = len(_car_rows(a.kind, 0.0, 0.0, 0.0, 0.0, a.size, a.color))
+            ids.append(np.full(n, len(self.static) + 1 + k, np.int32))
+        return np.concatenate(ids)
 
     def primitives_at(self, t: float) -> np.ndarray:
         """``(P, NCOL) float64`` every solid at time ``t``: static rows first, then the agents."""

@@ -22,6 +22,7 @@ class SceneSnapshot:
         self.scene = scene
         self.t = t
         self.prims = scene.primitives_at(t)
+        self.objects = scene.objects_at(t)
         self.meta, self.start, self.items = build_bins(self.prims)
 
     def cast(self, origin: np.ndarray, dirs: np.ndarray,
@@ -32,7 +33,7 @@ class SceneSnapshot:
                          self.meta, self.start, self.items, self.scene.road, self.scene.bands)
 
     def render(self, cam2global: np.ndarray, cam2img: np.ndarray, hw: Sequence[int],
-               max_depth: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+               max_depth: float, instances: bool = False) -> tuple:
         """Render a pinhole view.
 
         Args:
@@ -43,7 +44,8 @@ class SceneSnapshot:
 
         Returns:
             ``depth (H, W) float32`` z-depth (0 = sky), ``sem (H, W) uint8`` (255 = sky),
-            ``rgb (H, W, 3) uint8``.
+            ``rgb (H, W, 3) uint8``; with ``instances`` also ``inst (H, W) uint16``: the perfect instance
+            map, one id per solid seen (1.. in order of the scene's object ids), 0 on the ground and sky.
         """
         h, w = int(hw[0]), int(hw[1])
         rays = pixel_rays(check_intrinsics(cam2img), h, w).reshape(-1, 3)  # z = 1: t is z-depth
@@ -54,4 +56,9 @@ class SceneSnapshot:
         depth = np.where(pid == SKY_ID, 0.0, t).astype(np.float32).reshape(h, w)
         sem = cls.reshape(h, w)
         img = np.clip(rgb.reshape(h, w, 3) * 255.0 + 0.5, 0, 255).astype(np.uint8)
-        return depth, sem, img
+        if not instances:
+            return depth, sem, img
+        obj = np.where(pid >= 0, self.objects[np.maximum(pid, 0)], 0)
+        ids, inv = np.unique(obj, return_inverse=True)
+        inst = (inv + (1 if ids[0] > 0 else 0)).astype(np.uint16).reshape(h, w)  # 0 stays 0
+        return depth, sem, img, inst

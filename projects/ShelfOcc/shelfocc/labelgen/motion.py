@@ -1,0 +1,144 @@
+"""The label engine's motion-aware split (``MotionConfig``): stationary dynamic-class objects join the static map.
+
+Adapter between :class:`~shelfocc.labelgen.labeler.SceneLabeler`'s views and the pure evidence of
+:mod:`shelfocc.core.motion`. Runs once per sequence before the depth self-calibration, so a parked car's
+points take part in everything the static points do (calibration, ray counts, sub-voxel evidence, front
+test, density floor).
+"""
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from shelfocc.core import fusion
+from shelfocc.core.classes import class_ids
+from shelfocc.core.grid import VoxelGrid
+from shelfocc.core.motion import instance_evidence, stationary_instances, voxel_components
+from shelfocc.core.raycast import count_ray_traversals
+from shelfocc.fileio.infos import Frame
+
+if TYPE_CHECKING:
+    from shelfocc.labelgen.labeler import SceneLabeler
+
+logger = logging.getLogger(__name__)
+
+
+def lattice_rays(flat_views: list) -> tuple:
+    """The ``dynamic.ray_stride`` lattice rays of every view: ``(origins (V, 3) float64, ids (R,) int32,
+    ends (R, 3) float32, end is a hit (R,) bool, grazing bands (R,) float32)``; the rays cut at
+    ``max_depth`` end without a hit."""
+    origins = np.stack([v.origin for v in flat_views]).astype(np.float64)
+    ends, ids, hit, bands = [], [], [], []
+    for i, v in enumerate(flat_views):
+        e = np.concatenate([v.points[v.strided], v.carve[v.carve_strided]])
+        n_p, n_c = int(v.strided.sum()), int(v.carve_strided.sum())
+        ends.append(e)
+        ids.append(np.full(n_p + n_c, i, np.int32))
+        hit.append(np.concatenate([np.ones(n_p, bool), np.zeros(n_c, bool)]))
+        bands.append(np.concatenate([v.band[v.strided], np.zeros(n_c, np.float32)]))
+    return origins, np.concatenate(ids), np.concatenate(ends), np.concatenate(hit), np.concatenate(bands)
+
+
+def frame_instances(fviews: list, ggrid: VoxelGrid, use_maps: bool) -> tuple:
+    """The dynamic-class instances of one frame.
+
+    Returns ``(per-view index arrays of the dynamic points, flat (N,) global voxel, instance (N,) int64
+    local ids 0..I-1 (-1: outside the grid), I, number of instances from instance maps)``. A point with an
+    instance id (the segmenter's mask, where the view has a map and ``use_maps``) belongs to its mask's
+    instance, per view; the rest form 26-connected components of the voxels of each class (per frame: a
+    car passing a parked van is two objects where their classes differ)."""
+    idx, flats, inst_ids = [], [], []
+    for vi, v in enumerate(fviews):
+        d = np.flatnonzero(v.dynamic)
+        idx.append(d)
+        flats.append(fusion.flat_voxel_index(v.points[d], ggrid))
+        ids = np.zeros(len(d), np.int64)
+        if use_maps and v.instance is not None:
+            raw = v.instance[d].astype(np.int64)
+            ids = np.where(raw > 0, (vi << 16) | raw, 0)
+        inst_ids.append(ids)
+    flat = np.concatenate(flats) if flats else np.zeros(0, np.int64)
+    raw = np.concatenate(inst_ids) if inst_ids else np.zeros(0, np.int64)
+    inst = np.full(len(flat), -1, np.int64)
+    inside = flat >= 0
+    from_map = inside & (raw > 0)
+    n_map = 0
+    if from_map.any():
+        _, inst[from_map] = np.unique(raw[from_map], return_inverse=True)
+        n_map = int(inst[from_map].max()) + 1
+    rest = inside & ~from_map
+    n = n_map
+    if rest.any():
+        labels = np.concatenate([v.labels[d] for v, d in zip(fviews, idx)])
+        for c in np.unique(labels[rest]):
+            sel = rest & (labels == c)
+            keys, inv = np.unique(flat[sel], return_inverse=True)
+            comp = voxel_components(keys, ggrid.shape)
+            inst[sel] = n + comp[inv]
+            n += int(comp.max()) + 1
+    return idx, flat, inst, n, n_map
+
+
+def split_motion(labeler: SceneLabeler, frames: Sequence[Frame], views: list) -> dict:
+    """Mark the points of the stationary dynamic-class objects of ``frames`` static, in place
+    (``ViewPoints.dynamic``), and return the stats of the split (also logged)."""
+    cfg = labeler.cfg
+    mc, cf = cfg.motion, cfg.conf_filter
+    if not (mc.enabled and cfg.dynamic.enabled) or len(frames) < 2:
+        return {}
+    t0 = time.perf_counter()
+    flat_views = [v for fv in views for v in fv]
+    ggrid = labeler.scene_grid(frames)
+    per_frame, flats, insts, frame_of, strided, labels = [], [], [], [], [], []
+    n_inst = n_map = 0
+    for fi, fviews in enumerate(views):
+        idx, flat, inst, n, nm = frame_instances(fviews, ggrid, mc.instance_maps)
+        per_frame.append((idx, len(flat)))
+        flats.append(flat)
+        insts.append(np.where(inst >= 0, inst + n_inst, -1))
+        frame_of.append(np.full(len(flat), fi, np.int64))
+        strided.append(np.concatenate([v.strided[d] for v, d in zip(fviews, idx)]) if idx else np.zeros(0, bool))
+        labels.append(np.concatenate([v.labels[d] for v, d in zip(fviews, idx)]) if idx else np.zeros(0, np.uint8))
+        n_inst += n
+        n_map += nm
+    stats = dict(motion_instances=n_inst, motion_instances_from_maps=n_map)
+    if n_inst == 0:
+        return dict(stats, motion_stationary=0, motion_points_static=0, motion_s=round(time.perf_counter() - t0, 3))
+    origins, ids, ends, hit, bands = lattice_rays(flat_views)
+    passes, _ = count_ray_traversals(origins, ids, ends, ggrid, end_is_hit=hit, band_abs=cf.band_abs,
+                                     band_rel=cf.band_rel, ray_band=bands)
+    del ends, ids, hit, bands
+    flat, inst = np.concatenate(flats), np.concatenate(insts)
+    group = np.arange(256, dtype=np.int64)  # class -> group (the group's first class)
+    cset = labeler.classes
+    for g in mc.class_groups:
+        ids = class_ids(g, cset)
+        group[ids] = ids[0]
+    sel = inst >= 0  # points outside the scene grid belong to no instance and stay per frame
+    ev = instance_evidence(flat[sel], inst[sel], np.concatenate(frame_of)[sel], np.concatenate(strided)[sel],
+                           passes.reshape(-1), n_inst, labels=group[np.concatenate(labels)[sel]],
+                           frame_times=np.array([(f.timestamp - frames[0].timestamp) * 1e-6 for f in frames]),
+                           min_gap=mc.min_gap_s)
+    del passes
+    stationary = stationary_instances(ev, mc.min_score, mc.min_evidence, mc.min_frames)
+    point_static = (inst >= 0) & stationary[np.maximum(inst, 0)]
+    start = 0
+    for fviews, (idx, n) in zip(views, per_frame):
+        sel = point_static[start:start + n]
+        off = 0
+        for v, d in zip(fviews, idx):
+            v.dynamic[d[sel[off:off + len(d)]]] = False
+            off += len(d)
+        start += n
+    undecided = ~stationary & ((ev.evidence < mc.min_evidence) | (ev.other_frames < mc.min_frames))
+    stats.update(motion_stationary=int(stationary.sum()), motion_undecided=int(undecided.sum()),
+                 motion_points_static=int(point_static.sum()), motion_points_dynamic=int((~point_static).sum()),
+                 motion_s=round(time.perf_counter() - t0, 3))
+    logger.info('motion split of %s: %d of %d dynamic-class objects stationary (%d points to the static map), '
+                '%d without enough evidence', frames[0].scene_name, stats['motion_stationary'], n_inst,
+                stats['motion_points_static'], stats['motion_undecided'])
+    return stats
