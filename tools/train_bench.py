@@ -52,6 +52,9 @@ def parse_args(argv=None):
     p.add_argument('--val-scenes', type=int, default=2, help='the last N scenes are the validation set')
     p.add_argument('--config', default=CONFIG, help='training config (trained on labels, then on the GT)')
     p.add_argument('--overwrite', action='store_true', help='redo every stage')
+    p.add_argument('--score-latest', action='store_true',
+                   help='train nothing: score each run\'s latest checkpoint, finished or not (a run cut short '
+                        'by the time available; recorded as such in results.json)')
     from shelfocc.results import add_arguments
     add_arguments(p, 'train_bench')
     return p.parse_args(argv)
@@ -141,10 +144,25 @@ def train(name, args, cfg, work, key, log):
     if os.path.isfile(last):
         print(f'  {name}: finished run reused ({os.path.relpath(last, REPO)})', flush=True)
         return last, False
+    if args.score_latest:
+        try:
+            with open(os.path.join(work, 'last_checkpoint')) as fh:
+                latest = fh.read().strip()
+        except OSError:
+            raise SystemExit(f'{work}: --score-latest, but the run has no checkpoint yet') from None
+        print(f'  {name}: unfinished run, its latest checkpoint scored ({latest})', flush=True)
+        return latest, False
     resume = ['--resume'] if os.path.isfile(os.path.join(work, 'last_checkpoint')) else []
     run([sys.executable, os.path.join(REPO, 'tools', 'train.py'), args.config, '--work-dir', work] + resume
         + ['--cfg-options'] + root_options(cfg) + RUNS[name], log)
     return last, True
+
+
+def checkpoint_meta(path):
+    """``{file, epoch, iter}`` of a checkpoint (loaded weights-only: no code runs)."""
+    from shelfocc.mm.engine.checkpoint import load_from_local_weights_only
+    meta = load_from_local_weights_only(path, map_location='cpu')['meta']
+    return dict(file=os.path.basename(path), epoch=int(meta['epoch']), iter=int(meta['iter']))
 
 
 def root_options(cfg):
@@ -291,9 +309,11 @@ def main(argv=None):
     times['eval'] = time.perf_counter() - t
     beats = {k: val['model'][k] > val['labels'][k] for k in ('mIoU15', 'IoU')}
     iters = {name: (losses[name][-1][1] if losses[name] else None) for name in RUNS}
+    scored = {name: checkpoint_meta(ckpts[name]) for name in RUNS}
     config = dict(data_config=os.path.relpath(os.path.abspath(args.data_config), REPO), fm_profile=args.fm_profile,
                   data=dcfg.to_dict(), scenes=scenes, train_config=os.path.relpath(os.path.abspath(args.config), REPO),
-                  runs=RUNS, epochs=int(cfg.train_cfg.max_epochs), iterations=iters, label_config_hash=chash,
+                  runs=RUNS, epochs=int(cfg.train_cfg.max_epochs), iterations=iters, scored_checkpoints=scored,
+                  label_config_hash=chash,
                   train_mask='mask_camera of the training label files (the engine\'s visibility mask for '
                              '"model"; the GT\'s for "model_gt", train_on_gt=True)',
                   budget='about 30 min wall for the whole bench on 2 quiet CPU cores (see the config\'s header)')

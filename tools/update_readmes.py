@@ -246,8 +246,11 @@ def block_train_bench(res, up=''):
         provenance(rec, 'train_bench', up),
         f'{len(c["scenes"]["train"])} training and {len(c["scenes"]["val"])} validation scenes of {frames} '
         f'keyframes (`{c["data_config"]}`, simulated foundation model `{c["fm_profile"]}`); config '
-        f'`{os.path.basename(c["train_config"])}`, {c["epochs"]} epochs = {c["iterations"]["model"]} iterations '
-        f'per training; scores in % on the validation scenes (labels `{d["label_root"]}`, predictions '
+        f'`{os.path.basename(c["train_config"])}`, {c["epochs"]} epochs per training; scored checkpoints: '
+        + '; '.join(f'{n} epoch {k["epoch"]}, iteration {k["iter"]}' + (' (run cut short)' if k['epoch'] < c['epochs']
+                                                                        else '')
+                    for n, k in c.get('scored_checkpoints', {}).items())
+        + f'; scores in % on the validation scenes (labels `{d["label_root"]}`, predictions '
         f'`{d["pred_root"]}` and `{d["pred_root_gt"]}`, GT `{d["gt_root"]}`):',
         table(d['table']['head'], d['table']['rows']),
         f'The model beats its labels: {beats} (model - labels: mIoU15 {gap["mIoU15"]:+.2f}, IoU {gap["IoU"]:+.2f}). '

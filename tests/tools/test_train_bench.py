@@ -126,3 +126,26 @@ def test_tiny_bench_end_to_end_and_resume(tmp_path, capsys):
     assert again['ran'] == {'data': False, 'labels': False, 'model': False, 'model_gt': False}
     assert log.count('predictions reused') == 2 and 'tools/train.py' not in log and 'tools/test.py' not in log
     assert again['val'] == rec['val']
+
+
+def test_score_latest_scores_an_unfinished_run_without_training(tmp_path):
+    """--score-latest: an unfinished run (no checkpoint of its last epoch) is scored at its latest
+    checkpoint and nothing is trained; a run without any checkpoint is refused by name."""
+    from types import SimpleNamespace
+
+    from mmengine.config import Config
+    tool = _tool()
+    cfg = Config(dict(train_cfg=dict(max_epochs=3)))
+    args = SimpleNamespace(overwrite=False, score_latest=True, config='unused.py')
+    work = tmp_path / 'work_model'
+    work.mkdir()
+    (work / 'bench_run.json').write_text(json.dumps(dict(key='k1')))
+    latest = str(work / 'epoch_1.pth')
+    (work / 'last_checkpoint').write_text(latest)
+    ran = []
+    tool.run = lambda *a, **k: ran.append(a)            # nothing may be launched
+    assert tool.train('model', args, cfg, str(work), 'k1', None) == (latest, False)
+    assert not ran and (work / 'last_checkpoint').exists()
+    (work / 'last_checkpoint').unlink()
+    with pytest.raises(SystemExit, match='work_model: --score-latest, but the run has no checkpoint yet'):
+        tool.train('model', args, cfg, str(work), 'k1', None)
