@@ -4,7 +4,7 @@ import pytest
 
 from shelfocc.core.grid import VoxelGrid
 from shelfocc.core.raycast.tsdf import fuse_tsdf
-from shelfocc.core.selfcal import surface_offsets, view_scales
+from shelfocc.core.selfcal import ViewMedians, rescaled_ends, surface_offsets, view_scales
 
 VS = 0.4
 WALL_X = 10.13
@@ -101,3 +101,33 @@ def test_field_at_reproduces_a_linear_field():
     near = centres[3, 2, 1] + np.array([0.05, 0.05, 0.05])
     assert np.isnan(field_at(fused, grid, near[None]))[0]
     assert np.isfinite(field_at(fused, grid, near[None], min_samples=0))[0]
+
+
+@pytest.mark.parametrize('order', ['sorted', 'shuffled'])
+def test_view_medians_match_per_view_numpy(order):
+    """Per-view medians (NaN ignored) against a loop over the views; ids sorted (the engine's rays) or not."""
+    rng = np.random.default_rng(5)
+    ids = np.sort(rng.integers(0, 7, 5000)) if order == 'sorted' else rng.integers(0, 7, 5000)
+    ids[ids == 3] = 4                                  # a view without values
+    values = rng.normal(size=5000).astype(np.float32)
+    values[rng.random(5000) < 0.2] = np.nan
+    med, n = ViewMedians(ids, 7)(values)
+    for v in range(7):
+        vals = values[ids == v][np.isfinite(values[ids == v])].astype(np.float64)
+        assert n[v] == len(vals)
+        assert (np.isnan(med[v]) and not len(vals)) or med[v] == np.median(vals)
+
+
+def test_rescaled_ends_are_numpy_bit_for_bit():
+    rng = np.random.default_rng(6)
+    origins = rng.uniform(-50, 50, (5, 3)).astype(np.float32)
+    ids = rng.integers(0, 5, 1000).astype(np.int32)
+    ends = rng.uniform(-80, 80, (1000, 3)).astype(np.float32)
+    f = rng.uniform(0.9, 1.1, 5).astype(np.float32)
+    idx = rng.choice(1000, 300, replace=False)
+    o = origins[ids[idx]]
+    ref = o + f[ids[idx], None] * (ends[idx] - o)
+    out = rescaled_ends(origins, ids, ends, idx, f)
+    assert out.dtype == np.float32 and np.array_equal(out.view(np.uint32), ref.view(np.uint32))
+    with pytest.raises(ValueError, match='float32'):
+        rescaled_ends(origins.astype(np.float64), ids, ends, idx, f)

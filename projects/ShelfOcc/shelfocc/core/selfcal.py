@@ -73,7 +73,8 @@ def surface_offsets(fused: dict, grid: VoxelGrid, origins: np.ndarray, origin_id
     q = np.empty(n, np.float32)
     _offsets_kernel(mean, count,
                     np.array(grid.shape, np.int64), grid.lower.astype(np.float64), float(grid.voxel_size),
-                    origins, np.ascontiguousarray(origin_ids, dtype=np.int64), np.ascontiguousarray(ends),
+                    origins, np.ascontiguousarray(origin_ids, dtype=origin_ids.dtype if origin_ids.dtype == np.int32
+                                                  else np.int64), np.ascontiguousarray(ends),
                     np.ascontiguousarray(cosines), float(mu_abs), float(mu_rel), int(min_samples),
                     float(saturation), float(min_cos), q)
     return q
@@ -179,7 +180,11 @@ class ViewMedians:
             raise ValueError(f'view ids out of [0, {num_views})')
         self.n = len(view_ids)
         self.num_views = int(num_views)
-        self.order = np.argsort(view_ids, kind='stable')
+        #: the stable order of the ids (None: already sorted, as the rays of a scene are, view by view);
+        #: 16-bit keys where they fit, which numpy sorts by radix (the same order: a stable sort is unique)
+        self.order = None
+        if len(view_ids) > 1 and not np.all(view_ids[1:] >= view_ids[:-1]):
+            self.order = np.argsort(view_ids.astype(np.int16) if num_views <= 2 ** 15 else view_ids, kind='stable')
         counts = np.bincount(view_ids, minlength=num_views).astype(np.int64)
         self.starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
         self.sizes = counts
@@ -190,7 +195,8 @@ class ViewMedians:
             raise ValueError(f'values must be ({self.n},), got {values.shape}')
         med = np.empty(self.num_views)
         counts = np.empty(self.num_views, np.int64)
-        _segment_medians(values[self.order].astype(np.float64), self.starts, self.sizes, med, counts)
+        ordered = values if self.order is None else values[self.order]
+        _segment_medians(ordered.astype(np.float64), self.starts, self.sizes, med, counts)
         return med, counts
 
 
@@ -221,3 +227,40 @@ def view_scales(offsets: np.ndarray, view_ids: np.ndarray | ViewMedians, num_vie
     med, counts = medians(offsets)
     factors = np.where(counts >= max(int(min_rays), 1), 1.0 + np.nan_to_num(med), 1.0)
     return np.clip(factors, 1.0 - max_dev, 1.0 + max_dev), counts
+
+
+@njit(cache=True, parallel=True, fastmath=False)
+def _rescale_kernel(origins, view_ids, ends, idx, factors, out):
+    for k in prange(idx.shape[0]):
+        r = idx[k]
+        v = view_ids[r]
+        f = factors[v]
+        for a in range(3):
+            o = origins[v, a]
+            out[k, a] = o + f * (ends[r, a] - o)
+
+
+def rescaled_ends(origins: np.ndarray, view_ids: np.ndarray, ends: np.ndarray, idx: np.ndarray,
+                  factors: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """End points ``ends[idx]`` moved along their rays by their view's depth factor, ``o + f (p - o)``.
+
+    Args:
+        origins: ``(V, 3) float32`` camera centres; view_ids: ``(N,)`` the view of each ray.
+        ends: ``(N, 3) float32`` end points; idx: ``(K,)`` integer indices of the rays to move.
+        factors: ``(V,) float32`` depth factor per view.
+        out: optional ``(K, 3) float32`` C-contiguous array to write into.
+
+    Returns:
+        ``(K, 3) float32``, computed in float32 as numpy's ``o + f * (p - o)`` would, bit for bit.
+    """
+    for name, a, nd in (('origins', origins, 2), ('ends', ends, 2), ('factors', factors, 1)):
+        if a.dtype != np.float32 or a.ndim != nd:
+            raise ValueError(f'{name} must be {nd}-D float32, got {a.dtype} {a.shape}')
+    if len(view_ids) != len(ends) or len(idx) and (idx.min() < 0 or idx.max() >= len(ends)):
+        raise ValueError('view_ids must be (N,) like ends and idx must index them')
+    if out is None:
+        out = np.empty((len(idx), 3), np.float32)
+    if out.shape != (len(idx), 3) or out.dtype != np.float32 or not out.flags.c_contiguous:
+        raise ValueError(f'out must be a C-contiguous ({len(idx)}, 3) float32 array')
+    _rescale_kernel(np.ascontiguousarray(origins), view_ids, ends, idx, factors, out)
+    return out

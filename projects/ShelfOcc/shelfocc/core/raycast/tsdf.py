@@ -40,7 +40,7 @@ _BLOCK = 2048
 
 @njit(cache=True, fastmath=False)
 def _tsdf_part(part, num_parts, origins, origin_ids, ends, is_hit, cosines, mu_abs, mu_rel, h_max_rel,
-               lower, vs, shape, w, sd, cn, fr, want_free, want_stats, nr, r1, r2, g1):
+               lower, vs, shape, w, sd, cn, fr, want_free, want_stats, nr, r1, r2, g1, want_w):
     nx, ny, nz = shape[0], shape[1], shape[2]
     nyz = np.int64(ny) * nz
     n_rays = ends.shape[0]
@@ -127,7 +127,8 @@ def _tsdf_part(part, num_parts, origins, origin_ids, ends, is_hit, cosines, mu_a
                             d = mu
                         elif d < -mu:
                             d = -mu
-                        w[np.uint64(f)] += 1.0
+                        if want_w:
+                            w[np.uint64(f)] += 1.0
                         sd[np.uint64(f)] += d
                         cn[np.uint64(f)] += 1
                         if want_stats and c >= 0.5:
@@ -152,17 +153,17 @@ def _tsdf_part(part, num_parts, origins, origin_ids, ends, is_hit, cosines, mu_a
 
 @njit(cache=True, parallel=True, fastmath=False)
 def _tsdf_kernel(origins, origin_ids, ends, is_hit, cosines, mu_abs, mu_rel, h_max_rel, lower, vs, shape,
-                 w, sd, cn, fr, want_free, want_stats, nr, r1, r2, g1, num_parts):
+                 w, sd, cn, fr, want_free, want_stats, nr, r1, r2, g1, num_parts, want_w):
     bad = np.zeros(num_parts, dtype=np.int64)
     for part in prange(num_parts):
         if want_stats:
             bad[part] = _tsdf_part(part, num_parts, origins, origin_ids, ends, is_hit, cosines, mu_abs, mu_rel,
-                                   h_max_rel, lower, vs, shape, w[part], sd[part], cn[part], fr[part], want_free,
-                                   True, nr[part], r1[part], r2[part], g1[part])
+                                   h_max_rel, lower, vs, shape, w[part % w.shape[0]], sd[part], cn[part], fr[part],
+                                   want_free, True, nr[part], r1[part], r2[part], g1[part], want_w)
         else:
             bad[part] = _tsdf_part(part, num_parts, origins, origin_ids, ends, is_hit, cosines, mu_abs, mu_rel,
-                                   h_max_rel, lower, vs, shape, w[part], sd[part], cn[part], fr[part], want_free,
-                                   False, nr[0], r1[0], r2[0], g1[0])
+                                   h_max_rel, lower, vs, shape, w[part % w.shape[0]], sd[part], cn[part], fr[part],
+                                   want_free, False, nr[0], r1[0], r2[0], g1[0], want_w)
     return bad.sum()
 
 
@@ -209,7 +210,10 @@ def fuse_tsdf(origins: np.ndarray, origin_ids: np.ndarray, ends: np.ndarray, gri
     threads = _resolve_threads(num_threads)
     parts = max(1, min(threads, (n + _BLOCK - 1) // _BLOCK))
     nvox = grid.num_voxels
-    w = np.zeros((parts, nvox), np.float32)
+    # every sample weighs 1, so a voxel's weight is its sample count, exactly in float32 below 2^24 samples:
+    # with fewer rays than that the weights are not summed in the walk but taken from the counts
+    want_w = n >= 2 ** 24
+    w = np.zeros((parts, nvox) if want_w else (1, 1), np.float32)
     sd = np.zeros((parts, nvox), np.float32)
     cn = np.zeros((parts, nvox), np.int32)
     fr = np.zeros((parts, nvox), np.int32)
@@ -220,11 +224,12 @@ def fuse_tsdf(origins: np.ndarray, origin_ids: np.ndarray, ends: np.ndarray, gri
     with _numba_threads(threads):
         n_bad = _tsdf_kernel(origins, origin_ids, ends, hit, cos, float(mu_abs), float(mu_rel), float(h_max_rel),
                              grid.lower, grid.voxel_size, shape, w, sd, cn, fr, bool(free), bool(stats), nr, r1, r2,
-                             g1, parts)
+                             g1, parts, want_w)
     if n_bad:
         raise ValueError(f'ends: {n_bad} of {n} rays have non-finite coordinates')
-    out = {'weight': w.sum(0).reshape(grid.shape), 'sdf': sd.sum(0).reshape(grid.shape),
-           'count': cn.sum(0).reshape(grid.shape), 'free': fr.sum(0).reshape(grid.shape)}
+    count = cn.sum(0).reshape(grid.shape)
+    out = {'weight': (w.sum(0) if want_w else count.astype(np.float32)).reshape(grid.shape),
+           'sdf': sd.sum(0).reshape(grid.shape), 'count': count, 'free': fr.sum(0).reshape(grid.shape)}
     if stats:
         for k, a in (('n_r', nr), ('sum_r', r1), ('sum_r2', r2), ('sum_g', g1)):
             out[k] = a.sum(0).reshape(grid.shape)
