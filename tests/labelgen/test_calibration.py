@@ -8,6 +8,7 @@ from shelfocc.fileio.infos import group_scenes, load_infos
 from shelfocc.labelgen.ablations import RELEASE_0_1_0
 from shelfocc.labelgen.config import build_config, config_hash, merge_overrides
 from shelfocc.labelgen.labeler import SceneLabeler
+from shelfocc.labelgen.static_rays import StaticRays
 
 from . import toy_scene as ts
 
@@ -80,3 +81,20 @@ def test_calibration_is_hashed_and_validated():
     for bad in ({'iterations': 0}, {'pilot_stride': 0}, {'max_dev': 1.5}, {'min_rays': 0}, {'min_cos': 1.5}):
         with pytest.raises(ValueError, match='calibration'):
             build_config(None, {'calibration': bad})
+
+
+def test_rays_are_built_once_and_scaled_with_the_views(tmp_path):
+    """The calibration's rays, rescaled with its views, are the ones the static fusion would build from the
+    calibrated views, bit for bit; the fusion takes them over and releases them."""
+    lab, frames = _labeler(tmp_path, corrupt=_scaled)
+    stats, fac, views = _factors(lab, frames)
+    assert stats['calib_applied'] > 0
+    flat = [v for fv in views for v in fv]
+    kept = lab._rays
+    assert kept is not None and kept.matches(flat, lab.cfg.conf_filter.dynamic_rays_carve)
+    fresh = StaticRays.build(flat, lab.cfg.conf_filter.dynamic_rays_carve)
+    for a, b in zip(kept.arrays(), fresh.arrays()):
+        assert (a is None and b is None) or np.array_equal(a, b)
+    assert lab.static_rays(flat) is kept and lab._rays is None      # taken over once, then released
+    views[0][0].points = views[0][0].points.copy()                   # a replaced array: not the same rays
+    assert not kept.matches(flat, lab.cfg.conf_filter.dynamic_rays_carve)

@@ -35,21 +35,22 @@ from shelfocc.core.geometry import cam2grid, invert_rigid, scale_intrinsics, tra
 from shelfocc.core.grid import VoxelGrid, covering_grid
 from shelfocc.core.raycast import camera_visibility, count_ray_traversals
 from shelfocc.core.raycast.tsdf import estimate_relative_noise, fuse_tsdf, tsdf_surface
-from shelfocc.core.selfcal import ViewMedians, field_at, per_view_median, surface_offsets, view_scales
+from shelfocc.core.selfcal import field_at
 from shelfocc.core.voting import vote, weight_vector
 from shelfocc.fileio import InputError, load_depth, load_instances, load_semantics
 from shelfocc.fileio.infos import CameraView, Frame
 from shelfocc.fileio.paths import DEPTH_EXT, INSTANCE_EXT, SEMANTIC_EXT
+from shelfocc.labelgen.calibration import PILOT_MU_REL, calibrate_views
 from shelfocc.labelgen.config import EngineConfig
 from shelfocc.labelgen.motion import split_motion
+from shelfocc.labelgen.static_rays import StaticRays
 
 logger = logging.getLogger(__name__)
 
 #: Refuse global grids larger than this many voxels (a scene kilometres long); split the scene.
 MAX_GLOBAL_VOXELS = 400_000_000
-#: truncation of the tsdf noise pilot, ``mu = voxel + _PILOT_MU_REL * range``: wide enough that
-#: the samples of a relative depth noise up to ~7 % are not clipped much
-_PILOT_MU_REL = 0.15
+#: truncation of the tsdf pilots (noise, front test, calibration)
+_PILOT_MU_REL = PILOT_MU_REL
 
 
 @dataclass
@@ -77,6 +78,8 @@ class SceneLabeler:
         cfg: validated engine configuration.
         depth_root, semantic_root: cache roots of the input contract.
     """
+    #: the rays of the scene group being labelled, from the calibration to the static fusion (:meth:`static_rays`)
+    _rays: StaticRays | None = None
 
     def __init__(self, cfg: EngineConfig, depth_root: str, semantic_root: str):
         self.cfg = cfg
@@ -188,8 +191,10 @@ class SceneLabeler:
         st_lab = [v.labels[~v.dynamic] for v in flat_views]
         points = np.concatenate(st_pts) if st_pts else np.zeros((0, 3), np.float32)
         labels = np.concatenate(st_lab) if st_lab else np.zeros(0, np.uint8)
+        del st_pts, st_lab
         stats = {'static_points': int(len(points))}
         if not cf.enabled or len(points) == 0:
+            self._rays = None  # the calibration's rays are not needed: release them
             stats['static_kept'] = int(len(points))
             return points, labels, stats
         ggrid = self.scene_grid(frames)
@@ -215,7 +220,7 @@ class SceneLabeler:
         passes, hits = count_ray_traversals(origins, ids, ends, ggrid, end_is_hit=hit, band_abs=cf.band_abs,
                                             band_rel=band_rel, ray_band=bands, sub_mask=sub,
                                             sub_div=cf.subvoxel_div or 4)
-        del sub
+        del sub, bands, cos
         stats['ray_count_s'] = round(time.perf_counter() - t0, 3)
         stats['rays'] = int(len(ends))
         flat = fusion.flat_voxel_index(points, ggrid)
@@ -240,37 +245,35 @@ class SceneLabeler:
                           mu_rel=_PILOT_MU_REL, free=False)
         w = pilot['weight'].reshape(-1)
         d = np.where(w > 0, pilot['sdf'].reshape(-1) / np.where(w > 0, w, 1), 0.0)
-        dist = d[np.maximum(flat, 0)]
+        cand = np.flatnonzero((flat >= 0) & ~class_mask(self.cfg.ground.classes, self.classes)[labels])
+        dist = d[flat[cand]]  # the points the test applies to (inside the grid, not ground)
         if points is not None:  # front_at='point': the field at the point itself where it is known
-            at = field_at(pilot, ggrid, points)
+            at = field_at(pilot, ggrid, points[cand])
             dist = np.where(np.isfinite(at), at, dist)
-        del pilot, w
-        front = (flat >= 0) & (dist > cf.front_voxels * ggrid.voxel_size)
-        front &= ~class_mask(self.cfg.ground.classes, self.classes)[labels]
+        del pilot, w, d
+        front = np.zeros(len(flat), bool)
+        front[cand] = dist > cf.front_voxels * ggrid.voxel_size
         stats.update(front_dropped=int(front.sum()), front_s=round(time.perf_counter() - t0, 3))
         return ~front
+
+    def static_rays(self, flat_views: list[ViewPoints], keep: bool = False) -> StaticRays:
+        """The rays of the static fusion of ``flat_views`` (:class:`~shelfocc.labelgen.static_rays.StaticRays`):
+        those the last call with ``keep`` built (the calibration's, rescaled with the views) while they are
+        still the rays of these views, else new ones. ``keep`` holds them for the next call, which releases them."""
+        carve = self.cfg.conf_filter.dynamic_rays_carve
+        rays, self._rays = self._rays, None
+        if rays is None or not rays.matches(flat_views, carve):
+            rays = StaticRays.build(flat_views, carve)
+        if keep:
+            self._rays = rays
+        return rays
 
     def _static_rays(self, flat_views: list[ViewPoints]) -> tuple:
         """The rays of the static fusion, ``(ends, view ids, end is a static hit, grazing bands, cosines)``:
         every pixel ray of every view (static ends confirm or sample the surface; dynamic ones only carve
         unless ``dynamic_rays_carve`` is off) and the rays cut at ``max_depth`` (carve only). ``cosines``
-        is None where the views carry none."""
-        ends, ids, hit, bands, cos = [], [], [], [], []
-        for i, v in enumerate(flat_views):
-            if self.cfg.conf_filter.dynamic_rays_carve:
-                e, h, b, c = v.points, ~v.dynamic, v.band, v.cos
-            else:
-                sel = ~v.dynamic
-                e, h, b = v.points[sel], np.ones(int(sel.sum()), bool), v.band[sel]
-                c = None if v.cos is None else v.cos[sel]
-            ends += [e, v.carve]
-            ids += [np.full(len(e) + len(v.carve), i, np.int32)]
-            hit += [h, np.zeros(len(v.carve), bool)]
-            bands += [b, np.zeros(len(v.carve), np.float32)]
-            cos += [c, np.ones(len(v.carve), np.float32)]
-        has_cos = all(c is not None for c in cos)
-        return (np.concatenate(ends), np.concatenate(ids), np.concatenate(hit), np.concatenate(bands),
-                np.concatenate(cos) if has_cos else None)
+        is None where the views carry none. Built once per scene group (:meth:`static_rays`)."""
+        return self.static_rays(flat_views).arrays()
 
     def _tsdf_points(self, ggrid, origins, flat_views, points, labels, stats):
         """The ``tsdf`` static fusion (see ``ConfFilterConfig.static_fusion``)."""
@@ -306,70 +309,11 @@ class SceneLabeler:
     # ------------------------------------------------------------------ self-calibration
     def calibrate_depth(self, frames: Sequence[Frame], views: list[list[ViewPoints]]) -> tuple[dict, np.ndarray]:
         """Estimate a depth factor per image of ``frames`` (``CalibrationConfig``) and apply it to
-        ``views`` in place (end points moved along their rays, bands scaled).
+        ``views`` in place (end points moved along their rays, bands scaled); the rays it built stay for
+        the static fusion of the same views (:meth:`static_rays`). See :mod:`shelfocc.labelgen.calibration`.
 
         Returns ``(stats, factors (V,) float64)``, the factors in the order of the views (frame by frame)."""
-        cal = self.cfg.calibration
-        flat_views = [v for fv in views for v in fv]
-        if not cal.depth_scale or not flat_views:
-            return {}, np.ones(len(flat_views))
-        t0 = time.perf_counter()
-        ggrid = self.scene_grid(frames)
-        origins = np.stack([v.origin for v in flat_views])
-        vs = ggrid.voxel_size
-        n_views = len(flat_views)
-        ends, ids, hit, _bands, cos = self._static_rays(flat_views)
-        del _bands
-        # the pilot fuses every pilot_stride-th ray; offsets are read at every other static end point that
-        # is not grazing (an error e of the along-ray field is e / cos of depth there)
-        pil = np.arange(0, len(ends), max(int(cal.pilot_stride), 1))
-        off = np.flatnonzero(hit)[1::2]
-        rng_off = np.linalg.norm(ends[off] - origins[ids[off]].astype(np.float32), axis=1)
-        med_range, _ = per_view_median(rng_off, ids[off], n_views)
-        off = off[cos[off] >= cal.min_cos]
-        o_p, o_q = (origins[ids[i]].astype(np.float32) for i in (pil, off))
-        r_p, r_q = ends[pil] - o_p, ends[off] - o_q
-        id_p, id_q, hit_p = ids[pil], ids[off], hit[pil]
-        del ends, ids, hit
-        ones_q = np.ones(len(off), np.float32)  # the along-ray field: unit cosines (see core/selfcal.py)
-        del cos
-        # the image half (left or right of the optical axis) of each offset's pixel, for the split-half check
-        x_axis = np.stack([v.cam2global[:3, 0] for v in flat_views]).astype(np.float32)
-        half = (np.einsum('ij,ij->i', r_q, x_axis[id_q]) > 0).astype(np.int64)
-        medians = ViewMedians(id_q, n_views)
-        total = np.ones(n_views)
-        used = np.zeros(n_views, np.int64)
-        reliable = np.ones(n_views, bool)
-        for it in range(int(cal.iterations)):
-            f32 = total.astype(np.float32)
-            pilot = fuse_tsdf(origins, id_p, o_p + f32[id_p, None] * r_p, ggrid, is_hit=hit_p, mu_abs=vs,
-                              mu_rel=_PILOT_MU_REL, free=False)
-            q = surface_offsets(pilot, ggrid, origins, id_q, o_q + f32[id_q, None] * r_q, ones_q, mu_abs=vs,
-                                mu_rel=_PILOT_MU_REL, min_cos=0.0)
-            del pilot
-            factors, used = view_scales(q, medians, n_views, min_rays=cal.min_rays, max_dev=cal.max_dev)
-            if it == 0:  # a scale error of the image shows in both halves of it; one structure's error does not
-                m2, n2 = ViewMedians(2 * id_q + half, 2 * n_views)(q)
-                m2 = m2.reshape(n_views, 2)
-                both = (n2.reshape(n_views, 2) >= cal.min_rays // 2).all(axis=1)
-                reliable = both & (np.sign(m2[:, 0]) == np.sign(m2[:, 1]))
-            total = total * factors
-            # the images are calibrated against each other; their common scale stays the depth model's (from
-            # forward motion it is barely observable, and left free it drifts)
-            est = used >= cal.min_rays
-            if est.any():
-                total[est] /= np.exp(np.median(np.log(total[est])))
-            total = np.clip(total, 1.0 - cal.max_dev, 1.0 + cal.max_dev)
-        # a factor that moves the image's median end point by less than half a voxel is below what the grid
-        # resolves (and what the estimate's own biases reach): the image keeps its depths
-        applied = (np.abs(total - 1.0) * np.nan_to_num(med_range) >= 0.5 * vs) & reliable
-        total = np.where(applied, total, 1.0)
-        for v, f in zip(flat_views, total):
-            _scale_view(v, f)
-        stats = dict(calib_s=round(time.perf_counter() - t0, 3), calib_images=int((used >= cal.min_rays).sum()),
-                     calib_applied=int(applied.sum()), calib_scale_sd=round(float(np.std(total)), 5),
-                     calib_scale_range=[round(float(total.min()), 4), round(float(total.max()), 4)])
-        return stats, total
+        return calibrate_views(self, frames, views)
 
     # ------------------------------------------------------------------ dynamic points
     def dynamic_points(self, frame: Frame, fviews: list[ViewPoints], global2ego: np.ndarray
@@ -479,15 +423,6 @@ class SceneLabeler:
         labels = {'semantics': sem.astype(np.uint8), 'mask_camera': vis.astype(np.uint8),
                   'mask_lidar': mask_lidar.astype(np.uint8)}
         return frame, labels, stats
-
-
-def _scale_view(v: ViewPoints, factor: float) -> None:
-    """Scale a view's depths by ``factor``: its end points move along their rays from the camera centre."""
-    if factor == 1.0:
-        return
-    o = v.origin.astype(np.float32)
-    v.points = (o + np.float32(factor) * (v.points - o)).astype(np.float32)
-    v.band = (v.band * np.float32(factor)).astype(np.float32)
 
 
 def fusion_transform(a2b: np.ndarray, pts: np.ndarray) -> np.ndarray:

@@ -1,0 +1,98 @@
+"""The pixel rays of the static fusion, built once per scene group and shared by its stages.
+
+The depth self-calibration (``SceneLabeler.calibrate_depth``) and the static fusion
+(``SceneLabeler.static_points``: ray counts, front test, tsdf) walk the same rays; the calibration only
+moves the end points of the images it rescales along their rays. :class:`StaticRays` holds the rays of a
+list of views with each view's segment, so that the calibration rescales a view and its segment of the
+rays with the same float32 arithmetic (:meth:`StaticRays.scale_view`), and the fusion reuses them instead
+of concatenating every view again. Frames: the global frame of the views (:mod:`shelfocc.core.geometry`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from shelfocc.labelgen.labeler import ViewPoints
+
+
+def _scaled(origin: np.ndarray, points: np.ndarray, factor: float) -> np.ndarray:
+    """``(N, 3) float32`` end points moved along their rays from ``origin`` by the depth ``factor``."""
+    o = origin.astype(np.float32)
+    return (o + np.float32(factor) * (points - o)).astype(np.float32)
+
+
+def _refs(v: ViewPoints, carve_dynamic: bool) -> tuple:
+    """The arrays of view ``v`` its rays are made of (compared by identity)."""
+    return v.points, v.band, v.carve, v.dynamic, v.cos, carve_dynamic
+
+
+@dataclass
+class StaticRays:
+    """Every pixel ray of a list of views (see ``SceneLabeler._static_rays`` for which).
+
+    ``ends (N, 3) float32``, ``ids (N,) int32`` view index, ``hit (N,) bool`` the end is a static hit,
+    ``bands (N,) float32`` grazing bands, ``cos (N,) float32`` or None where a view carries none; per view
+    ``start`` and ``n_pts``: where its point rays begin in the arrays and how many there are (its rays
+    cut at ``max_depth`` follow them).
+    """
+    ends: np.ndarray
+    ids: np.ndarray
+    hit: np.ndarray
+    bands: np.ndarray
+    cos: np.ndarray | None
+    start: np.ndarray
+    n_pts: np.ndarray
+    refs: list
+
+    @classmethod
+    def build(cls, flat_views: list[ViewPoints], carve_dynamic: bool) -> StaticRays:
+        """The rays of ``flat_views``: their static ends confirm or sample the surface, their dynamic ones
+        only carve (``carve_dynamic``; left out otherwise), then their rays cut at ``max_depth`` (carve only)."""
+        ends, ids, hit, bands, cos = [], [], [], [], []
+        start, n_pts = np.zeros(len(flat_views), np.int64), np.zeros(len(flat_views), np.int64)
+        at = 0
+        for i, v in enumerate(flat_views):
+            if carve_dynamic:
+                e, h, b, c = v.points, ~v.dynamic, v.band, v.cos
+            else:
+                sel = ~v.dynamic
+                e, h, b = v.points[sel], np.ones(int(sel.sum()), bool), v.band[sel]
+                c = None if v.cos is None else v.cos[sel]
+            start[i], n_pts[i] = at, len(e)
+            at += len(e) + len(v.carve)
+            ends += [e, v.carve]
+            ids += [np.full(len(e) + len(v.carve), i, np.int32)]
+            hit += [h, np.zeros(len(v.carve), bool)]
+            bands += [b, np.zeros(len(v.carve), np.float32)]
+            cos += [c, np.ones(len(v.carve), np.float32)]
+        has_cos = all(c is not None for c in cos)
+        return cls(ends=np.concatenate(ends), ids=np.concatenate(ids), hit=np.concatenate(hit),
+                   bands=np.concatenate(bands), cos=np.concatenate(cos) if has_cos else None,
+                   start=start, n_pts=n_pts, refs=[_refs(v, carve_dynamic) for v in flat_views])
+
+    def matches(self, flat_views: list[ViewPoints], carve_dynamic: bool) -> bool:
+        """Whether these are still the rays of ``flat_views``: the same views with the same arrays (by
+        identity; the engine replaces a view's arrays, it does not write into them after building its rays)."""
+        return len(flat_views) == len(self.refs) and all(
+            all(a is b for a, b in zip(_refs(v, carve_dynamic), r)) for v, r in zip(flat_views, self.refs))
+
+    def scale_view(self, i: int, v: ViewPoints, factor: float) -> None:
+        """Scale view ``i``'s depths by ``factor`` (``v``: that view, updated in place: end points moved along
+        their rays from the camera centre, bands scaled) and its point rays the same way (bit for bit)."""
+        if factor == 1.0:
+            return
+        a, n = int(self.start[i]), int(self.n_pts[i])
+        carve_dynamic = self.refs[i][-1]
+        sel = slice(None) if carve_dynamic else ~v.dynamic
+        v.points = _scaled(v.origin, v.points, factor)
+        v.band = (v.band * np.float32(factor)).astype(np.float32)
+        self.ends[a:a + n] = v.points[sel]
+        self.bands[a:a + n] = v.band[sel]
+        self.refs[i] = _refs(v, carve_dynamic)
+
+    def arrays(self) -> tuple:
+        """``(ends, ids, hit, bands, cos)``."""
+        return self.ends, self.ids, self.hit, self.bands, self.cos
