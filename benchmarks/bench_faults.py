@@ -58,6 +58,12 @@ def build_workspace(root: str, frames: int, models: bool = True) -> fh.Workspace
                       depth_root=os.path.join(data, 'depth', 'sim'),
                       semantic_root=os.path.join(data, 'semantics', 'sim'),
                       scenes=['synth-0000', 'synth-0001'], gt_root=os.path.join(data, 'gts'), tiny_models=tiny)
+    from shelfocc.converters.nuscenes_converter import CAMERAS
+    from shelfocc.robustness.fault_fixtures import nuscenes_tables
+    from shelfocc.synthetic.nerfstudio_export import export_scene
+    ws.nus_tables = os.path.join(root, 'nus_tables')
+    nuscenes_tables(ws.nus_tables, CAMERAS)
+    ws.transforms = export_scene(ws.info_file, data, scene=ws.scenes[0], out_path=os.path.join(root, 'transforms.json'))
     ws.ref_out = os.path.join(root, 'ref')
     r = ws.run('create_shelfocc_labels', ws.label_args(ws.ref_out))
     if r.rc != 0:
@@ -153,7 +159,7 @@ def main(argv=None):
         cases = catalogue(args.targets, flip_seeds=args.flip_seeds)
         skipped = {}
         if ws.tiny_models is None:
-            skipped['cache_meta'] = 'no tiny models (transformers missing or --no-models)'
+            skipped['cache_meta'] = skipped['image'] = 'no tiny models (transformers missing or --no-models)'
         if args.targets is None or 'checkpoint' in args.targets:
             why = checkpoint_env(ws)
             if why:

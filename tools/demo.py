@@ -79,8 +79,20 @@ def main(argv=None):
         cmd += ['--frames', str(args.frames)]
     if args.overwrite:
         cmd += ['--overwrite']
+    if args.synthetic_config:           # a bad config is named here, in one line, before any work
+        from shelfocc.fileio import InputError
+        from shelfocc.synthetic import load_config
+        try:
+            load_config(args.synthetic_config)
+        except InputError as e:
+            print(f'error: {e}', file=sys.stderr)
+            return 2
     print(f'[1/4] synthetic sequence -> {seq}', flush=True)
-    subprocess.run(cmd, check=True)
+    rc = subprocess.run(cmd).returncode   # its own one-line error (naming the bad file) is on stderr
+    if rc != 0:
+        print(f'error: the synthetic sequence was not made (tools/make_synthetic.py exit {rc}; see above)',
+              file=sys.stderr)
+        return 2
     info_file = os.path.join(seq, 'infos', 'shelfocc_synthetic_infos.pkl')
     gt_root = os.path.join(seq, 'gts')
     t_gen = time.perf_counter() - t0

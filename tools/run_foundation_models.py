@@ -8,7 +8,10 @@
     python tools/run_foundation_models.py make-tiny --out-dir T    # random tiny models (smoke tests)
 
 NAME_OR_DIR is a Hugging Face id or a folder written by ``save_pretrained`` (model + processor);
-a folder loads fully offline. Finished images are skipped (resumable); ``--overwrite`` redoes them.
+a folder loads fully offline. Finished images are skipped (resumable; a cache file that is not whole,
+e.g. cut short by an interrupted copy, is done again); ``--overwrite`` redoes them. An image that
+cannot be read (missing, cut short, wrong size) is named (``FAILED ...``) and left out, the others are
+done, and the exit code is 1; bad infos, models or options exit 2.
 """
 import argparse
 import json
@@ -96,8 +99,12 @@ def main(argv=None):
             raise
         print(f'error: {e}', file=sys.stderr)
         return 2
-    print(f'{args.cmd}: {counts["done"]} images written, {counts["skipped"]} already done -> {args.out_root}')
-    return 0
+    failed = counts.get('failed', {})
+    print(f'{args.cmd}: {counts["done"]} images written, {counts["skipped"]} already done'
+          f'{f", {len(failed)} failed" if failed else ""} -> {args.out_root}')
+    for err in failed.values():
+        print(f'  FAILED {err}', file=sys.stderr)
+    return 1 if failed else 0
 
 
 if __name__ == '__main__':

@@ -3,6 +3,9 @@
     python tools/visualize_labels.py --labels outputs/shelfocc/v1 [--gt data/occ3d] --out-dir vis \
         [--tokens T1 T2 | --max-frames 4] [--scale 2] [--no-3d] [--info-file I]
 
+A frame whose label file is damaged is named (``FAILED <scene>/<token>: ...``) and skipped, the others are
+rendered, and the exit code is 1; a bad root or option exits 2.
+
 Writes ``<out-dir>/<scene>/<frame>_<token>_{bev,mask,3d,compare}.png`` (``compare`` only with
 ``--gt``; ``<frame>`` is the frame's index in its scene in time order, from ``--info-file`` or the
 label set's own ``shelfocc_infos.pkl``; without either the names start with the token).
@@ -29,6 +32,7 @@ def parse_args(argv=None):
     p.add_argument('--info-file', help='infos giving the frame order (default: the label set\'s '
                    'shelfocc_infos.pkl beside its gts/, when present)')
     p.add_argument('--no-progress', action='store_true', help='no progress bar')
+    p.add_argument('--debug', action='store_true', help='show the Python traceback of an error')
     return p.parse_args(argv)
 
 
@@ -38,16 +42,21 @@ def main(argv=None):
     if args.scale < 1 or (args.max_frames is not None and args.max_frames < 1):
         print('error: --scale and --max-frames must be positive', file=sys.stderr)
         return 2
+    failed = {}
     try:
         paths = visualize_label_dirs(args.labels, args.out_dir, gt_root=args.gt, tokens=args.tokens,
                                      max_frames=args.max_frames, scale=args.scale,
                                      with_3d=not args.no_3d, progress=not args.no_progress,
-                                     info_file=args.info_file)
-    except InputError as e:
+                                     info_file=args.info_file, failed=failed)
+    except (InputError, OSError) as e:     # OSError: a write that failed (a full disk), named by fileio
+        if args.debug:
+            raise
         print(f'error: {e}', file=sys.stderr)
         return 2
     print(f'wrote {len(paths)} images under {args.out_dir}')
-    return 0
+    for frame, err in failed.items():
+        print(f'  FAILED {frame}: {err}', file=sys.stderr)
+    return 1 if failed else 0
 
 
 if __name__ == '__main__':

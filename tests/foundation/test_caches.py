@@ -136,8 +136,10 @@ def test_wrong_image_size_is_reported(root, tmp_path):
     data_root, infos = root
     cv2.imwrite(os.path.join(data_root, 'samples/CAM_FRONT/s0f0_CAM_FRONT.jpg'), np.zeros((8, 8, 3), np.uint8))
     recs = image_records(infos, data_root)
-    with pytest.raises(InputError, match='s0f0_CAM_FRONT.jpg.*info says 40x30'):
-        write_semantic_cache(recs, StubSegmenter(), CacheConfig(data_root, str(tmp_path / 'x'), progress=False))
+    counts = write_semantic_cache(recs, StubSegmenter(), CacheConfig(data_root, str(tmp_path / 'x'), progress=False))
+    (path, msg), = counts['failed'].items()                 # named; the other images are done
+    assert path.endswith('s0f0_CAM_FRONT.jpg') and msg.startswith(path) and 'info says 40x30' in msg
+    assert counts['done'] == 11
 
 
 def _tool():
@@ -206,3 +208,45 @@ def test_cli_reference_protocol_writes_the_same_semantics(root, tmp_path, tiny_m
         np.testing.assert_array_equal(got, ref)
         labelled += int((ref != IGNORE).sum())
     assert labelled > 0
+
+
+def test_resume_makes_damaged_cache_files_again(root, tmp_path):
+    """A cache file cut short (an interrupted copy) is not trusted by the next run: made again, the same."""
+    data_root, infos = root
+    recs = image_records(infos, data_root)
+    sem, dep = str(tmp_path / 'sem'), str(tmp_path / 'dep')
+    seg, est = StubSegmenter(), StubDepth(1)
+    write_semantic_cache(recs, seg, CacheConfig(data_root, sem, progress=False))
+    write_depth_cache(recs, est, CacheConfig(data_root, dep, progress=False))
+    for path in (os.path.join(sem, 'samples/CAM_FRONT/s0f1_CAM_FRONT.png'),
+                 os.path.join(dep, 'samples/CAM_BACK/s1f0_CAM_BACK.npz')):
+        good = open(path, 'rb').read()
+        with open(path, 'wb') as f:
+            f.write(good[:len(good) - 1])
+        if path.endswith('.png'):
+            assert write_semantic_cache(recs, seg, CacheConfig(data_root, sem, progress=False)) == \
+                dict(done=1, skipped=11)
+        else:
+            assert write_depth_cache(recs, est, CacheConfig(data_root, dep, progress=False)) == \
+                dict(done=1, skipped=11)
+        assert open(path, 'rb').read() == good
+    assert seg.calls == 13 and len(est.calls) == 13
+
+
+def test_a_cut_off_jpeg_is_named_and_the_other_images_are_done(root, tmp_path):
+    """A decoder fills a cut-off JPEG with grey without an error: the cache writer refuses that image,
+    naming it, and writes the others."""
+    data_root, infos = root
+    img = os.path.join(data_root, 'samples/CAM_FRONT/s0f1_CAM_FRONT.jpg')
+    data = open(img, 'rb').read()
+    with open(img, 'wb') as f:
+        f.write(data[:-2])                                  # the end-of-image marker lost
+    assert cv2.imread(img) is not None                      # what the decoder alone would have used
+    recs = image_records(infos, data_root)
+    out = str(tmp_path / 'sem')
+    counts = write_semantic_cache(recs, StubSegmenter(), CacheConfig(data_root, out, progress=False))
+    assert counts['done'] == 11 and list(counts['failed']) == [img]
+    assert 'JPEG cut short' in counts['failed'][img] and 's0f1' in counts['failed'][img]
+    assert not os.path.exists(os.path.join(out, 'samples/CAM_FRONT/s0f1_CAM_FRONT.png'))
+    counts = write_depth_cache(recs, StubDepth(2), CacheConfig(data_root, str(tmp_path / 'dep'), progress=False))
+    assert list(counts['failed']) == [img] and counts['done'] == 10     # its window of two is left out

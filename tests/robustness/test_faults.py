@@ -123,6 +123,10 @@ def ws(tmp_path_factory):
     assert r.rc == 0, r.stderr
     w.gt_root = str(root / 'gt')
     shutil.copytree(os.path.join(w.ref_out, 'gts'), w.gt_root)
+    from shelfocc.converters.nuscenes_converter import CAMERAS
+    from shelfocc.robustness.fault_fixtures import nuscenes_tables
+    w.nus_tables = str(root / 'nus_tables')
+    nuscenes_tables(w.nus_tables, CAMERAS)
     return w
 
 
@@ -141,6 +145,11 @@ SUBSET = [
     faults.Case('status', 'wrong_type'), faults.Case('status', 'directory'),
     faults.Case('out_labels', 'truncate_half'), faults.Case('out_labels', 'bit_flips', 1),
     faults.Case('depth', 'unreadable'),
+    # the tools added to the catalogue later, each case a bug it found
+    faults.Case('nus_table', 'missing_key'), faults.Case('nus_table', 'dangling_ref'),
+    faults.Case('check_info', 'wrong_shape'), faults.Case('vis_labels', 'truncate_half'),
+    faults.Case('vis_labels', 'directory'), faults.Case('synthetic_config', 'wrong_type'),
+    faults.Case('synthetic_config', 'empty'), faults.Case('demo_config', 'syntax_error'),
 ]
 
 

@@ -193,7 +193,7 @@ def test_config_files_load():
 def test_bad_config_key_names_it(tmp_path):
     p = tmp_path / 'bad.py'
     p.write_text('num_frame = 3\n')
-    with pytest.raises(KeyError, match='num_frame'):
+    with pytest.raises(sio.InputError, match=f"^{p}: unknown SyntheticConfig keys ..num_frame"):
         load_config(str(p))
 
 

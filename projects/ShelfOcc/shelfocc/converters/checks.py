@@ -123,19 +123,40 @@ def _pose(rot, trans) -> np.ndarray:
     return m
 
 
+def _matrix(value, shape: tuple | None, where: str) -> np.ndarray:
+    """``value`` as a finite float64 matrix of ``shape`` (None: at least 3x3); ValueError naming ``where``."""
+    try:
+        m = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f'{where}: not a numeric matrix ({value!r:.60})') from None
+    ok = m.shape == shape if shape else (m.ndim == 2 and min(m.shape) >= 3)
+    if not ok or not np.isfinite(m).all():
+        raise ValueError(f'{where}: expected a finite {"x".join(map(str, shape)) if shape else "3x3"} matrix, '
+                         f'got shape {m.shape}')
+    return m
+
+
 def normalize_infos(infos: Sequence[dict]) -> list[FrameRec]:
     """Frames of v2 infos (``images`` with ``cam2ego``) or BEVDet/mmdet3d 0.x infos (``cams`` with
     ``sensor2ego_*`` quaternions, w first); raises ``ValueError`` naming the entry otherwise."""
     out = []
     for i, info in enumerate(infos):
+        if not isinstance(info, dict):
+            raise ValueError(f'data_list[{i}]: a {type(info).__name__}, not an info dict')
         scene = str(info.get('scene_name') or info.get('scene_token') or '(scene)')
         cams = OrderedDict()
         if 'images' in info:
-            e2g = np.asarray(info['ego2global'], dtype=np.float64)
+            e2g = _matrix(info['ego2global'], (4, 4), f'data_list[{i}] ego2global')
+            if not isinstance(info['images'], dict):
+                raise ValueError(f'data_list[{i}]: images must be a dict of cameras')
             for name, ci in info['images'].items():
-                k = np.asarray(ci['cam2img'], dtype=np.float64)[:3, :3]
-                cams[name] = CameraRec(name, np.asarray(ci['cam2ego'], dtype=np.float64), k,
-                                       np.asarray(ci['ego2global'], dtype=np.float64) if 'ego2global' in ci else None,
+                w = f'data_list[{i}] images[{name!r}]'
+                if not isinstance(ci, dict):
+                    raise ValueError(f'{w}: a {type(ci).__name__}, not a camera dict')
+                k = _matrix(ci['cam2img'], None, f'{w} cam2img')[:3, :3]
+                cams[name] = CameraRec(name, _matrix(ci['cam2ego'], (4, 4), f'{w} cam2ego'), k,
+                                       _matrix(ci['ego2global'], (4, 4), f'{w} ego2global') if 'ego2global' in ci
+                                       else None,
                                        _seconds(ci.get('timestamp')), ci.get('width'), ci.get('height'),
                                        str(ci.get('img_path', '')))
         elif 'cams' in info:

@@ -22,6 +22,19 @@ logger = logging.getLogger(__name__)
 
 #: Tables the converter reads.
 CONVERTER_TABLES = ('scene', 'sample', 'sample_data', 'calibrated_sensor', 'ego_pose', 'sensor')
+#: Fields the converter reads from each table and the JSON types they must have (``int`` excludes
+#: ``bool``; ``list`` fields are checked for numbers by the converter).
+FIELDS = {
+    'scene': {'token': str, 'name': str, 'first_sample_token': str},
+    'sample': {'token': str, 'timestamp': int, 'prev': str, 'next': str},
+    'sample_data': {'token': str, 'sample_token': str, 'ego_pose_token': str, 'calibrated_sensor_token': str,
+                    'timestamp': int, 'is_key_frame': bool, 'filename': str, 'prev': str, 'height': int,
+                    'width': int},
+    'calibrated_sensor': {'token': str, 'sensor_token': str, 'translation': list, 'rotation': list},
+    'ego_pose': {'token': str, 'translation': list, 'rotation': list},
+    'sensor': {'token': str, 'channel': str, 'modality': str},
+}
+
 #: Tables ``nuscenes.NuScenes`` insists on.
 DEVKIT_TABLES = ('category', 'attribute', 'visibility', 'instance', 'sensor', 'calibrated_sensor',
                  'ego_pose', 'log', 'scene', 'sample', 'sample_data', 'sample_annotation', 'map')
@@ -44,6 +57,7 @@ class TableReader:
             rows = load_json(path, f'nuScenes table {name!r}')
             if not isinstance(rows, list):
                 raise InputError(f'{path}: expected a JSON list of records')
+            check_records(rows, FIELDS.get(name, {'token': str}), path)
             self._tables[name] = rows
             self._index[name] = {r['token']: i for i, r in enumerate(rows)}
         self._make_reverse_index()
@@ -54,12 +68,13 @@ class TableReader:
             return tables[name]
         raise AttributeError(name)
 
-    def get(self, table: str, token: str) -> dict:
-        """The record ``token`` of ``table``; raises :class:`InputError` naming both if absent."""
+    def get(self, table: str, token: str, where: str = '') -> dict:
+        """The record ``token`` of ``table``; raises :class:`InputError` naming both (and ``where``, the
+        record that refers to it) if absent."""
         try:
             return self._tables[table][self._index[table][token]]
         except KeyError:
-            raise InputError(f'{self.table_dir}: no {table!r} record with token {token!r}') from None
+            raise InputError(f'{where or self.table_dir}: no {table!r} record with token {token!r}') from None
 
     def _make_reverse_index(self):
         # As the devkit does: sample_data gets its channel, samples get their keyframe data tokens.
@@ -67,13 +82,32 @@ class TableReader:
             return
         for s in self._tables.get('sample', []):
             s['data'] = {}
+        sd_path = os.path.join(self.table_dir, 'sample_data.json')
         for sd in self._tables['sample_data']:
-            cs = self.get('calibrated_sensor', sd['calibrated_sensor_token'])
+            cs = self.get('calibrated_sensor', sd['calibrated_sensor_token'], where=f'{sd_path}: record {sd["token"]}')
             sensor = self.get('sensor', cs['sensor_token'])
             sd['channel'] = sensor['channel']
             sd['sensor_modality'] = sensor['modality']
             if sd['is_key_frame'] and 'sample' in self._tables:
                 self.get('sample', sd['sample_token'])['data'][sensor['channel']] = sd['token']
+
+
+JSON_TYPES = {str: 'a string', int: 'an integer', bool: 'true or false', list: 'an array'}
+
+
+def check_records(rows: list, fields: dict, path: str) -> None:
+    """Raise :class:`InputError` naming ``path`` and the record when a row of a table is not an object
+    or lacks one of ``fields`` ({name: JSON type}) or holds another type there."""
+    for i, row in enumerate(rows):
+        if not isinstance(row, dict):
+            raise InputError(f'{path}: record {i} is a JSON {type(row).__name__}, not an object')
+        for key, typ in fields.items():
+            if key not in row:
+                raise InputError(f'{path}: record {i} ({row.get("token", "no token")}): missing key {key!r}')
+            val = row[key]
+            if not isinstance(val, typ) or (typ is int and isinstance(val, bool)):
+                raise InputError(f'{path}: record {i} ({row.get("token", "no token")}): {key} must be '
+                                 f'{JSON_TYPES[typ]}, got {val!r}')
 
 
 def find_table_dir(root_path: str, version: str, table_dir: str | None = None) -> str:

@@ -53,12 +53,13 @@ def check_file_entry(path: str) -> None:
     raise InputError(f'{path}: {what} where a file should be')
 
 
-def find_label_files(root: str) -> dict:
+def find_label_files(root: str, bad: dict | None = None) -> dict:
     """``{(scene_name, token): path}`` of every ``<root>/<scene>/<token>/labels.npz``
     (``root/gts`` when it exists, :func:`resolve_label_root`).
 
     Raises :class:`InputError` when the root is missing or holds no label file, or when a directory
-    or a dangling symbolic link stands where a ``labels.npz`` should be.
+    or a dangling symbolic link stands where a ``labels.npz`` should be; with ``bad`` (a dict) such
+    an entry goes there instead, ``{(scene, token): message}``, and the listing goes on.
     """
     if not os.path.isdir(root):
         raise InputError(f'{root}: label root not found')
@@ -69,10 +70,15 @@ def find_label_files(root: str) -> dict:
             continue
         for token in sorted(os.listdir(os.path.join(base, scene))):
             path = label_path(base, scene, token)
-            check_file_entry(path)
+            try:
+                check_file_entry(path)
+            except InputError as e:
+                if bad is None:
+                    raise
+                bad[(scene, token)] = str(e)
             if os.path.isfile(path):
                 out[(scene, token)] = path
-    if not out:
+    if not out and not bad:
         raise InputError(f'{root}: no <scene>/<token>/{LABEL_FILE} files found (looked in {base})')
     return out
 

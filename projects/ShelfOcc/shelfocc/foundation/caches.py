@@ -46,8 +46,23 @@ class CacheConfig:
 
 
 def missing(records: Iterable[ImageRecord], root: str, ext: str) -> list:
-    """Records whose cache file under ``root`` does not exist yet."""
-    return [r for r in records if not os.path.isfile(cache_path(root, r.rel, ext))]
+    """Records whose cache file under ``root`` does not exist yet or is not whole
+    (:func:`shelfocc.fileio.integrity.intact`: cut short, empty, random bytes; a damaged file is
+    logged and done again)."""
+    from shelfocc.fileio.integrity import intact
+    out = []
+    for r in records:
+        path = cache_path(root, r.rel, ext)
+        if not os.path.lexists(path):
+            out.append(r)
+            continue
+        why = intact(path, members=('depth',) if ext == DEPTH_EXT else ())
+        if why:
+            logger.warning('%s: %s; not trusted, computed again', path, why)
+            if not os.path.isfile(path) and os.path.islink(path):
+                os.remove(path)            # a dangling link: the atomic write would follow it
+            out.append(r)
+    return out
 
 
 def check_meta(cfg: CacheConfig, meta: dict) -> None:
@@ -70,13 +85,21 @@ def check_meta(cfg: CacheConfig, meta: dict) -> None:
 
 
 def write_semantic_cache(records: Sequence[ImageRecord], segmenter: Segmenter, cfg: CacheConfig) -> dict:
-    """Segment every image of ``records`` not yet cached; returns ``{'done', 'skipped'}`` counts."""
+    """Segment every image of ``records`` not yet cached (or whose file is not whole); returns
+    ``{'done', 'skipped'}`` counts, and ``failed: {image path: message}`` when images could not be
+    read (those are left out, the others done)."""
     from tqdm import tqdm
     check_meta(cfg, segmenter.describe())
     todo = list(records) if cfg.overwrite else missing(records, cfg.out_root, SEMANTIC_EXT)
+    failed = {}
     for rec in tqdm(todo, desc='semantics', unit='img', disable=not cfg.progress):
         hw = map_hw(rec.height, rec.width, cfg.map_size, cfg.map_scale)
-        res = segmenter.segment(read_rgb(cfg.data_root, rec), hw)
+        try:
+            image = read_rgb(cfg.data_root, rec)
+        except InputError as e:
+            failed[os.path.join(cfg.data_root, rec.rel)] = str(e)
+            continue
+        res = segmenter.segment(image, hw)
         if res.labels.shape != hw or res.labels.dtype != np.uint8:
             raise RuntimeError(f'{rec.rel}: segmenter returned {res.labels.shape} {res.labels.dtype}, '
                                f'expected {hw} uint8')
@@ -86,7 +109,8 @@ def write_semantic_cache(records: Sequence[ImageRecord], segmenter: Segmenter, c
                                    f'expected {hw}')
             save_instances(cache_path(cfg.out_root, rec.rel, INSTANCE_EXT), res.instances)
         save_semantics(cache_path(cfg.out_root, rec.rel, SEMANTIC_EXT), res.labels)
-    return dict(done=len(todo), skipped=len(records) - len(todo))
+    return dict(done=len(todo) - len(failed), skipped=len(records) - len(todo),
+                **({'failed': failed} if failed else {}))
 
 
 def depth_windows(records: Iterable[ImageRecord], window: int) -> list:
@@ -104,7 +128,9 @@ def depth_windows(records: Iterable[ImageRecord], window: int) -> list:
 
 
 def write_depth_cache(records: Iterable[ImageRecord], estimator: DepthEstimator, cfg: CacheConfig) -> dict:
-    """Run ``estimator`` on windows of views with missing depth files; returns counts.
+    """Run ``estimator`` on windows of views with missing (or not whole) depth files; returns counts
+    (``failed: {image path: message}`` too when images could not be read: their windows are left
+    out, the others done).
 
     A window is recomputed whole when any of its files is missing (multi-view models need the
     same neighbours to give the same answer); files that exist are rewritten only with
@@ -114,13 +140,20 @@ def write_depth_cache(records: Iterable[ImageRecord], estimator: DepthEstimator,
     check_meta(cfg, estimator.describe())
     windows = depth_windows(records, max(1, int(estimator.window)))
     done = skipped = 0
+    failed = {}
     for win in tqdm(windows, desc='depth', unit='window', disable=not cfg.progress):
         todo = win if cfg.overwrite else missing(win, cfg.out_root, DEPTH_EXT)
         if not todo:
             skipped += len(win)
             continue
         hw = map_hw(win[0].height, win[0].width, cfg.map_size, cfg.map_scale)
-        images = [read_rgb(cfg.data_root, r) for r in win]
+        try:
+            images = [read_rgb(cfg.data_root, r) for r in win]
+        except InputError as e:
+            bad = next((r for r in win if os.path.join(cfg.data_root, r.rel) in str(e)), win[0])
+            failed[os.path.join(cfg.data_root, bad.rel)] = str(e) + (
+                f' ({len(todo)} depth maps of its window not written)' if len(win) > 1 else '')
+            continue
         depth, conf = estimator.predict(images, np.stack([r.cam2img for r in win]),
                                         np.stack([r.cam2global for r in win]), hw)
         if depth.shape != (len(win),) + tuple(hw):
@@ -133,7 +166,7 @@ def write_depth_cache(records: Iterable[ImageRecord], estimator: DepthEstimator,
                 done += 1
             else:
                 skipped += 1
-    return dict(done=done, skipped=skipped)
+    return dict(done=done, skipped=skipped, **({'failed': failed} if failed else {}))
 
 
 __all__ = ['CacheConfig', 'depth_windows', 'map_intrinsics', 'missing', 'write_depth_cache',

@@ -96,12 +96,27 @@ def map_intrinsics(rec: ImageRecord, out_hw: tuple) -> np.ndarray:
 
 
 def read_rgb(data_root: str, rec: ImageRecord) -> np.ndarray:
-    """``(H, W, 3) uint8`` RGB image of ``rec``; checks its size against the info."""
+    """``(H, W, 3) uint8`` RGB image of ``rec``; checks that a JPEG is whole (a decoder fills a cut-off
+    one with grey without an error) and its size against the info. Raises :class:`InputError` naming
+    the file, the frame and the camera."""
     import cv2
+
+    from shelfocc.fileio.integrity import jpeg_problem
     path = os.path.join(data_root, rec.rel)
-    img = cv2.imread(path, cv2.IMREAD_COLOR)
+    where = f'(frame {rec.token} {rec.camera})'
+    try:
+        with open(path, 'rb') as f:
+            data = f.read()
+    except OSError as e:
+        what = 'image not found' if isinstance(e, FileNotFoundError) else f'cannot read the image ({e.strerror or e})'
+        raise InputError(f'{path}: {what} {where}') from None
+    if os.path.splitext(path)[1].lower() in ('.jpg', '.jpeg') and data[:2] == b'\xff\xd8':
+        why = jpeg_problem(data)
+        if why:
+            raise InputError(f'{path}: {why} {where}')
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR) if data else None
     if img is None:
-        raise InputError(f'{path}: image not found or unreadable (frame {rec.token} {rec.camera})')
+        raise InputError(f'{path}: not a readable image {where}')
     if img.shape[:2] != (rec.height, rec.width):
         raise InputError(f'{path}: image is {img.shape[1]}x{img.shape[0]}, info says '
                          f'{rec.width}x{rec.height} (frame {rec.token} {rec.camera})')

@@ -72,6 +72,8 @@ class Workspace:
     ref_out: str = ''
     tiny_models: dict | None = None
     checkpoint_cmd: list | None = None
+    nus_tables: str = ''          #: folder of raw nuScenes tables (:func:`.fault_fixtures.nuscenes_tables`)
+    transforms: str = ''          #: a nerfstudio transforms.json of the first scene, paths relative to data_root
     runner: str = 'subprocess'
     _n: int = field(default=0, repr=False)
 
@@ -190,10 +192,20 @@ def _victim(ws: Workspace, target: str, out: str) -> str:
         'out_labels': lambda: label_path(os.path.join(out, 'run', 'gts'), scene, token),
         'cache_meta': lambda: os.path.join(out, 'cache', 'meta.json'),
         'checkpoint': lambda: os.path.join(out, 'model.pth'),
+        'nus_table': lambda: os.path.join(out, 'nus', 'v1.0-mini', 'sample_data.json'),
+        'transforms': lambda: os.path.join(out, 'transforms.json'),
+        'check_info': lambda: os.path.join(out, 'infos.pkl'),
+        'vis_labels': lambda: label_path(os.path.join(out, 'run', 'gts'), scene, token),
+        'synthetic_config': lambda: os.path.join(out, 'synthetic_cfg.py'),
+        'demo_config': lambda: os.path.join(out, 'synthetic_cfg.py'),
+        'image': lambda: cam.img_path,
     }[target]()
 
 
 ENGINE_CFG = b'# engine config of the fault catalogue\nvoting = dict(min_points=1)\n'
+#: A generator config of one tiny scene (every line complete: most truncations break it).
+SYNTHETIC_CFG = (b"num_scenes = 1\nnum_frames = 2\ncameras = ('CAM_FRONT',)\nimage_hw = (48, 80)\n"
+                 b"map_hw = (24, 40)\nlidar_azimuths = 360\n")
 
 
 def _prepare(ws: Workspace, case: Case, out: str) -> None:
@@ -201,15 +213,22 @@ def _prepare(ws: Workspace, case: Case, out: str) -> None:
     place and restored)."""
     os.makedirs(out, exist_ok=True)
     t = case.target
-    if t in ('info', 'info_quality'):
+    if t in ('info', 'info_quality', 'check_info'):
         shutil.copy(ws.info_file, os.path.join(out, 'infos.pkl'))
+    if t in ('synthetic_config', 'demo_config'):
+        with open(os.path.join(out, 'synthetic_cfg.py'), 'wb') as f:
+            f.write(SYNTHETIC_CFG)
+    if t == 'nus_table':
+        shutil.copytree(ws.nus_tables, os.path.join(out, 'nus', 'v1.0-mini'))
+    if t == 'transforms':
+        shutil.copy(ws.transforms, os.path.join(out, 'transforms.json'))
     if t == 'engine_config':
         with open(os.path.join(out, 'engine_cfg.py'), 'wb') as f:
             f.write(ENGINE_CFG)
     if t in ('pred_labels', 'gt_labels'):
         shutil.copytree(os.path.join(ws.ref_out, 'gts'), os.path.join(out, 'pred'))
         shutil.copytree(ws.gt_root, os.path.join(out, 'gt'))
-    if t in ('quality_labels', 'out_meta', 'status', 'out_labels', 'info_quality'):
+    if t in ('quality_labels', 'out_meta', 'status', 'out_labels', 'info_quality', 'vis_labels'):
         shutil.copytree(ws.ref_out, os.path.join(out, 'run'))
     if t == 'cache_meta':
         r = ws.run('run_foundation_models', _depth_cache_args(ws, os.path.join(out, 'cache')))
@@ -219,10 +238,10 @@ def _prepare(ws: Workspace, case: Case, out: str) -> None:
         shutil.copy(ws.checkpoint_cmd[0], os.path.join(out, 'model.pth'))
 
 
-def _depth_cache_args(ws: Workspace, root: str) -> list:
+def _depth_cache_args(ws: Workspace, root: str, scenes: Sequence[str] | None = None) -> list:
     return ['depth', '--data-root', ws.data_root, '--info-file', ws.info_file, '--out-root', root,
             '--model', 'depth-anything', '--checkpoint', ws.tiny_models['depth_anything'], '--device', 'cpu',
-            '--quiet', '--scenes', ws.scenes[-1]]
+            '--quiet', '--scenes', *(scenes or ws.scenes[-1:])]
 
 
 def _command(ws: Workspace, case: Case, out: str) -> tuple[str, list]:
@@ -250,6 +269,26 @@ def _command(ws: Workspace, case: Case, out: str) -> tuple[str, list]:
     if t == 'checkpoint':
         return 'test', ws.checkpoint_cmd[1:] + [os.path.join(out, 'model.pth'), '--work-dir',
                                                 os.path.join(out, 'work')]
+    if t == 'nus_table':
+        return 'create_data', ['nuscenes', '--root-path', os.path.join(out, 'nus'), '--version', 'v1.0-mini',
+                               '--out-dir', os.path.join(out, 'infos'), '--reader', 'builtin']
+    if t == 'transforms':
+        return 'create_data', ['nerfstudio', '--root', ws.data_root, '--transforms',
+                               os.path.join(out, 'transforms.json'), '--out-dir', os.path.join(out, 'infos')]
+    if t == 'check_info':
+        return 'check_data', ['--info-file', os.path.join(out, 'infos.pkl'), '--out-dir', os.path.join(out, 'report')]
+    if t == 'vis_labels':
+        return 'visualize_labels', ['--labels', os.path.join(run, 'gts'), '--out-dir', os.path.join(out, 'vis'),
+                                    '--no-3d', '--no-progress']
+    if t == 'synthetic_config':
+        return 'make_synthetic', ['--out-dir', os.path.join(out, 'synth'), '--config',
+                                  os.path.join(out, 'synthetic_cfg.py'), '--quiet']
+    if t == 'demo_config':
+        return 'demo', ['--out-dir', os.path.join(out, 'demo'), '--synthetic-config',
+                        os.path.join(out, 'synthetic_cfg.py'), '--variants', 'naive', '--vis-frames', '1',
+                        '--no-results']
+    if t == 'image':
+        return 'run_foundation_models', _depth_cache_args(ws, os.path.join(out, 'cache'), scenes=ws.scenes)
     raise KeyError(t)
 
 
@@ -300,6 +339,17 @@ def _judge(ws: Workspace, case: Case, out: str, victim: str, r: ToolRun, before:
                     names = {i['scene_name'] for i in pickle.load(f)['data_list']}
                 if ws.scenes[-1] in names:
                     problems.append('failed scene offered in shelfocc_infos.pkl')
+    elif role == 'item':
+        if may_pass and passed_clean:
+            pass
+        elif r.rc != 1:
+            problems.append(f'exit {r.rc}, expected 1 (one item failed, the others done)')
+        if r.rc != 0:
+            if line is None:
+                problems.append('no error line naming the file')
+            skip = os.path.relpath(victim, out)
+            if not [k for k in _snapshot(out) if k not in before and k != skip]:
+                problems.append('the undamaged items were not done')
     elif role == 'refuse':
         if may_pass and passed_clean:
             pass
@@ -320,9 +370,13 @@ def _judge(ws: Workspace, case: Case, out: str, victim: str, r: ToolRun, before:
             problems.append(f'exit {r.rc} without an error line naming the file')
         elif 'Traceback' in r.stderr:
             problems.append('traceback printed')
-    problems += broken_outputs(out) if case.target not in ('out_labels', 'gt_labels', 'pred_labels',
-                                                           'quality_labels', 'cache_meta', 'checkpoint') \
-        else broken_outputs(run) if case.target == 'out_labels' and r.rc == 0 else []
+    own = {'vis_labels': 'vis', 'image': 'cache'}     # the folder a tool writes when its input is a copy there
+    if case.target in own:
+        problems += broken_outputs(os.path.join(out, own[case.target]))
+    elif case.target not in ('out_labels', 'gt_labels', 'pred_labels', 'quality_labels', 'cache_meta', 'checkpoint'):
+        problems += broken_outputs(out)
+    elif case.target == 'out_labels' and r.rc == 0:
+        problems += broken_outputs(run)
     return problems
 
 
@@ -357,6 +411,10 @@ def run_case(ws: Workspace, case: Case) -> CaseResult:
         res.rc = r.rc
         res.message = error_line(r.stderr, victim or CLI_NEEDLE(case)) or (r.stderr.strip().splitlines() or [''])[-1]
         res.problems = _judge(ws, case, out, victim, r, before)
+        if role == 'item' and not res.problems and r.rc != 0:
+            r2 = ws.run(tool, argv)       # the repaired input: the rerun does the failed item
+            if r2.rc != 0:
+                res.problems.append(f'rerun after repair: exit {r2.rc}: {r2.stderr.strip()[-300:]}')
         if role in ('scene', 'redo') and not res.problems:
             if role == 'scene':
                 r2 = ws.run(tool, argv)   # the repaired input: the resume must give the reference

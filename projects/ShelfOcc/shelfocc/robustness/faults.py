@@ -82,6 +82,14 @@ def _png(img: np.ndarray) -> bytes:
     return buf.tobytes()
 
 
+def _jpeg(img: np.ndarray) -> bytes:
+    import cv2
+    ok, buf = cv2.imencode('.jpg', img)
+    if not ok:
+        raise ValueError('JPEG encoding failed')
+    return buf.tobytes()
+
+
 def _read_npz(data: bytes) -> dict:
     with np.load(io.BytesIO(data)) as z:
         return {k: z[k] for k in z.files}
@@ -116,6 +124,34 @@ def _drop(d: dict, key: str) -> dict:
     d = dict(d)
     d.pop(key)
     return d
+
+
+def _json(edit):
+    """A damage of a JSON file: ``edit`` changes the parsed object in place (or returns a new one)."""
+    def fn(data: bytes) -> bytes:
+        import json
+        obj = json.loads(data)
+        new = edit(obj)
+        return json.dumps(obj if new is None else new).encode()
+    return fn
+
+
+def _last_row(edit):
+    """``edit`` applied to the last record of a nuScenes table (a JSON list of records)."""
+    def fn(rows):
+        edit(rows[-1])
+    return _json(fn)
+
+
+def _last_frame(edit):
+    """``edit`` applied to the last image entry of a nerfstudio ``transforms.json``."""
+    def fn(meta):
+        edit(meta['frames'][-1])
+    return _json(fn)
+
+
+def _odd_config(*lines: bytes):
+    return lambda d: d + b'\n' + b'\n'.join(lines) + b'\n'
 
 
 #: target kind -> {damage name: function good bytes -> damaged bytes}. Every one must be detected.
@@ -157,6 +193,45 @@ CONTENT_DAMAGES: dict[str, dict[str, Callable[[bytes], bytes]]] = {
         'wrong_type': lambda d: b'[1, 2, 3]\n',
         'not_utf8': lambda d: b'\xff\xfe{"a": 1}',
     },
+    # a raw nuScenes table (sample_data.json): a list of records referring to other tables
+    'nus_table': {
+        'wrong_type': lambda d: b'{"token": "x"}\n',
+        'not_utf8': lambda d: b'\xff\xfe[]',
+        'record_type': _json(lambda rows: rows.__setitem__(-1, [1, 2])),
+        'missing_token': _last_row(lambda r: r.pop('token')),
+        'missing_key': _last_row(lambda r: r.pop('calibrated_sensor_token')),
+        'dangling_ref': _last_row(lambda r: r.__setitem__('calibrated_sensor_token', 'no-such-token')),
+        'wrong_value': _last_row(lambda r: r.__setitem__('timestamp', 'yesterday')),
+        'wrong_key_type': _last_row(lambda r: r.__setitem__('is_key_frame', {'yes': 1})),
+    },
+    # a nerfstudio transforms.json with ShelfOcc's rig keys
+    'transforms': {
+        'wrong_type': lambda d: b'[1, 2, 3]\n',
+        'not_utf8': lambda d: b'\xff\xfe{}',
+        'missing_key': _json(lambda m: m.pop('frames')),
+        'frames_type': _json(lambda m: m.__setitem__('frames', {'a': 1})),
+        'frame_missing_key': _last_frame(lambda f: f.pop('transform_matrix')),
+        'wrong_shape': _last_frame(lambda f: f.__setitem__('transform_matrix', [[1, 0, 0], [0, 1, 0], [0, 0, 1]])),
+        'wrong_value': _last_frame(lambda f: f.__setitem__('fl_x', 'wide')),
+        'nan_value': _last_frame(lambda f: f.__setitem__('transform_matrix', [[float('nan')] * 4] * 4)),
+        'odd_key': _last_frame(lambda f: f.__setitem__('camera', ['CAM_FRONT'])),
+        'rig_type': _json(lambda m: m.__setitem__('rig', [1, 2])),
+    },
+    # a synthetic-data generator config (plain Python, key = value)
+    'synthetic_config': {
+        'unknown_key': _odd_config(b'no_such_key = 1'),
+        'wrong_type': _odd_config(b'num_frames = "many"'),
+        'wrong_value': _odd_config(b'image_hw = (4, 4)'),
+        'wrong_shape': _odd_config(b'image_hw = 120'),
+        'fm_unknown_key': _odd_config(b'fm = dict(no_such_key=1)'),
+        'syntax_error': _odd_config(b'num_frames = ('),
+        'runtime_error': _odd_config(b'num_frames = 1 / 0'),
+        'not_utf8': lambda d: b'\xff\xfe' + d,
+    },
+    # a camera image (JPEG) read by the foundation models
+    'image': {
+        'wrong_size': lambda d: _jpeg(_read_png(d)[::2, ::2].copy()),
+    },
     'checkpoint': {
         'not_a_checkpoint': lambda d: _npz(x=np.zeros(3)),
     },
@@ -178,7 +253,9 @@ class Target:
         name: catalogue name (``depth``, ``semantics``, ``info``, ...).
         kind: its content-damage family (:data:`CONTENT_DAMAGES` key).
         tool: the tool run on it (``tools/<tool>.py``).
-        role: ``scene`` (one scene's input: that scene fails, the run goes on, exit 1), ``refuse``
+        role: ``scene`` (one scene's input: that scene fails, the run goes on, exit 1), ``item`` (one
+            frame's or image's input of a tool without scenes: that item fails, named, the others are
+            done, exit 1), ``refuse``
             (the whole run is refused before any work, exit 2), ``redo`` (an output of an earlier
             run: a damaged one must not be trusted; the run redoes its scene, exit 0).
         doc: one line for the report.
@@ -192,6 +269,9 @@ class Target:
     doc: str
     may_pass: tuple = ()
 
+
+#: Truncations of a Python config may end at a line boundary: the rest is a valid config.
+TRUNCATIONS = ('truncate_16b', 'truncate_10pct', 'truncate_half', 'truncate_last_byte')
 
 TARGETS: dict[str, Target] = {t.name: t for t in (
     Target('depth', 'depth', 'create_shelfocc_labels', 'scene', 'depth + confidence cache .npz of one image'),
@@ -212,6 +292,19 @@ TARGETS: dict[str, Target] = {t.name: t for t in (
     Target('cache_meta', 'json', 'run_foundation_models', 'refuse',
            'meta.json of a depth cache root (tools/run_foundation_models.py depth)', may_pass=('truncate_last_byte',)),
     Target('checkpoint', 'checkpoint', 'test', 'refuse', 'checkpoint given to tools/test.py'),
+    Target('nus_table', 'nus_table', 'create_data', 'refuse',
+           'raw nuScenes table (sample_data.json) given to tools/create_data.py nuscenes',
+           may_pass=('truncate_last_byte',)),
+    Target('transforms', 'transforms', 'create_data', 'refuse',
+           'nerfstudio transforms.json given to tools/create_data.py nerfstudio', may_pass=('truncate_last_byte',)),
+    Target('check_info', 'info', 'check_data', 'refuse', 'info pickle given to tools/check_data.py'),
+    Target('vis_labels', 'labels', 'visualize_labels', 'item', 'labels.npz given to tools/visualize_labels.py'),
+    Target('synthetic_config', 'synthetic_config', 'make_synthetic', 'refuse',
+           'config given to tools/make_synthetic.py', may_pass=TRUNCATIONS),
+    Target('demo_config', 'synthetic_config', 'demo', 'refuse', 'generator config given to tools/demo.py',
+           may_pass=TRUNCATIONS),
+    Target('image', 'image', 'run_foundation_models', 'item',
+           'camera JPEG read by tools/run_foundation_models.py depth'),
 )}
 
 #: ``--cfg-options`` damages (target ``cfg_options``): the message must name the option as typed.

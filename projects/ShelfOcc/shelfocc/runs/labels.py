@@ -14,7 +14,6 @@ from __future__ import annotations
 import datetime
 import logging
 import os
-import zlib
 from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING
 
@@ -68,19 +67,6 @@ def target_record(engine: EngineConfig) -> dict:
     ``shape``) and ``classes`` (``names`` by label id, ``free``, ``dynamic``, the ``averaged`` classes)."""
     return {'preset': engine.target.preset, 'grid': VoxelGrid(engine.pc_range, engine.voxel_size).to_dict(),
             'classes': engine.target.class_set(engine.dynamic.classes).to_dict()}
-
-
-def file_digest(path: str) -> dict:
-    """``{'bytes', 'crc32'}`` of a file: what a status record keeps of each label file it vouches
-    for, so that a file damaged after the run (truncated, overwritten, bit-flipped) is not trusted."""
-    crc, n = 0, 0
-    with open(path, 'rb') as f:
-        while True:
-            chunk = f.read(1 << 20)
-            if not chunk:
-                break
-            crc, n = zlib.crc32(chunk, crc), n + len(chunk)
-    return {'bytes': n, 'crc32': crc}
 
 
 def write_outputs(plan: RunPlan, finished: Iterable[str], quality: dict | None = None) -> list:

@@ -8,10 +8,9 @@ inside a comparison, and an unknown key is named as it was typed. Errors are ``V
 from __future__ import annotations
 
 import dataclasses
-import os
 from typing import Any
 
-from shelfocc.fileio import InputError
+from shelfocc.fileio.pyconfig import run_config_file
 from shelfocc.labelgen.config import EngineConfig, build_config, read_config_file
 
 _KIND = {bool: 'true or false', int: 'an integer', float: 'a number', str: 'a string',
@@ -69,21 +68,7 @@ def read_engine_config_file(path: str) -> dict:
 
     A config file is Python and runs when it is read (as mmengine's do): use only files you trust.
     """
-    if os.path.lexists(path) and not os.path.isfile(path):
-        raise InputError(f'{path}: {"a directory" if os.path.isdir(path) else "a dangling symbolic link"} '
-                         'where the engine config file should be')
-    try:
-        return read_config_file(path)
-    except FileNotFoundError:
-        raise InputError(f'{path}: engine config file not found') from None
-    except OSError as e:
-        raise InputError(f'{path}: cannot read the engine config file ({e.strerror or e})') from None
-    except SyntaxError as e:
-        raise InputError(f'{path}:{e.lineno}: not a valid Python config ({e.msg})') from None
-    except UnicodeDecodeError as e:
-        raise InputError(f'{path}: not a text config file (not UTF-8 at byte {e.start})') from None
-    except Exception as e:  # noqa: BLE001 - the file's own code failed: name the file and the error
-        raise InputError(f'{path}: the engine config file failed when run ({type(e).__name__}: {e})') from None
+    return run_config_file(path, read_config_file, 'engine config file')
 
 
 def engine_config_from(config_file: str | None = None, overrides: dict | None = None) -> EngineConfig:

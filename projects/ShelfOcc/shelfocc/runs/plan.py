@@ -18,10 +18,10 @@ from dataclasses import dataclass, field
 from shelfocc.core.classes import CLASS_SETS
 from shelfocc.fileio import InputError, load_json
 from shelfocc.fileio.infos import Frame, group_scenes, load_infos
+from shelfocc.fileio.integrity import file_digest, intact
 from shelfocc.fileio.paths import DEPTH_EXT, LABELS_SUBDIR, SEMANTIC_EXT, check_file_entry, label_path
 from shelfocc.labelgen.config import EngineConfig, config_hash
 from shelfocc.runs.config import PipelineConfig, engine_config
-from shelfocc.runs.labels import file_digest
 from shelfocc.runs.status import read_status
 from shelfocc.version import __version__
 
@@ -80,6 +80,27 @@ class RunPlan:
 def cache_files(frames: Iterable[Frame], root: str, ext: str) -> list:
     """The cache file of every camera of ``frames`` under ``root`` (the paths the engine reads)."""
     return [cam.cache_path(root, '.' + ext) for f in frames for cam in f.cameras]
+
+
+def damaged_caches(record: dict | None, stage: str, paths: Sequence[str], root: str, digests: bool = True) -> dict:
+    """``{path: why}`` of the cache files of one scene's ``stage`` (``semantics`` or ``depth``) that a
+    resume must not trust: missing, not whole (:func:`~shelfocc.fileio.integrity.intact`: cut short,
+    empty, random bytes, a directory or link in its place) or, with ``digests`` and when the scene's
+    status record keeps the size and CRC-32 of each file the stage wrote (``stages.<stage>.files``,
+    by path relative to ``root``), different from them (bit flips included)."""
+    files = (((record or {}).get('stages') or {}).get(stage) or {}).get('files') if digests else None
+    if not isinstance(files, dict):
+        files = None
+    bad = {}
+    for path in paths:
+        why = intact(path, members=('depth',) if path.endswith('.' + DEPTH_EXT) else ())
+        if not why and files is not None:
+            want = files.get(os.path.relpath(path, root))
+            if want is not None and want != file_digest(path):
+                why = 'differs from the file the run wrote (size or CRC-32)'
+        if why:
+            bad[path] = why
+    return bad
 
 
 def labels_complete(record: dict | None, label_root: str, scene: str, tokens: Iterable[str], chash: str) -> bool:
@@ -179,8 +200,16 @@ def build_plan(cfg: PipelineConfig, scenes: Sequence[str] | None = None) -> RunP
             previous[scene] = record
             for stage, root, ext in (('semantics', cfg.semantic_root, SEMANTIC_EXT),
                                      ('depth', cfg.depth_root, DEPTH_EXT)):
-                if stage in cfg.stages and all(map(os.path.isfile, cache_files(frames[scene], root, ext))):
-                    done.add(stage)
+                # the CRC-32 of every cache file is checked only where the scene's labels are still to
+                # be made (then its caches are read anyway); else their structure alone
+                if stage in cfg.stages:
+                    bad = damaged_caches(record, stage, cache_files(frames[scene], root, ext), root,
+                                         digests='labels' not in done)
+                    if not bad:
+                        done.add(stage)
+                    elif any(os.path.lexists(p) for p in bad):
+                        logger.warning('scene %s: %d %s cache files not trusted (first: %s: %s); done again',
+                                       scene, len(bad), stage, *next(iter(bad.items())))
         complete[scene] = frozenset(done)
     plan = RunPlan(cfg=cfg, engine=engine, config_hash=chash, metainfo=metainfo, infos=infos,
                    scene_names=list(tokens), frames=frames, complete=complete, previous=previous)

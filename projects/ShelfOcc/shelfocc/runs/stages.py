@@ -17,11 +17,12 @@ from collections.abc import Callable, Mapping
 from typing import NamedTuple
 
 from shelfocc.fileio import InputError
+from shelfocc.fileio.integrity import file_digest
 from shelfocc.fileio.paths import DEPTH_EXT, SEMANTIC_EXT
 from shelfocc.foundation.base import DepthEstimator, Segmenter
 from shelfocc.runs.config import PipelineConfig
-from shelfocc.runs.labels import file_digest, label_file, label_scene
-from shelfocc.runs.plan import RunPlan, cache_files
+from shelfocc.runs.labels import label_file, label_scene
+from shelfocc.runs.plan import RunPlan, cache_files, damaged_caches
 from shelfocc.runs.status import SceneStatus, status_path
 
 logger = logging.getLogger(__name__)
@@ -65,22 +66,45 @@ def _cache_cfg(cfg: PipelineConfig, root: str):
                        map_scale=cfg.map_scale, overwrite=cfg.overwrite, progress=cfg.progress)
 
 
+def cache_stage(plan: RunPlan, scene: str, models: Models, stage: str) -> dict:
+    """Write the scene's ``semantics`` (GroundedSAM) or ``depth`` cache.
+
+    Files a resume must not trust (:func:`~shelfocc.runs.plan.damaged_caches`: not whole, or not the
+    file the stage wrote by the size and CRC-32 its status entry keeps) are removed and made again;
+    the entry keeps those of every cache file of the scene (``files``). An image that cannot be read
+    fails the stage (:class:`InputError` naming it) after the others are written.
+    """
+    cfg = plan.cfg
+    root, ext = (cfg.semantic_root, SEMANTIC_EXT) if stage == 'semantics' else (cfg.depth_root, DEPTH_EXT)
+    paths = cache_files(plan.frames[scene], root, ext)
+    prev = ((plan.previous.get(scene) or {}).get('stages') or {}).get(stage) or {}
+    if plan.skip(scene, stage):
+        return dict(state='skipped', images=len(paths), **({'files': prev['files']} if 'files' in prev else {}))
+    from shelfocc.foundation.caches import write_depth_cache, write_semantic_cache
+    if not cfg.overwrite:
+        for path, why in damaged_caches(plan.previous.get(scene), stage, paths, root).items():
+            if os.path.lexists(path) and not os.path.isdir(path):
+                logger.warning('%s: %s; removed and made again', path, why)
+                os.remove(path)
+    if stage == 'semantics':
+        counts = write_semantic_cache(plan.records(scene), models.segmenter, _cache_cfg(cfg, root))
+    else:
+        counts = write_depth_cache(plan.records(scene), models.depth, _cache_cfg(cfg, root))
+    failed = counts.pop('failed', {})
+    if failed:
+        raise InputError(f'{len(failed)} images not readable, first {next(iter(failed.values()))}')
+    files = {os.path.relpath(p, root): file_digest(p) for p in paths}
+    return dict(state='finished', files=files, **counts)
+
+
 def semantics_stage(plan: RunPlan, scene: str, models: Models) -> dict:
-    """Write the scene's semantic cache (GroundedSAM)."""
-    if plan.skip(scene, 'semantics'):
-        return dict(state='skipped', images=sum(len(f.cameras) for f in plan.frames[scene]))
-    from shelfocc.foundation.caches import write_semantic_cache
-    counts = write_semantic_cache(plan.records(scene), models.segmenter, _cache_cfg(plan.cfg, plan.cfg.semantic_root))
-    return dict(state='finished', **counts)
+    """Write the scene's semantic cache (GroundedSAM), :func:`cache_stage`."""
+    return cache_stage(plan, scene, models, 'semantics')
 
 
 def depth_stage(plan: RunPlan, scene: str, models: Models) -> dict:
-    """Write the scene's depth cache."""
-    if plan.skip(scene, 'depth'):
-        return dict(state='skipped', images=sum(len(f.cameras) for f in plan.frames[scene]))
-    from shelfocc.foundation.caches import write_depth_cache
-    counts = write_depth_cache(plan.records(scene), models.depth, _cache_cfg(plan.cfg, plan.cfg.depth_root))
-    return dict(state='finished', **counts)
+    """Write the scene's depth cache, :func:`cache_stage`."""
+    return cache_stage(plan, scene, models, 'depth')
 
 
 def labels_stage(plan: RunPlan, scene: str, models: Models = None) -> dict:

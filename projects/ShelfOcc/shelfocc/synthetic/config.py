@@ -255,12 +255,22 @@ def config_from_dict(d: dict, where: str = 'config') -> SyntheticConfig:
 
 def load_config(path: str, **overrides: Any) -> SyntheticConfig:
     """Read a plain-python config file (``key = value`` lines; names starting with ``_`` are
-    ignored) and apply ``overrides`` (None values are skipped)."""
-    try:
-        ns = runpy.run_path(path)
-    except FileNotFoundError:
-        raise FileNotFoundError(f'{path}: config file not found') from None
+    ignored) and apply ``overrides`` (None values are skipped).
+
+    Raises :class:`~shelfocc.fileio.InputError` naming ``path`` when the file cannot be run
+    (:func:`~shelfocc.fileio.pyconfig.run_config_file`) or its values do not make a config (an
+    unknown key, a wrong type or value) or sets no key at all."""
+    from shelfocc.fileio import InputError
+    from shelfocc.fileio.pyconfig import run_config_file
+    ns = run_config_file(path, runpy.run_path, 'synthetic-data config file')
     d = {k: v for k, v in ns.items() if not k.startswith('_') and not callable(v)
          and not isinstance(v, type(dataclasses))}
+    if not d:
+        raise InputError(f'{path}: the config file sets no keys (empty or cut short?); leave --config out for '
+                         'the defaults')
     d.update({k: v for k, v in overrides.items() if v is not None})
-    return config_from_dict(d, where=path)
+    try:
+        return config_from_dict(d, where=path)
+    except (KeyError, ValueError, TypeError) as e:
+        msg = e.args[0] if isinstance(e, KeyError) and e.args else str(e)
+        raise InputError(msg if str(msg).startswith(path) else f'{path}: {msg}') from None

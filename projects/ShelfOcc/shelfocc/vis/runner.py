@@ -39,7 +39,7 @@ def _default_info_file(labels_root: str) -> str | None:
 def visualize_label_dirs(labels_root: str, out_dir: str, gt_root: str | None = None,
                          tokens: Iterable[str] | None = None,
                          max_frames: int | None = None, scale: int = 2, with_3d: bool = True,
-                         progress: bool = True, info_file: str | None = None) -> list:
+                         progress: bool = True, info_file: str | None = None, failed: dict | None = None) -> list:
     """Write the figures of every frame of an Occ3D-layout folder.
 
     Args:
@@ -53,11 +53,14 @@ def visualize_label_dirs(labels_root: str, out_dir: str, gt_root: str | None = N
         max_frames: at most this many frames (in scene and time order; token order without infos).
         info_file: infos giving the frame order; default the ``shelfocc_infos.pkl`` of the label set
             (beside its ``gts/``) when present.
+        failed: None (a frame whose label file is damaged raises :class:`InputError`), or a dict that
+            receives ``{'<scene>/<token>': message}`` of each such frame while the others are rendered.
 
     Returns:
         The written paths.
     """
-    files = find_label_files(labels_root)
+    bad: dict = {}
+    files = find_label_files(labels_root, bad=None if failed is None else bad)
     info_file = info_file or _default_info_file(labels_root)
     index = frame_indices(info_file) if info_file else {}
     keys = sorted(files, key=lambda k: (k[0], index.get(k, -1), k[1]))
@@ -72,14 +75,22 @@ def visualize_label_dirs(labels_root: str, out_dir: str, gt_root: str | None = N
         keys = keys[:max_frames]
     gt_files = find_label_files(gt_root) if gt_root else {}
     written = []
+    if failed is not None:
+        failed.update({f'{s}/{t}': msg for (s, t), msg in bad.items() if tokens is None or t in set(tokens)})
     for scene, token in tqdm(keys, desc='render', disable=not progress, unit='frame'):
-        labels = load_labels(files[(scene, token)])
-        gt = None
-        if gt_root:
-            if (scene, token) in gt_files:
-                gt = load_labels(gt_files[(scene, token)])
-            else:
-                logger.warning('%s/%s: no GT frame in %s, no comparison figure', scene, token, gt_root)
+        try:
+            labels = load_labels(files[(scene, token)])
+            gt = None
+            if gt_root:
+                if (scene, token) in gt_files:
+                    gt = load_labels(gt_files[(scene, token)])
+                else:
+                    logger.warning('%s/%s: no GT frame in %s, no comparison figure', scene, token, gt_root)
+        except InputError as e:
+            if failed is None:
+                raise
+            failed[f'{scene}/{token}'] = str(e)
+            continue
         for name, img in frame_figures(labels, gt, scale=scale, with_3d=with_3d).items():
             stem = f'{index[(scene, token)]:03d}_{token}' if (scene, token) in index else token
             path = os.path.join(out_dir, scene, f'{stem}_{name}.png')
