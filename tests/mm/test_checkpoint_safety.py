@@ -99,6 +99,42 @@ def test_damaged_checkpoint_named(tmp_path, damage):
         load_from_local_weights_only(path)
 
 
+@pytest.mark.parametrize('seed', range(6))
+def test_bit_flips_that_torch_loads_silently_are_named(tmp_path, seed):
+    """torch.load reads its zip container without checking the CRC-32s: flipped bits in the weights load
+    as other weights. Both loaders check them first and name the file and the damaged member."""
+    from shelfocc.mm.engine.checkpoint import load_from_local_trusted, load_from_local_weights_only
+    from shelfocc.robustness.faults import bit_flips
+    path = str(tmp_path / 'ck.pth')
+    ck = _mm_style_checkpoint(path)
+    good = open(path, 'rb').read()
+    bad = bytearray(good)
+    # flips inside the bytes of the weights' storage: where (the member's data offset) is found by
+    # searching for the tensor's own bytes, independent of the zip code under test
+    raw = ck['state_dict']['w'].numpy().tobytes()
+    at = good.index(raw)
+    flipped = bit_flips(raw, seed, flips=1 + seed)
+    bad[at:at + len(raw)] = flipped
+    open(path, 'wb').write(bytes(bad))
+    silently = torch.load(path, weights_only=False)['state_dict']['w']       # what torch alone does
+    assert not torch.equal(silently, ck['state_dict']['w'])
+    for load in (load_from_local_weights_only, load_from_local_trusted):
+        with pytest.raises(InputError, match=f'^{path}: damaged checkpoint: .*/data/.* fails its CRC-32 check'):
+            load(path)
+
+
+def test_a_checkpoint_without_crcs_loads_with_a_warning(tmp_path, caplog):
+    from shelfocc.mm.engine.checkpoint import load_from_local_weights_only
+    path = str(tmp_path / 'ck.pth')
+    torch.serialization.set_crc32_options(False)
+    try:
+        torch.save({'state_dict': {'w': torch.arange(4.0)}}, path)
+    finally:
+        torch.serialization.set_crc32_options(True)
+    assert torch.equal(load_from_local_weights_only(path)['state_dict']['w'], torch.arange(4.0))
+    assert 'without CRC-32s' in caplog.text
+
+
 def test_tools_test_refuses_a_damaged_or_hostile_checkpoint_in_one_line(tiny_root, tmp_path, plugin, capsys):
     from tests.mm.test_tools import CFG, TINY, _one_scene, _tool
     ann = _one_scene(tiny_root, tmp_path)

@@ -13,23 +13,65 @@ unpickling can run arbitrary code. ``tools/train.py`` and ``tools/test.py`` use 
 :func:`load_from_local_weights_only`: ``weights_only=True`` with an allowlist of the few non-tensor
 types an mmengine checkpoint holds (enough for ``--resume``: message hub, optimizer and scheduler
 states), and errors that name the file. Both tools use it by default.
+
+Both loaders first check the file's CRC-32s (:func:`check_checkpoint_crc`): ``torch.load`` does not
+(PyTorch reads its zip container without checking them), so a checkpoint with flipped bits would
+otherwise load silently with wrong weights. What is detected: every change to the bytes of a member
+of the zip container torch writes (the pickle, each tensor's storage, the version records): CRC-32
+catches every error of up to 3 bits and every burst of up to 32 bits in a member, and misses any
+other change with probability 2^-32; and damage to the zip directory that makes it unreadable. Not
+detected: checkpoints in torch's legacy (pre-1.6, non-zip) format, which carry no checksum; files
+written with ``torch.serialization.set_crc32_options(False)`` (their CRC-32 fields are 0: the check
+is skipped with a warning); flips in zip metadata torch never reads (time stamps, the padding that
+aligns storages); and a file replaced whole by another valid checkpoint.
 """
 from __future__ import annotations
 
 import inspect
+import logging
 import os.path as osp
+import zipfile
+import zlib
 from collections.abc import Callable
 from typing import Any
 
 import torch
 from mmengine.runner.checkpoint import CheckpointLoader
 
+logger = logging.getLogger(__name__)
+
+
+def check_checkpoint_crc(filename: str) -> None:
+    """Check every member of a zip-format torch checkpoint against its CRC-32 (reads the file once).
+
+    Raises :class:`~shelfocc.fileio.InputError` naming the file and the damaged member. A file that is
+    not a zip (the legacy format, or not a checkpoint at all: ``torch.load`` reports it) and one
+    written without CRC-32s (every field 0, ``set_crc32_options(False)``) are not checked.
+    """
+    from shelfocc.fileio import InputError
+    if not zipfile.is_zipfile(filename):
+        return
+    try:
+        with zipfile.ZipFile(filename) as z:
+            infos = [i for i in z.infolist() if i.file_size]
+            if infos and all(i.CRC == 0 for i in infos):
+                logger.warning('%s: written without CRC-32s; damaged bytes cannot be detected', filename)
+                return
+            bad = z.testzip()
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError, zlib.error) as e:
+        raise InputError(f'{filename}: damaged checkpoint (its zip container does not read: {e})') from None
+    if bad is not None:
+        raise InputError(f'{filename}: damaged checkpoint: {bad} fails its CRC-32 check (flipped or overwritten '
+                         'bytes); use another copy') from None
+
 
 def load_from_local_trusted(filename: str, map_location: str | torch.device | Callable | None = None) -> Any:
-    """mmengine's ``load_from_local`` with ``weights_only=False`` (trusted files only)."""
+    """mmengine's ``load_from_local`` with ``weights_only=False`` (trusted files only), after
+    :func:`check_checkpoint_crc`."""
     filename = osp.expanduser(filename)
     if not osp.isfile(filename):
         raise FileNotFoundError(f'{filename} can not be found.')
+    check_checkpoint_crc(filename)
     if 'weights_only' in inspect.signature(torch.load).parameters:
         return torch.load(filename, map_location=map_location, weights_only=False)
     return torch.load(filename, map_location=map_location)
@@ -77,7 +119,8 @@ def load_from_local_weights_only(filename: str, map_location: str | torch.device
     unpickled) is refused.
 
     Raises :class:`~shelfocc.fileio.InputError` naming the file when it is missing, is not a regular
-    file, cannot be read as a checkpoint, or holds objects a weights-only load refuses.
+    file, fails :func:`check_checkpoint_crc`, cannot be read as a checkpoint, or holds objects a
+    weights-only load refuses.
     """
     from shelfocc.fileio import InputError
     filename = osp.expanduser(filename)
@@ -85,6 +128,10 @@ def load_from_local_weights_only(filename: str, map_location: str | torch.device
         what = 'a directory' if osp.isdir(filename) else 'a dangling symbolic link' if osp.islink(filename) \
             else 'not found'
         raise InputError(f'{filename}: checkpoint {what}')
+    try:
+        check_checkpoint_crc(filename)
+    except PermissionError as e:
+        raise InputError(f'{filename}: cannot read the checkpoint ({e.strerror or e})') from None
     try:
         with torch.serialization.safe_globals(_safe_globals()):
             return torch.load(filename, map_location=map_location, weights_only=True)
