@@ -32,3 +32,7 @@ param_scheduler = [
          begin=0, end=max_epochs, convert_to_iter_based=True)]
 train_cfg = dict(max_epochs=max_epochs, val_interval=1)
 default_hooks = dict(logger=dict(interval=20), checkpoint=dict(interval=1, max_keep_ckpts=1))
+# and a checkpoint every 50 iterations (the latest kept): an interrupted training resumes close to where it
+# stopped, and tools/train_bench.py --score-latest can score a run cut short before its first epoch ends
+custom_hooks = [dict(type='ShelfOccBEVVisHook', num_samples=2), dict(type='ShelfOccLabelQualityHook', split='val'),
+                dict(type='CheckpointHook', by_epoch=False, interval=50, max_keep_ckpts=1, save_last=False)]
