@@ -6,7 +6,8 @@ References: the Occ3D-nuScenes labels of the same caches (the table sends exactl
 classes to the Waymo dynamic ones and the ground classes to road/walkable, so occupancy and masks must
 be identical voxel for voxel), a brute-force confusion matrix, and the default grid cropped to a
 hand-made window. Calibration is off in the runs compared: its pilot fusion spans the scene grid,
-which the output grid sets, so its factors (not the geometry) depend on the grid's extent.
+which the output grid sets, so its factors (not the geometry) depend on the grid's extent; so is the
+motion split in the window comparison (it scores each object by its voxels inside the output grid).
 """
 import json
 import os
@@ -29,6 +30,7 @@ NO_CAL = {'calibration': {'depth_scale': False}}
 # barrier (nuScenes factor 3) is general_object in Waymo ids; others, the other general_object, is absent
 WAYMO = {'target': {'preset': 'occ3d-waymo'}, 'conf_filter': {'class_pass_ratio': {'general_object': 3.0}}, **NO_CAL}
 WINDOW = (-20.0, -20.0, -1.0, 20.0, 24.0, 5.4)  # voxels 50..150 x 50..160 x all of the default grid
+NO_MOTION = dict(NO_CAL, motion={'enabled': False})
 
 
 @pytest.fixture(scope='module')
@@ -40,7 +42,7 @@ def synth(tmp_path_factory):
     relabel_root(root, 'occ3d-waymo')
     out = {}
     for name, sem, overrides in (('nus', 'gt', NO_CAL), ('waymo', 'gt_occ3d-waymo', WAYMO),
-                                 ('window', 'gt', dict(NO_CAL, pc_range=WINDOW))):
+                                 ('full', 'gt', NO_MOTION), ('window', 'gt', dict(NO_MOTION, pc_range=WINDOW))):
         out[name] = str(tmp_path_factory.mktemp(name))
         summary = run_labels(root, os.path.join(root, 'infos', 'shelfocc_synthetic_infos.pkl'),
                              os.path.join(root, 'depth', 'gt'), os.path.join(root, 'semantics', sem), out[name],
@@ -102,7 +104,7 @@ def test_waymo_preset_labels_meta_and_eval(synth):
 
 def test_hand_made_grid_is_the_default_grid_cropped(synth):
     _, out = synth
-    full, win = _labels(out['nus']), _labels(out['window'], shape=(100, 110, 16))
+    full, win = _labels(out['full']), _labels(out['window'], shape=(100, 110, 16))
     meta = json.load(open(os.path.join(out['window'], 'meta.json')))
     assert meta['grid']['shape'] == [100, 110, 16] and meta['preset'] == 'occ3d-nuscenes'
     for key in full:
