@@ -42,6 +42,8 @@ def parse_args(argv=None):
     p.add_argument('--no-subvoxel', action='store_true',
                    help="ablation: the paper's voxel-level ray count, no sub-voxel evidence "
                         '(conf_filter.subvoxel_div=0)')
+    p.add_argument('--motion-split', action='store_true',
+                   help='stationary dynamic-class objects join the static map (motion.enabled=True; opt-in)')
     p.add_argument('--no-motion-split', action='store_true',
                    help="ablation: every dynamic-class object per frame, as in the paper (motion.enabled=False)")
     p.add_argument('--release-0.1.0', dest='release_010', action='store_true',
@@ -93,6 +95,8 @@ def main(argv=None):
             overrides.setdefault('conf_filter', {})['front_test'] = False
         if args.no_subvoxel:
             overrides.setdefault('conf_filter', {})['subvoxel_div'] = 0
+        if args.motion_split:
+            overrides.setdefault('motion', {})['enabled'] = True
         if args.no_motion_split:
             overrides.setdefault('motion', {})['enabled'] = False
         if args.release_010:

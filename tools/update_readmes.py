@@ -408,7 +408,29 @@ def block_bench_foundation(res, up=''):
 
 
 QUALITY_VARIANTS = ('full', 'no_temporal', 'no_dynamic', 'no_conf_filter', 'no_calibration', 'no_ground_snap',
-                    'no_front_test', 'no_subvoxel', 'literal_rule', 'naive')
+                    'no_front_test', 'no_subvoxel', 'motion_split', 'literal_rule', 'naive')
+
+
+def _class_means(v: dict) -> tuple:
+    """``(mean IoU over the dynamic classes present, over the static ones)`` of a variant's ``iou_15``."""
+    from shelfocc.core.classes import DYNAMIC_CLASSES
+    dyn = [x for c, x in v['iou_15'].items() if c in DYNAMIC_CLASSES and x is not None]
+    st = [x for c, x in v['iou_15'].items() if c not in DYNAMIC_CLASSES and x is not None]
+    return (sum(dyn) / len(dyn) if dyn else None), (sum(st) / len(st) if st else None)
+
+
+def _motion_rows(d: dict) -> list:
+    """Per case: motion_split vs full on the dynamic classes, the static ones and dyn-in-free."""
+    rows = []
+    for case, c in d['cases'].items():
+        vs = c['variants']
+        if not {'full', 'motion_split'} <= set(vs):
+            continue
+        (fd, fs), (od, os_) = _class_means(vs['motion_split']), _class_means(vs['full'])
+        gain = f'{100 * (fd - od):+.1f}' if fd is not None and od is not None else ''
+        rows.append([case, f'{pct(fd, 1)} / {pct(od, 1)}', gain, f'{pct(fs, 1)} / {pct(os_, 1)}',
+                     f'{pct(vs["motion_split"]["dyn_in_free"], 1)} / {pct(vs["full"]["dyn_in_free"], 1)}'])
+    return rows
 
 
 def block_bench_label_quality(res, up=''):
@@ -437,7 +459,12 @@ def block_bench_label_quality(res, up=''):
         f'One engine configuration (hash {d["engine_config_hash"]}) on every case: {d["frames"]} frames, '
         f'{d["cameras"]} cameras, {d["map_hw"][0]}x{d["map_hw"][1]} maps; per-class IoU and dyn-in-free '
         f'shares are in the results file. Scores in %, over the GT camera mask.',
-        table(head, rows)])
+        table(head, rows)] + ([
+        'The motion-aware split (opt-in) per case: `motion_split` against full (every dynamic-class object per '
+        'frame, as in the paper): mean IoU over the dynamic classes present, over the static classes, and the '
+        'share of predicted dynamic-class voxels that are free in the GT (dyn-in-free).',
+        table(['case', 'dynamic classes: motion_split / full', 'gain', 'static classes: motion_split / full',
+               'dyn-in-free: motion_split / full'], _motion_rows(d))] if _motion_rows(d) else []))
 
 
 def block_bench_param_robustness(res, up=''):

@@ -21,7 +21,7 @@ conf_filter = dict(enabled=True, band_abs=0.4, band_rel=0.04, grazing_max_rel=0.
 dynamic = dict(enabled=True, classes=('bicycle', 'bus', 'car', 'construction_vehicle', 'motorcycle',
                'pedestrian', 'trailer', 'truck'), erode_px=0, ray_evidence=False, pass_ratio=3.0,
                ray_stride=2, min_points=2)
-motion = dict(enabled=True, min_score=0.2, min_evidence=0.5, min_frames=2, min_gap_s=1.0,
+motion = dict(enabled=False, min_score=0.2, min_evidence=0.5, min_frames=2, min_gap_s=1.0,
               class_groups=(('car', 'truck', 'bus', 'trailer', 'construction_vehicle'), ('bicycle', 'motorcycle'),
                             ('pedestrian',)),
               instance_maps=True)

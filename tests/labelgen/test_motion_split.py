@@ -16,6 +16,7 @@ from shelfocc.runs import label_file, run_labels
 from . import toy_scene as ts
 
 N_FRAMES = 8
+ON = {'motion': {'enabled': True}}  # the split is opt-in
 PARKED = ((np.array([22.0, 4.0, 0.0]), np.array([26.4, 5.8, 1.6])),)
 
 
@@ -37,7 +38,7 @@ def _labels(scene, name, overrides=None):
     root, info = scene
     out = str(root / name)
     summary = run_labels(str(root / 'in'), info, str(root / 'in' / 'depth'), str(root / 'in' / 'sem'), out,
-                         build_config(None, overrides or {}), progress=False)
+                         build_config(None, overrides or ON), progress=False)
     assert not summary['failed'], summary['failed']
     return out, [load_labels(label_file(out, 'toy', f'toy-{f:03d}'))['semantics'] for f in range(N_FRAMES)]
 
@@ -65,7 +66,7 @@ def _split_of_points(views, frames):
 
 
 def test_parked_car_static_moving_car_dynamic(scene):
-    cfg = build_config(None, {})
+    cfg = build_config(None, ON)
     lab, frames, views = _views(scene, cfg)
     stats = split_motion(lab, frames, views)
     p_dyn, p_all, m_dyn, m_all = _split_of_points(views, frames)
@@ -106,7 +107,7 @@ def test_instance_maps_drive_the_split(scene, tmp_path):
     """With instance maps (one mask per car, from the closed-form boxes) the split follows the masks; with
     ``motion.instance_maps`` off the maps are not read and 3D components give the same decision."""
     root, info = scene
-    cfg = build_config(None, {})
+    cfg = build_config(None, ON)
     lab, frames, views = _views(scene, cfg)
     # write instance maps: 1 = moving car, 2 = parked car, from the closed-form boxes
     for fi, f in enumerate(frames):
@@ -129,7 +130,7 @@ def test_instance_maps_drive_the_split(scene, tmp_path):
         p_dyn, p_all, m_dyn, m_all = _split_of_points(views, frames)
         assert p_dyn == 0 and m_dyn == m_all
         # instance maps off: the same decision from 3D components
-        cfg2 = build_config(None, {'motion': {'instance_maps': False}})
+        cfg2 = build_config(None, {'motion': {'enabled': True, 'instance_maps': False}})
         lab2, frames2, views2 = _views(scene, cfg2)
         assert all(v.instance is None for fv in views2 for v in fv)
         stats2 = split_motion(lab2, frames2, views2)

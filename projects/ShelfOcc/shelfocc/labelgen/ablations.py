@@ -29,8 +29,8 @@ VARIANTS = {
                       {'conf_filter': {'front_test': False}}),
     'no_subvoxel': ('--no-subvoxel: the ray-count filter counts every ray through a voxel, as in the paper',
                     {'conf_filter': {'subvoxel_div': 0}}),
-    'no_motion_split': ('--no-motion-split: every dynamic-class object per frame, as in the paper',
-                        {'motion': {'enabled': False}}),
+    'motion_split': ('--motion-split: stationary dynamic-class objects join the static map (opt-in)',
+                     {'motion': {'enabled': True}}),
     'literal_rule': ("the paper's literal rule: voxel-level filter without tolerance band, no self-calibration, "
                      "no ground prior",
                      {'conf_filter': {'band_abs': 0.0, 'band_rel': 0.0, 'grazing_max_rel': 0.0, 'front_test': False,

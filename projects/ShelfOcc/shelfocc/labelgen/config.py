@@ -154,8 +154,11 @@ class MotionConfig:
     ``dynamic.ray_stride`` lattice, with the static filter's bands. Objects judged stationary (parked cars,
     a waiting truck) leave the per-frame path: they join the static points of the sequence with their class,
     so the static accumulation, filter and density apply to them. The rest stay per frame.
+    Opt-in (``--motion-split``): on the robustness suite it lifts the dynamic classes on every synthetic case
+    and on the noisy real-geometry case, but on the clean real-geometry case it turns slow real traffic (whose
+    places the sparse LiDAR-rendered rays hardly see free) into smeared static objects; see the README.
     ``enabled=False`` (``--no-motion-split``) is the paper's per-frame handling."""
-    enabled: bool = True
+    enabled: bool = False
     #: Stationary when the mean over the object's points of ``h / (h + p)`` (other frames' dynamic hits and all
     #: frames' passes in the point's voxel) reaches this: about 1 for a stationary object, 0 for one that moved.
     min_score: float = 0.2
