@@ -29,6 +29,7 @@ import json
 import os
 import pickle
 import shutil
+import subprocess
 import sys
 import time
 
@@ -52,6 +53,8 @@ def parse_args(argv=None):
     p.add_argument('--val-scenes', type=int, default=2, help='the last N scenes are the validation set')
     p.add_argument('--config', default=CONFIG, help='training config (trained on labels, then on the GT)')
     p.add_argument('--overwrite', action='store_true', help='redo every stage')
+    p.add_argument('--sequential', action='store_true',
+                   help='train the two models one after the other (default: both at once, cores // 2 threads each)')
     p.add_argument('--score-latest', action='store_true',
                    help='train nothing: score each run\'s latest checkpoint, finished or not (a run cut short '
                         'by the time available; recorded as such in results.json)')
@@ -125,9 +128,10 @@ def make_labels(data, overwrite, frames):
         return json.load(fh)['config_hash'], present < frames
 
 
-def train(name, args, cfg, work, key, log):
-    """Stage 3: one training run in ``work``; a run of another key (config, data, labels) is removed,
-    a finished one skipped, an interrupted one resumed. Returns ``(last checkpoint, ran)``."""
+def prepare_run(name, args, cfg, work, key):
+    """Stage 3, one training run in ``work``: a run of another key (config, data, labels) is removed, a
+    finished one kept, an interrupted one resumed. Returns ``(last checkpoint, command)``; the command
+    trains (or resumes) the run, None when there is nothing to train."""
     from shelfocc.fileio import write_json
     marker = os.path.join(work, 'bench_run.json')
     try:
@@ -143,7 +147,7 @@ def train(name, args, cfg, work, key, log):
     last = os.path.join(work, f'epoch_{epochs}.pth')
     if os.path.isfile(last):
         print(f'  {name}: finished run reused ({os.path.relpath(last, REPO)})', flush=True)
-        return last, False
+        return last, None
     if args.score_latest:
         try:
             with open(os.path.join(work, 'last_checkpoint')) as fh:
@@ -151,11 +155,37 @@ def train(name, args, cfg, work, key, log):
         except OSError:
             raise SystemExit(f'{work}: --score-latest, but the run has no checkpoint yet') from None
         print(f'  {name}: unfinished run, its latest checkpoint scored ({latest})', flush=True)
-        return latest, False
+        return latest, None
     resume = ['--resume'] if os.path.isfile(os.path.join(work, 'last_checkpoint')) else []
-    run([sys.executable, os.path.join(REPO, 'tools', 'train.py'), args.config, '--work-dir', work] + resume
-        + ['--cfg-options'] + root_options(cfg) + RUNS[name], log)
-    return last, True
+    return last, ([sys.executable, os.path.join(REPO, 'tools', 'train.py'), args.config, '--work-dir', work]
+                  + resume + ['--cfg-options'] + root_options(cfg) + RUNS[name])
+
+
+def train_all(cmds, args, log):
+    """Run the training commands ``{name: (command, log file)}``: by default all at once, each with
+    ``cores // runs`` threads (two single-threaded trainings on 2 cores: a multi-threaded process on
+    shared cores loses most of its time waiting for its threads), with ``--sequential`` one after the
+    other with torch's default threads, streamed to the console and ``log``."""
+    if args.sequential or len(cmds) < 2:
+        for cmd, _ in cmds.values():
+            run(cmd, log)
+        return
+    threads = str(max(1, (os.cpu_count() or 1) // len(cmds)))
+    env = dict(os.environ, OMP_NUM_THREADS=threads, MKL_NUM_THREADS=threads)
+    procs = {}
+    for name, (cmd, path) in cmds.items():
+        print(f'  $ {" ".join(os.path.relpath(c, REPO) if os.path.isabs(c) else c for c in cmd[1:])} '
+              f'> {path} ({threads} thread(s))', flush=True)
+        fh = open(path, 'a')
+        procs[name] = (subprocess.Popen(cmd, cwd=REPO, stdout=fh, stderr=subprocess.STDOUT, env=env), fh, path)
+    failed = []
+    for name, (proc, fh, path) in procs.items():
+        code = proc.wait()
+        fh.close()
+        if code:
+            failed.append(f'{name} (exit status {code}; see {path})')
+    if failed:
+        raise SystemExit('training failed: ' + ', '.join(failed))
 
 
 def checkpoint_meta(path):
@@ -281,12 +311,19 @@ def main(argv=None):
                        data=digest(dcfg.to_dict()), labels=chash, val_scenes=scenes['val'])
     tokens = [d['token'] for d in split['val']['data_list']]
     ckpts, curves, losses = {}, {}, {}
+    t = time.perf_counter()
+    cmds = {}
     for name in RUNS:
-        t = time.perf_counter()
         work = os.path.join(out, f'work_{name}')
         print(f'[3/5] train {name} ({os.path.relpath(args.config, REPO)} {" ".join(RUNS[name])})', flush=True)
-        ckpts[name], ran[name] = train(name, args, cfg, work, digest(dict(cfg_key, run=RUNS[name])), log)
-        times[f'train_{name}'] = time.perf_counter() - t
+        ckpts[name], cmd = prepare_run(name, args, cfg, work, digest(dict(cfg_key, run=RUNS[name])))
+        ran[name] = cmd is not None
+        if cmd:
+            cmds[name] = (cmd, os.path.join(out, f'train_{name}.log'))
+    train_all(cmds, args, log)
+    times['train'] = time.perf_counter() - t
+    for name in RUNS:
+        work = os.path.join(out, f'work_{name}')
         curves[name] = learning_curve(work, iters_per_epoch(cfg, len(split['train']['data_list'])))
         losses[name] = read_losses(work)
     roots = dict(gt_root=os.path.join(data, 'gts'), label_root=os.path.join(data, 'shelfocc', 'gts'),

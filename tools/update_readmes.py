@@ -229,6 +229,13 @@ def block_train_demo_summary(res, up=''):
             f'{pct(lab["occ3d"]["geo_iou"], 1)}.')
 
 
+def _reused(stage, ran):
+    """Whether a train-bench stage was made by an earlier run (``ran`` says which stages ran)."""
+    if stage == 'train':
+        return not any(ran.get(n, True) for n in ('model', 'model_gt'))
+    return not ran.get(stage.removeprefix('train_'), True)
+
+
 def block_train_bench(res, up=''):
     rec = res.get('train_bench')
     if rec is None:
@@ -256,8 +263,7 @@ def block_train_bench(res, up=''):
         f'The model beats its labels: {beats} (model - labels: mIoU15 {gap["mIoU15"]:+.2f}, IoU {gap["IoU"]:+.2f}). '
         'Learning curve (validation after every epoch, Occ3D protocol, %):',
         table(['epoch', 'iteration', 'model mIoU15', 'model IoU', 'model on GT mIoU15', 'model on GT IoU'], rows),
-        'Wall time (s): ' + ', '.join(f'{k} {v:.0f}' + ('' if ran.get(k.removeprefix('train_'), True) else ' (reused)')
-                                      for k, v in t.items())
+        'Wall time (s): ' + ', '.join(f'{k} {v:.0f}' + (' (reused)' if _reused(k, ran) else '') for k, v in t.items())
         + f'; {sum(t.values()) / 60:.1f} min in all (a stage marked reused was made by an earlier run).'])
 
 

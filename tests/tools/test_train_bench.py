@@ -125,6 +125,7 @@ def test_tiny_bench_end_to_end_and_resume(tmp_path, capsys):
     log = capsys.readouterr().out
     assert again['ran'] == {'data': False, 'labels': False, 'model': False, 'model_gt': False}
     assert log.count('predictions reused') == 2 and 'tools/train.py' not in log and 'tools/test.py' not in log
+    assert log.count('finished run reused') == 2
     assert again['val'] == rec['val']
 
 
@@ -135,17 +136,19 @@ def test_score_latest_scores_an_unfinished_run_without_training(tmp_path):
 
     from mmengine.config import Config
     tool = _tool()
-    cfg = Config(dict(train_cfg=dict(max_epochs=3)))
+    cfg = Config(dict(train_cfg=dict(max_epochs=3), bench_data_root=str(tmp_path / 'data')))
     args = SimpleNamespace(overwrite=False, score_latest=True, config='unused.py')
     work = tmp_path / 'work_model'
     work.mkdir()
     (work / 'bench_run.json').write_text(json.dumps(dict(key='k1')))
     latest = str(work / 'epoch_1.pth')
     (work / 'last_checkpoint').write_text(latest)
-    ran = []
-    tool.run = lambda *a, **k: ran.append(a)            # nothing may be launched
-    assert tool.train('model', args, cfg, str(work), 'k1', None) == (latest, False)
-    assert not ran and (work / 'last_checkpoint').exists()
+    assert tool.prepare_run('model', args, cfg, str(work), 'k1') == (latest, None)    # nothing to launch
+    assert (work / 'last_checkpoint').exists()
+    args.score_latest = False                           # without the flag the same run is resumed
+    ckpt, cmd = tool.prepare_run('model', args, cfg, str(work), 'k1')
+    assert ckpt == str(work / 'epoch_3.pth') and cmd[cmd.index('--work-dir') + 1:][:2] == [str(work), '--resume']
+    args.score_latest = True
     (work / 'last_checkpoint').unlink()
     with pytest.raises(SystemExit, match='work_model: --score-latest, but the run has no checkpoint yet'):
-        tool.train('model', args, cfg, str(work), 'k1', None)
+        tool.prepare_run('model', args, cfg, str(work), 'k1')
