@@ -1,5 +1,7 @@
 """Depth self-calibration in the engine (``calibration``): per-image scale errors of a hand-made scene
 are found and undone; exact depths are left as they are."""
+import copy
+
 import numpy as np
 import pytest
 
@@ -92,9 +94,10 @@ def test_rays_are_built_once_and_scaled_with_the_views(tmp_path):
     flat = [v for fv in views for v in fv]
     kept = lab._rays
     assert kept is not None and kept.matches(flat, lab.cfg.conf_filter.dynamic_rays_carve)
-    fresh = StaticRays.build(flat, lab.cfg.conf_filter.dynamic_rays_carve)
+    fresh = StaticRays.build(copy.deepcopy(flat), lab.cfg.conf_filter.dynamic_rays_carve)
     for a, b in zip(kept.arrays(), fresh.arrays()):
         assert (a is None and b is None) or np.array_equal(a, b)
+    assert np.shares_memory(flat[1].points, kept.ends)               # the views hold their segments, no copy
     assert lab.static_rays(flat) is kept and lab._rays is None      # taken over once, then released
     views[0][0].points = views[0][0].points.copy()                   # a replaced array: not the same rays
     assert not kept.matches(flat, lab.cfg.conf_filter.dynamic_rays_carve)

@@ -36,7 +36,7 @@ class StaticRays:
     ``ends (N, 3) float32``, ``ids (N,) int32`` view index, ``hit (N,) bool`` the end is a static hit,
     ``bands (N,) float32`` grazing bands, ``cos (N,) float32`` or None where a view carries none; per view
     ``start`` and ``n_pts``: where its point rays begin in the arrays and how many there are (its rays
-    cut at ``max_depth`` follow them).
+    cut at ``max_depth`` follow them). Nothing but :meth:`scale_view` may write into the views' arrays.
     """
     ends: np.ndarray
     ids: np.ndarray
@@ -50,7 +50,10 @@ class StaticRays:
     @classmethod
     def build(cls, flat_views: list[ViewPoints], carve_dynamic: bool) -> StaticRays:
         """The rays of ``flat_views``: their static ends confirm or sample the surface, their dynamic ones
-        only carve (``carve_dynamic``; left out otherwise), then their rays cut at ``max_depth`` (carve only)."""
+        only carve (``carve_dynamic``; left out otherwise), then their rays cut at ``max_depth`` (carve only).
+
+        With ``carve_dynamic`` each view's ``points``, ``band`` and ``cos`` become its segments of the rays'
+        arrays (the same values, no second copy of every end point); :meth:`scale_view` writes into them."""
         ends, ids, hit, bands, cos = [], [], [], [], []
         start, n_pts = np.zeros(len(flat_views), np.int64), np.zeros(len(flat_views), np.int64)
         at = 0
@@ -69,9 +72,18 @@ class StaticRays:
             bands += [b, np.zeros(len(v.carve), np.float32)]
             cos += [c, np.ones(len(v.carve), np.float32)]
         has_cos = all(c is not None for c in cos)
-        return cls(ends=np.concatenate(ends), ids=np.concatenate(ids), hit=np.concatenate(hit),
+        rays = cls(ends=np.concatenate(ends), ids=np.concatenate(ids), hit=np.concatenate(hit),
                    bands=np.concatenate(bands), cos=np.concatenate(cos) if has_cos else None,
-                   start=start, n_pts=n_pts, refs=[_refs(v, carve_dynamic) for v in flat_views])
+                   start=start, n_pts=n_pts, refs=[])
+        del ends, bands, cos
+        if carve_dynamic:  # every point of a view is a ray end: the view keeps its segment, not a copy of it
+            for i, v in enumerate(flat_views):
+                seg = slice(int(start[i]), int(start[i] + n_pts[i]))
+                v.points, v.band = rays.ends[seg], rays.bands[seg]
+                if rays.cos is not None:
+                    v.cos = rays.cos[seg]
+        rays.refs = [_refs(v, carve_dynamic) for v in flat_views]
+        return rays
 
     def matches(self, flat_views: list[ViewPoints], carve_dynamic: bool) -> bool:
         """Whether these are still the rays of ``flat_views``: the same views with the same arrays (by
@@ -85,13 +97,14 @@ class StaticRays:
         if factor == 1.0:
             return
         a, n = int(self.start[i]), int(self.n_pts[i])
-        carve_dynamic = self.refs[i][-1]
-        sel = slice(None) if carve_dynamic else ~v.dynamic
-        v.points = _scaled(v.origin, v.points, factor)
-        v.band = (v.band * np.float32(factor)).astype(np.float32)
-        self.ends[a:a + n] = v.points[sel]
-        self.bands[a:a + n] = v.band[sel]
-        self.refs[i] = _refs(v, carve_dynamic)
+        points = _scaled(v.origin, v.points, factor)
+        band = (v.band * np.float32(factor)).astype(np.float32)
+        if self.refs[i][-1]:  # the view's arrays are its segments of the rays (see build)
+            self.ends[a:a + n], self.bands[a:a + n] = points, band
+            return
+        v.points, v.band = points, band
+        self.ends[a:a + n], self.bands[a:a + n] = points[~v.dynamic], band[~v.dynamic]
+        self.refs[i] = _refs(v, False)
 
     def arrays(self) -> tuple:
         """``(ends, ids, hit, bands, cos)``."""
