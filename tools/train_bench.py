@@ -345,8 +345,8 @@ def main(argv=None):
                                                   tokens=tokens, allow_missing=False, progress=False))
     times['eval'] = time.perf_counter() - t
     beats = {k: val['model'][k] > val['labels'][k] for k in ('mIoU15', 'IoU')}
-    iters = {name: (losses[name][-1][1] if losses[name] else None) for name in RUNS}
     scored = {name: checkpoint_meta(ckpts[name]) for name in RUNS}
+    iters = {name: scored[name]['iter'] for name in RUNS}
     config = dict(data_config=os.path.relpath(os.path.abspath(args.data_config), REPO), fm_profile=args.fm_profile,
                   data=dcfg.to_dict(), scenes=scenes, train_config=os.path.relpath(os.path.abspath(args.config), REPO),
                   runs=RUNS, epochs=int(cfg.train_cfg.max_epochs), iterations=iters, scored_checkpoints=scored,
