@@ -530,15 +530,28 @@ def block_bench_faults(res, up=''):
         return missing('bench_faults', 'python benchmarks/bench_faults.py')
     d = rec['data']
     c = d['catalogue']
-    rows = [[f'`{t}`', f'`{v["tool"]}`', v['tried'], v['handled'], v['lost'], v['not_applicable']]
-            for t, v in c['per_target'].items()]
+    from shelfocc.robustness.faults import TARGETS
+    flips: dict = {}                  # target -> [bit-flip cases, of them refused by name]
+    for case in d.get('cases', []):
+        # an earlier output (role redo) is not refused but done again: its exit code says nothing
+        if case['damage'] == 'bit_flips' and getattr(TARGETS.get(case['target']), 'role', '') != 'redo':
+            n = flips.setdefault(case['target'], [0, 0])
+            n[0] += 1
+            n[1] += case['rc'] not in (0, None)
+    rows = [[f'`{t}`', f'`{v["tool"]}`', v['tried'], v['handled'], v['lost'], v['not_applicable'],
+             '{1} of {0}'.format(*flips[t]) if t in flips else '-'] for t, v in c['per_target'].items()]
     parts = [
         provenance(rec, 'bench_faults', up),
         f'Fault catalogue (`shelfocc/robustness/faults.py`) on a tiny synthetic sequence ({d["scenes"]} scenes x '
         f'{d["frames"]} keyframes x {d["cameras"]} cameras): **{c["tried"]} cases tried, {c["handled"]} handled, '
         f'{c["lost"]} lost**, {c["not_applicable"]} not applicable (a mode-000 file that this process reads '
         f'anyway: it runs as root).',
-        table(['file damaged', 'tool', 'tried', 'handled', 'lost', 'not applicable'], rows)]
+        table(['file damaged', 'tool', 'tried', 'handled', 'lost', 'not applicable', 'bit flips detected'], rows),
+        'Bit flips detected: runs that refused the bit-flipped file by name; the other bit-flip cases left a '
+        'file that still reads as valid (a flip in a float\'s low bits, a zip or PNG field nobody checks) and '
+        'count as handled when the run succeeded with valid output. `-` for the earlier outputs of a run '
+        '(`out_labels`, `status`): a damaged one is done again, not refused, and the resume must give the '
+        'reference labels.']
     kills = dict(d.get('kill_trials') or {})
     ray = kills.pop('ray', None)
     if kills:
