@@ -63,7 +63,7 @@ def main(argv=None):
 
     from shelfocc.core.classes import EVAL15_CLASSES
     from shelfocc.fileio import load_labels, write_bytes, write_json
-    from shelfocc.labelgen.ablations import VARIANTS, dynamic_in_free_share
+    from shelfocc.labelgen.ablations import OPT_IN_VARIANTS, VARIANTS, dynamic_in_free_share
     from shelfocc.labelgen.config import build_config, config_hash
     from shelfocc.runs import label_file, run_labels
     from shelfocc.scoring import evaluate_label_dirs, find_label_files
@@ -135,10 +135,15 @@ def main(argv=None):
     full = results.get('full')
     verdict = ''
     if full is not None:
-        worse = [n for n, r in results.items() if n != 'full' and not (
+        worse = [n for n, r in results.items() if n != 'full' and n not in OPT_IN_VARIANTS and not (
             full['occ3d']['miou_15'] > r['occ3d']['miou_15'] and full['occ3d']['geo_iou'] > r['occ3d']['geo_iou'])]
-        verdict = ('full configuration beats every other variant on mIoU and IoU' if not worse else
+        verdict = ('full configuration beats every ablation and the baseline on mIoU and IoU' if not worse else
                    f'full configuration does NOT beat: {", ".join(worse)}')
+        for n in OPT_IN_VARIANTS:  # options off by default: how they compare, said beside the verdict
+            if n in results:
+                r = results[n]['occ3d']
+                verdict += (f'; opt-in {n}: {100 * (r["miou_15"] - full["occ3d"]["miou_15"]):+.2f} mIoU15, '
+                            f'{100 * (r["geo_iou"] - full["occ3d"]["geo_iou"]):+.2f} IoU against full')
         print(verdict)
     os.makedirs(out, exist_ok=True)
     write_bytes(os.path.join(out, 'table.md'), (table + '\n\n' + verdict + '\n').encode())

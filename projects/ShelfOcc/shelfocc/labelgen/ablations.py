@@ -43,6 +43,11 @@ VARIANTS = {
 }
 
 
+#: variants that add an opt-in option to the full configuration rather than take a step away (the demo's
+#: verdict compares full with the others; these are reported beside it)
+OPT_IN_VARIANTS = ('motion_split',)
+
+
 def dynamic_in_free_share(pred_sem: np.ndarray, gt_sem: np.ndarray) -> tuple:
     """``(n_dynamic_pred_in_gt_free, n_dynamic_pred)``: predicted dynamic-class voxels whose GT is free."""
     dyn = np.isin(pred_sem, class_ids(DYNAMIC_CLASSES))
