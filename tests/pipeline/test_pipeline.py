@@ -132,16 +132,17 @@ def test_stale_temporaries_of_a_killed_attempt_are_removed(synth_root, tmp_path)
     import shutil
     sem = tmp_path / 'sem'
     shutil.copytree(os.path.join(synth_root, 'semantics', 'sim'), sem)
-    mine = glob.glob(str(sem / 'samples' / 'CAM_FRONT' / 'synth-0001__*.png'))[0]
+    mine = sorted(glob.glob(str(sem / 'samples' / 'CAM_FRONT' / 'synth-0001__*.png')))[:2]
     other = glob.glob(str(sem / 'samples' / 'CAM_FRONT' / 'synth-0000__*.png'))[0]
-    stale = [os.path.join(os.path.dirname(p), f'.{os.path.basename(p)}.abc123.tmp') for p in (mine, other)]
+    assert any(p.endswith('.inst.png') for p in mine)    # a class map's and its instance map's temporaries
+    stale = [os.path.join(os.path.dirname(p), f'.{os.path.basename(p)}.abc123.tmp') for p in mine + [other]]
     for p in stale:
         open(p, 'wb').close()
     cfg = PipelineConfig(data_root=synth_root, info_file=os.path.join(synth_root, INFO), work_dir=str(tmp_path),
                          semantic_root=str(sem), depth_root=os.path.join(synth_root, 'depth', 'sim'),
                          stages=('semantics',), progress=False)
     run_pipeline(cfg, scenes=['synth-0001'])
-    assert not os.path.exists(stale[0]) and os.path.exists(stale[1])   # only that scene's own
+    assert not any(os.path.exists(p) for p in stale[:2]) and os.path.exists(stale[2])   # only that scene's own
 
 
 def test_ray_two_workers_retry(synth_root, tmp_path):

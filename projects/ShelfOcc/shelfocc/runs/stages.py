@@ -18,7 +18,7 @@ from typing import NamedTuple
 
 from shelfocc.fileio import InputError
 from shelfocc.fileio.integrity import file_digest
-from shelfocc.fileio.paths import DEPTH_EXT, SEMANTIC_EXT
+from shelfocc.fileio.paths import DEPTH_EXT, INSTANCE_EXT, SEMANTIC_EXT
 from shelfocc.foundation.base import DepthEstimator, Segmenter
 from shelfocc.runs.config import PipelineConfig
 from shelfocc.runs.labels import label_file, label_scene
@@ -195,9 +195,12 @@ def remove_stale_temporaries(plan: RunPlan, scene: str) -> int:
     """
     cfg, frames = plan.cfg, plan.frames[scene]
     outputs = [status_path(cfg.work_dir, scene)]
-    for stage, root, ext in (('semantics', cfg.semantic_root, SEMANTIC_EXT), ('depth', cfg.depth_root, DEPTH_EXT)):
+    # the semantic stage writes instance maps (a segmenter that has them) beside the class maps
+    for stage, root, exts in (('semantics', cfg.semantic_root, (SEMANTIC_EXT, INSTANCE_EXT)),
+                              ('depth', cfg.depth_root, (DEPTH_EXT,))):
         if stage in cfg.stages:
-            outputs += cache_files(frames, root, ext)
+            for ext in exts:
+                outputs += cache_files(frames, root, ext)
     pats = [_temporaries(path) for path in outputs]
     if 'labels' in cfg.stages:
         pats.append(os.path.join(glob.escape(plan.label_root), glob.escape(scene), '*', '.*.tmp'))
