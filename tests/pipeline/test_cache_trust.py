@@ -74,3 +74,44 @@ def test_damaged_caches_are_found_and_made_again(synth_root, tmp_path):
     assert models.calls == {'semantics': n + 1, 'depth': n + 1}          # whole and trusted: skipped
     assert read_status(str(tmp_path), SCENE)['stages']['depth']['state'] == 'skipped'
     assert read_status(str(tmp_path), SCENE)['stages']['depth']['files'] == entry['depth']['files']
+
+
+class InstanceStubModels(StubModels):
+    """The stub segmenter with an instance map: two masks split at the image's middle column."""
+
+    def segment(self, image, out_hw):
+        res = super().segment(image, out_hw)
+        inst = np.ones(out_hw, np.uint16)
+        inst[:, out_hw[1] // 2:] = 2
+        return SegmentationResult(res.labels, res.scores, res.boxes, res.box_scores, res.box_classes, instances=inst)
+
+
+def test_a_damaged_instance_map_is_made_again_with_its_class_map(synth_root, tmp_path):
+    """Instance maps are recorded beside the class maps; a bit flip in one (its PNG still whole) is found by
+    its CRC-32, and the image is segmented again (its class map removed with it: the class map marks it
+    done), both files identical to the first run; a lost instance map the run wrote is damage too."""
+    cfg = PipelineConfig(data_root=synth_root, info_file=os.path.join(synth_root, INFO), work_dir=str(tmp_path),
+                         semantic_root=str(tmp_path / 'sem'), depth_root=str(tmp_path / 'dep'),
+                         stages=('semantics',), progress=False)
+    models = InstanceStubModels()
+    assert run_pipeline(cfg, scenes=[SCENE], stage_funcs=_stages(models))['failed'] == {}
+    n = models.calls['semantics']
+    insts = sorted(glob.glob(str(tmp_path / 'sem' / '**' / '*.inst.png'), recursive=True))
+    files = read_status(str(tmp_path), SCENE)['stages']['semantics']['files']
+    assert len(insts) == n and len(files) == 2 * n
+    cls = insts[0][:-len('.inst.png')] + '.png'
+    good = {p: open(p, 'rb').read() for p in (insts[0], cls)}
+    flipped = bytearray(good[insts[0]])
+    flipped[len(flipped) // 2] ^= 0x10
+    with open(insts[0], 'wb') as f:
+        f.write(bytes(flipped))
+    assert build_plan(cfg, [SCENE]).complete[SCENE] == frozenset()
+    assert run_pipeline(cfg, scenes=[SCENE], stage_funcs=_stages(models))['failed'] == {}
+    assert models.calls['semantics'] == n + 1
+    for p, data in good.items():
+        assert open(p, 'rb').read() == data, p
+    os.remove(insts[-1])                                                 # a lost instance map
+    assert build_plan(cfg, [SCENE]).complete[SCENE] == frozenset()
+    run_pipeline(cfg, scenes=[SCENE], stage_funcs=_stages(models))
+    assert models.calls['semantics'] == n + 2 and os.path.isfile(insts[-1])
+    assert build_plan(cfg, [SCENE]).complete[SCENE] == {'semantics'}

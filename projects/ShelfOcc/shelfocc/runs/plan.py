@@ -19,7 +19,7 @@ from shelfocc.core.classes import CLASS_SETS
 from shelfocc.fileio import InputError, load_json
 from shelfocc.fileio.infos import Frame, group_scenes, load_infos
 from shelfocc.fileio.integrity import file_digest, intact
-from shelfocc.fileio.paths import DEPTH_EXT, LABELS_SUBDIR, SEMANTIC_EXT, check_file_entry, label_path
+from shelfocc.fileio.paths import DEPTH_EXT, INSTANCE_EXT, LABELS_SUBDIR, SEMANTIC_EXT, check_file_entry, label_path
 from shelfocc.labelgen.config import EngineConfig, config_hash
 from shelfocc.runs.config import PipelineConfig, engine_config
 from shelfocc.runs.status import read_status
@@ -80,6 +80,26 @@ class RunPlan:
 def cache_files(frames: Iterable[Frame], root: str, ext: str) -> list:
     """The cache file of every camera of ``frames`` under ``root`` (the paths the engine reads)."""
     return [cam.cache_path(root, '.' + ext) for f in frames for cam in f.cameras]
+
+
+def stage_cache_files(frames: Iterable[Frame], stage: str, root: str, record: dict | None = None) -> list:
+    """The cache files of a scene's ``stage`` under ``root``: every camera's depth or class map, and for
+    ``semantics`` the instance maps beside the class maps that exist or that ``record``'s entry of the stage
+    lists (a segmenter without instances writes none; one the run wrote and that is gone is damage)."""
+    frames = list(frames)
+    if stage != 'semantics':
+        return cache_files(frames, root, DEPTH_EXT)
+    files = (((record or {}).get('stages') or {}).get(stage) or {}).get('files')
+    known = files if isinstance(files, dict) else {}
+    inst = [p for p in cache_files(frames, root, INSTANCE_EXT)
+            if os.path.lexists(p) or os.path.relpath(p, root) in known]
+    return cache_files(frames, root, SEMANTIC_EXT) + inst
+
+
+def class_map_of(path: str) -> str | None:
+    """The class map an instance map stands beside (the file that marks its image done), else None."""
+    suffix = '.' + INSTANCE_EXT
+    return path[:-len(suffix)] + '.' + SEMANTIC_EXT if path.endswith(suffix) else None
 
 
 def damaged_caches(record: dict | None, stage: str, paths: Sequence[str], root: str, digests: bool = True) -> dict:
@@ -198,13 +218,12 @@ def build_plan(cfg: PipelineConfig, scenes: Sequence[str] | None = None) -> RunP
             done.add('labels')
         if scene in frames:
             previous[scene] = record
-            for stage, root, ext in (('semantics', cfg.semantic_root, SEMANTIC_EXT),
-                                     ('depth', cfg.depth_root, DEPTH_EXT)):
+            for stage, root in (('semantics', cfg.semantic_root), ('depth', cfg.depth_root)):
                 # the CRC-32 of every cache file is checked only where the scene's labels are still to
                 # be made (then its caches are read anyway); else their structure alone
                 if stage in cfg.stages:
-                    bad = damaged_caches(record, stage, cache_files(frames[scene], root, ext), root,
-                                         digests='labels' not in done)
+                    bad = damaged_caches(record, stage, stage_cache_files(frames[scene], stage, root, record),
+                                         root, digests='labels' not in done)
                     if not bad:
                         done.add(stage)
                     elif any(os.path.lexists(p) for p in bad):

@@ -22,7 +22,7 @@ from shelfocc.fileio.paths import DEPTH_EXT, INSTANCE_EXT, SEMANTIC_EXT
 from shelfocc.foundation.base import DepthEstimator, Segmenter
 from shelfocc.runs.config import PipelineConfig
 from shelfocc.runs.labels import label_file, label_scene
-from shelfocc.runs.plan import RunPlan, cache_files, damaged_caches
+from shelfocc.runs.plan import RunPlan, cache_files, class_map_of, damaged_caches, stage_cache_files
 from shelfocc.runs.status import SceneStatus, status_path
 
 logger = logging.getLogger(__name__)
@@ -75,17 +75,20 @@ def cache_stage(plan: RunPlan, scene: str, models: Models, stage: str) -> dict:
     fails the stage (:class:`InputError` naming it) after the others are written.
     """
     cfg = plan.cfg
-    root, ext = (cfg.semantic_root, SEMANTIC_EXT) if stage == 'semantics' else (cfg.depth_root, DEPTH_EXT)
-    paths = cache_files(plan.frames[scene], root, ext)
+    root = cfg.semantic_root if stage == 'semantics' else cfg.depth_root
+    paths = stage_cache_files(plan.frames[scene], stage, root, plan.previous.get(scene))
     prev = ((plan.previous.get(scene) or {}).get('stages') or {}).get(stage) or {}
     if plan.skip(scene, stage):
-        return dict(state='skipped', images=len(paths), **({'files': prev['files']} if 'files' in prev else {}))
+        return dict(state='skipped', images=sum(len(f.cameras) for f in plan.frames[scene]),
+                    **({'files': prev['files']} if 'files' in prev else {}))
     from shelfocc.foundation.caches import write_depth_cache, write_semantic_cache
     if not cfg.overwrite:
         for path, why in damaged_caches(plan.previous.get(scene), stage, paths, root).items():
-            if os.path.lexists(path) and not os.path.isdir(path):
-                logger.warning('%s: %s; removed and made again', path, why)
-                os.remove(path)
+            # a damaged instance map takes its class map along: the class map marks the image done
+            for p in (path, class_map_of(path)):
+                if p is not None and os.path.lexists(p) and not os.path.isdir(p):
+                    logger.warning('%s: %s; removed and made again', p, why)
+                    os.remove(p)
     if stage == 'semantics':
         counts = write_semantic_cache(plan.records(scene), models.segmenter, _cache_cfg(cfg, root))
     else:
@@ -93,7 +96,7 @@ def cache_stage(plan: RunPlan, scene: str, models: Models, stage: str) -> dict:
     failed = counts.pop('failed', {})
     if failed:
         raise InputError(f'{len(failed)} images not readable, first {next(iter(failed.values()))}')
-    files = {os.path.relpath(p, root): file_digest(p) for p in paths}
+    files = {os.path.relpath(p, root): file_digest(p) for p in stage_cache_files(plan.frames[scene], stage, root)}
     return dict(state='finished', files=files, **counts)
 
 
