@@ -460,6 +460,7 @@ def block_bench_label_quality(res, up=''):
     head = ['case (layout/profile)'] + [f'{v} mIoU15 / IoU' for v in names]
     head += ['full occ. precision / recall'] if 'full' in names else []
     head += ['full - naive'] if {'full', 'naive'} <= set(names) else []
+    motion = _motion_rows(d)
     return '\n\n'.join([
         provenance(rec, 'bench_label_quality', up),
         f'One engine configuration (hash {d["engine_config_hash"]}) on every case: {d["frames"]} frames, '
@@ -470,7 +471,7 @@ def block_bench_label_quality(res, up=''):
         'frame, as in the paper): mean IoU over the dynamic classes present, over the static classes, and the '
         'share of predicted dynamic-class voxels that are free in the GT (dyn-in-free).',
         table(['case', 'dynamic classes: motion_split / full', 'gain', 'static classes: motion_split / full',
-               'dyn-in-free: motion_split / full'], _motion_rows(d))] if _motion_rows(d) else []))
+               'dyn-in-free: motion_split / full'], motion)] if motion else []))
 
 
 def block_bench_param_robustness(res, up=''):

@@ -42,7 +42,7 @@ from shelfocc.fileio.infos import CameraView, Frame
 from shelfocc.fileio.paths import DEPTH_EXT, INSTANCE_EXT, SEMANTIC_EXT
 from shelfocc.labelgen.calibration import PILOT_MU_REL, calibrate_views
 from shelfocc.labelgen.config import EngineConfig
-from shelfocc.labelgen.motion import split_motion
+from shelfocc.labelgen.motion import lattice_rays, split_motion
 from shelfocc.labelgen.static_rays import StaticRays
 
 logger = logging.getLogger(__name__)
@@ -333,20 +333,12 @@ class SceneLabeler:
         flat[~keep] = 0
         observed = None
         if dc.ray_evidence:
-            origins = np.stack([fusion_transform(global2ego, v.origin[None].astype(np.float32))[0]
-                                for v in fviews]).astype(np.float64)
-            ends, ids, hit, bands = [], [], [], []
-            for i, v in enumerate(fviews):
-                e = np.concatenate([v.points[v.strided], v.carve[v.carve_strided]])
-                ends.append(fusion_transform(global2ego, e))
-                ids.append(np.full(len(e), i, np.int32))
-                n_c = int(v.carve_strided.sum())
-                hit.append(np.concatenate([np.ones(int(v.strided.sum()), bool), np.zeros(n_c, bool)]))
-                bands.append(np.concatenate([v.band[v.strided], np.zeros(n_c, np.float32)]))
+            origins, ids, ends, hit, bands = lattice_rays(fviews)  # the frame's rays, in its ego grid
+            origins = fusion_transform(global2ego, origins.astype(np.float32)).astype(np.float64)
             cf = self.cfg.conf_filter
-            passes, hits = count_ray_traversals(origins, np.concatenate(ids), np.concatenate(ends), grid,
-                                                end_is_hit=np.concatenate(hit), band_abs=cf.band_abs,
-                                                band_rel=self._band_rel, ray_band=np.concatenate(bands))
+            passes, hits = count_ray_traversals(origins, ids, fusion_transform(global2ego, ends), grid,
+                                                end_is_hit=hit, band_abs=cf.band_abs,
+                                                band_rel=self._band_rel, ray_band=bands)
             confirmed = fusion.confirmed_voxels(passes, hits, dc.pass_ratio).reshape(-1)
             # a dynamic voxel hit by no strided ray has no evidence either way: keep it
             no_evidence = (hits.reshape(-1) == 0) & (passes.reshape(-1) == 0)
