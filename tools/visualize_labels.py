@@ -1,7 +1,8 @@
 """Render Occ3D-layout label folders to PNG: BEV, camera-mask overlay, 3D voxels, and GT comparison.
 
     python tools/visualize_labels.py --labels outputs/shelfocc/v1 [--gt data/occ3d] --out-dir vis \
-        [--tokens T1 T2 | --max-frames 4] [--scale 2] [--no-3d] [--info-file I]
+        [--tokens T1 T2 | --max-frames 4] [--scale 2] [--no-3d] [--info-file I] \
+        [--preset occ3d-waymo | --meta <label set>/meta.json]
 
 A frame whose label file is damaged is named (``FAILED <scene>/<token>: ...``) and skipped, the others are
 rendered, and the exit code is 1; a bad root or option exits 2.
@@ -9,14 +10,19 @@ rendered, and the exit code is 1; a bad root or option exits 2.
 Writes ``<out-dir>/<scene>/<frame>_<token>_{bev,mask,3d,compare}.png`` (``compare`` only with
 ``--gt``; ``<frame>`` is the frame's index in its scene in time order, from ``--info-file`` or the
 label set's own ``shelfocc_infos.pkl``; without either the names start with the token).
-BEV images: x forward is up, y left is left.
+BEV images: x forward is up, y left is left. Colours, legend and the free label follow the labels'
+class list: ``--preset`` or ``--meta`` when given, else the label set's own ``meta.json`` (beside its
+``gts/``), else Occ3D-nuScenes; each preset has its palette, another list gets
+colours derived from its label ids (``shelfocc/vis/palette.py``).
 """
 import argparse
 import logging
 import sys
 
+from shelfocc.core.classes import CLASS_SETS, get_class_set
+from shelfocc.core.grid import get_grid
 from shelfocc.fileio import InputError
-from shelfocc.vis.runner import visualize_label_dirs
+from shelfocc.vis.runner import label_set_target, visualize_label_dirs
 
 
 def parse_args(argv=None):
@@ -31,6 +37,11 @@ def parse_args(argv=None):
     p.add_argument('--no-3d', action='store_true', help='skip the (slower) 3D view')
     p.add_argument('--info-file', help='infos giving the frame order (default: the label set\'s '
                    'shelfocc_infos.pkl beside its gts/, when present)')
+    tgt = p.add_mutually_exclusive_group()
+    tgt.add_argument('--preset', choices=sorted(CLASS_SETS), default=None,
+                     help='class list and grid of the labels (default: the label set\'s meta.json, else '
+                          'occ3d-nuscenes)')
+    tgt.add_argument('--meta', help="take grid and class list from this label set's meta.json")
     p.add_argument('--no-progress', action='store_true', help='no progress bar')
     p.add_argument('--debug', action='store_true', help='show the Python traceback of an error')
     return p.parse_args(argv)
@@ -44,10 +55,14 @@ def main(argv=None):
         return 2
     failed = {}
     try:
+        if args.preset:
+            class_set, grid = get_class_set(args.preset), get_grid(args.preset)
+        else:
+            class_set, grid = label_set_target(args.labels, args.meta)
         paths = visualize_label_dirs(args.labels, args.out_dir, gt_root=args.gt, tokens=args.tokens,
                                      max_frames=args.max_frames, scale=args.scale,
                                      with_3d=not args.no_3d, progress=not args.no_progress,
-                                     info_file=args.info_file, failed=failed)
+                                     info_file=args.info_file, failed=failed, class_set=class_set, grid=grid)
     except (InputError, OSError) as e:     # OSError: a write that failed (a full disk), named by fileio
         if args.debug:
             raise

@@ -223,3 +223,18 @@ def test_depth_loss(plugin):
     ds.gt_occ = BaseDataElement(gt_depth=torch.tensor([[[3.2, 0.0]]]))  # bin 2; 0 = no target
     got = ShelfOccNet.depth_loss(model, probs, [ds])
     assert got.item() == pytest.approx(-2.0 * np.log(probs[0, 0, 2, 0, 0].item()), rel=1e-5)
+
+
+def test_bev_vis_hook_class_list(plugin):
+    """The panels' class list: the evaluated dataset's, else the preset a sample's metainfo sizes, else an
+    anonymous list of that size (derived palette)."""
+    from types import SimpleNamespace
+
+    from shelfocc.core.classes import OCC3D_NUSCENES, OCC3D_WAYMO
+    from shelfocc.mm.engine.hooks.bev_vis_hook import class_set_of
+    assert class_set_of({}, None) is OCC3D_NUSCENES
+    assert class_set_of({'num_classes': 16, 'free_index': 15}, MagicMock()) is OCC3D_WAYMO
+    assert class_set_of({'num_classes': 16, 'free_index': 15}, SimpleNamespace(class_set=OCC3D_NUSCENES)) \
+        is OCC3D_NUSCENES
+    custom = class_set_of({'num_classes': 20, 'free_index': 0})
+    assert custom.num_classes == 20 and custom.free == 0 and custom.names[0] == 'free'

@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from shelfocc.core.classes import FREE, NUM_CLASSES
-from shelfocc.vis.palette import BACKGROUND_BGR, DIFF_BGR, OCC3D_PALETTE_BGR, OUTSIDE_BGR
+from shelfocc.core.classes import FREE, NUM_CLASSES, OCC3D_NUSCENES, ClassSet
+from shelfocc.vis.palette import BACKGROUND_BGR, DIFF_BGR, OUTSIDE_BGR, class_palette_bgr
 
 
 def _check_grid(name, arr, ndim=3):
@@ -31,19 +31,20 @@ def grid_to_image(cells: np.ndarray, scale: int = 1) -> np.ndarray:
 
 
 def top_voxels(semantics: np.ndarray, mask: ArrayLike | None = None,
-               free: int = FREE) -> tuple[np.ndarray, np.ndarray]:
+               free: int = FREE, num_classes: int = NUM_CLASSES) -> tuple[np.ndarray, np.ndarray]:
     """Highest drawn voxel of every column.
 
     Args:
-        semantics: ``(X, Y, Z)`` integer labels (``free`` and values >= 18 are not drawn).
+        semantics: ``(X, Y, Z)`` integer labels (``free`` and values >= ``num_classes`` are not drawn).
         mask: optional ``(X, Y, Z)`` bool-like; voxels outside it are not drawn.
+        free: the free label; num_classes: labels of the class list, free included (18 for Occ3D).
 
     Returns:
         ``(label (X, Y) int64, z (X, Y) int64)``: label and z index of the top voxel; ``-1`` for
         both where the column is empty.
     """
     sem = _check_grid('semantics', semantics)
-    occ = (sem != free) & (sem < NUM_CLASSES)
+    occ = (sem != free) & (sem < num_classes)
     if mask is not None:
         mask = np.asarray(mask)
         if mask.shape != sem.shape:
@@ -62,24 +63,25 @@ def height_shade(z: np.ndarray, num_z: int, low: float = 0.45) -> np.ndarray:
 
 
 def render_bev(semantics: np.ndarray, mask: ArrayLike | None = None, scale: int = 2, shade: bool = True,
-               draw_ego: bool = False, free: int = FREE) -> np.ndarray:
+               draw_ego: bool = False, class_set: ClassSet | None = None) -> np.ndarray:
     """BEV render: the top voxel of every column in its class colour, shaded by height.
 
     Args:
-        semantics: ``(X, Y, Z)`` labels 0..17.
+        semantics: ``(X, Y, Z)`` labels of ``class_set`` (Occ3D-nuScenes: 0..17).
         mask: optional ``(X, Y, Z)``: draw only voxels inside it (e.g. the evaluation mask).
         scale: pixels per grid cell.
         shade: darken lower voxels (:func:`height_shade`); False draws the plain palette colour.
         draw_ego: mark the grid centre (the ego for the Occ3D grid) with a white triangle
             pointing forward.
-        free: label not drawn (17; another class list's free id). Colours are the Occ3D-nuScenes
-            palette's by label id.
+        class_set: the labels' class list (default Occ3D-nuScenes): its free label is not drawn, and
+            colours are its palette's by label id (:func:`~shelfocc.vis.palette.class_palette_bgr`).
 
     Returns:
         ``(X * scale, Y * scale, 3) uint8`` BGR.
     """
-    label, z = top_voxels(semantics, mask, free)
-    colour = OCC3D_PALETTE_BGR[np.clip(label, 0, NUM_CLASSES - 1)].astype(np.float64)
+    class_set = class_set or OCC3D_NUSCENES
+    label, z = top_voxels(semantics, mask, class_set.free, class_set.num_classes)
+    colour = class_palette_bgr(class_set)[np.clip(label, 0, class_set.num_classes - 1)].astype(np.float64)
     if shade:
         colour *= height_shade(np.maximum(z, 0), np.shape(semantics)[2])[..., None]
     colour[label < 0] = BACKGROUND_BGR
@@ -125,8 +127,9 @@ def diff_categories(gt: np.ndarray, pred: np.ndarray, mask: ArrayLike | None = N
 
 
 def render_diff(gt: np.ndarray, pred: np.ndarray, mask: ArrayLike | None = None,
-                scale: int = 2) -> tuple[np.ndarray, np.ndarray]:
-    """BEV difference map of a label grid against GT, inside ``mask`` (GT ``mask_camera``).
+                scale: int = 2, free: int = FREE) -> tuple[np.ndarray, np.ndarray]:
+    """BEV difference map of a label grid against GT, inside ``mask`` (GT ``mask_camera``); ``free`` is
+    the class list's free label.
 
     Every column shows the category (:func:`diff_categories`) of its **highest** voxel that is
     occupied in GT or prediction inside the mask: green correct, amber wrong class, red false
@@ -137,7 +140,7 @@ def render_diff(gt: np.ndarray, pred: np.ndarray, mask: ArrayLike | None = None,
         ``(image (X * scale, Y * scale, 3) uint8 BGR, counts (4,) int64)``: the voxel count of each
         category over the whole masked grid.
     """
-    cat = diff_categories(gt, pred, mask)
+    cat = diff_categories(gt, pred, mask, free)
     shown = cat >= 0
     nz = cat.shape[2]
     top = nz - 1 - np.argmax(shown[:, :, ::-1], axis=2)
@@ -154,8 +157,8 @@ def render_diff(gt: np.ndarray, pred: np.ndarray, mask: ArrayLike | None = None,
 
 
 def render_mask_overlay(semantics: np.ndarray, mask: np.ndarray, scale: int = 2,
-                        dim: float = 0.3) -> np.ndarray:
-    """BEV of the labels with the camera mask laid over it.
+                        dim: float = 0.3, class_set: ClassSet | None = None) -> np.ndarray:
+    """BEV of the labels (of ``class_set``, default Occ3D-nuScenes) with the camera mask laid over it.
 
     Columns that hold no mask voxel are dimmed to ``dim`` of their brightness, and the outer outline
     of the masked area (after closing one-cell gaps) is drawn in white.
@@ -164,7 +167,7 @@ def render_mask_overlay(semantics: np.ndarray, mask: np.ndarray, scale: int = 2,
         ``(X * scale, Y * scale, 3) uint8`` BGR.
     """
     import cv2
-    img = render_bev(semantics, scale=scale).astype(np.float64)
+    img = render_bev(semantics, scale=scale, class_set=class_set).astype(np.float64)
     mask = np.asarray(mask)
     if mask.shape != np.shape(semantics):
         raise ValueError(f'mask shape {mask.shape} != semantics shape {np.shape(semantics)}')

@@ -6,8 +6,8 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from shelfocc.core.classes import OCC3D_CLASSES
-from shelfocc.vis.palette import DIFF_BGR, DIFF_CATEGORIES, OCC3D_PALETTE_BGR
+from shelfocc.core.classes import OCC3D_NUSCENES, ClassSet
+from shelfocc.vis.palette import DIFF_BGR, DIFF_CATEGORIES, class_palette_bgr
 
 _FONT = 0  # cv2.FONT_HERSHEY_SIMPLEX
 
@@ -55,10 +55,12 @@ def legend(entries: Sequence[str], colours: ArrayLike, width: int, row_h: int = 
     return img
 
 
-def class_legend(width: int, classes: Iterable[int] | None = None) -> np.ndarray:
-    """Legend of Occ3D classes (default all but free)."""
-    classes = list(range(17)) if classes is None else list(classes)
-    return legend([OCC3D_CLASSES[c] for c in classes], OCC3D_PALETTE_BGR[classes], width)
+def class_legend(width: int, classes: Iterable[int] | None = None, class_set: ClassSet | None = None) -> np.ndarray:
+    """Legend of the label ids ``classes`` of ``class_set`` (default Occ3D-nuScenes; all labels but free)
+    in its palette's colours."""
+    class_set = class_set or OCC3D_NUSCENES
+    classes = list(class_set.semantic_ids) if classes is None else list(classes)
+    return legend([class_set.names[c] for c in classes], class_palette_bgr(class_set)[classes], width)
 
 
 def diff_legend(width: int, counts: Sequence[int] | None = None) -> np.ndarray:

@@ -7,10 +7,13 @@ from collections.abc import Iterable
 
 from tqdm import tqdm
 
+from shelfocc.core.classes import OCC3D_NUSCENES, ClassSet
+from shelfocc.core.grid import OCC3D_GRID, VoxelGrid
 from shelfocc.core.sequences import group_by_scene
-from shelfocc.fileio import InputError, load_labels
+from shelfocc.fileio import InputError, load_json, load_labels
 from shelfocc.fileio.infos import load_infos
 from shelfocc.fileio.paths import LABELS_SUBDIR, find_label_files
+from shelfocc.scoring import target_from_meta
 from shelfocc.vis.compose import save_png
 from shelfocc.vis.figures import frame_figures
 
@@ -27,19 +30,44 @@ def frame_indices(info_file: str) -> dict:
             for k, f in enumerate(seq)}
 
 
-def _default_info_file(labels_root: str) -> str | None:
-    """``shelfocc_infos.pkl`` of the label set ``labels_root`` belongs to, when there is one."""
+def _label_set_file(labels_root: str, name: str) -> str | None:
+    """``name`` in the label set ``labels_root`` belongs to (the root or the folder above its ``gts/``)."""
     root = os.path.abspath(labels_root)
     for folder in (root, os.path.dirname(root) if os.path.basename(root) == LABELS_SUBDIR else None):
-        if folder and os.path.isfile(os.path.join(folder, LABEL_SET_INFOS)):
-            return os.path.join(folder, LABEL_SET_INFOS)
+        if folder and os.path.isfile(os.path.join(folder, name)):
+            return os.path.join(folder, name)
     return None
+
+
+def _default_info_file(labels_root: str) -> str | None:
+    """``shelfocc_infos.pkl`` of the label set ``labels_root`` belongs to, when there is one."""
+    return _label_set_file(labels_root, LABEL_SET_INFOS)
+
+
+def label_set_target(labels_root: str, meta_file: str | None = None) -> tuple[ClassSet, VoxelGrid]:
+    """``(class list, grid)`` of a label folder: those its ``meta.json`` records (``meta_file``, else the
+    label set's own beside its ``gts/``), else Occ3D-nuScenes'. :class:`InputError` names a
+    ``meta.json`` without a valid record."""
+    meta_file = meta_file or _label_set_file(labels_root, 'meta.json')
+    if meta_file is None:
+        return OCC3D_NUSCENES, OCC3D_GRID
+    class_set, shape = target_from_meta(meta_file)
+    g = load_json(meta_file, 'label set meta.json')['grid']
+    try:
+        grid = VoxelGrid(tuple(float(v) for v in g['pc_range']), float(g['voxel_size']))
+    except (KeyError, TypeError, ValueError) as e:
+        raise InputError(f'{meta_file}: invalid "grid" record ({e})') from None
+    if grid.shape != shape:
+        raise InputError(f'{meta_file}: grid shape {list(shape)} != the shape of its pc_range / voxel_size '
+                         f'{list(grid.shape)}')
+    return class_set, grid
 
 
 def visualize_label_dirs(labels_root: str, out_dir: str, gt_root: str | None = None,
                          tokens: Iterable[str] | None = None,
                          max_frames: int | None = None, scale: int = 2, with_3d: bool = True,
-                         progress: bool = True, info_file: str | None = None, failed: dict | None = None) -> list:
+                         progress: bool = True, info_file: str | None = None, failed: dict | None = None,
+                         class_set: ClassSet | None = None, grid: VoxelGrid | None = None) -> list:
     """Write the figures of every frame of an Occ3D-layout folder.
 
     Args:
@@ -55,10 +83,16 @@ def visualize_label_dirs(labels_root: str, out_dir: str, gt_root: str | None = N
             (beside its ``gts/``) when present.
         failed: None (a frame whose label file is damaged raises :class:`InputError`), or a dict that
             receives ``{'<scene>/<token>': message}`` of each such frame while the others are rendered.
+        class_set, grid: the labels' class list (colours, legend, free label) and grid; default
+            :func:`label_set_target` of ``labels_root`` (the label set's ``meta.json``, else
+            Occ3D-nuScenes). Labels of another shape or with ids outside the list are refused by name.
 
     Returns:
         The written paths.
     """
+    if class_set is None or grid is None:
+        own_classes, own_grid = label_set_target(labels_root)
+        class_set, grid = class_set or own_classes, grid or own_grid
     bad: dict = {}
     files = find_label_files(labels_root, bad=None if failed is None else bad)
     info_file = info_file or _default_info_file(labels_root)
@@ -79,11 +113,11 @@ def visualize_label_dirs(labels_root: str, out_dir: str, gt_root: str | None = N
         failed.update({f'{s}/{t}': msg for (s, t), msg in bad.items() if tokens is None or t in set(tokens)})
     for scene, token in tqdm(keys, desc='render', disable=not progress, unit='frame'):
         try:
-            labels = load_labels(files[(scene, token)])
+            labels = load_labels(files[(scene, token)], grid.shape, class_set.num_classes)
             gt = None
             if gt_root:
                 if (scene, token) in gt_files:
-                    gt = load_labels(gt_files[(scene, token)])
+                    gt = load_labels(gt_files[(scene, token)], grid.shape, class_set.num_classes)
                 else:
                     logger.warning('%s/%s: no GT frame in %s, no comparison figure', scene, token, gt_root)
         except InputError as e:
@@ -91,7 +125,8 @@ def visualize_label_dirs(labels_root: str, out_dir: str, gt_root: str | None = N
                 raise
             failed[f'{scene}/{token}'] = str(e)
             continue
-        for name, img in frame_figures(labels, gt, scale=scale, with_3d=with_3d).items():
+        for name, img in frame_figures(labels, gt, grid, scale=scale, with_3d=with_3d,
+                                        class_set=class_set).items():
             stem = f'{index[(scene, token)]:03d}_{token}' if (scene, token) in index else token
             path = os.path.join(out_dir, scene, f'{stem}_{name}.png')
             save_png(path, img)

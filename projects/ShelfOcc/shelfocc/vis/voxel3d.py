@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from shelfocc.core.classes import FREE, NUM_CLASSES
+from shelfocc.core.classes import OCC3D_NUSCENES, ClassSet
 from shelfocc.core.grid import OCC3D_GRID, VoxelGrid
-from shelfocc.vis.palette import BACKGROUND_BGR, OCC3D_PALETTE_BGR
+from shelfocc.vis.palette import BACKGROUND_BGR, class_palette_bgr
 
 # unit-cube corners (x, y, z) in {0, 1}^3 of each face, keyed by outward normal
 _FACES = {
@@ -80,12 +80,13 @@ def fit_view(grid: VoxelGrid, image_hw: tuple[int, int] = (720, 960), azimuth_de
 
 
 def render_voxels_3d(semantics: np.ndarray, grid: VoxelGrid = OCC3D_GRID, mask: ArrayLike | None = None,
-                     image_hw: tuple[int, int] = (720, 960), view: OrthoView | None = None, free: int = FREE,
-                     side_shades: tuple[float, float] = (0.78, 0.58)) -> np.ndarray:
+                     image_hw: tuple[int, int] = (720, 960), view: OrthoView | None = None,
+                     side_shades: tuple[float, float] = (0.78, 0.58), class_set: ClassSet | None = None) -> np.ndarray:
     """3D render of the occupied voxels.
 
     Args:
-        semantics: ``(X, Y, Z)`` labels of ``grid`` (``free`` and values >= 18 are empty).
+        semantics: ``(X, Y, Z)`` labels of ``grid`` and ``class_set`` (default Occ3D-nuScenes; its free
+            label and values past its labels are empty; colours are its palette's).
         mask: optional ``(X, Y, Z)`` bool-like; voxels outside it are not drawn.
         image_hw: output size ``(H, W)``.
         view: camera; default :func:`fit_view` of the grid.
@@ -100,7 +101,8 @@ def render_voxels_3d(semantics: np.ndarray, grid: VoxelGrid = OCC3D_GRID, mask: 
         raise ValueError(f'semantics shape {sem.shape} != grid shape {grid.shape}')
     h, w = image_hw
     view = view or fit_view(grid, image_hw)
-    occ = (sem != free) & (sem < NUM_CLASSES)
+    class_set = class_set or OCC3D_NUSCENES
+    occ = (sem != class_set.free) & (sem < class_set.num_classes)
     if mask is not None:
         occ &= np.asarray(mask).astype(bool)
     img = np.empty((h, w, 3), dtype=np.uint8)
@@ -124,7 +126,7 @@ def render_voxels_3d(semantics: np.ndarray, grid: VoxelGrid = OCC3D_GRID, mask: 
     base = grid.lower + idx * vs
     _, depth = view.project(base + vs / 2)
     order = np.argsort(depth, kind='stable')
-    colours = OCC3D_PALETTE_BGR[sem[idx[:, 0], idx[:, 1], idx[:, 2]]].astype(np.float64)
+    colours = class_palette_bgr(class_set)[sem[idx[:, 0], idx[:, 1], idx[:, 2]]].astype(np.float64)
     polys, shades = [], []
     for n in faces:
         corners = np.array(_FACES[n], dtype=np.float64) * vs

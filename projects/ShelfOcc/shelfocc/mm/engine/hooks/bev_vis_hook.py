@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 from mmdet3d.registry import HOOKS
 from mmengine.hooks import Hook
 
+from shelfocc.core.classes import CLASS_SETS, OCC3D_NUSCENES, ClassSet
 from shelfocc.fileio import InputError, load_labels
 from shelfocc.fileio.paths import label_path
 from shelfocc.mm.engine.hooks.roots import resolve_root, same_root, split_label_root
@@ -18,13 +19,39 @@ if TYPE_CHECKING:
     from mmengine.runner import Runner
 
 
+def class_set_of(metainfo: dict, dataset: object = None) -> ClassSet:
+    """The class list of the evaluated samples: the dataset's (``ShelfOccDataset.class_set``), else the
+    preset whose label count and free id a sample's metainfo gives (``num_classes``, ``free_index``),
+    else an anonymous list of that size (its palette is then derived from the ids); Occ3D-nuScenes
+    when the metainfo gives neither."""
+    own = getattr(dataset, 'class_set', None)
+    if isinstance(own, ClassSet):
+        return own
+    n, free = metainfo.get('num_classes'), metainfo.get('free_index')
+    if n is None and free is None:
+        return OCC3D_NUSCENES
+    n = int(n) if n is not None else OCC3D_NUSCENES.num_classes
+    free = int(free) if free is not None else n - 1
+    for preset in CLASS_SETS.values():
+        if (preset.num_classes, preset.free) == (n, free):
+            return preset
+    return ClassSet('custom', tuple(f'class_{i}' if i != free else 'free' for i in range(n)), free)
+
+
+def _dataset(runner: Runner, mode: str) -> object:
+    try:
+        return getattr(runner, f'{mode}_dataloader').dataset
+    except (AttributeError, RuntimeError):     # a runner without that dataloader
+        return None
+
+
 @HOOKS.register_module()
 class ShelfOccBEVVisHook(Hook):
     """Render ``prediction | training labels | GT`` BEV panels of the first ``num_samples`` evaluated samples.
 
     Panels are :func:`shelfocc.vis.render_bev` renders (x forward up, y left left, shaded by height;
     the GT panel shows only the voxels of its evaluation mask), side by side, each titled, with a
-    class legend below. PNGs go to
+    class legend below, in the palette of the dataset's class list (:func:`class_set_of`). PNGs go to
     ``<work_dir>/<out_dir>/<val|test>_<epoch or iter>/<frame_idx>_<token>.png`` and, through
     ``runner.visualizer.add_image`` (as RGB), to the configured visualizer backends (Local,
     TensorBoard, WandB).
@@ -69,7 +96,7 @@ class ShelfOccBEVVisHook(Hook):
             return None                           # trained on the GT it is evaluated on
         return root
 
-    def _render(self, runner, outputs, mode: str) -> None:
+    def _render(self, runner: Runner, outputs: Sequence, mode: str) -> None:
         for ds in outputs:
             if self._count >= self.num_samples:
                 return
@@ -77,28 +104,28 @@ class ShelfOccBEVVisHook(Hook):
             meta = ds.metainfo
             pred = ds.pred_occ.semantics.cpu().numpy()
             ann = ds.eval_ann_info or {}
-            free = int(meta.get('free_index', 17))  # ShelfOccDataset's class list
-            panels = [render_bev(pred, scale=self.scale, free=free)]
+            cs = class_set_of(meta, _dataset(runner, mode))
+            panels = [render_bev(pred, scale=self.scale, class_set=cs)]
             titles = ['prediction']
             root = self.label_root_for(runner, mode)
             if root is not None:
                 path = label_path(root, meta['scene_name'], meta['token'])
                 try:
-                    panels.append(render_bev(load_labels(path, shape=pred.shape)['semantics'],
-                                             scale=self.scale, free=free))
+                    panels.append(render_bev(load_labels(path, pred.shape, cs.num_classes)['semantics'],
+                                             scale=self.scale, class_set=cs))
                     titles.append('training labels' if self.label_root is None else 'labels')
                 except InputError as e:
                     runner.logger.warning(f'ShelfOccBEVVisHook: {e}')
             if 'voxel_semantics' in ann:
                 panels.append(render_bev(ann['voxel_semantics'], mask=ann.get('mask_eval'),
-                                         scale=self.scale, free=free))
+                                         scale=self.scale, class_set=cs))
                 titles.append('GT (eval mask)')
             token = meta.get('token', self._count)
             frame = meta.get('frame_idx')
             stem = f'{int(frame):03d}_{token}' if frame is not None else str(token)
             caption = f'{meta.get("scene_name", "")} frame {frame} {token}'.strip() if frame is not None \
                 else f'{meta.get("scene_name", "")} {token}'.strip()
-            img = titled_panels(panels, titles, caption=caption)      # BGR
+            img = titled_panels(panels, titles, caption=caption, class_set=cs)      # BGR
             step = runner.epoch if mode == 'val' else runner.iter
             folder = osp.join(runner.work_dir, self.out_dir, f'{mode}_{step}')
             save_png(osp.join(folder, f'{stem}.png'), img)
