@@ -41,8 +41,8 @@ Output: the same v2-style infos as :mod:`shelfocc.converters.nuscenes_converter`
 ``images`` with ``img_path`` relative to the root, ``cam2img``, ``cam2ego``, per-camera
 ``ego2global``, ``height``, ``width``, ``timestamp``, ``sample_data_token``); ``occ_path`` only where
 a GT ``<root>/<occ_dir>/<scene>/<token>/labels.npz`` exists. Image paths stay relative to the
-root, so depth and semantic caches are keyed by them as for nuScenes. COLMAP's own files are not
-read: convert them to ``transforms.json`` first (nerfstudio's ``ns-process-data``).
+root, so depth and semantic caches are keyed by them as for nuScenes. A multi-camera COLMAP text
+model goes through the same steps (:mod:`shelfocc.converters.colmap`, :func:`infos_from_images`).
 """
 from __future__ import annotations
 
@@ -113,6 +113,11 @@ class NerfstudioImage:
     width: int
     height: int
     sample_token: str | None
+    label: str = ''          #: how error messages name the image (default ``frames[index]``)
+
+    @property
+    def where(self) -> str:
+        return self.label or f'frames[{self.index}]'
 
 
 def _token(*parts) -> str:
@@ -159,7 +164,8 @@ def parse_rig(meta: dict, path: str) -> OrderedDict[str, np.ndarray]:
     return out
 
 
-def _rel_image_path(file_path, root: str, where: str) -> str:
+def rel_image_path(file_path: object, root: str, where: str) -> str:
+    """``file_path`` relative to ``root``, normalised (a bare name gets ``./``); :class:`InputError` outside it."""
     if not isinstance(file_path, str) or not file_path:
         raise InputError(f'{where}: key \'file_path\' must be a non-empty string, got {file_path!r}')
     rel = os.path.relpath(file_path, root) if os.path.isabs(file_path) else file_path
@@ -210,7 +216,7 @@ def parse_image(entry: object, index: int, meta: dict, rig: dict, root: str, pat
     if token is not None and (not isinstance(token, str) or not token):
         raise InputError(f'{where}: key \'sample_token\' must be a non-empty string, got {token!r}')
     return NerfstudioImage(index=index, camera=cam, frame=int(frame), timestamp_us=int(round(ts * 1e6)),
-                           img_path=_rel_image_path(entry['file_path'], root, where),
+                           img_path=rel_image_path(entry['file_path'], root, where),
                            cam2global=c2w_gl @ OPENCV2OPENGL, cam2img=k, width=int(w), height=int(h),
                            sample_token=token)
 
@@ -221,15 +227,15 @@ def group_samples(images: list[NerfstudioImage], rig: dict, path: str) -> list[l
     for im in images:
         g = groups.setdefault(im.frame, {})
         if im.camera in g:
-            raise InputError(f'{path}: frames[{im.index}]: camera {im.camera!r} appears twice in keyframe '
-                             f'{im.frame} (also frames[{g[im.camera].index}])')
+            raise InputError(f'{path}: {im.where}: camera {im.camera!r} appears twice in keyframe '
+                             f'{im.frame} (also {g[im.camera].where})')
         g[im.camera] = im
     out = []
     for f in sorted(groups):
         g = groups[f]
         missing = [c for c in rig if c not in g]
         if missing:
-            have = ', '.join(f'frames[{im.index}]' for im in g.values())
+            have = ', '.join(im.where for im in g.values())
             raise InputError(f'{path}: keyframe {f} ({have}): misses camera(s) {missing}; every keyframe needs '
                              f'every rig camera {list(rig)}')
         tokens = {im.sample_token for im in g.values()}
@@ -255,9 +261,9 @@ def _warn_disagreeing_egos(group: list, cams: dict, ref: str, path: str) -> None
         off = float(np.linalg.norm(e[:3, 3] - e_ref[:3, 3]))
         rot = np.degrees(np.arccos(np.clip((np.trace(e_ref[:3, :3].T @ e[:3, :3]) - 1) / 2, -1.0, 1.0)))
         if off > EGO_TOL_M + MAX_SPEED * dt or rot > EGO_TOL_DEG + MAX_YAW_RATE * dt:
-            logger.warning('%s: frames[%d] (camera %s, keyframe %d): its pose and rig mount put the ego %.2f m and '
+            logger.warning('%s: %s (camera %s, keyframe %d): its pose and rig mount put the ego %.2f m and '
                            '%.1f deg from where camera %s puts it (%.0f ms apart): a wrong cam2ego in rig? (run '
-                           'tools/check_data.py)', path, im.index, im.camera, im.frame, off, rot, ref, dt * 1e3)
+                           'tools/check_data.py)', path, im.where, im.camera, im.frame, off, rot, ref, dt * 1e3)
 
 
 def _split_of_images(meta: dict, path: str) -> dict:
@@ -268,6 +274,14 @@ def _split_of_images(meta: dict, path: str) -> dict:
     if not out:
         raise InputError(f'{path}: split_by=filenames but no train_filenames / val_filenames / test_filenames')
     return out
+
+
+def check_options(cfg: NerfstudioConverterConfig) -> None:
+    """:class:`InputError` on a bad ``split_by`` / ``val_every``."""
+    if cfg.split_by not in SPLIT_BY:
+        raise InputError(f'split_by must be one of {SPLIT_BY}, got {cfg.split_by!r}')
+    if cfg.split_by == 'interval' and cfg.val_every < 1:
+        raise InputError(f'val_every must be >= 1, got {cfg.val_every}')
 
 
 def build_infos(meta: dict, root: str, cfg: NerfstudioConverterConfig | None = None,
@@ -282,21 +296,33 @@ def build_infos(meta: dict, root: str, cfg: NerfstudioConverterConfig | None = N
     """
     cfg = cfg or NerfstudioConverterConfig()
     path = path or os.path.join(root, TRANSFORMS)
-    if cfg.split_by not in SPLIT_BY:
-        raise InputError(f'split_by must be one of {SPLIT_BY}, got {cfg.split_by!r}')
-    if cfg.split_by == 'interval' and cfg.val_every < 1:
-        raise InputError(f'val_every must be >= 1, got {cfg.val_every}')
+    check_options(cfg)
     if not isinstance(meta, dict):
         raise InputError(f'{path}: expected a JSON object, got {type(meta).__name__}')
     rig = parse_rig(meta, path)
-    ref = cfg.ref_camera or next(iter(rig))
-    if ref not in rig:
-        raise InputError(f'{path}: ref_camera {ref!r} is not a camera of the rig {list(rig)}')
     frames = meta.get('frames')
     if not isinstance(frames, list) or not frames:
         raise InputError(f'{path}: missing key \'frames\' (a non-empty list)')
-    scene = cfg.scene_name or meta.get('scene_name') or os.path.basename(os.path.abspath(root))
     images = [parse_image(e, i, meta, rig, root, path) for i, e in enumerate(frames)]
+    return infos_from_images(images, rig, meta, root, cfg, path)
+
+
+def infos_from_images(images: list[NerfstudioImage], rig: OrderedDict[str, np.ndarray], meta: dict, root: str,
+                      cfg: NerfstudioConverterConfig, path: str) -> dict:
+    """``{split: [info, ...]}`` of parsed images (what :func:`build_infos` returns; the COLMAP reader's
+    images go through it too).
+
+    Args:
+        images: every image, parsed (OpenCV ``cam2global``).
+        rig: ``{camera: cam2ego (4, 4)}``; its first camera is the default reference camera.
+        meta: the top-level keys that name the scene (``scene_name``) and the splits
+            (``train_filenames``, ...).
+        root: the folder image paths are relative to; cfg: converter options; path: the file named in errors.
+    """
+    ref = cfg.ref_camera or next(iter(rig))
+    if ref not in rig:
+        raise InputError(f'{path}: ref_camera {ref!r} is not a camera of the rig {list(rig)}')
+    scene = cfg.scene_name or meta.get('scene_name') or os.path.basename(os.path.abspath(root))
     samples = group_samples(images, rig, path)
     split_of_image = _split_of_images(meta, path) if cfg.split_by == 'filenames' else None
     rig_inv = {c: invert_rigid(m) for c, m in rig.items()}
@@ -304,7 +330,7 @@ def build_infos(meta: dict, root: str, cfg: NerfstudioConverterConfig | None = N
     for k, group in enumerate(samples):
         cams = {}
         for im in group:
-            where = f'{path}: frames[{im.index}]'
+            where = f'{path}: {im.where}'
             if cfg.check_files and not os.path.isfile(os.path.join(root, im.img_path)):
                 raise InputError(f'{where}: image {os.path.join(root, im.img_path)} not found')
             cams[im.camera] = dict(
@@ -346,9 +372,23 @@ def build_infos(meta: dict, root: str, cfg: NerfstudioConverterConfig | None = N
     return out
 
 
-def metainfo(split: str, cameras: Sequence[str]) -> dict:
-    return dict(dataset='nerfstudio', version=INFO_VERSION, split=split, info_version=INFO_VERSION,
+def metainfo(split: str, cameras: Sequence[str], dataset: str = 'nerfstudio', version: str = INFO_VERSION) -> dict:
+    return dict(dataset=dataset, version=version, split=split, info_version=version,
                 classes=list(OCC3D_CLASSES), cameras=list(cameras))
+
+
+def write_infos(by_split: dict, out_dir: str, extra_tag: str, dataset: str = 'nerfstudio',
+                version: str = INFO_VERSION) -> dict:
+    """Write ``<out_dir>/<extra_tag>_infos_<split>.pkl`` of ``{split: infos}``, each atomically; returns
+    ``{split: path}``."""
+    cameras = list(by_split['all'][0]['images'])
+    written = {}
+    for split, infos in by_split.items():
+        out = os.path.join(out_dir, f'{extra_tag}_infos_{split}.pkl')
+        write_pickle(out, dict(metainfo=metainfo(split, cameras, dataset, version), data_list=infos))
+        written[split] = out
+        logger.info('%s: %d samples of scene %s', out, len(infos), infos[0]['scene_name'])
+    return written
 
 
 def create_nerfstudio_infos(root: str, out_dir: str, extra_tag: str = 'shelfocc_nerfstudio',
@@ -360,12 +400,4 @@ def create_nerfstudio_infos(root: str, out_dir: str, extra_tag: str = 'shelfocc_
     cfg = cfg or NerfstudioConverterConfig()
     path = transforms or os.path.join(root, TRANSFORMS)
     meta = load_json(path, 'nerfstudio transforms file')
-    by_split = build_infos(meta, root, cfg, path)
-    cameras = list(by_split['all'][0]['images'])
-    written = {}
-    for split, infos in by_split.items():
-        out = os.path.join(out_dir, f'{extra_tag}_infos_{split}.pkl')
-        write_pickle(out, dict(metainfo=metainfo(split, cameras), data_list=infos))
-        written[split] = out
-        logger.info('%s: %d samples of scene %s', out, len(infos), infos[0]['scene_name'])
-    return written
+    return write_infos(build_infos(meta, root, cfg, path), out_dir, extra_tag)
