@@ -212,6 +212,21 @@ def _round_trip(root, tmp_path, reference_infos, caplog):
         assert (b['semantics'] != 17).sum() > 500 and b['mask_camera'].sum() > 10_000   # real labels
         for key in ('semantics', 'mask_camera', 'mask_lidar'):
             np.testing.assert_array_equal(a[key], b[key], err_msg=f'{info["token"]} {key}')
+    # the evaluation: both label sets against the synthetic GT, and a brute-force count over the GT camera mask
+    from shelfocc.scoring import evaluate_label_dirs
+    res = [evaluate_label_dirs(os.path.join(out, 'gts'), os.path.join(root, 'gts'), progress=False)
+           for out in (out_conv, out_ref)]
+    ref = np.zeros((18, 18), np.int64)
+    for info in reference_infos:
+        gt = load_labels(os.path.join(root, info['occ_path'], 'labels.npz'))
+        lab = load_labels(os.path.join(out_conv, info['occ_path'], 'labels.npz'))['semantics']
+        sel = gt['mask_camera'].astype(bool)
+        np.add.at(ref, (gt['semantics'][sel].astype(np.int64), lab[sel].astype(np.int64)), 1)
+    assert res[0]['num_frames'] == len(reference_infos) and not res[0]['missing']
+    assert np.array_equal(res[0]['confusion'], ref) and res[0]['confusion'] == res[1]['confusion']
+    assert res[0]['occ3d'] == res[1]['occ3d']
+    occ_tp, fp, fn = ref[:17, :17].sum(), ref[17, :17].sum(), ref[:17, 17].sum()    # occupied vs free
+    assert occ_tp > 0 and res[0]['occ3d']['geo_iou'] == pytest.approx(occ_tp / (occ_tp + fp + fn))
 
 
 def test_synthetic_round_trip_synchronised_rig(tmp_path, monkeypatch, caplog):
