@@ -8,6 +8,8 @@ Example::
     python tools/make_synthetic.py --out-dir work_dirs/synth_tiny --config configs/synthetic/tiny.py
     # also in Occ3D-Waymo ids: <out>/gts_occ3d-waymo, <out>/semantics/{gt,sim}_occ3d-waymo
     python tools/make_synthetic.py --out-dir work_dirs/synthetic --class-list occ3d-waymo
+    # SSCBench-KITTI-360 ids, GT voxelized again on its 0.2 m grid (256 x 256 x 32)
+    python tools/make_synthetic.py --out-dir work_dirs/synthetic --class-list sscbench-kitti360
 """
 import argparse
 import logging

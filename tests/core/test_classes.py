@@ -3,7 +3,7 @@ class list other than Occ3D-nuScenes (hand-made cases and brute-force references
 import numpy as np
 import pytest
 
-from shelfocc.core.classes import CLASS_SETS, OCC3D_NUSCENES, OCC3D_WAYMO, ClassSet, get_class_set
+from shelfocc.core.classes import CLASS_SETS, OCC3D_NUSCENES, OCC3D_WAYMO, SSCBENCH_KITTI360, ClassSet, get_class_set
 from shelfocc.core.grid import GRID_PRESETS, VoxelGrid, get_grid
 from shelfocc.core.metrics import occ3d_confusion, occ3d_scores
 from shelfocc.core.voting import vote, weight_vector
@@ -12,6 +12,10 @@ from shelfocc.core.voting import vote, weight_vector
 WAYMO_README = ('TYPE_GENERALOBJECT, TYPE_VEHICLE, TYPE_PEDESTRIAN, TYPE_SIGN, TYPE_CYCLIST, TYPE_TRAFFIC_LIGHT, '
                 'TYPE_POLE, TYPE_CONSTRUCTION_CONE, TYPE_BICYCLE, TYPE_MOTORCYCLE, TYPE_BUILDING, TYPE_VEGETATION, '
                 'TYPE_TREE_TRUNK, TYPE_ROAD, TYPE_WALKABLE')
+# SSCBench (github.com/ai4ce/SSCBench), kitti_360_benchmark.yaml, learning_map_inv comments for 0..18
+SSCBENCH_YAML = ('"unlabeled", "car", "bicycle", "motorcycle", "truck", "other-vehicle", "person", "road", "parking", '
+                 '"sidewalk", "other-ground", "building", "fence", "vegetation", "terrain", "pole", "traffic-sign", '
+                 '"other-structure", "other-object"')
 
 
 def test_presets_are_the_published_lists():
@@ -20,10 +24,18 @@ def test_presets_are_the_published_lists():
     assert OCC3D_WAYMO.names == tuple(readme) + ('free',) and OCC3D_WAYMO.free == 15
     assert OCC3D_WAYMO.num_classes == 16 and OCC3D_WAYMO.averaged_ids == tuple(range(15))
     assert OCC3D_NUSCENES.free == 17 and OCC3D_NUSCENES.hist_width == 17 and len(OCC3D_NUSCENES.names) == 18
-    for name in CLASS_SETS:
+    for name in ('occ3d-nuscenes', 'occ3d-waymo'):
         assert get_grid(name).shape == (200, 200, 16) and get_grid(name).pc_range == (-40, -40, -1, 40, 40, 5.4)
+    for name in CLASS_SETS:
         assert set(get_class_set(name).dynamic) <= set(get_class_set(name).semantic_names)
     assert set(GRID_PRESETS) == set(CLASS_SETS)
+    yaml = [n.strip().strip('"') for n in SSCBENCH_YAML.split(',')]
+    assert SSCBENCH_KITTI360.names == ('empty',) + tuple(yaml[1:]) and SSCBENCH_KITTI360.free == 0  # 0 scored as empty
+    assert SSCBENCH_KITTI360.num_classes == 19 and SSCBENCH_KITTI360.averaged_ids == tuple(range(1, 19))
+    # SSCBench-KITTI-360 README: 256x256x32 voxels of 0.2 m; configs: point_cloud_range [0, -25.6, -2, 51.2, 25.6, 4.4]
+    kitti = get_grid('sscbench-kitti360')
+    assert kitti.shape == (256, 256, 32) and kitti.voxel_size == 0.2
+    assert kitti.pc_range == (0.0, -25.6, -2.0, 51.2, 25.6, 4.4)
 
 
 @pytest.mark.parametrize('kwargs,match', [

@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from shelfocc.core.classes import OCC3D_NUSCENES, OCC3D_WAYMO, ClassSet
+from shelfocc.core.classes import OCC3D_NUSCENES, OCC3D_WAYMO, SSCBENCH_KITTI360, ClassSet
 from shelfocc.fileio import InputError, save_labels
 from shelfocc.vis import render_bev, render_voxels_3d
 from shelfocc.vis.compose import class_legend
@@ -48,6 +48,22 @@ def test_waymo_preset_palette_by_role():
     for w, n in SAME_ROLE.items():
         np.testing.assert_array_equal(way[OCC3D_WAYMO.names.index(w)], nus[OCC3D_NUSCENES.names.index(n)], err_msg=w)
     np.testing.assert_array_equal(way[15], [255, 255, 255])
+
+
+# SSCBench kitti_360_benchmark.yaml: color_map (BGR) of the raw labels of learning_map_inv 1..18
+SSCBENCH_BGR = {10: (245, 150, 100), 11: (245, 230, 100), 15: (150, 60, 30), 18: (180, 30, 80), 20: (255, 0, 0),
+                30: (30, 30, 255), 40: (255, 0, 255), 44: (255, 150, 255), 48: (75, 0, 75), 49: (75, 0, 175),
+                50: (0, 200, 255), 51: (50, 120, 255), 70: (0, 175, 0), 72: (80, 240, 150), 80: (150, 240, 255),
+                81: (0, 0, 255), 52: (0, 150, 255), 99: (255, 255, 50)}
+SSCBENCH_INV = (10, 11, 15, 18, 20, 30, 40, 44, 48, 49, 50, 51, 70, 72, 80, 81, 52, 99)
+
+
+def test_kitti360_preset_palette_is_sscbench_colour_map():
+    bgr = class_palette_bgr(SSCBENCH_KITTI360)
+    assert bgr.shape == (19, 3) and _distinct(bgr)
+    for label, raw in enumerate(SSCBENCH_INV, start=1):
+        np.testing.assert_array_equal(bgr[label], SSCBENCH_BGR[raw], err_msg=SSCBENCH_KITTI360.names[label])
+    np.testing.assert_array_equal(bgr[0], [255, 255, 255])                       # empty = free, white
 
 
 def test_derived_palette_for_other_lists():

@@ -14,6 +14,13 @@ Presets (:data:`CLASS_SETS`):
   free (same README, "Occ3D-Waymo"; its released files store free as 23, which its loaders map to
   15). Names here are lower case without ``TYPE_``. Dynamic: vehicle, pedestrian, cyclist, bicycle,
   motorcycle (the movable things, as the nuScenes split).
+* ``sscbench-kitti360``: SSCBench-KITTI-360's 19 labels, 0 = empty and 1..18 ``car, bicycle,
+  motorcycle, truck, other-vehicle, person, road, parking, sidewalk, other-ground, building, fence,
+  vegetation, terrain, pole, traffic-sign, other-structure, other-object`` (github.com/ai4ce/SSCBench,
+  ``method/MonoScene/monoscene/data/kitti_360/kitti_360_benchmark.yaml``: ``nbr_classes: 19``,
+  ``learning_map_inv``; label 0 is "unlabeled", which semantic scene completion scores as empty).
+  Free is id 0 here, not the last id. The mean is over the 18 classes. Dynamic: car, bicycle,
+  motorcycle, truck, other-vehicle, person.
 
 The module constants below (``OCC3D_CLASSES``, ``FREE``, ...) are the Occ3D-nuScenes set's.
 """
@@ -136,8 +143,15 @@ OCC3D_WAYMO = ClassSet(
      'walkable', 'free'),
     15, ('vehicle', 'pedestrian', 'cyclist', 'bicycle', 'motorcycle'))
 
+SSCBENCH_KITTI360 = ClassSet(
+    'sscbench-kitti360',
+    ('empty', 'car', 'bicycle', 'motorcycle', 'truck', 'other-vehicle', 'person', 'road', 'parking',
+     'sidewalk', 'other-ground', 'building', 'fence', 'vegetation', 'terrain', 'pole', 'traffic-sign',
+     'other-structure', 'other-object'),
+    0, ('car', 'bicycle', 'motorcycle', 'truck', 'other-vehicle', 'person'))
+
 #: The class-list presets by name.
-CLASS_SETS = {s.name: s for s in (OCC3D_NUSCENES, OCC3D_WAYMO)}
+CLASS_SETS = {s.name: s for s in (OCC3D_NUSCENES, OCC3D_WAYMO, SSCBENCH_KITTI360)}
 
 
 def get_class_set(name: str) -> ClassSet:

@@ -10,7 +10,11 @@ Presets (:data:`GRID_PRESETS`), from the Occ3D README (github.com/Tsinghua-MARS-
 "Occ3D-nuScenes" and "Occ3D-Waymo"): ``occ3d-nuscenes`` as above; ``occ3d-waymo`` its 0.4 m release
 (``*_04.npz``: range ``[-40, -40, -1, 40, 40, 5.4]``, 200 x 200 x 16; the same box as nuScenes, in
 Waymo's vehicle frame). The Waymo 0.1 x 0.1 x 0.2 m release has non-cubic voxels, which
-:class:`VoxelGrid` does not represent.
+:class:`VoxelGrid` does not represent. ``sscbench-kitti360``: ``[0, -25.6, -2, 51.2, 25.6, 4.4]``,
+0.2 m, 256 x 256 x 32 (github.com/ai4ce/SSCBench, ``dataset/KITTI-360/README.md``: "256x256x32. Each
+voxel is a 0.2x0.2x0.2 meter cube"; the range as SSCBench-KITTI-360 configs write
+``point_cloud_range``), in KITTI-360's **Velodyne frame**: x forward, y left, z up with the origin
+at the LiDAR, about 1.73 m above the road, not on the ground (so the road is near z = -1.73, layer 1).
 """
 from __future__ import annotations
 
@@ -103,8 +107,10 @@ class VoxelGrid:
 
 OCC3D_GRID = VoxelGrid()
 OCC3D_WAYMO_GRID = VoxelGrid((-40.0, -40.0, -1.0, 40.0, 40.0, 5.4), 0.4)
+SSCBENCH_KITTI360_GRID = VoxelGrid((0.0, -25.6, -2.0, 51.2, 25.6, 4.4), 0.2)
 #: The grid presets by name (the names of :data:`shelfocc.core.classes.CLASS_SETS`).
-GRID_PRESETS = {'occ3d-nuscenes': OCC3D_GRID, 'occ3d-waymo': OCC3D_WAYMO_GRID}
+GRID_PRESETS = {'occ3d-nuscenes': OCC3D_GRID, 'occ3d-waymo': OCC3D_WAYMO_GRID,
+                'sscbench-kitti360': SSCBENCH_KITTI360_GRID}
 
 
 def get_grid(name: str) -> VoxelGrid:

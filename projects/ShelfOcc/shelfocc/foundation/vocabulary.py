@@ -6,7 +6,8 @@ class list (``"class_list"``, a preset of :data:`shelfocc.core.classes.CLASS_SET
 without ``.`` (the Grounding DINO phrase separator), no prompt maps to two classes, and background
 prompts (``sky``) are never class prompts. A caller that knows the label engine's class list passes
 it (``class_set``), and a vocabulary of another list is refused. Shipped:
-``vocabulary.json`` (the paper's, Occ3D-nuScenes) and ``vocabulary_occ3d-waymo.json``.
+``vocabulary.json`` (the paper's, Occ3D-nuScenes), ``vocabulary_occ3d-waymo.json`` and
+``vocabulary_sscbench-kitti360.json``.
 """
 from __future__ import annotations
 
@@ -22,7 +23,8 @@ DATA_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__
 DEFAULT_VOCABULARY = os.path.join(DATA_DIR, 'vocabulary.json')
 #: The shipped vocabulary of each class-list preset.
 PRESET_VOCABULARIES = {'occ3d-nuscenes': DEFAULT_VOCABULARY,
-                       'occ3d-waymo': os.path.join(DATA_DIR, 'vocabulary_occ3d-waymo.json')}
+                       'occ3d-waymo': os.path.join(DATA_DIR, 'vocabulary_occ3d-waymo.json'),
+                       'sscbench-kitti360': os.path.join(DATA_DIR, 'vocabulary_sscbench-kitti360.json')}
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,11 @@ list: ``dynamic.classes`` (things that move), ``ground.classes`` (the height-fie
 ``conf_filter.class_pass_ratio`` (thin classes rays graze past). ``build_config`` applies the preset
 named by ``target.preset`` first, then the config file, then ``--cfg-options``, so any of them can
 still be set. The Occ3D-Waymo role lists are the nuScenes defaults' analogues by role (pedestrian,
-cyclist, two-wheelers and cones first; road and walkable are ground), not tuned on Waymo data.
+cyclist, two-wheelers and cones first; road and walkable are ground), not tuned on Waymo data; the
+SSCBench-KITTI-360 ones likewise (person and two-wheelers first; road, parking, sidewalk,
+other-ground and terrain are ground; poles, signs and fences thin). Its grid is SSCBench's, in the
+LiDAR frame of KITTI-360 (origin about 1.73 m above the road): the labels are in the infos' ego frame,
+so they sit in SSCBench's layers only when that ego frame is the LiDAR's.
 """
 from __future__ import annotations
 
@@ -51,8 +55,18 @@ def _waymo() -> dict:
             'conf_filter': {'class_pass_ratio': {'construction_cone': 10.0, 'pole': 3.0, 'sign': 3.0}}}
 
 
+def _kitti360() -> dict:
+    grid, cs = GRID_PRESETS['sscbench-kitti360'], CLASS_SETS['sscbench-kitti360']
+    return {'pc_range': grid.pc_range, 'voxel_size': grid.voxel_size,
+            'target': {'preset': 'sscbench-kitti360', 'class_names': cs.names, 'free': cs.free},
+            'dynamic': {'classes': cs.dynamic},
+            'ground': {'classes': ('road', 'parking', 'sidewalk', 'other-ground', 'terrain')},
+            'voting': {'priority': ('person', 'bicycle', 'motorcycle', 'traffic-sign', 'pole'), 'class_weights': {}},
+            'conf_filter': {'class_pass_ratio': {'pole': 3.0, 'traffic-sign': 3.0, 'fence': 3.0}}}
+
+
 #: Preset name -> the engine settings it changes from the defaults (the Occ3D-nuScenes preset).
-PRESETS = {DEFAULT_PRESET: {}, 'occ3d-waymo': _waymo()}
+PRESETS = {DEFAULT_PRESET: {}, 'occ3d-waymo': _waymo(), 'sscbench-kitti360': _kitti360()}
 
 
 def preset_of(*values: dict | None) -> str:

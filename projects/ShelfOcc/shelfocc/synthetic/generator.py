@@ -33,7 +33,7 @@ from tqdm import tqdm
 from shelfocc import fileio as sio
 from shelfocc.core.classes import OCC3D_CLASSES
 from shelfocc.core.geometry import cam2grid, scale_intrinsics
-from shelfocc.core.grid import OCC3D_GRID
+from shelfocc.core.grid import OCC3D_GRID, VoxelGrid
 from shelfocc.fileio.infos import load_infos
 from shelfocc.fileio.paths import (
     DEPTH_EXT,
@@ -234,14 +234,7 @@ def generate(cfg: SyntheticConfig, out_dir: str, overwrite: bool = False, progre
             if overwrite or not os.path.isfile(gt_path):
                 t0 = time.perf_counter()
                 timer.mark()
-                snap = SceneSnapshot(scene, t_frame)
-                e2g = np.asarray(info['ego2global'])
-                cams = [info['images'][s.name] for s in specs]
-                c2g = cam2grid(e2g, np.stack([c['ego2global'] for c in cams]), np.stack([c['cam2ego'] for c in cams]),
-                               rigid=False)
-                k = np.stack([np.asarray(c['cam2img']) for c in cams])
-                hw = np.array([[c['height'], c['width']] for c in cams])
-                labels = frame_labels(scene, snap, e2g, c2g, k, hw, OCC3D_GRID, cfg)
+                labels = keyframe_labels(cfg, scene, info, fi, OCC3D_GRID)
                 timer.add('labels', t0)
                 t0 = time.perf_counter()
                 timer.mark()
@@ -268,6 +261,20 @@ def generate(cfg: SyntheticConfig, out_dir: str, overwrite: bool = False, progre
     logger.info('wrote %d frames (%d views rendered) to %s in %.1f s', n_frames, rendered, out_dir, seconds)
     return dict(out_dir=out_dir, frames=n_frames, views_rendered=rendered, skipped=False, seconds=seconds,
                 cpu_seconds=cpu_seconds, timings=timings, cpu_timings=cpu_timings)
+
+
+def keyframe_labels(cfg: SyntheticConfig, scene: SyntheticScene, info: dict, frame: int,
+                    grid: VoxelGrid = OCC3D_GRID) -> dict:
+    """GT of keyframe ``frame`` of ``scene`` (its info ``info``) on ``grid`` in its ego frame
+    (:func:`~shelfocc.synthetic.labels.frame_labels`; Occ3D-nuScenes class ids)."""
+    snap = SceneSnapshot(scene, frame * cfg.frame_interval_us * 1e-6)
+    e2g = np.asarray(info['ego2global'])
+    cams = [info['images'][s.name] for s in get_cameras(cfg.cameras)]
+    c2g = cam2grid(e2g, np.stack([c['ego2global'] for c in cams]), np.stack([c['cam2ego'] for c in cams]),
+                   rigid=False)
+    k = np.stack([np.asarray(c['cam2img']) for c in cams])
+    hw = np.array([[c['height'], c['width']] for c in cams])
+    return frame_labels(scene, snap, e2g, c2g, k, hw, grid, cfg)
 
 
 def resimulate_fm(data_root: str, fm: FMConfig, depth_out: str, semantic_out: str, seed: int = 0,

@@ -8,25 +8,34 @@ label engine, the evaluation and training run on that list end to end::
     <root>/gts_<list>/<scene>/<token>/labels.npz           GT in the list's ids (masks unchanged)
     <root>/semantics/<source>_<list>/<same paths>.png      class maps in the list's ids
 
-Images, infos and depth caches are shared. The class maps are the files the label engine reads for
+Images, infos and depth caches are shared. A list whose preset grid is not the root's
+(SSCBench-KITTI-360: 0.2 m voxels, :data:`shelfocc.core.grid.GRID_PRESETS`) gets its GT made again
+on that grid from the same synthetic world (:func:`~shelfocc.synthetic.generator.keyframe_labels`,
+the root's ``meta.json`` config), then relabelled. The class maps are the files the label engine reads for
 the infos' images (``CameraView.cache_path``); other files of a semantic cache (instance maps, its
 ``meta.json``) are copied as they are. The table is a reading of the class definitions, not data: a nuScenes class goes
 to the class of the other list that holds it (barrier and others to general_object, manmade to
-building, driveable_surface and other_flat to road, sidewalk and terrain to walkable).
+building, driveable_surface and other_flat to road, sidewalk and terrain to walkable; for
+SSCBench-KITTI-360 bus, construction_vehicle and trailer to other-vehicle, barrier, traffic_cone and
+others to other-object, manmade to building, other_flat to other-ground).
 """
 from __future__ import annotations
 
 import logging
 import os
 import shutil
+from collections.abc import Iterator
 
 import numpy as np
 
 from shelfocc.core.classes import CLASS_SETS, IGNORE, OCC3D_NUSCENES, ClassSet
-from shelfocc.fileio import InputError, load_labels, load_semantics, save_labels, save_semantics
+from shelfocc.core.grid import GRID_PRESETS, OCC3D_GRID, VoxelGrid
+from shelfocc.fileio import InputError, load_json, load_labels, load_semantics, save_labels, save_semantics
 from shelfocc.fileio.infos import group_scenes, load_infos
 from shelfocc.fileio.paths import SEMANTIC_EXT, find_label_files, label_path
-from shelfocc.synthetic.generator import INFO_STEM
+from shelfocc.synthetic.config import config_from_dict
+from shelfocc.synthetic.generator import INFO_STEM, keyframe_labels, scene_name
+from shelfocc.synthetic.scene import SyntheticScene
 
 logger = logging.getLogger(__name__)
 
@@ -37,8 +46,15 @@ NUSCENES_TO_WAYMO = {
     'traffic_cone': 'construction_cone', 'trailer': 'vehicle', 'truck': 'vehicle', 'driveable_surface': 'road',
     'other_flat': 'road', 'sidewalk': 'walkable', 'terrain': 'walkable', 'manmade': 'building',
     'vegetation': 'vegetation', 'free': 'free'}
+#: Occ3D-nuScenes class name -> SSCBench-KITTI-360 class name.
+NUSCENES_TO_KITTI360 = {
+    'others': 'other-object', 'barrier': 'other-object', 'bicycle': 'bicycle', 'bus': 'other-vehicle',
+    'car': 'car', 'construction_vehicle': 'other-vehicle', 'motorcycle': 'motorcycle', 'pedestrian': 'person',
+    'traffic_cone': 'other-object', 'trailer': 'other-vehicle', 'truck': 'truck', 'driveable_surface': 'road',
+    'other_flat': 'other-ground', 'sidewalk': 'sidewalk', 'terrain': 'terrain', 'manmade': 'building',
+    'vegetation': 'vegetation', 'free': 'empty'}
 #: class list name -> its table from Occ3D-nuScenes names
-CLASS_TABLES = {'occ3d-waymo': NUSCENES_TO_WAYMO}
+CLASS_TABLES = {'occ3d-waymo': NUSCENES_TO_WAYMO, 'sscbench-kitti360': NUSCENES_TO_KITTI360}
 
 
 def class_lut(table: dict, dst: ClassSet, src: ClassSet = OCC3D_NUSCENES) -> np.ndarray:
@@ -68,8 +84,14 @@ def relabel_root(root: str, class_list: str = 'occ3d-waymo', sources: tuple | No
     lut = class_lut(CLASS_TABLES[class_list], dst)
     suffix = f'_{class_list}'
     counts = {'labels': 0, 'semantics': 0}
-    for (scene, token), path in find_label_files(os.path.join(root, 'gts')).items():
-        lab = load_labels(path)
+    info = os.path.join(root, 'infos', f'{INFO_STEM}.pkl')
+    grid = GRID_PRESETS[class_list]
+    if grid == OCC3D_GRID:
+        gt = find_label_files(os.path.join(root, 'gts')).items()
+        labelled = ((scene, token, load_labels(path)) for (scene, token), path in gt)
+    else:
+        labelled = _labels_on_grid(root, info, grid)
+    for scene, token, lab in labelled:
         lab['semantics'] = lut[lab['semantics']]
         save_labels(label_path(os.path.join(root, 'gts' + suffix), scene, token), **lab,
                     num_classes=dst.num_classes)
@@ -78,7 +100,6 @@ def relabel_root(root: str, class_list: str = 'occ3d-waymo', sources: tuple | No
     if sources is None:
         sources = tuple(d for d in sorted(os.listdir(sem_root)) if os.path.isdir(os.path.join(sem_root, d))
                         and not any(d.endswith(f'_{n}') for n in CLASS_SETS)) if os.path.isdir(sem_root) else ()
-    info = os.path.join(root, 'infos', f'{INFO_STEM}.pkl')
     cams = [c for frames in group_scenes(load_infos(info)[1], root, where=info).values() for f in frames
             for c in f.cameras]
     for src in sources:
@@ -100,3 +121,21 @@ def relabel_root(root: str, class_list: str = 'occ3d-waymo', sources: tuple | No
     logger.info('%s: %d label files and %d semantic maps relabelled to %s', root, counts['labels'],
                 counts['semantics'], class_list)
     return counts
+
+
+def _labels_on_grid(root: str, info_file: str, grid: VoxelGrid) -> Iterator[tuple[str, str, dict]]:
+    """``(scene, token, GT on grid)`` of every keyframe of the root's infos, made again from its world."""
+    meta_path = os.path.join(root, 'meta.json')
+    try:
+        cfg = config_from_dict(load_json(meta_path, 'synthetic root meta.json')['config'], meta_path)
+    except (KeyError, TypeError, ValueError) as e:
+        raise InputError(f'{meta_path}: no valid generator "config" ({e})') from None
+    scenes = {scene_name(i): i for i in range(cfg.num_scenes)}
+    built = {}
+    for info in load_infos(info_file)[1]:
+        si = scenes.get(info['scene_name'])
+        if si is None:
+            raise InputError(f'{info_file}: scene {info["scene_name"]!r} is not a scene of {meta_path}')
+        if si not in built:
+            built[si] = SyntheticScene(cfg.scene_config(si), si)
+        yield info['scene_name'], info['token'], keyframe_labels(cfg, built[si], info, int(info['frame_idx']), grid)

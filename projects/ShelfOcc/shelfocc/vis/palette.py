@@ -6,6 +6,8 @@
   with the Occ3D / SurroundOcc visualisers);
 * ``occ3d-waymo``: :data:`OCC3D_WAYMO_PALETTE_RGB`, the nuScenes palette's colours given by role
   (vehicle as car, road as driveable_surface, ...; Occ3D publishes no Waymo palette);
+* ``sscbench-kitti360``: :data:`SSCBENCH_KITTI360_PALETTE_RGB`, SSCBench's own (SemanticKITTI's)
+  colours of its raw labels, through its ``learning_map_inv``;
 * any other list (a hand-made one, or a preset's names in another order): colours derived from the
   label ids alone (:func:`derived_palette_rgb`), the same on every run and distinct for up to 255
   labels. A list is a preset's only when its names are the preset's, in order.
@@ -20,7 +22,7 @@ import colorsys
 
 import numpy as np
 
-from shelfocc.core.classes import OCC3D_NUSCENES, OCC3D_WAYMO, ClassSet
+from shelfocc.core.classes import OCC3D_NUSCENES, OCC3D_WAYMO, SSCBENCH_KITTI360, ClassSet
 
 #: ``(18, 3) uint8`` RGB colour per Occ3D label (17 = free, never drawn).
 OCC3D_PALETTE_RGB = np.array([
@@ -66,10 +68,36 @@ OCC3D_WAYMO_PALETTE_RGB = np.array([
     [255, 255, 255],    # 15 free
 ], dtype=np.uint8)
 
+#: ``(19, 3) uint8`` RGB colour per SSCBench-KITTI-360 label (0 = empty, white here as free everywhere):
+#: ``color_map`` of SSCBench's ``kitti_360_benchmark.yaml`` (BGR there) for the raw label each id
+#: stands for (``learning_map_inv``: 1 -> 10 car, 2 -> 11 bicycle, ...).
+SSCBENCH_KITTI360_PALETTE_RGB = np.array([
+    [255, 255, 255],    # 0 empty (free)
+    [100, 150, 245],    # 1 car            (raw 10)
+    [100, 230, 245],    # 2 bicycle        (11)
+    [30, 60, 150],      # 3 motorcycle     (15)
+    [80, 30, 180],      # 4 truck          (18)
+    [0, 0, 255],        # 5 other-vehicle  (20)
+    [255, 30, 30],      # 6 person         (30)
+    [255, 0, 255],      # 7 road           (40)
+    [255, 150, 255],    # 8 parking        (44)
+    [75, 0, 75],        # 9 sidewalk       (48)
+    [175, 0, 75],       # 10 other-ground  (49)
+    [255, 200, 0],      # 11 building      (50)
+    [255, 120, 50],     # 12 fence         (51)
+    [0, 175, 0],        # 13 vegetation    (70)
+    [150, 240, 80],     # 14 terrain       (72)
+    [255, 240, 150],    # 15 pole          (80)
+    [255, 0, 0],        # 16 traffic-sign  (81)
+    [255, 150, 0],      # 17 other-structure (52)
+    [50, 255, 255],     # 18 other-object  (99)
+], dtype=np.uint8)
+
 #: Colour of the free label in every palette (never drawn).
 FREE_RGB = (255, 255, 255)
 #: Preset class lists with their own palette: ``(class list, (C, 3) uint8 RGB)``.
-PRESET_PALETTES = ((OCC3D_NUSCENES, OCC3D_PALETTE_RGB), (OCC3D_WAYMO, OCC3D_WAYMO_PALETTE_RGB))
+PRESET_PALETTES = ((OCC3D_NUSCENES, OCC3D_PALETTE_RGB), (OCC3D_WAYMO, OCC3D_WAYMO_PALETTE_RGB),
+                   (SSCBENCH_KITTI360, SSCBENCH_KITTI360_PALETTE_RGB))
 
 _GOLDEN = 0.6180339887498949
 
