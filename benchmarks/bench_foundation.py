@@ -199,7 +199,9 @@ def main():
               f'{time.perf_counter() - t:.0f} s; device {device}; {len(vocab.prompts)} prompts, '
               f'batches of {args.prompt_batch}', flush=True)
     timer = Timer(torch, device)
-    timer.wrap(seg, 'masks', 'sam')
+    timer.wrap(seg, 'masks', 'sam')          # reference: whole decoder + processor post-processing
+    timer.wrap(seg, 'composite', 'sam')      # shared: batched decoding, compositing at the map size
+    timer.wrap(seg.sam, 'get_image_embeddings', 'sam_embedding')
     timer.wrap(seg, 'detect', 'gd')
     from shelfocc.foundation import grounded_sam as gs_mod
     orig_features = gs_mod.gd_image_features
@@ -232,12 +234,14 @@ def main():
         sam_before, gd_before = timer.total.get('sam', 0.0), timer.total.get('gd', 0.0)
         ref, t_ref = run(img, True)
         sam_ref, gd_mid = timer.total.get('sam', 0.0) - sam_before, timer.total.get('gd', 0.0)
+        sam_mid = timer.total.get('sam', 0.0)
         got, t_sh = run(img, False)
         times['reference'].append(t_ref)
         times['shared'].append(t_sh)
         gd_times['reference'].append(gd_mid - gd_before)
         gd_times['shared'].append(timer.total['gd'] - gd_mid)
         rows.append(dict(image=i, reference_s=t_ref, shared_s=t_sh, sam_s_reference=sam_ref,
+                         sam_s_shared=timer.total.get('sam', 0.0) - sam_mid,
                          gd_s_reference=gd_times['reference'][-1], gd_s_shared=gd_times['shared'][-1],
                          **agreement(ref, got)))
         print(f'image {i}: reference {t_ref:.2f} s, shared {t_sh:.2f} s ({t_ref / t_sh:.2f}x); '
@@ -247,14 +251,21 @@ def main():
     ips = {k: len(v) / sum(v) for k, v in times.items()}
     n = args.images
     feat_s = timer.total.get('gd_image_features', 0.0) / n
-    sam_s = timer.total.get('sam', 0.0) / (2 * n)
+    sam_ref = sum(r['sam_s_reference'] for r in rows) / n
+    sam_sh = sum(r['sam_s_shared'] for r in rows) / n
+    sam_emb = timer.total.get('sam_embedding', 0.0) / (2 * n)   # the same embedding in both paths
+    kept = sum(r['kept_ref'] for r in rows) / n
     # Grounding DINO per image (GroundedSAM.detect, timed on its own): reference = P * r,
-    # shared = f + P * e; SAM (the same boxes in both paths) is timed apart
+    # shared = f + P * e; SAM (the same boxes in both paths, decoded either way) is timed apart
     p_count = len(vocab.prompts)
     gd_ref, gd_sh = sum(gd_times['reference']) / n, sum(gd_times['shared']) / n
     per_prompt_text = (gd_sh - feat_s) / p_count
     summary = dict(images_per_s_reference=ips['reference'], images_per_s_shared=ips['shared'],
-                   speedup=ips['shared'] / ips['reference'], image_features_s=feat_s, sam_s=sam_s,
+                   speedup=ips['shared'] / ips['reference'], image_features_s=feat_s,
+                   sam_s_reference=sam_ref, sam_s_shared=sam_sh, sam_speedup=sam_ref / sam_sh,
+                   sam_embedding_s=sam_emb, kept_boxes=kept,
+                   sam_box_s_reference=(sam_ref - sam_emb) / max(kept, 1),
+                   sam_box_s_shared=(sam_sh - sam_emb) / max(kept, 1),
                    gd_s_reference=gd_ref, gd_s_shared=gd_sh, gd_speedup=gd_ref / gd_sh,
                    text_part_s_per_prompt=per_prompt_text,
                    all_same_kept_boxes=all(r['same_kept_boxes'] for r in rows),
@@ -264,8 +275,9 @@ def main():
         # what the whole vocabulary would take, from the parts measured here (a projection, not a run)
         pf = len(full.prompts)
         ref_gd, sh_gd = pf * gd_ref / p_count, feat_s + pf * per_prompt_text
-        summary['projected_full_vocabulary'] = dict(prompts=pf, reference_s=sam_s + ref_gd, shared_s=sam_s + sh_gd,
-                                                    speedup=(sam_s + ref_gd) / (sam_s + sh_gd),
+        # SAM as measured: the kept boxes of the first prompts stand for the whole vocabulary's
+        summary['projected_full_vocabulary'] = dict(prompts=pf, reference_s=sam_ref + ref_gd, shared_s=sam_sh + sh_gd,
+                                                    speedup=(sam_ref + ref_gd) / (sam_sh + sh_gd),
                                                     gd_speedup=ref_gd / sh_gd)
     print(f'\n| path | images/s | s/image |\n|---|---|---|\n'
           f'| per-prompt protocol (reference) | {ips["reference"]:.4f} | {1 / ips["reference"]:.2f} |\n'
@@ -273,7 +285,8 @@ def main():
           f'ratio {summary["speedup"]:.2f}x ({args.gd} + SAM {args.sam}, {p_count} prompts, device {device}); '
           f'Grounding DINO alone {gd_ref:.2f} -> {gd_sh:.2f} s per image ({gd_ref / gd_sh:.2f}x); '
           f'parts per image: image features {feat_s:.2f} s, text part {per_prompt_text:.2f} s per prompt, '
-          f'SAM {sam_s:.2f} s; same kept boxes on every image: {summary["all_same_kept_boxes"]}, '
+          f'SAM {sam_ref:.2f} -> {sam_sh:.2f} s ({sam_ref / sam_sh:.2f}x; embedding {sam_emb:.2f} s, '
+          f'{kept:.0f} kept boxes); same kept boxes on every image: {summary["all_same_kept_boxes"]}, '
           f'max score diff {summary["max_score_diff"]:.2g}, label pixels differing '
           f'{summary["label_pixels_differing"]}')
     if 'projected_full_vocabulary' in summary:

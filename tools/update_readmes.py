@@ -394,8 +394,7 @@ def block_bench_foundation(res, up=''):
               f'per-prompt protocol, {s["gd_s_shared"]:.2f} s shared, {s["gd_speedup"]:.2f} x. '
               if 'gd_speedup' in s else '') +
              f'Per image: shared image features {s["image_features_s"]:.2f} s, text-dependent rest '
-             f'{s["text_part_s_per_prompt"]:.2f} s per prompt, SAM {s["sam_s"]:.2f} s for '
-             f'{sum(r["kept_ref"] for r in d["rows"]) / len(d["rows"]):.0f} kept boxes. Agreement: same kept '
+             f'{s["text_part_s_per_prompt"]:.2f} s per prompt, ' + _sam_part(s, d) + ' Agreement: same kept '
              f'boxes and classes on every image: {"yes" if s["all_same_kept_boxes"] else "**no**"}; largest score '
              f'difference {s["max_score_diff"]:.2g}; semantic-map pixels differing: {s["label_pixels_differing"]}.']
     pr = s.get('projected_full_vocabulary')
@@ -411,6 +410,16 @@ def block_bench_foundation(res, up=''):
         parts.append(table(['MapAnything window', 'images / s'],
                            [[r['window'], f'{r["images_per_s"]:.3f}'] for r in ma['rows']]))
     return '\n\n'.join(parts)
+
+
+def _sam_part(s, d):
+    """SAM's time per image in both paths (older results files: one figure for both)."""
+    kept = sum(r['kept_ref'] for r in d['rows']) / len(d['rows'])
+    if 'sam_s_shared' not in s:
+        return f'SAM {s["sam_s"]:.2f} s for {kept:.0f} kept boxes.'
+    return (f'SAM {s["sam_s_reference"]:.2f} s with the whole decoder per chunk of boxes, {s["sam_s_shared"]:.2f} s '
+            f'batched ({s["sam_speedup"]:.2f} x) for {kept:.0f} kept boxes, of which the image embedding '
+            f'{s["sam_embedding_s"]:.2f} s (per box {s["sam_box_s_reference"]:.3f} -> {s["sam_box_s_shared"]:.3f} s).')
 
 
 QUALITY_VARIANTS = ('full', 'no_temporal', 'no_dynamic', 'no_conf_filter', 'no_calibration', 'no_ground_snap',

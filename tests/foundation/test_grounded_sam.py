@@ -191,12 +191,26 @@ def lively_models(tiny_models, tmp_path_factory):
     out = str(tmp_path_factory.mktemp('lively') / 'grounding_dino')
     transformers.AutoProcessor.from_pretrained(src, local_files_only=True).save_pretrained(out)
     gd.save_pretrained(out)
-    return dict(tiny_models, grounding_dino=out)
+    # SAM's mask decoder too (masks with edges inside the image, not all-or-nothing)
+    sam = transformers.SamModel.from_pretrained(tiny_models['sam'], local_files_only=True)
+    with torch.no_grad():
+        for p in sam.mask_decoder.parameters():
+            p.add_(torch.randn(p.shape, generator=gen) * 0.1)
+    sam_out = str(tmp_path_factory.mktemp('lively') / 'sam')
+    transformers.SamProcessor.from_pretrained(tiny_models['sam'], local_files_only=True).save_pretrained(sam_out)
+    sam.save_pretrained(sam_out)
+    return dict(tiny_models, grounding_dino=out, sam=sam_out)
 
 
 def _count_backbone(seg):
     calls = []
     seg.gd.model.backbone.register_forward_hook(lambda m, a, o: calls.append(a[0].shape[0]))
+    return calls
+
+
+def _count_decoder(seg):
+    calls = []
+    seg.sam.mask_decoder.register_forward_hook(lambda m, a, o: calls.append(1))
     return calls
 
 
@@ -207,8 +221,10 @@ def test_shared_features_match_reference_protocol(lively_models, small_vocab, vo
     images = [(rng.random((90, 160, 3)) * 255).astype(np.uint8),
               (rng.random((120, 100, 3)) * 255).astype(np.uint8)]    # portrait: other padding/shape
     ref = _build(lively_models, voc, reference_protocol=True, prompt_batch=8)
-    shared = _build(lively_models, voc, prompt_batch=8, verify_shared=False)
+    # SAM chunks of 3 boxes: ties and overlaps across chunks are composited like overlay_masks
+    shared = _build(lively_models, voc, prompt_batch=8, sam_batch=3, verify_shared=False)
     n_ref, n_shared = _count_backbone(ref), _count_backbone(shared)
+    dec_ref, dec_shared = _count_decoder(ref), _count_decoder(shared)
     kept = 0
     for img in images:
         a, b = ref.segment(img, (45, 80)), shared.segment(img, (45, 80))
@@ -216,12 +232,14 @@ def test_shared_features_match_reference_protocol(lively_models, small_vocab, vo
         np.testing.assert_allclose(b.box_scores, a.box_scores, rtol=0, atol=ATOL)
         np.testing.assert_allclose(b.boxes, a.boxes, rtol=0, atol=ATOL * 160)   # pixels
         np.testing.assert_array_equal(b.labels, a.labels)
+        np.testing.assert_array_equal(b.instances, a.instances)
         np.testing.assert_allclose(b.scores, a.scores, rtol=0, atol=ATOL)
         kept += len(a.box_scores)
-    assert kept > 0 and (vocab == 'small' or len(set(np.unique(a.labels).tolist()) - {255}) > 1)
+    assert kept > 3 and (vocab == 'small' or len(set(np.unique(a.labels).tolist()) - {255}) > 1)
     n_batches = -(-len(ref.texts) // 8)
     assert n_ref == [len(c) for c in [ref.texts[i:i + 8] for i in range(0, len(ref.texts), 8)]] * 2
     assert n_shared == [1, 1] and len(n_ref) == 2 * n_batches      # backbone once per image
+    assert len(dec_ref) > 0 and dec_shared == []    # the shared path decodes boxes without the whole decoder
 
 
 def test_shared_raw_outputs_match_model_forward(lively_models):
@@ -284,3 +302,101 @@ def test_shared_path_fails_loudly(tiny_models, small_vocab, image, monkeypatch):
     monkeypatch.setattr(grounded_sam, 'gd_detect_shared', drifted)
     with pytest.raises(RuntimeError, match='differs from the whole model'):
         seg.segment(image, (45, 80))
+
+
+# -- batched SAM decoding against the whole decoder and the processor ------------------------------
+def _interp_rows_read(low: int, padded: int, resized: int) -> int:
+    """Brute force: 1 + the last low-resolution row the first ``resized`` up-sampled rows read (a NaN
+    there reaches them, even through a zero weight)."""
+    import torch
+    from torch.nn import functional as F
+    last = -1
+    for r in range(low):
+        x = torch.zeros(1, 1, low, 1)
+        x[0, 0, r] = float('nan')
+        if F.interpolate(x, (padded, 1), mode='bilinear', align_corners=False)[0, 0, :resized].isnan().any():
+            last = r
+    return last + 1
+
+
+@pytest.mark.parametrize('low,padded,resized', [(256, 1024, 576), (256, 1024, 1024), (256, 1024, 1),
+                                                (256, 1024, 574), (32, 64, 36), (32, 64, 40), (50, 120, 77)])
+def test_needed_rows_brute_force(low, padded, resized):
+    from shelfocc.foundation.sam_boxes import needed_rows
+    assert needed_rows(low, padded, resized) == _interp_rows_read(low, padded, resized)
+
+
+@pytest.mark.parametrize('resized,out_hw', [((576, 1024), (45, 80)), ((1024, 577), (90, 51)),
+                                            ((1024, 1024), (30, 30))])
+def test_upsample_masks_equals_post_process_masks(resized, out_hw):
+    """The cropped up-sampling gives the processor's masks bit for bit (same sample positions)."""
+    import torch
+    import transformers
+
+    from shelfocc.foundation.sam_boxes import needed_rows, upsample_masks
+    proc = transformers.SamProcessor(image_processor=transformers.SamImageProcessor()).image_processor
+    low = torch.randn(3, 1, 256, 256, generator=torch.Generator().manual_seed(0))
+    want = proc.post_process_masks([low], [list(out_hw)], [list(resized)], mask_threshold=0.0)[0][:, 0]
+    r, c = (4 * -(-needed_rows(256, 1024, n) // 4) for n in resized)     # whole embedding pixels
+    got = upsample_masks(low[..., :r, :c].contiguous(), (256, 256), (1024, 1024), resized, out_hw)
+    assert got.dtype == torch.bool and 0 < want.float().mean() < 1
+    assert torch.equal(got, want)
+    # a padded size that is no multiple of the low resolution: padded back, still the processor's
+    want = proc.post_process_masks([low], [list(out_hw)], [list(resized)], pad_size={'height': 1000, 'width': 1000},
+                                   mask_threshold=0.0)[0][:, 0]
+    got = upsample_masks(low[..., :r, :c].contiguous(), (256, 256), (1000, 1000), resized, out_hw)
+    assert torch.equal(got, want)
+
+
+def test_composite_matches_brute_force_across_chunks():
+    import torch
+
+    from shelfocc.foundation.sam_boxes import composite
+    rng = np.random.default_rng(2)
+    masks = rng.random((7, 6, 8)) > 0.5
+    scores = np.array([0.4, 0.7, 0.4, 0.7, 0.2, 0.9, 0.4], np.float32)   # ties inside and across chunks
+    classes = np.arange(7) + 1
+    best = torch.full((6, 8), -np.inf)
+    winner = torch.full((6, 8), -1, dtype=torch.long)
+    for a in (0, 3, 6):                                                  # chunks of 3, 3, 1
+        composite(best, winner, torch.from_numpy(masks[a:a + 3]), torch.from_numpy(scores[a:a + 3]), a)
+    lab, sc, inst = _overlay_brute(masks, scores, classes)
+    np.testing.assert_array_equal(np.where(winner.numpy() >= 0, winner.numpy() + 1, 0), inst)
+    np.testing.assert_array_equal(np.where(winner.numpy() >= 0, best.numpy(), 0), sc)
+
+
+def test_decode_boxes_equals_mask_decoder(lively_models):
+    """Low-resolution masks of the batched decoder equal ``SamModel``'s (cropped part), box by box."""
+    import torch
+    import transformers
+
+    from shelfocc.foundation.sam_boxes import check_sam_layout, decode_boxes
+    sam = transformers.SamModel.from_pretrained(lively_models['sam'], local_files_only=True).eval()
+    check_sam_layout(sam)
+    gen = torch.Generator().manual_seed(1)
+    emb = torch.randn(1, *sam.get_image_wide_positional_embeddings().shape[1:], generator=gen)
+    xy = torch.rand(1, 5, 2, generator=gen) * 40
+    boxes = torch.cat([xy, xy + torch.rand(1, 5, 2, generator=gen) * 24], -1)
+    with torch.no_grad():
+        want = sam(image_embeddings=emb, input_boxes=boxes, multimask_output=False).pred_masks[0]
+        single = torch.cat([sam(image_embeddings=emb, input_boxes=boxes[:, i:i + 1],
+                                multimask_output=False).pred_masks[0] for i in range(5)])
+        got = decode_boxes(sam, emb, sam.get_image_wide_positional_embeddings(), boxes, 5, 8)
+    assert got.shape == (5, 1, 20, 32) and want.shape == (5, 1, 32, 32)
+    part, scale = want[..., :20, :], float(want.abs().max())
+    np.testing.assert_allclose(got / scale, part / scale, rtol=0, atol=1e-5)    # float32 ulps
+    np.testing.assert_allclose(got / scale, single[..., :20, :] / scale, rtol=0, atol=1e-5)   # boxes independent
+    assert (part > 0).any() and (part < 0).any() and float(part.std()) > 0.05 * scale
+
+
+def test_sam_path_fails_loudly(tiny_models, small_vocab, image, monkeypatch):
+    from shelfocc.foundation import sam_boxes
+    seg = _build(tiny_models, small_vocab, box_threshold=0.0)
+    orig = sam_boxes.decode_boxes
+    monkeypatch.setattr(sam_boxes, 'decode_boxes', lambda *a, **k: orig(*a, **k) + 0.5)
+    with pytest.raises(RuntimeError, match='batched SAM box decoding differs'):
+        seg.segment(image, (45, 80))
+    with pytest.raises(RuntimeError, match='batched SAM .*lacks .*mask_decoder.upscale_conv1'):
+        from types import SimpleNamespace
+        sam_boxes.check_sam_layout(SimpleNamespace(prompt_encoder=None, get_image_wide_positional_embeddings=None,
+                                                   mask_decoder=SimpleNamespace()))

@@ -12,16 +12,18 @@ Shared image features (default): the text-independent part of Grounding DINO (Sw
 position embeddings, input projections, flattening) runs once per image
 (:func:`gd_image_features`) and every prompt batch reuses it (:func:`gd_detect_shared`); the
 rest of the model (BERT, the fusion encoder, the decoder, the heads) depends on the text and runs
-per prompt as before, so the boxes and scores are those of the per-prompt protocol. That protocol
-itself (the whole model per prompt batch, the backbone on ``B`` copies of the image) stays
-available as ``reference_protocol=True``.
+per prompt as before, so the boxes and scores are those of the per-prompt protocol. The SAM masks
+of all kept boxes are decoded in chunks of ``sam_batch`` with the box-independent work done once,
+upsampled only where the label map needs them and composited per pixel on the fly
+(:mod:`~shelfocc.foundation.sam_boxes`). That protocol itself (the whole Grounding DINO per
+prompt batch, the backbone on ``B`` copies of the image; the whole SAM decoder and the processor's
+mask post-processing, then :func:`overlay_masks`) stays available as ``reference_protocol=True``.
 
 "Logit" follows the paper and is the sigmoid of Grounding DINO's token logits, as in
 ``post_process_grounded_object_detection``.
 """
 from __future__ import annotations
 
-import inspect
 import logging
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -30,7 +32,9 @@ from typing import Any
 import numpy as np
 
 from shelfocc.core.classes import IGNORE
+from shelfocc.foundation import sam_boxes
 from shelfocc.foundation.base import SegmentationResult
+from shelfocc.foundation.gd_shared import GD_FOLLOWS_TRANSFORMERS, check_gd_layout, gd_detect_shared, gd_image_features
 from shelfocc.foundation.hf import from_pretrained, require_transformers, resolve_device
 from shelfocc.foundation.vocabulary import Vocabulary, load_vocabulary
 
@@ -161,163 +165,6 @@ def cxcywh_to_xyxy(boxes: np.ndarray, height: int, width: int) -> np.ndarray:
     return xyxy.astype(np.float32)
 
 
-# -- Grounding DINO with shared image features ----------------------------------------------------
-#: transformers release whose ``GroundingDinoModel.forward`` and ``GroundingDinoForObjectDetection
-#: .forward`` the two functions below split into an image part and a text part (read from its
-#: ``models/grounding_dino/modeling_grounding_dino.py``). Another release runs them only when its
-#: module layout has every piece used here (:func:`check_gd_layout`); a changed computation behind
-#: the same names is caught by ``verify_shared`` (first image checked against the whole model).
-GD_FOLLOWS_TRANSFORMERS = '5.27.1'
-
-_GD_MODEL_PARTS = ('backbone', 'input_proj_vision', 'level_embed', 'text_backbone', 'text_projection',
-                   'encoder', 'decoder', 'special_tokens', 'get_valid_ratio', 'generate_encoder_output_proposals')
-_GD_ENCODER_ARGS = ('vision_features', 'vision_attention_mask', 'vision_position_embedding', 'spatial_shapes',
-                    'spatial_shapes_list', 'level_start_index', 'valid_ratios', 'text_features',
-                    'text_attention_mask', 'text_position_embedding', 'text_self_attention_masks',
-                    'text_position_ids')
-_GD_DECODER_ARGS = ('inputs_embeds', 'vision_encoder_hidden_states', 'vision_encoder_attention_mask',
-                    'text_encoder_hidden_states', 'text_encoder_attention_mask', 'reference_points',
-                    'spatial_shapes', 'spatial_shapes_list', 'level_start_index', 'valid_ratios', 'self_attn_mask')
-
-
-def check_gd_layout(det: Any) -> None:
-    """Raise ``RuntimeError`` unless ``det`` (a ``GroundingDinoForObjectDetection``) has the layout
-    :func:`gd_image_features` / :func:`gd_detect_shared` were written against."""
-    import sys
-
-    import transformers
-    model = getattr(det, 'model', None)
-    problems = [f'model.{a}' for a in _GD_MODEL_PARTS if not hasattr(model, a)]
-    problems += [a for a in ('class_embed', 'bbox_embed') if not hasattr(det, a)]
-    if not problems:
-        if not (hasattr(model.backbone, 'conv_encoder') and hasattr(model.backbone, 'position_embedding')):
-            problems.append('model.backbone.{conv_encoder,position_embedding}')
-        if not hasattr(sys.modules[type(model).__module__], 'generate_masks_with_special_tokens_and_transfer_map'):
-            problems.append('generate_masks_with_special_tokens_and_transfer_map')
-        for name, part, args in (('encoder', model.encoder, _GD_ENCODER_ARGS),
-                                 ('decoder', model.decoder, _GD_DECODER_ARGS)):
-            params = inspect.signature(part.forward).parameters
-            problems += [f'model.{name}.forward({a}=)' for a in args if a not in params]
-        cfg = model.config
-        if cfg.two_stage and not cfg.embedding_init_target:
-            problems.append('config two_stage without embedding_init_target')
-        heads = (('encoder_output_class_embed', 'encoder_output_bbox_embed') if cfg.two_stage
-                 else ('reference_points',)) + ('query_position_embeddings',)
-        problems += [f'model.{a}' for a in heads if not hasattr(model, a)]
-    if problems:
-        raise RuntimeError(f'the shared-image-features Grounding DINO path follows transformers '
-                           f'{GD_FOLLOWS_TRANSFORMERS}; the installed {transformers.__version__} lacks '
-                           f'{", ".join(problems)}; run with reference_protocol=True (--reference-protocol)')
-
-
-def gd_image_features(det: Any, pixel_values: Any, pixel_mask: Any = None) -> dict:
-    """The text-independent part of ``GroundingDinoModel.forward`` for ``pixel_values (1, 3, H, W)``.
-
-    Backbone feature maps and their position embeddings, the input projections to ``d_model``
-    (extra levels by strided convolution), level embeddings, flattening, spatial shapes and valid
-    ratios: everything the model computes before the text meets the image.
-    """
-    import torch
-    from torch import nn
-    model = det.model
-    if pixel_mask is None:
-        b, _, h, w = pixel_values.shape
-        pixel_mask = torch.ones((b, h, w), dtype=torch.long, device=pixel_values.device)
-    vision_features, pos_list = model.backbone(pixel_values, pixel_mask)
-    feature_maps, masks = [], []
-    for level, (source, mask) in enumerate(vision_features):
-        feature_maps.append(model.input_proj_vision[level](source))
-        masks.append(mask)
-    n_backbone = len(feature_maps)
-    for level in range(n_backbone, model.config.num_feature_levels):
-        source = model.input_proj_vision[level](vision_features[-1][0] if level == n_backbone else feature_maps[-1])
-        mask = nn.functional.interpolate(pixel_mask[None].float(), size=source.shape[-2:]).to(torch.bool)[0]
-        pos_list.append(model.backbone.position_embedding(source, mask).to(source.dtype))
-        feature_maps.append(source)
-        masks.append(mask)
-    source_flatten, mask_flatten, pos_flatten, shapes = [], [], [], []
-    for level, (source, mask, pos) in enumerate(zip(feature_maps, masks, pos_list)):
-        shapes.append(tuple(source.shape[-2:]))
-        source_flatten.append(source.flatten(2).transpose(1, 2))
-        mask_flatten.append(mask.flatten(1))
-        pos_flatten.append(pos.flatten(2).transpose(1, 2) + model.level_embed[level].view(1, 1, -1))
-    source_flatten = torch.cat(source_flatten, 1)
-    spatial_shapes = torch.as_tensor(shapes, dtype=torch.long, device=source_flatten.device)
-    return dict(source_flatten=source_flatten, mask_flatten=torch.cat(mask_flatten, 1),
-                lvl_pos_embed_flatten=torch.cat(pos_flatten, 1), spatial_shapes=spatial_shapes,
-                spatial_shapes_list=shapes,
-                level_start_index=torch.cat((spatial_shapes.new_zeros((1,)), spatial_shapes.prod(1).cumsum(0)[:-1])),
-                valid_ratios=torch.stack([model.get_valid_ratio(m, dtype=source_flatten.dtype) for m in masks], 1))
-
-
-def gd_detect_shared(det: Any, image: dict, input_ids: Any, attention_mask: Any, token_type_ids: Any = None,
-                     extras: dict | None = None) -> tuple:
-    """The text-dependent rest of the forward for ``B`` texts on one image's :func:`gd_image_features`.
-
-    Returns ``(logits (B, Q, T), pred_boxes (B, Q, 4))`` as ``GroundingDinoForObjectDetection``
-    gives them (its last decoder level; the earlier levels only feed training losses). ``extras``
-    (a dict) receives the encoder's vision output and, with two-stage, ``enc_outputs_class``.
-    """
-    import sys
-
-    import torch
-    model, cfg = det.model, det.model.config
-    masks_fn = sys.modules[type(model).__module__].generate_masks_with_special_tokens_and_transfer_map
-    b = input_ids.shape[0]
-    if input_ids.shape[1] > cfg.max_text_len:
-        raise ValueError(f'{input_ids.shape[1]} text tokens exceed max_text_len {cfg.max_text_len}')
-    if token_type_ids is None:
-        token_type_ids = torch.zeros_like(input_ids)
-    text_self_attention_masks, position_ids = masks_fn(input_ids, special_tokens=model.special_tokens)
-    text_token_mask = attention_mask.bool()
-    text_features = model.text_backbone(input_ids, text_self_attention_masks[:, None], token_type_ids, position_ids,
-                                        return_dict=True).last_hidden_state
-    text_features = model.text_projection(text_features)
-
-    def rep(t):   # the reference runs the backbone on B copies: same values, contiguous like there
-        return t.expand(b, *t.shape[1:]).contiguous()
-    source, mask, pos, valid_ratios = (rep(image[k]) for k in ('source_flatten', 'mask_flatten',
-                                                                 'lvl_pos_embed_flatten', 'valid_ratios'))
-    geometry = dict(spatial_shapes=image['spatial_shapes'], spatial_shapes_list=image['spatial_shapes_list'],
-                    level_start_index=image['level_start_index'], valid_ratios=valid_ratios)
-    enc = model.encoder(vision_features=source, vision_attention_mask=~mask, vision_position_embedding=pos,
-                        text_features=text_features, text_attention_mask=~text_token_mask,
-                        text_position_embedding=None, text_self_attention_masks=~text_self_attention_masks,
-                        text_position_ids=position_ids, return_dict=True, **geometry)
-    query_embeds = model.query_position_embeddings.weight if (cfg.embedding_init_target or cfg.two_stage) else None
-    if cfg.two_stage:
-        object_query, proposals = model.generate_encoder_output_proposals(enc[0], ~mask, image['spatial_shapes_list'])
-        enc_class = model.encoder_output_class_embed(object_query, enc[1], text_token_mask)
-        enc_coord_logits = model.encoder_output_bbox_embed(object_query) + proposals
-        topk = torch.topk(enc_class.max(-1)[0], cfg.num_queries, dim=1)[1]
-        if extras is not None:
-            extras['enc_outputs_class'] = enc_class
-        reference_points = torch.gather(enc_coord_logits, 1, topk.unsqueeze(-1).repeat(1, 1, 4)).detach().sigmoid()
-    else:   # as in 5.27.1, whose own init cannot build a two_stage=False model (no test reaches this branch)
-        reference_points = model.reference_points.weight.unsqueeze(0).repeat(b, 1, 1).sigmoid()
-    if extras is not None:
-        extras['encoder_last_hidden_state_vision'] = enc[0]
-    target = query_embeds.unsqueeze(0).repeat(b, 1, 1)
-    dec = model.decoder(inputs_embeds=target, vision_encoder_hidden_states=enc[0], vision_encoder_attention_mask=mask,
-                        text_encoder_hidden_states=enc[1], text_encoder_attention_mask=~text_token_mask,
-                        reference_points=reference_points, self_attn_mask=None, return_dict=True, **geometry)
-    hidden = dec.intermediate_hidden_states
-    last = hidden.shape[1] - 1
-    reference = reference_points if last == 0 else dec.intermediate_reference_points[:, last - 1]
-    reference = torch.special.logit(reference, eps=1e-5)
-    logits = det.class_embed[last](vision_hidden_state=hidden[:, last], text_hidden_state=enc[1],
-                                   text_token_mask=attention_mask.bool())
-    delta = det.bbox_embed[last](hidden[:, last])
-    if reference.shape[-1] == 4:
-        coord_logits = delta + reference
-    elif reference.shape[-1] == 2:
-        delta[..., :2] += reference
-        coord_logits = delta
-    else:
-        raise ValueError(f'reference.shape[-1] should be 4 or 2, got {reference.shape[-1]}')
-    return logits, coord_logits.sigmoid()
-
-
 class GroundedSAM:
     """Grounding DINO + SAM segmenter (implements :class:`~shelfocc.foundation.base.Segmenter`)."""
 
@@ -337,9 +184,10 @@ class GroundedSAM:
         self.special_ids = set(tok.all_special_ids)
         self.max_text_len = int(getattr(self.gd.config, 'max_text_len', 256))
         self.texts = self.build_texts()
-        self._verified = False
+        self._verified = self._sam_verified = False
         if not cfg.reference_protocol:
             check_gd_layout(self.gd)
+            sam_boxes.check_sam_layout(self.sam)
 
     # -- prompts -------------------------------------------------------------------------------
     def build_texts(self) -> list:
@@ -482,13 +330,75 @@ class GroundedSAM:
                 out.append(m[0][:, 0].numpy().astype(bool))
         return np.concatenate(out)
 
+    def composite(self, image: np.ndarray, boxes: np.ndarray, scores: np.ndarray, classes: np.ndarray,
+                  out_hw: tuple) -> tuple:
+        """The shared path's ``overlay_masks(self.masks(image, boxes, out_hw), scores, classes, True)``.
+
+        Boxes in chunks of ``sam_batch`` through :func:`~shelfocc.foundation.sam_boxes.decode_boxes`,
+        upsampled to ``out_hw`` (only the part kept after the processor's crop) and folded into the
+        per-pixel highest score on the device. Returns ``(labels (H, W) uint8, scores (H, W) float32,
+        instances (H, W) uint16)`` as :func:`overlay_masks`.
+        """
+        torch = self.torch
+        h, w = (int(v) for v in out_hw)
+        if len(boxes) == 0 or len(boxes) > 65535:      # overlay_masks: the empty map, or its uint16 error
+            return overlay_masks(np.zeros((len(boxes), h, w), bool), scores, classes, with_instances=True)
+        enc = self.sam_processor(images=image, input_boxes=[boxes.tolist()], return_tensors='pt')
+        pad = self.sam_processor.image_processor.pad_size
+        rh, rw = (int(v) for v in enc['reshaped_input_sizes'][0])
+        dec = self.sam.mask_decoder
+        up = dec.upscale_conv1.stride[0] * dec.upscale_conv2.stride[0]
+        with torch.no_grad():
+            emb = self.sam.get_image_embeddings(enc['pixel_values'].to(self.device))
+            pe = self.sam.get_image_wide_positional_embeddings()
+            low_hw = (up * emb.shape[-2], up * emb.shape[-1])
+            crop = [-(-sam_boxes.needed_rows(n, p, r) // up)
+                    for n, p, r in zip(low_hw, (pad['height'], pad['width']), (rh, rw))]
+            box_t = enc['input_boxes'].to(self.device, emb.dtype)
+            if self.cfg.verify_shared and not self._sam_verified:
+                self.verify_sam_path(emb, pe, box_t[:, :8])
+            best = torch.full((h, w), -np.inf, dtype=torch.float32, device=self.device)
+            winner = torch.full((h, w), -1, dtype=torch.long, device=self.device)
+            score_t = torch.as_tensor(np.asarray(scores, np.float32), device=self.device)
+            for a in range(0, len(boxes), self.cfg.sam_batch):
+                low = sam_boxes.decode_boxes(self.sam, emb, pe, box_t[:, a:a + self.cfg.sam_batch], *crop)
+                masks = sam_boxes.upsample_masks(low, low_hw, (pad['height'], pad['width']), (rh, rw), (h, w))
+                sam_boxes.composite(best, winner, masks, score_t[a:a + self.cfg.sam_batch], a)
+        hit, win = (winner >= 0).cpu().numpy(), winner.clamp(min=0).cpu().numpy()
+        labels = np.where(hit, np.asarray(classes)[win], IGNORE).astype(np.uint8)
+        return (labels, np.where(hit, best.cpu().numpy(), 0).astype(np.float32),
+                np.where(hit, win + 1, 0).astype(np.uint16))
+
+    def verify_sam_path(self, emb: Any, pe: Any, box_t: Any) -> float:
+        """Batched SAM decoding vs the whole mask decoder on the first boxes; RuntimeError if they differ.
+
+        ``emb``: ``(1, C, h, w)`` image embedding, ``pe`` its positional embedding, ``box_t``
+        ``(1, n, 4)`` boxes in model input pixels. Returns the relative largest difference.
+        """
+        ref = self.sam(image_embeddings=emb, input_boxes=box_t, multimask_output=False).pred_masks[0]
+        got = sam_boxes.decode_boxes(self.sam, emb, pe, box_t, emb.shape[-2], emb.shape[-1])
+        diff = float((got.float() - ref.float()).abs().max()) / max(1.0, float(ref.float().abs().max()))
+        if not diff <= self.VERIFY_RTOL:
+            import transformers
+            raise RuntimeError(f'batched SAM box decoding differs from the whole mask decoder by {diff:.3g} '
+                               f'(> {self.VERIFY_RTOL}); transformers {transformers.__version__} computes '
+                               f'differently from {GD_FOLLOWS_TRANSFORMERS}, which it follows: use '
+                               f'reference_protocol=True (--reference-protocol)')
+        logger.info('batched SAM decoding vs the whole mask decoder (first image, %d boxes): %.2g',
+                    box_t.shape[1], diff)
+        self._sam_verified = True
+        return diff
+
     def segment(self, image: np.ndarray, out_hw: tuple) -> SegmentationResult:
         """Semantic map of one ``(H, W, 3) uint8`` RGB image at ``out_hw``."""
         if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
             raise ValueError(f'image must be (H, W, 3) uint8, got {image.shape} {image.dtype}')
         boxes, scores, classes = self.detect(image)
-        labels, score_map, inst = overlay_masks(self.masks(image, boxes, out_hw), scores, classes,
-                                                with_instances=True)
+        if self.cfg.reference_protocol:
+            labels, score_map, inst = overlay_masks(self.masks(image, boxes, out_hw), scores, classes,
+                                                    with_instances=True)
+        else:
+            labels, score_map, inst = self.composite(image, boxes, scores, classes, out_hw)
         return SegmentationResult(labels, score_map, boxes, scores, classes, instances=inst)
 
     def describe(self) -> dict:
