@@ -422,6 +422,22 @@ def _sam_part(s, d):
             f'{s["sam_embedding_s"]:.2f} s (per box {s["sam_box_s_reference"]:.3f} -> {s["sam_box_s_shared"]:.3f} s).')
 
 
+COST_SOURCES = ('bench_foundation', 'bench_engine', 'bench_disk')
+
+
+def block_cost_model(res, up=''):
+    """docs/label_generation.md's cost table for nuScenes trainval and the 8-GPU Ray wall time, computed by
+    ``shelfocc.runs.cost_model`` from the three results files (``python tools/cost_model.py`` prints it)."""
+    lacking = [k for k in COST_SOURCES if k not in res]
+    if lacking:
+        return missing(lacking[0], f'python benchmarks/{lacking[0]}.py')
+    from shelfocc.runs.cost_model import cost_markdown
+    try:
+        return cost_markdown({k: res[k] for k in COST_SOURCES}, up=up)
+    except ValueError as e:
+        return f'_Not computed: {e}._'
+
+
 QUALITY_VARIANTS = ('full', 'no_temporal', 'no_dynamic', 'no_conf_filter', 'no_calibration', 'no_ground_snap',
                     'no_front_test', 'no_subvoxel', 'motion_split', 'literal_rule', 'naive')
 
@@ -602,6 +618,7 @@ BLOCKS = {
     'bench_octomap': block_bench_octomap,
     'bench_disk': block_bench_disk,
     'bench_foundation': block_bench_foundation,
+    'bench_foundation-cost_model': block_cost_model,
     'bench_faults': block_bench_faults,
     'bench_label_quality': block_bench_label_quality,
     'bench_param_robustness': block_bench_param_robustness,
