@@ -46,6 +46,11 @@ def parse_args(argv=None):
                    help='stationary dynamic-class objects join the static map (motion.enabled=True; opt-in)')
     p.add_argument('--no-motion-split', action='store_true',
                    help="ablation: every dynamic-class object per frame, as in the paper (motion.enabled=False)")
+    p.add_argument('--tracking', action='store_true',
+                   help='moving dynamic-class objects tracked, accumulated in their object frame and put back in '
+                        'each frame (tracking.enabled=True; opt-in; with --motion-split on the moving ones only)')
+    p.add_argument('--no-tracking', action='store_true',
+                   help='ablation: no tracked accumulation, moving objects per frame (tracking.enabled=False)')
     p.add_argument('--release-0.1.0', dest='release_010', action='store_true',
                    help="shelfocc 0.1.0's computation (labelgen.ablations.RELEASE_0_1_0), e.g. to compare speed")
     p.add_argument('--static-fusion', choices=['raycount', 'tsdf'], default=None,
@@ -99,6 +104,10 @@ def main(argv=None):
             overrides.setdefault('motion', {})['enabled'] = True
         if args.no_motion_split:
             overrides.setdefault('motion', {})['enabled'] = False
+        if args.tracking:
+            overrides.setdefault('tracking', {})['enabled'] = True
+        if args.no_tracking:
+            overrides.setdefault('tracking', {})['enabled'] = False
         if args.release_010:
             overrides = merge_overrides(RELEASE_0_1_0, overrides)
         if args.static_fusion:

@@ -25,6 +25,9 @@ motion = dict(enabled=False, min_score=0.2, min_evidence=0.5, min_frames=2, min_
               class_groups=(('car', 'truck', 'bus', 'trailer', 'construction_vehicle'), ('bicycle', 'motorcycle'),
                             ('pedestrian',)),
               instance_maps=True)
+tracking = dict(enabled=False, gate_abs=2.0, gate_rel=1.0, max_gap_s=1.5, max_speed=20.0, ambiguity_m=1.0,
+                min_frames=3, min_points=20, min_speed=1.0, voxel=0.2, min_support=2, keep_own=True, clip_band=0.4,
+                icp=True, smooth_window=0, icp_max_dist=0.8, icp_min_inliers=0.5, icp_max_shift=2.0)
 voting = dict(priority=('pedestrian', 'bicycle', 'motorcycle', 'traffic_cone', 'barrier'),
               priority_min_share=0.2, class_weights=dict(), min_points=1)
 ground = dict(snap=True, classes=('driveable_surface', 'other_flat', 'sidewalk', 'terrain'), max_offset=0.8)

@@ -144,3 +144,18 @@ def test_icp_converges_from_a_perturbed_start():
     moved = src @ res.transform[:3, :3].T + res.transform[:3, 3]
     ref = src @ truth[:3, :3].T + truth[:3, 3]
     assert np.abs(moved - ref).max() < 0.1
+
+
+def test_grid_nearest_matches_brute_force():
+    """The ICP's neighbour search (a grid of radius-sized cells) against all pairs: the same nearest point
+    within the radius, and none beyond it."""
+    from shelfocc.core.tracking import _nearest
+    rng = np.random.default_rng(5)
+    src, dst = rng.random((400, 3)) * [6, 3, 2] - 1, rng.random((300, 3)) * [4, 2, 1.5]
+    idx, dist = _nearest(src, dst, 0.3)
+    d = np.linalg.norm(src[:, None] - dst[None], axis=-1)
+    near = d.min(1) <= 0.3
+    assert near.any() and (~near).any()
+    np.testing.assert_array_equal(idx[near], d.argmin(1)[near])
+    np.testing.assert_allclose(dist[near], d.min(1)[near])
+    assert (idx[~near] == -1).all() and np.isinf(dist[~near]).all()

@@ -9,15 +9,16 @@
   for more than ``max_gap`` seconds ends; an unmatched detection starts a track.
 * :func:`kabsch` is the least-squares rigid transform between matched point sets (full 3D or a
   rotation about z only: a road user's yaw); :func:`icp` refines an initial transform by iterated
-  closest points (brute-force neighbours in chunks: objects have thousands of points, not millions).
+  closest points (neighbours within the pair distance from a uniform grid over the target, compiled).
 
-Frames: everything in the global frame of the sequence (metres, seconds). Pure numpy, no file I/O.
-The label engine does not use this module yet.
+Frames: everything in the global frame of the sequence (metres, seconds). Pure numpy / numba, no file I/O.
+The label engine's tracked accumulation (:mod:`shelfocc.labelgen.tracking`) uses it.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 
@@ -100,7 +101,7 @@ def predict(times: list, centroids: list, t: float, history: int = 4) -> tuple[n
 
 
 def associate(frames: list, gate_abs: float = 2.0, gate_rel: float = 1.0, max_gap: float = 1.5,
-              max_speed: float = 20.0, history: int = 4) -> list:
+              max_speed: float = 20.0, history: int = 4, ambiguity: float | None = None) -> list | tuple:
     """Track ids of the detections of a sequence.
 
     Args:
@@ -111,14 +112,20 @@ def associate(frames: list, gate_abs: float = 2.0, gate_rel: float = 1.0, max_ga
         max_gap: a track unobserved for longer than this (s) ends (an occlusion shorter than it is bridged).
         max_speed: m/s, the gate of a track seen once.
         history: observations the velocity is fitted to.
+        ambiguity: with a value (m), also say which matches are ambiguous: another candidate of the same
+            track (a second detection) or of the same detection (a second track) lies within the gate and
+            less than ``ambiguity`` metres farther than the match (crossing paths, a merged mask).
 
     Returns:
-        per frame a list of ``int`` track ids (0, 1, ...) parallel to the detections.
+        per frame a list of ``int`` track ids (0, 1, ...) parallel to the detections; with ``ambiguity``
+        ``(ids, flags)``, ``flags`` per frame a list of ``bool`` (True: the match is ambiguous; a detection
+        that starts a track is never ambiguous).
     """
     tracks: list[dict] = []  # {'t': [times], 'c': [centroids], 'g': group}
-    out = []
+    out, flags = [], []
     for dets in frames:
         ids = [-1] * len(dets)
+        amb = [False] * len(dets)
         if dets:
             t = dets[0].time
             live = [k for k, tr in enumerate(tracks) if t - tr['t'][-1] <= max_gap]
@@ -136,6 +143,9 @@ def associate(frames: list, gate_abs: float = 2.0, gate_rel: float = 1.0, max_ga
                         cost[r, col] = dist
             rows, cols = assign(cost)
             for r, col in zip(rows, cols):
+                if ambiguity is not None:
+                    near = cost[r, col] + float(ambiguity)
+                    amb[col] = bool((np.delete(cost[r], col) < near).any() or (np.delete(cost[:, col], r) < near).any())
                 k = live[r]
                 tracks[k]['t'].append(dets[col].time)
                 tracks[k]['c'].append(np.asarray(dets[col].centroid, np.float64))
@@ -145,7 +155,8 @@ def associate(frames: list, gate_abs: float = 2.0, gate_rel: float = 1.0, max_ga
                     tracks.append({'t': [d.time], 'c': [np.asarray(d.centroid, np.float64)], 'g': d.group})
                     ids[col] = len(tracks) - 1
         out.append(ids)
-    return out
+        flags.append(amb)
+    return out if ambiguity is None else (out, flags)
 
 
 def kabsch(src: np.ndarray, dst: np.ndarray, yaw_only: bool = False) -> np.ndarray:
@@ -172,13 +183,50 @@ def kabsch(src: np.ndarray, dst: np.ndarray, yaw_only: bool = False) -> np.ndarr
     return t
 
 
-def _nearest(src: np.ndarray, dst: np.ndarray, chunk: int = 2048) -> tuple[np.ndarray, np.ndarray]:
-    idx = np.empty(len(src), np.int64)
-    dist = np.empty(len(src))
-    for s in range(0, len(src), chunk):
-        d2 = ((src[s:s + chunk, None, :] - dst[None, :, :]) ** 2).sum(-1)
-        idx[s:s + chunk] = d2.argmin(1)
-        dist[s:s + chunk] = np.sqrt(d2[np.arange(len(d2)), idx[s:s + chunk]])
+def _nearest(src: np.ndarray, dst: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest ``dst`` point of each ``src`` point among those within ``radius`` (a uniform grid of
+    ``radius``-sized cells over ``dst``, the 27 cells around each point searched): ``(index (N,) int64, -1
+    where none; distance (N,) float64, inf where none)``."""
+    cell = max(float(radius), 1e-6)
+    lo = dst.min(0) - cell
+    dims = np.floor((dst.max(0) - lo) / cell).astype(np.int64) + 2
+    c = np.floor((dst - lo) / cell).astype(np.int64)
+    keys = (c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2]
+    order = np.argsort(keys, kind='stable')
+    return _grid_nearest(np.ascontiguousarray(src), np.ascontiguousarray(dst[order]), keys[order], order, lo,
+                         dims, cell, float(radius))
+
+
+@nb.njit(cache=True)
+def _grid_nearest(src, dst, keys, order, lo, dims, cell, radius):
+    n = src.shape[0]
+    idx = np.full(n, -1, np.int64)
+    dist = np.full(n, np.inf)
+    r2 = radius * radius
+    for i in range(n):
+        cx = int(np.floor((src[i, 0] - lo[0]) / cell))
+        cy = int(np.floor((src[i, 1] - lo[1]) / cell))
+        cz = int(np.floor((src[i, 2] - lo[2]) / cell))
+        best, bj = np.inf, -1
+        for x in range(cx - 1, cx + 2):
+            if x < 0 or x >= dims[0]:
+                continue
+            for y in range(cy - 1, cy + 2):
+                if y < 0 or y >= dims[1]:
+                    continue
+                for z in range(cz - 1, cz + 2):
+                    if z < 0 or z >= dims[2]:
+                        continue
+                    k = (x * dims[1] + y) * dims[2] + z
+                    j = np.searchsorted(keys, k)
+                    while j < keys.shape[0] and keys[j] == k:
+                        d2 = ((src[i, 0] - dst[j, 0]) ** 2 + (src[i, 1] - dst[j, 1]) ** 2
+                              + (src[i, 2] - dst[j, 2]) ** 2)
+                        if d2 < best or (d2 == best and order[j] < bj):
+                            best, bj = d2, order[j]
+                        j += 1
+        if best <= r2:
+            idx[i], dist[i] = bj, np.sqrt(best)
     return idx, dist
 
 
@@ -203,7 +251,7 @@ def icp(src: np.ndarray, dst: np.ndarray, init: np.ndarray | None = None, max_di
     rmse, share = np.inf, 0.0
     for _ in range(int(iterations)):
         moved = src @ t[:3, :3].T + t[:3, 3]
-        idx, dist = _nearest(moved, dst)
+        idx, dist = _nearest(moved, dst, max_dist)
         ok = dist <= max_dist
         share = float(ok.mean()) if len(ok) else 0.0
         if ok.sum() < 3:

@@ -31,6 +31,8 @@ VARIANTS = {
                     {'conf_filter': {'subvoxel_div': 0}}),
     'motion_split': ('--motion-split: stationary dynamic-class objects join the static map (opt-in)',
                      {'motion': {'enabled': True}}),
+    'motion_tracking': ('--motion-split --tracking: and the moving ones tracked and accumulated (opt-in)',
+                        {'motion': {'enabled': True}, 'tracking': {'enabled': True}}),
     'literal_rule': ("the paper's literal rule: voxel-level filter without tolerance band, no self-calibration, "
                      "no ground prior",
                      {'conf_filter': {'band_abs': 0.0, 'band_rel': 0.0, 'grazing_max_rel': 0.0, 'front_test': False,
@@ -45,7 +47,7 @@ VARIANTS = {
 
 #: variants that add an opt-in option to the full configuration rather than take a step away (the demo's
 #: verdict compares full with the others; these are reported beside it)
-OPT_IN_VARIANTS = ('motion_split',)
+OPT_IN_VARIANTS = ('motion_split', 'motion_tracking')
 
 
 def dynamic_in_free_share(pred_sem: np.ndarray, gt_sem: np.ndarray) -> tuple:

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from shelfocc.core.classes import DYNAMIC_CLASSES
 from shelfocc.core.grid import OCC3D_RANGE, OCC3D_VOXEL_SIZE, VoxelGrid
 from shelfocc.labelgen.target import DEFAULT_PRESET, PRESETS, TargetConfig, apply_preset, preset_of
+from shelfocc.labelgen.tracking_config import TrackingConfig
 
 #: the static fusions of ``conf_filter.static_fusion``
 STATIC_FUSIONS = ('raycount', 'tsdf')
@@ -251,6 +252,7 @@ class EngineConfig:
     conf_filter: ConfFilterConfig = field(default_factory=ConfFilterConfig)
     dynamic: DynamicConfig = field(default_factory=DynamicConfig)
     motion: MotionConfig = field(default_factory=MotionConfig)
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
     voting: VotingConfig = field(default_factory=VotingConfig)
     ground: GroundConfig = field(default_factory=GroundConfig)
     calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
@@ -323,6 +325,7 @@ class EngineConfig:
                 and mo.min_gap_s >= 0):
             raise ValueError('motion: need 0 <= min_score <= 1, 0 <= min_evidence <= 1, min_frames >= 0, '
                              'min_gap_s >= 0')
+        self.tracking.validate()
         if self.mask_lidar not in ('camera', 'observed'):
             raise ValueError(f'mask_lidar must be camera|observed, got {self.mask_lidar!r}')
         if not 0 < self.inputs.min_depth < self.inputs.max_depth:
@@ -374,6 +377,8 @@ def hashed_dict(cfg: EngineConfig) -> dict:
         d.pop('target')  # added with the presets; the default (Occ3D-nuScenes) keeps the hash it had
     if not (d['motion']['enabled'] and d['dynamic']['enabled'] and d['temporal']):  # likewise; no effect then
         d.pop('motion')
+    if not (d['tracking']['enabled'] and d['dynamic']['enabled'] and d['temporal']):  # likewise
+        d.pop('tracking')
     return d
 
 

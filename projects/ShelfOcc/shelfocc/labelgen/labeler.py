@@ -44,6 +44,7 @@ from shelfocc.labelgen.calibration import PILOT_MU_REL, calibrate_views
 from shelfocc.labelgen.config import EngineConfig
 from shelfocc.labelgen.motion import lattice_rays, split_motion
 from shelfocc.labelgen.static_rays import StaticRays
+from shelfocc.labelgen.tracking import track_objects
 
 logger = logging.getLogger(__name__)
 
@@ -69,6 +70,7 @@ class ViewPoints:
     hw: tuple               #: depth-map (H, W)
     cos: np.ndarray | None = None  #: (N,) float32 |cos| ray to surface normal (tsdf fusion only)
     instance: np.ndarray | None = None  #: (N,) uint16 segmenter instance id (0 = none); None without a map
+    tracked: np.ndarray | None = None   #: (N,) bool dynamic points a track's accumulated object replaces
 
 
 class SceneLabeler:
@@ -143,7 +145,7 @@ class SceneLabeler:
             carve, cpix = np.zeros((0, 3), np.float32), np.zeros(0, np.int64)
         labels = sem.reshape(-1)[pix]
         instance = None
-        if self.cfg.motion.enabled and self.cfg.motion.instance_maps:
+        if (self.cfg.motion.enabled or self.cfg.tracking.enabled) and self.cfg.motion.instance_maps:
             ipath = cam.cache_path(self.semantic_root, INSTANCE_EXT)
             if os.path.lexists(ipath):
                 instance = load_instances(ipath, where, sem.shape).reshape(-1)[pix]
@@ -320,8 +322,9 @@ class SceneLabeler:
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """Cleaned dynamic points of one frame, ``(points (N, 3) float32 global, labels (N,))``."""
         dc = self.cfg.dynamic
-        pts = [v.points[v.dynamic] for v in fviews]
-        labs = [v.labels[v.dynamic] for v in fviews]
+        sel = [v.dynamic if v.tracked is None else v.dynamic & ~v.tracked for v in fviews]
+        pts = [v.points[s] for v, s in zip(fviews, sel)]
+        labs = [v.labels[s] for v, s in zip(fviews, sel)]
         points = np.concatenate(pts) if pts else np.zeros((0, 3), np.float32)
         labels = np.concatenate(labs) if labs else np.zeros(0, np.uint8)
         if not dc.enabled or len(points) == 0:
@@ -370,8 +373,10 @@ class SceneLabeler:
             motion_stats = split_motion(self, [frames[i] for i in group], [views[i] for i in group])
             cal_stats, _ = self.calibrate_depth([frames[i] for i in group], [views[i] for i in group])
             sp, sl, stats = self.static_points([frames[i] for i in group], [views[i] for i in group])
+            track_stats, tracked = track_objects(self, [frames[i] for i in group], [views[i] for i in group])
             stats.update(cal_stats)
             stats.update(motion_stats)
+            stats.update(track_stats)
             if self.cfg.ground.snap:
                 sp = fusion.snap_to_column_median(sp, class_mask(self.cfg.ground.classes, self.classes)[sl],
                                                   self.grid.voxel_size, self.cfg.ground.max_offset)
@@ -385,6 +390,8 @@ class SceneLabeler:
                 hists = fusion.bin_points_batch(tiled, np.stack(g2e), self.grid, self.classes.hist_width)
                 t_bin = (time.perf_counter() - t1) / len(ids)
                 for i, hist, m in zip(ids, hists, g2e):
+                    if tracked is not None:  # the tracked objects, re-inserted at the frame's pose
+                        fusion.bin_points(*tracked[group.index(i)], m, self.grid, hist=hist)
                     yield self._label_frame(frames[i], views[i], hist, m, dict(stats, static_bin_s=round(t_bin, 3)))
 
     def _label_frame(self, frame: Frame, fviews, hist, global2ego, stats):

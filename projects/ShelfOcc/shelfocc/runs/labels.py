@@ -6,7 +6,7 @@ Output layout under the label folder (``label_dir``; the output folder of the la
                                           :func:`label_file`)
     shelfocc_infos.pkl                    the input infos of finished scenes, occ_path -> gts/...
     meta.json                             full config, its grid and class list, input roots, package
-                                          version, scenes
+                                          version, scenes (and, with ``tracking``, its counts per scene)
                                           (both :func:`write_outputs`, once at the end of a run)
 """
 from __future__ import annotations
@@ -23,6 +23,7 @@ from shelfocc.fileio.infos import Frame
 from shelfocc.fileio.paths import LABELS_SUBDIR, label_path, occ_rel_path
 from shelfocc.labelgen.config import EngineConfig
 from shelfocc.labelgen.labeler import SceneLabeler
+from shelfocc.runs.status import read_status
 from shelfocc.version import __version__
 
 if TYPE_CHECKING:
@@ -69,6 +70,22 @@ def target_record(engine: EngineConfig) -> dict:
             'classes': engine.target.class_set(engine.dynamic.classes).to_dict()}
 
 
+def tracking_counts(work_dir: str, scenes: Sequence[str]) -> dict:
+    """``meta.json``'s ``tracking`` record: per scene the tracked accumulation's counts (the ``tracking_*``
+    stats of the scene's first frame in its status record; one sequence per scene), and their ``total``."""
+    per = {}
+    for scene in scenes:
+        frame_stats = (read_status(work_dir, scene) or {}).get('frame_stats') or {}
+        first = next(iter(frame_stats.values()), {}) if isinstance(frame_stats, dict) else {}
+        per[scene] = {k[len('tracking_'):]: v for k, v in first.items()
+                      if k.startswith('tracking_') and isinstance(v, int)}
+    total: dict = {}
+    for counts in per.values():
+        for k, v in counts.items():
+            total[k] = total.get(k, 0) + v
+    return {'scenes': per, 'total': total}
+
+
 def write_outputs(plan: RunPlan, finished: Iterable[str], quality: dict | None = None) -> list:
     """Write ``shelfocc_infos.pkl`` and ``meta.json`` over every scene whose labels are complete.
 
@@ -104,6 +121,7 @@ def write_outputs(plan: RunPlan, finished: Iterable[str], quality: dict | None =
                    'semantic_root': os.path.abspath(cfg.semantic_root)},
         'scenes_finished': scenes,
         **({'label_quality': quality} if quality is not None else {}),
+        **({'tracking': tracking_counts(cfg.work_dir, scenes)} if plan.engine.tracking.enabled else {}),
         'written': datetime.datetime.now().isoformat(timespec='seconds')})
     logger.info('%s: infos and meta of %d finished scenes', cfg.label_dir, len(scenes))
     return scenes

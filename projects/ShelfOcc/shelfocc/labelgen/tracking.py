@@ -1,0 +1,192 @@
+"""The label engine's tracked accumulation of moving objects (``TrackingConfig``, issue 9 part 3).
+
+Runs once per sequence after the static fusion, on the dynamic-class points still per frame (the moving
+objects where the motion split ran, every dynamic-class object where it did not):
+
+1. each frame's objects (:func:`~shelfocc.labelgen.motion.frame_instances`; masks of one object seen by
+   two cameras, which share a voxel, are one object) become detections: centroid, class group, time;
+2. :func:`shelfocc.core.tracking.associate` links them into tracks (gated Hungarian matching on a
+   constant-velocity prediction); ambiguous matches stay per frame;
+3. each track of at least ``min_frames`` observations is registered into its object frame and accumulated
+   with its own consensus filter (:mod:`shelfocc.core.objects`); observations whose registration fails stay
+   per frame;
+4. the accumulated object replaces the track's per-frame points in every frame of its span (also where
+   the object was not detected: an occlusion), at the track's pose, less what that frame's own cameras see
+   through.
+
+Everything not tracked keeps the paper's per-frame handling. The counts go to the log and the frame stats.
+"""
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from shelfocc.core import objects
+from shelfocc.core.classes import class_ids
+from shelfocc.core.geometry import invert_rigid
+from shelfocc.core.tracking import Detection, associate
+from shelfocc.fileio.infos import Frame
+from shelfocc.labelgen.motion import frame_instances
+
+if TYPE_CHECKING:
+    from shelfocc.labelgen.labeler import SceneLabeler
+
+logger = logging.getLogger(__name__)
+
+
+def _merge_views(inst: np.ndarray, flat: np.ndarray, view: np.ndarray, n: int) -> tuple[np.ndarray, int]:
+    """Instances of one frame joined where two views' instances share a global voxel (an object across a
+    camera border); ``(instance (N,) int64 0..M-1 or -1, M)``."""
+    parent = np.arange(n)
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+    ok = inst >= 0
+    if ok.any():
+        trip = np.unique(np.stack([flat[ok], inst[ok], view[ok]], 1), axis=0)
+        same = (trip[1:, 0] == trip[:-1, 0]) & (trip[1:, 2] != trip[:-1, 2])
+        for a, b in zip(trip[:-1][same, 1], trip[1:][same, 1]):
+            ra, rb = find(int(a)), find(int(b))
+            if ra != rb:
+                parent[max(ra, rb)] = min(ra, rb)
+    roots = np.array([find(i) for i in range(n)], np.int64)
+    uniq, new = np.unique(roots, return_inverse=True)
+    return np.where(ok, new.reshape(-1)[np.maximum(inst, 0)], -1), len(uniq)
+
+
+def _observations(labeler: SceneLabeler, frames: Sequence[Frame], views: list) -> tuple:
+    """Per frame: the detections and, parallel to them, ``(points (N, 3), labels (N,), [(view, point
+    indices)])`` of each object; plus the number of objects too small to track."""
+    tc, cset = labeler.cfg.tracking, labeler.classes
+    ggrid = labeler.scene_grid(frames)
+    group = np.arange(256, dtype=np.int64)
+    for g in labeler.cfg.motion.class_groups:
+        ids = class_ids(g, cset)
+        group[ids] = ids[0]
+    t0 = frames[0].timestamp
+    dets, obs, small = [], [], 0
+    for f, fviews in zip(frames, views):
+        idx, flat, inst, n, _ = frame_instances(fviews, ggrid, labeler.cfg.motion.instance_maps)
+        view = np.repeat(np.arange(len(fviews)), [len(d) for d in idx])
+        inst, n = _merge_views(inst, flat, view, n)
+        pts = np.concatenate([v.points[d] for v, d in zip(fviews, idx)]) if idx else np.zeros((0, 3), np.float32)
+        lab = np.concatenate([v.labels[d] for v, d in zip(fviews, idx)]) if idx else np.zeros(0, np.uint8)
+        point = np.concatenate(idx) if idx else np.zeros(0, np.int64)
+        fd, fo = [], []
+        for i in range(n):
+            sel = np.flatnonzero(inst == i)
+            if len(sel) < tc.min_points:
+                small += 1
+                continue
+            g = int(group[np.bincount(lab[sel]).argmax()])
+            fd.append(Detection((f.timestamp - t0) * 1e-6, pts[sel].astype(np.float64).mean(0), g))
+            fo.append((pts[sel], lab[sel], [(int(vi), point[sel][view[sel] == vi]) for vi in np.unique(view[sel])]))
+        dets.append(fd)
+        obs.append(fo)
+    return dets, obs, small
+
+
+def _frame_cams(fviews: list) -> list:
+    return [(np.concatenate([v.points, v.carve]), invert_rigid(v.cam2global), v.cam2img, tuple(v.hw))
+            for v in fviews]
+
+
+def track_objects(labeler: SceneLabeler, frames: Sequence[Frame], views: list) -> tuple[dict, list | None]:
+    """Track, accumulate and re-insert the moving objects of ``frames`` (module docstring).
+
+    Marks the per-frame points that a track replaces (``ViewPoints.tracked``, in place) and returns
+    ``(stats, per frame (points (M, 3) float32 global, labels (M,) uint8) of the re-inserted objects)``;
+    ``({}, None)`` when tracking is off or there is a single frame.
+    """
+    cfg = labeler.cfg
+    tc = cfg.tracking
+    if not (tc.enabled and cfg.dynamic.enabled) or len(frames) < 2:
+        return {}, None
+    t_start = time.perf_counter()
+    dets, obs, small = _observations(labeler, frames, views)
+    ids, amb = associate(dets, gate_abs=tc.gate_abs, gate_rel=tc.gate_rel, max_gap=tc.max_gap_s,
+                         max_speed=tc.max_speed, ambiguity=tc.ambiguity_m)
+    tracks: dict[int, list] = {}
+    for fi, (fid, famb) in enumerate(zip(ids, amb)):
+        for k, (tid, a) in enumerate(zip(fid, famb)):
+            tracks.setdefault(tid, []).append((fi, k, a))
+    times = np.array([(f.timestamp - frames[0].timestamp) * 1e-6 for f in frames])
+    st = dict(tracking_objects=sum(len(d) for d in dets), tracking_small=small, tracking_tracks=len(tracks),
+              tracking_short=0, tracking_ambiguous=0, tracking_icp_tried=0, tracking_icp_converged=0,
+              tracking_failed=0, tracking_accumulated=0, tracking_observations=0, tracking_points=0,
+              tracking_clipped=0)
+    extra: list[list] = [[] for _ in frames]
+    cams: dict[int, tuple] = {}
+    for members in tracks.values():
+        use = [(fi, k) for fi, k, a in members if not a]
+        st['tracking_ambiguous'] += len(members) - len(use)
+        if len(use) < tc.min_frames:
+            st['tracking_short'] += 1
+            continue
+        pts = [obs[fi][k][0] for fi, k in use]
+        cent = np.stack([d.centroid for d in (dets[fi][k] for fi, k in use)])
+        yaws = objects.track_yaws(times[[fi for fi, _ in use]], cent, tc.min_speed)
+        poses = [objects.yaw_pose(y, c) for y, c in zip(yaws, cent)]
+        if tc.icp:
+            reg = objects.register_track(pts, poses, tc.voxel, tc.icp_max_dist, tc.icp_min_inliers, tc.icp_max_shift)
+            st['tracking_icp_tried'] += len(use) - 1
+            st['tracking_icp_converged'] += int(reg.ok.sum()) - 1
+            st['tracking_failed'] += int((~reg.ok).sum())
+        else:
+            reg = objects.Registration(object2global=poses, ok=np.ones(len(use), bool), reference=0,
+                                       rmse=np.zeros(len(use)))
+        good = [j for j in range(len(use)) if reg.ok[j]]
+        if len(good) < tc.min_frames:
+            st['tracking_short'] += 1
+            continue
+        o2g = [reg.object2global[j] for j in good]
+        if tc.smooth_window:
+            o2g = objects.smooth_poses(times[[use[j][0] for j in good]], o2g,
+                                       np.array([len(pts[j]) for j in good], np.float64), int(tc.smooth_window))
+        model, mlab, _, _ = objects.consensus_model(
+            [objects.transform(invert_rigid(m), pts[j]) for m, j in zip(o2g, good)],
+            [obs[use[j][0]][use[j][1]][1] for j in good], tc.voxel, tc.min_support)
+        if len(model) == 0:
+            st['tracking_short'] += 1
+            continue
+        st['tracking_accumulated'] += 1
+        st['tracking_observations'] += len(good)
+        gframes = [use[j][0] for j in good]
+        for j in ([] if tc.keep_own else good):             # the model replaces these frames' own points
+            fi, k = use[j]
+            for vi, pidx in obs[fi][k][2]:
+                v = views[fi][vi]
+                if v.tracked is None:
+                    v.tracked = np.zeros(len(v.points), bool)
+                v.tracked[pidx] = True
+        fallback = {fi for fi, _, a in members if a} | {use[j][0] for j in range(len(use)) if not reg.ok[j]}
+        for fi in range(gframes[0], gframes[-1] + 1):
+            if fi in fallback:                              # its own points stay per frame
+                continue
+            g = objects.transform(objects.interpolate_pose(times[fi], times[gframes], o2g), model)
+            if fi not in cams:
+                c = _frame_cams(views[fi])
+                cams[fi] = (c, objects.depth_images(c))
+            drop = objects.seen_through(g, *cams[fi], tc.clip_band, 0.0)
+            st['tracking_clipped'] += int(drop.sum())
+            st['tracking_points'] += int((~drop).sum())
+            extra[fi].append((g[~drop].astype(np.float32), mlab[~drop]))
+    out = []
+    for e in extra:
+        out.append((np.concatenate([p for p, _ in e]), np.concatenate([lb for _, lb in e])) if e
+                   else (np.zeros((0, 3), np.float32), np.zeros(0, np.uint8)))
+    st['tracking_s'] = round(time.perf_counter() - t_start, 3)
+    logger.info('tracking of %s: %d objects in %d tracks, %d accumulated (%d observations; %d of %d ICP '
+                'converged), %d short, %d ambiguous and %d failed observations per frame; %d points re-inserted, '
+                '%d seen through', frames[0].scene_name, st['tracking_objects'], st['tracking_tracks'],
+                st['tracking_accumulated'], st['tracking_observations'], st['tracking_icp_converged'],
+                st['tracking_icp_tried'], st['tracking_short'], st['tracking_ambiguous'], st['tracking_failed'],
+                st['tracking_points'], st['tracking_clipped'])
+    return st, out
