@@ -20,11 +20,18 @@ continues):
    trainings (validation after every epoch); <out-dir>/results.json and table.md, and the results
    file results/train_bench.json (default workload only, see shelfocc.results) with its README block.
 
+``--train-scenes N``: the learning curve over scenes. Trains the labels model only, on the first N
+training scenes (infos/train_bench_train_scenes<N>.pkl; only these and the validation scenes are
+labelled), for the full bench's number of iterations (epochs x 8 / N, validation at the same
+iterations as the full bench), in <out-dir>/work_model_scenes<N> (resumed like the others), predicts
+and scores it on the same validation scenes, and writes <out-dir>/results_scenes<N>.json and the
+entry ``scene_curve[N]`` of the results file (whose full bench must have been scored on the same
+data, labels and validation scenes).
+
 The GT is read for validation only: the training on labels never sees it.
 """
 import argparse
 import glob
-import hashlib
 import json
 import os
 import pickle
@@ -35,6 +42,7 @@ import time
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(REPO, 'tools'))
+from train_bench_scenes import carry_scene_curve, digest, merge_into_results, scene_schedule, scene_split  # noqa: E402
 from train_demo import fmt, read_losses, run  # noqa: E402
 
 CONFIG = os.path.join(REPO, 'configs', 'shelfocc', 'lss-c2h_r18-tiny-depth_1xb1-3e_shelfocc-synthbench_synthbench.py')
@@ -58,13 +66,15 @@ def parse_args(argv=None):
     p.add_argument('--score-latest', action='store_true',
                    help='train nothing: score each run\'s latest checkpoint, finished or not (a run cut short '
                         'by the time available; recorded as such in results.json)')
+    p.add_argument('--train-scenes', type=int, default=None, metavar='N',
+                   help='learning curve over scenes: train the labels model on the first N training scenes only, '
+                        'for the full bench\'s iterations (see above)')
+    p.add_argument('--scene-schedule', choices=('iterations', 'epochs'), default='iterations',
+                   help='with --train-scenes: train for as many iterations as the full bench (default), or '
+                        'for the config\'s epochs (fewer iterations: data and iterations shrink together)')
     from shelfocc.results import add_arguments
     add_arguments(p, 'train_bench')
     return p.parse_args(argv)
-
-
-def digest(obj) -> str:
-    return hashlib.sha1(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
 
 def split_infos(all_infos: dict, val_scenes: int) -> dict:
@@ -104,9 +114,9 @@ def make_data(args, data):
     return cfg, split, scenes, not s['skipped']
 
 
-def make_labels(data, overwrite, frames):
-    """Stage 2: the engine's labels of every scene; returns ``(configuration hash, whether any scene was
-    labelled)``."""
+def make_labels(data, overwrite, frames, scenes=None):
+    """Stage 2: the engine's labels of every scene (of ``scenes`` only, when given: ``frames`` is then
+    theirs); returns ``(configuration hash, whether any scene was labelled)``."""
     from shelfocc.labelgen.config import config_hash
     from shelfocc.runs.options import engine_config_from
     chash = config_hash(engine_config_from(None, {}))     # what create_shelfocc_labels.py runs
@@ -119,19 +129,23 @@ def make_labels(data, overwrite, frames):
     stale = old is not None and old != chash
     if stale:
         print(f'  {out}: labels of configuration {old} replaced by {chash}', flush=True)
-    present = 0 if stale or overwrite else len(glob.glob(os.path.join(out, 'gts', '*', '*', 'labels.npz')))
+    present = 0 if stale or overwrite else sum(len(glob.glob(os.path.join(out, 'gts', sc, '*', 'labels.npz')))
+                                               for sc in scenes or ['*'])
     run([sys.executable, os.path.join(REPO, 'tools', 'create_shelfocc_labels.py'), '--data-root', data,
          '--info-file', os.path.join(data, 'infos', 'shelfocc_synthetic_infos.pkl'),
          '--depth-root', os.path.join(data, 'depth', 'sim'), '--semantic-root', os.path.join(data, 'semantics', 'sim'),
-         '--out-dir', out, '--quiet'] + (['--overwrite'] if overwrite or stale else []))
+         '--out-dir', out, '--quiet'] + (['--overwrite'] if overwrite or stale else [])
+        + (['--scenes', *scenes] if scenes else []))
     with open(os.path.join(out, 'meta.json')) as fh:      # the hash the labels were made with
         return json.load(fh)['config_hash'], present < frames
 
 
-def prepare_run(name, args, cfg, work, key):
+def prepare_run(name, args, cfg, work, key, options=None, epochs=None):
     """Stage 3, one training run in ``work``: a run of another key (config, data, labels) is removed, a
     finished one kept, an interrupted one resumed. Returns ``(last checkpoint, command)``; the command
-    trains (or resumes) the run, None when there is nothing to train."""
+    trains (or resumes) the run, None when there is nothing to train. ``options`` (default
+    ``RUNS[name]``) and ``epochs`` (default the config's) for a run outside :data:`RUNS`."""
+    options = RUNS[name] if options is None else options
     from shelfocc.fileio import write_json
     marker = os.path.join(work, 'bench_run.json')
     try:
@@ -142,8 +156,8 @@ def prepare_run(name, args, cfg, work, key):
     if (args.overwrite or not same) and os.path.isdir(work):
         shutil.rmtree(work)
     os.makedirs(work, exist_ok=True)
-    write_json(marker, dict(key=key, run=name, options=RUNS[name]))
-    epochs = int(cfg.train_cfg.max_epochs)
+    write_json(marker, dict(key=key, run=name, options=options))
+    epochs = int(cfg.train_cfg.max_epochs if epochs is None else epochs)
     last = os.path.join(work, f'epoch_{epochs}.pth')
     if os.path.isfile(last):
         print(f'  {name}: finished run reused ({os.path.relpath(last, REPO)})', flush=True)
@@ -158,7 +172,7 @@ def prepare_run(name, args, cfg, work, key):
         return latest, None
     resume = ['--resume'] if os.path.isfile(os.path.join(work, 'last_checkpoint')) else []
     return last, ([sys.executable, os.path.join(REPO, 'tools', 'train.py'), args.config, '--work-dir', work]
-                  + resume + ['--cfg-options'] + root_options(cfg) + RUNS[name])
+                  + resume + ['--cfg-options'] + root_options(cfg) + options)
 
 
 def train_all(cmds, args, log):
@@ -277,6 +291,78 @@ def table(val, classes=('driveable_surface', 'sidewalk', 'terrain', 'manmade', '
                 + [c for _, c in COLUMNS], rows=rows)
 
 
+def scene_bench(args, argv, recorder, cfg, cfg_key, b):
+    """``--train-scenes N`` (stages 3-5 of one scene run): the labels model trained on the first N
+    training scenes for the full bench's iterations, its predictions and scores on the validation scenes
+    (with the labels'), <out-dir>/results_scenes<N>.json and the results file's ``scene_curve[N]``."""
+    from shelfocc.fileio import write_json, write_pickle
+    from shelfocc.results import command_line
+    from shelfocc.scoring import evaluate_label_dirs
+    n, out, data, split, times, ran = args.train_scenes, b['out'], b['data'], b['split'], b['times'], b['ran']
+    infos, names = scene_split(split['train'], n)
+    write_pickle(os.path.join(data, 'infos', f'train_bench_train_scenes{n}.pkl'), infos)
+    full_iters = int(cfg.train_cfg.max_epochs) * iters_per_epoch(cfg, len(split['train']['data_list']))
+    ipe = iters_per_epoch(cfg, len(infos['data_list']))
+    epochs, val_interval, opts = scene_schedule(cfg, full_iters, ipe, args.scene_schedule)
+    opts = [f'train_dataloader.dataset.ann_file=infos/train_bench_train_scenes{n}.pkl'] + opts
+    name = f'model_scenes{n}' + ('_epochs' if args.scene_schedule == 'epochs' else '')
+    t = time.perf_counter()
+    work, pred = os.path.join(out, f'work_{name}'), os.path.join(out, 'predictions', name)
+    print(f'[3/5] train {name}: the labels of {names}, {epochs} epochs of {ipe} iterations '
+          f'(the full bench: {full_iters}); {" ".join(opts)}', flush=True)
+    ckpt, cmd = prepare_run(name, args, cfg, work, digest(dict(cfg_key, run=opts, train_scenes=names)),
+                            options=opts, epochs=epochs)
+    ran[name] = cmd is not None
+    if cmd:
+        train_all({name: (cmd, os.path.join(out, f'train_{name}.log'))}, args, b['log'])
+    times['train'] = time.perf_counter() - t
+    t = time.perf_counter()
+    print(f'[4/5] predictions of {name} on the validation scenes', flush=True)
+    tokens = [d['token'] for d in split['val']['data_list']]
+    predict(name, args, cfg, ckpt, pred, tokens, b['log'])
+    times['test'], t = time.perf_counter() - t, time.perf_counter()
+    print('[5/5] scores on the validation scenes', flush=True)
+    val = {k: summarize(evaluate_label_dirs(root, os.path.join(data, 'gts'), rayiou=True, tokens=tokens,
+                                            info_file=os.path.join(data, 'infos', 'shelfocc_synthetic_infos.pkl'),
+                                            allow_missing=False, progress=False))
+           for k, root in (('labels', os.path.join(data, 'shelfocc', 'gts')), ('model', pred))}
+    times['eval'] = time.perf_counter() - t
+    meta = checkpoint_meta(ckpt)
+    entry = dict(num_scenes=n, train_scenes=names, train_frames=len(infos['data_list']), epochs=epochs,
+                 val_interval=val_interval, schedule=args.scene_schedule, options=opts, scored_checkpoint=meta,
+                 iterations=meta['iter'],
+                 finished=meta['epoch'] >= epochs, val=val, learning_curve=learning_curve(work, ipe),
+                 losses=[list(r) for r in read_losses(work)], label_config_hash=b['chash'],
+                 data_digest=digest(b['dcfg'].to_dict()), val_scenes=b['scenes']['val'],
+                 train_config=os.path.relpath(os.path.abspath(args.config), REPO), pred_root=portable_path(pred),
+                 times_s=times, ran=ran, command=command_line(argv), date=recorder.date, machine=recorder.machine,
+                 commit=recorder.commit, note=args.note)
+    write_json(os.path.join(out, f'results_scenes{n}.json'), entry)
+    print(f'\n{name} ({meta["iter"]} iterations): ' + ', '.join(
+        f'{k} {fmt(val["model"][k]).strip()} (labels {fmt(val["labels"][k]).strip()})'
+        for k in ('mIoU15', 'IoU', 'RayIoU')), flush=True)
+    path = scene_results_path(args)
+    if path:
+        merge_into_results(path, name.removeprefix('model_scenes'), entry)
+    return entry
+
+
+def scene_results_path(args):
+    """The results file a scene run adds its entry to: ``--results``, else the default one when every
+    other workload argument is at its default; None with ``--no-results`` or otherwise."""
+    from shelfocc.results import changed_arguments, results_dir
+    if args.no_results:
+        return None
+    if args.results:
+        return args.results
+    changed = [k for k in changed_arguments(args, args._results_parser) if k not in ('train_scenes', 'scene_schedule')]
+    if changed:
+        print(f'results file not written: non-default arguments ({", ".join(changed)}); pass --results FILE',
+              flush=True)
+        return None
+    return os.path.join(results_dir(), 'train_bench.json')
+
+
 def main(argv=None):
     args = parse_args(argv)
     from shelfocc.results import Recorder
@@ -297,7 +383,10 @@ def main(argv=None):
     times['data'] = time.perf_counter() - t
     t = time.perf_counter()
     print(f'[2/5] ShelfOcc labels -> {os.path.join(data, "shelfocc")}', flush=True)
-    chash, ran['labels'] = make_labels(data, args.overwrite, dcfg.num_scenes * dcfg.num_frames)
+    # a scene run labels only the scenes it trains and validates on
+    need = None if args.train_scenes is None else scene_split(split['train'], args.train_scenes)[1] + scenes['val']
+    chash, ran['labels'] = make_labels(data, args.overwrite, len(need or range(dcfg.num_scenes)) * dcfg.num_frames,
+                                       need)
     times['labels'] = time.perf_counter() - t
 
     cfg = Config.fromfile(args.config)
@@ -307,9 +396,13 @@ def main(argv=None):
         raise SystemExit(f'{args.config}: the bench writes the labels to <data>/shelfocc/gts; the config '
                          f'trains on {occ}')
     with open(args.config) as fh:
-        cfg_key = dict(config=os.path.abspath(args.config), text=fh.read(), dump=cfg.pretty_text,
+        cfg_key = dict(config=portable_path(args.config), text=fh.read(), dump=cfg.pretty_text,
                        data=digest(dcfg.to_dict()), labels=chash, val_scenes=scenes['val'])
     tokens = [d['token'] for d in split['val']['data_list']]
+    if args.train_scenes is not None:
+        return scene_bench(args, argv, recorder, cfg, cfg_key,
+                           dict(out=out, data=data, log=log, split=split, scenes=scenes, chash=chash, dcfg=dcfg,
+                                times=times, ran=ran))
     ckpts, curves, losses = {}, {}, {}
     t = time.perf_counter()
     cmds = {}
@@ -365,8 +458,9 @@ def main(argv=None):
     print('\n' + text, flush=True)
     write_bytes(os.path.join(out, 'table.md'), text.encode())
     portable = {k: portable_path(v) for k, v in roots.items()}
-    recorder.save(dict(portable, val=val, beats_labels=beats, learning_curve=curves, config=config, table=tab,
-                       times_s=times, ran=ran, losses={k: [list(r) for r in v] for k, v in losses.items()}))
+    recorder.save(carry_scene_curve(recorder.path(), dict(
+        portable, val=val, beats_labels=beats, learning_curve=curves, config=config, table=tab, times_s=times,
+        ran=ran, losses={k: [list(r) for r in v] for k, v in losses.items()})))
     return record
 
 

@@ -264,7 +264,51 @@ def block_train_bench(res, up=''):
         'Learning curve (validation after every epoch, Occ3D protocol, %):',
         table(['epoch', 'iteration', 'model mIoU15', 'model IoU', 'model on GT mIoU15', 'model on GT IoU'], rows),
         'Wall time (s): ' + ', '.join(f'{k} {v:.0f}' + (' (reused)' if _reused(k, ran) else '') for k, v in t.items())
-        + f'; {sum(t.values()) / 60:.1f} min in all (a stage marked reused was made by an earlier run).'])
+        + f'; {sum(t.values()) / 60:.1f} min in all (a stage marked reused was made by an earlier run).']
+        + _scene_curve(d))
+
+
+def _scene_curve(d):
+    """The learning curve over scenes (``tools/train_bench.py --train-scenes N``): one row per run, the full
+    bench as the last, and the validation of every run at the full bench's validation iterations."""
+    runs = {(e['num_scenes'], e.get('schedule') == 'epochs'): e for e in d.get('scene_curve', {}).values()}
+    if not runs:
+        return []
+    c, val = d['config'], d['val']
+    full = (len(c['scenes']['train']), False)
+    runs[full] = dict(train_frames=full[0] * c['data']['num_frames'], iterations=c['iterations']['model'],
+                      val=dict(model=val['model'], labels=val['labels']), learning_curve=d['learning_curve']['model'],
+                      scored_checkpoint=c['scored_checkpoints']['model'], epochs=c['epochs'])
+    keys = ('mIoU15', 'IoU', 'RayIoU')
+    order = sorted(runs)
+
+    def name(k):
+        return f'{k[0]}' + (f' ({runs[k]["epochs"]} epochs)' if k[1] else '')
+    rows = [[name(k), runs[k]['train_frames'], runs[k]['iterations']
+             if runs[k]['scored_checkpoint']['epoch'] >= runs[k]['epochs'] else f'{runs[k]["iterations"]} (cut short)']
+            + [pct(runs[k]['val']['model'][m]) for m in keys]
+            + [f'{100 * (runs[k]["val"]["model"][m] - runs[k]["val"]["labels"][m]):+.2f}' for m in keys] for k in order]
+    iters = sorted({r['iter'] for e in runs.values() for r in e['learning_curve']})
+    curve = {k: {r['iter']: r for r in e['learning_curve']} for k, e in runs.items()}
+    crow = [[name(k)] + [f'{pct(curve[k][i]["mIoU15"])} / {pct(curve[k][i]["IoU"])}' if i in curve[k] else ''
+                         for i in iters] for k in order]
+    same = [k for k in order if not k[1]]
+    lo, hi = same[0], same[-1]
+    gain = {m: 100 * (runs[hi]['val']['model'][m] - runs[lo]['val']['model'][m]) for m in keys}
+    lab = runs[full]['val']['labels']
+    prov = '; '.join(f'{name(k)}: `{runs[k]["command"]}`, {when(runs[k])}'
+                     + (f' ({runs[k]["note"].strip()})' if runs[k].get('note') else '') for k in order
+                     if 'command' in runs[k])
+    return [f'Learning curve over scenes (`tools/train_bench.py --train-scenes N`: the model on the labels of the '
+            f'first N training scenes, trained for as many iterations as the full bench unless epochs are named, '
+            f'scored on the same validation scenes; N = {full[0]} is the full bench above; {prov}). Scores in %; '
+            f'the labels score {pct(lab["mIoU15"])} mIoU15, {pct(lab["IoU"])} IoU, {pct(lab["RayIoU"])} mRayIoU:',
+            table(['training scenes', 'training keyframes', 'iterations', 'model mIoU15', 'model IoU',
+                   'model mRayIoU', 'model - labels mIoU15', 'model - labels IoU', 'model - labels mRayIoU'], rows),
+            f'From {lo[0]} to {hi[0]} training scenes at the same iterations the model gains mIoU15 '
+            f'{gain["mIoU15"]:+.2f}, IoU {gain["IoU"]:+.2f}, mRayIoU {gain["RayIoU"]:+.2f}. Validation during '
+            'training (mIoU15 / IoU, %, Occ3D protocol):',
+            table(['training scenes'] + [f'iteration {i}' for i in iters], crow)]
 
 
 def block_bench_engine(res, up=''):

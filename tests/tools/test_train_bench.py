@@ -89,7 +89,7 @@ def test_tiny_bench_end_to_end_and_resume(tmp_path, capsys):
     (tmp_path / 'train.py').write_text(TRAIN.format(base=bench_cfg))
     out = tmp_path / 'bench'
     argv = ['--out-dir', str(out), '--data-config', str(tmp_path / 'data.py'), '--val-scenes', '1',
-            '--config', str(tmp_path / 'train.py'), '--no-results']
+            '--config', str(tmp_path / 'train.py'), '--results', str(tmp_path / 'res.json')]
     tool = _tool()
     rec = tool.main(argv)
 
@@ -119,7 +119,21 @@ def test_tiny_bench_end_to_end_and_resume(tmp_path, capsys):
     assert [len(saved['learning_curve'][n]) for n in ('model', 'model_gt')] == [1, 1]
     assert saved['ran'] == {'data': True, 'labels': True, 'model': True, 'model_gt': True}
     assert [r['iter'] for r in saved['learning_curve']['model']] == [len(splits['train'])]
-    # a second run redoes nothing: same checkpoints, predictions reused, same scores
+    # the learning curve over scenes: the labels model on the first training scene only, for the full
+    # bench's 6 iterations (2 epochs of 3 frames, validated after the second), added to the results file
+    entry = tool.main(argv + ['--train-scenes', '1'])
+    one = pickle.load(open(data / 'infos' / 'train_bench_train_scenes1.pkl', 'rb'))['data_list']
+    assert {d['scene_name'] for d in one} == {'synth-0000'} and len(one) == 3
+    assert entry['train_scenes'] == ['synth-0000'] and entry['epochs'] == 2 and entry['iterations'] == 6
+    assert entry['finished'] and [r['iter'] for r in entry['learning_curve']] == [6]
+    pred1 = out / 'predictions' / 'model_scenes1'
+    assert {p.parent.name for p in pred1.glob('*/*/labels.npz')} == tokens
+    miou15, iou = _hand_scores(str(pred1), saved['gt_root'], tokens)
+    assert entry['val']['model']['mIoU15'] == pytest.approx(miou15, abs=1e-9)
+    assert entry['val']['model']['IoU'] == pytest.approx(iou, abs=1e-9)
+    assert entry['val']['labels'] == saved['val']['labels']
+    assert json.loads((tmp_path / 'res.json').read_text())['data']['scene_curve']['1']['val'] == entry['val']
+    # a second run redoes nothing: same checkpoints, predictions reused, same scores; the scene run is kept
     capsys.readouterr()
     again = tool.main(argv)
     log = capsys.readouterr().out
@@ -127,6 +141,38 @@ def test_tiny_bench_end_to_end_and_resume(tmp_path, capsys):
     assert log.count('predictions reused') == 2 and 'tools/train.py' not in log and 'tools/test.py' not in log
     assert log.count('finished run reused') == 2
     assert again['val'] == rec['val']
+    assert json.loads((tmp_path / 'res.json').read_text())['data']['scene_curve']['1']['val'] == entry['val']
+    with pytest.raises(SystemExit, match='--train-scenes 2: the bench has 2 training scenes'):
+        tool.main(argv + ['--train-scenes', '2'])
+
+
+def test_scene_schedule_keeps_the_full_benchs_iterations():
+    """The bench's schedule (3 epochs of 192 iterations, a 20-iteration warm-up, cosine over the epochs)
+    for 2 of 8 scenes (48 iterations per epoch) and 3 of 8 (72): epochs, validation and cosine scaled,
+    the iteration-based warm-up kept."""
+    from mmengine.config import Config
+    tool = _tool()
+    from train_bench_scenes import scene_schedule
+    cfg = Config(dict(train_cfg=dict(max_epochs=3, val_interval=1), param_scheduler=[
+        dict(type='LinearLR', by_epoch=False, begin=0, end=20),
+        dict(type='CosineAnnealingLR', T_max=3, by_epoch=True, begin=0, end=3, convert_to_iter_based=True)]))
+    full = 3 * 192
+    assert scene_schedule(cfg, full, 48) == (12, 4, [
+        'train_cfg.max_epochs=12', 'train_cfg.val_interval=4', 'param_scheduler.1.begin=0',
+        'param_scheduler.1.end=12', 'param_scheduler.1.T_max=12'])
+    epochs, val_interval, _ = scene_schedule(cfg, full, 72)
+    assert (epochs, val_interval) == (8, 3) and epochs * 72 >= full
+
+
+def test_scene_split_takes_the_first_scenes_in_info_order():
+    from train_bench_scenes import scene_split
+    _tool()
+    rows = [dict(scene_name=s, token=f'{s}-{i}') for s in ('b', 'a', 'c') for i in range(2)]
+    infos, names = scene_split(dict(metainfo={}, data_list=rows), 2)
+    assert names == ['b', 'a'] and [d['token'] for d in infos['data_list']] == ['b-0', 'b-1', 'a-0', 'a-1']
+    for n in (0, 3):
+        with pytest.raises(SystemExit, match=f'--train-scenes {n}: the bench has 3 training scenes'):
+            scene_split(dict(metainfo={}, data_list=rows), n)
 
 
 def test_score_latest_scores_an_unfinished_run_without_training(tmp_path):
