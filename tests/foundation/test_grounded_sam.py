@@ -191,15 +191,7 @@ def lively_models(tiny_models, tmp_path_factory):
     out = str(tmp_path_factory.mktemp('lively') / 'grounding_dino')
     transformers.AutoProcessor.from_pretrained(src, local_files_only=True).save_pretrained(out)
     gd.save_pretrained(out)
-    # SAM's mask decoder too (masks with edges inside the image, not all-or-nothing)
-    sam = transformers.SamModel.from_pretrained(tiny_models['sam'], local_files_only=True)
-    with torch.no_grad():
-        for p in sam.mask_decoder.parameters():
-            p.add_(torch.randn(p.shape, generator=gen) * 0.1)
-    sam_out = str(tmp_path_factory.mktemp('lively') / 'sam')
-    transformers.SamProcessor.from_pretrained(tiny_models['sam'], local_files_only=True).save_pretrained(sam_out)
-    sam.save_pretrained(sam_out)
-    return dict(tiny_models, grounding_dino=out, sam=sam_out)
+    return dict(tiny_models, grounding_dino=out)
 
 
 def _count_backbone(seg):
@@ -374,7 +366,8 @@ def test_decode_boxes_equals_mask_decoder(lively_models):
     sam = transformers.SamModel.from_pretrained(lively_models['sam'], local_files_only=True).eval()
     check_sam_layout(sam)
     gen = torch.Generator().manual_seed(1)
-    emb = torch.randn(1, *sam.get_image_wide_positional_embeddings().shape[1:], generator=gen)
+    with torch.no_grad():       # a real embedding: a random one gives logits of one sign everywhere
+        emb = sam.get_image_embeddings(torch.randn(1, 3, 64, 64, generator=gen))
     xy = torch.rand(1, 5, 2, generator=gen) * 40
     boxes = torch.cat([xy, xy + torch.rand(1, 5, 2, generator=gen) * 24], -1)
     with torch.no_grad():

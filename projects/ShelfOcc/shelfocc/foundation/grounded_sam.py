@@ -58,7 +58,9 @@ class GroundedSAMConfig:
         reference_protocol: run the whole Grounding DINO per prompt batch (the paper's protocol,
             backbone included) instead of sharing the image features of each image.
         verify_shared: on the first image, check the shared-features path against the reference
-            protocol on the first prompt batch (one extra pass per run) and raise when they differ.
+            protocol on the first prompt batch (one extra pass per run), and the batched SAM decoding
+            against the whole mask decoder on the first image with boxes (its first 8 boxes); raise
+            when they differ.
     """
 
     grounding_dino: str = 'IDEA-Research/grounding-dino-base'
@@ -341,8 +343,10 @@ class GroundedSAM:
         """
         torch = self.torch
         h, w = (int(v) for v in out_hw)
-        if len(boxes) == 0 or len(boxes) > 65535:      # overlay_masks: the empty map, or its uint16 error
-            return overlay_masks(np.zeros((len(boxes), h, w), bool), scores, classes, with_instances=True)
+        if len(boxes) > 65535:
+            raise ValueError(f'{len(boxes)} masks: instance ids are uint16')
+        if len(boxes) == 0:
+            return overlay_masks(np.zeros((0, h, w), bool), scores, classes, with_instances=True)
         enc = self.sam_processor(images=image, input_boxes=[boxes.tolist()], return_tensors='pt')
         pad = self.sam_processor.image_processor.pad_size
         rh, rw = (int(v) for v in enc['reshaped_input_sizes'][0])
