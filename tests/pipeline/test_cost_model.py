@@ -87,3 +87,25 @@ def test_markdown_cites_sources_and_ray_wall_time():
     lo, hi = ray_wall_hours(cost_rows(_foundation(), _engine(), _disk(), big, GPU), big, 4)
     assert f'{lo:,.0f}-{hi:,.0f} h' in md and '12,000 images' in md and 'gd paper' in md
     assert md.count('\n| semantics') == 4 and '(`python benchmarks/bench_engine.py`, 2026-12-23)' in md
+
+
+def test_tool_prints_the_table_for_a_budget(tmp_path, capsys):
+    import importlib.util
+    import json
+    import os
+    repo = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    spec = importlib.util.spec_from_file_location('cost_model_tool', os.path.join(repo, 'tools', 'cost_model.py'))
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    args = ['--results-dir', str(tmp_path), '--scenes', '1000', '--keyframes', '4', '--cameras', '3', '--gpus', '4']
+    with pytest.raises(SystemExit, match=r'bench_foundation.json is missing: run python benchmarks/bench_foundation'):
+        tool.main(args)
+    for k, d in (('bench_foundation', _foundation()), ('bench_engine', _engine()), ('bench_disk', _disk())):
+        (tmp_path / f'{k}.json').write_text(json.dumps(dict(command=f'python benchmarks/{k}.py',
+                                                            date='2026-12-23T10:00:00Z', data=d)))
+    assert tool.main(args) == 0
+    big = DatasetSize(name='dataset', scenes=1000, keyframes_per_scene=4, cameras=3)
+    lo, hi = ray_wall_hours(cost_rows(_foundation(), _engine(), _disk(), big), big, 4)
+    out = capsys.readouterr().out
+    assert out.startswith('dataset: 1000 scenes x 4 keyframes x 3 cameras = 12,000 images')
+    assert 'Ray with 4 GPUs (image features once per image)' in out and f'{lo:,.0f}-{hi:,.0f} h' in out
