@@ -13,7 +13,9 @@ class TrackingConfig:
     their object frame (centroid and heading, refined by yaw-only ICP), accumulated with a consensus filter of
     their own and put back in every frame of the track at its pose, less what that frame's cameras see through
     (the static filter's bands). Short tracks, failed registrations and ambiguous matches stay per frame.
-    Opt-in (``--tracking``); ``enabled=False`` (``--no-tracking``) is the per-frame handling."""
+    Opt-in (``--tracking``): on the robustness suite (``bench_label_quality.py``, variant ``motion_tracking``) it
+    lifts the dynamic classes over the motion split alone on the clean profiles only and loses a little on the
+    noisy ones and on the real-geometry case. ``enabled=False`` (``--no-tracking``) is the per-frame handling."""
     enabled: bool = False
     #: Gate (m) around a track's predicted centroid: ``gate_abs + gate_rel * dt`` (``dt`` s since it was seen).
     gate_abs: float = 2.0
