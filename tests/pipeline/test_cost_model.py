@@ -11,9 +11,10 @@ def _foundation():
     return dict(device='cpu', torch_threads=2, prompts=2, grounding_dino='swin-t', sam='vit-b',
                 mapanything=dict(skipped='not installed'),
                 summary=dict(images_per_s_reference=0.5, images_per_s_shared=0.8, gd_speedup=1.1,
+                             image_features_s=8.0, text_part_s_per_prompt=1.0,      # gd_ratio 9 / (8 / P + 1)
                              sam_s_reference=30.0, sam_s_shared=10.0, sam_embedding_s=5.0,
                              projected_full_vocabulary=dict(prompts=36, reference_s=100.0, shared_s=40.0,
-                                                            gd_speedup=2.0)))
+                                                            gd_speedup=1.7)))
 
 
 def _engine():
@@ -38,12 +39,14 @@ def test_rows_by_hand():
     # CPU: 120 images x projected s/image x 2 threads / 3600
     assert ref['cpu_core_hours'] == pytest.approx(120 * 100 * 2 / 3600) and ref['images_per_s'] == pytest.approx(0.01)
     assert sh['cpu_core_hours'] == pytest.approx(120 * 40 * 2 / 3600) and ref['gpu_hours'] is None
-    # GPU estimate: 36 passes / rate / GD ratio + 0.15 s x SAM total / SAM embedding
+    # GPU estimate: 36 passes / rate / GD ratio + 0.15 s x SAM total / SAM embedding; GD ratio from the
+    # parts: (8 + 1) / (8 / 36 + 1) = 9 / (11 / 9) = 81 / 11, so 36 / ratio = 36 * 11 / 81 = 44 / 9
     g_ref = _by(rows, 'semantics, per-prompt protocol', 'GPU estimate')
     g_sh = _by(rows, 'semantics, image features once per image', 'GPU estimate')
     assert g_ref['gpu_hours'] == pytest.approx((120 * (36 + 0.9) / 3600, 120 * (72 + 0.9) / 3600))
-    assert g_sh['gpu_hours'] == pytest.approx((120 * (18 + 0.3) / 3600, 120 * (36 + 0.3) / 3600))
-    assert g_sh['images_per_s'] == pytest.approx((1 / 36.3, 1 / 18.3)) and g_sh['cpu_core_hours'] is None
+    fast, slow = 44 / 9 + 0.3, 2 * 44 / 9 + 0.3
+    assert g_sh['gpu_hours'] == pytest.approx((120 * fast / 3600, 120 * slow / 3600))
+    assert g_sh['images_per_s'] == pytest.approx((1 / slow, 1 / fast)) and g_sh['cpu_core_hours'] is None
     # label engine: the default 450x800 row (4 frames = a scene's keyframes), not the 0.1.0 one
     lab = _by(rows, 'label engine', 'measured')
     assert lab['cpu_core_hours'] == pytest.approx(10 * 12 / 3600) and lab['images_per_s'] == pytest.approx(4 * 3 / 8)
@@ -52,8 +55,8 @@ def test_rows_by_hand():
     assert depth['disk_bytes'] == 120 * 1000 and depth['formula'] == 'not installed' and depth['gpu_hours'] is None
     # Ray: (semantics GPU-hours + label-engine wall hours) / workers
     label_h = 120 / 1.5 / 3600
-    assert ray_wall_hours(rows, DS, 2) == pytest.approx(((120 * 18.3 / 3600 + label_h) / 2,
-                                                          (120 * 36.3 / 3600 + label_h) / 2))
+    assert ray_wall_hours(rows, DS, 2) == pytest.approx(((120 * fast / 3600 + label_h) / 2,
+                                                          (120 * slow / 3600 + label_h) / 2))
 
 
 def test_engine_scaled_to_a_scene():
@@ -68,12 +71,12 @@ def test_engine_scaled_to_a_scene():
 def test_without_projection_and_old_records():
     f = _foundation()
     del f['summary']['projected_full_vocabulary']
-    f['prompts'] = 36
+    f['prompts'] = 8                  # all measured: the ratio's P is the run's 8 prompts: 9 / 2
     rows = cost_rows(f, _engine(), _disk(), DS, GPU)
     ref = _by(rows, 'semantics, per-prompt protocol', 'measured')
     assert ref['cpu_core_hours'] == pytest.approx(120 * 2 * 2 / 3600)                # 1 / (0.5 image/s)
     assert _by(rows, 'semantics, image features once per image', 'GPU estimate')['gpu_hours'] == pytest.approx(
-        (120 * (36 / 1.1 + 0.3) / 3600, 120 * (72 / 1.1 + 0.3) / 3600))
+        (120 * (8 / 4.5 + 0.3) / 3600, 120 * (16 / 4.5 + 0.3) / 3600))
     del f['summary']['sam_s_shared']
     with pytest.raises(ValueError, match=r"lack summary \['sam_s_shared'\].*bench_foundation.py"):
         cost_rows(f, _engine(), _disk(), DS, GPU)

@@ -15,9 +15,12 @@ Dataset: ``images = scenes x keyframes_per_scene x cameras`` (nuScenes trainval:
   keyframes: core-hours ``= scenes x cpu_s x keyframes / F / 3600``.
 * GPU rows are **estimates** unless the benchmark ran on a GPU: Grounding DINO at a published
   throughput of ``r`` image-text passes per second, ``P`` passes per image with the per-prompt
-  protocol, divided by the measured (CPU) ratio of the per-prompt protocol's Grounding DINO time to
-  the shared path's; SAM at a published image-encoder time ``e``, times the measured (CPU) ratio of
-  SAM's whole time per image (embedding + kept boxes) to its embedding:
+  protocol, divided by the ratio ``gd_ratio = (f + t) / (f / P + t)`` of the two paths' Grounding
+  DINO time, from the measured (CPU) image part ``f`` and text part ``t`` per prompt (the per-prompt
+  protocol runs the image part once per prompt, the shared path once per image; built from the
+  parts, which the shared path times in one run, it does not depend on the load drifting between
+  the two paths' runs); SAM at a published image-encoder time ``e``, times the measured (CPU) ratio
+  of SAM's whole time per image (embedding + kept boxes) to its embedding:
   ``s/image = P / r / gd_ratio + e x sam_total / sam_embedding``; GPU-hours ``= images x s/image / 3600``.
 * Disk: the benchmark's bytes per file times the files of the dataset (one per image for the caches,
   one per keyframe for the labels).
@@ -66,7 +69,13 @@ class GpuAssumptions:
 
 
 #: ``bench_foundation`` summary keys the model reads (besides the speeds of both paths).
-SUMMARY_KEYS = ('sam_s_reference', 'sam_s_shared', 'sam_embedding_s', 'gd_speedup')
+SUMMARY_KEYS = ('sam_s_reference', 'sam_s_shared', 'sam_embedding_s', 'image_features_s', 'text_part_s_per_prompt')
+
+
+def gd_ratio(summary: dict, prompts: int) -> float:
+    """``(f + t) / (f / P + t)``: per-prompt protocol over shared Grounding DINO time, from the parts."""
+    f, t = summary['image_features_s'], summary['text_part_s_per_prompt']
+    return (f + t) / (f / prompts + t)
 
 
 def semantics_seconds(bench: dict, shared: bool) -> float:
@@ -82,9 +91,9 @@ def semantics_gpu_seconds(bench: dict, passes_per_s: float, gpu: GpuAssumptions,
     """Estimated GPU seconds per image (module docstring's formula)."""
     s = bench['summary']
     prompts = (s.get('projected_full_vocabulary') or {}).get('prompts', bench['prompts'])
-    gd_ratio = (s.get('projected_full_vocabulary') or s)['gd_speedup'] if shared else 1.0
+    ratio = gd_ratio(s, prompts) if shared else 1.0
     sam_total = s['sam_s_shared' if shared else 'sam_s_reference']
-    return prompts / passes_per_s / gd_ratio + gpu.sam_embedding_s * sam_total / s['sam_embedding_s']
+    return prompts / passes_per_s / ratio + gpu.sam_embedding_s * sam_total / s['sam_embedding_s']
 
 
 def engine_row(engine: dict, map_hw: list | None, keyframes: int) -> dict:
@@ -153,10 +162,11 @@ def _gpu_formula(foundation: dict, gpu: GpuAssumptions, shared: bool) -> str:
     s = foundation['summary']
     pr = s.get('projected_full_vocabulary') or {}
     prompts = pr.get('prompts', foundation['prompts'])
-    gd_ratio = (pr or s)['gd_speedup'] if shared else 1.0
+    ratio = gd_ratio(s, prompts) if shared else 1.0
     sam_total = s['sam_s_shared' if shared else 'sam_s_reference']
     lo, hi = sorted(gpu.gd_passes_per_s)
-    return (f'{prompts} passes / ({lo:g}-{hi:g} passes/s) / {gd_ratio:.2f} (measured Grounding DINO ratio) + '
+    return (f'{prompts} passes / ({lo:g}-{hi:g} passes/s) / {ratio:.2f} (Grounding DINO ratio from the measured '
+            f'parts) + '
             f'{gpu.sam_embedding_s:g} s x {sam_total / s["sam_embedding_s"]:.2f} (measured SAM total / embedding)')
 
 
@@ -224,7 +234,9 @@ def cost_markdown(records: dict, ds: DatasetSize = DatasetSize(), gpu: GpuAssump
              f'SAM {f["sam"]} with random weights, {f["torch_threads"]} torch threads'
              + (f', {f["prompts"]} of {f["summary"]["projected_full_vocabulary"]["prompts"]} prompts measured and '
                 'the whole vocabulary projected from the parts' if f['summary'].get('projected_full_vocabulary')
-                else '') + '; the SAM part is that of the kept boxes of the run). GPU rows: **estimates**, no GPU '
+                else '') + '; the SAM part is that of the kept boxes of the run; core-hours are wall seconds x '
+             'threads, an upper bound on a loaded machine: see the load average in each results file). GPU rows: '
+             '**estimates**, no GPU '
              f'measured; inputs: {gpu.gd_source}; {gpu.sam_source}; the ratios in the formula are measured on '
              'CPU and assumed to carry over to a GPU. Depth: not measured.']
     for shared, name in ((True, 'image features once per image'), (False, 'per-prompt protocol')):
