@@ -129,6 +129,21 @@ def test_grazing_band_closed_form_ground_plane():
                                _grazing_reference(noisy.astype(np.float64), k, 0.4, 0.25), rtol=1e-5, atol=1e-6)
 
 
+def test_grazing_bands_several_pairs_match_brute_force():
+    # one pass over the normals for several (thickness, cap) pairs, each the brute-force band
+    rng = np.random.default_rng(5)
+    k = np.array([[60.0, 0, 31], [0, 60.0, 17], [0, 0, 1]])
+    depth = 8.0 + np.cumsum(rng.normal(0, 0.2, (36, 64)), axis=1)
+    depth[rng.random(depth.shape) < 0.08] = 0
+    depth[3, 5] = -1.0
+    pairs = [(0.4, 0.25), (1.0, 1e9), (0.2, 0.05)]
+    out = fusion.grazing_bands(depth, k, pairs)
+    assert out.shape == (3,) + depth.shape and out.dtype == np.float32
+    for q, (t, m) in enumerate(pairs):
+        np.testing.assert_allclose(out[q], _grazing_reference(depth, k, t, m), rtol=1e-5, atol=1e-6)
+    assert fusion.grazing_bands(depth, k, []).shape == (0,) + depth.shape
+
+
 def test_bin_points_and_batch_match_brute_force():
     rng = np.random.default_rng(3)
     pts = rng.uniform(-50, 60, (20000, 3)).astype(np.float32)

@@ -337,11 +337,12 @@ def dense_voxel_mask(flat_idx: np.ndarray, num_voxels: int, min_points: int) -> 
 
 @nb.njit(cache=True, parallel=True)
 def _grazing_band(d, k_inv, thickness, max_rel, out):
+    """``out[q]``: the band of ``(thickness[q], max_rel[q])`` per pixel (see :func:`grazing_bands`)."""
     h, w = d.shape
     for r in nb.prange(1, h - 1):
+        pts = np.empty((5, 3))
         for c in range(1, w - 1):
             ok = True
-            pts = np.empty((5, 3))
             for m in range(5):
                 rr = r + (0, 0, 0, 1, -1)[m]
                 cc = c + (0, 1, -1, 0, 0)[m]
@@ -369,10 +370,34 @@ def _grazing_band(d, k_inv, thickness, max_rel, out):
             if nn == 0.0 or rng == 0.0:
                 continue
             cos = abs(nx * cx + ny * cy + nz * cz) / (nn * rng)
-            b = max_rel * rng
-            if cos > 0.0 and thickness / cos < b:
-                b = thickness / cos
-            out[r, c] = b
+            for q in range(thickness.shape[0]):
+                b = max_rel[q] * rng
+                if cos > 0.0 and thickness[q] / cos < b:
+                    b = thickness[q] / cos
+                out[q, r, c] = b
+
+
+def grazing_bands(depth: np.ndarray, cam2img: np.ndarray, params: list[tuple[float, float]]) -> np.ndarray:
+    """:func:`grazing_band` for several ``(thickness, max_rel)`` pairs at once (the normals are computed once).
+
+    Args:
+        depth: ``(H, W)`` z-depth (<= 0 or non-finite invalid).
+        cam2img: ``(3, 3)`` intrinsics at the map's resolution.
+        params: ``Q`` pairs ``(thickness, max_rel)``.
+
+    Returns:
+        ``(Q, H, W) float32`` bands in metres, ``out[q]`` the same as ``grazing_band(depth, cam2img, *params[q])``.
+    """
+    d = np.ascontiguousarray(depth, dtype=np.float64)
+    if d.ndim != 2:
+        raise ValueError(f'depth must be (H, W), got {d.shape}')
+    thickness = np.array([float(t) for t, _ in params], dtype=np.float64)
+    max_rel = np.array([float(m) for _, m in params], dtype=np.float64)
+    out = np.zeros((len(thickness),) + d.shape, dtype=np.float32)
+    if len(thickness) == 0:
+        return out
+    _grazing_band(d, invert_intrinsics(cam2img), thickness, max_rel, out)
+    return out
 
 
 def grazing_band(depth: np.ndarray, cam2img: np.ndarray, thickness: float, max_rel: float) -> np.ndarray:
@@ -393,12 +418,7 @@ def grazing_band(depth: np.ndarray, cam2img: np.ndarray, thickness: float, max_r
     Returns:
         ``(H, W) float32`` band in metres, ``<= max_rel * range``.
     """
-    d = np.ascontiguousarray(depth, dtype=np.float64)
-    if d.ndim != 2:
-        raise ValueError(f'depth must be (H, W), got {d.shape}')
-    out = np.zeros(d.shape, dtype=np.float32)
-    _grazing_band(d, invert_intrinsics(cam2img), float(thickness), float(max_rel), out)
-    return out
+    return grazing_bands(depth, cam2img, [(thickness, max_rel)])[0]
 
 
 @nb.njit(cache=True)

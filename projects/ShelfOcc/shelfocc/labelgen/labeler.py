@@ -151,15 +151,17 @@ class SceneLabeler:
                 instance = load_instances(ipath, where, sem.shape).reshape(-1)[pix]
         cf = self.cfg.conf_filter
         tsdf = cf.enabled and cf.static_fusion == 'tsdf'
-        if ((cf.enabled and not tsdf) or self.cfg.dynamic.ray_evidence) and cf.grazing_max_rel > 0:
-            band = fusion.grazing_band(depth, cam2img, self.grid.voxel_size, cf.grazing_max_rel).reshape(-1)[pix]
-        else:
-            band = np.zeros(len(pix), np.float32)
+        want_band = ((cf.enabled and not tsdf) or self.cfg.dynamic.ray_evidence) and cf.grazing_max_rel > 0
+        want_cos = tsdf or (cf.enabled and cf.band_from_noise) or self.cfg.calibration.depth_scale
+        # the band, and 1 / (band of a unit slab, uncapped) = |cos|, from one pass over the normals
+        bands = fusion.grazing_bands(depth, cam2img, [(self.grid.voxel_size, cf.grazing_max_rel)] * want_band
+                                     + [(1.0, 1e9)] * want_cos)
+        band = bands[0].reshape(-1)[pix] if want_band else np.zeros(len(pix), np.float32)
         cos = None
-        if tsdf or (cf.enabled and cf.band_from_noise) or self.cfg.calibration.depth_scale:
-            # 1 / (band of a unit slab, uncapped) = |cos|; 1 where the depth map gives no normal
-            inv = fusion.grazing_band(depth, cam2img, 1.0, 1e9).reshape(-1)[pix]
+        if want_cos:  # 1 where the depth map gives no normal
+            inv = bands[-1].reshape(-1)[pix]
             cos = np.where(inv > 0, 1.0 / np.maximum(inv, 1.0), 1.0).astype(np.float32)
+        del bands
         return ViewPoints(instance=instance, cos=cos, band=band,
                           origin=cam2global[:3, 3].copy(), points=pts, labels=labels,
                           dynamic=self.dyn_lut[labels], strided=lattice.reshape(-1)[pix],
