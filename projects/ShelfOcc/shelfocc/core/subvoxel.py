@@ -132,32 +132,42 @@ def _walk_marks(m, bx, by, bz, ox, oy, oz, dx, dy, dz, t0, t1, vs, div):
 
 
 @nb.njit(inline='always')
-def _slab(o, d, lo, h, a, z):
-    """The interval ``[a, z]`` of ray parameters clipped to the slab ``lo <= o + t d <= lo + h`` of one axis."""
+def _slab_bounds(o, d, lo, h):
+    """The ray parameters ``(l, u)`` of the slab ``lo <= o + t d <= lo + h`` of one axis: an interval ``[a, z]``
+    clipped to it is ``[max(a, l), min(z, u)]`` (``(1, 0)`` where the ray runs outside the slab, parallel to it:
+    empty whatever the other axes give)."""
     if d == 0.0:
         if not lo <= o < lo + h:
-            return 1.0, 0.0
-        return a, z
+            return 1.0, 0.0  # empty: the clipped interval ends before it begins
+        return -_INF, _INF
     u = (lo - o) / d
     w = (lo + h - o) / d
-    return max(a, min(u, w)), min(z, max(u, w))
+    return min(u, w), max(u, w)
 
 
 @nb.njit(inline='always')
 def _cells_crossed(c, bx, by, bz, ox, oy, oz, dx, dy, dz, t0, t1, vs, div):
     """Whether the chord ``[t0, t1]`` crosses one of the sub-cells of the bits ``c`` over a positive
-    length: a slab test per set bit (the candidates of :func:`chord_crosses_marks`, a few)."""
+    length: a slab test per set bit (the candidates of :func:`chord_crosses_marks`, a few). The bits go
+    in order of ``(cx, cy, cz)``, so the x and y slabs of a bit are mostly the previous bit's: they are
+    computed again only where ``cx`` or ``cy`` changes."""
     h = vs / div
+    pcx = pcy = np.int64(-1)
+    lx = ux = ly = uy = 0.0
     while c:
         bit = np.int64(trailing_zeros(c))
         c &= c - np.uint64(1)
         cx = bit // (div * div)
         cy = (bit // div) % div
         cz = bit % div
-        a, z = _slab(ox, dx, bx + cx * h, h, t0, t1)
-        a, z = _slab(oy, dy, by + cy * h, h, a, z)
-        a, z = _slab(oz, dz, bz + cz * h, h, a, z)
-        if a < z:
+        if cx != pcx:
+            lx, ux = _slab_bounds(ox, dx, bx + cx * h, h)
+            pcx = cx
+        if cy != pcy:
+            ly, uy = _slab_bounds(oy, dy, by + cy * h, h)
+            pcy = cy
+        lz, uz = _slab_bounds(oz, dz, bz + cz * h, h)
+        if max(max(t0, lx), max(ly, lz)) < min(min(t1, ux), min(uy, uz)):
             return True
     return False
 
