@@ -483,7 +483,7 @@ def block_cost_model(res, up=''):
 
 
 QUALITY_VARIANTS = ('full', 'no_temporal', 'no_dynamic', 'no_conf_filter', 'no_calibration', 'no_ground_snap',
-                    'no_front_test', 'no_subvoxel', 'motion_split', 'literal_rule', 'naive')
+                    'no_front_test', 'no_subvoxel', 'motion_split', 'motion_tracking', 'literal_rule', 'naive')
 
 
 def _class_means(v: dict) -> tuple:
@@ -494,18 +494,27 @@ def _class_means(v: dict) -> tuple:
     return (sum(dyn) / len(dyn) if dyn else None), (sum(st) / len(st) if st else None)
 
 
-def _motion_rows(d: dict) -> list:
-    """Per case: motion_split vs full on the dynamic classes, the static ones and dyn-in-free."""
+#: the opt-in dynamic-object variants the motion table compares with full
+MOTION_VARIANTS = ('motion_split', 'motion_tracking')
+
+
+def _motion_rows(d: dict) -> tuple[list, list]:
+    """Per case: each of :data:`MOTION_VARIANTS` present and full, on the dynamic classes (and the gain over full),
+    the static ones and dyn-in-free. Returns ``(variant names, rows)``."""
+    names = [v for v in MOTION_VARIANTS if any(v in c['variants'] for c in d['cases'].values())]
     rows = []
     for case, c in d['cases'].items():
         vs = c['variants']
-        if not {'full', 'motion_split'} <= set(vs):
+        if 'full' not in vs or not all(v in vs for v in names):
             continue
-        (fd, fs), (od, os_) = _class_means(vs['motion_split']), _class_means(vs['full'])
-        gain = f'{100 * (fd - od):+.1f}' if fd is not None and od is not None else ''
-        rows.append([case, f'{pct(fd, 1)} / {pct(od, 1)}', gain, f'{pct(fs, 1)} / {pct(os_, 1)}',
-                     f'{pct(vs["motion_split"]["dyn_in_free"], 1)} / {pct(vs["full"]["dyn_in_free"], 1)}'])
-    return rows
+        od, os_ = _class_means(vs['full'])
+        means = [_class_means(vs[v]) for v in names]
+        dyn = ' / '.join(pct(m[0], 1) for m in means) + f' / {pct(od, 1)}'
+        gain = ' / '.join(f'{100 * (m[0] - od):+.1f}' if m[0] is not None and od is not None else '' for m in means)
+        st = ' / '.join(pct(m[1], 1) for m in means) + f' / {pct(os_, 1)}'
+        free = ' / '.join(pct(vs[v]['dyn_in_free'], 1) for v in names) + f' / {pct(vs["full"]["dyn_in_free"], 1)}'
+        rows.append([case, dyn, gain, st, free])
+    return (names, rows) if names else ([], [])
 
 
 def block_bench_label_quality(res, up=''):
@@ -529,18 +538,21 @@ def block_bench_label_quality(res, up=''):
     head = ['case (layout/profile)'] + [f'{v} mIoU15 / IoU' for v in names]
     head += ['full occ. precision / recall'] if 'full' in names else []
     head += ['full - naive'] if {'full', 'naive'} <= set(names) else []
-    motion = _motion_rows(d)
+    mnames, motion = _motion_rows(d)
+    mhead = ' / '.join(mnames)
     return '\n\n'.join([
         provenance(rec, 'bench_label_quality', up),
         f'One engine configuration (hash {d["engine_config_hash"]}) on every case: {d["frames"]} frames, '
         f'{d["cameras"]} cameras, {d["map_hw"][0]}x{d["map_hw"][1]} maps; per-class IoU and dyn-in-free '
         f'shares are in the results file. Scores in %, over the GT camera mask.',
         table(head, rows)] + ([
-        'The motion-aware split (opt-in) per case: `motion_split` against full (every dynamic-class object per '
-        'frame, as in the paper): mean IoU over the dynamic classes present, over the static classes, and the '
-        'share of predicted dynamic-class voxels that are free in the GT (dyn-in-free).',
-        table(['case', 'dynamic classes: motion_split / full', 'gain', 'static classes: motion_split / full',
-               'dyn-in-free: motion_split / full'], motion)] if motion else []))
+        'The opt-in dynamic-object variants per case: the motion-aware split (`motion_split`) and the split with '
+        'tracked accumulation of the moving objects (`motion_tracking`) against full (every dynamic-class object '
+        'per frame, as in the paper): mean IoU over the dynamic classes present (and the gain over full), over '
+        'the static classes, and the share of predicted dynamic-class voxels that are free in the GT '
+        '(dyn-in-free).',
+        table(['case', f'dynamic classes: {mhead} / full', f'gain: {mhead}', f'static classes: {mhead} / full',
+               f'dyn-in-free: {mhead} / full'], motion)] if motion else []))
 
 
 def block_bench_param_robustness(res, up=''):
