@@ -305,9 +305,13 @@ def _scene_curve(d):
             f'the labels score {pct(lab["mIoU15"])} mIoU15, {pct(lab["IoU"])} IoU, {pct(lab["RayIoU"])} mRayIoU:',
             table(['training scenes', 'training keyframes', 'iterations', 'model mIoU15', 'model IoU',
                    'model mRayIoU', 'model - labels mIoU15', 'model - labels IoU', 'model - labels mRayIoU'], rows),
-            f'From {lo[0]} to {hi[0]} training scenes at the same iterations the model gains mIoU15 '
-            f'{gain["mIoU15"]:+.2f}, IoU {gain["IoU"]:+.2f}, mRayIoU {gain["RayIoU"]:+.2f}. Validation during '
-            'training (mIoU15 / IoU, %, Occ3D protocol):',
+            f'From {lo[0]} to {hi[0]} training scenes at the same iterations the model\'s scores change by mIoU15 '
+            f'{gain["mIoU15"]:+.2f}, IoU {gain["IoU"]:+.2f}, mRayIoU {gain["RayIoU"]:+.2f}. Per class (model IoU, %; '
+            'the labels\' in the last row):',
+            table(['training scenes'] + list(DEMO_CLASSES),
+                  [[name(k)] + [pct(runs[k]['val']['model']['iou'][c]) for c in DEMO_CLASSES] for k in order]
+                  + [['labels'] + [pct(lab['iou'][c]) for c in DEMO_CLASSES]]),
+            'Validation during training (mIoU15 / IoU, %, Occ3D protocol):',
             table(['training scenes'] + [f'iteration {i}' for i in iters], crow)]
 
 
