@@ -151,7 +151,7 @@ def test_scene_schedule_keeps_the_full_benchs_iterations():
     for 2 of 8 scenes (48 iterations per epoch) and 3 of 8 (72): epochs, validation and cosine scaled,
     the iteration-based warm-up kept."""
     from mmengine.config import Config
-    tool = _tool()
+    _tool()  # loading the tool puts tools/ on sys.path, where train_bench_scenes lives
     from train_bench_scenes import scene_schedule
     cfg = Config(dict(train_cfg=dict(max_epochs=3, val_interval=1), param_scheduler=[
         dict(type='LinearLR', by_epoch=False, begin=0, end=20),
