@@ -39,7 +39,7 @@ if a[:2] == ['-m', 'torch.distributed.run'] and a[a.index('--launcher') - 2].end
     with open(os.path.join(work, 'ts', 'vis_data', 'scalars.json'), 'w') as fh:
         fh.write(os.environ['SMOKE_SCALARS'])
     open(os.path.join(work, 'epoch_1.pth'), 'wb').close()
-elif a[:2] == ['-m', 'torch.distributed.run']:
+elif a[:2] == ['-m', 'torch.distributed.run'] and '--json' in a:  # the smoke's test pass asks for the metrics
     with open(a[a.index('--json') + 1], 'w') as fh:
         json.dump({'occ/mIoU_15': 12.5, 'occ/IoU': 40.0, 'ray/RayIoU': 7.25, 'occ/num_frames': 3}, fh)
 '''
@@ -211,7 +211,8 @@ def test_dist_scripts_pass_their_arguments_through(tmp_path):
     env = dict(_bin(tmp_path, gpu=False), NNODES='2', NODE_RANK='1', PORT='29511', MASTER_ADDR='10.0.0.2')
     for script, head in (('dist_train.sh', ['cfg.py', '3']), ('dist_test.sh', ['cfg.py', 'ck.pth', '3'])):
         r = subprocess.run(['bash', os.path.join(REPO, 'tools', script), *head, '--work-dir', 'a b',
-                            '--cfg-options', 'x=1', 'y=[1, 2]'], env=env, capture_output=True, text=True, timeout=60)
+                            '--cfg-options', 'x=1', 'y=[1, 2]'], env=env, capture_output=True, text=True, timeout=60,
+                           cwd=tmp_path)  # the relative work dir lands in the test's own folder
         assert r.returncode == 0, r.stderr
     (train, test) = _calls(tmp_path)
     launch = ['-m', 'torch.distributed.run', '--nnodes=2', '--node_rank=1', '--master_addr=10.0.0.2',
