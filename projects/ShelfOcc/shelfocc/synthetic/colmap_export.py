@@ -14,7 +14,7 @@ import os
 import numpy as np
 
 from shelfocc.fileio import atomic_path
-from shelfocc.fileio.infos import load_infos
+from shelfocc.synthetic.nerfstudio_export import scene_frames
 
 
 def matrix_to_quaternion(rot: np.ndarray) -> np.ndarray:
@@ -55,13 +55,7 @@ def export_colmap(info_file: str, out_dir: str, scene: str | None = None, rig_pa
     Returns:
         ``(model folder, rig file)``. One COLMAP camera (PINHOLE) per distinct intrinsics and size.
     """
-    _, infos = load_infos(info_file)
-    scene = scene or infos[0]['scene_name']
-    infos = sorted((i for i in infos if i['scene_name'] == scene), key=lambda i: i['timestamp'])
-    if not infos:
-        raise ValueError(f'{info_file}: no frames of scene {scene!r}')
-    rig = {cam: dict(cam2ego=np.asarray(ci['cam2ego'], dtype=np.float64).tolist())
-           for cam, ci in infos[0]['images'].items()}
+    scene, infos, rig = scene_frames(info_file, scene)
     cameras, cam_lines, img_lines, listed = {}, [], [], {}
     for k, info in enumerate(infos):
         for cam, ci in info['images'].items():

@@ -29,6 +29,19 @@ def opencv_to_opengl_c2w(cam2world: np.ndarray) -> np.ndarray:
     return out
 
 
+def scene_frames(info_file: str, scene: str | None = None) -> tuple[str, list, dict]:
+    """One scene of ``info_file`` for the exporters: ``(scene name, its infos in time order, rig)``, the rig
+    ``{camera: {'cam2ego': 4x4 list}}`` of its first frame; ``scene`` defaults to the file's first one."""
+    _, infos = load_infos(info_file)
+    scene = scene or infos[0]['scene_name']
+    infos = sorted((i for i in infos if i['scene_name'] == scene), key=lambda i: i['timestamp'])
+    if not infos:
+        raise ValueError(f'{info_file}: no frames of scene {scene!r}')
+    rig = {cam: dict(cam2ego=np.asarray(ci['cam2ego'], dtype=np.float64).tolist())
+           for cam, ci in infos[0]['images'].items()}
+    return scene, infos, rig
+
+
 def export_scene(info_file: str, root: str, scene: str | None = None, out_path: str | None = None,
                  with_tokens: bool = True) -> str:
     """Write one scene of ``info_file`` as ``<root>/transforms.json`` (or ``out_path``).
@@ -45,13 +58,7 @@ def export_scene(info_file: str, root: str, scene: str | None = None, out_path: 
         ``fl_x``, ``fl_y``, ``cx``, ``cy``, ``w``, ``h``, ``camera``, ``timestamp`` (s), ``frame``;
         top level ``scene_name``, ``camera_model`` and ``rig`` (the first frame's ``cam2ego``).
     """
-    _, infos = load_infos(info_file)
-    scene = scene or infos[0]['scene_name']
-    infos = sorted((i for i in infos if i['scene_name'] == scene), key=lambda i: i['timestamp'])
-    if not infos:
-        raise ValueError(f'{info_file}: no frames of scene {scene!r}')
-    rig = {cam: dict(cam2ego=np.asarray(ci['cam2ego'], dtype=np.float64).tolist())
-           for cam, ci in infos[0]['images'].items()}
+    scene, infos, rig = scene_frames(info_file, scene)
     frames = []
     for k, info in enumerate(infos):
         for cam, ci in info['images'].items():
