@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from shelfocc.core import fusion
-from shelfocc.core.classes import class_ids
+from shelfocc.core.classes import ClassSet, class_ids
 from shelfocc.core.grid import VoxelGrid
 from shelfocc.core.motion import instance_evidence, stationary_instances, voxel_components
 from shelfocc.core.raycast import count_ray_traversals
@@ -25,6 +25,20 @@ if TYPE_CHECKING:
     from shelfocc.labelgen.labeler import SceneLabeler
 
 logger = logging.getLogger(__name__)
+
+
+def class_group_table(class_groups: Sequence, cset: ClassSet) -> np.ndarray:
+    """``(256,) int64`` class id -> its group (the group's first class id; a class in no group is its own)."""
+    group = np.arange(256, dtype=np.int64)
+    for g in class_groups:
+        ids = class_ids(g, cset)
+        group[ids] = ids[0]
+    return group
+
+
+def frame_times(frames: Sequence[Frame]) -> np.ndarray:
+    """``(F,) float64`` seconds of each frame since the first (timestamps in microseconds)."""
+    return np.array([(f.timestamp - frames[0].timestamp) * 1e-6 for f in frames])
 
 
 def lattice_rays(flat_views: list) -> tuple:
@@ -113,15 +127,11 @@ def split_motion(labeler: SceneLabeler, frames: Sequence[Frame], views: list) ->
                                      band_rel=cf.band_rel, ray_band=bands)
     del ends, ids, hit, bands
     flat, inst = np.concatenate(flats), np.concatenate(insts)
-    group = np.arange(256, dtype=np.int64)  # class -> group (the group's first class)
-    cset = labeler.classes
-    for g in mc.class_groups:
-        ids = class_ids(g, cset)
-        group[ids] = ids[0]
+    group = class_group_table(mc.class_groups, labeler.classes)
     sel = inst >= 0  # points outside the scene grid belong to no instance and stay per frame
     ev = instance_evidence(flat[sel], inst[sel], np.concatenate(frame_of)[sel], np.concatenate(strided)[sel],
                            passes.reshape(-1), n_inst, labels=group[np.concatenate(labels)[sel]],
-                           frame_times=np.array([(f.timestamp - frames[0].timestamp) * 1e-6 for f in frames]),
+                           frame_times=frame_times(frames),
                            min_gap=mc.min_gap_s)
     del passes
     stationary = stationary_instances(ev, mc.min_score, mc.min_evidence, mc.min_frames)

@@ -26,11 +26,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from shelfocc.core import objects
-from shelfocc.core.classes import class_ids
 from shelfocc.core.geometry import invert_rigid
 from shelfocc.core.tracking import Detection, associate
 from shelfocc.fileio.infos import Frame
-from shelfocc.labelgen.motion import frame_instances
+from shelfocc.labelgen.motion import class_group_table, frame_instances, frame_times
 
 if TYPE_CHECKING:
     from shelfocc.labelgen.labeler import SceneLabeler
@@ -66,13 +65,10 @@ def _observations(labeler: SceneLabeler, frames: Sequence[Frame], views: list) -
     indices)])`` of each object; plus the number of objects too small to track."""
     tc, cset = labeler.cfg.tracking, labeler.classes
     ggrid = labeler.scene_grid(frames)
-    group = np.arange(256, dtype=np.int64)
-    for g in labeler.cfg.motion.class_groups:
-        ids = class_ids(g, cset)
-        group[ids] = ids[0]
-    t0 = frames[0].timestamp
+    group = class_group_table(labeler.cfg.motion.class_groups, cset)
+    times = frame_times(frames)
     dets, obs, small = [], [], 0
-    for f, fviews in zip(frames, views):
+    for t, fviews in zip(times, views):
         idx, flat, inst, n, _ = frame_instances(fviews, ggrid, labeler.cfg.motion.instance_maps)
         view = np.repeat(np.arange(len(fviews)), [len(d) for d in idx])
         inst, n = _merge_views(inst, flat, view, n)
@@ -86,7 +82,7 @@ def _observations(labeler: SceneLabeler, frames: Sequence[Frame], views: list) -
                 small += 1
                 continue
             g = int(group[np.bincount(lab[sel]).argmax()])
-            fd.append(Detection((f.timestamp - t0) * 1e-6, pts[sel].astype(np.float64).mean(0), g))
+            fd.append(Detection(float(t), pts[sel].astype(np.float64).mean(0), g))
             fo.append((pts[sel], lab[sel], [(int(vi), point[sel][view[sel] == vi]) for vi in np.unique(view[sel])]))
         dets.append(fd)
         obs.append(fo)
@@ -117,7 +113,7 @@ def track_objects(labeler: SceneLabeler, frames: Sequence[Frame], views: list) -
     for fi, (fid, famb) in enumerate(zip(ids, amb)):
         for k, (tid, a) in enumerate(zip(fid, famb)):
             tracks.setdefault(tid, []).append((fi, k, a))
-    times = np.array([(f.timestamp - frames[0].timestamp) * 1e-6 for f in frames])
+    times = frame_times(frames)
     st = dict(tracking_objects=sum(len(d) for d in dets), tracking_small=small, tracking_tracks=len(tracks),
               tracking_short=0, tracking_ambiguous=0, tracking_icp_tried=0, tracking_icp_converged=0,
               tracking_failed=0, tracking_accumulated=0, tracking_observations=0, tracking_points=0,
