@@ -196,3 +196,14 @@ def test_confirmed_points_matches_numpy_rule():
     counts = np.bincount(f[ref], minlength=nv)
     ref &= counts[f] >= 4
     assert np.array_equal(keep, ref) and 0 < keep.sum() < len(keep)
+
+
+def test_flat_voxel_index_into_int32_out():
+    g = VoxelGrid((-2, -2, -1, 2, 2, 1), 0.5)
+    pts = np.random.default_rng(3).uniform(-2.5, 2.5, (500, 3)).astype(np.float32)
+    out = np.full(500, 7, np.int32)
+    assert fusion.flat_voxel_index(pts, g, out=out) is out
+    assert np.array_equal(out, fusion.flat_voxel_index(pts, g))
+    for bad in (np.zeros(500, np.float32), np.zeros(499, np.int32)):
+        with pytest.raises(ValueError, match='out must be'):
+            fusion.flat_voxel_index(pts, g, out=bad)

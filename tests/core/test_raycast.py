@@ -762,3 +762,15 @@ def test_first_hit_bad_input():
         cast_first_hit(occ, UNIT, np.zeros((1, 3)), np.zeros((1, 3)))
     with pytest.raises(ValueError, match='grid shape'):
         cast_first_hit(occ[:2], UNIT, np.zeros((1, 3)), np.ones((1, 3)))
+
+
+def test_subvoxel_masks_accumulate_over_parts():
+    """Masks built part by part into one ``out`` are the masks of all the points at once."""
+    from shelfocc.core.fusion import subvoxel_masks
+    pts = random_points(np.random.default_rng(11), ODD, 400, 0.4).astype(np.float32)
+    out = np.zeros(ODD.num_voxels, np.uint64)
+    for part in np.array_split(pts, 5):
+        assert subvoxel_masks(part, ODD, 4, 1, out=out) is out
+    assert np.array_equal(out, subvoxel_masks(pts, ODD, 4, 1))
+    with pytest.raises(ValueError, match='out must be'):
+        subvoxel_masks(pts, ODD, 4, 1, out=np.zeros(ODD.num_voxels, np.int64))

@@ -101,3 +101,14 @@ def test_rays_are_built_once_and_scaled_with_the_views(tmp_path):
     assert lab.static_rays(flat) is kept and lab._rays is None      # taken over once, then released
     views[0][0].points = views[0][0].points.copy()                   # a replaced array: not the same rays
     assert not kept.matches(flat, lab.cfg.conf_filter.dynamic_rays_carve)
+
+
+@pytest.mark.parametrize('chunk', [1, 3, 7, 64])
+def test_every_other_hit_chunked_is_the_plain_selection(monkeypatch, chunk):
+    from shelfocc.labelgen import calibration
+    monkeypatch.setattr(calibration, '_CHUNK', chunk)
+    rng = np.random.default_rng(chunk)
+    for n in (0, 1, 2, 7, 8, 9, 200):
+        hit = rng.random(n) < 0.6
+        got = calibration._every_other_hit(hit)
+        assert got.dtype == np.int32 and np.array_equal(got, np.flatnonzero(hit)[1::2]), n

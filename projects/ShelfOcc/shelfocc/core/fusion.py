@@ -264,15 +264,21 @@ def _flat_index(points, lower, inv_vs, nx, ny, nz, out):
             out[i] = (ix * ny + iy) * nz + iz
 
 
-def flat_voxel_index(points: np.ndarray, grid: VoxelGrid) -> np.ndarray:
+def flat_voxel_index(points: np.ndarray, grid: VoxelGrid, out: np.ndarray | None = None) -> np.ndarray:
     """``(N,) int64`` C-order flat voxel index of ``(N, 3)`` points in ``grid``'s frame, -1 outside.
 
-    Same rule as :meth:`VoxelGrid.points_to_indices` (half-open voxels), in one pass.
+    Same rule as :meth:`VoxelGrid.points_to_indices` (half-open voxels), in one pass. ``out``: an ``(N,)``
+    int64 or int32 array to write into instead (int32 only for grids of fewer than 2**31 voxels).
     """
     points = np.ascontiguousarray(points)
     if points.ndim != 2 or points.shape[1] != 3:
         raise ValueError(f'points must be (N, 3), got {points.shape}')
-    out = np.empty(len(points), dtype=np.int64)
+    if out is None:
+        out = np.empty(len(points), dtype=np.int64)
+    elif out.shape != (len(points),) or out.dtype not in (np.int32, np.int64) or (
+            out.dtype == np.int32 and grid.num_voxels >= 2**31):
+        raise ValueError(f'out must be ({len(points)},) int64, or int32 below 2**31 voxels; '
+                         f'got {out.shape} {out.dtype}')
     nx, ny, nz = grid.shape
     _flat_index(points, grid.lower, 1.0 / grid.voxel_size, nx, ny, nz, out)
     return out
@@ -303,7 +309,7 @@ def confirmed_points(flat: np.ndarray, labels: np.ndarray, passes: np.ndarray, h
     ``pass_ratio[label] * hits`` times, and its voxel holds at least ``min_points`` kept points.
 
     Args:
-        flat: ``(N,) int64`` flat voxel index of each point, -1 outside the grid (dropped).
+        flat: ``(N,) int64`` (or int32) flat voxel index of each point, -1 outside the grid (dropped).
         labels: ``(N,) uint8`` class ids; passes, hits: per-voxel counts (any shape, C order).
         pass_ratio: ``(K,)`` per-class ratio (K > every label).
         min_points: pruning threshold.
@@ -312,7 +318,8 @@ def confirmed_points(flat: np.ndarray, labels: np.ndarray, passes: np.ndarray, h
         ``(N,) bool``.
     """
     keep = np.zeros(len(flat), dtype=bool)
-    _confirmed_points(np.ascontiguousarray(flat, dtype=np.int64), np.ascontiguousarray(labels, dtype=np.uint8),
+    flat = np.ascontiguousarray(flat, dtype=flat.dtype if flat.dtype in (np.int32, np.int64) else np.int64)
+    _confirmed_points(flat, np.ascontiguousarray(labels, dtype=np.uint8),
                       np.ascontiguousarray(passes, dtype=np.int32).reshape(-1),
                       np.ascontiguousarray(hits, dtype=np.int32).reshape(-1),
                       np.ascontiguousarray(pass_ratio, dtype=np.float64), int(min_points), keep)

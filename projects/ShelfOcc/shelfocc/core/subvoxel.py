@@ -41,7 +41,8 @@ def _subvoxel_masks(points, lower, vs, nx, ny, nz, div, dilate, out):
         out[f] = m
 
 
-def subvoxel_masks(points: np.ndarray, grid: VoxelGrid, div: int = 4, dilate: int = 1) -> np.ndarray:
+def subvoxel_masks(points: np.ndarray, grid: VoxelGrid, div: int = 4, dilate: int = 1,
+                   out: np.ndarray | None = None) -> np.ndarray:
     """Where inside its voxel each voxel holds points: a bit mask of ``div^3`` sub-cells per voxel.
 
     Bit ``(cx * div + cy) * div + cz`` of voxel ``f`` is set when a point lies in that sub-cell, or
@@ -53,9 +54,11 @@ def subvoxel_masks(points: np.ndarray, grid: VoxelGrid, div: int = 4, dilate: in
         grid: the voxel grid.
         div: sub-cells per voxel edge, 2 to 4 (``div^3 <= 64`` bits).
         dilate: sub-cells of dilation (0 = only the cells the points lie in).
+        out: ``(grid.num_voxels,) uint64`` masks to add these points' bits to (OR), e.g. to build the
+            masks of many point sets without concatenating them; a new zero array if None.
 
     Returns:
-        ``(grid.num_voxels,) uint64``; 0 for voxels without points.
+        ``(grid.num_voxels,) uint64`` (``out`` where given); 0 for voxels without points.
     """
     div, dilate = int(div), int(dilate)
     if not 2 <= div <= 4:
@@ -65,7 +68,10 @@ def subvoxel_masks(points: np.ndarray, grid: VoxelGrid, div: int = 4, dilate: in
     points = np.ascontiguousarray(points, dtype=np.float32)
     if points.ndim != 2 or points.shape[1] != 3:
         raise ValueError(f'points must be (N, 3), got {points.shape}')
-    out = np.zeros(grid.num_voxels, dtype=np.uint64)
+    if out is None:
+        out = np.zeros(grid.num_voxels, dtype=np.uint64)
+    elif out.shape != (grid.num_voxels,) or out.dtype != np.uint64 or not out.flags.c_contiguous:
+        raise ValueError(f'out must be a contiguous ({grid.num_voxels},) uint64 array, got {out.shape} {out.dtype}')
     nx, ny, nz = grid.shape
     _subvoxel_masks(points, np.asarray(grid.lower, np.float64), float(grid.voxel_size), nx, ny, nz, div,
                     dilate, out)

@@ -23,6 +23,8 @@ if TYPE_CHECKING:
 #: truncation of the tsdf pilots, ``mu = voxel + PILOT_MU_REL * range``: wide enough that the samples of a
 #: relative depth noise up to ~7 % are not clipped much
 PILOT_MU_REL = 0.15
+#: rays of a per-ray computation evaluated together (bounds the temporaries: ~16 B per ray of the chunk)
+_CHUNK = 1 << 22
 
 
 def calibrate_views(labeler: SceneLabeler, frames: Sequence[Frame], views: list[list[ViewPoints]]
@@ -43,37 +45,43 @@ def calibrate_views(labeler: SceneLabeler, frames: Sequence[Frame], views: list[
     ends, ids, hit, cos = rays.ends, rays.ids, rays.hit, rays.cos
     # the pilot fuses every pilot_stride-th ray; offsets are read at every other static end point that
     # is not grazing (an error e of the along-ray field is e / cos of depth there)
-    pil = np.arange(0, len(ends), max(int(cal.pilot_stride), 1))
-    off = np.flatnonzero(hit)[1::2]
-    rng_off = np.linalg.norm(ends[off] - o32[ids[off]], axis=1)
+    pil = np.arange(0, len(ends), max(int(cal.pilot_stride), 1), dtype=np.int32 if len(ends) < 2**31 else np.int64)
+    off = _every_other_hit(hit)
+
+    def ray_vectors(j):  # end - origin of the rays j (chunks of a per-ray computation: bounded temporaries)
+        return ends[j] - o32[ids[j]]
+
+    rng_off = _per_chunk(lambda j: np.linalg.norm(ray_vectors(j), axis=1), off, np.float32)
     med_range, _ = per_view_median(rng_off, ids[off], n_views)
     del rng_off
     off = off[cos[off] >= cal.min_cos]
     id_p, id_q, hit_p = ids[pil], ids[off], hit[pil]
-    ones_q = np.ones(len(off), np.float32)  # the along-ray field: unit cosines (see core/selfcal.py)
+    ones_q = np.ones(min(len(off), _CHUNK), np.float32)  # the along-ray field: unit cosines (core/selfcal.py)
     # the image half (left or right of the optical axis) of each offset's pixel, for the split-half check
     x_axis = np.stack([v.cam2global[:3, 0] for v in flat_views]).astype(np.float32)
-    r_q = ends[off] - o32[id_q]
-    half = np.einsum('ij,ij->i', r_q, x_axis[id_q]) > 0
-    del r_q
+    half = _per_chunk(lambda j: np.einsum('ij,ij->i', ray_vectors(j), x_axis[ids[j]]) > 0, off, bool)
     medians = ViewMedians(id_q, n_views)
     total = np.ones(n_views)
     used = np.zeros(n_views, np.int64)
     reliable = np.ones(n_views, bool)
     # the end points of the pilot and of the offsets with each iteration's factors, o + f (p - o)
-    e_p, e_q = np.empty((len(pil), 3), np.float32), np.empty((len(off), 3), np.float32)
+    e_p, e_q = np.empty((len(pil), 3), np.float32), np.empty((min(len(off), _CHUNK), 3), np.float32)
+    q = np.empty(len(off), np.float32)
     for it in range(int(cal.iterations)):
         f32 = total.astype(np.float32)
         rescaled_ends(o32, ids, ends, pil, f32, out=e_p)
         pilot = fuse_tsdf(origins, id_p, e_p, ggrid, is_hit=hit_p, mu_abs=vs, mu_rel=PILOT_MU_REL, free=False)
-        rescaled_ends(o32, ids, ends, off, f32, out=e_q)
-        q = surface_offsets(pilot, ggrid, origins, id_q, e_q, ones_q, mu_abs=vs, mu_rel=PILOT_MU_REL, min_cos=0.0)
+        for a in range(0, len(off), _CHUNK):  # the offsets a chunk at a time (each one its own)
+            n = min(_CHUNK, len(off) - a)
+            rescaled_ends(o32, ids, ends, off[a:a + n], f32, out=e_q[:n])
+            q[a:a + n] = surface_offsets(pilot, ggrid, origins, id_q[a:a + n], e_q[:n], ones_q[:n], mu_abs=vs,
+                                         mu_rel=PILOT_MU_REL, min_cos=0.0)
         del pilot
         factors, used = view_scales(q, medians, n_views, min_rays=cal.min_rays, max_dev=cal.max_dev)
         if it == 0:  # a scale error of the image shows in both halves of it; one structure's error does not
-            m2, n2 = ViewMedians(2 * id_q + half, 2 * n_views)(q)
-            m2 = m2.reshape(n_views, 2)
-            both = (n2.reshape(n_views, 2) >= cal.min_rays // 2).all(axis=1)
+            # per half, the ids stay in view order (no sort); column 0: left of the axis, 1: right
+            m2, n2 = (np.stack(a, axis=1) for a in zip(*(ViewMedians(id_q[h], n_views)(q[h]) for h in (~half, half))))
+            both = (n2 >= cal.min_rays // 2).all(axis=1)
             reliable = both & (np.sign(m2[:, 0]) == np.sign(m2[:, 1]))
         total = total * factors
         # the images are calibrated against each other; their common scale stays the depth model's (from
@@ -93,3 +101,24 @@ def calibrate_views(labeler: SceneLabeler, frames: Sequence[Frame], views: list[
                  calib_applied=int(applied.sum()), calib_scale_sd=round(float(np.std(total)), 5),
                  calib_scale_range=[round(float(total.min()), 4), round(float(total.max()), 4)])
     return stats, total
+
+
+def _every_other_hit(hit: np.ndarray) -> np.ndarray:
+    """``(K,)`` the indices of the 2nd, 4th, ... True of ``hit``: ``np.flatnonzero(hit)[1::2]``, without the
+    index of every hit at once, and int32 where they fit (int64 otherwise)."""
+    dtype = np.int32 if len(hit) < 2**31 else np.int64
+    parts, seen = [], 0
+    for a in range(0, len(hit), _CHUNK):
+        nz = np.flatnonzero(hit[a:a + _CHUNK])
+        parts.append((nz[1 - seen % 2::2] + a).astype(dtype))  # the hit of ordinal seen + k where that is odd
+        seen += len(nz)
+    return np.concatenate(parts) if parts else np.zeros(0, dtype)
+
+
+def _per_chunk(fn, idx: np.ndarray, dtype, chunk: int = _CHUNK) -> np.ndarray:
+    """``fn(idx)`` of a per-element computation, evaluated ``chunk`` indices at a time (``(len(idx),)`` of
+    ``dtype``): the same values with temporaries of one chunk instead of every index."""
+    out = np.empty(len(idx), dtype)
+    for a in range(0, len(idx), chunk):
+        out[a:a + chunk] = fn(idx[a:a + chunk])
+    return out

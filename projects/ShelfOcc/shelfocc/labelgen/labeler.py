@@ -24,7 +24,7 @@ import logging
 import os
 import time
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numba
 import numpy as np
@@ -50,6 +50,8 @@ logger = logging.getLogger(__name__)
 
 #: Refuse global grids larger than this many voxels (a scene kilometres long); split the scene.
 MAX_GLOBAL_VOXELS = 400_000_000
+#: static points sampled together by the front test (bounds its temporaries, ~40 B a point)
+_FRONT_CHUNK = 4_000_000
 #: truncation of the tsdf pilots (noise, front test, calibration)
 _PILOT_MU_REL = PILOT_MU_REL
 
@@ -71,6 +73,16 @@ class ViewPoints:
     cos: np.ndarray | None = None  #: (N,) float32 |cos| ray to surface normal (tsdf fusion only)
     instance: np.ndarray | None = None  #: (N,) uint16 segmenter instance id (0 = none); None without a map
     tracked: np.ndarray | None = None   #: (N,) bool dynamic points a track's accumulated object replaces
+
+    def frame_stage(self) -> ViewPoints:
+        """The view reduced to what the per-frame stage reads once the static map is built: its dynamic points
+        and its ``dynamic.ray_stride`` lattice rays (points and cut rays), in their order, as arrays of their
+        own (the full view's, segments of the scene's rays, can then be freed); no ``cos``."""
+        keep = self.dynamic | self.strided
+        kept = {k: getattr(self, k)[keep] for k in ('points', 'labels', 'dynamic', 'strided', 'band', 'instance',
+                                                     'tracked') if getattr(self, k) is not None}
+        return replace(self, **kept, carve=self.carve[self.carve_strided], cos=None,
+                       carve_strided=np.ones(int(self.carve_strided.sum()), bool))
 
 
 class SceneLabeler:
@@ -191,19 +203,17 @@ class SceneLabeler:
         self._band_rel = float(cf.band_rel)
         origins = np.stack([v.origin for fv in views for v in fv]) if views else np.zeros((0, 3))
         flat_views = [v for fv in views for v in fv]
-        st_pts = [v.points[~v.dynamic] for v in flat_views]
         st_lab = [v.labels[~v.dynamic] for v in flat_views]
-        points = np.concatenate(st_pts) if st_pts else np.zeros((0, 3), np.float32)
         labels = np.concatenate(st_lab) if st_lab else np.zeros(0, np.uint8)
-        del st_pts, st_lab
-        stats = {'static_points': int(len(points))}
-        if not cf.enabled or len(points) == 0:
+        del st_lab
+        stats = {'static_points': int(len(labels))}
+        if not cf.enabled or len(labels) == 0:
             self._rays = None  # the calibration's rays are not needed: release them
-            stats['static_kept'] = int(len(points))
-            return points, labels, stats
+            stats['static_kept'] = int(len(labels))
+            return _static_points(flat_views), labels, stats
         ggrid = self.scene_grid(frames)
         if cf.static_fusion == 'tsdf':
-            return self._tsdf_points(ggrid, origins, flat_views, points, labels, stats)
+            return self._tsdf_points(ggrid, origins, flat_views, _static_points(flat_views), labels, stats)
         ends, ids, hit, bands, cos = self._static_rays(flat_views)
         t0 = time.perf_counter()
         band_rel = cf.band_rel
@@ -218,30 +228,38 @@ class SceneLabeler:
                 bands = np.minimum(bands, (cap * rng).astype(np.float32))
                 stats['band_grazing_max_rel'] = round(cap, 5)
         self._band_rel = band_rel
-        sub = None
-        if cf.subvoxel_div:
-            sub = fusion.subvoxel_masks(points, ggrid, cf.subvoxel_div, cf.subvoxel_dilate)
+        for v in flat_views:  # the cosines have served (calibration, noise pilot): let go of them
+            v.cos = None
+        cos = None
+        # the static points' voxels, view by view (int32: the scene grid has fewer than 2**31 voxels); the
+        # static points themselves are the views' (the rays' hit ends), never concatenated whole
+        flat = np.empty(len(labels), np.int32)
+        sub = np.zeros(ggrid.num_voxels, np.uint64) if cf.subvoxel_div else None
+        for a, pts in _static_segments(flat_views):
+            fusion.flat_voxel_index(pts, ggrid, out=flat[a:a + len(pts)])
+            if sub is not None:
+                fusion.subvoxel_masks(pts, ggrid, cf.subvoxel_div, cf.subvoxel_dilate, out=sub)
         passes, hits = count_ray_traversals(origins, ids, ends, ggrid, end_is_hit=hit, band_abs=cf.band_abs,
                                             band_rel=band_rel, ray_band=bands, sub_mask=sub,
                                             sub_div=cf.subvoxel_div or 4)
         del sub, bands, cos
         stats['ray_count_s'] = round(time.perf_counter() - t0, 3)
         stats['rays'] = int(len(ends))
-        flat = fusion.flat_voxel_index(points, ggrid)
         keep = fusion.confirmed_points(flat, labels, passes, hits, self.pass_ratio, cf.min_points)
         del passes, hits
         if cf.front_test:
-            keep &= self._in_front(ggrid, origins, ids, ends, hit, flat, labels, stats,
-                                   points=points if cf.front_at == 'point' else None)
+            keep &= self._in_front(ggrid, origins, ids, ends, hit, flat, labels, stats, flat_views)
         stats['static_kept'] = int(keep.sum())
-        return points[keep], labels[keep], stats
+        return _static_points(flat_views, keep), labels[keep], stats
 
     def _in_front(self, ggrid: VoxelGrid, origins: np.ndarray, ids: np.ndarray, ends: np.ndarray, hit: np.ndarray,
-                  flat: np.ndarray, labels: np.ndarray, stats: dict, points: np.ndarray | None = None) -> np.ndarray:
+                  flat: np.ndarray, labels: np.ndarray, stats: dict, flat_views: list[ViewPoints]) -> np.ndarray:
         """``conf_filter.front_test``: ``(N,) bool`` static points (not of the ground classes) whose voxel centre
-        lies more than ``front_voxels`` voxels in front of the consensus surface: the along-ray truncated
-        signed distance fused from every ``front_stride``-th ray of the calibrated depths (core/raycast/tsdf.py;
-        a pilot of its own, the same truncation as the calibration's), positive in front."""
+        (``front_at='voxel'``; at the point itself where the field is known with ``'point'``) lies more than
+        ``front_voxels`` voxels in front of the consensus surface: the along-ray truncated signed distance
+        fused from every ``front_stride``-th ray of the calibrated depths (core/raycast/tsdf.py; a pilot of its
+        own, the same truncation as the calibration's), positive in front. ``flat``, ``labels``: the static
+        points of ``flat_views`` in their order; the points are sampled a few views at a time."""
         cf = self.cfg.conf_filter
         t0 = time.perf_counter()
         sub = slice(None, None, max(int(cf.front_stride), 1))
@@ -249,14 +267,17 @@ class SceneLabeler:
                           mu_rel=_PILOT_MU_REL, free=False)
         w = pilot['weight'].reshape(-1)
         d = np.where(w > 0, pilot['sdf'].reshape(-1) / np.where(w > 0, w, 1), 0.0)
-        cand = np.flatnonzero((flat >= 0) & ~class_mask(self.cfg.ground.classes, self.classes)[labels])
-        dist = d[flat[cand]]  # the points the test applies to (inside the grid, not ground)
-        if points is not None:  # front_at='point': the field at the point itself where it is known
-            at = field_at(pilot, ggrid, points[cand])
-            dist = np.where(np.isfinite(at), at, dist)
-        del pilot, w, d
+        ground = class_mask(self.cfg.ground.classes, self.classes)
         front = np.zeros(len(flat), bool)
-        front[cand] = dist > cf.front_voxels * ggrid.voxel_size
+        for a, pts in _static_segments(flat_views, min_chunk=_FRONT_CHUNK):
+            seg = slice(a, a + len(pts))
+            cand = np.flatnonzero((flat[seg] >= 0) & ~ground[labels[seg]])  # the points the test applies to
+            dist = d[flat[seg][cand]]
+            if cf.front_at == 'point':  # the field at the point itself where it is known
+                at = field_at(pilot, ggrid, pts[cand])
+                dist = np.where(np.isfinite(at), at, dist)
+            front[a + cand] = dist > cf.front_voxels * ggrid.voxel_size
+        del pilot, w, d
         stats.update(front_dropped=int(front.sum()), front_s=round(time.perf_counter() - t0, 3))
         return ~front
 
@@ -376,6 +397,8 @@ class SceneLabeler:
             cal_stats, _ = self.calibrate_depth([frames[i] for i in group], [views[i] for i in group])
             sp, sl, stats = self.static_points([frames[i] for i in group], [views[i] for i in group])
             track_stats, tracked = track_objects(self, [frames[i] for i in group], [views[i] for i in group])
+            for i in group:  # the rest reads only the dynamic points and lattice rays of each view
+                views[i] = [v.frame_stage() for v in views[i]]
             stats.update(cal_stats)
             stats.update(motion_stats)
             stats.update(track_stats)
@@ -429,3 +452,27 @@ class SceneLabeler:
 def fusion_transform(a2b: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """``(N, 3) float32`` points mapped by a 4x4 transform in float64 arithmetic."""
     return transform_points(a2b, pts.astype(np.float64)).astype(np.float32)
+
+
+def _static_segments(flat_views: list[ViewPoints], min_chunk: int = 0) -> Iterator[tuple[int, np.ndarray]]:
+    """``(offset, points (n, 3) float32)``: the static points of ``flat_views`` a view at a time (or several,
+    at least ``min_chunk`` points together), with their offset in the views' concatenated static points."""
+    at, part = 0, []
+    for i, v in enumerate(flat_views):
+        part.append(v.points[~v.dynamic])
+        if sum(map(len, part)) >= min_chunk or i == len(flat_views) - 1:
+            pts = part[0] if len(part) == 1 else np.concatenate(part)
+            yield at, pts
+            at += len(pts)
+            part = []
+
+
+def _static_points(flat_views: list[ViewPoints], keep: np.ndarray | None = None) -> np.ndarray:
+    """``(N, 3) float32`` the static points of ``flat_views`` (those ``keep`` selects, in their order)."""
+    n = sum(int((~v.dynamic).sum()) for v in flat_views) if keep is None else int(keep.sum())
+    out, at = np.empty((n, 3), np.float32), 0
+    for a, p in _static_segments(flat_views):
+        p = p if keep is None else p[keep[a:a + len(p)]]
+        out[at:at + len(p)] = p
+        at += len(p)
+    return out

@@ -54,33 +54,34 @@ class StaticRays:
 
         With ``carve_dynamic`` each view's ``points``, ``band`` and ``cos`` become its segments of the rays'
         arrays (the same values, no second copy of every end point); :meth:`scale_view` writes into them."""
-        ends, ids, hit, bands, cos = [], [], [], [], []
-        start, n_pts = np.zeros(len(flat_views), np.int64), np.zeros(len(flat_views), np.int64)
-        at = 0
-        for i, v in enumerate(flat_views):
-            if carve_dynamic:
-                e, h, b, c = v.points, ~v.dynamic, v.band, v.cos
-            else:
-                sel = ~v.dynamic
-                e, h, b = v.points[sel], np.ones(int(sel.sum()), bool), v.band[sel]
-                c = None if v.cos is None else v.cos[sel]
-            start[i], n_pts[i] = at, len(e)
-            at += len(e) + len(v.carve)
-            ends += [e, v.carve]
-            ids += [np.full(len(e) + len(v.carve), i, np.int32)]
-            hit += [h, np.zeros(len(v.carve), bool)]
-            bands += [b, np.zeros(len(v.carve), np.float32)]
-            cos += [c, np.ones(len(v.carve), np.float32)]
-        has_cos = all(c is not None for c in cos)
-        rays = cls(ends=np.concatenate(ends), ids=np.concatenate(ids), hit=np.concatenate(hit),
-                   bands=np.concatenate(bands), cos=np.concatenate(cos) if has_cos else None,
+        sels = [None if carve_dynamic else ~v.dynamic for v in flat_views]
+        n_pts = np.array([len(v.points) if s is None else int(s.sum()) for v, s in zip(flat_views, sels)], np.int64)
+        n_all = n_pts + np.array([len(v.carve) for v in flat_views], np.int64)
+        start = np.zeros(len(flat_views), np.int64)
+        start[1:] = np.cumsum(n_all)[:-1]
+        total = int(n_all.sum())
+        has_cos = all(v.cos is not None for v in flat_views)
+        rays = cls(ends=np.empty((total, 3), np.float32), ids=np.empty(total, np.int32), hit=np.empty(total, bool),
+                   bands=np.empty(total, np.float32), cos=np.empty(total, np.float32) if has_cos else None,
                    start=start, n_pts=n_pts, refs=[])
-        del ends, bands, cos
-        if carve_dynamic:  # every point of a view is a ray end: the view keeps its segment, not a copy of it
-            for i, v in enumerate(flat_views):
-                seg = slice(int(start[i]), int(start[i] + n_pts[i]))
+        # filled view by view; with carve_dynamic each view's arrays are replaced by their segments as it is
+        # copied, so that its own arrays are freed before the next view's (no second copy of every ray at once)
+        for i, (v, sel) in enumerate(zip(flat_views, sels)):
+            a, n, k = int(start[i]), int(n_pts[i]), len(v.carve)
+            seg, cut = slice(a, a + n), slice(a + n, a + n + k)
+            rays.ends[seg] = v.points if sel is None else v.points[sel]
+            rays.ends[cut] = v.carve
+            rays.ids[a:a + n + k] = i
+            rays.hit[seg] = ~v.dynamic if sel is None else True
+            rays.hit[cut] = False
+            rays.bands[seg] = v.band if sel is None else v.band[sel]
+            rays.bands[cut] = 0
+            if has_cos:
+                rays.cos[seg] = v.cos if sel is None else v.cos[sel]
+                rays.cos[cut] = 1
+            if carve_dynamic:  # every point of the view is a ray end: it keeps its segment, not a copy of it
                 v.points, v.band = rays.ends[seg], rays.bands[seg]
-                if rays.cos is not None:
+                if has_cos:
                     v.cos = rays.cos[seg]
         rays.refs = [_refs(v, carve_dynamic) for v in flat_views]
         return rays

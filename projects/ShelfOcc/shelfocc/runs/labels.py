@@ -23,6 +23,7 @@ from shelfocc.fileio.infos import Frame
 from shelfocc.fileio.paths import LABELS_SUBDIR, label_path, occ_rel_path
 from shelfocc.labelgen.config import EngineConfig
 from shelfocc.labelgen.labeler import SceneLabeler
+from shelfocc.runs.memory import return_freed_arrays
 from shelfocc.runs.status import read_status
 from shelfocc.version import __version__
 
@@ -55,6 +56,7 @@ def label_scene(engine: EngineConfig, depth_root: str, semantic_root: str, label
         ``{token: per-frame statistics}``. Raises on bad input (files written so far stay: each is
         complete, and the scene's status says it is not).
     """
+    return_freed_arrays()  # the engine's freed arrays leave the process (see shelfocc.runs.memory)
     labeler = SceneLabeler(engine, depth_root, semantic_root)
     stats = {}
     for frame, labels, frame_stats in labeler.label_scene(frames):
