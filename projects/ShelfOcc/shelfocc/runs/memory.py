@@ -5,10 +5,10 @@ depth, masks and points at load, the per-chunk temporaries of the fusion). glibc
 its mmap threshold with their own mappings, which a free returns at once; below it they come from the heap,
 whose freed holes stay resident. The threshold starts at 128 KiB but rises with every freed mapping, up
 to 32 MiB, so after the first few arrays most of the engine's arrays come from the heap: at 450x800
-(40 frames, 6 cameras) that fragmentation kept about 0.7 GiB resident (peak RSS measured with
-``benchmarks/bench_engine.py``). :func:`return_freed_arrays` fixes the threshold (which also stops its
-rise). It is glibc's ``mallopt``; elsewhere, or where the user set ``MALLOC_MMAP_THRESHOLD_``, it does
-nothing.
+(40 frames, 6 cameras) the engine of commit c0c0952 peaked at 5.2 GiB, and at 4.1 GiB with the threshold
+fixed (``MALLOC_MMAP_THRESHOLD_=262144``, the same labels). :func:`return_freed_arrays` fixes it at 1 MiB
+(which also stops its rise) for label runs. It is glibc's ``mallopt``; elsewhere, or where the user set
+``MALLOC_MMAP_THRESHOLD_``, it does nothing.
 """
 from __future__ import annotations
 
