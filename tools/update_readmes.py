@@ -667,12 +667,31 @@ def block_bench_faults(res, up=''):
     return '\n\n'.join(parts)
 
 
+def block_bench_rebin(res, up=''):
+    rec = res.get('bench_rebin')
+    if rec is None:
+        return missing('bench_rebin', 'python benchmarks/bench_rebin.py')
+    d = rec['data']
+    rows, prev = [], None
+    for r in d['rows']:
+        rows.append([r['frames'], mega(r['points']), mega(r['binned_points'], 1), num(r['tile_s']), num(r['bin_s']),
+                     num(r['per_frame_ms'], 1), num(r['untiled_scaled_s']),
+                     '' if prev is None else num(r['bin_s'] / prev['bin_s'])])
+        prev = r
+    return '\n\n'.join([
+        provenance(rec, 'bench_rebin', up) + f' Threads: {d["threads"]}; {d["density_per_m"]:.0f} static points per '
+        f'metre of road, a frame every {d["step_m"]} m.',
+        table(['frames', 'static points', 'binned (points x frames)', 'tiling (s)', 'binning (s)', 'per frame (ms)',
+               'untiled, scaled from 3 frames (s)', 'binning / previous row'], rows)])
+
+
 BLOCKS = {
     'demo': block_demo,
     'train_demo': block_train_demo,
     'train_demo-summary': block_train_demo_summary,
     'train_bench': block_train_bench,
     'bench_engine': block_bench_engine,
+    'bench_rebin': block_bench_rebin,
     'bench_raycast': block_bench_raycast,
     'bench_rayiou': block_bench_rayiou,
     'bench_octomap': block_bench_octomap,
