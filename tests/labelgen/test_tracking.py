@@ -81,6 +81,18 @@ def test_moving_car_accumulated_not_smeared_parked_car_fused(scene):
     assert counts['icp_converged'] <= counts['icp_tried']
 
 
+def test_untracked_class_stays_per_frame(scene):
+    """A car when only trucks are tracked: left to the per-frame handling, its labels those of the motion split
+    alone, and counted as an object of a class not tracked."""
+    root, info = scene
+    _, split = _run(root, info, 'split_c', SPLIT)
+    out, track = _run(root, info, 'track_trucks', {**TRACK, 'tracking': {'enabled': True, 'classes': ['truck']}})
+    for f, (a, b) in enumerate(zip(split, track)):
+        assert np.array_equal(a, b), f'frame {f}: {int((a != b).sum())} voxels differ'
+    counts = load_json(os.path.join(out, 'meta.json'))['tracking']['total']
+    assert counts['other_class'] >= N_FRAMES and counts['tracks'] == 0, counts
+
+
 def _hidden_scene(root, see_through):
     """The moving car alone; in frame GAP its pixels show sky (nothing observed) or, with ``see_through``,
     what lies behind it (its place observed free)."""
@@ -124,3 +136,5 @@ def test_tracking_is_hash_neutral_off_and_validated():
     assert config_hash(build_config(None, {'tracking': {'enabled': True, 'min_support': 3}})) != on
     with pytest.raises(ValueError, match='tracking'):
         build_config(None, {'tracking': {'min_frames': 1}})
+    with pytest.raises(ValueError, match='tracking.classes'):
+        build_config(None, {'tracking': {'classes': 'car'}})

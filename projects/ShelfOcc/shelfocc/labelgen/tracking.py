@@ -62,12 +62,15 @@ def _merge_views(inst: np.ndarray, flat: np.ndarray, view: np.ndarray, n: int) -
 
 def _observations(labeler: SceneLabeler, frames: Sequence[Frame], views: list) -> tuple:
     """Per frame: the detections and, parallel to them, ``(points (N, 3), labels (N,), [(view, point
-    indices)])`` of each object; plus the number of objects too small to track."""
+    indices)])`` of each object; plus the numbers of objects too small to track and of objects of the classes
+    not tracked."""
     tc, cset = labeler.cfg.tracking, labeler.classes
     ggrid = labeler.scene_grid(frames)
     group = class_group_table(labeler.cfg.motion.class_groups, cset)
+    rigid = np.zeros(256, bool)
+    rigid[[cset.names.index(c) for c in tc.classes if c in cset.names]] = True
     times = frame_times(frames)
-    dets, obs, small = [], [], 0
+    dets, obs, small, other = [], [], 0, 0
     for t, fviews in zip(times, views):
         idx, flat, inst, n, _ = frame_instances(fviews, ggrid, labeler.cfg.motion.instance_maps)
         view = np.repeat(np.arange(len(fviews)), [len(d) for d in idx])
@@ -81,12 +84,16 @@ def _observations(labeler: SceneLabeler, frames: Sequence[Frame], views: list) -
             if len(sel) < tc.min_points:
                 small += 1
                 continue
-            g = int(group[np.bincount(lab[sel]).argmax()])
+            major = int(np.bincount(lab[sel]).argmax())
+            if not rigid[major]:  # not a tracked class: per frame
+                other += 1
+                continue
+            g = int(group[major])
             fd.append(Detection(float(t), pts[sel].astype(np.float64).mean(0), g))
             fo.append((pts[sel], lab[sel], [(int(vi), point[sel][view[sel] == vi]) for vi in np.unique(view[sel])]))
         dets.append(fd)
         obs.append(fo)
-    return dets, obs, small
+    return dets, obs, small, other
 
 
 def _frame_cams(fviews: list) -> list:
@@ -106,7 +113,7 @@ def track_objects(labeler: SceneLabeler, frames: Sequence[Frame], views: list) -
     if not (tc.enabled and cfg.dynamic.enabled) or len(frames) < 2:
         return {}, None
     t_start = time.perf_counter()
-    dets, obs, small = _observations(labeler, frames, views)
+    dets, obs, small, other = _observations(labeler, frames, views)
     ids, amb = associate(dets, gate_abs=tc.gate_abs, gate_rel=tc.gate_rel, max_gap=tc.max_gap_s,
                          max_speed=tc.max_speed, ambiguity=tc.ambiguity_m)
     tracks: dict[int, list] = {}
@@ -114,7 +121,8 @@ def track_objects(labeler: SceneLabeler, frames: Sequence[Frame], views: list) -
         for k, (tid, a) in enumerate(zip(fid, famb)):
             tracks.setdefault(tid, []).append((fi, k, a))
     times = frame_times(frames)
-    st = dict(tracking_objects=sum(len(d) for d in dets), tracking_small=small, tracking_tracks=len(tracks),
+    st = dict(tracking_objects=sum(len(d) for d in dets), tracking_small=small, tracking_other_class=other,
+              tracking_tracks=len(tracks),
               tracking_short=0, tracking_ambiguous=0, tracking_icp_tried=0, tracking_icp_converged=0,
               tracking_failed=0, tracking_accumulated=0, tracking_observations=0, tracking_points=0,
               tracking_clipped=0)

@@ -17,6 +17,11 @@ class TrackingConfig:
     lifts the dynamic classes over the motion split alone on the clean profiles only and loses a little on the
     noisy ones and on the real-geometry case. ``enabled=False`` (``--no-tracking``) is the per-frame handling."""
     enabled: bool = False
+    #: The classes tracked: rigid bodies, whose points a rigid object frame (centroid, heading) registers. A
+    #: cyclist or a pedestrian moves its limbs, and its few points (a thin, small object) give the ICP no
+    #: shape to lock onto, so their objects stay per frame (the tracked aggregation of the literature, e.g.
+    #: GS-Occ3D, is of vehicles). Classes the configured class list lacks are left out; () tracks none.
+    classes: tuple = ('car', 'truck', 'bus', 'trailer', 'construction_vehicle')
     #: Gate (m) around a track's predicted centroid: ``gate_abs + gate_rel * dt`` (``dt`` s since it was seen).
     gate_abs: float = 2.0
     gate_rel: float = 1.0
@@ -55,6 +60,9 @@ class TrackingConfig:
 
     def validate(self) -> TrackingConfig:
         """Check the ranges; raises ``ValueError`` naming the keys."""
+        if isinstance(self.classes, str) or not all(isinstance(c, str) for c in self.classes):
+            raise ValueError(f'tracking.classes: need a list of class names, got {self.classes!r}')
+        self.classes = tuple(self.classes)
         if not (self.gate_abs > 0 and self.gate_rel >= 0 and self.max_gap_s >= 0 and self.max_speed >= 0
                 and self.ambiguity_m >= 0 and int(self.min_frames) >= 2 and int(self.min_points) >= 3
                 and self.min_speed >= 0 and self.voxel > 0 and int(self.min_support) >= 1 and self.icp_max_dist > 0
