@@ -115,20 +115,27 @@ def _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_
             n = rx + ry + rz
             f, mx, my, mz = _flat_start(ix, iy, iz, stx, sty, stz, ny, nz)
             done = True
+            n_pass = n
             if use_sub:  # the walk of the sub-voxel test: a voxel with a mask is passed only through its marks
                 done, f, t_in = _walk_sub(f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz, ix, iy, iz, stx,
                                           sty, stz, s_lim, ox, oy, oz, dx, dy, dz, lower, vs, cp, sub_mask, sub_div,
                                           sub_box)
-            else:
+            elif s_lim == _INF:  # no band: the loop needs no test of its own (numba folds _step's away)
                 for _ in range(n):
+                    _, g, tx, ty, tz, rx, ry, rz = _step(f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz, _INF)
+                    cp[np.uint64(f)] += 1
+                    f = g
+            else:
+                for k in range(n):
                     stepped, g, tx, ty, tz, rx, ry, rz = _step(f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, rx, ry,
                                                                rz, s_lim)
                     if not stepped:  # the voxel is left inside the band: no pass, nor for the voxels after it
                         done = False
+                        n_pass = k
                         break
                     cp[np.uint64(f)] += 1
                     f = g
-            n_steps += n
+            n_steps += n if use_sub else n_pass
             if end_inside:
                 # the end voxel gets its hit even when the band stopped the passes early
                 if hit_here:
