@@ -315,6 +315,38 @@ def _scene_curve(d):
             table(['training scenes'] + [f'iteration {i}' for i in iters], crow)]
 
 
+def block_train_bench_iterations(res, up=''):
+    """The learning curve over iterations: the 12-epoch run (``results/train_bench_12e.json``) beside the
+    3-epoch bench (``results/train_bench.json``) on the same data, labels and validation scenes."""
+    rec = res.get('train_bench_12e')
+    if rec is None:
+        return missing('train_bench_12e', 'python tools/train_bench.py --config configs/shelfocc/'
+                       'lss-c2h_r18-tiny-depth_1xb1-12e_shelfocc-synthbench_synthbench.py --out-dir '
+                       'work_dirs/train_bench_12e --results results/train_bench_12e.json')
+    runs = [('12 epochs', rec)] + ([('3 epochs', res['train_bench'])] if 'train_bench' in res else [])
+    rows = []
+    for name, r in runs:
+        lc = r['data']['learning_curve']
+        gt = {e['iter']: e for e in lc['model_gt']}
+        rows += [[name, e['epoch'], e['iter'], pct(e['mIoU15']), pct(e['IoU']), pct(gt.get(e['iter'], {}).get('mIoU15')),
+                  pct(gt.get(e['iter'], {}).get('IoU'))] for e in lc['model']]
+    keys = ('mIoU15', 'IoU', 'RayIoU')
+    final = [[f'{who} ({name})', *[pct(r['data']['val'][who][k]) for k in keys]]
+             for name, r in runs for who in ('model', 'model_gt')]
+    lab = rec['data']['val']['labels']
+    final.append(['labels', *[pct(lab[k]) for k in keys]])
+    t = rec['data']['times_s']
+    return '\n\n'.join([
+        provenance(rec, 'train_bench_12e', up),
+        'Validation after every epoch (Occ3D protocol, %; `model` trained on the labels, `model_gt` on the GT; '
+        'each run with its own cosine schedule over its epochs):',
+        table(['run', 'epoch', 'iteration', 'model mIoU15', 'model IoU', 'model_gt mIoU15', 'model_gt IoU'], rows),
+        'The scored checkpoints (the last of each run) against the labels, in %:',
+        table(['', 'mIoU15', 'IoU', 'mRayIoU'], final),
+        'Wall time of the 12-epoch run (s): ' + ', '.join(f'{k} {v:.0f}' for k, v in t.items())
+        + f'; {sum(t.values()) / 60:.1f} min in all.'])
+
+
 def block_bench_engine(res, up=''):
     rec = res.get('bench_engine')
     if rec is None:
@@ -690,6 +722,7 @@ BLOCKS = {
     'train_demo': block_train_demo,
     'train_demo-summary': block_train_demo_summary,
     'train_bench': block_train_bench,
+    'train_bench_12e': block_train_bench_iterations,
     'bench_engine': block_bench_engine,
     'bench_rebin': block_bench_rebin,
     'bench_raycast': block_bench_raycast,
