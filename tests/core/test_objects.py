@@ -113,6 +113,18 @@ def test_interpolate_pose_midpoint_and_yaw_wrap():
         interpolate_pose(1.5, np.array([0.0, 1.0]), poses)
 
 
+def test_interpolate_pose_extrapolates_at_constant_velocity():
+    """Up to ``extrapolate`` s past either end, along the end segment: 2 m/s in x and 10 deg/s of yaw."""
+    times = np.array([0.0, 1.0, 2.0])
+    poses = [yaw_pose(np.deg2rad(10 * t), [2 * t, 1, 0]) for t in times]
+    for t in (-0.05, 2.05):
+        p = interpolate_pose(t, times, poses, extrapolate=0.1)
+        np.testing.assert_allclose(p[:3, 3], [2 * t, 1, 0], atol=1e-12)
+        assert abs(pose_yaw(p) - np.deg2rad(10 * t)) < 1e-12
+    with pytest.raises(ValueError, match='outside the track span'):
+        interpolate_pose(2.2, times, poses, extrapolate=0.1)
+
+
 def test_seen_through_on_a_hand_made_camera():
     """A camera at the origin looking along +z (OpenCV) at a wall at z = 10 over the right half of its image;
     the left half has no depth (sky). Band 0.4 + 0.04 * range."""
@@ -130,6 +142,14 @@ def test_seen_through_on_a_hand_made_camera():
                     [1.0, 0.0, -5.0]])    # behind the camera
     np.testing.assert_array_equal(seen_through(pts, cams, [img], 0.4, 0.04), [True, False, False, False, False,
                                                                               False])
+    # an object the camera saw 3 m farther along +z than the points put it (it moved while the cameras fired):
+    # 8 m is seen through as given (2 m before the wall) but lies behind the wall where the camera saw it; 5 m
+    # is seen through either way
+    back = np.eye(4)
+    back[2, 3] = 3.0
+    two = np.array([[1.0, 0.0, 8.0], [1.0, 0.0, 5.0]])
+    np.testing.assert_array_equal(seen_through(two, cams, [img], 0.4, 0.04), [True, True])
+    np.testing.assert_array_equal(seen_through(two, cams, [img], 0.4, 0.04, moves=[back]), [False, True])
 
 
 def test_associate_flags_crossing_and_merged_matches():

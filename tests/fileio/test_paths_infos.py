@@ -70,3 +70,21 @@ def test_load_infos_formats_and_errors(tmp_path):
     (tmp_path / 'junk.pkl').write_bytes(b'not a pickle')
     with pytest.raises(InputError, match='junk.pkl'):
         load_infos(str(tmp_path / 'junk.pkl'))
+
+
+def test_camera_time_offsets(tmp_path):
+    """A camera's ``timestamp`` (integer microseconds, as the frame's) gives its offset from the keyframe; none
+    gives 0; a timestamp in another unit or of another frame is refused, naming the camera."""
+    from shelfocc.fileio.infos import parse_frame
+    eye = np.eye(4).tolist()
+    k = [[100.0, 0, 50], [0, 100.0, 40], [0, 0, 1]]
+
+    def info(**cam_extra):
+        cams = {'CAM_FRONT': dict(img_path='a.jpg', cam2img=k, cam2ego=eye, **cam_extra),
+                'CAM_BACK': dict(img_path='b.jpg', cam2img=k, cam2ego=eye)}
+        return dict(token='t0', scene_name='s', timestamp=1_532_402_927_647_951, ego2global=eye, images=cams)
+    f = parse_frame(info(timestamp=1_532_402_927_612_460), str(tmp_path))
+    assert [c.time_offset_us for c in f.cameras] == [-35_491, 0]
+    for bad in (1532402927.61246, 1_532_402_928_647_951, 'soon'):  # seconds (mmdet3d), a second off, a string
+        with pytest.raises(InputError, match="camera CAM_FRONT: timestamp .*integer microseconds"):
+            parse_frame(info(timestamp=bad), str(tmp_path))

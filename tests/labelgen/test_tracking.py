@@ -138,3 +138,21 @@ def test_tracking_is_hash_neutral_off_and_validated():
         build_config(None, {'tracking': {'min_frames': 1}})
     with pytest.raises(ValueError, match='tracking.classes'):
         build_config(None, {'tracking': {'classes': 'car'}})
+
+
+def test_camera_times_put_the_tracked_car_at_the_keyframe_time(tmp_path):
+    """Cameras firing 150 and 60 ms before the keyframe see the moving car (4 m/s) 0.6 and 0.24 m short of
+    where it is at the keyframe's time, which the labels describe: placed along its track at the keyframe
+    time, more of the labelled car lies in its keyframe-time box and less outside it than with every
+    observation taken at the keyframe's time."""
+    offsets = {'CAM_FRONT': -150_000, 'CAM_FRONT_LEFT': -60_000}
+    info = ts.make_scene(str(tmp_path / 'in'), n_frames=N_FRAMES, with_car=True, cam_offsets_us=offsets)
+    out, timed = _run(str(tmp_path), info, 'timed', TRACK)
+    _, keyed = _run(str(tmp_path), info, 'keyed', {**TRACK, 'tracking': {'enabled': True, 'camera_times': False}})
+    t_in, t_out = _car_counts(timed, parked=())
+    k_in, k_out = _car_counts(keyed, parked=())
+    print('car voxels in / outside the keyframe-time box: camera times', t_in.sum(), t_out.sum(),
+          'keyframe times', k_in.sum(), k_out.sum())
+    assert t_in.sum() >= 1.03 * k_in.sum() and t_out.sum() <= 0.85 * k_out.sum(), (t_in, t_out, k_in, k_out)
+    counts = load_json(os.path.join(out, 'meta.json'))['tracking']['total']
+    assert counts['points_to_key_time'] > 0, counts

@@ -73,10 +73,15 @@ def car_box(frame):
     return lo, lo + [4.4, 1.8, 1.6]
 
 
-def make_scene(root, n_frames=3, with_car=False, step=2.0, corrupt=None, scene='toy', parked=()):
+FRAME_US = 500_000       # keyframe period (us); the ego and the car move 2 m a frame
+
+
+def make_scene(root, n_frames=3, with_car=False, step=2.0, corrupt=None, scene='toy', parked=(), cam_offsets_us=None):
     """Write images-free inputs of the contract (infos, depth, semantics) under ``root``.
 
     ``parked``: ``(lo, hi)`` global boxes of parked cars (class car, the same in every frame).
+    ``cam_offsets_us``: ``{camera: its timestamp minus the keyframe's}``; such a camera sees the ego and the car
+    where they are at its time (written with its own ``timestamp`` and ``ego2global``).
 
     ``corrupt(frame, cam, depth, sem) -> (depth, sem)`` may alter the caches.
     Returns the info file path.
@@ -87,8 +92,11 @@ def make_scene(root, n_frames=3, with_car=False, step=2.0, corrupt=None, scene='
         images = {}
         for cam, yaw in CAMS.items():
             c2e = cam2ego(yaw)
-            lo, hi = car_box(f) if with_car else (None, None)
-            depth, sem = render(e2g @ c2e, lo, hi, boxes=parked)
+            off = (cam_offsets_us or {}).get(cam, 0)
+            tf = f + off / FRAME_US                          # the camera's time, in frames
+            e2g_cam = ego2global(step * tf)
+            lo, hi = car_box(tf) if with_car else (None, None)
+            depth, sem = render(e2g_cam @ c2e, lo, hi, boxes=parked)
             if corrupt is not None:
                 depth, sem = corrupt(f, cam, depth, sem)
             rel = f'samples/{cam}/{scene}_{cam}_{f}'
@@ -96,7 +104,9 @@ def make_scene(root, n_frames=3, with_car=False, step=2.0, corrupt=None, scene='
             save_semantics(os.path.join(root, 'sem', rel + '.png'), sem)
             images[cam] = dict(img_path=f'{scene}_{cam}_{f}.jpg', cam2img=K.tolist(), cam2ego=c2e.tolist(),
                                height=H, width=W)
-        infos.append(dict(token=f'{scene}-{f:03d}', scene_name=scene, timestamp=1_000_000 + 500_000 * f,
+            if off:
+                images[cam].update(timestamp=1_000_000 + FRAME_US * f + off, ego2global=e2g_cam.tolist())
+        infos.append(dict(token=f'{scene}-{f:03d}', scene_name=scene, timestamp=1_000_000 + FRAME_US * f,
                           ego2global=e2g.tolist(), images=images))
     path = os.path.join(root, 'infos.pkl')
     write_pickle(path, {'metainfo': {'dataset': 'toy'}, 'data_list': infos})

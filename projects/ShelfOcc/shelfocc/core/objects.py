@@ -222,12 +222,13 @@ def consensus_model(points: list, labels: list, voxel: float, min_support: int) 
     return p[keep], lab[keep], int((support >= min_support).sum()), n_key
 
 
-def interpolate_pose(t: float, times: np.ndarray, poses: list) -> np.ndarray:
-    """``(4, 4)`` pose at time ``t`` inside ``[times[0], times[-1]]`` (increasing): linear in the translation
-    and in the yaw (the shorter way round) between the neighbouring poses."""
+def interpolate_pose(t: float, times: np.ndarray, poses: list, extrapolate: float = 0.0) -> np.ndarray:
+    """``(4, 4)`` pose at time ``t`` inside ``[times[0] - extrapolate, times[-1] + extrapolate]`` (increasing):
+    linear in the translation and in the yaw (the shorter way round) between the neighbouring poses, and
+    beyond the ends (up to ``extrapolate`` s) along the first or last segment (constant velocity)."""
     times = np.asarray(times, np.float64)
-    if not times[0] - 1e-9 <= t <= times[-1] + 1e-9:
-        raise ValueError(f'time {t} outside the track span [{times[0]}, {times[-1]}]')
+    if not times[0] - extrapolate - 1e-9 <= t <= times[-1] + extrapolate + 1e-9:
+        raise ValueError(f'time {t} outside the track span [{times[0]}, {times[-1]}] (+- {extrapolate} s)')
     j = int(np.clip(np.searchsorted(times, t), 1, len(times) - 1)) if len(times) > 1 else 0
     if len(times) == 1 or np.isclose(t, times[j]):
         return np.asarray(poses[j], np.float64).copy()
@@ -265,7 +266,8 @@ def depth_images(cams: list) -> list:
     return out
 
 
-def seen_through(points: np.ndarray, cams: list, images: list, band_abs: float, band_rel: float) -> np.ndarray:
+def seen_through(points: np.ndarray, cams: list, images: list, band_abs: float, band_rel: float,
+                 moves: list | None = None) -> np.ndarray:
     """``(N,) bool`` points that some camera sees through: they project into a pixel with an observed depth
     and lie, along its ray, more than ``band_abs + band_rel * range`` in front of the observed end.
 
@@ -273,11 +275,13 @@ def seen_through(points: np.ndarray, cams: list, images: list, band_abs: float, 
         points: ``(N, 3)`` global.
         cams: as for :func:`depth_images` (the ends are not used).
         images: :func:`depth_images` of ``cams``.
+        moves: per camera a ``(4, 4)`` global -> global motion of the points to where they were at that
+            camera's time (an object that moves while the cameras fire in turn); None: the points as given.
     """
     p = np.asarray(points, np.float64).reshape(-1, 3)
     out = np.zeros(len(p), bool)
-    for (_, g2c, k, (h, w)), img in zip(cams, images):
-        cam = transform(g2c, p)
+    for i, ((_, g2c, k, (h, w)), img) in enumerate(zip(cams, images)):
+        cam = transform(g2c if moves is None else g2c @ moves[i], p)
         z = cam[:, 2]
         front = z > 1e-6
         zs = np.where(front, z, 1.0)

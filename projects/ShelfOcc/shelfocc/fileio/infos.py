@@ -31,6 +31,9 @@ class CameraView:
     ego2global: np.ndarray  #: (4, 4) ego pose at this camera's timestamp
     height: int | None
     width: int | None
+    #: this camera's timestamp minus the keyframe's (microseconds; 0 where the info gives none). nuScenes
+    #: cameras fire in turn as the LiDAR sweeps past them, up to ~50 ms from the keyframe (LiDAR) time.
+    time_offset_us: int = 0
 
     @property
     def cam2global(self) -> np.ndarray:
@@ -111,6 +114,23 @@ def check_inside(rel: str, where: str) -> None:
                          'the cache roots (give img_path relative to --data-root, without "..")')
 
 
+#: a camera timestamp farther than this (us) from its keyframe's is refused (another unit, another frame)
+MAX_CAMERA_OFFSET_US = 500_000
+
+
+def _camera_offset(ci: dict, frame_ts: int, where: str) -> int:
+    """A camera's ``timestamp`` minus its frame's (microseconds; 0 without one)."""
+    if ci.get('timestamp') is None:
+        return 0
+    ts = ci['timestamp']
+    if isinstance(ts, bool) or not isinstance(ts, (int, np.integer)) or \
+            abs(int(ts) - frame_ts) > MAX_CAMERA_OFFSET_US:
+        raise InputError(f'{where}: timestamp {ts!r} must be integer microseconds within '
+                         f'{MAX_CAMERA_OFFSET_US / 1e6:g} s of the frame\'s ({frame_ts}); drop the key to use the '
+                         'frame\'s time')
+    return int(ts) - frame_ts
+
+
 def parse_frame(info: dict, data_root: str, img_prefix: str = 'samples/{cam}', where: str = '') -> Frame:
     """Validate one info dict and resolve its camera paths against ``data_root``."""
     for key in ('token', 'scene_name', 'timestamp', 'ego2global', 'images'):
@@ -145,7 +165,8 @@ def parse_frame(info: dict, data_root: str, img_prefix: str = 'samples/{cam}', w
         frame.cameras.append(CameraView(
             name=str(cam), img_path=abs_path, rel_stem=os.path.splitext(os.path.normpath(rel))[0],
             cam2img=_matrix(ci, 'cam2img', cw, 'intrinsics'), cam2ego=_matrix(ci, 'cam2ego', cw, 'rigid'),
-            ego2global=e2g, height=ci.get('height'), width=ci.get('width')))
+            ego2global=e2g, height=ci.get('height'), width=ci.get('width'),
+            time_offset_us=_camera_offset(ci, timestamp, cw)))
     return frame
 
 

@@ -73,6 +73,7 @@ class ViewPoints:
     cos: np.ndarray | None = None  #: (N,) float32 |cos| ray to surface normal (tsdf fusion only)
     instance: np.ndarray | None = None  #: (N,) uint16 segmenter instance id (0 = none); None without a map
     tracked: np.ndarray | None = None   #: (N,) bool dynamic points a track's accumulated object replaces
+    time_offset: float = 0.0  #: s, the camera's timestamp minus the keyframe's
 
     def frame_stage(self) -> ViewPoints:
         """The view reduced to what the per-frame stage reads once the static map is built: its dynamic points
@@ -178,7 +179,7 @@ class SceneLabeler:
                           origin=cam2global[:3, 3].copy(), points=pts, labels=labels,
                           dynamic=self.dyn_lut[labels], strided=lattice.reshape(-1)[pix],
                           carve=carve, carve_strided=lattice.reshape(-1)[cpix], cam2img=cam2img,
-                          cam2global=cam2global, hw=(h, w))
+                          cam2global=cam2global, hw=(h, w), time_offset=cam.time_offset_us * 1e-6)
 
     # ------------------------------------------------------------------ static map
     def scene_grid(self, frames: Sequence[Frame]) -> VoxelGrid:

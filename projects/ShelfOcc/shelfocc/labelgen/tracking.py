@@ -12,7 +12,10 @@ objects where the motion split ran, every dynamic-class object where it did not)
    per frame;
 4. the accumulated object replaces the track's per-frame points in every frame of its span (also where
    the object was not detected: an occlusion), at the track's pose, less what that frame's own cameras see
-   through.
+   through;
+5. with ``camera_times`` each observation is placed at its cameras' time and the object is put back at the
+   keyframe's time, the frame's own points of it moved there along the track (the cameras fire tens of
+   milliseconds before or after the keyframe while the object moves).
 
 Everything not tracked keeps the paper's per-frame handling. The counts go to the log and the frame stats.
 """
@@ -74,6 +77,7 @@ def _observations(labeler: SceneLabeler, frames: Sequence[Frame], views: list) -
     for t, fviews in zip(times, views):
         idx, flat, inst, n, _ = frame_instances(fviews, ggrid, labeler.cfg.motion.instance_maps)
         view = np.repeat(np.arange(len(fviews)), [len(d) for d in idx])
+        offsets = np.array([v.time_offset for v in fviews], np.float64)
         inst, n = _merge_views(inst, flat, view, n)
         pts = np.concatenate([v.points[d] for v, d in zip(fviews, idx)]) if idx else np.zeros((0, 3), np.float32)
         lab = np.concatenate([v.labels[d] for v, d in zip(fviews, idx)]) if idx else np.zeros(0, np.uint8)
@@ -89,7 +93,9 @@ def _observations(labeler: SceneLabeler, frames: Sequence[Frame], views: list) -
                 other += 1
                 continue
             g = int(group[major])
-            fd.append(Detection(float(t), pts[sel].astype(np.float64).mean(0), g))
+            # the object as the cameras saw it: at the mean of their times (tc.camera_times), or the keyframe's
+            t_obs = t + float(offsets[view[sel]].mean()) if tc.camera_times else t
+            fd.append(Detection(t_obs, pts[sel].astype(np.float64).mean(0), g))
             fo.append((pts[sel], lab[sel], [(int(vi), point[sel][view[sel] == vi]) for vi in np.unique(view[sel])]))
         dets.append(fd)
         obs.append(fo)
@@ -125,9 +131,11 @@ def track_objects(labeler: SceneLabeler, frames: Sequence[Frame], views: list) -
               tracking_tracks=len(tracks),
               tracking_short=0, tracking_ambiguous=0, tracking_icp_tried=0, tracking_icp_converged=0,
               tracking_failed=0, tracking_accumulated=0, tracking_observations=0, tracking_points=0,
-              tracking_clipped=0)
+              tracking_clipped=0, tracking_points_to_key_time=0)
     extra: list[list] = [[] for _ in frames]
     cams: dict[int, tuple] = {}
+    shifts = []  # (view, point indices, transform): own points of tracked objects moved to the keyframe time
+    reach = max((abs(v.time_offset) for fv in views for v in fv), default=0.0) if tc.camera_times else 0.0
     for members in tracks.values():
         use = [(fi, k) for fi, k, a in members if not a]
         st['tracking_ambiguous'] += len(members) - len(use)
@@ -136,7 +144,8 @@ def track_objects(labeler: SceneLabeler, frames: Sequence[Frame], views: list) -
             continue
         pts = [obs[fi][k][0] for fi, k in use]
         cent = np.stack([d.centroid for d in (dets[fi][k] for fi, k in use)])
-        yaws = objects.track_yaws(times[[fi for fi, _ in use]], cent, tc.min_speed)
+        t_use = np.array([dets[fi][k].time for fi, k in use])
+        yaws = objects.track_yaws(t_use, cent, tc.min_speed)
         poses = [objects.yaw_pose(y, c) for y, c in zip(yaws, cent)]
         if tc.icp:
             reg = objects.register_track(pts, poses, tc.voxel, tc.icp_max_dist, tc.icp_min_inliers, tc.icp_max_shift)
@@ -151,8 +160,9 @@ def track_objects(labeler: SceneLabeler, frames: Sequence[Frame], views: list) -
             st['tracking_short'] += 1
             continue
         o2g = [reg.object2global[j] for j in good]
+        t_good = t_use[good]
         if tc.smooth_window:
-            o2g = objects.smooth_poses(times[[use[j][0] for j in good]], o2g,
+            o2g = objects.smooth_poses(t_good, o2g,
                                        np.array([len(pts[j]) for j in good], np.float64), int(tc.smooth_window))
         model, mlab, _, _ = objects.consensus_model(
             [objects.transform(invert_rigid(m), pts[j]) for m, j in zip(o2g, good)],
@@ -170,18 +180,33 @@ def track_objects(labeler: SceneLabeler, frames: Sequence[Frame], views: list) -
                 if v.tracked is None:
                     v.tracked = np.zeros(len(v.points), bool)
                 v.tracked[pidx] = True
+        for j in (good if tc.keep_own and tc.camera_times else []):  # own points kept: to the keyframe time
+            fi, k = use[j]
+            at_key = objects.interpolate_pose(times[fi], t_good, o2g, reach)
+            for vi, pidx in obs[fi][k][2]:
+                t_cam = times[fi] + views[fi][vi].time_offset
+                if t_cam != times[fi]:
+                    shifts.append((views[fi][vi], pidx,
+                                   at_key @ invert_rigid(objects.interpolate_pose(t_cam, t_good, o2g, reach))))
         fallback = {fi for fi, _, a in members if a} | {use[j][0] for j in range(len(use)) if not reg.ok[j]}
         for fi in range(gframes[0], gframes[-1] + 1):
             if fi in fallback:                              # its own points stay per frame
                 continue
-            g = objects.transform(objects.interpolate_pose(times[fi], times[gframes], o2g), model)
+            at_key = objects.interpolate_pose(times[fi], t_good, o2g, reach)
+            g = objects.transform(at_key, model)
             if fi not in cams:
                 c = _frame_cams(views[fi])
                 cams[fi] = (c, objects.depth_images(c))
-            drop = objects.seen_through(g, *cams[fi], tc.clip_band, 0.0)
+            # each camera tests the object where it was at that camera's time
+            moves = [objects.interpolate_pose(times[fi] + v.time_offset, t_good, o2g, reach) @ invert_rigid(at_key)
+                     for v in views[fi]] if tc.camera_times else None
+            drop = objects.seen_through(g, *cams[fi], tc.clip_band, 0.0, moves)
             st['tracking_clipped'] += int(drop.sum())
             st['tracking_points'] += int((~drop).sum())
             extra[fi].append((g[~drop].astype(np.float32), mlab[~drop]))
+    for v, pidx, m in shifts:  # after every frame's clipping, which reads the points where the cameras saw them
+        v.points[pidx] = objects.transform(m, v.points[pidx]).astype(np.float32)
+        st['tracking_points_to_key_time'] += len(pidx)
     out = []
     for e in extra:
         out.append((np.concatenate([p for p, _ in e]), np.concatenate([lb for _, lb in e])) if e

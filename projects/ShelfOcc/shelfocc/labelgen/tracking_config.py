@@ -48,6 +48,12 @@ class TrackingConfig:
     #: (one Occ3D voxel, no share of the range): the frame's own points (``keep_own``) cover what it sees of the
     #: object, so the model only has to add what lies behind the frame's surfaces.
     clip_band: float = 0.4
+    #: Place each observation at its cameras' time (``timestamp`` of each camera in the info file; nuScenes
+    #: cameras fire up to ~50 ms from the keyframe as the LiDAR sweeps past them: 0.5 m at 10 m/s) and put the
+    #: object back at the keyframe's time, the frame's own points of it moved there along the track (the
+    #: labels describe the keyframe time, as Occ3D's LiDAR-time GT does). False: every observation at its
+    #: keyframe's time. Physical, not noise-dependent: no effect where camera and keyframe times agree.
+    camera_times: bool = True
     #: Refine the poses by ICP (False: centroid and heading alone).
     icp: bool = True
     #: Observations on each side in the weighted constant-velocity smoothing of the poses' translations (0: none).
