@@ -168,3 +168,43 @@ def test_associate_flags_crossing_and_merged_matches():
     merged[4] = [Detection(t[4], np.array([1.4 * t[4], 0.4, 0]))]
     _, amb = associate(merged, gate_abs=0.6, gate_rel=0.5, ambiguity=1.0)
     assert amb[4] == [True]
+
+
+def test_seen_through_matches_per_point_reference():
+    """Random points, two rotated cameras with random depth images (some pixels empty), with and without
+    per-camera motions, against a per-point loop of the rule in plain Python."""
+    rng = np.random.default_rng(3)
+    k = np.array([[80.0, 0.5, 40], [0, 80.0, 30], [0, 0, 1]])
+    cams, images = [], []
+    for yaw in (0.0, 0.7):
+        c2g = np.eye(4)
+        c2g[:3, :3] = np.array([[np.cos(yaw), 0, np.sin(yaw)], [0, 1, 0], [-np.sin(yaw), 0, np.cos(yaw)]])
+        c2g[:3, 3] = rng.normal(size=3)
+        img = rng.uniform(2, 20, (60, 80)).astype(np.float32)
+        img[rng.random((60, 80)) < 0.2] = 0
+        cams.append((np.zeros((0, 3)), np.linalg.inv(c2g), k, (60, 80)))
+        images.append(img)
+    pts = rng.uniform([-6, -5, 1], [6, 5, 22], (3000, 3))
+    move = np.eye(4)
+    move[:3, 3] = [0.3, 0.0, -0.5]
+
+    def reference(moves):
+        out = []
+        for p in pts:
+            seen = False
+            for c, ((_, g2c, kk, (h, w)), img) in enumerate(zip(cams, images)):
+                q = (g2c @ (moves[c] if moves else np.eye(4)) @ np.append(p, 1.0))[:3]
+                if q[2] <= 1e-6:
+                    continue
+                u = int(np.floor(kk[0, 0] * q[0] / q[2] + kk[0, 1] * q[1] / q[2] + kk[0, 2]))
+                v = int(np.floor(kk[1, 1] * q[1] / q[2] + kk[1, 2]))
+                if not (0 <= u < w and 0 <= v < h) or img[v, u] <= 0:
+                    continue
+                r_obs = img[v, u] * np.linalg.norm(q) / q[2]
+                seen |= bool(np.linalg.norm(q) < r_obs - (0.4 + 0.04 * r_obs))
+            out.append(seen)
+        return np.array(out)
+    for moves in (None, [move, np.linalg.inv(move)]):
+        got = seen_through(pts, cams, images, 0.4, 0.04, moves=moves)
+        np.testing.assert_array_equal(got, reference(moves))
+        assert 0.05 < got.mean() < 0.95

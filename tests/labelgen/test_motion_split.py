@@ -140,3 +140,28 @@ def test_instance_maps_drive_the_split(scene, tmp_path):
         for f in frames:
             for cam in f.cameras:
                 os.remove(cam.cache_path(str(root / 'in' / 'sem'), 'inst.png'))
+
+
+def test_frame_clip_removes_the_smear_of_a_mover_judged_stationary(scene):
+    """Every object judged stationary (the evidence thresholds at zero), the moving car is fused over its whole
+    path; each frame's cameras see the road where the car is not at that frame's time, so with ``frame_clip``
+    that part of the smear goes (what the two forward cameras cannot see, behind the car or beside them,
+    stays), and the parked car, which the frames' rays end on, keeps every voxel."""
+    fuse_all = {'enabled': True, 'min_score': 0.0, 'min_evidence': 0.0, 'min_frames': 0}
+    _, clip = _labels(scene, 'clip_on', {'motion': fuse_all})
+    _, keep = _labels(scene, 'clip_off', {'motion': {**fuse_all, 'frame_clip': False}})
+    lo, hi = PARKED[0]
+
+    def counts(labs):
+        smear = parked = 0
+        for f, sem in enumerate(labs):
+            car = sem == ts.CAR
+            on_parked = _truth_box(f, lo, hi)
+            parked += int((car & on_parked).sum())
+            smear += int((car & ~on_parked & ~_truth_box(f, *ts.car_box(f))).sum())
+        return smear, parked
+    s_clip, p_clip = counts(clip)
+    s_keep, p_keep = counts(keep)
+    print('car voxels outside both cars / on the parked car: frame_clip', s_clip, p_clip, 'without', s_keep, p_keep)
+    assert s_keep > 100 and s_clip <= 0.65 * s_keep, (s_clip, s_keep)
+    assert p_clip >= 0.98 * p_keep, (p_clip, p_keep)

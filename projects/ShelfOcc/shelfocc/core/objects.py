@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from shelfocc.core.geometry import invert_rigid
@@ -278,20 +279,41 @@ def seen_through(points: np.ndarray, cams: list, images: list, band_abs: float, 
         moves: per camera a ``(4, 4)`` global -> global motion of the points to where they were at that
             camera's time (an object that moves while the cameras fire in turn); None: the points as given.
     """
-    p = np.asarray(points, np.float64).reshape(-1, 3)
+    p = np.ascontiguousarray(np.asarray(points, np.float64).reshape(-1, 3))
     out = np.zeros(len(p), bool)
-    for i, ((_, g2c, k, (h, w)), img) in enumerate(zip(cams, images)):
-        cam = transform(g2c if moves is None else g2c @ moves[i], p)
-        z = cam[:, 2]
-        front = z > 1e-6
-        zs = np.where(front, z, 1.0)
-        u = np.floor(k[0, 0] * cam[:, 0] / zs + k[0, 1] * cam[:, 1] / zs + k[0, 2])
-        v = np.floor(k[1, 1] * cam[:, 1] / zs + k[1, 2])
-        ok = front & (u >= 0) & (u < w) & (v >= 0) & (v < h)
-        d = np.zeros(len(p))
-        d[ok] = img[v[ok].astype(np.int64), u[ok].astype(np.int64)]
-        ok &= d > 0
-        stretch = np.linalg.norm(cam, axis=1) / zs                  # range per unit z-depth along the ray
-        r_obs = d * stretch
-        out |= ok & (z * stretch < r_obs - (band_abs + band_rel * r_obs))
+    if len(p) == 0 or not cams:
+        return out
+    g2c = np.stack([g if moves is None else g @ moves[i] for i, (_, g, _, _) in enumerate(cams)]).astype(np.float64)
+    ks = np.stack([np.asarray(k, np.float64) for _, _, k, _ in cams])
+    hw = np.array([hw for _, _, _, hw in cams], np.int64)
+    stack = np.zeros((len(cams), int(hw[:, 0].max()), int(hw[:, 1].max())), np.float32)
+    for i, img in enumerate(images):
+        stack[i, :img.shape[0], :img.shape[1]] = img
+    _seen_through(p, g2c, ks, stack, hw, float(band_abs), float(band_rel), out)
     return out
+
+
+@nb.njit(parallel=True, cache=True)
+def _seen_through(p, g2c, ks, imgs, hw, band_abs, band_rel, out):
+    for i in nb.prange(p.shape[0]):
+        x, y, z = p[i, 0], p[i, 1], p[i, 2]
+        for c in range(g2c.shape[0]):
+            m = g2c[c]
+            cx = m[0, 0] * x + m[0, 1] * y + m[0, 2] * z + m[0, 3]
+            cy = m[1, 0] * x + m[1, 1] * y + m[1, 2] * z + m[1, 3]
+            cz = m[2, 0] * x + m[2, 1] * y + m[2, 2] * z + m[2, 3]
+            if cz <= 1e-6:
+                continue
+            k = ks[c]
+            u = np.floor(k[0, 0] * cx / cz + k[0, 1] * cy / cz + k[0, 2])
+            v = np.floor(k[1, 1] * cy / cz + k[1, 2])
+            if u < 0 or u >= hw[c, 1] or v < 0 or v >= hw[c, 0]:
+                continue
+            d = imgs[c, int(v), int(u)]
+            if d <= 0:
+                continue
+            rng = np.sqrt(cx * cx + cy * cy + cz * cz)
+            r_obs = d * (rng / cz)                                   # the observed end's range on this ray
+            if rng < r_obs - (band_abs + band_rel * r_obs):
+                out[i] = True
+                break

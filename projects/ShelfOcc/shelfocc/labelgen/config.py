@@ -156,8 +156,9 @@ class MotionConfig:
     a waiting truck) leave the per-frame path: they join the static points of the sequence with their class,
     so the static accumulation, filter and density apply to them. The rest stay per frame.
     Opt-in (``--motion-split``): on the robustness suite it lifts the dynamic classes on every synthetic case
-    and on the noisy real-geometry case, but on the clean real-geometry case it turns slow real traffic (whose
-    places the sparse LiDAR-rendered rays hardly see free) into smeared static objects; see the README.
+    and on the noisy real-geometry case, but on the clean real-geometry case it fuses two cars creeping along
+    their lane (slower than their length per second: their sides are hit again wherever they still are, the
+    aperture problem of local evidence) into smeared static objects; see the README.
     ``enabled=False`` (``--no-motion-split``) is the paper's per-frame handling."""
     enabled: bool = False
     #: Stationary when the mean over the object's points of ``h / (h + p)`` (other frames' dynamic hits and all
@@ -178,6 +179,12 @@ class MotionConfig:
                            ('pedestrian',))
     #: Use the segmenter's instance maps (``<stem>.inst.png`` beside each class map) where they exist.
     instance_maps: bool = True
+    #: The fused objects go into each frame less what that frame's cameras see through by more than the
+    #: static filter's band (``conf_filter.band_abs + band_rel * range``): an object that moved while the
+    #: evidence judged it stationary (a car creeping along its own length: its side is hit again wherever it
+    #: still is) leaves no smear where the frame sees free road; a parked one, which the frame's rays end on
+    #: or do not reach, keeps every voxel.
+    frame_clip: bool = True
 
 
 @dataclass

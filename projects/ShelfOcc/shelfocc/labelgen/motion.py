@@ -14,8 +14,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from shelfocc.core import fusion
+from shelfocc.core import fusion, objects
 from shelfocc.core.classes import ClassSet, class_ids
+from shelfocc.core.geometry import invert_rigid
 from shelfocc.core.grid import VoxelGrid
 from shelfocc.core.motion import instance_evidence, stationary_instances, voxel_components
 from shelfocc.core.raycast import count_ray_traversals
@@ -55,6 +56,22 @@ def lattice_rays(flat_views: list) -> tuple:
         hit.append(np.concatenate([np.ones(n_p, bool), np.zeros(n_c, bool)]))
         bands.append(np.concatenate([v.band[v.strided], np.zeros(n_c, np.float32)]))
     return origins, np.concatenate(ids), np.concatenate(ends), np.concatenate(hit), np.concatenate(bands)
+
+
+def frame_cameras(fviews: list) -> list:
+    """A frame's cameras as :func:`shelfocc.core.objects.depth_images` takes them: per view ``(its ray ends
+    (points and the rays cut at max_depth), global2cam, cam2img, (H, W))``."""
+    return [(np.concatenate([v.points, v.carve]), invert_rigid(v.cam2global), v.cam2img, tuple(v.hw))
+            for v in fviews]
+
+
+def seen_free(fviews: list, points: np.ndarray, band_abs: float, band_rel: float) -> np.ndarray:
+    """``(N,) bool`` the global ``points`` that one of the frame's cameras sees through by more than
+    ``band_abs + band_rel * range`` (:func:`shelfocc.core.objects.seen_through`)."""
+    if len(points) == 0:
+        return np.zeros(0, bool)
+    cams = frame_cameras(fviews)
+    return objects.seen_through(points, cams, objects.depth_images(cams), band_abs, band_rel)
 
 
 def frame_instances(fviews: list, ggrid: VoxelGrid, use_maps: bool) -> tuple:

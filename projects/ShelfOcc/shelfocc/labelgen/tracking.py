@@ -32,7 +32,7 @@ from shelfocc.core import objects
 from shelfocc.core.geometry import invert_rigid
 from shelfocc.core.tracking import Detection, associate
 from shelfocc.fileio.infos import Frame
-from shelfocc.labelgen.motion import class_group_table, frame_instances, frame_times
+from shelfocc.labelgen.motion import class_group_table, frame_cameras, frame_instances, frame_times
 
 if TYPE_CHECKING:
     from shelfocc.labelgen.labeler import SceneLabeler
@@ -100,11 +100,6 @@ def _observations(labeler: SceneLabeler, frames: Sequence[Frame], views: list) -
         dets.append(fd)
         obs.append(fo)
     return dets, obs, small, other
-
-
-def _frame_cams(fviews: list) -> list:
-    return [(np.concatenate([v.points, v.carve]), invert_rigid(v.cam2global), v.cam2img, tuple(v.hw))
-            for v in fviews]
 
 
 def track_objects(labeler: SceneLabeler, frames: Sequence[Frame], views: list) -> tuple[dict, list | None]:
@@ -195,7 +190,7 @@ def track_objects(labeler: SceneLabeler, frames: Sequence[Frame], views: list) -
             at_key = objects.interpolate_pose(times[fi], t_good, o2g, reach)
             g = objects.transform(at_key, model)
             if fi not in cams:
-                c = _frame_cams(views[fi])
+                c = frame_cameras(views[fi])
                 cams[fi] = (c, objects.depth_images(c))
             # each camera tests the object where it was at that camera's time
             moves = [objects.interpolate_pose(times[fi] + v.time_offset, t_good, o2g, reach) @ invert_rigid(at_key)
