@@ -42,7 +42,7 @@ from shelfocc.fileio.infos import CameraView, Frame
 from shelfocc.fileio.paths import DEPTH_EXT, INSTANCE_EXT, SEMANTIC_EXT
 from shelfocc.labelgen.calibration import PILOT_MU_REL, calibrate_views
 from shelfocc.labelgen.config import EngineConfig
-from shelfocc.labelgen.motion import lattice_rays, seen_free, split_motion
+from shelfocc.labelgen.motion import fused_objects, lattice_rays, split_motion
 from shelfocc.labelgen.static_rays import StaticRays
 from shelfocc.labelgen.tracking import track_objects
 
@@ -180,6 +180,12 @@ class SceneLabeler:
                           dynamic=self.dyn_lut[labels], strided=lattice.reshape(-1)[pix],
                           carve=carve, carve_strided=lattice.reshape(-1)[cpix], cam2img=cam2img,
                           cam2global=cam2global, hw=(h, w), time_offset=cam.time_offset_us * 1e-6)
+
+    @property
+    def band_rel(self) -> float:
+        """The static filter's ``band_rel`` in use for the scene group being labelled (``conf_filter.band_rel``,
+        or the one measured from the scene's noise with ``band_from_noise``)."""
+        return self._band_rel
 
     # ------------------------------------------------------------------ static map
     def scene_grid(self, frames: Sequence[Frame]) -> VoxelGrid:
@@ -398,7 +404,7 @@ class SceneLabeler:
             cal_stats, _ = self.calibrate_depth([frames[i] for i in group], [views[i] for i in group])
             sp, sl, stats = self.static_points([frames[i] for i in group], [views[i] for i in group])
             track_stats, tracked = track_objects(self, [frames[i] for i in group], [views[i] for i in group])
-            sp, sl, fused, clips = self._fused_objects(sp, sl, [views[i] for i in group], stats)
+            sp, sl, fused, clips = fused_objects(self, sp, sl, [views[i] for i in group], stats)
             for i in group:  # the rest reads only the dynamic points and lattice rays of each view
                 views[i] = [v.frame_stage() for v in views[i]]
             stats.update(cal_stats)
@@ -423,26 +429,6 @@ class SceneLabeler:
                         keep = ~clips[group.index(i)]
                         fusion.bin_points(fused[0][keep], fused[1][keep], m, self.grid, hist=hist)
                     yield self._label_frame(frames[i], views[i], hist, m, dict(stats, static_bin_s=round(t_bin, 3)))
-
-    def _fused_objects(self, sp: np.ndarray, sl: np.ndarray, views: list, stats: dict) -> tuple:
-        """``motion.frame_clip``: the static points of dynamic classes (the objects the motion split fused with
-        the static map) taken out of the static points, with per frame of ``views`` the ``(M,) bool`` of them
-        its cameras see through (beyond the static filter's band): ``(static points, labels, (points, labels)
-        or None, [clip per frame] or None)``."""
-        mc = self.cfg.motion
-        if not (mc.enabled and mc.frame_clip and self.cfg.dynamic.enabled) or len(views) < 2:
-            return sp, sl, None, None
-        dyn = self.dyn_lut[sl]
-        if not dyn.any():
-            return sp, sl, None, None
-        t0 = time.perf_counter()
-        fused = (sp[dyn], sl[dyn])
-        band_abs = self.cfg.conf_filter.band_abs
-        clips = [seen_free(fv, fused[0], band_abs, self._band_rel) for fv in views]
-        stats.update(motion_fused_points=int(len(fused[0])),
-                     motion_clipped_mean=int(round(float(np.mean([c.sum() for c in clips])))),
-                     motion_clip_s=round(time.perf_counter() - t0, 3))
-        return sp[~dyn], sl[~dyn], fused, clips
 
     def _label_frame(self, frame: Frame, fviews, hist, global2ego, stats):
         """Add the frame's dynamic points to its static histogram, vote, cast visibility."""

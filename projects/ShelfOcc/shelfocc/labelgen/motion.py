@@ -169,3 +169,23 @@ def split_motion(labeler: SceneLabeler, frames: Sequence[Frame], views: list) ->
                 '%d without enough evidence', frames[0].scene_name, stats['motion_stationary'], n_inst,
                 stats['motion_points_static'], stats['motion_undecided'])
     return stats
+
+
+def fused_objects(labeler: SceneLabeler, sp: np.ndarray, sl: np.ndarray, views: list, stats: dict) -> tuple:
+    """``motion.frame_clip``: the static points of dynamic classes (the objects the split fused with the
+    static map) taken out of the static points ``sp``, ``sl``, with per frame of ``views`` the ``(M,) bool`` of
+    them its cameras see through beyond the static filter's band: ``(static points, labels, (points, labels)
+    or None, [clip per frame] or None)``; the counts go to ``stats``."""
+    cfg = labeler.cfg
+    if not (cfg.motion.enabled and cfg.motion.frame_clip and cfg.dynamic.enabled) or len(views) < 2:
+        return sp, sl, None, None
+    dyn = labeler.dyn_lut[sl]
+    if not dyn.any():
+        return sp, sl, None, None
+    t0 = time.perf_counter()
+    fused = (sp[dyn], sl[dyn])
+    clips = [seen_free(fv, fused[0], cfg.conf_filter.band_abs, labeler.band_rel) for fv in views]
+    stats.update(motion_fused_points=int(len(fused[0])),
+                 motion_clipped_mean=int(round(float(np.mean([c.sum() for c in clips])))),
+                 motion_clip_s=round(time.perf_counter() - t0, 3))
+    return sp[~dyn], sl[~dyn], fused, clips
