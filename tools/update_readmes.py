@@ -328,8 +328,9 @@ def block_train_bench_iterations(res, up=''):
     for name, r in runs:
         lc = r['data']['learning_curve']
         gt = {e['iter']: e for e in lc['model_gt']}
-        rows += [[name, e['epoch'], e['iter'], pct(e['mIoU15']), pct(e['IoU']), pct(gt.get(e['iter'], {}).get('mIoU15')),
-                  pct(gt.get(e['iter'], {}).get('IoU'))] for e in lc['model']]
+        rows += [[name, e['epoch'], e['iter'], pct(e['mIoU15']), pct(e['IoU']),
+                  pct(gt.get(e['iter'], {}).get('mIoU15')), pct(gt.get(e['iter'], {}).get('IoU'))]
+                 for e in lc['model']]
     keys = ('mIoU15', 'IoU', 'RayIoU')
     final = [[f'{who} ({name})', *[pct(r['data']['val'][who][k]) for k in keys]]
              for name, r in runs for who in ('model', 'model_gt')]
