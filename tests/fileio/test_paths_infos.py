@@ -88,3 +88,7 @@ def test_camera_time_offsets(tmp_path):
     for bad in (1532402927.61246, 1_532_402_928_647_951, 'soon'):  # seconds (mmdet3d), a second off, a string
         with pytest.raises(InputError, match="camera CAM_FRONT: timestamp .*integer microseconds"):
             parse_frame(info(timestamp=bad), str(tmp_path))
+    info_s = info()
+    info_s['timestamp'] = 1532402927.647951                             # the frame's time in seconds
+    with pytest.raises(InputError, match="timestamp must be an integer .*seconds"):
+        parse_frame(info_s, str(tmp_path))

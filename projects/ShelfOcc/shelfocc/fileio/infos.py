@@ -126,8 +126,8 @@ def _camera_offset(ci: dict, frame_ts: int, where: str) -> int:
     if isinstance(ts, bool) or not isinstance(ts, (int, np.integer)) or \
             abs(int(ts) - frame_ts) > MAX_CAMERA_OFFSET_US:
         raise InputError(f'{where}: timestamp {ts!r} must be integer microseconds within '
-                         f'{MAX_CAMERA_OFFSET_US / 1e6:g} s of the frame\'s ({frame_ts}); drop the key to use the '
-                         'frame\'s time')
+                         f'{MAX_CAMERA_OFFSET_US / 1e6:g} s of the frame\'s ({frame_ts}); mmdet3d\'s own infos give '
+                         'seconds: write the infos with tools/create_data.py, or drop the key to use the frame\'s time')
     return int(ts) - frame_ts
 
 
@@ -138,9 +138,12 @@ def parse_frame(info: dict, data_root: str, img_prefix: str = 'samples/{cam}', w
             raise InputError(f'{where}: info {info.get("token", "?")!r} misses key {key!r}')
     try:
         timestamp = int(info['timestamp'])
+        if timestamp != info['timestamp']:  # a float with a fraction: seconds (mmdet3d's own infos), not us
+            raise ValueError
     except (TypeError, ValueError):
         raise InputError(f'{where}: info {info.get("token", "?")!r}: timestamp must be an integer '
-                         f'(microseconds), got {info["timestamp"]!r}') from None
+                         f'(microseconds), got {info["timestamp"]!r} (mmdet3d\'s own infos give seconds: write '
+                         'the infos with tools/create_data.py)') from None
     frame = Frame(token=str(info['token']), scene_name=str(info['scene_name']),
                   timestamp=timestamp, ego2global=None, info=info)
     fw = f'{where}: {frame.where()}'
