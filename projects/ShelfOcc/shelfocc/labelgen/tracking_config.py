@@ -14,8 +14,10 @@ class TrackingConfig:
     their own and put back in every frame of the track at its pose, less what that frame's cameras see through
     (the static filter's bands). Short tracks, failed registrations and ambiguous matches stay per frame.
     Opt-in (``--tracking``): on the robustness suite (``bench_label_quality.py``, variant ``motion_tracking``) it
-    lifts the dynamic classes over the motion split alone on the clean profiles only and loses a little on the
-    noisy ones and on the real-geometry case. ``enabled=False`` (``--no-tracking``) is the per-frame handling."""
+    lifts the mean IoU of the dynamic classes over the motion split alone by 1.3-2.7 on the clean profiles and
+    0.5-1.3 on the mild ones, and stays within 1 of it on the noisy ones; like the split it stays opt-in for the
+    clean real-geometry case (see ``MotionConfig``). ``enabled=False`` (``--no-tracking``) is the per-frame
+    handling."""
     enabled: bool = False
     #: The classes tracked: rigid bodies, whose points a rigid object frame (centroid, heading) registers. A
     #: cyclist or a pedestrian moves its limbs, and its few points (a thin, small object) give the ICP no
