@@ -274,7 +274,8 @@ def test_verify_shared_checks_first_image_only(tiny_models, small_vocab, image):
     with torch.no_grad():
         diffs = seg.verify_shared_path(gd_image_features(seg.gd, pix['pixel_values'], pix['pixel_mask']), pix,
                                        seg.encode_texts(seg.texts[:2]))
-    assert {'encoder vision states', 'proposal logits'} <= set(diffs) and max(diffs.values()) <= 1e-5
+    # float32 agreement (reduction order varies with the host's threads: 1.5e-5 seen), 10x inside VERIFY_RTOL
+    assert {'encoder vision states', 'proposal logits'} <= set(diffs) and max(diffs.values()) <= 1e-4
 
 
 def test_shared_path_fails_loudly(tiny_models, small_vocab, image, monkeypatch):
