@@ -112,3 +112,26 @@ def test_every_other_hit_chunked_is_the_plain_selection(monkeypatch, chunk):
         hit = rng.random(n) < 0.6
         got = calibration._every_other_hit(hit)
         assert got.dtype == np.int32 and np.array_equal(got, np.flatnonzero(hit)[1::2]), n
+
+
+def test_fused_objects_do_not_drive_the_calibration(tmp_path):
+    """With the motion split a parked car joins the static points; by default the depth factors are still those
+    of the static classes alone (the same as without the split), and with ``calibrate_on_objects`` the car's
+    points change them."""
+    from shelfocc.labelgen.motion import split_motion
+    parked = ((np.array([20.0, 3.0, 0.0]), np.array([24.4, 4.8, 1.6])),)
+    info = ts.make_scene(str(tmp_path), n_frames=6, corrupt=_scaled, parked=parked)
+    _, infos = load_infos(info)
+    frames = next(iter(group_scenes(infos, str(tmp_path)).values()))
+
+    def factors(overrides, split):
+        lab = SceneLabeler(build_config(None, overrides), str(tmp_path / 'depth'), str(tmp_path / 'sem'))
+        views = [[lab.load_view(f, c) for c in f.cameras] for f in frames]
+        stats = split_motion(lab, frames, views) if split else {}
+        return stats, lab.calibrate_depth(frames, views)[1]
+    _, alone = factors({}, False)
+    stats, split = factors({'motion': {'enabled': True}}, True)
+    _, with_car = factors({'motion': {'enabled': True, 'calibrate_on_objects': True}}, True)
+    assert stats['motion_stationary'] >= 1 and stats['motion_points_static'] > 1000, stats
+    np.testing.assert_array_equal(split, alone)
+    assert np.abs(with_car - alone).max() > 1e-4, np.c_[alone, with_car]

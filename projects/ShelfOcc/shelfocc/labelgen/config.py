@@ -185,6 +185,11 @@ class MotionConfig:
     #: still is) leaves no smear where the frame sees free road; a parked one, which the frame's rays end on
     #: or do not reach, keeps every voxel.
     frame_clip: bool = True
+    #: The fused objects' points also drive the depth self-calibration (``calibration``). Off: the objects are
+    #: judged stationary, not known to be (a mover fused by mistake would pull the multi-view consensus), and
+    #: the consensus of the static classes scales every image; on the suite, with them the static classes
+    #: lost up to 1.3 IoU against the per-frame handling, which leaves the calibration to the static classes.
+    calibrate_on_objects: bool = False
 
 
 @dataclass

@@ -2,8 +2,8 @@
 
 Adapter between :class:`~shelfocc.labelgen.labeler.SceneLabeler`'s views and the pure evidence of
 :mod:`shelfocc.core.motion`. Runs once per sequence before the depth self-calibration, so a parked car's
-points take part in everything the static points do (calibration, ray counts, sub-voxel evidence, front
-test, density floor).
+points take part in what the static points do (ray counts, sub-voxel evidence, front test, density floor;
+the calibration only with ``motion.calibrate_on_objects``).
 """
 from __future__ import annotations
 
