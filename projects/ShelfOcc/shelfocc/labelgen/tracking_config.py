@@ -16,8 +16,8 @@ class TrackingConfig:
     Opt-in (``--tracking``): on the robustness suite (``bench_label_quality.py``, variant ``motion_tracking``) it
     lifts the mean IoU of the dynamic classes over the motion split alone by 1.3-2.7 on the clean profiles and
     0.6-1.3 on the mild ones, and on the noisy ones ranges from 1.4 below to 0.4 above it; like the split it
-    stays opt-in for the clean real-geometry case (see ``MotionConfig``). ``enabled=False`` (``--no-tracking``) is the per-frame
-    handling."""
+    stays opt-in for the clean real-geometry case (see ``MotionConfig``). ``enabled=False`` (``--no-tracking``) is
+    the per-frame handling."""
     enabled: bool = False
     #: The classes tracked: rigid bodies, whose points a rigid object frame (centroid, heading) registers. A
     #: cyclist or a pedestrian moves its limbs, and its few points (a thin, small object) give the ICP no
