@@ -130,15 +130,21 @@ def run(sets, cfg, log=print):
 
 
 def correlations(rows, key='score'):
-    """Spearman of ``key`` vs true mIoU15: overall and per case."""
+    """Spearman of ``key`` vs true mIoU15: overall, per case and per layout (one scene: every profile and
+    variant of it; a case is ``<layout>/<profile>``)."""
     have = [r for r in rows if r['true_miou_15'] is not None and r[key] is not None]
-    per_case = {}
-    for case in dict.fromkeys(r['case'] for r in have):
-        sel = [r for r in have if r['case'] == case]
-        per_case[case] = spearman([r[key] for r in sel], [r['true_miou_15'] for r in sel])
+
+    def within(group_of):
+        out = {}
+        for g in dict.fromkeys(group_of(r) for r in have):
+            sel = [r for r in have if group_of(r) == g]
+            out[g] = spearman([r[key] for r in sel], [r['true_miou_15'] for r in sel])
+        return out
+    per_case = within(lambda r: r['case'])
     vals = [v for v in per_case.values() if v is not None]
     return dict(overall=spearman([r[key] for r in have], [r['true_miou_15'] for r in have]),
-                per_case=per_case, mean_within_case=float(np.mean(vals)) if vals else None, sets=len(have))
+                per_case=per_case, mean_within_case=float(np.mean(vals)) if vals else None,
+                per_layout=within(lambda r: r['case'].split('/')[0]), sets=len(have))
 
 
 def _pct(v):
@@ -153,6 +159,8 @@ def format_table(rows, corr):
                                        + [_pct(r[k]) for k in COMPONENTS]) + ' |')
     lines += ['', f'Spearman(score, true mIoU15) over {corr["overall_sets"]} label sets: '
               f'**{_rho(corr["score"]["overall"])}**; mean within a case {_rho(corr["score"]["mean_within_case"])}',
+              '', 'Spearman(score, true mIoU15) within a layout: '
+              + ', '.join(f'{g} {_rho(v)}' for g, v in corr['score']['per_layout'].items()),
               '', '| case | Spearman within the case |', '|---|---|']
     lines += [f'| {c} | {_rho(v)} |' for c, v in corr['score']['per_case'].items()]
     lines += ['', '| estimate | Spearman overall | mean within case |', '|---|---|---|']

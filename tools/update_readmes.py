@@ -632,14 +632,19 @@ def block_bench_quality_estimate(res, up=''):
 
     def rho(v):
         return 'n/a' if v is None else f'{v:+.2f}'
+    layouts = list(sp['score'].get('per_layout', {}))
     rows = [[f'`{k}`' + (' (the estimate)' if k == 'score' else ''), rho(v['overall']), rho(v['mean_within_case'])]
+            + ([' / '.join(rho(v['per_layout'].get(g)) for g in layouts)] if layouts else [])
             for k, v in sp.items()]
+    head = ['estimate or component', 'Spearman over all sets', 'mean within a case']
+    head += [f'within a layout ({" / ".join(layouts)})'] if layouts else []
     return '\n\n'.join([
         provenance(rec, 'bench_quality_estimate', up),
         f'Spearman rank correlation with the true mIoU15 over {n} label sets ({cases} cases of the robustness '
-        f'suite x their variants), and its mean within a case (the variants of one input ranked against each '
-        f'other). Components where lower is better are ranked negated.',
-        table(['estimate or component', 'Spearman over all sets', 'mean within a case'], rows)])
+        f'suite x their variants), its mean within a case (the variants of one input ranked against each '
+        f'other) and within a layout (one scene: all its profiles and variants ranked together). Components '
+        f'where lower is better are ranked negated.',
+        table(head, rows)])
 
 
 def block_bench_faults(res, up=''):
