@@ -187,8 +187,8 @@ class MotionConfig:
     frame_clip: bool = True
     #: The fused objects' points also drive the depth self-calibration (``calibration``). Off: the objects are
     #: judged stationary, not known to be (a mover fused by mistake would pull the multi-view consensus), and
-    #: the consensus of the static classes scales every image; on the suite, with them the static classes
-    #: lost up to 1.3 IoU against the per-frame handling, which leaves the calibration to the static classes.
+    #: the consensus of the static classes scales every image; on the suite, with them the static classes lost
+    #: IoU against the per-frame handling, which leaves the calibration to the static classes.
     calibrate_on_objects: bool = False
 
 

@@ -14,9 +14,9 @@ class TrackingConfig:
     their own and put back in every frame of the track at its pose, less what that frame's cameras see through
     (the static filter's bands). Short tracks, failed registrations and ambiguous matches stay per frame.
     Opt-in (``--tracking``): on the robustness suite (``bench_label_quality.py``, variant ``motion_tracking``) it
-    lifts the mean IoU of the dynamic classes over the motion split alone by 1.3-2.7 on the clean profiles and
-    0.6-1.3 on the mild ones, and on the noisy ones ranges from 1.4 below to 0.4 above it; like the split it
-    stays opt-in for the clean real-geometry case (see ``MotionConfig``). ``enabled=False`` (``--no-tracking``) is
+    lifts the mean IoU of the dynamic classes over the motion split alone on the clean and mild profiles and is
+    about level with it on the noisy ones (the README's motion table); like the split it stays opt-in for the
+    clean real-geometry case (see ``MotionConfig``). ``enabled=False`` (``--no-tracking``) is
     the per-frame handling."""
     enabled: bool = False
     #: The classes tracked: rigid bodies, whose points a rigid object frame (centroid, heading) registers. A
