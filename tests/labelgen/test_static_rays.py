@@ -25,7 +25,7 @@ def _views(root):
 
 def _concatenated(views, carve_dynamic):
     """The rays of ``views`` by plain concatenation (the layout StaticRays.build must produce)."""
-    parts = {k: [] for k in ('ends', 'ids', 'hit', 'bands', 'cos')}
+    parts = {k: [] for k in ('ends', 'ids', 'hit', 'bands', 'cos', 'labels')}
     for i, v in enumerate(views):
         sel = np.ones(len(v.points), bool) if carve_dynamic else ~v.dynamic
         k = len(v.carve)
@@ -34,6 +34,7 @@ def _concatenated(views, carve_dynamic):
         parts['hit'] += [~v.dynamic[sel], np.zeros(k, bool)]
         parts['bands'] += [v.band[sel], np.zeros(k, np.float32)]
         parts['cos'] += [v.cos[sel], np.ones(k, np.float32)]
+        parts['labels'] += [v.labels[sel], np.full(k, 255, np.uint8)]
     return {k: np.concatenate(p) for k, p in parts.items()}
 
 
@@ -44,6 +45,11 @@ def test_rays_built_view_by_view_are_the_concatenation(tmp_path, carve_dynamic):
     ref = _concatenated(views, carve_dynamic)
     before = copy.deepcopy(views)
     rays = StaticRays.build(views, carve_dynamic)
+    car = np.zeros(256, bool)
+    car[ts.CAR] = True
+    want_car = ref.pop('labels') == ts.CAR                 # the car is dynamic: its rays only where they carve
+    assert want_car.any() == carve_dynamic
+    np.testing.assert_array_equal(rays.end_of_class(views, car), want_car)  # cut rays: no class
     for key, want in ref.items():
         got = getattr(rays, key)
         assert got.dtype == want.dtype and np.array_equal(got, want), key

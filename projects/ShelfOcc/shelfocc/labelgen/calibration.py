@@ -47,7 +47,7 @@ def calibrate_views(labeler: SceneLabeler, frames: Sequence[Frame], views: list[
     if mc.enabled and labeler.cfg.dynamic.enabled and not mc.calibrate_on_objects:
         # the objects the motion split fused are surfaces judged stationary, not known to be: the consensus
         # that scales the depths comes from the static classes alone
-        hit = hit & _static_class_rays(flat_views, labeler.dyn_lut, labeler.cfg.conf_filter.dynamic_rays_carve)
+        hit = hit & rays.end_of_class(flat_views, ~labeler.dyn_lut)
     # the pilot fuses every pilot_stride-th ray; offsets are read at every other static end point that
     # is not grazing (an error e of the along-ray field is e / cos of depth there)
     pil = np.arange(0, len(ends), max(int(cal.pilot_stride), 1), dtype=np.int32 if len(ends) < 2**31 else np.int64)
@@ -106,17 +106,6 @@ def calibrate_views(labeler: SceneLabeler, frames: Sequence[Frame], views: list[
                  calib_applied=int(applied.sum()), calib_scale_sd=round(float(np.std(total)), 5),
                  calib_scale_range=[round(float(total.min()), 4), round(float(total.max()), 4)])
     return stats, total
-
-
-def _static_class_rays(flat_views: list, dyn_lut: np.ndarray, carve_dynamic: bool) -> np.ndarray:
-    """``(R,) bool`` the static-fusion rays (:class:`~shelfocc.labelgen.static_rays.StaticRays` order: per view
-    its points, the static ones only unless ``carve_dynamic``, then its rays cut at ``max_depth``) whose end is of
-    a static class."""
-    parts = []
-    for v in flat_views:
-        parts.append(~dyn_lut[v.labels] if carve_dynamic else ~dyn_lut[v.labels[~v.dynamic]])
-        parts.append(np.zeros(len(v.carve), bool))
-    return np.concatenate(parts) if parts else np.zeros(0, bool)
 
 
 def _every_other_hit(hit: np.ndarray) -> np.ndarray:

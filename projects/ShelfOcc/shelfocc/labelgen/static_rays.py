@@ -107,6 +107,15 @@ class StaticRays:
         self.ends[a:a + n], self.bands[a:a + n] = points[~v.dynamic], band[~v.dynamic]
         self.refs[i] = _refs(v, False)
 
+    def end_of_class(self, flat_views: list[ViewPoints], lut: np.ndarray) -> np.ndarray:
+        """``(N,) bool`` the rays whose end is a point of a class ``lut`` (``(256,) bool``) selects; the rays cut
+        at ``max_depth`` have no class (False)."""
+        out = np.zeros(len(self.ends), bool)
+        for i, v in enumerate(flat_views):
+            a, n = int(self.start[i]), int(self.n_pts[i])
+            out[a:a + n] = lut[v.labels if self.refs[i][-1] else v.labels[~v.dynamic]]
+        return out
+
     def arrays(self) -> tuple:
         """``(ends, ids, hit, bands, cos)``."""
         return self.ends, self.ids, self.hit, self.bands, self.cos
