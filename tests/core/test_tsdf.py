@@ -89,3 +89,25 @@ def test_tsdf_surface_of_a_diagonal_plane_is_closed():
     inner = np.zeros(grid.shape, bool)
     inner[2:-2, 2:-2] = True
     assert np.array_equal(surf & inner, crosses & inner)
+
+
+def test_tsdf_fields_do_not_depend_on_the_thread_count():
+    """The fused fields are bit for bit the same on one thread and on several (the SDF samples are summed in
+    fixed point, exactly, in any order), and additive: the rays fused camera by camera sum to the whole
+    (to the float32 rounding of each camera's field)."""
+    from shelfocc.core.raycast.tsdf import SDF_QUANTUM
+    grid, origins, ids, ends, cos, _behind = _wall_scene(n_rays=40000, n_behind=3000)
+    one = fuse_tsdf(origins, ids, ends, grid, cosines=cos, mu_abs=VS, mu_rel=0.04, num_threads=1)
+    for threads in (2, 3):
+        many = fuse_tsdf(origins, ids, ends, grid, cosines=cos, mu_abs=VS, mu_rel=0.04, num_threads=threads)
+        for k in ('weight', 'sdf', 'count', 'free'):
+            assert np.array_equal(one[k], many[k]), (threads, k)
+    # the 12 cameras' rays fused one camera at a time in float64 give the same sums (a different grouping)
+    ref = np.zeros(grid.shape)
+    for c in range(len(origins)):
+        sel = ids == c
+        ref += fuse_tsdf(origins, ids[sel], ends[sel], grid, cosines=cos[sel], mu_abs=VS, mu_rel=0.04,
+                         num_threads=1)['sdf'].astype(np.float64)
+    tol = 1e-6 * np.abs(ref) + SDF_QUANTUM
+    assert np.all(np.abs(one['sdf'] - ref) <= tol)
+    assert one['count'].sum() > 100000

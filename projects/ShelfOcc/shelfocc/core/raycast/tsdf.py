@@ -36,6 +36,10 @@ from shelfocc.core.raycast.threads import _numba_threads, _resolve_threads
 from shelfocc.core.raycast.walk import _INF, _axis_index, _exit_voxel, _flat_start, _setup, _step, _walk_start
 
 _BLOCK = 2048
+#: the SDF samples are summed in integer multiples of this (m): exactly, in any order, so that the fused
+#: field is the same whatever the number of threads (float sums grouped by thread differ in the last bits)
+SDF_QUANTUM = 2.0 ** -20
+_INV_QUANTUM = 2.0 ** 20
 
 
 @njit(cache=True, fastmath=False)
@@ -129,7 +133,7 @@ def _tsdf_part(part, num_parts, origins, origin_ids, ends, is_hit, cosines, mu_a
                             d = -mu
                         if want_w:
                             w[np.uint64(f)] += 1.0
-                        sd[np.uint64(f)] += d
+                        sd[np.uint64(f)] += np.int64(np.floor(d * _INV_QUANTUM + 0.5))
                         cn[np.uint64(f)] += 1
                         if want_stats and c >= 0.5:
                             q = (length - s) * inv_l
@@ -187,7 +191,8 @@ def fuse_tsdf(origins: np.ndarray, origin_ids: np.ndarray, ends: np.ndarray, gri
 
     Returns:
         dict of ``grid.shape`` arrays: ``weight`` (float32 sum of the sample weights, 1 each), ``sdf``
-        (float32 sum of the clamped distances, m), ``count`` (int32 samples), ``free``
+        (float32 sum of the clamped distances, m, each rounded to :data:`SDF_QUANTUM` and summed exactly:
+        the same for any ``num_threads``), ``count`` (int32 samples), ``free``
         (int32 free observations), and with ``stats`` ``n_r``,
         ``sum_r``, ``sum_r2``, ``sum_g`` (float64).
     """
@@ -214,7 +219,7 @@ def fuse_tsdf(origins: np.ndarray, origin_ids: np.ndarray, ends: np.ndarray, gri
     # with fewer rays than that the weights are not summed in the walk but taken from the counts
     want_w = n >= 2 ** 24
     w = np.zeros((parts, nvox) if want_w else (1, 1), np.float32)
-    sd = np.zeros((parts, nvox), np.float32)
+    sd = np.zeros((parts, nvox), np.int64)  # SDF sums in SDF_QUANTUM units
     cn = np.zeros((parts, nvox), np.int32)
     fr = np.zeros((parts, nvox), np.int32)
     ns = parts if stats else 1
@@ -229,7 +234,8 @@ def fuse_tsdf(origins: np.ndarray, origin_ids: np.ndarray, ends: np.ndarray, gri
         raise ValueError(f'ends: {n_bad} of {n} rays have non-finite coordinates')
     count = cn.sum(0).reshape(grid.shape)
     out = {'weight': (w.sum(0) if want_w else count.astype(np.float32)).reshape(grid.shape),
-           'sdf': sd.sum(0).reshape(grid.shape), 'count': count, 'free': fr.sum(0).reshape(grid.shape)}
+           'sdf': (sd.sum(0) * SDF_QUANTUM).astype(np.float32).reshape(grid.shape), 'count': count,
+           'free': fr.sum(0).reshape(grid.shape)}
     if stats:
         for k, a in (('n_r', nr), ('sum_r', r1), ('sum_r2', r2), ('sum_g', g1)):
             out[k] = a.sum(0).reshape(grid.shape)
