@@ -33,6 +33,8 @@ SWEEP = {
     'offsets=+-1': dict(frame_offsets=(-1, 1)),
     'offsets=+-3': dict(frame_offsets=(-3, 3)),
     'weighting=pixel': dict(weighting='pixel'),
+    'grazing_max_rel=0': dict(grazing_max_rel=0.0),
+    'subvoxel_div=0': dict(subvoxel_div=0),
 }
 
 

@@ -5,7 +5,8 @@ import numpy as np
 
 from shelfocc.core.grid import VoxelGrid
 from shelfocc.fileio import save_labels
-from shelfocc.labelgen.quality import estimate_label_quality
+from shelfocc.fileio.infos import group_scenes, load_infos
+from shelfocc.labelgen.quality import QualityConfig, estimate_label_quality, heldout_voxels, load_views
 
 from . import toy_scene as ts
 
@@ -57,10 +58,35 @@ def test_floaters_and_missing_surface_score_lower(tmp_path):
         assert 0.0 <= res['score'] <= 1.0
         assert set(res['scenes']) == {'toy'} and res['scenes']['toy']['frames_scored'] == N_FRAMES
         scores[name] = res
-    # closed-form labels still lose precision on the grazing road (held-out rays skim the slab top)
-    assert scores['clean']['score'] > 0.5
+    # closed-form labels: the held-out rays that skim the road slab are no evidence against it
+    assert scores['clean']['score'] > 0.75
     assert scores['floaters']['score'] < scores['clean']['score'] - 0.1
     assert scores['removed']['score'] < scores['clean']['score'] - 0.1
     assert scores['floaters']['voxel_precision'] < scores['clean']['voxel_precision']
     assert scores['removed']['voxel_recall'] < scores['clean']['voxel_recall']
     assert scores['removed']['miss_rate'] > scores['clean']['miss_rate']
+
+
+def test_grazing_rays_do_not_clear_the_road(tmp_path):
+    """The held-out observation of the toy scene against its closed form: in front of the wall, within its
+    extent, every road voxel the held-out rays observe is occupied once each ray gets the grazing band (it
+    travels ``voxel / cos`` inside the road's slab); without the band, rays to farther road pass low through
+    nearer road voxels and call them free."""
+    info = ts.make_scene(str(tmp_path / 'in'), n_frames=N_FRAMES, step=STEP)
+    _meta, infos = load_infos(info)
+    frames = next(iter(group_scenes(infos, str(tmp_path / 'in')).values()))
+    g, t = VoxelGrid(), 2
+    wall_ix = int(np.floor((ts.WALL_X - STEP * t - g.lower[0]) / g.voxel_size))
+    y = g.lower[1] + (np.arange(g.shape[1]) + 0.5) * g.voxel_size
+    road = _clean_labels(t) == ts.ROAD
+    road[wall_ix:] = False                                  # behind the wall
+    road[:, np.abs(y) > 15.0 - g.voxel_size] = False        # beyond its ends
+    free = {}
+    for band in (0.0, 0.25):
+        cfg = QualityConfig(grazing_max_rel=band)
+        views = load_views(frames, str(tmp_path / 'in' / 'depth'), str(tmp_path / 'in' / 'sem'), cfg)
+        state, _cls = heldout_voxels([v for o in (-2, -1, 1, 2) for v in views[t + o]], frames[t].ego2global, g, cfg)
+        assert (road & (state == 1)).sum() > 1000           # the road is observed
+        free[band] = int((road & (state == 0)).sum())
+    assert free[0.25] == 0
+    assert free[0.0] > 1000

@@ -9,9 +9,15 @@ other frames' views, as one of many observations of each surface.)
 
 **score** (``voxel_miou15``): the held-out views' sampled pixels are cast as rays into grid ``t``
 (:func:`heldout_voxels`, :func:`~shelfocc.core.raycast.counting.count_ray_traversals`, band
-``tol_abs + tol_rel * range`` before each point): a voxel is observed occupied (majority cached
-class) where rays end in it at least as often as they pass, observed free where they pass more
-often. The labels are scored against that observation over the observed voxels with the Occ3D
+``tol_abs + tol_rel * range`` before each point, plus the engine's grazing band ``voxel / cos``
+where a ray meets its surface obliquely, and the engine's sub-voxel test): a voxel is observed
+occupied (majority cached class) where rays end in it at least as often as they pass, observed
+free where they pass more often. A ray that skims a surface (the road under a distant point, a
+wall's face) is no evidence against the voxels of that surface: without the grazing band, rays to
+far road pass low through the nearer road voxels, whose endpoints are sparse at range, and call them
+free (tests/labelgen/test_quality.py checks both against the toy scene's closed form).
+
+The labels are scored against that observation over the observed voxels with the Occ3D
 15-class protocol (:func:`~shelfocc.core.metrics.occ3d_scores`, one confusion matrix over the set):
 the same voxel counting as the true mIoU15, with the held-out observation in place of the GT and
 its camera mask. Components: ``voxel_iou`` (occupied vs free), ``voxel_precision``, ``voxel_recall``.
@@ -27,7 +33,9 @@ call occupied), ``geo_agreement`` and ``ray_miou15`` (per-class ray IoU, RayIoU-
 
 Parameters, fixed a priori (not fitted to the simulator's GT): ``tol_abs`` one voxel diagonal (the
 entry of a voxel is up to that far from the surface in it), ``tol_rel`` 5 % (a typical monocular
-AbsRel), offsets +-1, +-2 keyframes, every 4th pixel; the score is the mIoU15 formula itself.
+AbsRel), offsets +-1, +-2 keyframes, every 4th pixel, the grazing band and sub-voxel test of the
+engine's defaults (a voxel's slab, capped at a quarter of the range; 4 sub-cells per edge); the score
+is the mIoU15 formula itself.
 ``benchmarks/bench_quality_estimate.py --sweep`` reports the ranking under other choices.
 """
 from __future__ import annotations
@@ -41,18 +49,20 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from shelfocc.core.classes import EVAL15_CLASSES, FREE, IGNORE, NUM_SEMANTIC, class_ids
+from shelfocc.core.fusion import grazing_band
 from shelfocc.core.geometry import cam2grid, scale_intrinsics, unproject_depth
 from shelfocc.core.grid import VoxelGrid
 from shelfocc.core.metrics import occ3d_scores
 from shelfocc.core.raycast.counting import count_ray_traversals
 from shelfocc.core.raycast.render import labels_near_depth, pixel_grid, render_labels
+from shelfocc.core.subvoxel import subvoxel_masks
 from shelfocc.fileio import InputError, load_depth, load_labels, load_semantics
 from shelfocc.fileio.infos import Frame, group_scenes, load_infos
 from shelfocc.fileio.paths import DEPTH_EXT, SEMANTIC_EXT, check_file_entry, label_path, resolve_label_root
 
 logger = logging.getLogger(__name__)
 
-QUALITY_VERSION = '1'
+QUALITY_VERSION = '2'  # 2: the held-out observation's grazing band and sub-voxel test
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,6 +78,14 @@ class QualityConfig:
     #: whatever its range, as in the voxel metrics; 'pixel': every pixel counts once (RayIoU-like)
     weighting: str = 'area'
     samples: int = 5                       #: samples within the tolerance along a ray (surface look-up)
+    #: sub-cells per voxel edge of the held-out observation's sub-voxel test (0 = off): a ray passing a
+    #: voxel counts as evidence of free space only where it crosses a sub-cell the held-out points fill
+    #: (the engine's ``conf_filter.subvoxel_div`` test, :mod:`shelfocc.core.subvoxel`)
+    subvoxel_div: int = 4
+    #: grazing band of the held-out observation: each ray also gets ``voxel / cos(angle to the surface
+    #: normal)`` of band (it travels that far inside its surface's slab), capped at this fraction of its
+    #: range (0 = off); the engine's ``conf_filter.grazing_max_rel`` rule (:func:`~shelfocc.core.fusion.grazing_band`)
+    grazing_max_rel: float = 0.25
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -84,6 +102,7 @@ class CachedView:
     pixels: np.ndarray   #: (N,) int64 flat indices of valid samples
     depth: np.ndarray    #: (N,) float64 z-depth
     label: np.ndarray    #: (N,) uint8 class, 255 = none
+    band: np.ndarray | None = None  #: (N,) float32 grazing band (m) of each sample, None if off
 
 
 _DROP15 = np.array(class_ids(('others', 'other_flat')))
@@ -110,10 +129,13 @@ def load_views(frames: Sequence[Frame], depth_root: str, semantic_root: str,
             d = depth.reshape(-1)[pix].astype(np.float64)
             with np.errstate(invalid='ignore'):
                 ok = np.isfinite(d) & (d >= cfg.min_depth)
+            k = scale_intrinsics(cam.cam2img, w / iw, h / ih)
+            band = None
+            if cfg.grazing_max_rel > 0:
+                band = grazing_band(depth, k, VoxelGrid().voxel_size, cfg.grazing_max_rel).reshape(-1)[pix][ok]
             views.append(CachedView(cam.name, np.asarray(cam.ego2global, np.float64),
-                                    np.asarray(cam.cam2ego, np.float64),
-                                    scale_intrinsics(cam.cam2img, w / iw, h / ih), (h, w), pix[ok], d[ok],
-                                    sem.reshape(-1)[pix][ok]))
+                                    np.asarray(cam.cam2ego, np.float64), k, (h, w), pix[ok], d[ok],
+                                    sem.reshape(-1)[pix][ok], band))
         out.append(views)
     return out
 
@@ -185,7 +207,7 @@ def heldout_voxels(views: Sequence, ego2global: np.ndarray, grid: VoxelGrid, cfg
     ``cls``: ``(X, Y, Z) int16`` majority cached class of the rays ending in an occupied voxel
     (255 = none).
     """
-    origins, ids, ends, labels = [], [], [], []
+    origins, ids, ends, labels, bands = [], [], [], [], []
     for i, v in enumerate(views):
         c2g = cam2grid(ego2global, v.ego2global, v.cam2ego)
         h, w = v.hw
@@ -198,10 +220,17 @@ def heldout_voxels(views: Sequence, ego2global: np.ndarray, grid: VoxelGrid, cfg
         ids.append(np.full(len(pts), i, np.int32))
         ends.append(pts)
         labels.append(lab[pix])
+        if v.band is not None:
+            bm = np.zeros(h * w, np.float32)
+            bm[v.pixels] = v.band
+            bands.append(bm[pix])
     ends = np.concatenate(ends)
     labels = np.concatenate(labels)
+    sub = subvoxel_masks(ends, grid, cfg.subvoxel_div, dilate=0) if cfg.subvoxel_div else None
     passes, hits = count_ray_traversals(np.asarray(origins, np.float64), np.concatenate(ids), ends, grid,
-                                        band_abs=cfg.tol_abs, band_rel=cfg.tol_rel)
+                                        band_abs=cfg.tol_abs, band_rel=cfg.tol_rel, sub_mask=sub,
+                                        ray_band=np.concatenate(bands) if len(bands) == len(views) else None,
+                                        sub_div=cfg.subvoxel_div or 4)
     state = np.full(grid.shape, -1, np.int8)
     state[passes > 0] = 0
     occ = (hits > 0) & (hits >= passes)
@@ -358,7 +387,8 @@ def score_label_set(grouped: Mapping[str, Sequence[Frame]], depth_root: str, sem
             if strict:
                 raise InputError(f'{labels_root}: no labels of scene {name}')
             continue
-        key = (os.path.abspath(depth_root), os.path.abspath(semantic_root), name, cfg.stride, cfg.min_depth)
+        key = (os.path.abspath(depth_root), os.path.abspath(semantic_root), name, cfg.stride, cfg.min_depth,
+               cfg.grazing_max_rel)
         views = views_cache.get(key) if views_cache is not None else None
         if views is None:
             views = load_views(frames, depth_root, semantic_root, cfg)
