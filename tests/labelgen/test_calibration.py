@@ -104,14 +104,30 @@ def test_rays_are_built_once_and_scaled_with_the_views(tmp_path):
 
 
 @pytest.mark.parametrize('chunk', [1, 3, 7, 64])
-def test_every_other_hit_chunked_is_the_plain_selection(monkeypatch, chunk):
+def test_every_kth_hit_chunked_is_the_plain_selection(monkeypatch, chunk):
     from shelfocc.labelgen import calibration
     monkeypatch.setattr(calibration, '_CHUNK', chunk)
     rng = np.random.default_rng(chunk)
     for n in (0, 1, 2, 7, 8, 9, 200):
         hit = rng.random(n) < 0.6
-        got = calibration._every_other_hit(hit)
-        assert got.dtype == np.int32 and np.array_equal(got, np.flatnonzero(hit)[1::2]), n
+        for k in (1, 2, 3, 8):
+            got = calibration._every_kth_hit(hit, k)
+            assert got.dtype == np.int32 and np.array_equal(got, np.flatnonzero(hit)[k - 1::k]), (n, k)
+
+
+def test_pilot_strides_grow_with_the_rays_per_image():
+    """The pilots keep the rays per image of ``inputs.pilot_reference_rays``: the base stride up to it, times
+    ``ceil(rays per image / it)`` above; 0 keeps the base everywhere."""
+    cfg = build_config()
+    lab = SceneLabeler(cfg, '.', '.')
+    ref = cfg.inputs.pilot_reference_rays
+    assert lab.pilot_stride(8, 240 * 225 * 400, 240) == 8           # 225 x 400 maps: the strides as given
+    assert lab.pilot_stride(8, 240 * ref, 240) == 8
+    assert lab.pilot_stride(8, 240 * ref + 1, 240) == 16
+    assert lab.pilot_stride(4, 240 * 450 * 800, 240) == 4 * 4        # 360,000 rays per image: 4 x 90,000
+    assert lab.pilot_stride(0, 10, 1) == 1
+    cfg.inputs.pilot_reference_rays = 0
+    assert lab.pilot_stride(8, 240 * 450 * 800, 240) == 8
 
 
 def test_fused_objects_do_not_drive_the_calibration(tmp_path):

@@ -50,8 +50,11 @@ def calibrate_views(labeler: SceneLabeler, frames: Sequence[Frame], views: list[
         hit = hit & rays.end_of_class(flat_views, ~labeler.dyn_lut)
     # the pilot fuses every pilot_stride-th ray; offsets are read at every other static end point that
     # is not grazing (an error e of the along-ray field is e / cos of depth there)
-    pil = np.arange(0, len(ends), max(int(cal.pilot_stride), 1), dtype=np.int32 if len(ends) < 2**31 else np.int64)
-    off = _every_other_hit(hit)
+    # (strides of maps above ``inputs.pilot_reference_rays`` rays per image grow with them: SceneLabeler.pilot_stride)
+    more = labeler.pilot_stride(1, len(ends), n_views)
+    pil = np.arange(0, len(ends), max(int(cal.pilot_stride), 1) * more,
+                    dtype=np.int32 if len(ends) < 2**31 else np.int64)
+    off = _every_kth_hit(hit, 2 * more)
 
     def ray_vectors(j):  # end - origin of the rays j (chunks of a per-ray computation: bounded temporaries)
         return ends[j] - o32[ids[j]]
@@ -108,14 +111,15 @@ def calibrate_views(labeler: SceneLabeler, frames: Sequence[Frame], views: list[
     return stats, total
 
 
-def _every_other_hit(hit: np.ndarray) -> np.ndarray:
-    """``(K,)`` the indices of the 2nd, 4th, ... True of ``hit``: ``np.flatnonzero(hit)[1::2]``, without the
-    index of every hit at once, and int32 where they fit (int64 otherwise)."""
+def _every_kth_hit(hit: np.ndarray, k: int = 2) -> np.ndarray:
+    """``(K,)`` the indices of the k-th, 2k-th, ... True of ``hit``: ``np.flatnonzero(hit)[k - 1::k]``, without
+    the index of every hit at once, and int32 where they fit (int64 otherwise)."""
     dtype = np.int32 if len(hit) < 2**31 else np.int64
+    k = max(int(k), 1)
     parts, seen = [], 0
     for a in range(0, len(hit), _CHUNK):
         nz = np.flatnonzero(hit[a:a + _CHUNK])
-        parts.append((nz[1 - seen % 2::2] + a).astype(dtype))  # the hit of ordinal seen + k where that is odd
+        parts.append((nz[(k - 1 - seen) % k::k] + a).astype(dtype))  # ordinals seen + i = k - 1 (mod k)
         seen += len(nz)
     return np.concatenate(parts) if parts else np.zeros(0, dtype)
 

@@ -37,6 +37,14 @@ class InputConfig:
     carve_beyond_max_depth: bool = True
     #: Pixels whose confidence (``conf`` in the depth file) is below this give no point (0 = off).
     min_conf: float = 0.0
+    #: The pilots' ray strides (``calibration.pilot_stride`` and its every-other-hit offsets,
+    #: ``conf_filter.front_stride``, ``conf_filter.tsdf_pilot_stride``) are those of maps of up to this
+    #: many rays per image (225 x 400); on larger maps they are multiplied by ``ceil(rays per image /
+    #: this)``, so that a pilot's rays per image, and its cost, stay those of this resolution: a pilot
+    #: estimates a surface per voxel (and one depth factor per image), which needs samples per voxel, not
+    #: every pixel. 0: the strides as given at every resolution (the labels of maps up to this size are
+    #: the same either way).
+    pilot_reference_rays: int = 90000
 
 
 @dataclass
@@ -340,6 +348,8 @@ class EngineConfig:
         self.tracking.validate()
         if self.mask_lidar not in ('camera', 'observed'):
             raise ValueError(f'mask_lidar must be camera|observed, got {self.mask_lidar!r}')
+        if int(self.inputs.pilot_reference_rays) < 0:
+            raise ValueError(f'inputs.pilot_reference_rays must be >= 0, got {self.inputs.pilot_reference_rays}')
         if not 0 < self.inputs.min_depth < self.inputs.max_depth:
             raise ValueError('inputs: need 0 < min_depth < max_depth')
         if self.conf_filter.min_points < 0 or self.dynamic.min_points < 0:
@@ -357,6 +367,7 @@ class EngineConfig:
 #: upgrade. The tsdf parameters have no effect unless ``static_fusion`` is ``'tsdf'`` (or, for the pilot
 #: stride, ``band_from_noise``); ``band_sigmas`` and ``grazing_sigmas`` none unless ``band_from_noise``.
 _HASH_NEUTRAL = {('conf_filter', 'static_fusion'): 'raycount', ('conf_filter', 'band_from_noise'): False,
+                 ('inputs', 'pilot_reference_rays'): 0,
                  ('depth_edges', 'side'): 'both', ('depth_edges', 'radius'): 1, ('depth_edges', 'spikes'): False,
                  ('conf_filter', 'subvoxel_div'): 0,
                  ('conf_filter', 'band_sigmas'): 2.0, ('conf_filter', 'grazing_sigmas'): None}
@@ -368,6 +379,10 @@ def hashed_dict(cfg: EngineConfig) -> dict:
     """The part of ``cfg.to_dict()`` that determines the labels (see :data:`_HASH_NEUTRAL`)."""
     d = cfg.to_dict()
     drop = [k for k, v in _HASH_NEUTRAL.items() if d[k[0]][k[1]] == v]
+    cf = d['conf_filter']
+    if not (d['calibration']['depth_scale'] or cf['front_test'] or cf['static_fusion'] == 'tsdf'
+            or cf['band_from_noise']) and ('inputs', 'pilot_reference_rays') not in drop:
+        drop.append(('inputs', 'pilot_reference_rays'))  # no pilot runs: their strides do nothing
     if d['conf_filter']['static_fusion'] != 'tsdf':
         drop += [k for k in _TSDF_ONLY if not (d['conf_filter']['band_from_noise']
                                                 and k[1] == 'tsdf_pilot_stride')]

@@ -269,7 +269,7 @@ class SceneLabeler:
         points of ``flat_views`` in their order; the points are sampled a few views at a time."""
         cf = self.cfg.conf_filter
         t0 = time.perf_counter()
-        sub = slice(None, None, max(int(cf.front_stride), 1))
+        sub = slice(None, None, self.pilot_stride(cf.front_stride, len(ends), len(origins)))
         pilot = fuse_tsdf(origins, ids[sub], ends[sub], ggrid, is_hit=hit[sub], mu_abs=ggrid.voxel_size,
                           mu_rel=_PILOT_MU_REL, free=False)
         w = pilot['weight'].reshape(-1)
@@ -287,6 +287,15 @@ class SceneLabeler:
         del pilot, w, d
         stats.update(front_dropped=int(front.sum()), front_s=round(time.perf_counter() - t0, 3))
         return ~front
+
+    def pilot_stride(self, base: int, n_rays: int, n_views: int) -> int:
+        """The stride of a pilot over ``n_rays`` rays of ``n_views`` images: ``base`` (at least 1) times
+        ``ceil(rays per image / inputs.pilot_reference_rays)`` (1 at or below it, or when that is 0)."""
+        base = max(int(base), 1)
+        ref = int(self.cfg.inputs.pilot_reference_rays)
+        if ref <= 0 or n_views <= 0:
+            return base
+        return base * max(1, -(-int(n_rays) // (int(n_views) * ref)))
 
     def static_rays(self, flat_views: list[ViewPoints], keep: bool = False) -> StaticRays:
         """The rays of the static fusion of ``flat_views`` (:class:`~shelfocc.labelgen.static_rays.StaticRays`):
@@ -331,7 +340,7 @@ class SceneLabeler:
         """The scene's relative depth noise from the spread of the per-voxel SDF samples of a pilot
         tsdf fusion of every ``tsdf_pilot_stride``-th ray: ``(sigma_rel, voxels used, seconds)``."""
         t0 = time.perf_counter()
-        sub = slice(None, None, max(int(self.cfg.conf_filter.tsdf_pilot_stride), 1))
+        sub = slice(None, None, self.pilot_stride(self.cfg.conf_filter.tsdf_pilot_stride, len(ends), len(origins)))
         pilot = fuse_tsdf(origins, ids[sub], ends[sub], ggrid, is_hit=hit[sub], cosines=cos[sub],
                           mu_abs=ggrid.voxel_size, mu_rel=_PILOT_MU_REL, free=False, stats=True)
         sigma_rel, n_est = estimate_relative_noise(pilot)
