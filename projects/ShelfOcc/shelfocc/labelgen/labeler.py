@@ -24,6 +24,7 @@ import logging
 import os
 import time
 from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
 import numba
@@ -180,6 +181,39 @@ class SceneLabeler:
                           dynamic=self.dyn_lut[labels], strided=lattice.reshape(-1)[pix],
                           carve=carve, carve_strided=lattice.reshape(-1)[cpix], cam2img=cam2img,
                           cam2global=cam2global, hw=(h, w), time_offset=cam.time_offset_us * 1e-6)
+
+    def load_views(self, frames: Sequence[Frame], progress: Callable[[int], object] | None = None
+                   ) -> list[list[ViewPoints]]:
+        """``[[ViewPoints per camera] per frame]``: :meth:`load_view` of every camera of ``frames``, the same
+        views in the same order whatever the threads.
+
+        The first frame loads in the calling thread; the others on ``numba.get_num_threads()`` threads (the
+        file decoding and the numpy work of one view overlap another's), where numba's threading layer is
+        thread-safe (``omp`` or ``tbb``; ``workqueue`` is not, and loads serially). ``progress(1)`` once per
+        loaded frame, in order. A bad file raises its :class:`InputError` and cancels the loads not started."""
+        views: list[list[ViewPoints]] = []
+        if not frames:
+            return views
+        views.append([self.load_view(frames[0], c) for c in frames[0].cameras])  # also starts numba's threads
+        if progress is not None:
+            progress(1)
+        workers = min(max(1, numba.get_num_threads()), sum(len(f.cameras) for f in frames[1:]))
+        if workers <= 1 or _threading_layer() not in ('omp', 'tbb'):
+            for f in frames[1:]:
+                views.append([self.load_view(f, c) for c in f.cameras])
+                if progress is not None:
+                    progress(1)
+            return views
+        pool = ThreadPoolExecutor(workers, thread_name_prefix='shelfocc-load')
+        try:
+            futures = [[pool.submit(self.load_view, f, c) for c in f.cameras] for f in frames[1:]]
+            for fut in futures:
+                views.append([x.result() for x in fut])
+                if progress is not None:
+                    progress(1)
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+        return views
 
     @property
     def band_rel(self) -> float:
@@ -400,11 +434,7 @@ class SceneLabeler:
         if not frames:
             raise InputError('label_scene: a scene with no frames')
         t0 = time.perf_counter()
-        views = []
-        for f in frames:
-            views.append([self.load_view(f, c) for c in f.cameras])
-            if progress is not None:
-                progress(1)
+        views = self.load_views(frames, progress)
         t_load = time.perf_counter() - t0
         groups = [list(range(len(frames)))] if self.cfg.temporal else [[i] for i in range(len(frames))]
         batch = max(1, numba.get_num_threads())
@@ -467,6 +497,15 @@ class SceneLabeler:
         labels = {'semantics': sem.astype(np.uint8), 'mask_camera': vis.astype(np.uint8),
                   'mask_lidar': mask_lidar.astype(np.uint8)}
         return frame, labels, stats
+
+
+def _threading_layer() -> str:
+    """numba's threading layer in use (``'omp'``, ``'tbb'``, ``'workqueue'``), or ``''`` when no parallel
+    kernel has run yet."""
+    try:
+        return numba.threading_layer()
+    except ValueError:
+        return ''
 
 
 def fusion_transform(a2b: np.ndarray, pts: np.ndarray) -> np.ndarray:

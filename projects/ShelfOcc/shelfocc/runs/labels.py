@@ -14,7 +14,9 @@ from __future__ import annotations
 import datetime
 import logging
 import os
+from collections import deque
 from collections.abc import Iterable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING
 
 from shelfocc.core.grid import VoxelGrid
@@ -33,6 +35,7 @@ if TYPE_CHECKING:
 logger = logging.getLogger(__name__)
 
 OUT_INFOS = 'shelfocc_infos.pkl'
+_WRITES_IN_FLIGHT = 2  # label files queued for the writer thread at most (3 x 640,000 bytes each)
 OUT_META = 'meta.json'
 
 
@@ -59,9 +62,19 @@ def label_scene(engine: EngineConfig, depth_root: str, semantic_root: str, label
     return_freed_arrays()  # the engine's freed arrays leave the process (see shelfocc.runs.memory)
     labeler = SceneLabeler(engine, depth_root, semantic_root)
     stats = {}
-    for frame, labels, frame_stats in labeler.label_scene(frames):
-        save_labels(label_file(label_dir, scene, frame.token), **labels, num_classes=labeler.classes.num_classes)
-        stats[frame.token] = frame_stats
+    # the compression and the write of a keyframe's file run on a thread of their own while the engine labels
+    # the next keyframes (at most _WRITES_IN_FLIGHT files queued); each file is written atomically, and an error
+    # of either side is raised here once the writes already queued have ended
+    pending: deque = deque()
+    with ThreadPoolExecutor(1, thread_name_prefix='shelfocc-write') as writer:
+        for frame, labels, frame_stats in labeler.label_scene(frames):
+            pending.append(writer.submit(save_labels, label_file(label_dir, scene, frame.token), **labels,
+                                         num_classes=labeler.classes.num_classes))
+            stats[frame.token] = frame_stats
+            while len(pending) > _WRITES_IN_FLIGHT or (pending and pending[0].done()):
+                pending.popleft().result()
+        while pending:
+            pending.popleft().result()
     return stats
 
 
