@@ -35,6 +35,8 @@ SWEEP = {
     'weighting=pixel': dict(weighting='pixel'),
     'grazing_max_rel=0': dict(grazing_max_rel=0.0),
     'subvoxel_div=0': dict(subvoxel_div=0),
+    'dynamic=exclude': dict(dynamic='exclude'),
+    'dynamic=own_frame': dict(dynamic='own_frame'),
 }
 
 
@@ -48,7 +50,8 @@ def parse_args(argv=None):
     p.add_argument('--all', action='store_true',
                    help='also sets without a true score (config hash not in --truth)')
     p.add_argument('--stride', type=int, default=None, help='pixel stride (default: QualityConfig)')
-    p.add_argument('--sweep', action='store_true', help='also rank under the alternative parameters of SWEEP')
+    p.add_argument('--sweep', nargs='*', default=None, metavar='NAME',
+                   help='also rank under the alternative parameters of SWEEP (the named entries; none named: all)')
     from shelfocc.results import add_arguments
     add_arguments(p, 'bench_quality_estimate')
     return p.parse_args(argv)
@@ -198,9 +201,14 @@ def main(argv=None):
         corr[k] = correlations(neg, k)
     corr['overall_sets'] = corr['score']['sets']
     sweep = {}
-    if args.sweep:
+    if args.sweep is not None:
+        unknown = sorted(set(args.sweep) - set(SWEEP))
+        if unknown:
+            raise SystemExit(f'--sweep: unknown entries {unknown}; known: {sorted(SWEEP)}')
         print('[1b] sweep')
         for name, over in SWEEP.items():
+            if args.sweep and name not in args.sweep:
+                continue
             srows = run(sets, dataclasses.replace(cfg, **over), log=None)
             c = correlations(srows)
             sweep[name] = dict(overrides=over, overall=c['overall'], mean_within_case=c['mean_within_case'],

@@ -2,6 +2,7 @@
 import os
 
 import numpy as np
+import pytest
 
 from shelfocc.core.grid import VoxelGrid
 from shelfocc.fileio import save_labels
@@ -90,3 +91,47 @@ def test_grazing_rays_do_not_clear_the_road(tmp_path):
         free[band] = int((road & (state == 0)).sum())
     assert free[0.25] == 0
     assert free[0.0] > 1000
+
+
+def _car_voxels(frame, at):
+    """``(X, Y, Z) bool`` voxels of grid ``frame`` (ego frame) whose centres lie in the car box of keyframe ``at``."""
+    g = VoxelGrid()
+    lo, hi = ts.car_box(at)
+    c = g.centers() + np.array([STEP * frame, 0.0, 0.0])  # ego frame -> global: the ego is at x = STEP * frame
+    return np.all((c > lo) & (c < hi), axis=-1)
+
+
+def test_a_moving_object_under_each_dynamic_rule(tmp_path):
+    """A car moving 2 m a keyframe across the toy scene; labels with the car where it is at each keyframe, without
+    it, and smeared along its whole path. ``dynamic='all'`` (the default): every held-out pixel counts, so the
+    car where it is scores as its absence (the other keyframes saw the road there) and the smear above both;
+    ``'own_frame'``: frame ``t``'s own car pixels say where the car is, and the right labels win; ``'exclude'``:
+    the car voxels are left out, and the three score alike (the static scene is the same)."""
+    root = str(tmp_path / 'in')
+    info = ts.make_scene(root, n_frames=N_FRAMES, step=STEP, with_car=True)
+
+    def at_frame(f):
+        sem = _clean_labels(f)
+        sem[_car_voxels(f, f)] = ts.CAR
+        return sem
+
+    def smeared(f):
+        sem = _clean_labels(f)
+        for g in range(N_FRAMES):
+            sem[_car_voxels(f, g)] = ts.CAR
+        return sem
+
+    assert 100 < _car_voxels(0, 0).sum() < 300
+    args = (root, info, os.path.join(root, 'depth'), os.path.join(root, 'sem'))
+    sets = {name: _write(str(tmp_path / name), make)
+            for name, make in (('at_frame', at_frame), ('removed', _clean_labels), ('smeared', smeared))}
+    score = {mode: {k: estimate_label_quality(*args, d, cfg=QualityConfig(dynamic=mode))['score']
+                    for k, d in sets.items()} for mode in ('all', 'own_frame', 'exclude')}
+    assert abs(score['all']['at_frame'] - score['all']['removed']) < 0.005
+    assert score['all']['smeared'] > score['all']['at_frame'] + 0.01
+    assert score['own_frame']['at_frame'] > score['own_frame']['removed'] + 0.02
+    assert score['own_frame']['at_frame'] > score['own_frame']['smeared'] + 0.02
+    ex = list(score['exclude'].values())
+    assert max(ex) - min(ex) < 0.01, score['exclude']
+    with pytest.raises(ValueError, match='dynamic'):
+        QualityConfig(dynamic='some')

@@ -17,6 +17,14 @@ wall's face) is no evidence against the voxels of that surface: without the graz
 far road pass low through the nearer road voxels, whose endpoints are sparse at range, and call them
 free (tests/labelgen/test_quality.py checks both against the toy scene's closed form).
 
+Moving objects are where the other keyframes saw them, not where they are at ``t``: by default
+(``QualityConfig.dynamic='all'``) every held-out pixel counts whatever its class, so the estimate
+cannot credit a moving object at its place at ``t`` and rewards labels that leave its other positions
+in (a smear); ``'exclude'`` leaves dynamic classes out (held-out dynamic pixels only carve, label
+voxels of dynamic classes are not scored: a static-map estimate), ``'own_frame'`` judges them by frame
+``t``'s own dynamic pixels (which rewards labels that keep those pixels' noise). ``bench_quality_estimate.py
+--sweep dynamic=exclude dynamic=own_frame`` ranks the suite under each.
+
 The labels are scored against that observation over the observed voxels with the Occ3D
 15-class protocol (:func:`~shelfocc.core.metrics.occ3d_scores`, one confusion matrix over the set):
 the same voxel counting as the true mIoU15, with the held-out observation in place of the GT and
@@ -48,7 +56,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from shelfocc.core.classes import EVAL15_CLASSES, FREE, IGNORE, NUM_SEMANTIC, class_ids
+from shelfocc.core.classes import DYNAMIC_CLASSES, EVAL15_CLASSES, FREE, IGNORE, NUM_SEMANTIC, class_ids
 from shelfocc.core.fusion import grazing_band
 from shelfocc.core.geometry import cam2grid, scale_intrinsics, unproject_depth
 from shelfocc.core.grid import VoxelGrid
@@ -86,6 +94,19 @@ class QualityConfig:
     #: normal)`` of band (it travels that far inside its surface's slab), capped at this fraction of its
     #: range (0 = off); the engine's ``conf_filter.grazing_max_rel`` rule (:func:`~shelfocc.core.fusion.grazing_band`)
     grazing_max_rel: float = 0.25
+    #: Dynamic-class objects at keyframe ``t``: the other keyframes saw them elsewhere (a moving car) or not at
+    #: all, so their free space and their hits say nothing of where the objects are at ``t``. ``'exclude'``:
+    #: the held-out dynamic-class pixels give no occupancy (their rays still carve free space up to the band)
+    #: and the voxels the labels give a dynamic class are left out of the score, which judges the static
+    #: classes and the free space; ``'own_frame'``: the held-out dynamic pixels only carve, and frame ``t``'s
+    #: own dynamic-class pixels observe the objects (voxels where they end at least as often as their rays
+    #: pass); ``'all'`` (version 2): every held-out pixel counts, whatever its class (labels that smear a
+    #: moving object along its path match the other keyframes' positions of it).
+    dynamic: str = 'all'
+
+    def __post_init__(self):
+        if self.dynamic not in ('exclude', 'own_frame', 'all'):
+            raise ValueError(f"QualityConfig.dynamic must be exclude|own_frame|all, got {self.dynamic!r}")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -106,6 +127,8 @@ class CachedView:
 
 
 _DROP15 = np.array(class_ids(('others', 'other_flat')))
+_DYN = np.zeros(256, dtype=bool)
+_DYN[class_ids(DYNAMIC_CLASSES)] = True
 _EVAL = np.zeros(256, dtype=bool)
 _EVAL[class_ids(EVAL15_CLASSES)] = True
 
@@ -197,16 +220,9 @@ def compare_view(rendered: dict, found: np.ndarray, depth: np.ndarray, label: np
                          + np.bincount(lab[fp_ray], weights=w_pred[fp_ray], minlength=n)[:n])
 
 
-def heldout_voxels(views: Sequence, ego2global: np.ndarray, grid: VoxelGrid, cfg: QualityConfig) -> tuple:
-    """Voxel states of grid ``t`` (ego frame ``ego2global``) seen by held-out views: ``(state, cls)``.
-
-    The views' sampled pixels are cast as rays (camera to cached point, :func:`count_ray_traversals`,
-    tolerance band ``tol_abs + tol_rel * range`` before the point): a voxel is observed occupied
-    where rays end in it at least as often as they pass through it, observed free where they pass
-    more often, unobserved otherwise. ``state``: ``(X, Y, Z) int8`` 1 occupied, 0 free, -1 unobserved;
-    ``cls``: ``(X, Y, Z) int16`` majority cached class of the rays ending in an occupied voxel
-    (255 = none).
-    """
+def _view_rays(views: Sequence, ego2global: np.ndarray) -> tuple:
+    """The sampled pixels of ``views`` as rays in grid ``t`` (ego frame ``ego2global``): ``(origins (V, 3)
+    float64, ids (N,) int32, ends (N, 3) float32, labels (N,) uint8, bands (N,) float32 or None)``."""
     origins, ids, ends, labels, bands = [], [], [], [], []
     for i, v in enumerate(views):
         c2g = cam2grid(ego2global, v.ego2global, v.cam2ego)
@@ -224,20 +240,24 @@ def heldout_voxels(views: Sequence, ego2global: np.ndarray, grid: VoxelGrid, cfg
             bm = np.zeros(h * w, np.float32)
             bm[v.pixels] = v.band
             bands.append(bm[pix])
-    ends = np.concatenate(ends)
-    labels = np.concatenate(labels)
-    sub = subvoxel_masks(ends, grid, cfg.subvoxel_div, dilate=0) if cfg.subvoxel_div else None
-    passes, hits = count_ray_traversals(np.asarray(origins, np.float64), np.concatenate(ids), ends, grid,
-                                        band_abs=cfg.tol_abs, band_rel=cfg.tol_rel, sub_mask=sub,
-                                        ray_band=np.concatenate(bands) if len(bands) == len(views) else None,
+    return (np.asarray(origins, np.float64).reshape(-1, 3), np.concatenate(ids), np.concatenate(ends),
+            np.concatenate(labels), np.concatenate(bands) if views and len(bands) == len(views) else None)
+
+
+def _observe(rays: tuple, grid: VoxelGrid, cfg: QualityConfig, hit: np.ndarray | None = None) -> tuple:
+    """``(passes, occupied (X, Y, Z) bool, cls (X*Y*Z,) int16)`` of the rays ``(origins, ids, ends, labels,
+    bands)`` (:func:`_view_rays`): occupied where rays with a hit (``hit``, default all) end at least as often
+    as rays pass; ``cls`` the majority class of those ends in each occupied voxel (255 = none)."""
+    origins, ids, ends, labels, bands = rays
+    sub = subvoxel_masks(ends if hit is None else ends[hit], grid, cfg.subvoxel_div, dilate=0) \
+        if cfg.subvoxel_div else None
+    passes, hits = count_ray_traversals(origins, ids, ends, grid, end_is_hit=hit, band_abs=cfg.tol_abs,
+                                        band_rel=cfg.tol_rel, sub_mask=sub, ray_band=bands,
                                         sub_div=cfg.subvoxel_div or 4)
-    state = np.full(grid.shape, -1, np.int8)
-    state[passes > 0] = 0
     occ = (hits > 0) & (hits >= passes)
-    state[occ] = 1
     cls = np.full(grid.num_voxels, IGNORE, np.int16)
     idx, ok = grid.points_to_indices(ends)
-    known = ok & (labels != IGNORE)
+    known = ok & (labels != IGNORE) & (True if hit is None else hit)
     flat = grid.flat_index(idx[known])
     lab = labels[known].astype(np.int64)
     sel = occ.reshape(-1)[flat]
@@ -249,14 +269,45 @@ def heldout_voxels(views: Sequence, ego2global: np.ndarray, grid: VoxelGrid, cfg
         vox, c = vox[order], c[order]
         first = np.r_[True, vox[1:] != vox[:-1]]
         cls[vox[first]] = c[first]
+    return passes, occ, cls
+
+
+def heldout_voxels(views: Sequence, ego2global: np.ndarray, grid: VoxelGrid, cfg: QualityConfig,
+                   own: Sequence | None = None) -> tuple:
+    """Voxel states of grid ``t`` (ego frame ``ego2global``) seen by held-out views: ``(state, cls)``.
+
+    The views' sampled pixels are cast as rays (camera to cached point, :func:`count_ray_traversals`,
+    tolerance band ``tol_abs + tol_rel * range`` before the point): a voxel is observed occupied
+    where rays end in it at least as often as they pass through it, observed free where they pass
+    more often, unobserved otherwise. Unless ``cfg.dynamic == 'all'`` the held-out dynamic-class pixels
+    only carve; with ``'own_frame'`` the dynamic-class pixels of ``own`` (frame ``t``'s views; none if None)
+    observe their objects: their voxels are occupied where they end at least as often as their own rays pass.
+    ``state``: ``(X, Y, Z) int8`` 1 occupied, 0 free, -1 unobserved; ``cls``: ``(X, Y, Z) int16`` majority
+    cached class of the rays ending in an occupied voxel (255 = none).
+    """
+    rays = _view_rays(views, ego2global)
+    passes, occ, cls = _observe(rays, grid, cfg, hit=None if cfg.dynamic == 'all' else ~_DYN[rays[3]])
+    state = np.full(grid.shape, -1, np.int8)
+    state[passes > 0] = 0
+    state[occ] = 1
+    if cfg.dynamic == 'own_frame' and own:
+        o, i, e, lab, b = _view_rays(own, ego2global)
+        d = _DYN[lab]
+        if d.any():
+            _, occ_t, cls_t = _observe((o, i[d], e[d], lab[d], None if b is None else b[d]), grid, cfg)
+            state[occ_t] = 1
+            cls[occ_t.reshape(-1)] = cls_t[occ_t.reshape(-1)]
     return state, cls.reshape(grid.shape)
 
 
-def voxel_confusion(pred: np.ndarray, state: np.ndarray, cls: np.ndarray) -> np.ndarray:
+def voxel_confusion(pred: np.ndarray, state: np.ndarray, cls: np.ndarray, drop_dynamic: bool = False) -> np.ndarray:
     """``(18, 18) int64`` confusion (rows: held-out observation, columns: labels) over observed voxels;
-    occupied voxels of no class, ``others`` or ``other_flat`` are left out (as mIoU15 drops GT 0 and 12)."""
+    occupied voxels of no class, ``others`` or ``other_flat`` are left out (as mIoU15 drops GT 0 and 12), and
+    with ``drop_dynamic`` the voxels the labels give a dynamic class."""
     ref = np.where(state == 1, cls, FREE).astype(np.int64)
     keep = (state >= 0) & (ref != IGNORE) & ~np.isin(ref, _DROP15)
+    if drop_dynamic:
+        keep &= ~_DYN[pred]
     return np.bincount(18 * ref[keep] + pred[keep].astype(np.int64), minlength=18 * 18).reshape(18, 18)
 
 
@@ -328,8 +379,8 @@ def score_scene(frames: Sequence[Frame], label_files: dict, views: list, cfg: Qu
         held = [v for off in cfg.frame_offsets if off != 0 and 0 <= t + int(off) < len(frames)
                 for v in views[t + int(off)] if len(v.pixels)]
         if held:
-            state, cls = heldout_voxels(held, frame.ego2global, grid, cfg)
-            counts['hist'] += voxel_confusion(sem, state, cls)
+            state, cls = heldout_voxels(held, frame.ego2global, grid, cfg, own=[v for v in views[t] if len(v.pixels)])
+            counts['hist'] += voxel_confusion(sem, state, cls, drop_dynamic=cfg.dynamic == 'exclude')
         for off in cfg.frame_offsets:
             t2 = t + int(off)
             if off == 0 or not 0 <= t2 < len(frames):
