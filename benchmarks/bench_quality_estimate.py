@@ -35,7 +35,7 @@ SWEEP = {
     'weighting=pixel': dict(weighting='pixel'),
     'grazing_max_rel=0': dict(grazing_max_rel=0.0),
     'subvoxel_div=0': dict(subvoxel_div=0),
-    'dynamic=exclude': dict(dynamic='exclude'),
+    'dynamic=all': dict(dynamic='all'),
     'dynamic=own_frame': dict(dynamic='own_frame'),
 }
 

@@ -17,13 +17,14 @@ wall's face) is no evidence against the voxels of that surface: without the graz
 far road pass low through the nearer road voxels, whose endpoints are sparse at range, and call them
 free (tests/labelgen/test_quality.py checks both against the toy scene's closed form).
 
-Moving objects are where the other keyframes saw them, not where they are at ``t``: by default
-(``QualityConfig.dynamic='all'``) every held-out pixel counts whatever its class, so the estimate
+Moving objects are where the other keyframes saw them, not where they are at ``t``, so the default
+(``QualityConfig.dynamic='exclude'``) leaves the dynamic classes out: the held-out dynamic pixels only
+carve, and the label voxels of dynamic classes are not scored (a static-map estimate, blind to the
+dynamic-object handling). ``'all'`` (version 2) counts every held-out pixel whatever its class: it
 cannot credit a moving object at its place at ``t`` and rewards labels that leave its other positions
-in (a smear); ``'exclude'`` leaves dynamic classes out (held-out dynamic pixels only carve, label
-voxels of dynamic classes are not scored: a static-map estimate), ``'own_frame'`` judges them by frame
-``t``'s own dynamic pixels (which rewards labels that keep those pixels' noise). ``bench_quality_estimate.py
---sweep dynamic=exclude dynamic=own_frame`` ranks the suite under each.
+in (a smear); ``'own_frame'`` judges dynamic classes by frame ``t``'s own dynamic pixels (which rewards
+labels that keep those pixels' noise). ``bench_quality_estimate.py --sweep dynamic=all dynamic=own_frame``
+ranks the suite under each.
 
 The labels are scored against that observation over the observed voxels with the Occ3D
 15-class protocol (:func:`~shelfocc.core.metrics.occ3d_scores`, one confusion matrix over the set):
@@ -70,7 +71,7 @@ from shelfocc.fileio.paths import DEPTH_EXT, SEMANTIC_EXT, check_file_entry, lab
 
 logger = logging.getLogger(__name__)
 
-QUALITY_VERSION = '2'  # 2: the held-out observation's grazing band and sub-voxel test
+QUALITY_VERSION = '3'  # 2: the held-out observation's grazing band and sub-voxel test; 3: dynamic='exclude'
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,14 +96,15 @@ class QualityConfig:
     #: range (0 = off); the engine's ``conf_filter.grazing_max_rel`` rule (:func:`~shelfocc.core.fusion.grazing_band`)
     grazing_max_rel: float = 0.25
     #: Dynamic-class objects at keyframe ``t``: the other keyframes saw them elsewhere (a moving car) or not at
-    #: all, so their free space and their hits say nothing of where the objects are at ``t``. ``'exclude'``:
-    #: the held-out dynamic-class pixels give no occupancy (their rays still carve free space up to the band)
-    #: and the voxels the labels give a dynamic class are left out of the score, which judges the static
-    #: classes and the free space; ``'own_frame'``: the held-out dynamic pixels only carve, and frame ``t``'s
-    #: own dynamic-class pixels observe the objects (voxels where they end at least as often as their rays
-    #: pass); ``'all'`` (version 2): every held-out pixel counts, whatever its class (labels that smear a
-    #: moving object along its path match the other keyframes' positions of it).
-    dynamic: str = 'all'
+    #: all, so their free space and their hits say nothing of where the objects are at ``t``. ``'exclude'``
+    #: (default): the held-out dynamic-class pixels give no occupancy (their rays still carve free space up to
+    #: the band) and the voxels the labels give a dynamic class are left out of the score, which judges the
+    #: static classes and the free space; ``'own_frame'``: the held-out dynamic pixels only carve, and frame
+    #: ``t``'s own dynamic-class pixels observe the objects (voxels where they end at least as often as their
+    #: rays pass; this rewards labels that keep those pixels' noise); ``'all'`` (version 2): every held-out
+    #: pixel counts, whatever its class (labels that smear a moving object along its path match the other
+    #: keyframes' positions of it, and a moving object where it is scores as its absence).
+    dynamic: str = 'exclude'
 
     def __post_init__(self):
         if self.dynamic not in ('exclude', 'own_frame', 'all'):
