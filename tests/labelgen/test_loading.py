@@ -7,7 +7,7 @@ import pytest
 
 from shelfocc.fileio import InputError, load_labels
 from shelfocc.fileio.infos import group_scenes, load_infos
-from shelfocc.labelgen import labeler as labeler_mod
+from shelfocc.labelgen import loading as loading_mod
 from shelfocc.labelgen.config import build_config
 from shelfocc.labelgen.labeler import SceneLabeler
 from shelfocc.runs import label_file
@@ -44,7 +44,7 @@ def test_threaded_loading_gives_the_serial_views_in_order(scene, monkeypatch):
     root, frames = scene
     lab = _labeler(root, {'motion': {'enabled': True}})
     serial = [[lab.load_view(f, c) for c in f.cameras] for f in frames]
-    monkeypatch.setattr(labeler_mod.numba, 'get_num_threads', lambda: 3)  # a pool of 3 even on a small machine
+    monkeypatch.setattr(loading_mod.numba, 'get_num_threads', lambda: 3)  # a pool of 3 even on a small machine
     seen = []
     views = lab.load_views(frames, seen.append)
     assert seen == [1] * N_FRAMES
@@ -60,7 +60,7 @@ def test_a_bad_file_in_a_later_frame_is_named(scene, monkeypatch):
     path = cam.cache_path(os.path.join(root, 'depth'), '.npz')
     with open(path, 'wb') as f:
         f.write(b'not a depth file')
-    monkeypatch.setattr(labeler_mod.numba, 'get_num_threads', lambda: 3)
+    monkeypatch.setattr(loading_mod.numba, 'get_num_threads', lambda: 3)
     with pytest.raises(InputError, match=os.path.basename(path)):
         _labeler(root).load_views(frames)
 

@@ -24,7 +24,6 @@ import logging
 import os
 import time
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
 import numba
@@ -43,6 +42,7 @@ from shelfocc.fileio.infos import CameraView, Frame
 from shelfocc.fileio.paths import DEPTH_EXT, INSTANCE_EXT, SEMANTIC_EXT
 from shelfocc.labelgen.calibration import PILOT_MU_REL, calibrate_views
 from shelfocc.labelgen.config import EngineConfig
+from shelfocc.labelgen.loading import load_views
 from shelfocc.labelgen.motion import fused_objects, lattice_rays, split_motion
 from shelfocc.labelgen.static_rays import StaticRays
 from shelfocc.labelgen.tracking import track_objects
@@ -184,36 +184,8 @@ class SceneLabeler:
 
     def load_views(self, frames: Sequence[Frame], progress: Callable[[int], object] | None = None
                    ) -> list[list[ViewPoints]]:
-        """``[[ViewPoints per camera] per frame]``: :meth:`load_view` of every camera of ``frames``, the same
-        views in the same order whatever the threads.
-
-        The first frame loads in the calling thread; the others on ``numba.get_num_threads()`` threads (the
-        file decoding and the numpy work of one view overlap another's), where numba's threading layer is
-        thread-safe (``omp`` or ``tbb``; ``workqueue`` is not, and loads serially). ``progress(1)`` once per
-        loaded frame, in order. A bad file raises its :class:`InputError` and cancels the loads not started."""
-        views: list[list[ViewPoints]] = []
-        if not frames:
-            return views
-        views.append([self.load_view(frames[0], c) for c in frames[0].cameras])  # also starts numba's threads
-        if progress is not None:
-            progress(1)
-        workers = min(max(1, numba.get_num_threads()), sum(len(f.cameras) for f in frames[1:]))
-        if workers <= 1 or _threading_layer() not in ('omp', 'tbb'):
-            for f in frames[1:]:
-                views.append([self.load_view(f, c) for c in f.cameras])
-                if progress is not None:
-                    progress(1)
-            return views
-        pool = ThreadPoolExecutor(workers, thread_name_prefix='shelfocc-load')
-        try:
-            futures = [[pool.submit(self.load_view, f, c) for c in f.cameras] for f in frames[1:]]
-            for fut in futures:
-                views.append([x.result() for x in fut])
-                if progress is not None:
-                    progress(1)
-        finally:
-            pool.shutdown(wait=True, cancel_futures=True)
-        return views
+        """:meth:`load_view` of every camera of ``frames`` (:func:`~shelfocc.labelgen.loading.load_views`)."""
+        return load_views(self.load_view, frames, progress)
 
     @property
     def band_rel(self) -> float:
@@ -497,15 +469,6 @@ class SceneLabeler:
         labels = {'semantics': sem.astype(np.uint8), 'mask_camera': vis.astype(np.uint8),
                   'mask_lidar': mask_lidar.astype(np.uint8)}
         return frame, labels, stats
-
-
-def _threading_layer() -> str:
-    """numba's threading layer in use (``'omp'``, ``'tbb'``, ``'workqueue'``), or ``''`` when no parallel
-    kernel has run yet."""
-    try:
-        return numba.threading_layer()
-    except ValueError:
-        return ''
 
 
 def fusion_transform(a2b: np.ndarray, pts: np.ndarray) -> np.ndarray:
