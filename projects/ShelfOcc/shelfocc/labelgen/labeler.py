@@ -42,6 +42,7 @@ from shelfocc.fileio.infos import CameraView, Frame
 from shelfocc.fileio.paths import DEPTH_EXT, INSTANCE_EXT, SEMANTIC_EXT
 from shelfocc.labelgen.calibration import PILOT_MU_REL, calibrate_views
 from shelfocc.labelgen.config import EngineConfig
+from shelfocc.labelgen.loading import load_views
 from shelfocc.labelgen.motion import fused_objects, lattice_rays, split_motion
 from shelfocc.labelgen.static_rays import StaticRays
 from shelfocc.labelgen.tracking import track_objects
@@ -180,6 +181,11 @@ class SceneLabeler:
                           dynamic=self.dyn_lut[labels], strided=lattice.reshape(-1)[pix],
                           carve=carve, carve_strided=lattice.reshape(-1)[cpix], cam2img=cam2img,
                           cam2global=cam2global, hw=(h, w), time_offset=cam.time_offset_us * 1e-6)
+
+    def load_views(self, frames: Sequence[Frame], progress: Callable[[int], object] | None = None
+                   ) -> list[list[ViewPoints]]:
+        """:meth:`load_view` of every camera of ``frames`` (:func:`~shelfocc.labelgen.loading.load_views`)."""
+        return load_views(self.load_view, frames, progress)
 
     @property
     def band_rel(self) -> float:
@@ -400,11 +406,7 @@ class SceneLabeler:
         if not frames:
             raise InputError('label_scene: a scene with no frames')
         t0 = time.perf_counter()
-        views = []
-        for f in frames:
-            views.append([self.load_view(f, c) for c in f.cameras])
-            if progress is not None:
-                progress(1)
+        views = self.load_views(frames, progress)
         t_load = time.perf_counter() - t0
         groups = [list(range(len(frames)))] if self.cfg.temporal else [[i] for i in range(len(frames))]
         batch = max(1, numba.get_num_threads())

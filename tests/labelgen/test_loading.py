@@ -1,11 +1,13 @@
-"""The label run's background writer thread: the files are the engine's labels, and a failing write stops the scene."""
+"""The engine's threaded view loading and background label writing against their serial counterparts."""
+import dataclasses
 import os
 
 import numpy as np
 import pytest
 
-from shelfocc.fileio import load_labels
+from shelfocc.fileio import InputError, load_labels
 from shelfocc.fileio.infos import group_scenes, load_infos
+from shelfocc.labelgen import loading as loading_mod
 from shelfocc.labelgen.config import build_config
 from shelfocc.labelgen.labeler import SceneLabeler
 from shelfocc.runs import label_file
@@ -27,6 +29,40 @@ def scene(tmp_path):
 
 def _labeler(root, overrides=None):
     return SceneLabeler(build_config(None, overrides or {}), os.path.join(root, 'depth'), os.path.join(root, 'sem'))
+
+
+def _same_view(a, b):
+    for f in dataclasses.fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+            assert x is not None and y is not None and np.array_equal(x, y), f.name
+        else:
+            assert x == y, f.name
+
+
+def test_threaded_loading_gives_the_serial_views_in_order(scene, monkeypatch):
+    root, frames = scene
+    lab = _labeler(root, {'motion': {'enabled': True}})
+    serial = [[lab.load_view(f, c) for c in f.cameras] for f in frames]
+    monkeypatch.setattr(loading_mod.numba, 'get_num_threads', lambda: 3)  # a pool of 3 even on a small machine
+    seen = []
+    views = lab.load_views(frames, seen.append)
+    assert seen == [1] * N_FRAMES
+    assert [len(v) for v in views] == [len(f.cameras) for f in frames]
+    for fa, fb in zip(views, serial):
+        for a, b in zip(fa, fb):
+            _same_view(a, b)
+
+
+def test_a_bad_file_in_a_later_frame_is_named(scene, monkeypatch):
+    root, frames = scene
+    cam = frames[3].cameras[1]
+    path = cam.cache_path(os.path.join(root, 'depth'), '.npz')
+    with open(path, 'wb') as f:
+        f.write(b'not a depth file')
+    monkeypatch.setattr(loading_mod.numba, 'get_num_threads', lambda: 3)
+    with pytest.raises(InputError, match=os.path.basename(path)):
+        _labeler(root).load_views(frames)
 
 
 def test_background_writes_are_the_engine_labels_and_an_error_stops_the_scene(scene, tmp_path, monkeypatch):
