@@ -40,13 +40,12 @@ def _same_view(a, b):
             assert x == y, f.name
 
 
-def test_threaded_loading_gives_the_serial_views_in_order(scene, monkeypatch):
+def test_threaded_loading_gives_the_serial_views_in_order(scene):
     root, frames = scene
     lab = _labeler(root, {'motion': {'enabled': True}})
     serial = [[lab.load_view(f, c) for c in f.cameras] for f in frames]
-    monkeypatch.setattr(loading_mod.numba, 'get_num_threads', lambda: 3)  # a pool of 3 even on a small machine
     seen = []
-    views = lab.load_views(frames, seen.append)
+    views = loading_mod.load_views(lab.load_view, frames, seen.append, workers=3)  # a pool even on a small machine
     assert seen == [1] * N_FRAMES
     assert [len(v) for v in views] == [len(f.cameras) for f in frames]
     for fa, fb in zip(views, serial):
@@ -54,15 +53,14 @@ def test_threaded_loading_gives_the_serial_views_in_order(scene, monkeypatch):
             _same_view(a, b)
 
 
-def test_a_bad_file_in_a_later_frame_is_named(scene, monkeypatch):
+def test_a_bad_file_in_a_later_frame_is_named(scene):
     root, frames = scene
     cam = frames[3].cameras[1]
     path = cam.cache_path(os.path.join(root, 'depth'), '.npz')
     with open(path, 'wb') as f:
         f.write(b'not a depth file')
-    monkeypatch.setattr(loading_mod.numba, 'get_num_threads', lambda: 3)
     with pytest.raises(InputError, match=os.path.basename(path)):
-        _labeler(root).load_views(frames)
+        loading_mod.load_views(_labeler(root).load_view, frames, workers=3)
 
 
 def test_background_writes_are_the_engine_labels_and_an_error_stops_the_scene(scene, tmp_path, monkeypatch):

@@ -22,10 +22,11 @@ def threading_layer() -> str:
 
 
 def load_views(load_view: Callable[[Frame, CameraView], V], frames: Sequence[Frame],
-               progress: Callable[[int], object] | None = None) -> list[list[V]]:
+               progress: Callable[[int], object] | None = None, workers: int | None = None) -> list[list[V]]:
     """``[[load_view(frame, camera) per camera] per frame]``, the same views in the same order whatever the threads.
 
-    The first frame loads in the calling thread; the others on ``numba.get_num_threads()`` threads, where
+    The first frame loads in the calling thread; the others on ``workers`` threads (default
+    ``numba.get_num_threads()``), where
     numba's threading layer is thread-safe (``omp`` or ``tbb``; ``workqueue`` is not, and they load serially):
     ``load_view`` runs parallel numba kernels. ``progress(1)`` once per loaded frame, in order. An error of a view
     (a bad file's ``InputError``) is raised and cancels the loads not started.
@@ -36,7 +37,8 @@ def load_views(load_view: Callable[[Frame, CameraView], V], frames: Sequence[Fra
     views.append([load_view(frames[0], c) for c in frames[0].cameras])  # also starts numba's threads
     if progress is not None:
         progress(1)
-    workers = min(max(1, numba.get_num_threads()), sum(len(f.cameras) for f in frames[1:]))
+    workers = min(max(1, numba.get_num_threads() if workers is None else int(workers)),
+                  sum(len(f.cameras) for f in frames[1:]))
     if workers <= 1 or threading_layer() not in ('omp', 'tbb'):
         for f in frames[1:]:
             views.append([load_view(f, c) for c in f.cameras])
