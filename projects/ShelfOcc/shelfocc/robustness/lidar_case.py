@@ -62,6 +62,9 @@ RIG_INFO = os.path.join('mmdetection3d', 'demo', 'data', 'nuscenes', 'n015-2018-
 SCENE = 'surroundocc-0000'
 INFO_FILE = os.path.join('infos', 'lidar_case_infos.pkl')
 CASE_VERSION = '3'
+#: :func:`pin_parked_boxes`: a box that moves less than this over the keyframes (m), and less than the step
+#: between two of them, is a parked object's jittering annotation
+PARKED_MAX_DISP, PARKED_MAX_STEP = 1.0, 0.5
 CAMERAS = ('CAM_FRONT', 'CAM_FRONT_RIGHT', 'CAM_FRONT_LEFT', 'CAM_BACK', 'CAM_BACK_LEFT', 'CAM_BACK_RIGHT')
 IMAGE_HW = (900, 1600)
 DYNAMIC_IDS = tuple(class_ids(DYNAMIC_CLASSES))
@@ -141,6 +144,47 @@ def box_local(points: np.ndarray, box: np.ndarray) -> tuple[np.ndarray, np.ndarr
     v = -s * d[:, 0] + c * d[:, 1]
     inside = (np.abs(u) <= w / 2) & (np.abs(v) <= length / 2) & (d[:, 2] >= 0) & (d[:, 2] <= h)
     return inside, np.stack([u, v, d[:, 2]], -1)
+
+
+def box_tracks(keyframes: list) -> dict:
+    """``{instance token: [(keyframe, box index, global centre (3,), global yaw), ...]}`` of the annotated boxes
+    (the box's bottom centre and the heading of its own x axis in the global frame)."""
+    out = {}
+    for k, f in enumerate(keyframes):
+        l2g = f['ego2global'] @ f['lidar2ego']
+        for j, (b, tok) in enumerate(zip(f['boxes'], f['box_tokens'])):
+            head = l2g[:3, :3] @ np.array([np.cos(b[6]), np.sin(b[6]), 0.0])
+            out.setdefault(str(tok), []).append((k, j, _tf(l2g, b[None, :3])[0], float(np.arctan2(head[1], head[0]))))
+    return out
+
+
+def pin_parked_boxes(keyframes: list, max_disp: float = PARKED_MAX_DISP, max_step: float = PARKED_MAX_STEP
+                     ) -> tuple[list, list]:
+    """The keyframes with every *parked* box at its mean global pose: ``(keyframes, parked tokens)``.
+
+    A box whose horizontal centre moves less than ``max_disp`` metres from its first to its last keyframe and
+    less than ``max_step`` between consecutive ones is taken to be a parked object whose annotation jitters
+    (nuScenes boxes of parked vehicles move 0.1 to 0.6 m over the 5 s of these keyframes, in steps of a few
+    centimetres); the others (creeping and moving road users) keep their boxes. Box ``z`` and yaw are set in
+    each keyframe's LiDAR frame from the mean global centre and the circular mean of the global yaws. Used by
+    the diagnostic variant of the real-geometry case (``build_lidar_case(parked_mean_pose=True)``), in which
+    the GT and the rendered input carry each parked object at one place, as real cameras would see it."""
+    frames = [dict(f, boxes=np.array(f['boxes'], np.float64, copy=True)) for f in keyframes]
+    parked = []
+    for tok, obs in box_tracks(frames).items():
+        cen = np.array([o[2] for o in obs])
+        steps = np.linalg.norm(np.diff(cen[:, :2], axis=0), axis=1)
+        if len(obs) < 2 or np.linalg.norm(cen[-1, :2] - cen[0, :2]) >= max_disp or steps.max() >= max_step:
+            continue
+        mean = cen.mean(axis=0)
+        yaw = np.arctan2(np.mean([np.sin(o[3]) for o in obs]), np.mean([np.cos(o[3]) for o in obs]))
+        for k, j, _, _ in obs:
+            g2l = np.linalg.inv(frames[k]['ego2global'] @ frames[k]['lidar2ego'])
+            head = g2l[:3, :3] @ np.array([np.cos(yaw), np.sin(yaw), 0.0])
+            frames[k]['boxes'][j, :3] = _tf(g2l, mean[None])[0]
+            frames[k]['boxes'][j, 6] = np.arctan2(head[1], head[0])
+        parked.append(tok)
+    return frames, parked
 
 
 def box_to_frame(local: np.ndarray, box: np.ndarray) -> np.ndarray:
@@ -273,13 +317,14 @@ def case_hash(map_hw: tuple = (225, 400), splat_radius: float = SPLAT_RADIUS, pr
 
 def build_lidar_case(out_dir: str, realdata: str | None = None, map_hw: tuple = (225, 400),
                      splat_radius: float = SPLAT_RADIUS, profiles: dict | None = None, seed: int = 0,
-                     frames: int | None = None) -> dict:
+                     frames: int | None = None, parked_mean_pose: bool = False) -> dict:
     """Write (or reuse) the real-geometry root; returns ``dict(root, info_file, gt_root, maps)``,
     ``maps[name] = (depth_root, semantic_root)`` for ``'gt'`` and each profile.
 
     Args:
         profiles: ``{name: FMConfig}`` noisy map sets to write (through the simulated FM).
         frames: use only the first ``frames`` keyframes (tests); default all.
+        parked_mean_pose: the diagnostic variant: every parked object at its mean pose (:func:`pin_parked_boxes`).
     """
     from shelfocc.core import raycast
 
@@ -289,6 +334,8 @@ def build_lidar_case(out_dir: str, realdata: str | None = None, map_hw: tuple = 
         raise FileNotFoundError(f'{realdata}: the SurroundOcc keyframes or the nuScenes camera rig are missing')
     params = _params(map_hw, splat_radius, profiles)
     params.update(seed=seed, frames=frames)
+    if parked_mean_pose:  # only then: the default root keeps its parameters
+        params['parked_mean_pose'] = [PARKED_MAX_DISP, PARKED_MAX_STEP]
     maps = {'gt': (os.path.join(out_dir, 'depth', 'gt'), os.path.join(out_dir, 'semantics', 'gt'))}
     for name in profiles:
         maps[name] = (os.path.join(out_dir, 'depth', name), os.path.join(out_dir, 'semantics', name))
@@ -303,6 +350,9 @@ def build_lidar_case(out_dir: str, realdata: str | None = None, map_hw: tuple = 
     keyframes = load_keyframes(realdata)
     if frames:
         keyframes = keyframes[:frames]
+    if parked_mean_pose:
+        keyframes, parked = pin_parked_boxes(keyframes)
+        logger.info('real-geometry case: %d parked objects at their mean pose', len(parked))
     heights = ego_heights(keyframes)
     for f, dz in zip(keyframes, heights):
         f['ego2global'] = f['ego2global'].copy()

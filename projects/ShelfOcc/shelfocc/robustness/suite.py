@@ -117,23 +117,27 @@ def synthetic_cases(work_dir: str, layouts: Sequence[str], profiles: Sequence[st
 
 
 def real_cases(work_dir: str, profiles: Sequence[str] = REAL_PROFILES, realdata: str | None = None,
-               map_hw: tuple = DEFAULT_MAP_HW, log: Callable = print) -> list:
-    """The real-geometry cases, or ``[]`` when ``../shared/realdata`` is absent."""
+               map_hw: tuple = DEFAULT_MAP_HW, log: Callable = print, parked_mean_pose: bool = False) -> list:
+    """The real-geometry cases, or ``[]`` when ``../shared/realdata`` is absent; with ``parked_mean_pose`` the
+    diagnostic variant (cases ``real_parked/<profile>``: every parked object at its mean pose, in GT and
+    input alike; :func:`shelfocc.robustness.lidar_case.pin_parked_boxes`)."""
     from shelfocc.robustness import lidar_case
     from shelfocc.synthetic.profiles import fm_profile
     if not lidar_case.available(realdata):
         log(f'  real geometry: {realdata or lidar_case.default_realdata()} not present, skipped')
         return []
     fms = {p: fm_profile(p) for p in profiles if p != 'clean'}
-    key = lidar_case.case_hash(map_hw, profiles=fms)
+    key = lidar_case.case_hash(map_hw, profiles=fms) + ('-parked' if parked_mean_pose else '')
     t0 = time.perf_counter()
-    out = lidar_case.build_lidar_case(os.path.join(work_dir, 'real', key), realdata, map_hw=map_hw, profiles=fms)
+    out = lidar_case.build_lidar_case(os.path.join(work_dir, 'real', key), realdata, map_hw=map_hw, profiles=fms,
+                                      parked_mean_pose=parked_mean_pose)
     log(f'  real geometry: {out["root"]} ({time.perf_counter() - t0:.0f} s)')
     cases = []
     for p in profiles:
         depth, sem = out['maps']['gt' if p == 'clean' else p]
-        cases.append(Case(f'real/{p}', 'real', 'surroundocc', p, out['root'], out['info_file'], depth, sem,
-                          out['gt_root']))
+        name = 'real_parked' if parked_mean_pose else 'real'
+        cases.append(Case(f'{name}/{p}', 'real', 'surroundocc' + ('_parked' if parked_mean_pose else ''), p,
+                          out['root'], out['info_file'], depth, sem, out['gt_root']))
     return cases
 
 
@@ -212,10 +216,11 @@ def run_suite(work_dir: str, profiles: Sequence[str], layouts: Sequence[str], va
               frames: int = DEFAULT_FRAMES, map_hw: tuple = DEFAULT_MAP_HW, real: bool = True,
               real_profiles: Sequence[str] = REAL_PROFILES, realdata: str | None = None,
               config_file: str | None = None, base_overrides: dict | None = None, label_fn: LabelFn | None = None,
-              log: Callable = print) -> dict:
+              log: Callable = print, real_parked: bool = False) -> dict:
     """Run every variant on every case; returns the JSON-ready results (see :func:`format_tables`).
 
-    ``label_fn``: what labels a case (see :func:`run_engine`).
+    ``label_fn``: what labels a case (see :func:`run_engine`). ``real_parked``: also the diagnostic variant
+    of the real-geometry case (:func:`real_cases`).
     """
     from shelfocc.labelgen.ablations import VARIANTS
     from shelfocc.synthetic.profiles import (
@@ -236,6 +241,8 @@ def run_suite(work_dir: str, profiles: Sequence[str], layouts: Sequence[str], va
     cases = synthetic_cases(work_dir, layouts, profiles, frames, map_hw, log=log)
     if real:
         cases += real_cases(work_dir, real_profiles, realdata, map_hw, log=log)
+        if real_parked:
+            cases += real_cases(work_dir, real_profiles, realdata, map_hw, log=log, parked_mean_pose=True)
     cfgs = {v: engine_config(v, base_overrides, config_file) for v in variants}
     base = engine_config('full', base_overrides, config_file)
     t_inputs = time.perf_counter() - t_start
