@@ -78,7 +78,7 @@ def main(argv=None):
     head = ['case', 'variant', 'mIoU15', 'IoU', 'dynamic classes', 'dyn-in-free']
     present = sorted({c for case in res['cases'].values() for v in case['variants'].values()
                       for c, x in v['iou_15'].items() if c in dyn_names and x is not None})
-    head += [f'{c} IoU / recall' for c in present]
+    head += [f'{c} IoU (recall)' for c in present]
     rows = []
     for name, case in res['cases'].items():
         for v in VARIANTS:
@@ -87,7 +87,7 @@ def main(argv=None):
             row = [name, v, 100 * r['miou_15'], 100 * r['iou'], 100 * float(np.mean(dyn)) if dyn else None,
                    100 * r['dyn_in_free'] if r['dyn_in_free'] is not None else None]
             row += [None if r['iou_15'].get(c) is None
-                    else f'{100 * r["iou_15"][c]:.1f} / {100 * r["recall_15"][c]:.1f}' for c in present]
+                    else f'{100 * r["iou_15"][c]:.1f} ({100 * r["recall_15"][c]:.1f})' for c in present]
             rows.append(row)
     fmt = [f'{x:.1f}' if isinstance(x, float) else ('n/a' if x is None else str(x)) for row in rows for x in row]
     width = len(head)

@@ -723,6 +723,24 @@ def block_bench_rebin(res, up=''):
                'untiled, scaled from 3 frames (s)', 'binning / previous row'], rows)])
 
 
+def block_bench_real_dynamic(res, up=''):
+    rec = res.get('bench_real_dynamic')
+    if rec is None:
+        return missing('bench_real_dynamic', '`python benchmarks/bench_real_dynamic.py`')
+    d = rec['data']
+    fmt = [[num(x, 1) if isinstance(x, float) else ('n/a' if x is None else str(x)) for x in r]
+           for r in d['table']['rows']]
+    return '\n\n'.join([
+        provenance(rec, 'bench_real_dynamic', up),
+        'The annotated objects of the real-geometry keyframes: how far their boxes move in the global frame from '
+        'their first to their last keyframe, and how many are parked (`lidar_case.pin_parked_boxes`: less than 1 m '
+        'in all, less than 0.5 m between two keyframes).',
+        table(d['boxes']['head'], [[str(x) for x in r] for r in d['boxes']['rows']]),
+        'The engine on the real-geometry case as the suite builds it (`real`) and with every parked object at its '
+        'mean pose in GT and input alike (`real_parked`); dynamic classes: mean IoU over those present. Scores in %.',
+        table(d['table']['head'], fmt)])
+
+
 BLOCKS = {
     'demo': block_demo,
     'train_demo': block_train_demo,
