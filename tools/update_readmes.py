@@ -760,6 +760,7 @@ BLOCKS = {
     'bench_param_robustness': block_bench_param_robustness,
     'bench_quality_estimate': block_bench_quality_estimate,
     'setup': block_setup,
+    'bench_real_dynamic': block_bench_real_dynamic,
 }
 
 
