@@ -6,7 +6,9 @@ keyframe, every annotated object's accumulated LiDAR points at that keyframe's b
 objects jitter from keyframe to keyframe, so the rendered input moves a parked car by its annotation jitter,
 which a fusion over the sequence spreads. This benchmark measures how much of the split's loss that explains:
 
-1. per class, the annotated objects of the 11 keyframes and how far their boxes move (global frame);
+1. per class, the annotated objects of the 11 keyframes, how far their boxes move (global frame), and how many
+   of the class's LiDAR points lie in a box (the GT moves them with it) or outside every box (the GT keeps
+   those in their own keyframe: an unannotated parked bicycle is there in each keyframe as that scan's points);
 2. the engine's full configuration, the opt-in ``motion_split`` and ``motion_tracking`` and naive fusion on the
    real-geometry case as the suite builds it (``real/...``) and on its diagnostic variant (``real_parked/...``),
    in which every parked object (``lidar_case.pin_parked_boxes``: its box moves less than 1 m over the
@@ -32,9 +34,11 @@ VARIANTS = ('full', 'motion_split', 'motion_tracking', 'naive')
 
 
 def box_motion(realdata: str | None) -> list:
-    """Per class of the annotated boxes: ``[class, objects, parked, median displacement (m), largest (m)]``."""
+    """Per class of the annotated boxes or of dynamic-class LiDAR points: ``[class, objects, parked, median
+    displacement (m), largest (m), LiDAR points in a box, outside every box]`` (the case's GT keeps the points
+    outside every box in their own keyframe)."""
     from shelfocc.core.classes import OCC3D_NUSCENES
-    from shelfocc.robustness.lidar_case import box_tracks, load_keyframes, pin_parked_boxes
+    from shelfocc.robustness.lidar_case import Accumulation, box_tracks, load_keyframes, pin_parked_boxes
     frames = load_keyframes(realdata)
     tracks = box_tracks(frames)
     parked = set(pin_parked_boxes(frames)[1])
@@ -42,12 +46,18 @@ def box_motion(realdata: str | None) -> list:
     for f in frames:
         for tok, c in zip(f['box_tokens'], f['box_classes']):
             classes[str(tok)] = OCC3D_NUSCENES.names[int(c)]
+    acc = Accumulation(frames)
+    boxed = np.concatenate([lab for parts in acc.objects.values() for _, lab in parts] + [np.zeros(0, np.uint8)])
+    loose = np.concatenate([lab for _, lab in acc.own] + [np.zeros(0, np.uint8)])
+    names = set(classes.values()) | {OCC3D_NUSCENES.names[int(c)] for c in np.unique(np.r_[boxed, loose])}
     rows = []
-    for name in sorted(set(classes.values())):
+    for name in sorted(names):
         toks = [t for t, c in classes.items() if c == name]
         disp = [float(np.linalg.norm(tracks[t][-1][2][:2] - tracks[t][0][2][:2])) for t in toks]
-        rows.append([name, len(toks), sum(t in parked for t in toks), round(float(np.median(disp)), 2),
-                     round(float(max(disp)), 2)])
+        cid = OCC3D_NUSCENES.names.index(name)
+        rows.append([name, len(toks), sum(t in parked for t in toks),
+                     round(float(np.median(disp)), 2) if disp else None, round(float(max(disp)), 2) if disp else None,
+                     int((boxed == cid).sum()), int((loose == cid).sum())])
     return rows
 
 
@@ -69,9 +79,11 @@ def main(argv=None):
     t0 = time.perf_counter()
     boxes = box_motion(args.realdata)
     print('annotated objects of the real-geometry keyframes (global frame, first to last keyframe)')
-    print(f'{"class":22s} {"objects":>7s} {"parked":>6s} {"median move (m)":>15s} {"largest (m)":>11s}')
+    print(f'{"class":22s} {"objects":>7s} {"parked":>6s} {"median move (m)":>15s} {"largest (m)":>11s} '
+          f'{"points in a box":>15s} {"outside":>8s}')
     for r in boxes:
-        print(f'{r[0]:22s} {r[1]:7d} {r[2]:6d} {r[3]:15.2f} {r[4]:11.2f}')
+        print(f'{r[0]:22s} {r[1]:7d} {r[2]:6d} {"" if r[3] is None else f"{r[3]:.2f}":>15s} '
+              f'{"" if r[4] is None else f"{r[4]:.2f}":>11s} {r[5]:15d} {r[6]:8d}')
     res = run_suite(os.path.abspath(args.work_dir), [], [], list(VARIANTS), real=True, real_profiles=args.profiles,
                     realdata=args.realdata, label_fn=run_labels, real_parked=True)
     dyn_names = list(DYNAMIC_CLASSES)
@@ -97,8 +109,8 @@ def main(argv=None):
     secs = time.perf_counter() - t0
     if not args.note:
         args.note = f'{secs / 60:.1f} min wall ({os.cpu_count()} cores)'
-    recorder.save(dict(boxes=dict(head=['class', 'objects', 'parked', 'median move (m)', 'largest move (m)'],
-                                  rows=boxes),
+    recorder.save(dict(boxes=dict(head=['class', 'objects', 'parked', 'median move (m)', 'largest move (m)',
+                                        'LiDAR points in a box', 'outside every box'], rows=boxes),
                        table=dict(head=head, rows=[[round(x, 1) if isinstance(x, float) else x for x in row]
                                                    for row in rows]),
                        cases=res['cases']))

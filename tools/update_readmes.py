@@ -733,9 +733,10 @@ def block_bench_real_dynamic(res, up=''):
     return '\n\n'.join([
         provenance(rec, 'bench_real_dynamic', up),
         'The annotated objects of the real-geometry keyframes: how far their boxes move in the global frame from '
-        'their first to their last keyframe, and how many are parked (`lidar_case.pin_parked_boxes`: less than 1 m '
-        'in all, less than 0.5 m between two keyframes).',
-        table(d['boxes']['head'], [[str(x) for x in r] for r in d['boxes']['rows']]),
+        'their first to their last keyframe, how many are parked (`lidar_case.pin_parked_boxes`: less than 1 m '
+        'in all, less than 0.5 m between two keyframes), and how many of the class\'s LiDAR points lie in a box '
+        '(the GT moves them with it) or outside every box (the GT keeps them in their own keyframe).',
+        table(d['boxes']['head'], [['' if x is None else str(x) for x in r] for r in d['boxes']['rows']]),
         'The engine on the real-geometry case as the suite builds it (`real`) and with every parked object at its '
         'mean pose in GT and input alike (`real_parked`); dynamic classes: mean IoU over those present. Scores in %.',
         table(d['table']['head'], fmt)])

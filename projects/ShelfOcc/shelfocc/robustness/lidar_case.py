@@ -168,7 +168,9 @@ def pin_parked_boxes(keyframes: list, max_disp: float = PARKED_MAX_DISP, max_ste
     centimetres); the others (creeping and moving road users) keep their boxes. Box ``z`` and yaw are set in
     each keyframe's LiDAR frame from the mean global centre and the circular mean of the global yaws. Used by
     the diagnostic variant of the real-geometry case (``build_lidar_case(parked_mean_pose=True)``), in which
-    the GT and the rendered input carry each parked object at one place, as real cameras would see it."""
+    each object's points are gathered with its annotated boxes (so a pedestrian shifting on the spot keeps
+    them) and placed, in the GT and the rendered input alike, at the pinned ones: each parked object at one
+    place, as real cameras would see it."""
     frames = [dict(f, boxes=np.array(f['boxes'], np.float64, copy=True)) for f in keyframes]
     parked = []
     for tok, obs in box_tracks(frames).items():
@@ -335,7 +337,7 @@ def build_lidar_case(out_dir: str, realdata: str | None = None, map_hw: tuple = 
     params = _params(map_hw, splat_radius, profiles)
     params.update(seed=seed, frames=frames)
     if parked_mean_pose:  # only then: the default root keeps its parameters
-        params['parked_mean_pose'] = [PARKED_MAX_DISP, PARKED_MAX_STEP]
+        params['parked_mean_pose'] = dict(placed_only=True, max_disp=PARKED_MAX_DISP, max_step=PARKED_MAX_STEP)
     maps = {'gt': (os.path.join(out_dir, 'depth', 'gt'), os.path.join(out_dir, 'semantics', 'gt'))}
     for name in profiles:
         maps[name] = (os.path.join(out_dir, 'depth', name), os.path.join(out_dir, 'semantics', name))
@@ -350,15 +352,15 @@ def build_lidar_case(out_dir: str, realdata: str | None = None, map_hw: tuple = 
     keyframes = load_keyframes(realdata)
     if frames:
         keyframes = keyframes[:frames]
-    if parked_mean_pose:
-        keyframes, parked = pin_parked_boxes(keyframes)
-        logger.info('real-geometry case: %d parked objects at their mean pose', len(parked))
     heights = ego_heights(keyframes)
     for f, dz in zip(keyframes, heights):
         f['ego2global'] = f['ego2global'].copy()
         f['ego2global'][2, 3] += dz
     rig = load_rig(realdata)
     acc = Accumulation(keyframes)
+    if parked_mean_pose:  # the objects' points gathered with their annotated boxes, placed at the pinned ones
+        acc.frames, parked = pin_parked_boxes(keyframes)
+        logger.info('real-geometry case: %d parked objects at their mean pose', len(parked))
     grid = OCC3D_GRID
     mh, mw = map_hw
     infos, stats = [], dict(points_static=int(len(acc.static_points)), objects=len(acc.objects))
