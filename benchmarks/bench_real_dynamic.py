@@ -3,8 +3,9 @@
 
 The real-geometry case of the robustness suite (``shelfocc/robustness/lidar_case.py``) renders, at each
 keyframe, every annotated object's accumulated LiDAR points at that keyframe's box. nuScenes boxes of parked
-objects jitter from keyframe to keyframe, so the rendered input moves a parked car by its annotation jitter,
-which a fusion over the sequence spreads. This benchmark measures how much of the split's loss that explains:
+objects jitter from keyframe to keyframe, so the rendered input moves a parked object by its annotation
+jitter, which a fusion over the sequence spreads. This benchmark measures whether that explains the split's
+loss, and which objects lose:
 
 1. per class, the annotated objects of the 11 keyframes, how far their boxes move (global frame), and how many
    of the class's LiDAR points lie in a box (the GT moves them with it) or outside every box (the GT keeps
@@ -101,11 +102,9 @@ def main(argv=None):
             row += [None if r['iou_15'].get(c) is None
                     else f'{100 * r["iou_15"][c]:.1f} ({100 * r["recall_15"][c]:.1f})' for c in present]
             rows.append(row)
-    fmt = [f'{x:.1f}' if isinstance(x, float) else ('n/a' if x is None else str(x)) for row in rows for x in row]
-    width = len(head)
     print(' | '.join(head))
-    for i in range(0, len(fmt), width):
-        print(' | '.join(fmt[i:i + width]))
+    for row in rows:
+        print(' | '.join(f'{x:.1f}' if isinstance(x, float) else ('n/a' if x is None else str(x)) for x in row))
     secs = time.perf_counter() - t0
     if not args.note:
         args.note = f'{secs / 60:.1f} min wall ({os.cpu_count()} cores)'

@@ -164,8 +164,8 @@ def pin_parked_boxes(keyframes: list, max_disp: float = PARKED_MAX_DISP, max_ste
 
     A box whose horizontal centre moves less than ``max_disp`` metres from its first to its last keyframe and
     less than ``max_step`` between consecutive ones is taken to be a parked object whose annotation jitters
-    (nuScenes boxes of parked vehicles move 0.1 to 0.6 m over the 5 s of these keyframes, in steps of a few
-    centimetres); the others (creeping and moving road users) keep their boxes. Box ``z`` and yaw are set in
+    (``benchmarks/bench_real_dynamic.py`` prints how far the boxes of the real keyframes move); the others
+    (creeping and moving road users) keep their boxes. Box ``z`` and yaw are set in
     each keyframe's LiDAR frame from the mean global centre and the circular mean of the global yaws. Used by
     the diagnostic variant of the real-geometry case (``build_lidar_case(parked_mean_pose=True)``), in which
     each object's points are gathered with its annotated boxes (so a pedestrian shifting on the spot keeps
@@ -235,10 +235,14 @@ def ego_heights(frames: list) -> np.ndarray:
 
 
 class Accumulation:
-    """The LiDAR accumulation of a keyframe sequence (see the module docstring)."""
+    """The LiDAR accumulation of a keyframe sequence (see the module docstring).
 
-    def __init__(self, frames: list) -> None:
-        self.frames = frames
+    ``placement``: keyframes (same order and poses) whose boxes place the objects in :meth:`frame_points`; the
+    objects' points are gathered with the boxes of ``frames`` (default: those same boxes).
+    """
+
+    def __init__(self, frames: list, placement: list | None = None) -> None:
+        self.frames = frames if placement is None else placement
         static_p, static_l, self.own = [], [], []
         self.objects = {}  # instance token -> list of (local points, labels)
         dyn = np.isin(np.arange(256), DYNAMIC_IDS)
@@ -357,10 +361,11 @@ def build_lidar_case(out_dir: str, realdata: str | None = None, map_hw: tuple = 
         f['ego2global'] = f['ego2global'].copy()
         f['ego2global'][2, 3] += dz
     rig = load_rig(realdata)
-    acc = Accumulation(keyframes)
+    placement = None
     if parked_mean_pose:  # the objects' points gathered with their annotated boxes, placed at the pinned ones
-        acc.frames, parked = pin_parked_boxes(keyframes)
+        placement, parked = pin_parked_boxes(keyframes)
         logger.info('real-geometry case: %d parked objects at their mean pose', len(parked))
+    acc = Accumulation(keyframes, placement)
     grid = OCC3D_GRID
     mh, mw = map_hw
     infos, stats = [], dict(points_static=int(len(acc.static_points)), objects=len(acc.objects))
