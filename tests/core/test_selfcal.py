@@ -4,7 +4,7 @@ import pytest
 
 from shelfocc.core.grid import VoxelGrid
 from shelfocc.core.raycast.tsdf import fuse_tsdf
-from shelfocc.core.selfcal import ViewMedians, rescaled_ends, surface_offsets, view_scales
+from shelfocc.core.selfcal import ViewMedians, ray_ranges_and_sides, rescaled_ends, surface_offsets, view_scales
 
 VS = 0.4
 WALL_X = 10.13
@@ -131,3 +131,23 @@ def test_rescaled_ends_are_numpy_bit_for_bit():
     assert out.dtype == np.float32 and np.array_equal(out.view(np.uint32), ref.view(np.uint32))
     with pytest.raises(ValueError, match='float32'):
         rescaled_ends(origins.astype(np.float64), ids, ends, idx, f)
+
+
+def test_ray_ranges_and_sides_match_numpy_bit_for_bit():
+    rng = np.random.default_rng(3)
+    origins = rng.normal(0, 20, (7, 3)).astype(np.float32)
+    ends = (rng.normal(0, 30, (5000, 3)) + 40).astype(np.float32)
+    ids = rng.integers(0, 7, 5000).astype(np.int32)
+    x_axis = rng.normal(0, 1, (7, 3)).astype(np.float32)
+    idx = np.flatnonzero(rng.random(5000) < 0.4).astype(np.int32)
+    rngs, right = ray_ranges_and_sides(origins, ids, ends, idx, x_axis)
+    vec = ends[idx] - origins[ids[idx]]
+    assert rngs.dtype == np.float32 and np.array_equal(rngs, np.linalg.norm(vec, axis=1))
+    assert np.array_equal(right, np.einsum('ij,ij->i', vec, x_axis[ids[idx]]) > 0)
+    # a ray along the camera's x axis is right of the optical axis, one against it left
+    o = np.zeros((1, 3), np.float32)
+    e = np.array([[3.0, 0, 4.0], [-3.0, 0, 4.0]], np.float32)
+    r, s = ray_ranges_and_sides(o, np.zeros(2, np.int32), e, np.arange(2), np.array([[1.0, 0, 0]], np.float32))
+    assert np.allclose(r, 5.0) and s.tolist() == [True, False]
+    with pytest.raises(ValueError, match='x_axis'):
+        ray_ranges_and_sides(o, np.zeros(2, np.int32), e, np.arange(2), np.ones((2, 3), np.float32))

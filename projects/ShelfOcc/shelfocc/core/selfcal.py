@@ -264,3 +264,40 @@ def rescaled_ends(origins: np.ndarray, view_ids: np.ndarray, ends: np.ndarray, i
         raise ValueError(f'out must be a C-contiguous ({len(idx)}, 3) float32 array')
     _rescale_kernel(np.ascontiguousarray(origins), view_ids, ends, idx, factors, out)
     return out
+
+
+@njit(cache=True, parallel=True, fastmath=False)
+def _ranges_sides_kernel(origins, view_ids, ends, idx, x_axis, rng, side):
+    for k in prange(idx.shape[0]):
+        r = idx[k]
+        v = view_ids[r]
+        dx = ends[r, 0] - origins[v, 0]
+        dy = ends[r, 1] - origins[v, 1]
+        dz = ends[r, 2] - origins[v, 2]
+        rng[k] = np.sqrt(dx * dx + dy * dy + dz * dz)
+        side[k] = dx * x_axis[v, 0] + dy * x_axis[v, 1] + dz * x_axis[v, 2] > 0
+
+
+def ray_ranges_and_sides(origins: np.ndarray, view_ids: np.ndarray, ends: np.ndarray, idx: np.ndarray,
+                         x_axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per ray ``idx``: its length ``|p - o|`` and the image half of its pixel (right of the optical axis).
+
+    Args:
+        origins: ``(V, 3) float32`` camera centres; view_ids: ``(N,)`` the view of each ray.
+        ends: ``(N, 3) float32`` end points; idx: ``(K,)`` integer indices of the rays.
+        x_axis: ``(V, 3) float32`` each camera's x axis (image right) in the frame of the points.
+
+    Returns:
+        ``(ranges (K,) float32, right (K,) bool)``: ``ranges`` as numpy's ``np.linalg.norm(p - o, axis=1)`` in
+        float32 computes it, bit for bit; ``right``: ``(p - o) . x_axis > 0`` in float32.
+    """
+    for name, a in (('origins', origins), ('ends', ends), ('x_axis', x_axis)):
+        if a.dtype != np.float32 or a.ndim != 2 or a.shape[1] != 3:
+            raise ValueError(f'{name} must be (*, 3) float32, got {a.dtype} {a.shape}')
+    if x_axis.shape != origins.shape:
+        raise ValueError(f'x_axis must be {origins.shape} like origins, got {x_axis.shape}')
+    if len(view_ids) != len(ends) or len(idx) and (idx.min() < 0 or idx.max() >= len(ends)):
+        raise ValueError('view_ids must be (N,) like ends and idx must index them')
+    rng, side = np.empty(len(idx), np.float32), np.empty(len(idx), bool)
+    _ranges_sides_kernel(np.ascontiguousarray(origins), view_ids, ends, idx, np.ascontiguousarray(x_axis), rng, side)
+    return rng, side

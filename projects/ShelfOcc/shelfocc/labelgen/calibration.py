@@ -14,7 +14,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from shelfocc.core.raycast.tsdf import fuse_tsdf
-from shelfocc.core.selfcal import ViewMedians, per_view_median, rescaled_ends, surface_offsets, view_scales
+from shelfocc.core.selfcal import (ViewMedians, per_view_median, ray_ranges_and_sides, rescaled_ends, surface_offsets,
+                                   view_scales)
 from shelfocc.fileio.infos import Frame
 
 if TYPE_CHECKING:
@@ -55,19 +56,16 @@ def calibrate_views(labeler: SceneLabeler, frames: Sequence[Frame], views: list[
     pil = np.arange(0, len(ends), max(int(cal.pilot_stride), 1) * more,
                     dtype=np.int32 if len(ends) < 2**31 else np.int64)
     off = _every_kth_hit(hit, 2 * more)
-
-    def ray_vectors(j):  # end - origin of the rays j (chunks of a per-ray computation: bounded temporaries)
-        return ends[j] - o32[ids[j]]
-
-    rng_off = _per_chunk(lambda j: np.linalg.norm(ray_vectors(j), axis=1), off, np.float32)
-    med_range, _ = per_view_median(rng_off, ids[off], n_views)
-    del rng_off
-    off = off[cos[off] >= cal.min_cos]
-    id_p, id_q, hit_p = ids[pil], ids[off], hit[pil]
-    ones_q = np.ones(min(len(off), _CHUNK), np.float32)  # the along-ray field: unit cosines (core/selfcal.py)
     # the image half (left or right of the optical axis) of each offset's pixel, for the split-half check
     x_axis = np.stack([v.cam2global[:3, 0] for v in flat_views]).astype(np.float32)
-    half = _per_chunk(lambda j: np.einsum('ij,ij->i', ray_vectors(j), x_axis[ids[j]]) > 0, off, bool)
+    rng_off, half = ray_ranges_and_sides(o32, ids, ends, off, x_axis)
+    med_range, _ = per_view_median(rng_off, ids[off], n_views)
+    del rng_off
+    graze = cos[off] >= cal.min_cos
+    off, half = off[graze], half[graze]
+    del graze
+    id_p, id_q, hit_p = ids[pil], ids[off], hit[pil]
+    ones_q = np.ones(min(len(off), _CHUNK), np.float32)  # the along-ray field: unit cosines (core/selfcal.py)
     medians = ViewMedians(id_q, n_views)
     total = np.ones(n_views)
     used = np.zeros(n_views, np.int64)
@@ -122,12 +120,3 @@ def _every_kth_hit(hit: np.ndarray, k: int = 2) -> np.ndarray:
         parts.append((nz[(k - 1 - seen) % k::k] + a).astype(dtype))  # ordinals seen + i = k - 1 (mod k)
         seen += len(nz)
     return np.concatenate(parts) if parts else np.zeros(0, dtype)
-
-
-def _per_chunk(fn, idx: np.ndarray, dtype, chunk: int = _CHUNK) -> np.ndarray:
-    """``fn(idx)`` of a per-element computation, evaluated ``chunk`` indices at a time (``(len(idx),)`` of
-    ``dtype``): the same values with temporaries of one chunk instead of every index."""
-    out = np.empty(len(idx), dtype)
-    for a in range(0, len(idx), chunk):
-        out[a:a + chunk] = fn(idx[a:a + chunk])
-    return out
