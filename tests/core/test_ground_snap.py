@@ -34,6 +34,32 @@ def test_columns_take_their_median_height():
         snap_to_column_median(pts, sel[:-1], 0.4, 0.8)
 
 
+def _brute_force_snap(pts, sel, cell, max_offset):
+    out = pts.copy()
+    cols = {}
+    for i in np.flatnonzero(sel):
+        cols.setdefault(tuple(np.floor(pts[i, :2].astype(np.float64) / cell).astype(int)), []).append(i)
+    for members in cols.values():
+        med = np.median(pts[members, 2].astype(np.float64))
+        for i in members:
+            if abs(float(pts[i, 2]) - med) <= max_offset:
+                out[i, 2] = np.float32(med)
+    return out
+
+
+@pytest.mark.parametrize('far_outlier', [False, True])   # dense columns (counting sort) and sparse ones (argsort)
+def test_column_medians_match_brute_force(far_outlier):
+    rng = np.random.default_rng(7)
+    pts = np.stack([rng.uniform(-2, 2, 3000), rng.uniform(-1, 3, 3000), rng.normal(0, 0.3, 3000)], 1)
+    pts[::50, 2] += 2.0                                        # a second surface above some columns
+    if far_outlier:
+        pts[0, :2] = [5000.0, -4000.0]
+    pts = pts.astype(np.float32)
+    sel = rng.random(3000) < 0.8
+    out = snap_to_column_median(pts, sel, cell=0.4, max_offset=0.8)
+    assert np.array_equal(out, _brute_force_snap(pts, sel, 0.4, 0.8))
+
+
 def _road_layers(root, overrides):
     def noisy(f, cam, depth, sem):
         rng = np.random.default_rng(zlib.crc32(f'{f}/{cam}'.encode()))

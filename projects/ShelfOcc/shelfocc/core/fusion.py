@@ -429,6 +429,22 @@ def grazing_band(depth: np.ndarray, cam2img: np.ndarray, thickness: float, max_r
 
 
 @nb.njit(cache=True)
+def _stable_key_order(keys, n_keys):
+    """``np.argsort(keys, kind='stable')`` of keys in ``[0, n_keys)`` by a counting sort (O(N + n_keys))."""
+    start = np.zeros(n_keys + 1, np.int64)
+    for i in range(keys.shape[0]):
+        start[keys[i] + 1] += 1
+    for k in range(n_keys):
+        start[k + 1] += start[k]
+    order = np.empty(keys.shape[0], np.int64)
+    for i in range(keys.shape[0]):
+        k = keys[i]
+        order[start[k]] = i
+        start[k] += 1
+    return order
+
+
+@nb.njit(cache=True)
 def _snap_groups(order, keys, z, max_offset, out_z):
     """Per run of equal ``keys[order]``: the median ``z`` of the run; members within ``max_offset`` of it
     get it."""
@@ -475,8 +491,11 @@ def snap_to_column_median(points: np.ndarray, select: np.ndarray, cell: float, m
         return out
     xy = np.floor(points[idx, :2].astype(np.float64) / cell).astype(np.int64)
     xy -= xy.min(axis=0)
+    n_keys = (int(xy[:, 0].max()) + 1) * (int(xy[:, 1].max()) + 1)
     keys = xy[:, 0] * (int(xy[:, 1].max()) + 1) + xy[:, 1]
-    order = np.argsort(keys, kind='stable')
+    # columns in point order within each column; a counting sort where the columns' span is not much larger
+    # than the points (far outliers make it sparse)
+    order = _stable_key_order(keys, n_keys) if n_keys <= 4 * len(keys) + 1024 else np.argsort(keys, kind='stable')
     z = points[idx, 2].astype(np.float64)
     new_z = z.copy()
     _snap_groups(order, keys, z, float(max_offset), new_z)
