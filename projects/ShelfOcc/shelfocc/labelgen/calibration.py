@@ -14,8 +14,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from shelfocc.core.raycast.tsdf import fuse_tsdf
-from shelfocc.core.selfcal import (ViewMedians, per_view_median, ray_ranges_and_sides, rescaled_ends, surface_offsets,
-                                   view_scales)
+from shelfocc.core.selfcal import (
+    ViewMedians,
+    per_view_median,
+    ray_ranges_and_sides,
+    rescaled_ends,
+    surface_offsets,
+    view_scales,
+)
 from shelfocc.fileio.infos import Frame
 
 if TYPE_CHECKING:
