@@ -1,4 +1,4 @@
-"""Height-field prior on the ground (core/fusion.py: snap_to_column_median) against hand-made columns,
+"""Height-field prior on the ground (core/ground.py: snap_to_column_median) against hand-made columns,
 and in the engine against the toy scene's road under depth noise."""
 import zlib
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from shelfocc.core.classes import CLASS_TO_ID
-from shelfocc.core.fusion import snap_to_column_median
+from shelfocc.core.ground import snap_to_column_median
 from shelfocc.fileio.infos import group_scenes, load_infos
 from shelfocc.labelgen.ablations import RELEASE_0_1_0
 from shelfocc.labelgen.config import build_config, config_hash, merge_overrides

@@ -202,7 +202,7 @@ class MotionConfig:
 
 @dataclass
 class GroundConfig:
-    """Height-field prior of the static ground (``core/fusion.py: snap_to_column_median``): after the
+    """Height-field prior of the static ground (``core/ground.py: snap_to_column_median``): after the
     static fusion, the points of ``classes`` in each voxel-sized global column take the median height of
     the column's ground points (those within ``max_offset`` of it), so that depth noise does not thicken
     the ground by a layer. The prior is the scene's structure (the ground is a height field), not its noise:

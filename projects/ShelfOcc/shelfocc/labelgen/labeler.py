@@ -29,7 +29,7 @@ from dataclasses import dataclass, replace
 import numba
 import numpy as np
 
-from shelfocc.core import fusion
+from shelfocc.core import fusion, ground
 from shelfocc.core.classes import IGNORE, class_ids, class_mask
 from shelfocc.core.geometry import cam2grid, invert_rigid, scale_intrinsics, transform_points, unproject_depth
 from shelfocc.core.grid import VoxelGrid, covering_grid
@@ -422,7 +422,7 @@ class SceneLabeler:
             stats.update(motion_stats)
             stats.update(track_stats)
             if self.cfg.ground.snap:
-                sp = fusion.snap_to_column_median(sp, class_mask(self.cfg.ground.classes, self.classes)[sl],
+                sp = ground.snap_to_column_median(sp, class_mask(self.cfg.ground.classes, self.classes)[sl],
                                                   self.grid.voxel_size, self.cfg.ground.max_offset)
             stats['load_s'] = round(t_load, 3)
             tiled = fusion.TiledPoints(sp, sl)
