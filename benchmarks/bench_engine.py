@@ -13,6 +13,8 @@ child's peak RSS. Prints one row per case and writes the rows to results/bench_e
 
 Right after each default run and on the same input, the 0.1.0 computation (``--release-0.1.0``:
 ``labelgen.ablations.RELEASE_0_1_0``) is timed too, and the ratio printed (``--no-baseline`` skips it).
+``--repeat N`` times each configuration N times, the configurations taking turns, and gives the medians
+(the ratio: the median of the rounds' ratios), for a machine whose speed drifts.
 """
 import argparse
 import os
@@ -20,6 +22,8 @@ import shutil
 import subprocess
 import sys
 import time
+
+import numpy as np
 
 from shelfocc.results import Recorder, add_arguments
 
@@ -52,6 +56,8 @@ def main():
     p.add_argument('--no-octomap', action='store_true', help='skip the OctoMap comparison')
     p.add_argument('--static-fusion', nargs='+', default=['raycount'], choices=['raycount', 'tsdf'],
                    help='static fusions to time (each case runs them one after the other, same input)')
+    p.add_argument('--repeat', type=int, default=1,
+                   help='timed runs per configuration, taken in turns (the rows give their medians)')
     p.add_argument('--no-baseline', action='store_true',
                    help="do not also time 0.1.0's computation (--release-0.1.0)")
     add_arguments(p, 'bench_engine')
@@ -77,7 +83,7 @@ def main():
         if not args.no_baseline:
             runs.insert(args.static_fusion.index('raycount') + 1 if 'raycount' in args.static_fusion else 0,
                         ('raycount', True))
-        default_s = None
+        cmds = {}
         for fusion, v010 in runs:
             tag = ('' if fusion == 'raycount' else f'_{fusion}') + ('_v010' if v010 else '')
             out = os.path.join(args.work_dir, f'labels_{frames}_{h}x{w}{tag}')
@@ -86,25 +92,40 @@ def main():
                    '--depth-root', os.path.join(seq, 'depth', 'sim'),
                    '--semantic-root', os.path.join(seq, 'semantics', 'sim'), '--out-dir', out, '--quiet',
                    '--overwrite'] + ([] if fusion == 'raycount' else ['--static-fusion', fusion])
-            cmd += ['--release-0.1.0'] if v010 else []
-            run(cmd, env)  # warm numba's cache
-            shutil.rmtree(out, ignore_errors=True)
-            secs, cpu, peak = run(cmd, env)
+            cmds[fusion, v010] = (out, cmd + (['--release-0.1.0'] if v010 else []))
+            run(cmds[fusion, v010][1], env)  # warm numba's cache
+        # the configurations take turns, one timed run each per round: a drift of the machine's speed (a shared
+        # host's varies by tens of percent within minutes) then reaches every configuration alike
+        times = {key: [] for key in runs}
+        for _ in range(max(1, args.repeat)):
+            for key in runs:
+                shutil.rmtree(cmds[key][0], ignore_errors=True)
+                times[key].append(run(cmds[key][1], env))
+        default = times.get(('raycount', False))
+        for (fusion, v010), ts in times.items():
+            secs, cpu = float(np.median([t[0] for t in ts])), float(np.median([t[1] for t in ts]))
+            peak = max(t[2] for t in ts)
             rays = frames * 6 * h * w / 1e6
-            octo = None if args.no_octomap or fusion != 'raycount' or v010 else octomap_seconds(seq, out)
+            octo = (None if args.no_octomap or fusion != 'raycount' or v010
+                    else octomap_seconds(seq, cmds[fusion, v010][0]))
             shown = ('' if args.no_octomap or v010 or fusion != 'raycount' else 'n/a (no pyoctomap)' if octo is None
                      else f'{octo:.1f}')
-            if fusion == 'raycount' and not v010:
-                default_s = secs
-            ratio = f'  (default / 0.1.0: {default_s / secs:.2f}x)' if v010 and default_s else ''
+            ratio = None
+            if v010 and default:  # per round, default over 0.1.0; their median
+                ratio = float(np.median([a[0] / b[0] for a, b in zip(default, ts)]))
+            shown_ratio = f'  (default / 0.1.0: {ratio:.2f}x)' if ratio else ''
             print(f'{frames:>6} {h:>4}x{w:<4} {fusion + (" 0.1.0" if v010 else ""):>8} {rays:>9.1f} {secs:>8.2f} '
-                  f'{cpu:>8.2f} {peak / 2**20:>15.2f} {shown:>18}{ratio}', flush=True)
+                  f'{cpu:>8.2f} {peak / 2**20:>15.2f} {shown:>18}{shown_ratio}', flush=True)
             row = dict(frames=frames, map_hw=[h, w], rays=frames * 6 * h * w, wall_s=secs, cpu_s=cpu,
                        peak_rss_gib=peak / 2**20, octomap_static_s=octo)
+            if len(ts) > 1:
+                row.update(repeat=len(ts), wall_s_runs=[round(t[0], 3) for t in ts])
             if fusion != 'raycount':  # rows of the default keep their old keys
                 row['static_fusion'] = fusion
             if v010:
                 row['config'] = '0.1.0 (--release-0.1.0)'
+                if ratio:
+                    row['default_over_this'] = ratio
             rows.append(row)
     import numba
     recorder.save(dict(cameras=6, threads=env.get('NUMBA_NUM_THREADS', 'all'), rows=rows,

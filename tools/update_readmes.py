@@ -355,12 +355,15 @@ def block_bench_engine(res, up=''):
     d = rec['data']
     rows = [[r['frames'], f'{r["map_hw"][0]} x {r["map_hw"][1]}',
              ', '.join(x for x in (r.get('static_fusion'), r.get('config')) if x) or 'default', mega(r['rays'], 1),
-             num(r['wall_s']), num(r['cpu_s']), num(r['peak_rss_gib']), num(r['octomap_static_s'], 1) or 'n/a']
+             num(r['wall_s']), num(r['cpu_s']), num(r['peak_rss_gib']), num(r['octomap_static_s'], 1) or 'n/a',
+             f'{r["default_over_this"]:.2f}x' if r.get('default_over_this') else '']
             for r in d['rows']]
+    runs = {r.get('repeat', 1) for r in d['rows']}
+    note = f' Medians of {max(runs)} timed runs per configuration, taken in turns.' if max(runs) > 1 else ''
     return '\n\n'.join([
-        provenance(rec, 'bench_engine', up) + f' numba {d.get("numba")}, threads: {d["threads"]}.',
+        provenance(rec, 'bench_engine', up) + f' numba {d.get("numba")}, threads: {d["threads"]}.' + note,
         table(['frames', 'depth maps', 'configuration', 'rays', 'wall (s)', 'CPU (s)', 'peak RSS (GiB)',
-               'OctoMap, static rays only (s)'], rows)])
+               'OctoMap, static rays only (s)', 'default / this'], rows)])
 
 
 def _kernel_name(r):
