@@ -13,8 +13,8 @@ child's peak RSS. Prints one row per case and writes the rows to results/bench_e
 
 Right after each default run and on the same input, the 0.1.0 computation (``--release-0.1.0``:
 ``labelgen.ablations.RELEASE_0_1_0``) is timed too, and the ratio printed (``--no-baseline`` skips it).
-``--repeat N`` times each configuration N times, the configurations taking turns, and gives the medians
-(the ratio: the median of the rounds' ratios), for a machine whose speed drifts.
+``--repeat N`` (default 3) times each configuration N times, the configurations taking turns, and gives the
+medians (the ratio: the median of the rounds' ratios), for a machine whose speed drifts.
 """
 import argparse
 import os
@@ -56,7 +56,7 @@ def main():
     p.add_argument('--no-octomap', action='store_true', help='skip the OctoMap comparison')
     p.add_argument('--static-fusion', nargs='+', default=['raycount'], choices=['raycount', 'tsdf'],
                    help='static fusions to time (each case runs them one after the other, same input)')
-    p.add_argument('--repeat', type=int, default=1,
+    p.add_argument('--repeat', type=int, default=3,
                    help='timed runs per configuration, taken in turns (the rows give their medians)')
     p.add_argument('--no-baseline', action='store_true',
                    help="do not also time 0.1.0's computation (--release-0.1.0)")
