@@ -11,10 +11,10 @@ child's peak RSS. Prints one row per case and writes the rows to results/bench_e
     python benchmarks/bench_engine.py                      # 10/20/40 frames at 225x400, 40 at 450x800
     python benchmarks/bench_engine.py --cases 40x225x400
 
-Right after each default run and on the same input, the 0.1.0 computation (``--release-0.1.0``:
-``labelgen.ablations.RELEASE_0_1_0``) is timed too, and the ratio printed (``--no-baseline`` skips it).
-``--repeat N`` (default 3) times each configuration N times, the configurations taking turns, and gives the
-medians (the ratio: the median of the rounds' ratios), for a machine whose speed drifts.
+On the same input the 0.1.0 computation (``--release-0.1.0``: ``labelgen.ablations.RELEASE_0_1_0``) is
+timed too, and the ratio printed (``--no-baseline`` skips it). ``--repeat N`` (default 3) times each
+configuration N times, the configurations taking turns (default, 0.1.0, default, ...), and gives the medians
+(the ratio: the median of the rounds' ratios), for a machine whose speed drifts.
 """
 import argparse
 import os
@@ -143,8 +143,6 @@ def octomap_seconds(seq, out):
     except ImportError:
         return None
     import json
-
-    import numpy as np
 
     from shelfocc.fileio.infos import group_scenes, load_infos
     from shelfocc.labelgen.config import build_config

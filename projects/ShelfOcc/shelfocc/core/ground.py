@@ -73,8 +73,9 @@ def snap_to_column_median(points: np.ndarray, select: np.ndarray, cell: float, m
         return out
     xy = np.floor(points[idx, :2].astype(np.float64) / cell).astype(np.int64)
     xy -= xy.min(axis=0)
-    n_keys = (int(xy[:, 0].max()) + 1) * (int(xy[:, 1].max()) + 1)
-    keys = xy[:, 0] * (int(xy[:, 1].max()) + 1) + xy[:, 1]
+    ny = int(xy[:, 1].max()) + 1
+    n_keys = (int(xy[:, 0].max()) + 1) * ny
+    keys = xy[:, 0] * ny + xy[:, 1]
     # columns in point order within each column; a counting sort where the columns' span is not much larger
     # than the points (far outliers make it sparse)
     order = _stable_key_order(keys, n_keys) if n_keys <= 4 * len(keys) + 1024 else np.argsort(keys, kind='stable')
