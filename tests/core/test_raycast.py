@@ -213,6 +213,39 @@ def test_subvoxel_passes_match_brute_force(dilate):
     np.testing.assert_array_equal(p[~marked], p0[~marked])             # unchanged elsewhere
 
 
+def test_sparse_masks_dropped_leave_the_filter_unchanged():
+    """Masks of voxels holding fewer than min_points points are cleared (brute-force per-voxel count), and the
+    confidence filter keeps the same points with the cleared masks as with all of them."""
+    from shelfocc.core.classes import NUM_SEMANTIC
+    from shelfocc.core.fusion import confirmed_points, flat_voxel_index, subvoxel_masks
+    from shelfocc.core.subvoxel import drop_sparse_masks
+    rng = np.random.default_rng(11)
+    origins = random_points(rng, ODD, 4, 1.0)
+    dense = np.repeat(random_points(rng, ODD, 25, 0.0), 6, axis=0) + rng.normal(0, 0.05, (150, 3))
+    pts = np.concatenate([dense, random_points(rng, ODD, 120, 0.0)]).astype(np.float32)  # dense and lone voxels
+    ids = rng.integers(0, 4, len(pts)).astype(np.int32)
+    labels = rng.integers(0, 3, len(pts)).astype(np.uint8)
+    flat = flat_voxel_index(pts, ODD)
+    full = subvoxel_masks(pts, ODD, 4, 1)
+    pruned = drop_sparse_masks(full.copy(), flat, 4)
+    counts = {}
+    for f in flat[flat >= 0]:
+        counts[int(f)] = counts.get(int(f), 0) + 1
+    ref = np.array([m if counts.get(f, 0) >= 4 else 0 for f, m in enumerate(full)], np.uint64)
+    np.testing.assert_array_equal(pruned, ref)
+    assert 0 < np.count_nonzero(pruned) < np.count_nonzero(full)
+    ratio = np.ones(NUM_SEMANTIC)
+    keeps = []
+    for sub in (full, pruned):
+        p, h = count_ray_traversals(origins, ids, pts, ODD, sub_mask=sub, sub_div=4, band_abs=0.1)
+        keeps.append(confirmed_points(flat, labels, p, h, ratio, 4))
+    np.testing.assert_array_equal(keeps[0], keeps[1])
+    assert 0 < keeps[0].sum() < len(pts)
+    np.testing.assert_array_equal(drop_sparse_masks(full.copy(), flat, 1), full)   # min_points 1: nothing pruned
+    with pytest.raises(ValueError, match='voxels'):
+        drop_sparse_masks(full[:10].copy(), flat, 4)
+
+
 def test_subvoxel_pass_skimming_a_partly_filled_voxel():
     """Hand-made: points fill the bottom quarter of a voxel; a ray over them does not pass it, a ray
     through them does."""

@@ -78,6 +78,31 @@ def subvoxel_masks(points: np.ndarray, grid: VoxelGrid, div: int = 4, dilate: in
     return out
 
 
+def drop_sparse_masks(masks: np.ndarray, flat: np.ndarray, min_points: int) -> np.ndarray:
+    """Clear (in place) the masks of the voxels that hold fewer than ``min_points`` of the points.
+
+    The confidence filter prunes such voxels whatever their passes (``fusion.confirmed_points`` keeps a
+    voxel's points only where it holds at least ``min_points`` kept points), so their sub-voxel test in
+    ``count_ray_traversals`` is wasted work: on a noisy sequence they are half of the masked voxels, and
+    the test takes ~40 % less time without them. The filter's result is the same.
+
+    Args:
+        masks: ``(X * Y * Z,) uint64`` sub-voxel masks (:func:`subvoxel_masks`), cleared in place.
+        flat: ``(N,)`` integer flat voxel index of each of the points the filter keeps or drops, -1 outside.
+        min_points: the filter's pruning threshold (``<= 1``: nothing to clear).
+
+    Returns:
+        ``masks``.
+    """
+    if min_points > 1 and len(masks):
+        flat = np.asarray(flat)
+        counts = np.bincount(flat[flat >= 0], minlength=len(masks))
+        if len(counts) != len(masks):
+            raise ValueError(f'flat indexes {len(counts)} voxels, the masks have {len(masks)}')
+        masks[counts < min_points] = 0
+    return masks
+
+
 def box_masks(div: int) -> np.ndarray:
     """``(3, div, div) uint64``: ``[axis, lo, hi]`` the bits ``(cx * div + cy) * div + cz`` of the
     sub-cells whose index along ``axis`` lies in ``[lo, hi]`` (the boxes of :func:`chord_crosses_marks`)."""

@@ -29,7 +29,7 @@ from dataclasses import dataclass, replace
 import numba
 import numpy as np
 
-from shelfocc.core import fusion, ground
+from shelfocc.core import fusion, ground, subvoxel
 from shelfocc.core.classes import IGNORE, class_ids, class_mask
 from shelfocc.core.geometry import cam2grid, invert_rigid, scale_intrinsics, transform_points, unproject_depth
 from shelfocc.core.grid import VoxelGrid, covering_grid
@@ -244,17 +244,17 @@ class SceneLabeler:
         for v in flat_views:  # the cosines have served (calibration, noise pilot): let go of them
             v.cos = None
         cos = None
-        # the static points' voxels, view by view (int32: the scene grid has fewer than 2**31 voxels); the
-        # static points themselves are the views' (the rays' hit ends), never concatenated whole
+        # the static points' voxels, view by view (int32: < 2**31 voxels); the points stay in the views
         flat = np.empty(len(labels), np.int32)
         sub = np.zeros(ggrid.num_voxels, np.uint64) if cf.subvoxel_div else None
         for a, pts in _static_segments(flat_views):
             fusion.flat_voxel_index(pts, ggrid, out=flat[a:a + len(pts)])
             if sub is not None:
                 fusion.subvoxel_masks(pts, ggrid, cf.subvoxel_div, cf.subvoxel_dilate, out=sub)
-        passes, hits = count_ray_traversals(origins, ids, ends, ggrid, end_is_hit=hit, band_abs=cf.band_abs,
-                                            band_rel=band_rel, ray_band=bands, sub_mask=sub,
-                                            sub_div=cf.subvoxel_div or 4)
+        if sub is not None:  # the voxels the filter prunes whatever their passes need no sub-voxel test
+            subvoxel.drop_sparse_masks(sub, flat, cf.min_points)
+        passes, hits = count_ray_traversals(origins, ids, ends, ggrid, end_is_hit=hit, ray_band=bands, sub_mask=sub,
+                                            band_abs=cf.band_abs, band_rel=band_rel, sub_div=cf.subvoxel_div or 4)
         del sub, bands, cos
         stats['ray_count_s'] = round(time.perf_counter() - t0, 3)
         stats['rays'] = int(len(ends))
