@@ -103,6 +103,31 @@ def test_field_at_reproduces_a_linear_field():
     assert np.isfinite(field_at(fused, grid, near[None], min_samples=0))[0]
 
 
+def test_mean_field_is_read_like_the_fused_dict():
+    """The readers give the same values from a field formed once (mean_field) as from the fused dict; the
+    mean is sdf / weight, 0 without samples."""
+    from shelfocc.core.selfcal import field_at, mean_field
+    grid = VoxelGrid((-1.0, 0.0, -0.5, 2.2, 2.4, 1.1), 0.4)
+    rng = np.random.default_rng(2)
+    weight = rng.integers(0, 4, grid.shape).astype(np.float32)
+    fused = dict(weight=weight, sdf=(weight * rng.uniform(-0.3, 0.3, grid.shape)).astype(np.float32),
+                 count=weight.astype(np.int32))
+    field = mean_field(fused, grid)
+    has = weight.reshape(-1) > 0
+    np.testing.assert_array_equal(field[0][~has], 0)
+    np.testing.assert_allclose(field[0][has], (fused['sdf'] / np.where(weight > 0, weight, 1)).reshape(-1)[has],
+                               rtol=1e-6)
+    pts = rng.uniform(grid.lower, grid.upper, (400, 3)).astype(np.float32)
+    np.testing.assert_array_equal(field_at(field, grid, pts), field_at(fused, grid, pts))
+    origins = np.array([[0.5, -3.0, 0.3]])
+    ids = np.zeros(400, np.int32)
+    cos = np.ones(400, np.float32)
+    np.testing.assert_array_equal(surface_offsets(field, grid, origins, ids, pts, cos, mu_abs=VS, mu_rel=0.15),
+                                  surface_offsets(fused, grid, origins, ids, pts, cos, mu_abs=VS, mu_rel=0.15))
+    with pytest.raises(ValueError, match='mean field'):
+        field_at((field[0][:-1], field[1]), grid, pts)
+
+
 @pytest.mark.parametrize('order', ['sorted', 'shuffled'])
 def test_view_medians_match_per_view_numpy(order):
     """Per-view medians (NaN ignored) against a loop over the views; ids sorted (the engine's rays) or not."""

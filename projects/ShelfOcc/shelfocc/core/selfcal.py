@@ -31,14 +31,15 @@ from numba import njit, prange
 from shelfocc.core.grid import VoxelGrid
 
 
-def surface_offsets(fused: dict, grid: VoxelGrid, origins: np.ndarray, origin_ids: np.ndarray, ends: np.ndarray,
+def surface_offsets(fused: dict | tuple, grid: VoxelGrid, origins: np.ndarray, origin_ids: np.ndarray, ends: np.ndarray,
                     cosines: np.ndarray, *, mu_abs: float, mu_rel: float, min_samples: int = 3,
                     saturation: float = 0.9, min_cos: float = 0.5) -> np.ndarray:
     """Relative along-ray offset of each end point to the fused surface.
 
     Args:
         fused: output of :func:`~shelfocc.core.raycast.tsdf.fuse_tsdf` on ``grid`` (``weight``, ``sdf``,
-            ``count``), fused with the truncation ``mu = mu_abs + mu_rel * L`` given here.
+            ``count``), fused with the truncation ``mu = mu_abs + mu_rel * L`` given here, or its
+            :func:`mean_field`.
         grid: the fusion grid.
         origins: ``(M, 3) float64`` camera centres; origin_ids: ``(N,)`` the origin of each ray.
         ends: ``(N, 3) float32`` end points.
@@ -69,7 +70,7 @@ def surface_offsets(fused: dict, grid: VoxelGrid, origins: np.ndarray, origin_id
         raise ValueError(f'origin_ids and cosines must be ({n},)')
     if n and (origin_ids.min() < 0 or origin_ids.max() >= len(origins)):
         raise ValueError('origin_ids out of range')
-    mean, count = _field(fused, grid)
+    mean, count = mean_field(fused, grid)
     q = np.empty(n, np.float32)
     _offsets_kernel(mean, count,
                     np.array(grid.shape, np.int64), grid.lower.astype(np.float64), float(grid.voxel_size),
@@ -129,11 +130,12 @@ def _field_at_kernel(mean, count, shape, lower, vs, points, min_samples, out):
         out[r] = d if ok else np.nan
 
 
-def field_at(fused: dict, grid: VoxelGrid, points: np.ndarray, min_samples: int = 1) -> np.ndarray:
+def field_at(fused: dict | tuple, grid: VoxelGrid, points: np.ndarray, min_samples: int = 1) -> np.ndarray:
     """The fused mean distance ``D(p)`` at each point, trilinear between the 8 voxel centres around it.
 
     Args:
-        fused: :func:`~shelfocc.core.raycast.tsdf.fuse_tsdf` output on ``grid`` (``weight``, ``sdf``, ``count``).
+        fused: :func:`~shelfocc.core.raycast.tsdf.fuse_tsdf` output on ``grid`` (``weight``, ``sdf``, ``count``),
+            or its :func:`mean_field`.
         grid: the fusion grid; points: ``(N, 3)`` in its frame.
         min_samples: each of the 8 centres needs this many samples.
 
@@ -143,15 +145,22 @@ def field_at(fused: dict, grid: VoxelGrid, points: np.ndarray, min_samples: int 
     points = np.ascontiguousarray(points, dtype=np.float32)
     if points.ndim != 2 or points.shape[1] != 3:
         raise ValueError(f'points must be (N, 3), got {points.shape}')
-    mean, count = _field(fused, grid)
+    mean, count = mean_field(fused, grid)
     out = np.empty(len(points), np.float32)
     _field_at_kernel(mean, count, np.array(grid.shape, np.int64), np.asarray(grid.lower, np.float64),
                      float(grid.voxel_size), points, int(min_samples), out)
     return out
 
 
-def _field(fused: dict, grid: VoxelGrid) -> tuple[np.ndarray, np.ndarray]:
-    """``(mean distance (V,) float32, samples (V,) int32)`` of a fused field, flat."""
+def mean_field(fused: dict | tuple, grid: VoxelGrid) -> tuple[np.ndarray, np.ndarray]:
+    """``(mean distance (V,) float32, samples (V,) int32)`` of a fused field, flat: ``sdf / weight`` (0 where no
+    samples) and ``count``. :func:`surface_offsets` and :func:`field_at` take it in place of the fused dict, so
+    that a field read several times (in chunks, or by several readers) is formed once."""
+    if isinstance(fused, tuple):
+        mean, count = fused
+        if mean.shape != (grid.num_voxels,) or count.shape != (grid.num_voxels,):
+            raise ValueError(f'a mean field must be two ({grid.num_voxels},) arrays, got {mean.shape}, {count.shape}')
+        return mean, count
     weight, count = fused['weight'].reshape(-1), fused['count'].reshape(-1)
     if weight.size != grid.num_voxels:
         raise ValueError(f'fused fields have {weight.size} voxels, the grid {grid.num_voxels}')

@@ -16,6 +16,7 @@ import numpy as np
 from shelfocc.core.raycast.tsdf import fuse_tsdf
 from shelfocc.core.selfcal import (
     ViewMedians,
+    mean_field,
     per_view_median,
     ray_ranges_and_sides,
     rescaled_ends,
@@ -82,7 +83,8 @@ def calibrate_views(labeler: SceneLabeler, frames: Sequence[Frame], views: list[
     for it in range(int(cal.iterations)):
         f32 = total.astype(np.float32)
         rescaled_ends(o32, ids, ends, pil, f32, out=e_p)
-        pilot = fuse_tsdf(origins, id_p, e_p, ggrid, is_hit=hit_p, mu_abs=vs, mu_rel=PILOT_MU_REL, free=False)
+        pilot = mean_field(fuse_tsdf(origins, id_p, e_p, ggrid, is_hit=hit_p, mu_abs=vs, mu_rel=PILOT_MU_REL,
+                                     free=False), ggrid)  # formed once, read a chunk at a time
         for a in range(0, len(off), _CHUNK):  # the offsets a chunk at a time (each one its own)
             n = min(_CHUNK, len(off) - a)
             rescaled_ends(o32, ids, ends, off[a:a + n], f32, out=e_q[:n])

@@ -35,7 +35,7 @@ from shelfocc.core.geometry import cam2grid, invert_rigid, scale_intrinsics, tra
 from shelfocc.core.grid import VoxelGrid, covering_grid
 from shelfocc.core.raycast import camera_visibility, count_ray_traversals
 from shelfocc.core.raycast.tsdf import estimate_relative_noise, fuse_tsdf, tsdf_surface
-from shelfocc.core.selfcal import field_at
+from shelfocc.core.selfcal import field_at, mean_field
 from shelfocc.core.voting import vote, weight_vector
 from shelfocc.fileio import InputError, load_depth, load_instances, load_semantics
 from shelfocc.fileio.infos import CameraView, Frame
@@ -261,38 +261,38 @@ class SceneLabeler:
         keep = fusion.confirmed_points(flat, labels, passes, hits, self.pass_ratio, cf.min_points)
         del passes, hits
         if cf.front_test:
-            keep &= self._in_front(ggrid, origins, ids, ends, hit, flat, labels, stats, flat_views)
+            keep = self._in_front(ggrid, origins, ids, ends, hit, flat, labels, stats, flat_views, keep)
         stats['static_kept'] = int(keep.sum())
         return _static_points(flat_views, keep), labels[keep], stats
 
     def _in_front(self, ggrid: VoxelGrid, origins: np.ndarray, ids: np.ndarray, ends: np.ndarray, hit: np.ndarray,
-                  flat: np.ndarray, labels: np.ndarray, stats: dict, flat_views: list[ViewPoints]) -> np.ndarray:
-        """``conf_filter.front_test``: ``(N,) bool`` static points (not of the ground classes) whose voxel centre
-        (``front_at='voxel'``; at the point itself where the field is known with ``'point'``) lies more than
-        ``front_voxels`` voxels in front of the consensus surface: the along-ray truncated signed distance
-        fused from every ``front_stride``-th ray of the calibrated depths (core/raycast/tsdf.py; a pilot of its
-        own, the same truncation as the calibration's), positive in front. ``flat``, ``labels``: the static
-        points of ``flat_views`` in their order; the points are sampled a few views at a time."""
+                  flat: np.ndarray, labels: np.ndarray, stats: dict, flat_views: list[ViewPoints], keep: np.ndarray
+                  ) -> np.ndarray:
+        """``conf_filter.front_test``: ``keep`` (``(N,) bool``, the points the ray counts kept) less the static points
+        (not of the ground classes) whose voxel centre (``front_at='voxel'``; at the point itself where the field
+        is known with ``'point'``) lies more than
+        ``front_voxels`` voxels in front of the consensus surface: the along-ray truncated signed distance fused from
+        every ``front_stride``-th ray of the calibrated depths (core/raycast/tsdf.py; a pilot of its own, the same
+        truncation as the calibration's), positive in front. ``flat``, ``labels``: the static points of
+        ``flat_views`` in their order; the kept points are tested a few views at a time."""
         cf = self.cfg.conf_filter
         t0 = time.perf_counter()
         sub = slice(None, None, self.pilot_stride(cf.front_stride, len(ends), len(origins)))
-        pilot = fuse_tsdf(origins, ids[sub], ends[sub], ggrid, is_hit=hit[sub], mu_abs=ggrid.voxel_size,
-                          mu_rel=_PILOT_MU_REL, free=False)
-        w = pilot['weight'].reshape(-1)
-        d = np.where(w > 0, pilot['sdf'].reshape(-1) / np.where(w > 0, w, 1), 0.0)
+        pilot = mean_field(fuse_tsdf(origins, ids[sub], ends[sub], ggrid, is_hit=hit[sub], mu_abs=ggrid.voxel_size,
+                                     mu_rel=_PILOT_MU_REL, free=False), ggrid)
         ground = class_mask(self.cfg.ground.classes, self.classes)
         front = np.zeros(len(flat), bool)
         for a, pts in _static_segments(flat_views, min_chunk=_FRONT_CHUNK):
             seg = slice(a, a + len(pts))
-            cand = np.flatnonzero((flat[seg] >= 0) & ~ground[labels[seg]])  # the points the test applies to
-            dist = d[flat[seg][cand]]
+            cand = np.flatnonzero(keep[seg] & (flat[seg] >= 0) & ~ground[labels[seg]])  # the points it tests
+            dist = pilot[0][flat[seg][cand]]  # the voxel's mean distance (0 without samples)
             if cf.front_at == 'point':  # the field at the point itself where it is known
                 at = field_at(pilot, ggrid, pts[cand])
                 dist = np.where(np.isfinite(at), at, dist)
             front[a + cand] = dist > cf.front_voxels * ggrid.voxel_size
-        del pilot, w, d
+        del pilot
         stats.update(front_dropped=int(front.sum()), front_s=round(time.perf_counter() - t0, 3))
-        return ~front
+        return keep & ~front
 
     def pilot_stride(self, base: int, n_rays: int, n_views: int) -> int:
         """The stride of a pilot over ``n_rays`` rays of ``n_views`` images: ``base`` (at least 1) times
@@ -481,7 +481,7 @@ def _static_segments(flat_views: list[ViewPoints], min_chunk: int = 0) -> Iterat
     at least ``min_chunk`` points together), with their offset in the views' concatenated static points."""
     at, part = 0, []
     for i, v in enumerate(flat_views):
-        part.append(v.points[~v.dynamic])
+        part.append(np.compress(~v.dynamic, v.points, axis=0))  # ~3x faster than boolean indexing of rows
         if sum(map(len, part)) >= min_chunk or i == len(flat_views) - 1:
             pts = part[0] if len(part) == 1 else np.concatenate(part)
             yield at, pts
@@ -494,7 +494,7 @@ def _static_points(flat_views: list[ViewPoints], keep: np.ndarray | None = None)
     n = sum(int((~v.dynamic).sum()) for v in flat_views) if keep is None else int(keep.sum())
     out, at = np.empty((n, 3), np.float32), 0
     for a, p in _static_segments(flat_views):
-        p = p if keep is None else p[keep[a:a + len(p)]]
+        p = p if keep is None else np.compress(keep[a:a + len(p)], p, axis=0)
         out[at:at + len(p)] = p
         at += len(p)
     return out
