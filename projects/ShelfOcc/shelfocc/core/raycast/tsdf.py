@@ -112,7 +112,8 @@ def _tsdf_part(part, num_parts, origins, origin_ids, ends, is_hit, cosines, mu_a
                 if k == n:
                     t_leave = _INF
                 if t_leave < band_t:
-                    fr[np.uint64(f)] += 1
+                    if want_free:  # (without, the walk starts at the band: never the case)
+                        fr[np.uint64(f)] += 1
                 elif hit:
                     if not have_s:  # centre of voxel f, once per ray; then moved along with the walk
                         fi = f // nyz
@@ -171,6 +172,33 @@ def _tsdf_kernel(origins, origin_ids, ends, is_hit, cosines, mu_abs, mu_rel, h_m
     return bad.sum()
 
 
+@njit(cache=True, parallel=True, fastmath=False)
+def _merge_kernel(w, sd, cn, fr, want_w, want_free, weight, sdf, count, free):
+    """The parts' sums per voxel, in one pass: ``count``, ``weight`` (``w``'s sum, or the count as float32),
+    ``sdf`` (the quanta's sum times :data:`SDF_QUANTUM`, rounded to float32: numpy's
+    ``(sd.sum(0) * SDF_QUANTUM).astype(np.float32)``) and ``free``."""
+    for v in prange(count.shape[0]):
+        c = np.int32(0)
+        q = np.int64(0)
+        for p in range(cn.shape[0]):
+            c += cn[p, v]
+            q += sd[p, v]
+        count[v] = c
+        sdf[v] = np.float32(np.float64(q) * SDF_QUANTUM)
+        if want_w:
+            a = np.float32(0.0)
+            for p in range(w.shape[0]):
+                a += w[p, v]
+            weight[v] = a
+        else:
+            weight[v] = np.float32(c)
+        if want_free:
+            f = np.int32(0)
+            for p in range(fr.shape[0]):
+                f += fr[p, v]
+            free[v] = f
+
+
 def fuse_tsdf(origins: np.ndarray, origin_ids: np.ndarray, ends: np.ndarray, grid: VoxelGrid, *,
               is_hit: np.ndarray | None = None, cosines: np.ndarray | None = None, mu_abs: float,
               mu_rel: float = 0.0, h_max_rel: float = 0.25, free: bool = True, stats: bool = False,
@@ -221,7 +249,7 @@ def fuse_tsdf(origins: np.ndarray, origin_ids: np.ndarray, ends: np.ndarray, gri
     w = np.zeros((parts, nvox) if want_w else (1, 1), np.float32)
     sd = np.zeros((parts, nvox), np.int64)  # SDF sums in SDF_QUANTUM units
     cn = np.zeros((parts, nvox), np.int32)
-    fr = np.zeros((parts, nvox), np.int32)
+    fr = np.zeros((parts, nvox if free else 1), np.int32)  # without free the kernel never counts one
     ns = parts if stats else 1
     sv = nvox if stats else 1
     nr, r1, r2, g1 = (np.zeros((ns, sv), np.float64) for _ in range(4))
@@ -232,10 +260,13 @@ def fuse_tsdf(origins: np.ndarray, origin_ids: np.ndarray, ends: np.ndarray, gri
                              g1, parts, want_w)
     if n_bad:
         raise ValueError(f'ends: {n_bad} of {n} rays have non-finite coordinates')
-    count = cn.sum(0).reshape(grid.shape)
-    out = {'weight': (w.sum(0) if want_w else count.astype(np.float32)).reshape(grid.shape),
-           'sdf': (sd.sum(0) * SDF_QUANTUM).astype(np.float32).reshape(grid.shape), 'count': count,
-           'free': fr.sum(0).reshape(grid.shape)}
+    weight, sdf = np.empty(nvox, np.float32), np.empty(nvox, np.float32)
+    count, free_n = np.empty(nvox, np.int32), np.zeros(nvox, np.int32)
+    with _numba_threads(threads):
+        _merge_kernel(w, sd, cn, fr, want_w, bool(free), weight, sdf, count, free_n)
+    del w, sd, cn, fr
+    out = {'weight': weight.reshape(grid.shape), 'sdf': sdf.reshape(grid.shape), 'count': count.reshape(grid.shape),
+           'free': free_n.reshape(grid.shape)}
     if stats:
         for k, a in (('n_r', nr), ('sum_r', r1), ('sum_r2', r2), ('sum_g', g1)):
             out[k] = a.sum(0).reshape(grid.shape)
