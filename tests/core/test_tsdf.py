@@ -111,3 +111,19 @@ def test_tsdf_fields_do_not_depend_on_the_thread_count():
     tol = 1e-6 * np.abs(ref) + SDF_QUANTUM
     assert np.all(np.abs(one['sdf'] - ref) <= tol)
     assert one['count'].sum() > 100000
+
+
+def test_tsdf_band_only_walk_gives_the_same_samples():
+    """``free=False`` walks only the bands: the same samples as the whole walk (to the rounding of the shifted
+    start), on any thread count, and no free observations."""
+    grid, origins, ids, ends, cos, _behind = _wall_scene(n_rays=20000, n_behind=2000)
+    whole = fuse_tsdf(origins, ids, ends, grid, cosines=cos, mu_abs=VS, mu_rel=0.04)
+    for threads in (1, 2):
+        band = fuse_tsdf(origins, ids, ends, grid, cosines=cos, mu_abs=VS, mu_rel=0.04, free=False,
+                         num_threads=threads)
+        assert band['free'].dtype == np.int32 and not band['free'].any() and whole['free'].sum() > 0
+        assert band['count'].dtype == np.int32
+        same = band['count'] == whole['count']
+        assert same.mean() > 0.999 and band['count'].sum() > 10000
+        np.testing.assert_array_equal(band['weight'], band['count'].astype(np.float32))
+        np.testing.assert_allclose(band['sdf'][same], whole['sdf'][same], atol=1e-4 * band['count'].max())
