@@ -31,20 +31,42 @@ def _snap_groups(order, keys, z, max_offset, out_z):
     """Per run of equal ``keys[order]``: the median ``z`` of the run; members within ``max_offset`` of it
     get it."""
     n = order.shape[0]
+    buf = np.empty(n, np.float64)
     i = 0
     while i < n:
         j = i + 1
         k = keys[order[i]]
         while j < n and keys[order[j]] == k:
             j += 1
-        zs = np.sort(z[order[i:j]])
         m = j - i
+        zs = buf[:m]  # one buffer for every column (no allocation per column)
+        for t in range(m):
+            zs[t] = z[order[i + t]]
+        zs.sort()
         med = zs[m // 2] if m % 2 else 0.5 * (zs[m // 2 - 1] + zs[m // 2])
         for t in range(i, j):
             r = order[t]
             if abs(z[r] - med) <= max_offset:
                 out_z[r] = med
         i = j
+
+
+@nb.njit(cache=True)
+def _column_keys(points, idx, cell):
+    """``(keys (K,) int64, number of keys)``: the column ``floor(x / cell)``, ``floor(y / cell)`` (in float64)
+    of each point ``idx``, numbered in C order over the columns' bounding box."""
+    k = idx.shape[0]
+    cx = np.empty(k, np.int64)
+    cy = np.empty(k, np.int64)
+    for a in range(k):
+        cx[a] = np.int64(np.floor(np.float64(points[idx[a], 0]) / cell))
+        cy[a] = np.int64(np.floor(np.float64(points[idx[a], 1]) / cell))
+    x0, y0, x1, y1 = cx.min(), cy.min(), cx.max(), cy.max()
+    ny = y1 - y0 + 1
+    keys = np.empty(k, np.int64)
+    for a in range(k):
+        keys[a] = (cx[a] - x0) * ny + (cy[a] - y0)
+    return keys, (x1 - x0 + 1) * ny
 
 
 def snap_to_column_median(points: np.ndarray, select: np.ndarray, cell: float, max_offset: float) -> np.ndarray:
@@ -71,11 +93,7 @@ def snap_to_column_median(points: np.ndarray, select: np.ndarray, cell: float, m
     idx = np.flatnonzero(select)
     if len(idx) == 0:
         return out
-    xy = np.floor(points[idx, :2].astype(np.float64) / cell).astype(np.int64)
-    xy -= xy.min(axis=0)
-    ny = int(xy[:, 1].max()) + 1
-    n_keys = (int(xy[:, 0].max()) + 1) * ny
-    keys = xy[:, 0] * ny + xy[:, 1]
+    keys, n_keys = _column_keys(points, idx, float(cell))
     # columns in point order within each column; a counting sort where the columns' span is not much larger
     # than the points (far outliers make it sparse)
     order = _stable_key_order(keys, n_keys) if n_keys <= 4 * len(keys) + 1024 else np.argsort(keys, kind='stable')
