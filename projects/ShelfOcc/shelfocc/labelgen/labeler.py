@@ -268,13 +268,12 @@ class SceneLabeler:
     def _in_front(self, ggrid: VoxelGrid, origins: np.ndarray, ids: np.ndarray, ends: np.ndarray, hit: np.ndarray,
                   flat: np.ndarray, labels: np.ndarray, stats: dict, flat_views: list[ViewPoints], keep: np.ndarray
                   ) -> np.ndarray:
-        """``conf_filter.front_test``: ``keep`` (``(N,) bool``, the points the ray counts kept) less the static points
-        (not of the ground classes) whose voxel centre (``front_at='voxel'``; at the point itself where the field
-        is known with ``'point'``) lies more than
-        ``front_voxels`` voxels in front of the consensus surface: the along-ray truncated signed distance fused from
-        every ``front_stride``-th ray of the calibrated depths (core/raycast/tsdf.py; a pilot of its own, the same
-        truncation as the calibration's), positive in front. ``flat``, ``labels``: the static points of
-        ``flat_views`` in their order; the kept points are tested a few views at a time."""
+        """``conf_filter.front_test``: ``keep`` (``(N,) bool``, the points the ray counts kept) less the kept static
+        points (not of the ground classes) whose voxel centre (``front_at='voxel'``; at the point itself where the
+        field is known with ``'point'``) lies more than ``front_voxels`` voxels in front of the consensus surface:
+        the along-ray truncated signed distance fused from every ``front_stride``-th ray of the calibrated depths
+        (core/raycast/tsdf.py; a pilot of its own, the calibration's truncation), positive in front. ``flat``,
+        ``labels``: the static points of ``flat_views`` in their order, tested a few views at a time."""
         cf = self.cfg.conf_filter
         t0 = time.perf_counter()
         sub = slice(None, None, self.pilot_stride(cf.front_stride, len(ends), len(origins)))

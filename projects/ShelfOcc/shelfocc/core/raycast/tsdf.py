@@ -112,7 +112,7 @@ def _tsdf_part(part, num_parts, origins, origin_ids, ends, is_hit, cosines, mu_a
                 if k == n:
                     t_leave = _INF
                 if t_leave < band_t:
-                    if want_free:  # (without, the walk starts at the band: never the case)
+                    if want_free:  # (a band-only walk starts at the band: never in front of it)
                         fr[np.uint64(f)] += 1
                 elif hit:
                     if not have_s:  # centre of voxel f, once per ray; then moved along with the walk
