@@ -118,12 +118,15 @@ def test_mean_field_is_read_like_the_fused_dict():
     np.testing.assert_allclose(field[0][has], (fused['sdf'] / np.where(weight > 0, weight, 1)).reshape(-1)[has],
                                rtol=1e-6)
     pts = rng.uniform(grid.lower, grid.upper, (400, 3)).astype(np.float32)
-    np.testing.assert_array_equal(field_at(field, grid, pts), field_at(fused, grid, pts))
+    at = field_at(field, grid, pts)
+    np.testing.assert_array_equal(at, field_at(fused, grid, pts))
     origins = np.array([[0.5, -3.0, 0.3]])
     ids = np.zeros(400, np.int32)
     cos = np.ones(400, np.float32)
-    np.testing.assert_array_equal(surface_offsets(field, grid, origins, ids, pts, cos, mu_abs=VS, mu_rel=0.15),
-                                  surface_offsets(fused, grid, origins, ids, pts, cos, mu_abs=VS, mu_rel=0.15))
+    kw = dict(mu_abs=VS, mu_rel=0.15, min_samples=1, saturation=10.0)  # offsets wherever the field is known
+    q = surface_offsets(field, grid, origins, ids, pts, cos, **kw)
+    np.testing.assert_array_equal(q, surface_offsets(fused, grid, origins, ids, pts, cos, **kw))
+    assert np.isfinite(at).sum() > 20 and np.isfinite(q).sum() > 20   # the comparisons are not of NaNs alone
     with pytest.raises(ValueError, match='mean field'):
         field_at((field[0][:-1], field[1]), grid, pts)
 
