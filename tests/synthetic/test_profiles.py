@@ -11,7 +11,15 @@ from shelfocc.core.classes import CLASS_TO_ID, IGNORE
 from shelfocc.runs import run_labels
 from shelfocc.synthetic.config import FMConfig, SyntheticConfig, fm_from_dict
 from shelfocc.synthetic.fm import corrupt_depth, corrupt_semantics, simulate_fm
-from shelfocc.synthetic.profiles import FM_PROFILES, LAYOUTS, fm_profile, layout_config, validate_all, validate_fm
+from shelfocc.synthetic.profiles import (
+    FM_PROFILES,
+    LAYOUTS,
+    at_map_size,
+    fm_profile,
+    layout_config,
+    validate_all,
+    validate_fm,
+)
 
 CAR, TRUCK, SIDEWALK, TERRAIN, ROAD = (CLASS_TO_ID[c] for c in ('car', 'truck', 'sidewalk', 'terrain',
                                                                  'driveable_surface'))
@@ -235,3 +243,38 @@ def test_full_and_naive_floors(engine_scores):
         assert s['flying_outliers', 'full']['miou_15'] < s['default', 'full']['miou_15']
     # the filter keeps outliers out: full is more precise than naive on heavy outliers
     assert s['flying_outliers', 'full']['occ_precision'] > s['flying_outliers', 'naive']['occ_precision'] + 0.05
+
+
+# ---------------------------------------------------------------- map size
+
+def _bled_share(hw, cfg):
+    """Share of the background of a map with one car (a centred rectangle, a quarter of the width) that the
+    segmenter labels car: the bleeding band's area against the object's."""
+    h, w = hw
+    sem = np.full(hw, ROAD, np.uint8)
+    sem[h // 4:3 * h // 4, 3 * w // 8:5 * w // 8] = CAR
+    out = corrupt_semantics(sem, cfg, np.random.default_rng(0))
+    return ((out == CAR) & (sem != CAR)).sum() / (sem == CAR).sum()
+
+
+def test_profiles_keep_their_angular_size_at_every_map_size():
+    ref = fm_profile('default')
+    assert fm_profile('default', (225, 400)) == ref  # the size they are given for: unchanged
+    big = fm_profile('weak_segmenter', (450, 800))
+    small = fm_profile('weak_segmenter')
+    assert (big.bleed_px, big.flying_px, big.sky_label_reach) == (2 * small.bleed_px, 2 * small.flying_px,
+                                                                 2 * small.sky_label_reach)
+    assert big.noise_corr_px == 2 * small.noise_corr_px and big.small_object_px == 4 * small.small_object_px
+    assert (big.rel_noise, big.region_confusion, big.small_object_drop) == (small.rel_noise, small.region_confusion,
+                                                                          small.small_object_drop)
+    assert fm_profile('clean', (450, 800)).bleed_px == 0  # an error that is off stays off
+    with pytest.raises(ValueError, match='map_hw'):
+        fm_profile('default', (0, 400))
+    # the same object at twice the resolution: the bled band covers the same share of it (bleeding alone)
+    only_bleed = dataclasses.replace(fm_profile('clean'), bleed_px=2)
+    for hw in ((90, 160), (225, 400)):
+        big_hw = (2 * hw[0], 2 * hw[1])
+        a, b = _bled_share(hw, at_map_size(only_bleed, hw)), _bled_share(big_hw, at_map_size(only_bleed, big_hw))
+        assert b == pytest.approx(a, rel=0.05)
+        # the small map's band in pixels, on the big map: half the angular width
+        assert _bled_share(big_hw, at_map_size(only_bleed, hw)) == pytest.approx(a / 2, rel=0.1)

@@ -85,12 +85,13 @@ def synthetic_sequence(work_dir: str, layout: str, frames: int = DEFAULT_FRAMES,
     return root, cfg
 
 
-def profile_caches(root: str, seed: int, profile: str) -> tuple[str, str]:
-    """``(depth_root, semantic_root)`` of a sequence's caches under a profile, simulated once."""
+def profile_caches(root: str, seed: int, profile: str, map_hw: tuple = DEFAULT_MAP_HW) -> tuple[str, str]:
+    """``(depth_root, semantic_root)`` of a sequence's caches under a profile (for its maps of ``map_hw``:
+    :func:`shelfocc.synthetic.profiles.at_map_size`), simulated once."""
     from shelfocc.fileio import write_json
     from shelfocc.synthetic.generator import resimulate_fm
     from shelfocc.synthetic.profiles import fm_profile
-    fm = fm_profile(profile)
+    fm = fm_profile(profile, map_hw)
     dst = os.path.join(root, 'fm', f'{profile}-{_hash(fm_asdict(fm))}')
     depth, sem = os.path.join(dst, 'depth'), os.path.join(dst, 'semantics')
     done = os.path.join(dst, 'done.json')
@@ -110,7 +111,7 @@ def synthetic_cases(work_dir: str, layouts: Sequence[str], profiles: Sequence[st
         root, cfg = synthetic_sequence(work_dir, layout, frames, map_hw)
         log(f'  sequence {layout}: {root} ({time.perf_counter() - t0:.0f} s)')
         for profile in profiles:
-            depth, sem = profile_caches(root, cfg.seed, profile)
+            depth, sem = profile_caches(root, cfg.seed, profile, map_hw)
             cases.append(Case(f'{layout}/{profile}', 'synthetic', layout, profile, root,
                               os.path.join(root, 'infos', f'{INFO_STEM}.pkl'), depth, sem, os.path.join(root, 'gts')))
     return cases
@@ -126,7 +127,7 @@ def real_cases(work_dir: str, profiles: Sequence[str] = REAL_PROFILES, realdata:
     if not lidar_case.available(realdata):
         log(f'  real geometry: {realdata or lidar_case.default_realdata()} not present, skipped')
         return []
-    fms = {p: fm_profile(p) for p in profiles if p != 'clean'}
+    fms = {p: fm_profile(p, map_hw) for p in profiles if p != 'clean'}
     key = lidar_case.case_hash(map_hw, profiles=fms) + ('-parked' if parked_mean_pose else '')
     t0 = time.perf_counter()
     out = lidar_case.build_lidar_case(os.path.join(work_dir, 'real', key), realdata, map_hw=map_hw, profiles=fms,
@@ -269,7 +270,7 @@ def run_suite(work_dir: str, profiles: Sequence[str], layouts: Sequence[str], va
         engine_overrides=_jsonable(base_overrides or {}), engine_config_file=_portable(config_file),
         variants={v: VARIANTS[v][0] for v in variants},
         profiles={p: dict(description=PROFILE_DESCRIPTIONS[p], overrides=_jsonable(FM_PROFILES[p]),
-                          fm=_jsonable(fm_asdict(fm_profile(p))))
+                          fm=_jsonable(fm_asdict(fm_profile(p, map_hw))))
                   for p in sorted(set(profiles) | (set(real_profiles) if real else set()),
                                   key=list(FM_PROFILES).index)},
         layouts={k: dict(description=LAYOUT_DESCRIPTIONS[k], overrides=_jsonable(LAYOUTS[k])) for k in layouts},

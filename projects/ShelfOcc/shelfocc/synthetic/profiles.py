@@ -19,6 +19,12 @@ error of ``default`` and keeps the others, so a drop from ``default`` to it name
 ``harsh``          all of the above stressors at once, a little weaker each
 =================  =========================================================================
 
+The profiles are defined for maps of ``PROFILE_MAP_HW`` (225 x 400). At another map size
+:func:`fm_profile` scales their pixel-defined corruptions to the same angular size (the correlation
+lengths, the flying-pixel and bleeding bands and the sky reach by the linear factor, the small-object
+area by its square): a foundation model's errors live in the image, not in the cache's pixel grid, so a
+profile means the same model at every resolution.
+
 A **layout** is a dict of :class:`~.config.SyntheticConfig` overrides (seed, road, spacing of
 buildings and trees, traffic); the sequence length and map size are set by the caller.
 """
@@ -29,6 +35,9 @@ import numbers
 
 from shelfocc.core.classes import CLASS_TO_ID
 from shelfocc.synthetic.config import FMConfig, SyntheticConfig, fm_from_dict
+
+#: the map size ``(H, W)`` the profiles' pixel-defined corruptions are given for (:func:`at_map_size`)
+PROFILE_MAP_HW = (225, 400)
 
 #: every corruption of the simulated model off
 FM_OFF = dict(scale_sigma=0.0, rel_noise=0.0, flying_px=0, outlier_frac=0.0, sky_depth_range=None,
@@ -143,13 +152,34 @@ def _pair(cfg: FMConfig, name: str, where: str) -> tuple:
     return lo, hi
 
 
-def fm_profile(name: str) -> FMConfig:
-    """The validated :class:`FMConfig` of a named profile; an unknown name is a ``KeyError``."""
+def at_map_size(fm: FMConfig, map_hw: tuple) -> FMConfig:
+    """``fm`` (defined for maps of ``PROFILE_MAP_HW``) for maps of ``map_hw``: its pixel lengths times
+    ``s = sqrt(H W / (225 * 400))`` (integer ones rounded, at least 1 where they were), its pixel area
+    ``small_object_px`` times ``s ** 2``; the same object at ``PROFILE_MAP_HW``."""
+    h, w = (int(x) for x in map_hw)
+    if not (h > 0 and w > 0):
+        raise ValueError(f'map_hw must be two positive sizes, got {map_hw!r}')
+    s = ((h * w) / (PROFILE_MAP_HW[0] * PROFILE_MAP_HW[1])) ** 0.5
+    if s == 1.0:
+        return fm
+
+    def length(v: int) -> int:
+        return max(1, int(round(v * s))) if v > 0 else 0
+    return dataclasses.replace(fm, noise_corr_px=fm.noise_corr_px * s, range_noise_corr_px=fm.range_noise_corr_px * s,
+                               flying_px=length(fm.flying_px), bleed_px=length(fm.bleed_px),
+                               sky_label_reach=length(fm.sky_label_reach),
+                               small_object_px=int(round(fm.small_object_px * s * s)))
+
+
+def fm_profile(name: str, map_hw: tuple | None = None) -> FMConfig:
+    """The validated :class:`FMConfig` of a named profile for maps of ``map_hw`` (default
+    ``PROFILE_MAP_HW``; see :func:`at_map_size`); an unknown name is a ``KeyError``."""
     if name not in FM_PROFILES:
         raise KeyError(f'unknown FM profile {name!r}; known: {list(FM_PROFILES)}')
     base = dataclasses.asdict(FMConfig())
     base.update(FM_PROFILES[name])
-    return validate_fm(fm_from_dict(base, where=f'FM profile {name!r}'), where=f'FM profile {name!r}')
+    fm = validate_fm(fm_from_dict(base, where=f'FM profile {name!r}'), where=f'FM profile {name!r}')
+    return at_map_size(fm, map_hw) if map_hw is not None else fm
 
 
 def layout_config(name: str, **overrides: object) -> SyntheticConfig:
