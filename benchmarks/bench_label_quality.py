@@ -37,7 +37,8 @@ def parse_args(argv=None):
     p.add_argument('--variants', nargs='+', default=list(VARIANTS), help=f'of {list(VARIANTS)}')
     p.add_argument('--frames', type=int, default=DEFAULT_FRAMES, help='keyframes per synthetic sequence')
     p.add_argument('--map-hw', type=int, nargs=2, default=list(DEFAULT_MAP_HW), metavar=('H', 'W'),
-                   help='depth/semantic map size')
+                   help='depth/semantic map size (the profiles are scaled to the same angular size: '
+                        'synthetic.profiles.at_map_size)')
     p.add_argument('--real-profiles', nargs='*', default=list(REAL_PROFILES),
                    help='profiles of the real-geometry case (clean = the LiDAR render itself)')
     p.add_argument('--no-real', action='store_true', help='skip the real-geometry case')

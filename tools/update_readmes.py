@@ -557,12 +557,9 @@ def _motion_rows(d: dict) -> tuple[list, list]:
     return (names, rows) if names else ([], [])
 
 
-def block_bench_label_quality(res, up=''):
-    """The robustness suite: per case, mIoU15 / IoU of every variant and full's margin over naive."""
-    rec = res.get('bench_label_quality')
-    if rec is None:
-        return missing('bench_label_quality', 'python benchmarks/bench_label_quality.py')
-    d = rec['data']
+def _quality_rows(d: dict, ref: dict | None = None) -> tuple[list, list]:
+    """``(head, rows)`` of a suite's results: per case mIoU15 / IoU of every variant, full's occupied precision /
+    recall and margin over naive; with ``ref`` (another suite run's data) full's figures there for the same case."""
     names = [v for v in QUALITY_VARIANTS if any(v in c['variants'] for c in d['cases'].values())]
     rows = []
     for case, c in d['cases'].items():
@@ -574,10 +571,44 @@ def block_bench_label_quality(res, up=''):
             if 'naive' in vs:
                 n = vs['naive']
                 row.append(f'{100 * (f["miou_15"] - n["miou_15"]):+.1f} / {100 * (f["iou"] - n["iou"]):+.1f}')
+        if ref is not None:
+            r = ref['cases'].get(case, {}).get('variants', {}).get('full')
+            row.append('' if r is None else f'{pct(r["miou_15"], 1)} / {pct(r["iou"], 1)} / '
+                                            f'{pct(r["occ_precision"], 1)} / {pct(r["occ_recall"], 1)}')
         rows.append(row)
     head = ['case (layout/profile)'] + [f'{v} mIoU15 / IoU' for v in names]
     head += ['full occ. precision / recall'] if 'full' in names else []
     head += ['full - naive'] if {'full', 'naive'} <= set(names) else []
+    if ref is not None:
+        head.append(f'full at {ref["map_hw"][0]}x{ref["map_hw"][1]}: mIoU15 / IoU / precision / recall')
+    return head, rows
+
+
+def block_bench_label_quality_450x800(res, up=''):
+    """The robustness suite at the pipeline's cache resolution, beside full's figures of the default suite run."""
+    src = 'bench_label_quality_450x800'
+    rec = res.get(src)
+    if rec is None:
+        return missing(src, 'python benchmarks/bench_label_quality.py --map-hw 450 800 --variants full naive '
+                            '--results results/bench_label_quality_450x800.json')
+    d = rec['data']
+    ref = res.get('bench_label_quality')
+    head, rows = _quality_rows(d, ref['data'] if ref is not None else None)
+    return '\n\n'.join([
+        provenance(rec, src, up),
+        f'The same engine configuration (hash {d["engine_config_hash"]}) on {d["map_hw"][0]}x{d["map_hw"][1]} '
+        f'maps ({d["frames"]} frames, {d["cameras"]} cameras), the noise profiles at the same angular size; the '
+        f'last column is full on the same case of the default run above. Scores in %, over the GT camera mask.',
+        table(head, rows)])
+
+
+def block_bench_label_quality(res, up=''):
+    """The robustness suite: per case, mIoU15 / IoU of every variant and full's margin over naive."""
+    rec = res.get('bench_label_quality')
+    if rec is None:
+        return missing('bench_label_quality', 'python benchmarks/bench_label_quality.py')
+    d = rec['data']
+    head, rows = _quality_rows(d)
     mnames, motion = _motion_rows(d)
     mhead = ' / '.join(mnames)
     return '\n\n'.join([
@@ -761,6 +792,7 @@ BLOCKS = {
     'bench_foundation-cost_model': block_cost_model,
     'bench_faults': block_bench_faults,
     'bench_label_quality': block_bench_label_quality,
+    'bench_label_quality_450x800': block_bench_label_quality_450x800,
     'bench_param_robustness': block_bench_param_robustness,
     'bench_quality_estimate': block_bench_quality_estimate,
     'setup': block_setup,
