@@ -594,12 +594,28 @@ def block_bench_label_quality_450x800(res, up=''):
     d = rec['data']
     ref = res.get('bench_label_quality')
     head, rows = _quality_rows(d, ref['data'] if ref is not None else None)
-    return '\n\n'.join([
-        provenance(rec, src, up),
-        f'The same engine configuration (hash {d["engine_config_hash"]}) on {d["map_hw"][0]}x{d["map_hw"][1]} '
-        f'maps ({d["frames"]} frames, {d["cameras"]} cameras), the noise profiles at the same angular size; the '
-        f'last column is full on the same case of the default run above. Scores in %, over the GT camera mask.',
-        table(head, rows)])
+    parts = [provenance(rec, src, up),
+             f'The same engine configuration (hash {d["engine_config_hash"]}) on {d["map_hw"][0]}x{d["map_hw"][1]} '
+             f'maps ({d["frames"]} frames, {d["cameras"]} cameras), the noise profiles at the same angular size; the '
+             f'last column is full on the same case of the default run above. Scores in %, over the GT camera mask.',
+             table(head, rows)]
+    alt = res.get(src + '_dynamic_floor4')
+    if alt is not None:
+        a = alt['data']
+        frows = []
+        for case, c in d['cases'].items():
+            f, g = c['variants'].get('full'), a['cases'].get(case, {}).get('variants', {}).get('full')
+            if f is None or g is None:
+                continue
+            frows.append([case] + [f'{pct(x["miou_15"], 1)} / {pct(x["iou"], 1)} / {pct(x["dyn_in_free"], 1)}'
+                                   for x in (f, g)] + [f'{100 * (g["miou_15"] - f["miou_15"]):+.1f}'])
+        over = ', '.join(f'{sec}.{k}={v}' for sec, kv in a['engine_overrides'].items() for k, v in kv.items())
+        parts += [provenance(alt, src + '_dynamic_floor4', up),
+                  f'Full with `{over or "its overrides"}` (hash {a["engine_config_hash"]}) on the same cases: the '
+                  f'per-frame dynamic point floor at twice its 225x400 count.',
+                  table(['case', 'full mIoU15 / IoU / dyn-in-free', f'{over} mIoU15 / IoU / dyn-in-free',
+                         'mIoU15 change'], frows)]
+    return '\n\n'.join(parts)
 
 
 def block_bench_label_quality(res, up=''):
