@@ -97,7 +97,7 @@ def make_data(args, data):
     from shelfocc.synthetic import generate, load_config
     from shelfocc.synthetic.generator import INFO_STEM
     from shelfocc.synthetic.profiles import fm_profile
-    cfg = load_config(args.data_config, fm=fm_profile(args.fm_profile))
+    cfg = load_config(args.data_config, fm=fm_profile(args.fm_profile, load_config(args.data_config).map_hw))
     try:
         s = generate(cfg, data, overwrite=args.overwrite, progress=False)
     except InputError as e:          # a root of another config (an older bench): make it again

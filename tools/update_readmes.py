@@ -611,8 +611,7 @@ def block_bench_label_quality_450x800(res, up=''):
                                    for x in (f, g)] + [f'{100 * (g["miou_15"] - f["miou_15"]):+.1f}'])
         over = ', '.join(f'{sec}.{k}={v}' for sec, kv in a['engine_overrides'].items() for k, v in kv.items())
         parts += [provenance(alt, src + '_dynamic_floor4', up),
-                  f'Full with `{over or "its overrides"}` (hash {a["engine_config_hash"]}) on the same cases: the '
-                  f'per-frame dynamic point floor at twice its 225x400 count.',
+                  f'Full with `{over or "its overrides"}` (hash {a["engine_config_hash"]}) on the same cases.',
                   table(['case', 'full mIoU15 / IoU / dyn-in-free', f'{over} mIoU15 / IoU / dyn-in-free',
                          'mIoU15 change'], frows)]
     return '\n\n'.join(parts)
