@@ -31,6 +31,7 @@ data, labels and validation scenes).
 The GT is read for validation only: the training on labels never sees it.
 """
 import argparse
+import dataclasses
 import glob
 import json
 import os
@@ -97,7 +98,8 @@ def make_data(args, data):
     from shelfocc.synthetic import generate, load_config
     from shelfocc.synthetic.generator import INFO_STEM
     from shelfocc.synthetic.profiles import fm_profile
-    cfg = load_config(args.data_config, fm=fm_profile(args.fm_profile, load_config(args.data_config).map_hw))
+    cfg = load_config(args.data_config)
+    cfg = dataclasses.replace(cfg, fm=fm_profile(args.fm_profile, cfg.map_hw))  # the profile at the config's maps
     try:
         s = generate(cfg, data, overwrite=args.overwrite, progress=False)
     except InputError as e:          # a root of another config (an older bench): make it again
