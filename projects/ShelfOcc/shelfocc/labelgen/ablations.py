@@ -10,11 +10,12 @@ from shelfocc.core.classes import DYNAMIC_CLASSES, FREE, class_ids
 
 #: The overrides of today's defaults that give shelfocc 0.1.0's computation (config hash
 #: ``901fb170ef86``): no self-calibration, ground prior, front test, sub-voxel evidence or motion split, both
-#: sides of depth jumps dropped, dynamic pixels eroded by one pixel.
+#: sides of depth jumps dropped, dynamic pixels eroded by one pixel, point floors the same count at every map size.
 RELEASE_0_1_0 = {
     'calibration': {'depth_scale': False}, 'ground': {'snap': False},
     'conf_filter': {'front_test': False, 'subvoxel_div': 0},
     'depth_edges': {'side': 'both'}, 'dynamic': {'erode_px': 1}, 'motion': {'enabled': False},
+    'inputs': {'point_floor_reference_px': 0},
 }
 
 #: name -> (description, overrides of the full configuration)

@@ -45,6 +45,24 @@ class InputConfig:
     #: every pixel. 0: the strides as given at every resolution (the labels of maps up to this size are
     #: the same either way).
     pilot_reference_rays: int = 90000
+    #: The per-voxel point floors (``conf_filter.min_points``, ``dynamic.min_points``) are counts for maps of
+    #: this many pixels per image (225 x 400); on other map sizes they are multiplied by ``sqrt(pixels per image
+    #: / this)``, rounded (:meth:`point_floor`). A surface's points per voxel grow with the pixels per image, but a
+    #: floor is there to drop voxels of stray points (a flying pixel, a speck of bled label, a noise point
+    #: behind a surface), and the chance that k of them share a voxel falls steeply with k: the floor that
+    #: rejects them grows far slower than the density. The suite measured the square root at 450 x 800
+    #: (README, "Point floors at other map sizes"). 0: the counts as given at every map size.
+    point_floor_reference_px: int = 90000
+
+    def point_floor(self, count: int, hws: Sequence[tuple[int, int]]) -> int:
+        """A point floor of ``count`` points for maps of sizes ``hws`` ((H, W) per image; their mean pixel count
+        is used): ``round(count * sqrt(pixels / point_floor_reference_px))``, at least 1; ``count`` itself when
+        it is 1 or less, when ``point_floor_reference_px`` is 0, or without maps."""
+        ref = int(self.point_floor_reference_px)
+        if count <= 1 or ref <= 0 or not len(hws):
+            return int(count)
+        px = sum(int(h) * int(w) for h, w in hws) / len(hws)
+        return max(1, int(round(count * (px / ref) ** 0.5)))
 
 
 @dataclass
@@ -348,8 +366,9 @@ class EngineConfig:
         self.tracking.validate()
         if self.mask_lidar not in ('camera', 'observed'):
             raise ValueError(f'mask_lidar must be camera|observed, got {self.mask_lidar!r}')
-        if int(self.inputs.pilot_reference_rays) < 0:
-            raise ValueError(f'inputs.pilot_reference_rays must be >= 0, got {self.inputs.pilot_reference_rays}')
+        for key in ('pilot_reference_rays', 'point_floor_reference_px'):
+            if int(getattr(self.inputs, key)) < 0:
+                raise ValueError(f'inputs.{key} must be >= 0, got {getattr(self.inputs, key)}')
         if not 0 < self.inputs.min_depth < self.inputs.max_depth:
             raise ValueError('inputs: need 0 < min_depth < max_depth')
         if self.conf_filter.min_points < 0 or self.dynamic.min_points < 0:
@@ -367,7 +386,7 @@ class EngineConfig:
 #: upgrade. The tsdf parameters have no effect unless ``static_fusion`` is ``'tsdf'`` (or, for the pilot
 #: stride, ``band_from_noise``); ``band_sigmas`` and ``grazing_sigmas`` none unless ``band_from_noise``.
 _HASH_NEUTRAL = {('conf_filter', 'static_fusion'): 'raycount', ('conf_filter', 'band_from_noise'): False,
-                 ('inputs', 'pilot_reference_rays'): 0,
+                 ('inputs', 'pilot_reference_rays'): 0, ('inputs', 'point_floor_reference_px'): 0,
                  ('depth_edges', 'side'): 'both', ('depth_edges', 'radius'): 1, ('depth_edges', 'spikes'): False,
                  ('conf_filter', 'subvoxel_div'): 0,
                  ('conf_filter', 'band_sigmas'): 2.0, ('conf_filter', 'grazing_sigmas'): None}
@@ -383,6 +402,9 @@ def hashed_dict(cfg: EngineConfig) -> dict:
     if not (d['calibration']['depth_scale'] or cf['front_test'] or cf['static_fusion'] == 'tsdf'
             or cf['band_from_noise']) and ('inputs', 'pilot_reference_rays') not in drop:
         drop.append(('inputs', 'pilot_reference_rays'))  # no pilot runs: their strides do nothing
+    floors = (cf['enabled'] and cf['min_points'] > 1) or (d['dynamic']['enabled'] and d['dynamic']['min_points'] > 1)
+    if not floors and ('inputs', 'point_floor_reference_px') not in drop:
+        drop.append(('inputs', 'point_floor_reference_px'))  # no floor applies: its scaling does nothing
     if d['conf_filter']['static_fusion'] != 'tsdf':
         drop += [k for k in _TSDF_ONLY if not (d['conf_filter']['band_from_noise']
                                                 and k[1] == 'tsdf_pilot_stride')]

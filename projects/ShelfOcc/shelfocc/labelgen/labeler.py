@@ -251,14 +251,15 @@ class SceneLabeler:
             fusion.flat_voxel_index(pts, ggrid, out=flat[a:a + len(pts)])
             if sub is not None:
                 fusion.subvoxel_masks(pts, ggrid, cf.subvoxel_div, cf.subvoxel_dilate, out=sub)
+        floor = self.cfg.inputs.point_floor(cf.min_points, [v.hw for v in flat_views])
         if sub is not None:  # the voxels the filter prunes whatever their passes need no sub-voxel test
-            subvoxel.drop_sparse_masks(sub, flat, cf.min_points)
+            subvoxel.drop_sparse_masks(sub, flat, floor)
         passes, hits = count_ray_traversals(origins, ids, ends, ggrid, end_is_hit=hit, ray_band=bands, sub_mask=sub,
                                             band_abs=cf.band_abs, band_rel=band_rel, sub_div=cf.subvoxel_div or 4)
         del sub, bands, cos
         stats['ray_count_s'] = round(time.perf_counter() - t0, 3)
         stats['rays'] = int(len(ends))
-        keep = fusion.confirmed_points(flat, labels, passes, hits, self.pass_ratio, cf.min_points)
+        keep = fusion.confirmed_points(flat, labels, passes, hits, self.pass_ratio, floor)
         del passes, hits
         if cf.front_test:
             keep = self._in_front(ggrid, origins, ids, ends, hit, flat, labels, stats, flat_views, keep)
@@ -334,7 +335,8 @@ class SceneLabeler:
         surf = tsdf_surface(fused['weight'], fused['sdf'])
         samples = np.where(surf, fused['count'], 0).astype(np.int32)
         flat = fusion.flat_voxel_index(points, ggrid)
-        keep = fusion.confirmed_points(flat, labels, fused['free'], samples, self.pass_ratio, cf.min_points)
+        floor = self.cfg.inputs.point_floor(cf.min_points, [v.hw for v in flat_views])
+        keep = fusion.confirmed_points(flat, labels, fused['free'], samples, self.pass_ratio, floor)
         del fused, samples, surf
         stats.update(ray_count_s=round(time.perf_counter() - t0, 3), rays=int(len(ends)),
                      static_kept=int(keep.sum()), tsdf_sigma_rel=round(sigma_rel, 5), tsdf_noise_voxels=n_est,
@@ -391,8 +393,9 @@ class SceneLabeler:
             no_evidence = (hits.reshape(-1) == 0) & (passes.reshape(-1) == 0)
             keep = keep & (confirmed[flat] | no_evidence[flat])
             observed = (passes > 0) | (hits > 0)
-        if dc.min_points > 1:
-            keep &= fusion.dense_voxel_mask(flat[keep], grid.num_voxels, dc.min_points)[flat]
+        floor = self.cfg.inputs.point_floor(dc.min_points, [v.hw for v in fviews])
+        if floor > 1:
+            keep &= fusion.dense_voxel_mask(flat[keep], grid.num_voxels, floor)[flat]
         return points[keep], labels[keep], observed
 
     # ------------------------------------------------------------------ per scene
@@ -458,10 +461,7 @@ class SceneLabeler:
                                     np.array([v.hw for v in fviews], dtype=np.int64))
         else:
             vis = np.ones(grid.shape, dtype=bool)
-        if self.cfg.mask_lidar == 'observed' and observed is not None:
-            mask_lidar = observed | vis
-        else:
-            mask_lidar = vis
+        mask_lidar = (observed | vis) if self.cfg.mask_lidar == 'observed' and observed is not None else vis
         stats = dict(stats, dynamic_kept=int(len(dpts)), occupied=int(occupied.sum()),
                      visible=int(vis.sum()), visibility_s=round(time.perf_counter() - t1, 3),
                      frame_s=round(time.perf_counter() - t0, 3))

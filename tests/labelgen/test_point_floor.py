@@ -1,0 +1,60 @@
+"""The per-voxel point floors are counts at ``inputs.point_floor_reference_px`` pixels per image and grow with
+the square root of the pixel count on larger maps (``InputConfig.point_floor``)."""
+import numpy as np
+import pytest
+
+from shelfocc.labelgen.ablations import VARIANTS
+from shelfocc.labelgen.config import build_config, config_hash, merge_overrides
+from shelfocc.labelgen.labeler import SceneLabeler, ViewPoints
+
+
+def test_floor_by_hand():
+    inputs = build_config().inputs
+    assert inputs.point_floor_reference_px == 225 * 400
+    assert inputs.point_floor(2, [(225, 400)] * 6) == 2        # the reference: the count itself
+    assert inputs.point_floor(2, [(450, 800)] * 6) == 4        # 4x the pixels: sqrt(4) = 2x the count
+    assert inputs.point_floor(4, [(900, 1600)]) == 16          # 16x the pixels: 4x
+    assert inputs.point_floor(2, [(112, 200)]) == 1            # a quarter of the pixels: 2 * 0.498 -> 1
+    assert inputs.point_floor(1, [(900, 1600)]) == 1           # no floor stays none
+    assert inputs.point_floor(0, [(900, 1600)]) == 0
+    assert inputs.point_floor(2, []) == 2
+    # the mean pixel count of the images: (90,000 + 4 x 90,000) / 2 = 2.5 x the reference
+    assert inputs.point_floor(4, [(225, 400), (450, 800)]) == round(4 * 2.5 ** 0.5)
+    inputs.point_floor_reference_px = 0
+    assert inputs.point_floor(2, [(900, 1600)]) == 2
+
+
+def test_floor_scaling_in_the_hash():
+    """The scaling is part of the labels' hash where a floor applies; where none does (the naive baseline) and at 0
+    it leaves the hash as it was before the option existed."""
+    default = build_config()
+    off = build_config(None, {'inputs': {'point_floor_reference_px': 0}})
+    assert config_hash(default) != config_hash(off)
+    naive = VARIANTS['naive'][1]
+    assert config_hash(build_config(None, naive)) == config_hash(
+        build_config(None, merge_overrides(naive, {'inputs': {'point_floor_reference_px': 0}})))
+    with pytest.raises(ValueError, match='point_floor_reference_px'):
+        build_config(None, {'inputs': {'point_floor_reference_px': -1}})
+
+
+def _views(counts, hw):
+    """One dynamic-class view holding ``counts[i]`` points at the centre of voxel ``i`` of a row along x."""
+    pts = np.concatenate([np.tile([[0.2 + 0.4 * i, 0.2, 0.2]], (n, 1)) for i, n in enumerate(counts)])
+    n = len(pts)
+    return [ViewPoints(origin=np.zeros(3), points=pts.astype(np.float32), labels=np.full(n, 4, np.uint8),
+                       dynamic=np.ones(n, bool), strided=np.zeros(n, bool), carve=np.zeros((0, 3), np.float32),
+                       carve_strided=np.zeros(0, bool), band=np.zeros(n, np.float32),
+                       cam2img=np.eye(3), cam2global=np.eye(4), hw=hw)]
+
+
+@pytest.mark.parametrize('hw, kept', [((225, 400), [2, 3, 4]), ((450, 800), [4]), ((900, 1600), [])])
+def test_dynamic_floor_follows_the_map_size(hw, kept):
+    """Voxels holding 1, 2, 3 and 4 points of one frame: the default floor of 2 keeps those of 2 and more on
+    225 x 400 maps, of 4 and more on 450 x 800 maps (floor 4) and none on 900 x 1600 maps (floor 8)."""
+    lab = SceneLabeler(build_config(), '.', '.')
+    counts = [1, 2, 3, 4]
+    pts, labels, _ = lab.dynamic_points(None, _views(counts, hw), np.eye(4))
+    voxel = np.floor(pts[:, 0] / 0.4).astype(int)
+    got = [counts[v] for v in np.unique(voxel)]
+    assert got == kept
+    assert len(pts) == sum(kept) and (labels == 4).all()
