@@ -67,7 +67,7 @@ def label(value: object) -> str:
 
 
 def parse_args(argv=None):
-    from shelfocc.robustness.suite import DEFAULT_FRAMES
+    from shelfocc.robustness.suite import DEFAULT_FRAMES, DEFAULT_MAP_HW
     from shelfocc.synthetic.profiles import FM_PROFILES, LAYOUTS
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--params', nargs='+', default=list(SWEEPS), help=f'of {list(SWEEPS)}')
@@ -75,6 +75,8 @@ def parse_args(argv=None):
     p.add_argument('--layouts', nargs='+', default=['default'],
                    help=f'of {list(LAYOUTS)} (default: the default layout; every profile, and the real case)')
     p.add_argument('--frames', type=int, default=DEFAULT_FRAMES)
+    p.add_argument('--map-hw', type=int, nargs=2, default=list(DEFAULT_MAP_HW), metavar=('H', 'W'),
+                   help='depth/semantic map size (profiles at the same angular size, as in bench_label_quality.py)')
     p.add_argument('--no-real', action='store_true', help='skip the real-geometry case')
     p.add_argument('--realdata', default=None)
     p.add_argument('--work-dir', default=os.path.join(REPO, 'work_dirs', 'bench_label_quality'))
@@ -123,7 +125,8 @@ def main(argv=None):
         for value in values:
             print(f'{key} = {label(value)}', flush=True)
             rows[label(value)] = run_suite(os.path.abspath(args.work_dir), args.profiles, args.layouts, ['full'],
-                                           frames=args.frames, real=not args.no_real, realdata=args.realdata,
+                                           frames=args.frames, map_hw=tuple(args.map_hw), real=not args.no_real,
+                                           realdata=args.realdata,
                                            base_overrides=nested(key, value), label_fn=run_labels,
                                            log=lambda *a: None)
         out[key] = summarize(key, default, rows)
@@ -143,7 +146,7 @@ def main(argv=None):
     if not args.note:
         args.note = note
     recorder.save(dict(tolerance=TOLERANCE, profiles=args.profiles, layouts=args.layouts, frames=args.frames,
-                       params=out))
+                       map_hw=list(args.map_hw), params=out))
     return 0
 
 

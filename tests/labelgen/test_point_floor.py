@@ -1,5 +1,6 @@
-"""The per-voxel point floors are counts at ``inputs.point_floor_reference_px`` pixels per image and grow with
-the square root of the pixel count on larger maps (``InputConfig.point_floor``)."""
+"""The per-frame dynamic point floor is a count at ``inputs.point_floor_reference_px`` pixels per image and grows
+with the square root of the pixel count on larger maps (``InputConfig.point_floor``); the static floor stays a
+count."""
 import numpy as np
 import pytest
 
@@ -25,14 +26,15 @@ def test_floor_by_hand():
 
 
 def test_floor_scaling_in_the_hash():
-    """The scaling is part of the labels' hash where a floor applies; where none does (the naive baseline) and at 0
-    it leaves the hash as it was before the option existed."""
+    """The scaling is part of the labels' hash where the dynamic floor applies; where it does not (the naive
+    baseline, no_dynamic) and at 0 it leaves the hash as it was before the option existed."""
     default = build_config()
     off = build_config(None, {'inputs': {'point_floor_reference_px': 0}})
     assert config_hash(default) != config_hash(off)
-    naive = VARIANTS['naive'][1]
-    assert config_hash(build_config(None, naive)) == config_hash(
-        build_config(None, merge_overrides(naive, {'inputs': {'point_floor_reference_px': 0}})))
+    for name in ('naive', 'no_dynamic'):
+        over = VARIANTS[name][1]
+        assert config_hash(build_config(None, over)) == config_hash(
+            build_config(None, merge_overrides(over, {'inputs': {'point_floor_reference_px': 0}})))
     with pytest.raises(ValueError, match='point_floor_reference_px'):
         build_config(None, {'inputs': {'point_floor_reference_px': -1}})
 

@@ -45,17 +45,18 @@ class InputConfig:
     #: every pixel. 0: the strides as given at every resolution (the labels of maps up to this size are
     #: the same either way).
     pilot_reference_rays: int = 90000
-    #: The per-voxel point floors (``conf_filter.min_points``, ``dynamic.min_points``) are counts for maps of
-    #: this many pixels per image (225 x 400); on other map sizes they are multiplied by ``sqrt(pixels per image
-    #: / this)``, rounded (:meth:`point_floor`). A surface's points per voxel grow with the pixels per image, but a
-    #: floor is there to drop voxels of stray points (a flying pixel, a speck of bled label, a noise point
-    #: behind a surface), and the chance that k of them share a voxel falls steeply with k: the floor that
-    #: rejects them grows far slower than the density. The suite measured the square root at 450 x 800
-    #: (README, "Point floors at other map sizes"). 0: the counts as given at every map size.
+    #: The per-frame dynamic point floor (``dynamic.min_points``) is a count for maps of this many pixels per image
+    #: (225 x 400); on other map sizes it is multiplied by ``sqrt(pixels per image / this)``, rounded
+    #: (:meth:`point_floor`). An object's points per voxel grow with the pixels per image, but the floor is there
+    #: to drop voxels of a few stray points (a flying pixel, a speck of bled label), and the chance that k of
+    #: them share a voxel falls steeply with k: the floor that rejects them grows far slower than the density.
+    #: The suite measured the square root at 450 x 800 (README, "The dynamic point floor at other map sizes").
+    #: The static floor (``conf_filter.min_points``) stays a count: the ray evidence, passes against hits,
+    #: already scales with the density, and scaling it as well cost recall there. 0: the count as given.
     point_floor_reference_px: int = 90000
 
     def point_floor(self, count: int, hws: Sequence[tuple[int, int]]) -> int:
-        """A point floor of ``count`` points for maps of sizes ``hws`` ((H, W) per image; their mean pixel count
+        """The point floor of ``count`` points for maps of sizes ``hws`` ((H, W) per image; their mean pixel count
         is used): ``round(count * sqrt(pixels / point_floor_reference_px))``, at least 1; ``count`` itself when
         it is 1 or less, when ``point_floor_reference_px`` is 0, or without maps."""
         ref = int(self.point_floor_reference_px)
@@ -171,6 +172,10 @@ class DynamicConfig:
     #: Voxels with fewer dynamic points of one frame are dropped: the guard against single flying or bled
     #: points now that the far-side edge test replaces erosion (1 costs 1.7 mIoU15 on the suite's mean).
     min_points: int = 2
+    #: Hysteresis (0 = off): voxels under ``min_points`` but with at least this many points are kept where they
+    #: touch (26-neighbourhood) a voxel of the frame's dynamic points that reaches ``min_points``: the sparse
+    #: border voxels of an object stay, sparse voxels away from any object go.
+    near_min_points: int = 0
 
 
 @dataclass
@@ -371,8 +376,8 @@ class EngineConfig:
                 raise ValueError(f'inputs.{key} must be >= 0, got {getattr(self.inputs, key)}')
         if not 0 < self.inputs.min_depth < self.inputs.max_depth:
             raise ValueError('inputs: need 0 < min_depth < max_depth')
-        if self.conf_filter.min_points < 0 or self.dynamic.min_points < 0:
-            raise ValueError('conf_filter.min_points and dynamic.min_points must be >= 0')
+        if min(self.conf_filter.min_points, self.dynamic.min_points, self.dynamic.near_min_points) < 0:
+            raise ValueError('conf_filter.min_points, dynamic.min_points and dynamic.near_min_points must be >= 0')
         self.dynamic.classes = tuple(self.dynamic.classes)
         self.pc_range = tuple(float(v) for v in self.pc_range)
         return self
@@ -387,6 +392,7 @@ class EngineConfig:
 #: stride, ``band_from_noise``); ``band_sigmas`` and ``grazing_sigmas`` none unless ``band_from_noise``.
 _HASH_NEUTRAL = {('conf_filter', 'static_fusion'): 'raycount', ('conf_filter', 'band_from_noise'): False,
                  ('inputs', 'pilot_reference_rays'): 0, ('inputs', 'point_floor_reference_px'): 0,
+                 ('dynamic', 'near_min_points'): 0,
                  ('depth_edges', 'side'): 'both', ('depth_edges', 'radius'): 1, ('depth_edges', 'spikes'): False,
                  ('conf_filter', 'subvoxel_div'): 0,
                  ('conf_filter', 'band_sigmas'): 2.0, ('conf_filter', 'grazing_sigmas'): None}
@@ -402,9 +408,9 @@ def hashed_dict(cfg: EngineConfig) -> dict:
     if not (d['calibration']['depth_scale'] or cf['front_test'] or cf['static_fusion'] == 'tsdf'
             or cf['band_from_noise']) and ('inputs', 'pilot_reference_rays') not in drop:
         drop.append(('inputs', 'pilot_reference_rays'))  # no pilot runs: their strides do nothing
-    floors = (cf['enabled'] and cf['min_points'] > 1) or (d['dynamic']['enabled'] and d['dynamic']['min_points'] > 1)
-    if not floors and ('inputs', 'point_floor_reference_px') not in drop:
-        drop.append(('inputs', 'point_floor_reference_px'))  # no floor applies: its scaling does nothing
+    if not (d['dynamic']['enabled'] and d['dynamic']['min_points'] > 1) and ('inputs', 'point_floor_reference_px') \
+            not in drop:
+        drop.append(('inputs', 'point_floor_reference_px'))  # no dynamic floor: its scaling does nothing
     if d['conf_filter']['static_fusion'] != 'tsdf':
         drop += [k for k in _TSDF_ONLY if not (d['conf_filter']['band_from_noise']
                                                 and k[1] == 'tsdf_pilot_stride')]

@@ -251,15 +251,14 @@ class SceneLabeler:
             fusion.flat_voxel_index(pts, ggrid, out=flat[a:a + len(pts)])
             if sub is not None:
                 fusion.subvoxel_masks(pts, ggrid, cf.subvoxel_div, cf.subvoxel_dilate, out=sub)
-        floor = self.cfg.inputs.point_floor(cf.min_points, [v.hw for v in flat_views])
         if sub is not None:  # the voxels the filter prunes whatever their passes need no sub-voxel test
-            subvoxel.drop_sparse_masks(sub, flat, floor)
+            subvoxel.drop_sparse_masks(sub, flat, cf.min_points)
         passes, hits = count_ray_traversals(origins, ids, ends, ggrid, end_is_hit=hit, ray_band=bands, sub_mask=sub,
                                             band_abs=cf.band_abs, band_rel=band_rel, sub_div=cf.subvoxel_div or 4)
         del sub, bands, cos
         stats['ray_count_s'] = round(time.perf_counter() - t0, 3)
         stats['rays'] = int(len(ends))
-        keep = fusion.confirmed_points(flat, labels, passes, hits, self.pass_ratio, floor)
+        keep = fusion.confirmed_points(flat, labels, passes, hits, self.pass_ratio, cf.min_points)
         del passes, hits
         if cf.front_test:
             keep = self._in_front(ggrid, origins, ids, ends, hit, flat, labels, stats, flat_views, keep)
@@ -335,8 +334,7 @@ class SceneLabeler:
         surf = tsdf_surface(fused['weight'], fused['sdf'])
         samples = np.where(surf, fused['count'], 0).astype(np.int32)
         flat = fusion.flat_voxel_index(points, ggrid)
-        floor = self.cfg.inputs.point_floor(cf.min_points, [v.hw for v in flat_views])
-        keep = fusion.confirmed_points(flat, labels, fused['free'], samples, self.pass_ratio, floor)
+        keep = fusion.confirmed_points(flat, labels, fused['free'], samples, self.pass_ratio, cf.min_points)
         del fused, samples, surf
         stats.update(ray_count_s=round(time.perf_counter() - t0, 3), rays=int(len(ends)),
                      static_kept=int(keep.sum()), tsdf_sigma_rel=round(sigma_rel, 5), tsdf_noise_voxels=n_est,
@@ -395,7 +393,7 @@ class SceneLabeler:
             observed = (passes > 0) | (hits > 0)
         floor = self.cfg.inputs.point_floor(dc.min_points, [v.hw for v in fviews])
         if floor > 1:
-            keep &= fusion.dense_voxel_mask(flat[keep], grid.num_voxels, floor)[flat]
+            keep &= fusion.dense_voxel_mask(flat[keep], grid.num_voxels, floor, grid.shape, dc.near_min_points)[flat]
         return points[keep], labels[keep], observed
 
     # ------------------------------------------------------------------ per scene
