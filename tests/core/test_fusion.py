@@ -182,24 +182,6 @@ def test_confirmed_and_dense():
     assert fusion.dense_voxel_mask(np.array([0, 0, 0, 2, 2, 4]), 5, 2).tolist() == [True, False, True, False, False]
 
 
-@pytest.mark.parametrize('near', [1, 2])
-def test_dense_with_hysteresis_matches_brute_force(near):
-    """Voxels of at least ``min_points``, and of at least ``near`` points touching one (26-neighbourhood, clipped
-    at the grid's faces), against a loop over every voxel and its neighbours."""
-    rng = np.random.default_rng(3)
-    shape = (7, 6, 5)
-    flat = rng.integers(0, int(np.prod(shape)), 400)
-    got = fusion.dense_voxel_mask(flat, int(np.prod(shape)), 4, shape, near).reshape(shape)
-    count = np.bincount(flat, minlength=int(np.prod(shape))).reshape(shape)
-    want = np.zeros(shape, bool)
-    for i, j, k in np.ndindex(shape):
-        nb = count[max(i - 1, 0):i + 2, max(j - 1, 0):j + 2, max(k - 1, 0):k + 2]
-        want[i, j, k] = count[i, j, k] >= 4 or (count[i, j, k] >= near and (nb >= 4).any())
-    assert np.array_equal(got, want)
-    assert 0 < (got & (count < 4)).sum() < ((count >= near) & (count < 4)).sum()  # some sparse kept, not all
-    assert np.array_equal(fusion.dense_voxel_mask(flat, int(np.prod(shape)), 4, shape, 0).reshape(shape), count >= 4)
-
-
 def test_confirmed_points_matches_numpy_rule():
     rng = np.random.default_rng(7)
     nv = 50

@@ -333,29 +333,13 @@ def confirmed_voxels(passes: np.ndarray, hits: np.ndarray, pass_ratio: float = 1
     return (hits > 0) & (passes <= pass_ratio * hits)
 
 
-def dense_voxel_mask(flat_idx: np.ndarray, num_voxels: int, min_points: int, shape: tuple | None = None,
-                     near_points: int = 0) -> np.ndarray:
-    """``(num_voxels,) bool``: voxels holding at least ``min_points`` of the given points (``flat_idx``, C-order
-    flat indices). With the grid's ``shape`` ``(nx, ny, nz)`` and ``near_points >= 1``, also the voxels holding at
-    least ``near_points`` that touch such a voxel (26-neighbourhood): hysteresis, which keeps the sparse border
-    voxels of a dense object and drops sparse voxels away from any."""
+def dense_voxel_mask(flat_idx: np.ndarray, num_voxels: int, min_points: int) -> np.ndarray:
+    """``(num_voxels,) bool``: voxels holding at least ``min_points`` of the given points."""
     if min_points <= 1:
         out = np.zeros(num_voxels, dtype=bool)
         out[flat_idx] = True
         return out
-    count = np.bincount(flat_idx, minlength=num_voxels)
-    dense = count >= min_points
-    if shape is None or near_points < 1 or near_points >= min_points:
-        return dense
-    near = dense.reshape(shape)
-    for axis in range(3):  # the 3x3x3 box dilation, one axis at a time
-        grown = near.copy()
-        lo, hi = [slice(None)] * 3, [slice(None)] * 3
-        lo[axis], hi[axis] = slice(None, -1), slice(1, None)
-        grown[tuple(lo)] |= near[tuple(hi)]
-        grown[tuple(hi)] |= near[tuple(lo)]
-        near = grown
-    return dense | (near.reshape(-1) & (count >= near_points))
+    return np.bincount(flat_idx, minlength=num_voxels) >= min_points
 
 
 @nb.njit(cache=True, parallel=True)

@@ -170,12 +170,9 @@ class DynamicConfig:
     #: Subsample the frame's rays by this stride per image axis for the ray evidence.
     ray_stride: int = 2
     #: Voxels with fewer dynamic points of one frame are dropped: the guard against single flying or bled
-    #: points now that the far-side edge test replaces erosion (1 costs 1.7 mIoU15 on the suite's mean).
+    #: points now that the far-side edge test replaces erosion (1 costs 1.7 mIoU15 on the suite's mean). A count
+    #: for maps of ``inputs.point_floor_reference_px`` pixels (225 x 400), scaled on other sizes (4 at 450 x 800).
     min_points: int = 2
-    #: Hysteresis (0 = off): voxels under ``min_points`` but with at least this many points are kept where they
-    #: touch (26-neighbourhood) a voxel of the frame's dynamic points that reaches ``min_points``: the sparse
-    #: border voxels of an object stay, sparse voxels away from any object go.
-    near_min_points: int = 0
 
 
 @dataclass
@@ -376,8 +373,8 @@ class EngineConfig:
                 raise ValueError(f'inputs.{key} must be >= 0, got {getattr(self.inputs, key)}')
         if not 0 < self.inputs.min_depth < self.inputs.max_depth:
             raise ValueError('inputs: need 0 < min_depth < max_depth')
-        if min(self.conf_filter.min_points, self.dynamic.min_points, self.dynamic.near_min_points) < 0:
-            raise ValueError('conf_filter.min_points, dynamic.min_points and dynamic.near_min_points must be >= 0')
+        if self.conf_filter.min_points < 0 or self.dynamic.min_points < 0:
+            raise ValueError('conf_filter.min_points and dynamic.min_points must be >= 0')
         self.dynamic.classes = tuple(self.dynamic.classes)
         self.pc_range = tuple(float(v) for v in self.pc_range)
         return self
@@ -392,7 +389,6 @@ class EngineConfig:
 #: stride, ``band_from_noise``); ``band_sigmas`` and ``grazing_sigmas`` none unless ``band_from_noise``.
 _HASH_NEUTRAL = {('conf_filter', 'static_fusion'): 'raycount', ('conf_filter', 'band_from_noise'): False,
                  ('inputs', 'pilot_reference_rays'): 0, ('inputs', 'point_floor_reference_px'): 0,
-                 ('dynamic', 'near_min_points'): 0,
                  ('depth_edges', 'side'): 'both', ('depth_edges', 'radius'): 1, ('depth_edges', 'spikes'): False,
                  ('conf_filter', 'subvoxel_div'): 0,
                  ('conf_filter', 'band_sigmas'): 2.0, ('conf_filter', 'grazing_sigmas'): None}

@@ -393,7 +393,7 @@ class SceneLabeler:
             observed = (passes > 0) | (hits > 0)
         floor = self.cfg.inputs.point_floor(dc.min_points, [v.hw for v in fviews])
         if floor > 1:
-            keep &= fusion.dense_voxel_mask(flat[keep], grid.num_voxels, floor, grid.shape, dc.near_min_points)[flat]
+            keep &= fusion.dense_voxel_mask(flat[keep], grid.num_voxels, floor)[flat]
         return points[keep], labels[keep], observed
 
     # ------------------------------------------------------------------ per scene
