@@ -584,6 +584,10 @@ def _quality_rows(d: dict, ref: dict | None = None) -> tuple[list, list]:
     return head, rows
 
 
+#: alternative runs of the 450x800 suite (results/bench_label_quality_450x800<suffix>.json), full only
+_FLOOR_RUNS = ('_floor_count', '_floor8')
+
+
 def block_bench_label_quality_450x800(res, up=''):
     """The robustness suite at the pipeline's cache resolution, beside full's figures of the default suite run."""
     src = 'bench_label_quality_450x800'
@@ -599,21 +603,29 @@ def block_bench_label_quality_450x800(res, up=''):
              f'maps ({d["frames"]} frames, {d["cameras"]} cameras), the noise profiles at the same angular size; the '
              f'last column is full on the same case of the default run above. Scores in %, over the GT camera mask.',
              table(head, rows)]
-    alt = res.get(src + '_dynamic_floor4')
-    if alt is not None:
-        a = alt['data']
+    alts = [(k, res[src + k]) for k in _FLOOR_RUNS if src + k in res]
+    if alts:
         frows = []
         for case, c in d['cases'].items():
-            f, g = c['variants'].get('full'), a['cases'].get(case, {}).get('variants', {}).get('full')
-            if f is None or g is None:
+            runs = [c['variants'].get('full')] + [a['data']['cases'].get(case, {}).get('variants', {}).get('full')
+                                                  for _, a in alts]
+            if any(r is None for r in runs):
                 continue
+            best = max(r['miou_15'] for r in runs)
             frows.append([case] + [f'{pct(x["miou_15"], 1)} / {pct(x["iou"], 1)} / {pct(x["dyn_in_free"], 1)}'
-                                   for x in (f, g)] + [f'{100 * (g["miou_15"] - f["miou_15"]):+.1f}'])
-        over = ', '.join(f'{sec}.{k}={v}' for sec, kv in a['engine_overrides'].items() for k, v in kv.items())
-        parts += [provenance(alt, src + '_dynamic_floor4', up),
-                  f'Full with `{over or "its overrides"}` (hash {a["engine_config_hash"]}) on the same cases.',
-                  table(['case', 'full mIoU15 / IoU / dyn-in-free', f'{over} mIoU15 / IoU / dyn-in-free',
-                         'mIoU15 change'], frows)]
+                                   for x in runs] + [f'{100 * (best - runs[0]["miou_15"]):.1f}'])
+        names = [f'full (hash {d["engine_config_hash"]})']
+        for k, a in alts:
+            over = ', '.join(f'{sec}.{key}={v}' for sec, kv in a['data']['engine_overrides'].items()
+                             for key, v in kv.items())
+            names.append(f'`{over}` (hash {a["data"]["engine_config_hash"]})')
+            parts.append(provenance(a, src + k, up))
+        parts += ['The dynamic point floor at this map size: the default (`dynamic.min_points` scaled by '
+                  '`inputs.point_floor_reference_px`) against the same count at every map size and against '
+                  'twice the default, on the same cases. The last column is how far the default lies below '
+                  'the best of the three on the case.',
+                  table(['case'] + [f'{n} mIoU15 / IoU / dyn-in-free' for n in names] + ['default below best'],
+                        frows)]
     return '\n\n'.join(parts)
 
 
