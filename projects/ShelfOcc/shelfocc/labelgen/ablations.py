@@ -10,7 +10,8 @@ from shelfocc.core.classes import DYNAMIC_CLASSES, FREE, class_ids
 
 #: The overrides of today's defaults that give shelfocc 0.1.0's computation (config hash
 #: ``901fb170ef86``): no self-calibration, ground prior, front test, sub-voxel evidence or motion split, both
-#: sides of depth jumps dropped, dynamic pixels eroded by one pixel, point floors the same count at every map size.
+#: sides of depth jumps dropped, dynamic pixels eroded by one pixel, the
+#: dynamic point floor the same count at every map size.
 RELEASE_0_1_0 = {
     'calibration': {'depth_scale': False}, 'ground': {'snap': False},
     'conf_filter': {'front_test': False, 'subvoxel_div': 0},

@@ -50,7 +50,8 @@ class InputConfig:
     #: (:meth:`point_floor`). An object's points per voxel grow with the pixels per image, but the floor is there
     #: to drop voxels of a few stray points (a flying pixel, a speck of bled label), and the chance that k of
     #: them share a voxel falls steeply with k: the floor that rejects them grows far slower than the density.
-    #: The suite measured the square root at 450 x 800 (README, "The dynamic point floor at other map sizes").
+    #: The suite at 450 x 800 compares it with the count as given and with twice it (README, "The suite at the
+    #: pipeline's cache resolution").
     #: The static floor (``conf_filter.min_points``) stays a count: the ray evidence, passes against hits,
     #: already scales with the density, and scaling it as well cost recall there. 0: the count as given.
     point_floor_reference_px: int = 90000
