@@ -1,6 +1,6 @@
-"""The per-frame dynamic point floor is a count at ``inputs.point_floor_reference_px`` pixels per image and grows
-with the square root of the pixel count on larger maps (``InputConfig.point_floor``); the static floor stays a
-count."""
+"""The per-frame dynamic point floor is a count at ``inputs.point_floor_reference_px`` pixels per image; it grows
+with the square root of the pixel count on larger maps, smaller maps keep it (``InputConfig.point_floor``), and
+the static floor stays a count."""
 import numpy as np
 import pytest
 
@@ -15,7 +15,8 @@ def test_floor_by_hand():
     assert inputs.point_floor(2, [(225, 400)] * 6) == 2        # the reference: the count itself
     assert inputs.point_floor(2, [(450, 800)] * 6) == 4        # 4x the pixels: sqrt(4) = 2x the count
     assert inputs.point_floor(4, [(900, 1600)]) == 16          # 16x the pixels: 4x
-    assert inputs.point_floor(2, [(112, 200)]) == 1            # a quarter of the pixels: 2 * 0.498 -> 1
+    assert inputs.point_floor(2, [(112, 200)]) == 2            # smaller maps keep the count
+    assert inputs.point_floor(3, [(300, 533)]) == 4            # 1.78x the pixels: 3 * 1.33 = 4.0
     assert inputs.point_floor(1, [(900, 1600)]) == 1           # no floor stays none
     assert inputs.point_floor(0, [(900, 1600)]) == 0
     assert inputs.point_floor(2, []) == 2
@@ -49,10 +50,12 @@ def _views(counts, hw):
                        cam2img=np.eye(3), cam2global=np.eye(4), hw=hw)]
 
 
-@pytest.mark.parametrize('hw, kept', [((225, 400), [2, 3, 4]), ((450, 800), [4]), ((900, 1600), [])])
+@pytest.mark.parametrize('hw, kept', [((112, 200), [2, 3, 4]), ((225, 400), [2, 3, 4]), ((450, 800), [4]),
+                                      ((900, 1600), [])])
 def test_dynamic_floor_follows_the_map_size(hw, kept):
     """Voxels holding 1, 2, 3 and 4 points of one frame: the default floor of 2 keeps those of 2 and more on
-    225 x 400 maps, of 4 and more on 450 x 800 maps (floor 4) and none on 900 x 1600 maps (floor 8)."""
+    225 x 400 maps and smaller ones, of 4 and more on 450 x 800 maps (floor 4) and none on 900 x 1600 maps
+    (floor 8)."""
     lab = SceneLabeler(build_config(), '.', '.')
     counts = [1, 2, 3, 4]
     pts, labels, _ = lab.dynamic_points(None, _views(counts, hw), np.eye(4))
