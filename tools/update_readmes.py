@@ -584,8 +584,9 @@ def _quality_rows(d: dict, ref: dict | None = None) -> tuple[list, list]:
     return head, rows
 
 
-#: alternative runs of the 450x800 suite (results/bench_label_quality_450x800<suffix>.json), full only
-_FLOOR_RUNS = ('_floor_count', '_floor8')
+#: alternative runs of the 450x800 suite (results/bench_label_quality_450x800<suffix>.json, full only): what each
+#: sets the dynamic point floor to
+_FLOOR_RUNS = {'_floor_count': 'the same count at every map size', '_floor8': 'twice the default'}
 
 
 def block_bench_label_quality_450x800(res, up=''):
@@ -621,9 +622,9 @@ def block_bench_label_quality_450x800(res, up=''):
             names.append(f'`{over}` (hash {a["data"]["engine_config_hash"]})')
             parts.append(provenance(a, src + k, up))
         parts += ['The dynamic point floor at this map size: the default (`dynamic.min_points` scaled by '
-                  '`inputs.point_floor_reference_px`) against the same count at every map size and against '
-                  'twice the default, on the same cases. The last column is how far the default lies below '
-                  'the best of the three on the case.',
+                  '`inputs.point_floor_reference_px`) against ' + ' and against '.join(_FLOOR_RUNS[k] for k, _ in alts)
+                  + f', on the same cases. The last column is how far the default lies below the best of these '
+                  f'{len(alts) + 1} runs on the case.',
                   table(['case'] + [f'{n} mIoU15 / IoU / dyn-in-free' for n in names] + ['default below best'],
                         frows)]
     return '\n\n'.join(parts)
