@@ -14,8 +14,13 @@ loss, and which objects lose:
    real-geometry case as the suite builds it (``real/...``) and on its diagnostic variant (``real_parked/...``),
    in which every parked object (``lidar_case.pin_parked_boxes``: its box moves less than 1 m over the
    keyframes and less than 0.5 m between two) sits at its mean pose, in the GT and the rendered input alike, as
-   real cameras would see it: mIoU15, the mean IoU over the dynamic classes present, dyn-in-free, and the IoU
-   and recall of each dynamic class.
+   real cameras would see it: mIoU15, the mean IoU over the dynamic classes present, dyn-in-free, the share of
+   the dynamic-class false positives that touch a GT voxel of their class (a surface one voxel too thick, not
+   an object in the wrong place), and the IoU and recall of each dynamic class;
+3. the row ``motion_split_oracle``: the motion split with its decisions replaced by the annotations'
+   (``shelfocc.robustness.motion_oracle``: an object is stationary when its points lie in a parked object's
+   box). Against ``motion_split`` it measures what the split's decisions cost; against ``full`` what fusing
+   the truly parked objects over the sequence costs.
 
 Prints both tables and writes results/bench_real_dynamic.json (``--results``; see shelfocc.results). Needs
 ``../shared/realdata`` (exits with an error where it is absent).
@@ -32,6 +37,63 @@ import numpy as np
 from shelfocc.results import Recorder, add_arguments
 
 VARIANTS = ('full', 'motion_split', 'motion_tracking', 'naive')
+#: the motion split with the annotations' decisions (shelfocc.robustness.motion_oracle): a row of its own
+ORACLE = 'motion_split_oracle'
+
+
+def shell_share(labels_dir: str, gt_root: str) -> float | None:
+    """Of the visible voxels a label set gives a dynamic class that the GT does not give them (its false
+    positives), the share that touch (26-neighbourhood) a GT voxel of that class: a surface one voxel too
+    thick rather than an object in the wrong place. None without false positives."""
+    from scipy.ndimage import binary_dilation
+
+    from shelfocc.core.classes import DYNAMIC_CLASSES, OCC3D_CLASSES
+    from shelfocc.fileio import load_labels
+    from shelfocc.scoring import find_label_files, load_prediction
+    near = fp = 0
+    cube = np.ones((3, 3, 3), bool)
+    for key, gt_path in find_label_files(gt_root).items():
+        pred = load_prediction(os.path.join(labels_dir, 'gts', key[0], key[1], 'labels.npz'))
+        gt = load_labels(gt_path)
+        seen, sem = gt['mask_camera'].astype(bool), gt['semantics']
+        for c in DYNAMIC_CLASSES:
+            ci = OCC3D_CLASSES.index(c)
+            wrong = (pred == ci) & (sem != ci) & seen
+            if wrong.any():
+                fp += int(wrong.sum())
+                near += int((wrong & binary_dilation(sem == ci, cube)).sum())
+    return near / fp if fp else None
+
+
+def oracle_labels(case, out_dir: str, realdata: str | None) -> dict:
+    """Label ``case`` with the ``motion_split`` configuration, the split's decisions replaced by the annotations'
+    (:class:`~shelfocc.robustness.motion_oracle.ParkedOracle`), into ``out_dir`` (relabelled on every run, a few
+    seconds); returns :func:`shelfocc.robustness.suite.score_labels`'s scores and the split's counts."""
+    import shutil
+
+    from shelfocc.fileio import save_labels
+    from shelfocc.fileio.infos import group_scenes, load_infos
+    from shelfocc.labelgen.labeler import SceneLabeler
+    from shelfocc.robustness.lidar_case import load_keyframes
+    from shelfocc.robustness.motion_oracle import ParkedOracle
+    from shelfocc.robustness.suite import engine_config, score_labels
+    from shelfocc.runs.labels import label_file
+    cfg = engine_config('motion_split')
+    shutil.rmtree(out_dir, ignore_errors=True)
+    t0 = time.perf_counter()
+    keyframes = load_keyframes(realdata)
+    counts = {}
+    for scene, frames in group_scenes(load_infos(case.info_file)[1], case.data_root, where=case.info_file).items():
+        labeler = SceneLabeler(cfg, case.depth_root, case.semantic_root)
+        labeler.stationary_oracle = ParkedOracle(keyframes)
+        for frame, labels, stats in labeler.label_scene(frames):
+            save_labels(label_file(out_dir, scene, frame.token), **labels, num_classes=labeler.classes.num_classes)
+            counts = {k: stats[k] for k in ('motion_instances', 'motion_stationary', 'motion_oracle_agrees')
+                      if k in stats}
+    r = score_labels(out_dir, case.gt_root)
+    r.update(seconds=round(time.perf_counter() - t0, 2), cached=False, **counts,
+             dyn_fp_shell=shell_share(out_dir, case.gt_root))
+    return r
 
 
 def box_motion(realdata: str | None) -> list:
@@ -70,6 +132,7 @@ def main(argv=None):
     add_arguments(p, 'bench_real_dynamic')
     args = p.parse_args(argv)
     from shelfocc.core.classes import DYNAMIC_CLASSES
+    from shelfocc.labelgen.config import config_hash
     from shelfocc.robustness import lidar_case
     from shelfocc.robustness.suite import run_suite
     from shelfocc.runs import run_labels
@@ -85,20 +148,37 @@ def main(argv=None):
     for r in boxes:
         print(f'{r[0]:22s} {r[1]:7d} {r[2]:6d} {"" if r[3] is None else f"{r[3]:.2f}":>15s} '
               f'{"" if r[4] is None else f"{r[4]:.2f}":>11s} {r[5]:15d} {r[6]:8d}')
+    dirs = {}
+
+    def label_fn(data_root, info_file, depth_root, semantic_root, out_dir, cfg, **kw):
+        dirs[data_root, depth_root, config_hash(cfg)] = out_dir  # for the false positives' shell share
+        return run_labels(data_root, info_file, depth_root, semantic_root, out_dir, cfg, **kw)
     res = run_suite(os.path.abspath(args.work_dir), [], [], list(VARIANTS), real=True, real_profiles=args.profiles,
-                    realdata=args.realdata, label_fn=run_labels, real_parked=True)
+                    realdata=args.realdata, label_fn=label_fn, real_parked=True)
+    from shelfocc.robustness.suite import real_cases
+    for parked in (False, True):  # the oracle rows, on the cases run_suite built (found in its work dir)
+        for case in real_cases(os.path.abspath(args.work_dir), args.profiles, args.realdata, log=lambda *a: None,
+                               parked_mean_pose=parked):
+            out = os.path.join(os.path.abspath(args.work_dir), 'labels', case.name.replace('/', '__') + '-' + ORACLE)
+            for r in res['cases'][case.name]['variants'].values():
+                r['dyn_fp_shell'] = shell_share(dirs[case.data_root, case.depth_root, r['config_hash']], case.gt_root)
+            r = res['cases'][case.name]['variants'][ORACLE] = oracle_labels(case, out, args.realdata)
+            print(f'      {case.name:28s} {ORACLE:20s} {r["seconds"]:6.1f} s  mIoU15 {100 * r["miou_15"]:5.1f}  '
+                  f'IoU {100 * r["iou"]:5.1f}  stationary {r.get("motion_stationary")} of '
+                  f'{r.get("motion_instances")} objects, {r.get("motion_oracle_agrees")} as the split decides')
     dyn_names = list(DYNAMIC_CLASSES)
-    head = ['case', 'variant', 'mIoU15', 'IoU', 'dynamic classes', 'dyn-in-free']
+    head = ['case', 'variant', 'mIoU15', 'IoU', 'dynamic classes', 'dyn-in-free', 'dyn FP one voxel off']
     present = sorted({c for case in res['cases'].values() for v in case['variants'].values()
                       for c, x in v['iou_15'].items() if c in dyn_names and x is not None})
     head += [f'{c} IoU (recall)' for c in present]
     rows = []
     for name, case in res['cases'].items():
-        for v in VARIANTS:
+        for v in VARIANTS + (ORACLE,):
             r = case['variants'][v]
             dyn = [r['iou_15'][c] for c in present if r['iou_15'].get(c) is not None]
             row = [name, v, 100 * r['miou_15'], 100 * r['iou'], 100 * float(np.mean(dyn)) if dyn else None,
-                   100 * r['dyn_in_free'] if r['dyn_in_free'] is not None else None]
+                   100 * r['dyn_in_free'] if r['dyn_in_free'] is not None else None,
+                   100 * r['dyn_fp_shell'] if r.get('dyn_fp_shell') is not None else None]
             row += [None if r['iou_15'].get(c) is None
                     else f'{100 * r["iou_15"][c]:.1f} ({100 * r["recall_15"][c]:.1f})' for c in present]
             rows.append(row)

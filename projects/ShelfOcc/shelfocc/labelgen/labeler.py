@@ -96,6 +96,8 @@ class SceneLabeler:
     """
     #: the rays of the scene group being labelled, from the calibration to the static fusion (:meth:`static_rays`)
     _rays: StaticRays | None = None
+    #: diagnostics only: replaces the motion split's decisions (``labelgen.motion.split_motion`` says how)
+    stationary_oracle: Callable | None = None
 
     def __init__(self, cfg: EngineConfig, depth_root: str, semantic_root: str):
         self.cfg = cfg

@@ -116,7 +116,14 @@ def frame_instances(fviews: list, ggrid: VoxelGrid, use_maps: bool) -> tuple:
 
 def split_motion(labeler: SceneLabeler, frames: Sequence[Frame], views: list) -> dict:
     """Mark the points of the stationary dynamic-class objects of ``frames`` static, in place
-    (``ViewPoints.dynamic``), and return the stats of the split (also logged)."""
+    (``ViewPoints.dynamic``), and return the stats of the split (also logged).
+
+    ``labeler.stationary_oracle`` (diagnostics; None in every label run): when set, it is called as
+    ``oracle(frames, global grid, flat (N,) int64, instance (N,) int64, frame (N,) int64, I)`` with the
+    dynamic-class points of the instances (their global-grid voxel, instance ``0..I-1`` and frame index) and
+    returns the ``(I,) bool`` stationary instances in place of the evidence's decisions
+    (``benchmarks/bench_real_dynamic.py`` decides from the annotated boxes:
+    :mod:`shelfocc.robustness.motion_oracle`); ``motion_oracle_agrees`` counts the instances both decide alike."""
     cfg = labeler.cfg
     mc, cf = cfg.motion, cfg.conf_filter
     if not (mc.enabled and cfg.dynamic.enabled) or len(frames) < 2:
@@ -152,6 +159,13 @@ def split_motion(labeler: SceneLabeler, frames: Sequence[Frame], views: list) ->
                            min_gap=mc.min_gap_s)
     del passes
     stationary = stationary_instances(ev, mc.min_score, mc.min_evidence, mc.min_frames)
+    if labeler.stationary_oracle is not None:  # diagnostics: the decisions from elsewhere (annotations)
+        decided = np.asarray(labeler.stationary_oracle(frames, ggrid, flat[sel], inst[sel],
+                                                       np.concatenate(frame_of)[sel], n_inst), bool)
+        if decided.shape != (n_inst,):
+            raise ValueError(f'stationary_oracle: need ({n_inst},) bool, got {decided.shape}')
+        stats['motion_oracle_agrees'] = int((decided == stationary).sum())
+        stationary = decided
     point_static = (inst >= 0) & stationary[np.maximum(inst, 0)]
     start = 0
     for fviews, (idx, n) in zip(views, per_frame):
