@@ -800,8 +800,30 @@ def block_bench_real_dynamic(res, up=''):
         '(the GT moves them with it) or outside every box (the GT keeps them in their own keyframe).',
         table(d['boxes']['head'], [['' if x is None else str(x) for x in r] for r in d['boxes']['rows']]),
         'The engine on the real-geometry case as the suite builds it (`real`) and with every parked object at its '
-        'mean pose in GT and input alike (`real_parked`); dynamic classes: mean IoU over those present. Scores in %.',
-        table(d['table']['head'], fmt)])
+        'mean pose in GT and input alike (`real_parked`); dynamic classes: mean IoU over those present; dyn FP one '
+        'voxel off: the share of the visible voxels given a dynamic class the GT does not give them that touch a GT '
+        'voxel of that class (a surface one voxel too thick, not an object in the wrong place). '
+        '`motion_split_oracle` is the split with its decisions taken from the annotations '
+        '(`robustness/motion_oracle.py`: an object is stationary when its points lie in a parked object\'s box). '
+        'Scores in %.',
+        table(d['table']['head'], fmt)] + _oracle_reading(d['table']))
+
+
+def _oracle_reading(tab) -> list:
+    """The sentence of the real-dynamic block on what the split's decisions and the fusion of the parked objects
+    cost on each case, from the table's rows (none where the oracle rows are absent)."""
+    col = tab['head'].index('mIoU15')
+    by = {(r[0], r[1]): r[col] for r in tab['rows']}
+    parts = []
+    for case in dict.fromkeys(r[0] for r in tab['rows']):
+        full, split, oracle = (by.get((case, v)) for v in ('full', 'motion_split', 'motion_split_oracle'))
+        if None in (full, split, oracle):
+            continue
+        parts.append(f'`{case}` {oracle - split:+.1f} from the split\'s decisions to the annotations\', '
+                     f'{oracle - full:+.1f} from the per-frame handling (full) to the oracle')
+    if not parts:
+        return []
+    return ['mIoU15 of the oracle against the split and against full, per case: ' + '; '.join(parts) + '.']
 
 
 BLOCKS = {

@@ -165,3 +165,25 @@ def test_frame_clip_removes_the_smear_of_a_mover_judged_stationary(scene):
     print('car voxels outside both cars / on the parked car: frame_clip', s_clip, p_clip, 'without', s_keep, p_keep)
     assert s_keep > 100 and s_clip <= 0.65 * s_keep, (s_clip, s_keep)
     assert p_clip >= 0.98 * p_keep, (p_clip, p_keep)
+
+
+def test_stationary_oracle_replaces_the_decisions(scene):
+    """``SceneLabeler.stationary_oracle`` (diagnostics) decides in place of the evidence: all moving keeps the
+    parked car per frame; a wrong shape is refused."""
+    cfg = build_config(None, ON)
+    lab, frames, views = _views(scene, cfg)
+    calls = []
+
+    def none_stationary(frames_, ggrid, flat, inst, frame, n):
+        calls.append((len(frames_), len(flat) == len(inst) == len(frame), n))
+        return np.zeros(n, bool)
+    lab.stationary_oracle = none_stationary
+    stats = split_motion(lab, frames, views)
+    p_dyn, p_all, m_dyn, m_all = _split_of_points(views, frames)
+    assert p_all > 500 and p_dyn == p_all and m_dyn == m_all
+    assert stats['motion_stationary'] == 0 and calls == [(N_FRAMES, True, stats['motion_instances'])]
+    assert stats['motion_oracle_agrees'] < stats['motion_instances']  # the evidence found the parked car
+    lab, frames, views = _views(scene, cfg)
+    lab.stationary_oracle = lambda *a: np.zeros(1, bool)
+    with pytest.raises(ValueError, match='stationary_oracle'):
+        split_motion(lab, frames, views)
