@@ -208,3 +208,19 @@ def test_seen_through_matches_per_point_reference():
         got = seen_through(pts, cams, images, 0.4, 0.04, moves=moves)
         np.testing.assert_array_equal(got, reference(moves))
         assert 0.05 < got.mean() < 0.95
+
+
+def test_downsample_cell_centroids_against_a_dict():
+    """``objects.downsample``: one centroid per occupied cell (negative coordinates too), in the cells'
+    lexicographic order, against grouping by a dict of floor indices."""
+    from shelfocc.core.objects import downsample
+    rng = np.random.default_rng(7)
+    pts = rng.normal(0, 1.5, (500, 3)) + [-3.0, 2.0, 0.5]
+    got = downsample(pts, 0.4)
+    groups = {}
+    for p in pts:
+        groups.setdefault(tuple(np.floor(p / 0.4).astype(int)), []).append(p)
+    want = np.array([np.mean(groups[k], axis=0) for k in sorted(groups)])
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    assert downsample(np.zeros((0, 3)), 0.4).shape == (0, 3)
+

@@ -146,10 +146,15 @@ def test_icp_converges_from_a_perturbed_start():
     assert np.abs(moved - ref).max() < 0.1
 
 
-def test_grid_nearest_matches_brute_force():
-    """The ICP's neighbour search (a grid of radius-sized cells) against all pairs: the same nearest point
-    within the radius, and none beyond it."""
+@pytest.mark.parametrize('table', [True, False])
+def test_grid_nearest_matches_brute_force(table, monkeypatch):
+    """The ICP's neighbour search (a grid of radius-sized cells, with the table of the cells' first points or
+    the binary search of a grid too large for one) against all pairs: the same nearest point within the
+    radius, and none beyond it."""
+    from shelfocc.core import tracking
     from shelfocc.core.tracking import _nearest
+    if not table:
+        monkeypatch.setattr(tracking, '_MAX_TABLE_CELLS', 0)
     rng = np.random.default_rng(5)
     src, dst = rng.random((400, 3)) * [6, 3, 2] - 1, rng.random((300, 3)) * [4, 2, 1.5]
     idx, dist = _nearest(src, dst, 0.3)
@@ -159,3 +164,4 @@ def test_grid_nearest_matches_brute_force():
     np.testing.assert_array_equal(idx[near], d.argmin(1)[near])
     np.testing.assert_allclose(dist[near], d.min(1)[near])
     assert (idx[~near] == -1).all() and np.isinf(dist[~near]).all()
+

@@ -156,3 +156,20 @@ def test_camera_times_put_the_tracked_car_at_the_keyframe_time(tmp_path):
     assert t_in.sum() >= 1.03 * k_in.sum() and t_out.sum() <= 0.85 * k_out.sum(), (t_in, t_out, k_in, k_out)
     counts = load_json(os.path.join(out, 'meta.json'))['tracking']['total']
     assert counts['points_to_key_time'] > 0, counts
+
+
+def test_merge_views_joins_instances_that_share_a_voxel_across_views():
+    """``labelgen.tracking._merge_views``: instances of two views sharing a voxel become one; instances of one
+    view sharing a voxel stay apart; -1 stays -1 (hand-made)."""
+    from shelfocc.labelgen.tracking import _merge_views
+    #            inst 0 (view 0)   inst 1 (view 1)   inst 2 (view 0)   inst 3 (view 1)   none
+    inst = np.array([0, 0, 1, 1, 2, 2, 3, -1])
+    flat = np.array([10, 11, 11, 12, 20, 21, 30, 10])
+    view = np.array([0, 0, 1, 1, 0, 0, 1, 0])
+    # a second view-0 instance in voxel 20 (same view as inst 2): not merged
+    inst = np.r_[inst, 4]
+    flat = np.r_[flat, 20]
+    view = np.r_[view, 0]
+    out, m = _merge_views(inst, flat, view, 5)
+    assert m == 4
+    assert out[0] == out[2] and len({out[0], out[4], out[6], out[8]}) == 4 and out[7] == -1

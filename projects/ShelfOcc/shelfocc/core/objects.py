@@ -84,7 +84,12 @@ def downsample(points: np.ndarray, voxel: float) -> np.ndarray:
     p = np.asarray(points, np.float64)
     if len(p) == 0:
         return p.reshape(0, 3)
-    _, inv, cnt = np.unique(np.floor(p / voxel).astype(np.int64), axis=0, return_inverse=True, return_counts=True)
+    c = np.floor(p / voxel).astype(np.int64)
+    c -= c.min(0)
+    dims = c.max(0) + 1
+    # one int64 key per cell in the cells' lexicographic order (np.unique(axis=0)'s, by a 1-D sort)
+    _, inv, cnt = np.unique((c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2], return_inverse=True,
+                            return_counts=True)
     inv = inv.reshape(-1)
     out = np.zeros((len(cnt), 3))
     np.add.at(out, inv, p)

@@ -183,26 +183,50 @@ def kabsch(src: np.ndarray, dst: np.ndarray, yaw_only: bool = False) -> np.ndarr
     return t
 
 
+#: cells of a :class:`_CellGrid` up to which it keeps a table of where each cell's points start
+_MAX_TABLE_CELLS = 1 << 22
+
+
+class _CellGrid:
+    """A uniform grid of ``radius``-sized cells over ``(M, 3)`` points, sorted by cell, for
+    :meth:`nearest`: built once per point set (ICP's target), searched by every iteration. Where the grid
+    has at most ``_MAX_TABLE_CELLS`` cells, a table of each cell's first point replaces the binary search
+    of every cell visited (the same points in the same order: the same answers)."""
+
+    def __init__(self, dst: np.ndarray, radius: float):
+        self.radius = float(radius)
+        self.cell = cell = max(self.radius, 1e-6)
+        self.lo = dst.min(0) - cell
+        self.dims = np.floor((dst.max(0) - self.lo) / cell).astype(np.int64) + 2
+        c = np.floor((dst - self.lo) / cell).astype(np.int64)
+        keys = (c[:, 0] * self.dims[1] + c[:, 1]) * self.dims[2] + c[:, 2]
+        self.order = np.argsort(keys, kind='stable')
+        self.dst = np.ascontiguousarray(dst[self.order])
+        self.keys = keys[self.order]
+        n_cells = int(np.prod(self.dims))
+        self.starts = (np.searchsorted(self.keys, np.arange(n_cells + 1)) if n_cells <= _MAX_TABLE_CELLS
+                       else np.zeros(0, np.int64))
+
+    def nearest(self, src: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """See :func:`_nearest`."""
+        return _grid_nearest(np.ascontiguousarray(src), self.dst, self.keys, self.order, self.lo, self.dims,
+                             self.cell, self.radius, self.starts)
+
+
 def _nearest(src: np.ndarray, dst: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
     """Nearest ``dst`` point of each ``src`` point among those within ``radius`` (a uniform grid of
     ``radius``-sized cells over ``dst``, the 27 cells around each point searched): ``(index (N,) int64, -1
     where none; distance (N,) float64, inf where none)``."""
-    cell = max(float(radius), 1e-6)
-    lo = dst.min(0) - cell
-    dims = np.floor((dst.max(0) - lo) / cell).astype(np.int64) + 2
-    c = np.floor((dst - lo) / cell).astype(np.int64)
-    keys = (c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2]
-    order = np.argsort(keys, kind='stable')
-    return _grid_nearest(np.ascontiguousarray(src), np.ascontiguousarray(dst[order]), keys[order], order, lo,
-                         dims, cell, float(radius))
+    return _CellGrid(dst, radius).nearest(src)
 
 
 @nb.njit(cache=True)
-def _grid_nearest(src, dst, keys, order, lo, dims, cell, radius):
+def _grid_nearest(src, dst, keys, order, lo, dims, cell, radius, starts):
     n = src.shape[0]
     idx = np.full(n, -1, np.int64)
     dist = np.full(n, np.inf)
     r2 = radius * radius
+    table = starts.shape[0] > 0
     for i in range(n):
         cx = int(np.floor((src[i, 0] - lo[0]) / cell))
         cy = int(np.floor((src[i, 1] - lo[1]) / cell))
@@ -218,8 +242,11 @@ def _grid_nearest(src, dst, keys, order, lo, dims, cell, radius):
                     if z < 0 or z >= dims[2]:
                         continue
                     k = (x * dims[1] + y) * dims[2] + z
-                    j = np.searchsorted(keys, k)
-                    while j < keys.shape[0] and keys[j] == k:
+                    if table:
+                        j, j_end = starts[k], starts[k + 1]
+                    else:
+                        j, j_end = np.searchsorted(keys, k), keys.shape[0]
+                    while j < j_end and keys[j] == k:
                         d2 = ((src[i, 0] - dst[j, 0]) ** 2 + (src[i, 1] - dst[j, 1]) ** 2
                               + (src[i, 2] - dst[j, 2]) ** 2)
                         if d2 < best or (d2 == best and order[j] < bj):
@@ -249,9 +276,10 @@ def icp(src: np.ndarray, dst: np.ndarray, init: np.ndarray | None = None, max_di
     t = np.eye(4) if init is None else np.asarray(init, np.float64).copy()
     prev = np.inf
     rmse, share = np.inf, 0.0
+    grid = _CellGrid(dst, max_dist) if len(dst) else None  # the target's grid: the same for every iteration
     for _ in range(int(iterations)):
         moved = src @ t[:3, :3].T + t[:3, 3]
-        idx, dist = _nearest(moved, dst, max_dist)
+        idx, dist = grid.nearest(moved) if grid is not None else _nearest(moved, dst, max_dist)
         ok = dist <= max_dist
         share = float(ok.mean()) if len(ok) else 0.0
         if ok.sum() < 3:

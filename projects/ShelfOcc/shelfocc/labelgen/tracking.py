@@ -52,9 +52,14 @@ def _merge_views(inst: np.ndarray, flat: np.ndarray, view: np.ndarray, n: int) -
         return i
     ok = inst >= 0
     if ok.any():
-        trip = np.unique(np.stack([flat[ok], inst[ok], view[ok]], 1), axis=0)
-        same = (trip[1:, 0] == trip[:-1, 0]) & (trip[1:, 2] != trip[:-1, 2])
-        for a, b in zip(trip[:-1][same, 1], trip[1:][same, 1]):
+        # the sorted unique (voxel, instance, view) triples, as one int64 key each (a 1-D sort: ~10x faster
+        # than np.unique(axis=0) on the stacked rows, the same order)
+        f, i, v = flat[ok].astype(np.int64), inst[ok].astype(np.int64), view[ok].astype(np.int64)
+        n_i, n_v = int(i.max()) + 1, int(v.max()) + 1
+        key = np.unique((f * n_i + i) * n_v + v)
+        tf, ti, tv = key // (n_i * n_v), (key // n_v) % n_i, key % n_v
+        same = (tf[1:] == tf[:-1]) & (tv[1:] != tv[:-1])
+        for a, b in zip(ti[:-1][same], ti[1:][same]):
             ra, rb = find(int(a)), find(int(b))
             if ra != rb:
                 parent[max(ra, rb)] = min(ra, rb)
