@@ -12,8 +12,9 @@ child's peak RSS. Prints one row per case and writes the rows to results/bench_e
     python benchmarks/bench_engine.py --cases 40x225x400
 
 On the same input the 0.1.0 computation (``--release-0.1.0``: ``labelgen.ablations.RELEASE_0_1_0``) is
-timed too, and the ratio printed (``--no-baseline`` skips it). ``--repeat N`` (default 3) times each
-configuration N times, the configurations taking turns (default, 0.1.0, default, ...), and gives the medians
+timed too, and the ratio printed (``--no-baseline`` skips it); ``--opt-in`` also times the opt-in dynamic-object
+handling (``--motion-split --tracking``), the ratio being the default's time over its. ``--repeat N`` (default 3)
+times each configuration N times, the configurations taking turns (default, 0.1.0, default, ...), and gives the medians
 (the ratio: the median of the rounds' ratios), for a machine whose speed drifts.
 """
 import argparse
@@ -28,6 +29,9 @@ import numpy as np
 from shelfocc.results import Recorder, add_arguments
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+#: the configurations timed beside the default: key -> (the rows' ``config``, the label tool's arguments)
+_CONFIGS = {'v010': ('0.1.0 (--release-0.1.0)', ['--release-0.1.0']),
+            'opt_in': ('--motion-split --tracking (opt-in)', ['--motion-split', '--tracking'])}
 
 
 # runs a tool as __main__ and reports its own peak RSS (KiB) on the last line of stderr
@@ -60,6 +64,8 @@ def main():
                    help='timed runs per configuration, taken in turns (the rows give their medians)')
     p.add_argument('--no-baseline', action='store_true',
                    help="do not also time 0.1.0's computation (--release-0.1.0)")
+    p.add_argument('--opt-in', action='store_true',
+                   help='also time the opt-in dynamic-object handling (--motion-split --tracking)')
     add_arguments(p, 'bench_engine')
     args = p.parse_args()
     recorder = Recorder(args)
@@ -79,21 +85,22 @@ def main():
             f.write(f'num_frames = {frames}\nmap_hw = ({h}, {w})\nimage_hw = ({2 * h}, {2 * w})\n')
         subprocess.run([sys.executable, os.path.join(REPO, 'tools', 'make_synthetic.py'), '--out-dir', seq,
                         '--config', cfg, '--quiet'], check=True, stdout=subprocess.DEVNULL)
-        runs = [(f, False) for f in args.static_fusion]
-        if not args.no_baseline:
-            runs.insert(args.static_fusion.index('raycount') + 1 if 'raycount' in args.static_fusion else 0,
-                        ('raycount', True))
+        # (static fusion, configuration): '' the default, else a key of _CONFIGS
+        runs = [(f, '') for f in args.static_fusion]
+        at = args.static_fusion.index('raycount') + 1 if 'raycount' in args.static_fusion else 0
+        for cfg_key in (['opt_in'] if args.opt_in else []) + ([] if args.no_baseline else ['v010']):
+            runs.insert(at, ('raycount', cfg_key))
         cmds = {}
-        for fusion, v010 in runs:
-            tag = ('' if fusion == 'raycount' else f'_{fusion}') + ('_v010' if v010 else '')
+        for fusion, cfg_key in runs:
+            tag = ('' if fusion == 'raycount' else f'_{fusion}') + (f'_{cfg_key}' if cfg_key else '')
             out = os.path.join(args.work_dir, f'labels_{frames}_{h}x{w}{tag}')
             cmd = [sys.executable, os.path.join(REPO, 'tools', 'create_shelfocc_labels.py'), '--data-root', seq,
                    '--info-file', os.path.join(seq, 'infos', 'shelfocc_synthetic_infos.pkl'),
                    '--depth-root', os.path.join(seq, 'depth', 'sim'),
                    '--semantic-root', os.path.join(seq, 'semantics', 'sim'), '--out-dir', out, '--quiet',
                    '--overwrite'] + ([] if fusion == 'raycount' else ['--static-fusion', fusion])
-            cmds[fusion, v010] = (out, cmd + (['--release-0.1.0'] if v010 else []))
-            run(cmds[fusion, v010][1], env)  # warm numba's cache
+            cmds[fusion, cfg_key] = (out, cmd + (_CONFIGS[cfg_key][1] if cfg_key else []))
+            run(cmds[fusion, cfg_key][1], env)  # warm numba's cache
         # the configurations take turns, one timed run each per round: a drift of the machine's speed (a shared
         # host's varies by tens of percent within minutes) then reaches every configuration alike
         times = {key: [] for key in runs}
@@ -101,20 +108,21 @@ def main():
             for key in runs:
                 shutil.rmtree(cmds[key][0], ignore_errors=True)
                 times[key].append(run(cmds[key][1], env))
-        default = times.get(('raycount', False))
-        for (fusion, v010), ts in times.items():
+        default = times.get(('raycount', ''))
+        for (fusion, cfg_key), ts in times.items():
             secs, cpu = float(np.median([t[0] for t in ts])), float(np.median([t[1] for t in ts]))
             peak = max(t[2] for t in ts)
             rays = frames * 6 * h * w / 1e6
-            octo = (None if args.no_octomap or fusion != 'raycount' or v010
-                    else octomap_seconds(seq, cmds[fusion, v010][0]))
-            shown = ('' if args.no_octomap or v010 or fusion != 'raycount' else 'n/a (no pyoctomap)' if octo is None
-                     else f'{octo:.1f}')
+            octo = (None if args.no_octomap or fusion != 'raycount' or cfg_key
+                    else octomap_seconds(seq, cmds[fusion, cfg_key][0]))
+            shown = ('' if args.no_octomap or cfg_key or fusion != 'raycount' else 'n/a (no pyoctomap)'
+                     if octo is None else f'{octo:.1f}')
             ratio = None
-            if v010 and default:  # per round, default over 0.1.0; their median
+            if cfg_key and default:  # per round, the default over this configuration; their median
                 ratio = float(np.median([a[0] / b[0] for a, b in zip(default, ts)]))
-            shown_ratio = f'  (default / 0.1.0: {ratio:.2f}x)' if ratio else ''
-            print(f'{frames:>6} {h:>4}x{w:<4} {fusion + (" 0.1.0" if v010 else ""):>8} {rays:>9.1f} {secs:>8.2f} '
+            short = {'v010': '0.1.0', 'opt_in': 'opt-in'}.get(cfg_key, '')
+            shown_ratio = f'  (default / {short}: {ratio:.2f}x)' if ratio else ''
+            print(f'{frames:>6} {h:>4}x{w:<4} {fusion + (" " + short if short else ""):>8} {rays:>9.1f} {secs:>8.2f} '
                   f'{cpu:>8.2f} {peak / 2**20:>15.2f} {shown:>18}{shown_ratio}', flush=True)
             row = dict(frames=frames, map_hw=[h, w], rays=frames * 6 * h * w, wall_s=secs, cpu_s=cpu,
                        peak_rss_gib=peak / 2**20, octomap_static_s=octo)
@@ -122,8 +130,8 @@ def main():
                 row.update(repeat=len(ts), wall_s_runs=[round(t[0], 3) for t in ts])
             if fusion != 'raycount':  # rows of the default keep their old keys
                 row['static_fusion'] = fusion
-            if v010:
-                row['config'] = '0.1.0 (--release-0.1.0)'
+            if cfg_key:
+                row['config'] = _CONFIGS[cfg_key][0]
                 if ratio:
                     row['default_over_this'] = ratio
             rows.append(row)
