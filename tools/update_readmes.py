@@ -348,10 +348,10 @@ def block_train_bench_iterations(res, up=''):
         + f'; {sum(t.values()) / 60:.1f} min in all.'])
 
 
-def block_bench_engine(res, up=''):
-    rec = res.get('bench_engine')
+def block_bench_engine(res, up='', key='bench_engine', command='python benchmarks/bench_engine.py'):
+    rec = res.get(key)
     if rec is None:
-        return missing('bench_engine', 'python benchmarks/bench_engine.py')
+        return missing(key, command)
     d = rec['data']
     rows = [[r['frames'], f'{r["map_hw"][0]} x {r["map_hw"][1]}',
              ', '.join(x for x in (r.get('static_fusion'), r.get('config')) if x) or 'default', mega(r['rays'], 1),
@@ -361,7 +361,7 @@ def block_bench_engine(res, up=''):
     runs = {r.get('repeat', 1) for r in d['rows']}
     note = f' Medians of {max(runs)} timed runs per configuration, taken in turns.' if max(runs) > 1 else ''
     return '\n\n'.join([
-        provenance(rec, 'bench_engine', up) + f' numba {d.get("numba")}, threads: {d["threads"]}.' + note,
+        provenance(rec, key, up) + f' numba {d.get("numba")}, threads: {d["threads"]}.' + note,
         table(['frames', 'depth maps', 'configuration', 'rays', 'wall (s)', 'CPU (s)', 'peak RSS (GiB)',
                'OctoMap, static rays only (s)', 'default / this'], rows)])
 
@@ -833,6 +833,9 @@ BLOCKS = {
     'train_bench': block_train_bench,
     'train_bench_12e': block_train_bench_iterations,
     'bench_engine': block_bench_engine,
+    'bench_engine_opt_in': lambda res, up='': block_bench_engine(
+        res, up, 'bench_engine_opt_in', 'python benchmarks/bench_engine.py --cases 40x225x400 --opt-in '
+        '--results results/bench_engine_opt_in.json'),
     'bench_rebin': block_bench_rebin,
     'bench_raycast': block_bench_raycast,
     'bench_rayiou': block_bench_rayiou,
