@@ -207,3 +207,18 @@ def test_flat_voxel_index_into_int32_out():
     for bad in (np.zeros(500, np.float32), np.zeros(499, np.int32)):
         with pytest.raises(ValueError, match='out must be'):
             fusion.flat_voxel_index(pts, g, out=bad)
+
+
+def test_bin_points_skip_equals_binning_the_rest():
+    """``bin_points(skip=mask)`` gives the histogram of ``points[~mask]``; a mask of the wrong length is refused."""
+    rng = np.random.default_rng(4)
+    pts = rng.uniform(-45, 45, (5000, 3)).astype(np.float32)
+    lab = rng.integers(0, NUM_SEMANTIC, 5000).astype(np.uint8)
+    skip = rng.random(5000) < 0.4
+    m = np.eye(4)
+    m[:3, 3] = [1.5, -2.0, 0.3]
+    assert np.array_equal(fusion.bin_points(pts, lab, m, OCC3D_GRID, skip=skip),
+                          fusion.bin_points(pts[~skip], lab[~skip], m, OCC3D_GRID))
+    assert not fusion.bin_points(pts[:0], lab[:0], m, OCC3D_GRID, skip=skip[:0]).any()
+    with pytest.raises(ValueError, match='skip'):
+        fusion.bin_points(pts, lab, m, OCC3D_GRID, skip=skip[:10])

@@ -101,9 +101,12 @@ def _labelled_points(points, labels, width=NUM_SEMANTIC):
 
 
 @nb.njit(cache=True)
-def _bin_points(points, labels, rot, trans, lower, inv_vs, nx, ny, nz, hist):
+def _bin_points(points, labels, rot, trans, lower, inv_vs, nx, ny, nz, hist, skip):
     n = points.shape[0]
+    use_skip = skip.shape[0] == n
     for i in range(n):
+        if use_skip and skip[i]:
+            continue
         x = points[i, 0]
         y = points[i, 1]
         z = points[i, 2]
@@ -119,7 +122,7 @@ def _bin_points(points, labels, rot, trans, lower, inv_vs, nx, ny, nz, hist):
 
 
 def bin_points(points: np.ndarray, labels: np.ndarray, src2grid: np.ndarray, grid: VoxelGrid,
-               hist: np.ndarray | None = None, width: int = NUM_SEMANTIC) -> np.ndarray:
+               hist: np.ndarray | None = None, width: int = NUM_SEMANTIC, skip: np.ndarray | None = None) -> np.ndarray:
     """Add points to a per-voxel class histogram of ``grid``.
 
     Args:
@@ -129,6 +132,7 @@ def bin_points(points: np.ndarray, labels: np.ndarray, src2grid: np.ndarray, gri
         grid: the target grid; points outside it are ignored.
         hist: optional ``(V, K) int32`` histogram to add to (in place).
         width: ``K`` of a new histogram (:attr:`~shelfocc.core.classes.ClassSet.hist_width`).
+        skip: optional ``(N,) bool``: the points to leave out (as ``points[~skip]`` would, without the copy).
 
     Returns:
         ``(V, K) int32`` histogram, ``V = grid.num_voxels`` in C order of ``grid.shape``.
@@ -136,10 +140,18 @@ def bin_points(points: np.ndarray, labels: np.ndarray, src2grid: np.ndarray, gri
     if hist is None:
         hist = np.zeros((grid.num_voxels, width), dtype=np.int32)
     points, labels = _labelled_points(points, labels, hist.shape[1])
+    if skip is None:
+        skip = np.zeros(0, np.bool_)
+    else:
+        skip = np.ascontiguousarray(skip, dtype=np.bool_)
+        if skip.shape != (len(points),):
+            raise ValueError(f'skip must be ({len(points)},) bool, got {skip.shape}')
+        if len(points) == 0:
+            skip = np.zeros(0, np.bool_)
     m = np.asarray(src2grid, dtype=np.float64)
     nx, ny, nz = grid.shape
     _bin_points(points, labels, np.ascontiguousarray(m[:3, :3]), np.ascontiguousarray(m[:3, 3]),
-                grid.lower, 1.0 / grid.voxel_size, nx, ny, nz, hist)
+                grid.lower, 1.0 / grid.voxel_size, nx, ny, nz, hist, skip)
     return hist
 
 
@@ -202,6 +214,7 @@ class TiledPoints:
 @nb.njit(cache=True, parallel=True)
 def _bin_tiled_batch(points, labels, start, lo, tile, ntx, nty, rots, transs, corners, lower, inv_vs,
                      nx, ny, nz, hist):
+    keep_all = np.zeros(0, np.bool_)  # _bin_points' skip: none
     for f in nb.prange(rots.shape[0]):
         # source-frame x-y bounds of this frame's grid box -> tile range
         x0 = corners[f, :, 0].min()
@@ -217,7 +230,7 @@ def _bin_tiled_batch(points, labels, start, lo, tile, ntx, nty, rots, transs, co
         for tx in range(tx0, tx1 + 1):
             a = start[tx * nty + ty0]
             b = start[tx * nty + ty1 + 1]
-            _bin_points(points[a:b], labels[a:b], rots[f], transs[f], lower, inv_vs, nx, ny, nz, hist[f])
+            _bin_points(points[a:b], labels[a:b], rots[f], transs[f], lower, inv_vs, nx, ny, nz, hist[f], keep_all)
 
 
 def bin_points_batch(tiled: TiledPoints, src2grids: np.ndarray, grid: VoxelGrid,

@@ -439,8 +439,7 @@ class SceneLabeler:
                     if tracked is not None:  # the tracked objects, re-inserted at the frame's pose
                         fusion.bin_points(*tracked[group.index(i)], m, self.grid, hist=hist)
                     if fused is not None:  # the stationary objects, less what the frame sees through
-                        keep = ~clips[group.index(i)]
-                        fusion.bin_points(fused[0][keep], fused[1][keep], m, self.grid, hist=hist)
+                        fusion.bin_points(fused[0], fused[1], m, self.grid, hist=hist, skip=clips[group.index(i)])
                     yield self._label_frame(frames[i], views[i], hist, m, dict(stats, static_bin_s=round(t_bin, 3)))
 
     def _label_frame(self, frame: Frame, fviews, hist, global2ego, stats):
