@@ -146,8 +146,6 @@ def bin_points(points: np.ndarray, labels: np.ndarray, src2grid: np.ndarray, gri
         skip = np.ascontiguousarray(skip, dtype=np.bool_)
         if skip.shape != (len(points),):
             raise ValueError(f'skip must be ({len(points)},) bool, got {skip.shape}')
-        if len(points) == 0:
-            skip = np.zeros(0, np.bool_)
     m = np.asarray(src2grid, dtype=np.float64)
     nx, ny, nz = grid.shape
     _bin_points(points, labels, np.ascontiguousarray(m[:3, :3]), np.ascontiguousarray(m[:3, 3]),
