@@ -29,9 +29,10 @@ import numpy as np
 from shelfocc.results import Recorder, add_arguments
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-#: the configurations timed beside the default: key -> (the rows' ``config``, the label tool's arguments)
-_CONFIGS = {'v010': ('0.1.0 (--release-0.1.0)', ['--release-0.1.0']),
-            'opt_in': ('--motion-split --tracking (opt-in)', ['--motion-split', '--tracking'])}
+#: the configurations timed beside the default: key -> (the rows' ``config``, the printed name, the label tool's
+#: arguments)
+_CONFIGS = {'v010': ('0.1.0 (--release-0.1.0)', '0.1.0', ['--release-0.1.0']),
+            'opt_in': ('--motion-split --tracking (opt-in)', 'opt-in', ['--motion-split', '--tracking'])}
 
 
 # runs a tool as __main__ and reports its own peak RSS (KiB) on the last line of stderr
@@ -99,7 +100,7 @@ def main():
                    '--depth-root', os.path.join(seq, 'depth', 'sim'),
                    '--semantic-root', os.path.join(seq, 'semantics', 'sim'), '--out-dir', out, '--quiet',
                    '--overwrite'] + ([] if fusion == 'raycount' else ['--static-fusion', fusion])
-            cmds[fusion, cfg_key] = (out, cmd + (_CONFIGS[cfg_key][1] if cfg_key else []))
+            cmds[fusion, cfg_key] = (out, cmd + (_CONFIGS[cfg_key][2] if cfg_key else []))
             run(cmds[fusion, cfg_key][1], env)  # warm numba's cache
         # the configurations take turns, one timed run each per round: a drift of the machine's speed (a shared
         # host's varies by tens of percent within minutes) then reaches every configuration alike
@@ -120,7 +121,7 @@ def main():
             ratio = None
             if cfg_key and default:  # per round, the default over this configuration; their median
                 ratio = float(np.median([a[0] / b[0] for a, b in zip(default, ts)]))
-            short = {'v010': '0.1.0', 'opt_in': 'opt-in'}.get(cfg_key, '')
+            short = _CONFIGS[cfg_key][1] if cfg_key else ''
             shown_ratio = f'  (default / {short}: {ratio:.2f}x)' if ratio else ''
             print(f'{frames:>6} {h:>4}x{w:<4} {fusion + (" " + short if short else ""):>8} {rays:>9.1f} {secs:>8.2f} '
                   f'{cpu:>8.2f} {peak / 2**20:>15.2f} {shown:>18}{shown_ratio}', flush=True)

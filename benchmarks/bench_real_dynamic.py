@@ -71,13 +71,12 @@ def oracle_labels(case, out_dir: str, realdata: str | None) -> dict:
     seconds); returns :func:`shelfocc.robustness.suite.score_labels`'s scores and the split's counts."""
     import shutil
 
-    from shelfocc.fileio import save_labels
     from shelfocc.fileio.infos import group_scenes, load_infos
     from shelfocc.labelgen.labeler import SceneLabeler
     from shelfocc.robustness.lidar_case import load_keyframes
     from shelfocc.robustness.motion_oracle import ParkedOracle
     from shelfocc.robustness.suite import engine_config, score_labels
-    from shelfocc.runs.labels import label_file
+    from shelfocc.runs.labels import label_scene
     cfg = engine_config('motion_split')
     shutil.rmtree(out_dir, ignore_errors=True)
     t0 = time.perf_counter()
@@ -86,10 +85,10 @@ def oracle_labels(case, out_dir: str, realdata: str | None) -> dict:
     for scene, frames in group_scenes(load_infos(case.info_file)[1], case.data_root, where=case.info_file).items():
         labeler = SceneLabeler(cfg, case.depth_root, case.semantic_root)
         labeler.stationary_oracle = ParkedOracle(keyframes)
-        for frame, labels, stats in labeler.label_scene(frames):
-            save_labels(label_file(out_dir, scene, frame.token), **labels, num_classes=labeler.classes.num_classes)
-            counts = {k: stats[k] for k in ('motion_instances', 'motion_stationary', 'motion_oracle_agrees')
-                      if k in stats}
+        stats = label_scene(cfg, case.depth_root, case.semantic_root, out_dir, scene, frames, labeler=labeler)
+        first = next(iter(stats.values()), {})  # the split's counts are the sequence's, in every frame's stats
+        counts = {k: first[k] for k in ('motion_instances', 'motion_stationary', 'motion_oracle_agrees')
+                  if k in first}
     r = score_labels(out_dir, case.gt_root)
     r.update(seconds=round(time.perf_counter() - t0, 2), cached=False, **counts,
              dyn_fp_shell=shell_share(out_dir, case.gt_root))
@@ -134,7 +133,7 @@ def main(argv=None):
     from shelfocc.core.classes import DYNAMIC_CLASSES
     from shelfocc.labelgen.config import config_hash
     from shelfocc.robustness import lidar_case
-    from shelfocc.robustness.suite import run_suite
+    from shelfocc.robustness.suite import real_cases, run_suite
     from shelfocc.runs import run_labels
     if not lidar_case.available(args.realdata):
         print(f'error: {args.realdata or lidar_case.default_realdata()}: no real data', file=sys.stderr)
@@ -155,7 +154,6 @@ def main(argv=None):
         return run_labels(data_root, info_file, depth_root, semantic_root, out_dir, cfg, **kw)
     res = run_suite(os.path.abspath(args.work_dir), [], [], list(VARIANTS), real=True, real_profiles=args.profiles,
                     realdata=args.realdata, label_fn=label_fn, real_parked=True)
-    from shelfocc.robustness.suite import real_cases
     for parked in (False, True):  # the oracle rows, on the cases run_suite built (found in its work dir)
         for case in real_cases(os.path.abspath(args.work_dir), args.profiles, args.realdata, log=lambda *a: None,
                                parked_mean_pose=parked):

@@ -165,3 +165,8 @@ def test_grid_nearest_matches_brute_force(table, monkeypatch):
     np.testing.assert_allclose(dist[near], d.min(1)[near])
     assert (idx[~near] == -1).all() and np.isinf(dist[~near]).all()
 
+
+
+def test_icp_refuses_an_empty_target():
+    with pytest.raises(ValueError, match='dst has no points'):
+        icp(np.zeros((5, 3)), np.zeros((0, 3)))

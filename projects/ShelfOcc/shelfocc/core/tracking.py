@@ -276,10 +276,12 @@ def icp(src: np.ndarray, dst: np.ndarray, init: np.ndarray | None = None, max_di
     t = np.eye(4) if init is None else np.asarray(init, np.float64).copy()
     prev = np.inf
     rmse, share = np.inf, 0.0
-    grid = _CellGrid(dst, max_dist) if len(dst) else None  # the target's grid: the same for every iteration
+    if len(dst) == 0:
+        raise ValueError('icp: dst has no points')
+    grid = _CellGrid(dst, max_dist)  # the target's grid: the same for every iteration
     for _ in range(int(iterations)):
         moved = src @ t[:3, :3].T + t[:3, 3]
-        idx, dist = grid.nearest(moved) if grid is not None else _nearest(moved, dst, max_dist)
+        idx, dist = grid.nearest(moved)
         ok = dist <= max_dist
         share = float(ok.mean()) if len(ok) else 0.0
         if ok.sum() < 3:

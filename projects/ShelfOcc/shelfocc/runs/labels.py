@@ -45,7 +45,7 @@ def label_file(label_dir: str, scene: str, token: str) -> str:
 
 
 def label_scene(engine: EngineConfig, depth_root: str, semantic_root: str, label_dir: str, scene: str,
-                frames: Sequence[Frame]) -> dict:
+                frames: Sequence[Frame], labeler: SceneLabeler | None = None) -> dict:
     """Label one scene with :class:`SceneLabeler` and write every keyframe's ``labels.npz``.
 
     Args:
@@ -54,13 +54,15 @@ def label_scene(engine: EngineConfig, depth_root: str, semantic_root: str, label
         label_dir: label folder; files go to ``<label_dir>/gts/<scene>/<token>/labels.npz``.
         scene: scene name.
         frames: the scene's parsed frames, in time order.
+        labeler: the labeler to use, built from ``engine`` and the same roots (e.g. with a diagnostics hook set);
+            default a new one.
 
     Returns:
         ``{token: per-frame statistics}``. Raises on bad input (files written so far stay: each is
         complete, and the scene's status says it is not).
     """
     return_freed_arrays()  # the engine's freed arrays leave the process (see shelfocc.runs.memory)
-    labeler = SceneLabeler(engine, depth_root, semantic_root)
+    labeler = labeler or SceneLabeler(engine, depth_root, semantic_root)
     stats = {}
     # the compression and the write of a keyframe's file run on a thread of their own while the engine labels
     # the next keyframes (at most _WRITES_IN_FLIGHT files queued); each file is written atomically, and an error
