@@ -1,8 +1,16 @@
 """Ray-traversal counting: per voxel, the rays that pass through it and the rays that end in it.
 
 OctoMap's ``computeRayKeys`` plus the end key, with an optional tolerance band before the end point;
-the walk is :mod:`shelfocc.core.raycast.walk`'s. ~300 M voxel steps per second per core, parallel
-over interleaved blocks of rays, one pair of count buffers per extra thread.
+the walk is :mod:`shelfocc.core.raycast.walk`'s. Parallel over interleaved blocks of rays, one pair of count
+buffers per extra thread.
+
+Without the sub-voxel test a ray is first walked *unguarded* (:func:`_walk_free`): the nearest boundary steps,
+with no per-axis step counts. In exact arithmetic that is the guarded walk of :func:`~shelfocc.core.raycast.walk._step`
+(an axis whose steps are used up has its next boundary beyond the segment's end); with rounding, an unguarded walk
+can step an axis once too often near a tie. Each axis only moves one way, so that shows at the walk's last voxel:
+after all ``n`` steps it is the end voxel exactly when no axis stepped too often (per axis, after a band's early
+stop). A walk that fails the check is undone (:func:`_undo_free`) and walked again guarded. The counts are the
+guarded walk's, bit for bit; the unguarded loop skips the step counts' bookkeeping (~10 % more steps per second).
 """
 from __future__ import annotations
 
@@ -16,6 +24,66 @@ from shelfocc.core.raycast.walk import _INF, _axis_index, _exit_voxel, _flat_sta
 from shelfocc.core.subvoxel import box_masks, chord_crosses_marks
 
 _BLOCK = 2048  # rays per work block
+
+
+@njit(inline='always')
+def _walk_free(cp, f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, n, s_lim):
+    """The unguarded walk (module docstring) of up to ``n`` steps from voxel ``f``, a pass into ``cp`` for each
+    voxel it leaves; it stops where the voxel is left beyond ``s_lim`` (``_INF``: never; numba folds the test
+    away). Same tie rule as :func:`~shelfocc.core.raycast.walk._step`. Returns ``(steps taken, last voxel)``."""
+    for k in range(n):
+        if tx < ty:
+            if tx < tz:
+                if tx > s_lim:
+                    return k, f
+                cp[np.uint64(f)] += 1
+                f += mx
+                tx += dtx
+                continue
+        elif ty < tz:
+            if ty > s_lim:
+                return k, f
+            cp[np.uint64(f)] += 1
+            f += my
+            ty += dty
+            continue
+        if tz > s_lim:
+            return k, f
+        cp[np.uint64(f)] += 1
+        f += mz
+        tz += dtz
+    return n, f
+
+
+@njit(cache=True)
+def _undo_free(cp, f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, k):
+    """Take back the passes of the first ``k`` steps of an unguarded walk from voxel ``f`` (the rare walk that
+    failed its check)."""
+    for _ in range(k):
+        cp[np.uint64(f)] -= 1
+        if tx < ty:
+            if tx < tz:
+                f += mx
+                tx += dtx
+                continue
+        elif ty < tz:
+            f += my
+            ty += dty
+            continue
+        f += mz
+        tz += dtz
+
+
+@njit(inline='always')
+def _free_walk_ok(f, k, n, f_end, ix, iy, iz, stx, sty, stz, rx, ry, rz, stride_x, stride_y):
+    """Whether an unguarded walk that took ``k`` of its ``n`` steps to voxel ``f`` stepped no axis more often
+    than its count ``r``: at the end voxel after all steps; per axis after an early stop."""
+    if k == n:
+        return f == f_end
+    x = f // stride_x
+    y = (f - x * stride_x) // stride_y
+    z = f - x * stride_x - y * stride_y
+    return (x - ix) * stx <= rx and (y - iy) * sty <= ry and (z - iz) * stz <= rz
 
 
 @njit(cache=True, fastmath=False)
@@ -120,21 +188,27 @@ def _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_
                 done, f, t_in = _walk_sub(f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz, ix, iy, iz, stx,
                                           sty, stz, s_lim, ox, oy, oz, dx, dy, dz, lower, vs, cp, sub_mask, sub_div,
                                           sub_box)
-            elif s_lim == _INF:  # no band: the loop needs no test of its own (numba folds _step's away)
-                for _ in range(n):
-                    _, g, tx, ty, tz, rx, ry, rz = _step(f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz, _INF)
-                    cp[np.uint64(f)] += 1
-                    f = g
-            else:
-                for k in range(n):
-                    stepped, g, tx, ty, tz, rx, ry, rz = _step(f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, rx, ry,
-                                                               rz, s_lim)
-                    if not stepped:  # the voxel is left inside the band: no pass, nor for the voxels after it
-                        done = False
-                        n_pass = k
-                        break
-                    cp[np.uint64(f)] += 1
-                    f = g
+            else:  # unguarded first, checked at its end (module docstring)
+                f0 = f
+                if s_lim == _INF:  # no band: the loop needs no test of its own (numba folds the stop test away)
+                    k, f = _walk_free(cp, f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, n, _INF)
+                else:  # a voxel left inside the band gets no pass, nor do the voxels after it
+                    k, f = _walk_free(cp, f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, n, s_lim)
+                if not _free_walk_ok(f, k, n, jx * stride_x + jy * stride_y + jz, ix, iy, iz, stx, sty, stz,
+                                     rx, ry, rz, stride_x, stride_y):
+                    _undo_free(cp, f0, mx, my, mz, tx, ty, tz, dtx, dty, dtz, k)
+                    f = f0
+                    k = n
+                    for q in range(n):
+                        stepped, g, tx, ty, tz, rx, ry, rz = _step(f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, rx,
+                                                                   ry, rz, s_lim)
+                        if not stepped:
+                            k = q
+                            break
+                        cp[np.uint64(f)] += 1
+                        f = g
+                done = k == n
+                n_pass = k
             n_steps += n if use_sub else n_pass
             if end_inside:
                 # the end voxel gets its hit even when the band stopped the passes early
