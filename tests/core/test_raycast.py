@@ -275,6 +275,61 @@ def test_threads_and_dtypes_agree():
     assert h1.sum() == np.count_nonzero(grid.points_to_indices(ends)[1])
 
 
+def _guarded_reference(origins, ids, ends, grid, band_abs=0.0):
+    """Per-voxel passes and hits of the documented walk (walk.py: per-axis step counts, nearest boundary,
+    ties to the higher axis), run step by step in Python for rays whose ends lie inside ``grid``; and the
+    number of rays on which a walk without the step counts would step an axis once too often."""
+    from shelfocc.core.raycast import walk
+    passes, hits = np.zeros(grid.num_voxels, np.int64), np.zeros(grid.num_voxels, np.int64)
+    nx, ny, nz = grid.shape
+    oversteps = 0
+    for oid, e in zip(ids, ends.astype(np.float64)):
+        o = origins[oid]
+        (ix, iy, iz), (jx, jy, jz) = (np.floor((p - grid.lower) / grid.voxel_size).astype(np.int64) for p in (o, e))
+        d = e - o
+        state = walk._walk_start.py_func(*o, *d, ix, iy, iz, jx, jy, jz, grid.lower, grid.voxel_size)
+        stx, sty, stz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz = state
+        f, mx, my, mz = walk._flat_start.py_func(ix, iy, iz, stx, sty, stz, ny, nz)
+        length = float(np.sqrt(d @ d))
+        s_lim = 1.0 - band_abs / length if band_abs > 0 and length > 0 else walk._INF
+        # the unguarded walk: does it end elsewhere (an axis stepped too often)?
+        g, ux, uy, uz = f, tx, ty, tz
+        for _ in range(rx + ry + rz):
+            if ux < uy and ux < uz:
+                g, ux = g + mx, ux + dtx
+            elif not ux < uy and uy < uz:
+                g, uy = g + my, uy + dty
+            else:
+                g, uz = g + mz, uz + dtz
+        oversteps += g != (jx * ny + jy) * nz + jz
+        for _ in range(rx + ry + rz):
+            ok, g, tx, ty, tz, rx, ry, rz = walk._step.py_func(f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz,
+                                                               s_lim)
+            if not ok:
+                break
+            passes[f] += 1
+            f = g
+        hits[(jx * ny + jy) * nz + jz] += 1
+    return passes.reshape(grid.shape), hits.reshape(grid.shape), oversteps
+
+
+@pytest.mark.parametrize('band_abs', [0.0, 0.3])
+def test_lattice_rays_match_the_guarded_walk(band_abs):
+    # origins and ends on voxel boundaries (0.4 m) and half-voxels: exact and near ties everywhere, where the kernel's
+    # unguarded first walk (counting.py) oversteps and must be undone and walked again with the step counts
+    grid = VoxelGrid((-8.0, -8.0, -1.2, 8.0, 8.0, 2.4), 0.4)
+    rng = np.random.default_rng(11)
+    origins = np.round(rng.uniform(grid.lower + 0.5, grid.upper - 0.5, (8, 3)) / 0.2) * 0.2
+    ends = (np.round(rng.uniform(grid.lower + 0.2, grid.upper - 0.2, (3000, 3)) / 0.4) * 0.4).astype(np.float32)
+    ids = rng.integers(0, 8, len(ends)).astype(np.int32)
+    rp, rh, oversteps = _guarded_reference(origins, ids, ends, grid, band_abs)
+    assert oversteps > 20  # the fallback is exercised
+    for threads in (1, 2):
+        p, h = count_ray_traversals(origins, ids, ends, grid, band_abs=band_abs, num_threads=threads)
+        np.testing.assert_array_equal(p, rp)
+        np.testing.assert_array_equal(h, rh)
+
+
 def test_out_accumulates():
     rng = np.random.default_rng(4)
     origins = random_points(rng, ODD, 2, 0.5)
