@@ -19,8 +19,8 @@ conf_filter = dict(enabled=True, band_abs=0.4, band_rel=0.04, grazing_max_rel=0.
                    front_stride=4, front_at='point', static_fusion='raycount', tsdf_sigmas=2.0, tsdf_pilot_stride=8,
                    band_from_noise=False, band_sigmas=2.0, grazing_sigmas=None)
 dynamic = dict(enabled=True, classes=('bicycle', 'bus', 'car', 'construction_vehicle', 'motorcycle',
-               'pedestrian', 'trailer', 'truck'), erode_px=0, ray_evidence=False, pass_ratio=3.0,
-               ray_stride=2, min_points=2)
+               'pedestrian', 'trailer', 'truck'), erode_px=0, ray_evidence=True, ray_evidence_subvoxel=True,
+               pass_ratio=1.0, ray_stride=2, min_points=2)
 motion = dict(enabled=False, min_score=0.2, min_evidence=0.5, min_frames=2, min_gap_s=1.0,
               class_groups=(('car', 'truck', 'bus', 'trailer', 'construction_vehicle'), ('bicycle', 'motorcycle'),
                             ('pedestrian',)),

@@ -10,12 +10,14 @@ from shelfocc.core.classes import DYNAMIC_CLASSES, FREE, class_ids
 
 #: The overrides of today's defaults that give shelfocc 0.1.0's computation (config hash
 #: ``901fb170ef86``): no self-calibration, ground prior, front test, sub-voxel evidence or motion split, both
-#: sides of depth jumps dropped, dynamic pixels eroded by one pixel, the
+#: sides of depth jumps dropped, dynamic pixels eroded by one pixel and not tested against the frame's rays, the
 #: dynamic point floor the same count at every map size.
 RELEASE_0_1_0 = {
     'calibration': {'depth_scale': False}, 'ground': {'snap': False},
     'conf_filter': {'front_test': False, 'subvoxel_div': 0},
-    'depth_edges': {'side': 'both'}, 'dynamic': {'erode_px': 1}, 'motion': {'enabled': False},
+    'depth_edges': {'side': 'both'},
+    'dynamic': {'erode_px': 1, 'ray_evidence': False, 'ray_evidence_subvoxel': False, 'pass_ratio': 3.0},
+    'motion': {'enabled': False},
     'inputs': {'point_floor_reference_px': 0},
 }
 
@@ -35,11 +37,12 @@ VARIANTS = {
                      {'motion': {'enabled': True}}),
     'motion_tracking': ('--motion-split --tracking: and the moving ones tracked and accumulated (opt-in)',
                         {'motion': {'enabled': True}, 'tracking': {'enabled': True}}),
-    'literal_rule': ("the paper's literal rule: voxel-level filter without tolerance band, no self-calibration, "
-                     "no ground prior",
+    'literal_rule': ("the paper's literal rule: voxel-level filter without tolerance band, dynamic points per frame "
+                     "untested against the rays, no self-calibration, no ground prior",
                      {'conf_filter': {'band_abs': 0.0, 'band_rel': 0.0, 'grazing_max_rel': 0.0, 'front_test': False,
                                       'subvoxel_div': 0},
-                      'calibration': {'depth_scale': False}, 'ground': {'snap': False}, 'motion': {'enabled': False}}),
+                      'dynamic': {'ray_evidence': False}, 'calibration': {'depth_scale': False},
+                      'ground': {'snap': False}, 'motion': {'enabled': False}}),
     'naive': ('naive: per frame, no filter, plain majority', {
         'temporal': False, 'depth_edges': {'apply_to': 'none'}, 'conf_filter': {'enabled': False},
         'dynamic': {'enabled': False}, 'calibration': {'depth_scale': False}, 'ground': {'snap': False},

@@ -119,14 +119,19 @@ class DynamicConfig:
     #: the far-side depth-edge test drops the bled pixels that lie behind the object; erosion also took
     #: true silhouettes (small objects whole), 4.6 mIoU15 on clean input (0.1.0: 1).
     erode_px: int = 0
-    #: Use the frame's own rays: drop dynamic points in voxels the frame's rays pass through more
-    #: than ``pass_ratio`` times as often as they end there (same bands as the static filter).
-    #: Off by default: on the synthetic sequence it removes few flying points but many true
-    #: object-border voxels, which the objects only partly fill (see README, "Dynamic points").
-    ray_evidence: bool = False
-    #: Keep dynamic points in voxels with ``passes <= pass_ratio * hits`` of the frame's rays
-    #: (bands as in ``conf_filter``); above 1 since object borders only partly fill their voxels.
-    pass_ratio: float = 3.0
+    #: Use the frame's own rays (all its cameras, so overlapping cameras check each other): drop dynamic points
+    #: in voxels the frame's rays pass through more than ``pass_ratio`` times as often as they end there (same
+    #: bands as the static filter). Flying points in front of and behind objects go.
+    ray_evidence: bool = True
+    #: With ``ray_evidence``: the static filter's sub-voxel test (``conf_filter.subvoxel_div``) on the frame's
+    #: dynamic points, so a ray that skims an object's border voxel outside the sub-cells its points fill is
+    #: no evidence against it. Without it (0.1.0's test) the object borders, which the objects only partly fill,
+    #: lose more voxels than the flying points (4.5 mIoU15 on the suite's clean case; see README).
+    ray_evidence_subvoxel: bool = True
+    #: Keep dynamic points in voxels with ``passes <= pass_ratio * hits`` of the frame's rays (bands as in
+    #: ``conf_filter``): the static filter's literal rule, which the sub-voxel test makes safe on object borders
+    #: (0.1.0: 3, for the voxel-level test).
+    pass_ratio: float = 1.0
     #: Subsample the frame's rays by this stride per image axis for the ray evidence.
     ray_stride: int = 2
     #: Voxels with fewer dynamic points of one frame are dropped: the guard against single flying or bled
@@ -351,7 +356,8 @@ _HASH_NEUTRAL = {('conf_filter', 'static_fusion'): 'raycount', ('conf_filter', '
                  ('inputs', 'pilot_reference_rays'): 0, ('inputs', 'point_floor_reference_px'): 0,
                  ('depth_edges', 'side'): 'both', ('depth_edges', 'radius'): 1, ('depth_edges', 'spikes'): False,
                  ('conf_filter', 'subvoxel_div'): 0,
-                 ('conf_filter', 'band_sigmas'): 2.0, ('conf_filter', 'grazing_sigmas'): None}
+                 ('conf_filter', 'band_sigmas'): 2.0, ('conf_filter', 'grazing_sigmas'): None,
+                 ('dynamic', 'ray_evidence_subvoxel'): False}
 _TSDF_ONLY = (('conf_filter', 'tsdf_sigmas'), ('conf_filter', 'tsdf_pilot_stride'))
 _BAND_FROM_NOISE_ONLY = (('conf_filter', 'band_sigmas'), ('conf_filter', 'grazing_sigmas'))
 

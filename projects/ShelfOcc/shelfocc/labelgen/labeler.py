@@ -385,9 +385,11 @@ class SceneLabeler:
             origins, ids, ends, hit, bands = lattice_rays(fviews)  # the frame's rays, in its ego grid
             origins = fusion_transform(global2ego, origins.astype(np.float32)).astype(np.float64)
             cf = self.cfg.conf_filter
+            sub = (subvoxel.subvoxel_masks(ego_pts, grid, cf.subvoxel_div, cf.subvoxel_dilate)
+                   if dc.ray_evidence_subvoxel and cf.subvoxel_div else None)
             passes, hits = count_ray_traversals(origins, ids, fusion_transform(global2ego, ends), grid,
-                                                end_is_hit=hit, band_abs=cf.band_abs,
-                                                band_rel=self._band_rel, ray_band=bands)
+                                                end_is_hit=hit, band_abs=cf.band_abs, band_rel=self._band_rel,
+                                                ray_band=bands, sub_mask=sub, sub_div=cf.subvoxel_div or 4)
             confirmed = fusion.confirmed_voxels(passes, hits, dc.pass_ratio).reshape(-1)
             # a dynamic voxel hit by no strided ray has no evidence either way: keep it
             no_evidence = (hits.reshape(-1) == 0) & (passes.reshape(-1) == 0)
