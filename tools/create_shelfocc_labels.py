@@ -42,6 +42,8 @@ def parse_args(argv=None):
     p.add_argument('--no-subvoxel', action='store_true',
                    help="ablation: the paper's voxel-level ray count, no sub-voxel evidence "
                         '(conf_filter.subvoxel_div=0)')
+    p.add_argument('--no-dynamic-rays', action='store_true',
+                   help="ablation: dynamic points untested against the frame's own rays (dynamic.ray_evidence=False)")
     p.add_argument('--motion-split', action='store_true',
                    help='stationary dynamic-class objects join the static map (motion.enabled=True; opt-in)')
     p.add_argument('--no-motion-split', action='store_true',
@@ -100,6 +102,8 @@ def main(argv=None):
             overrides.setdefault('conf_filter', {})['front_test'] = False
         if args.no_subvoxel:
             overrides.setdefault('conf_filter', {})['subvoxel_div'] = 0
+        if args.no_dynamic_rays:
+            overrides.setdefault('dynamic', {})['ray_evidence'] = False
         if args.motion_split:
             overrides.setdefault('motion', {})['enabled'] = True
         if args.no_motion_split:

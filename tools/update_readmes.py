@@ -523,7 +523,8 @@ def block_cost_model(res, up=''):
 
 
 QUALITY_VARIANTS = ('full', 'no_temporal', 'no_dynamic', 'no_conf_filter', 'no_calibration', 'no_ground_snap',
-                    'no_front_test', 'no_subvoxel', 'motion_split', 'motion_tracking', 'literal_rule', 'naive')
+                    'no_front_test', 'no_subvoxel', 'no_dynamic_rays', 'motion_split', 'motion_tracking',
+                    'literal_rule', 'naive')
 
 
 def _class_means(v: dict) -> tuple:

@@ -33,6 +33,8 @@ VARIANTS = {
                       {'conf_filter': {'front_test': False}}),
     'no_subvoxel': ('--no-subvoxel: the ray-count filter counts every ray through a voxel, as in the paper',
                     {'conf_filter': {'subvoxel_div': 0}}),
+    'no_dynamic_rays': ("--no-dynamic-rays: dynamic points untested against the frame's own rays",
+                        {'dynamic': {'ray_evidence': False}}),
     'motion_split': ('--motion-split: stationary dynamic-class objects join the static map (opt-in)',
                      {'motion': {'enabled': True}}),
     'motion_tracking': ('--motion-split --tracking: and the moving ones tracked and accumulated (opt-in)',
