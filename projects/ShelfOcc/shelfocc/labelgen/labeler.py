@@ -31,6 +31,7 @@ import numpy as np
 
 from shelfocc.core import fusion, ground, subvoxel
 from shelfocc.core.classes import IGNORE, class_ids, class_mask
+from shelfocc.core.frame_rays import frame_ray_keep
 from shelfocc.core.geometry import cam2grid, invert_rigid, scale_intrinsics, transform_points, unproject_depth
 from shelfocc.core.grid import VoxelGrid, covering_grid
 from shelfocc.core.raycast import camera_visibility, count_ray_traversals
@@ -381,20 +382,15 @@ class SceneLabeler:
         keep = flat >= 0
         flat[~keep] = 0
         observed = None
-        if dc.ray_evidence:
-            origins, ids, ends, hit, bands = lattice_rays(fviews)  # the frame's rays, in its ego grid
-            origins = fusion_transform(global2ego, origins.astype(np.float32)).astype(np.float64)
+        if dc.ray_evidence:  # the frame's rays, in its ego grid (core/frame_rays.py)
+            origins, ids, ends, hit, bands = lattice_rays(fviews)
             cf = self.cfg.conf_filter
-            sub = (subvoxel.subvoxel_masks(ego_pts, grid, cf.subvoxel_div, cf.subvoxel_dilate)
-                   if dc.ray_evidence_subvoxel and cf.subvoxel_div else None)
-            passes, hits = count_ray_traversals(origins, ids, fusion_transform(global2ego, ends), grid,
-                                                end_is_hit=hit, band_abs=cf.band_abs, band_rel=self._band_rel,
-                                                ray_band=bands, sub_mask=sub, sub_div=cf.subvoxel_div or 4)
-            confirmed = fusion.confirmed_voxels(passes, hits, dc.pass_ratio).reshape(-1)
-            # a dynamic voxel hit by no strided ray has no evidence either way: keep it
-            no_evidence = (hits.reshape(-1) == 0) & (passes.reshape(-1) == 0)
-            keep = keep & (confirmed[flat] | no_evidence[flat])
-            observed = (passes > 0) | (hits > 0)
+            ok, observed = frame_ray_keep(
+                ego_pts, np.where(keep, flat, -1), fusion_transform(global2ego, origins.astype(np.float32)),
+                ids, fusion_transform(global2ego, ends), grid, end_is_hit=hit, ray_band=bands, band_abs=cf.band_abs,
+                band_rel=self._band_rel, pass_ratio=dc.pass_ratio, sub_dilate=cf.subvoxel_dilate,
+                sub_div=cf.subvoxel_div if dc.ray_evidence_subvoxel else 0)
+            keep &= ok
         floor = self.cfg.inputs.point_floor(dc.min_points, [v.hw for v in fviews])
         if floor > 1:
             keep &= fusion.dense_voxel_mask(flat[keep], grid.num_voxels, floor)[flat]
