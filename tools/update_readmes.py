@@ -455,11 +455,11 @@ def block_bench_disk(res, up=''):
         table(['item', 'per file', 'per scene', f'{d["scenes"]} scenes'], rows)])
 
 
-def block_bench_foundation(res, up=''):
+def block_bench_foundation(res, up='', name='bench_foundation', command='python benchmarks/bench_foundation.py'):
     """GroundedSAM images/s: image features once per image vs the per-prompt protocol, and agreement."""
-    rec = res.get('bench_foundation')
+    rec = res.get(name)
     if rec is None:
-        return missing('bench_foundation', 'python benchmarks/bench_foundation.py')
+        return missing(name, command)
     d = rec['data']
     s = d['summary']
     dev = d['device'] if d['device'] == 'cpu' else f'{d["device"]} ({d["device_name"]})'
@@ -467,7 +467,7 @@ def block_bench_foundation(res, up=''):
              f'{1 / s["images_per_s_reference"]:.2f}', '1.00 x'],
             ['image features once per image (default)', f'{s["images_per_s_shared"]:.4f}',
              f'{1 / s["images_per_s_shared"]:.2f}', f'{s["speedup"]:.2f} x']]
-    parts = [provenance(rec, 'bench_foundation', up),
+    parts = [provenance(rec, name, up),
              f'Grounding DINO {d["grounding_dino"]} + SAM {d["sam"]}, real architectures with random weights; '
              f'{d["image_hw"][1]}x{d["image_hw"][0]} images (Grounding DINO input {d["gd_input_hw"][1]}x'
              f'{d["gd_input_hw"][0]}), semantic maps {d["map_hw"][1]}x{d["map_hw"][0]}; {d["prompts"]} prompts '
@@ -843,6 +843,9 @@ BLOCKS = {
     'bench_octomap': block_bench_octomap,
     'bench_disk': block_bench_disk,
     'bench_foundation': block_bench_foundation,
+    'bench_foundation_swin-b_vit-h': lambda res, up='': block_bench_foundation(
+        res, up, 'bench_foundation_swin-b_vit-h', 'python benchmarks/bench_foundation.py --gd swin-b --sam vit-h '
+        '--results results/bench_foundation_swin-b_vit-h.json'),
     'bench_foundation-cost_model': block_cost_model,
     'bench_faults': block_bench_faults,
     'bench_label_quality': block_bench_label_quality,
