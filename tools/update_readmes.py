@@ -843,9 +843,9 @@ BLOCKS = {
     'bench_octomap': block_bench_octomap,
     'bench_disk': block_bench_disk,
     'bench_foundation': block_bench_foundation,
-    'bench_foundation_swin-b_vit-h': lambda res, up='': block_bench_foundation(
-        res, up, 'bench_foundation_swin-b_vit-h', 'python benchmarks/bench_foundation.py --gd swin-b --sam vit-h '
-        '--results results/bench_foundation_swin-b_vit-h.json'),
+    'bench_foundation_swinb_vith': lambda res, up='': block_bench_foundation(
+        res, up, 'bench_foundation_swinb_vith', 'python benchmarks/bench_foundation.py --gd swin-b --sam vit-h '
+        '--results results/bench_foundation_swinb_vith.json'),
     'bench_foundation-cost_model': block_cost_model,
     'bench_faults': block_bench_faults,
     'bench_label_quality': block_bench_label_quality,
