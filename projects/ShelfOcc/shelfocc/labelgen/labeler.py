@@ -384,12 +384,14 @@ class SceneLabeler:
         observed = None
         if dc.ray_evidence:  # the frame's rays, in its ego grid (core/frame_rays.py)
             origins, ids, ends, hit, bands = lattice_rays(fviews)
-            cf = self.cfg.conf_filter
+            cf, e2g = self.cfg.conf_filter, invert_rigid(global2ego)
+            cams = None if self.cfg.mask_lidar == 'observed' else [  # else only the rays near the points walk
+                (invert_rigid(v.cam2global) @ e2g, v.cam2img, v.hw) for v in fviews]
             ok, observed = frame_ray_keep(
                 ego_pts, np.where(keep, flat, -1), fusion_transform(global2ego, origins.astype(np.float32)),
                 ids, fusion_transform(global2ego, ends), grid, end_is_hit=hit, ray_band=bands, band_abs=cf.band_abs,
                 band_rel=self._band_rel, pass_ratio=dc.pass_ratio, sub_dilate=cf.subvoxel_dilate,
-                sub_div=cf.subvoxel_div if dc.ray_evidence_subvoxel else 0)
+                sub_div=cf.subvoxel_div if dc.ray_evidence_subvoxel else 0, cams=cams)
             keep &= ok
         floor = self.cfg.inputs.point_floor(dc.min_points, [v.hw for v in fviews])
         if floor > 1:
