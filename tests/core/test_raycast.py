@@ -8,10 +8,10 @@ from shelfocc.core.raycast import (
     _INF,
     _clamp_index,
     _first_tmax,
-    _free_box,
     _passes_deep,
     _setup,
     _sign,
+    _star_free,
     camera_visibility,
     cast_first_hit,
     count_ray_traversals,
@@ -787,22 +787,39 @@ def test_passes_deep_means_the_segment_crosses_the_voxel():
     assert n_true > 5
 
 
-def test_free_box_is_free_and_maximal():
+def test_star_free_region_sees_the_camera():
+    # every segment from a point of a marked voxel to a point of the camera's voxel is free (the reference
+    # walk); a box of free voxels around the camera is marked; the voxels behind a wall are not
     rng = np.random.default_rng(4)
-    for _ in range(20):
-        occ = rng.random((9, 7, 5)) < 0.12
+    grid = VoxelGrid((0, 0, 0, 9, 7, 5), 1.0)
+    lower, vs = grid.lower, grid.voxel_size
+    nx, ny, nz = grid.shape
+    n_marked = 0
+    for trial in range(30):
+        occ = rng.random(grid.shape) < 0.12
         c = rng.integers(0, occ.shape)
-        occ[tuple(c)] = rng.random() < 0.5  # the camera's own voxel may be occupied
-        x0, x1, y0, y1, z0, z1 = _free_box(occ, *c)
-        assert x0 <= c[0] <= x1 and y0 <= c[1] <= y1 and z0 <= c[2] <= z1
-        inner = occ[x0:x1 + 1, y0:y1 + 1, z0:z1 + 1].copy()
-        inner[tuple(c - [x0, y0, z0])] = False
-        assert not inner.any()
-        for lo, hi, n, sl in ((x0, x1, 9, lambda a, b: occ[a:b, y0:y1 + 1, z0:z1 + 1]),
-                              (y0, y1, 7, lambda a, b: occ[x0:x1 + 1, a:b, z0:z1 + 1]),
-                              (z0, z1, 5, lambda a, b: occ[x0:x1 + 1, y0:y1 + 1, a:b])):
-            assert lo == 0 or sl(lo - 1, lo).any()  # no side can grow
-            assert hi == n - 1 or sl(hi + 1, hi + 2).any()
+        occ[tuple(c)] = trial % 2 == 0  # the camera's own voxel may be occupied
+        lo = np.maximum(c - rng.integers(0, 3, 3), 0)
+        hi = np.minimum(c + rng.integers(0, 3, 3), np.array(occ.shape) - 1)
+        box = np.zeros(occ.shape, bool)
+        box[lo[0]:hi[0] + 1, lo[1]:hi[1] + 1, lo[2]:hi[2] + 1] = True
+        occ &= ~box | (np.indices(occ.shape).transpose(1, 2, 3, 0) == c).all(-1)
+        star = np.zeros(occ.shape, bool)
+        _star_free(occ, *c, star)
+        assert star[tuple(c)] and star[box].all()
+        assert not (star & occ & ~(np.indices(occ.shape).transpose(1, 2, 3, 0) == c).all(-1)).any()
+        for w in np.argwhere(star):
+            n_marked += 1
+            for _ in range(3):
+                p = lower + (w + rng.random(3)) * vs
+                o = lower + (c + rng.random(3)) * vs
+                assert not ref_segment_blocked(occ, *p, *w, *o, True, *c, lower, vs, nx, ny, nz), (trial, w)
+    assert n_marked > 300
+    occ = np.zeros(grid.shape, bool)
+    occ[5, :, :] = True  # a wall across x
+    star = np.zeros(occ.shape, bool)
+    _star_free(occ, 1, 3, 2, star)
+    assert star[:5].all() and not star[5:].any()
 
 
 # ----------------------------------------------------------------------------- cast_first_hit

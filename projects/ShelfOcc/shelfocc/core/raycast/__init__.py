@@ -9,7 +9,7 @@ and tie rules they share). One module per algorithm:
 * :mod:`~shelfocc.core.raycast.counting`: :func:`count_ray_traversals`, passes and hits per voxel
   with the tolerance band before the end point.
 * :mod:`~shelfocc.core.raycast.visibility`: :func:`camera_visibility`, with the walk-skipping tests
-  of :mod:`~shelfocc.core.raycast.shortcuts` (free box around the camera, known occluders).
+  of :mod:`~shelfocc.core.raycast.shortcuts` (the camera's star-free region, known occluders).
 * :mod:`~shelfocc.core.raycast.first_hit`: :func:`cast_first_hit`.
 * :mod:`~shelfocc.core.raycast.tsdf`: :func:`~shelfocc.core.raycast.tsdf.fuse_tsdf`, a truncated
   signed distance fused along every ray (the ``tsdf`` static fusion), its surface and noise estimate.
@@ -22,9 +22,8 @@ blocks of rays, one pair of count buffers per extra thread; ``camera_visibility`
 voxel-to-camera segment backwards from the voxel, so occluded voxels stop at their occluder after a
 few steps, skips the walk of a segment that runs deep through an occluder already met (the same
 voxel's earlier walks, or a per-camera cache of occluders by image bin), and stops a walk once it is
-inside a free box around the camera (~1.9 x fewer CPU-s than walking every segment on label
-frames, same answers); ``cast_first_hit`` is parallel over blocks of rays. See
-``benchmarks/README.md``.
+in a voxel from which every segment to the camera is free (same answers as walking every segment);
+``cast_first_hit`` is parallel over blocks of rays. See ``benchmarks/README.md``.
 
 numba's on-disk cache keys each compiled kernel on its own source file only: after editing
 ``walk.py`` (or ``shortcuts.py``), delete this package's ``__pycache__`` so that the kernels of the
@@ -36,7 +35,7 @@ every file of a new version is new.
 # builds its reference kernels from them
 from shelfocc.core.raycast.counting import count_ray_traversals
 from shelfocc.core.raycast.first_hit import cast_first_hit
-from shelfocc.core.raycast.shortcuts import _DEEP, _free_box, _passes_deep  # noqa: F401
+from shelfocc.core.raycast.shortcuts import _DEEP, _passes_deep, _star_free  # noqa: F401
 from shelfocc.core.raycast.visibility import camera_visibility
 from shelfocc.core.raycast.walk import (  # noqa: F401
     _BIG,

@@ -1,6 +1,7 @@
 """Walk-skipping tests of camera visibility, each certain to give the answer of the walk it skips:
-a box of free voxels around the camera (:func:`_free_box`) and a segment that runs deep through a
-known occluder (:func:`_passes_deep`)."""
+the voxels from which every segment to the camera runs through free voxels only (:func:`_star_free`; it
+contains every box of free voxels around the camera) and a segment that runs deep through a known
+occluder (:func:`_passes_deep`)."""
 from __future__ import annotations
 
 import numpy as np
@@ -12,39 +13,52 @@ _DEEP = 1e-6  # depth (in voxels) of a segment inside a known occluder for camer
 
 
 @njit(cache=True)
-def _free_box(occ, cix, ciy, ciz):
-    """``(6,) int64`` inclusive index ranges ``x0, x1, y0, y1, z0, z1`` of a box around voxel
-    ``c`` whose other voxels are all free: grown one layer at a time, each side in turn, while the
-    new layer is free (a maximal box, not the largest)."""
+def _axis_order(c, n):
+    """``(n,) int64`` the indices ``0..n-1`` with ``c`` first, then outwards: ``c, c+1, ..., n-1, c-1, ..., 0``
+    (every index after its neighbour towards ``c``)."""
+    out = np.empty(n, np.int64)
+    at = 0
+    for i in range(c, n):
+        out[at] = i
+        at += 1
+    for i in range(c - 1, -1, -1):
+        out[at] = i
+        at += 1
+    return out
+
+
+@njit(cache=True)
+def _star_free(occ, cix, ciy, ciz, out):
+    """Mark in ``out (X, Y, Z) bool`` the voxels from whose every point every segment to any point of the
+    camera's voxel ``c`` crosses only free voxels of ``occ`` (``c`` itself excepted: its own voxel is
+    never checked); ``c`` is marked.
+
+    A segment from a point of voxel ``w`` to a point of ``c`` leaves ``w`` towards ``c`` on each axis
+    where they differ and never moves on the others, so it goes on into one of the voxels
+    ``w + (a sx, b sy, c sz)``, ``a, b, c`` in ``{0, 1}`` not all 0, ``s`` the sign of ``c - w`` per axis
+    (the face neighbours and, through an edge or a corner, the others). ``w`` is marked when it is free
+    and its face neighbours towards ``c`` are marked; the edge and corner neighbours then are too (each
+    is a face neighbour towards ``c`` of a face neighbour), so by induction outwards from ``c`` every
+    voxel such a segment crosses after ``w`` is marked, and free. One pass, three reads per voxel, in an
+    order where each voxel comes after its neighbours towards ``c``."""
     nx, ny, nz = occ.shape
-    b = np.array([cix, cix, ciy, ciy, ciz, ciz], dtype=np.int64)
-    grow = True
-    while grow:
-        grow = False
-        for side in range(6):
-            a = side // 2
-            n = nx if a == 0 else (ny if a == 1 else nz)
-            layer = b[side] - 1 if side % 2 == 0 else b[side] + 1
-            if layer < 0 or layer >= n:
-                continue
-            lo = b.copy()
-            lo[2 * a] = layer
-            lo[2 * a + 1] = layer
-            free = True
-            for x in range(lo[0], lo[1] + 1):
-                for y in range(lo[2], lo[3] + 1):
-                    for z in range(lo[4], lo[5] + 1):
-                        if occ[x, y, z]:
-                            free = False
-                            break
-                    if not free:
-                        break
-                if not free:
-                    break
-            if free:
-                b[side] = layer
-                grow = True
-    return b
+    ox = _axis_order(cix, nx)
+    oy = _axis_order(ciy, ny)
+    oz = _axis_order(ciz, nz)
+    for a in range(nx):
+        i = ox[a]
+        sx = 1 if i < cix else (-1 if i > cix else 0)
+        for b in range(ny):
+            j = oy[b]
+            sy = 1 if j < ciy else (-1 if j > ciy else 0)
+            for c in range(nz):
+                k = oz[c]
+                if occ[i, j, k]:
+                    out[i, j, k] = i == cix and j == ciy and k == ciz
+                    continue
+                sz = 1 if k < ciz else (-1 if k > ciz else 0)
+                out[i, j, k] = ((sx == 0 or out[i + sx, j, k]) and (sy == 0 or out[i, j + sy, k])
+                                and (sz == 0 or out[i, j, k + sz]))
 
 
 @njit(cache=True, fastmath=False)

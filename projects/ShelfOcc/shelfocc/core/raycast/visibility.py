@@ -1,11 +1,12 @@
 """Camera visibility of every voxel of a label grid (the Occ3D ``mask_camera`` rule).
 
 Each voxel-to-camera segment is walked backwards from the voxel (:func:`_segment_blocked`), so
-occluded voxels stop at their occluder after a few steps. A walk is skipped where its answer is
-certain (:mod:`shelfocc.core.raycast.shortcuts`): the segment runs deep through an occluder already
-met (the same voxel's earlier walks, or a per-camera cache of occluders by image bin), or the walk
-has entered a free box around the camera. ~1.9 x fewer CPU-s than walking every segment on label
-frames, same answers.
+occluded voxels stop at their occluder after a few steps. A walk is skipped or cut short where its
+answer is certain (:mod:`shelfocc.core.raycast.shortcuts`): the segment runs deep through an occluder
+already met (the same voxel's earlier walks, or a per-camera cache of occluders by image bin), or the
+walk has entered a voxel from which every segment to the camera is free (the camera's star-free
+region, one pass over the grid per camera), so a visible voxel's walk mostly ends after a step or two
+instead of crossing the whole free stretch to the camera. Same answers as walking every segment.
 """
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ from numba import njit, prange
 from shelfocc.core.geometry import check_intrinsics, check_rigid
 from shelfocc.core.grid import VoxelGrid
 from shelfocc.core.raycast.checks import _check_occupancy
-from shelfocc.core.raycast.shortcuts import _free_box, _passes_deep
+from shelfocc.core.raycast.shortcuts import _passes_deep, _star_free
 from shelfocc.core.raycast.threads import _numba_threads, _resolve_threads
 from shelfocc.core.raycast.walk import _INF, _exit_voxel, _flat_start, _setup, _step, _walk_start
 
@@ -24,7 +25,7 @@ _OCC_MAP_BINS = 256  # max image bins per side of the occluder cache
 
 
 @njit(cache=True)
-def _segment_blocked(occ_flat, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_, cy_, cz_, boxes, cam, lower, vs,
+def _segment_blocked(occ_flat, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_, cy_, cz_, star, cam, lower, vs,
                      nx, ny, nz):
     """Whether the segment from the camera ``o`` to the point ``p`` inside voxel ``(i, j, k)``
     meets an occupied voxel (``occ_flat``: the occupancy in C order) strictly between the start
@@ -35,15 +36,16 @@ def _segment_blocked(occ_flat, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_,
     and occluded voxels (under the ground, inside or behind objects) meet their occluder after a
     few steps instead of after the whole free stretch in front of the camera.
 
-    ``boxes[cam] (6,) int64``: ``x0, x1, y0, y1, z0, z1``, inclusive index ranges of a box around the
-    camera's voxel whose other voxels are all free (all -5 for none): once the walk, whose indices
-    move monotonically towards the camera's voxel, is inside it on all axes, it stays there, and the
-    segment is not blocked. The walk is inside the box on an axis once its steps to go on that axis
-    are at most the box's extent from the camera's voxel in the walk's direction.
+    ``star[cam] (X * Y * Z,) bool`` (C order): the voxels from whose every point every segment to the
+    camera's voxel crosses free voxels only (:func:`~shelfocc.core.raycast.shortcuts._star_free`; all
+    False for a camera outside the grid): once the walk is in one (or starts in one), the segment is
+    not blocked.
 
     Returns ``(blocked, wx, wy, wz)``: the occupied voxel met first (from the target) when blocked
     (``-1`` each when not).
     """
+    if star[cam, np.uint64((i * ny + j) * nz + k)]:
+        return False, np.int64(-1), np.int64(-1), np.int64(-1)
     dx = ox - px
     dy = oy - py
     dz = oz - pz
@@ -57,14 +59,6 @@ def _segment_blocked(occ_flat, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_,
         px, py, pz, dx, dy, dz, ix, iy, iz, jx, jy, jz, lower, vs)
     n = rx + ry + rz
     last = n - 1 if cam_inside else n  # the camera's own voxel is not checked
-    if cam_inside and boxes[cam, 0] >= 0:  # steps to go per axis when the walk enters the box
-        bx = jx - boxes[cam, 0] if stx > 0 else boxes[cam, 1] - jx
-        by = jy - boxes[cam, 2] if sty > 0 else boxes[cam, 3] - jy
-        bz = jz - boxes[cam, 4] if stz > 0 else boxes[cam, 5] - jz
-    else:
-        bx = by = bz = np.int64(-1)
-    if rx <= bx and ry <= by and rz <= bz:
-        return False, np.int64(-1), np.int64(-1), np.int64(-1)
     f, mx, my, mz = _flat_start(ix, iy, iz, stx, sty, stz, ny, nz)
     for _ in range(last):
         _ok, f, tx, ty, tz, rx, ry, rz = _step(f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz, _INF)
@@ -72,22 +66,22 @@ def _segment_blocked(occ_flat, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_,
             wx = f // (ny * nz)
             wy = (f - wx * (ny * nz)) // nz
             return True, wx, wy, f - (wx * ny + wy) * nz
-        if rx <= bx and ry <= by and rz <= bz:
+        if star[cam, np.uint64(f)]:
             return False, np.int64(-1), np.int64(-1), np.int64(-1)
     return False, np.int64(-1), np.int64(-1), np.int64(-1)
 
 
 @njit(cache=True, parallel=True, fastmath=False)
 def _visibility_kernel(occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in, cam2img, image_hw, max_range,
-                       boxes, occ_map, bin_scale, out):
+                       star, occ_map, bin_scale, out):
     for i in prange(occ.shape[0]):
         _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in, cam2img, image_hw,
-                          max_range, boxes, occ_map, bin_scale, out)
+                          max_range, star, occ_map, bin_scale, out)
 
 
 @njit(cache=True, fastmath=False)
 def _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in, cam2img, image_hw,
-                      max_range, boxes, occ_map, bin_scale, out):
+                      max_range, star, occ_map, bin_scale, out):
     """Visibility of the voxels ``out[i]`` (one x slice). ``occ_map (T, C, Hb, Wb, 3) int32``: per
     thread slot and camera, the last occluder found for a target seen in each image bin of
     ``1 / bin_scale`` pixels (-1: none); a thread may read a slot another writes: every use is
@@ -125,7 +119,7 @@ def _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in,
                                                np.int64(occ_map[tid, c, bv, bu, 1]),
                                                np.int64(occ_map[tid, c, bv, bu, 2]), cam_centres[c, 0],
                                                cam_centres[c, 1], cam_centres[c, 2], cam_in[c], cam_vox[c, 0],
-                                               cam_vox[c, 1], cam_vox[c, 2], boxes, c, cx, cy, cz, i, j, k, lower, vs,
+                                               cam_vox[c, 1], cam_vox[c, 2], star, c, cx, cy, cz, i, j, k, lower, vs,
                                                nx, ny, nz)
                 if wx >= 0:
                     occ_map[tid, c, bv, bu, 0] = wx
@@ -137,7 +131,7 @@ def _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in,
 
 
 @njit(cache=True, fastmath=False)
-def _voxel_seen(occ_flat, kx, ky, kz, ox, oy, oz, cam_inside, cix, ciy, ciz, boxes, cam, cx, cy, cz, i, j, k, lower, vs,
+def _voxel_seen(occ_flat, kx, ky, kz, ox, oy, oz, cam_inside, cix, ciy, ciz, star, cam, cx, cy, cz, i, j, k, lower, vs,
                 nx, ny, nz):
     """Whether the camera at ``o`` sees voxel ``(i, j, k)``: the segment to the centre of one of
     the voxel's faces that face the camera (just inside the voxel), or to its centre, crosses no
@@ -191,7 +185,7 @@ def _voxel_seen(occ_flat, kx, ky, kz, ox, oy, oz, cam_inside, cix, ciy, ciz, box
             if n_occ > 2 and _passes_deep(fx, fy, fz, ivx, ivy, ivz, w2x, w2y, w2z, lower, vs):
                 continue
         blocked, wx, wy, wz = _segment_blocked(occ_flat, fx, fy, fz, i, j, k, ox, oy, oz, cam_inside, cix, ciy, ciz,
-                                               boxes, cam, lower, vs, nx, ny, nz)
+                                               star, cam, lower, vs, nx, ny, nz)
         if not blocked:
             return True, w0x, w0y, w0z
         if n_occ == 0:
@@ -241,7 +235,8 @@ def camera_visibility(occupied: np.ndarray, grid: VoxelGrid, cam2grid: np.ndarra
     The answer is that of walking every target segment; walks are skipped only where the result is
     certain (see :func:`_voxel_seen`, :func:`_segment_blocked`). Extra memory: an occluder cache of
     ``12 * C * Hb * Wb`` bytes per thread (image bins of ``max(2, max(H, W) / 256)`` pixels: 1.6 MB
-    for 6 cameras of 400 x 225).
+    for 6 cameras of 400 x 225) and the cameras' star-free regions, ``C * X * Y * Z`` bytes (3.8 MB for
+    6 cameras on the Occ3D grid).
     """
     occ = _check_occupancy(occupied, grid)
     cam2grid = np.asarray(cam2grid, dtype=np.float64)
@@ -274,12 +269,12 @@ def camera_visibility(occupied: np.ndarray, grid: VoxelGrid, cam2grid: np.ndarra
     shape_b = (threads, n_cams, int(np.ceil(image_hw[:, 0].max() / bin_px)) if n_cams else 1,
                int(np.ceil(image_hw[:, 1].max() / bin_px)) if n_cams else 1, 3)
     occ_map = np.full(shape_b, -1, dtype=np.int32)
-    boxes = np.full((n_cams, 6), -5, dtype=np.int64)
+    star = np.zeros((n_cams,) + grid.shape, dtype=np.bool_)  # all False for a camera outside the grid
     for c in range(n_cams):
         if cam_in[c]:
-            boxes[c] = _free_box(occ, *cam_vox[c])
+            _star_free(occ, *cam_vox[c], star[c])
     with _numba_threads(threads):
         _visibility_kernel(occ, grid.lower, grid.voxel_size, np.ascontiguousarray(grid2cam), centres,
                            cam_vox, cam_in, np.ascontiguousarray(ks), image_hw.astype(np.float64), rng,
-                           boxes, occ_map, 1.0 / bin_px, out)
+                           star.reshape(n_cams, -1), occ_map, 1.0 / bin_px, out)
     return out
