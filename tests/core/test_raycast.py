@@ -11,11 +11,11 @@ from shelfocc.core.raycast import (
     _passes_deep,
     _setup,
     _sign,
-    _star_free,
     camera_visibility,
     cast_first_hit,
     count_ray_traversals,
 )
+from shelfocc.core.raycast.shortcuts import CONE_FREE, CONE_HIDDEN, _cone_classes
 
 UNIT = VoxelGrid((0, 0, 0, 6, 5, 4), 1.0)
 ODD = VoxelGrid((-1.3, 0.2, -0.7, 2.2, 3.2, 1.8), 0.5)  # 7 x 6 x 5, not aligned with 0
@@ -787,39 +787,44 @@ def test_passes_deep_means_the_segment_crosses_the_voxel():
     assert n_true > 5
 
 
-def test_star_free_region_sees_the_camera():
-    # every segment from a point of a marked voxel to a point of the camera's voxel is free (the reference
-    # walk); a box of free voxels around the camera is marked; the voxels behind a wall are not
+def test_cone_classes_decide_every_segment_to_the_camera():
+    # from every point of a voxel marked free (hidden), every segment to a point of the camera's voxel is
+    # free (blocked) by the reference walk; a box of free voxels around the camera is marked free; the
+    # voxels behind a wall are hidden, and under a ground layer seen from above
     rng = np.random.default_rng(4)
     grid = VoxelGrid((0, 0, 0, 9, 7, 5), 1.0)
     lower, vs = grid.lower, grid.voxel_size
     nx, ny, nz = grid.shape
-    n_marked = 0
-    for trial in range(30):
-        occ = rng.random(grid.shape) < 0.12
+    n_marked = np.zeros(3, int)
+    for trial in range(40):
+        occ = rng.random(grid.shape) < (0.12 if trial < 20 else 0.4)
         c = rng.integers(0, occ.shape)
-        occ[tuple(c)] = trial % 2 == 0  # the camera's own voxel may be occupied
+        at_c = (np.indices(occ.shape).transpose(1, 2, 3, 0) == c).all(-1)
         lo = np.maximum(c - rng.integers(0, 3, 3), 0)
         hi = np.minimum(c + rng.integers(0, 3, 3), np.array(occ.shape) - 1)
         box = np.zeros(occ.shape, bool)
         box[lo[0]:hi[0] + 1, lo[1]:hi[1] + 1, lo[2]:hi[2] + 1] = True
-        occ &= ~box | (np.indices(occ.shape).transpose(1, 2, 3, 0) == c).all(-1)
-        star = np.zeros(occ.shape, bool)
-        _star_free(occ, *c, star)
-        assert star[tuple(c)] and star[box].all()
-        assert not (star & occ & ~(np.indices(occ.shape).transpose(1, 2, 3, 0) == c).all(-1)).any()
-        for w in np.argwhere(star):
-            n_marked += 1
+        occ &= ~box
+        occ[tuple(c)] = trial % 2 == 0  # the camera's own voxel may be occupied
+        cone = np.zeros(occ.shape, np.uint8)
+        _cone_classes(occ, *c, cone)
+        assert cone[tuple(c)] == CONE_FREE and (cone[box] == CONE_FREE).all()
+        assert not ((cone == CONE_FREE) & occ & ~at_c).any()
+        for w in np.argwhere(cone > 0):
+            n_marked[cone[tuple(w)]] += 1
             for _ in range(3):
                 p = lower + (w + rng.random(3)) * vs
                 o = lower + (c + rng.random(3)) * vs
-                assert not ref_segment_blocked(occ, *p, *w, *o, True, *c, lower, vs, nx, ny, nz), (trial, w)
-    assert n_marked > 300
+                blocked = ref_segment_blocked(occ, *p, *w, *o, True, *c, lower, vs, nx, ny, nz)
+                assert blocked == (cone[tuple(w)] == CONE_HIDDEN), (trial, w)
+    assert n_marked[CONE_FREE] > 300 and n_marked[CONE_HIDDEN] > 300
     occ = np.zeros(grid.shape, bool)
     occ[5, :, :] = True  # a wall across x
-    star = np.zeros(occ.shape, bool)
-    _star_free(occ, 1, 3, 2, star)
-    assert star[:5].all() and not star[5:].any()
+    occ[:, :, 1] = True  # and a ground layer
+    cone = np.zeros(occ.shape, np.uint8)
+    _cone_classes(occ, 1, 3, 3, cone)
+    assert (cone[:5, :, 2:] == CONE_FREE).all() and (cone[6:] == CONE_HIDDEN).all()
+    assert (cone[:, :, 0] == CONE_HIDDEN).all() and (cone[5, :, 2:] == 0).all()
 
 
 # ----------------------------------------------------------------------------- cast_first_hit

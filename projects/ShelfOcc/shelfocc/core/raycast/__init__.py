@@ -9,7 +9,7 @@ and tie rules they share). One module per algorithm:
 * :mod:`~shelfocc.core.raycast.counting`: :func:`count_ray_traversals`, passes and hits per voxel
   with the tolerance band before the end point.
 * :mod:`~shelfocc.core.raycast.visibility`: :func:`camera_visibility`, with the walk-skipping tests
-  of :mod:`~shelfocc.core.raycast.shortcuts` (the camera's star-free region, known occluders).
+  of :mod:`~shelfocc.core.raycast.shortcuts` (the cameras' cone classes, known occluders).
 * :mod:`~shelfocc.core.raycast.first_hit`: :func:`cast_first_hit`.
 * :mod:`~shelfocc.core.raycast.tsdf`: :func:`~shelfocc.core.raycast.tsdf.fuse_tsdf`, a truncated
   signed distance fused along every ray (the ``tsdf`` static fusion), its surface and noise estimate.
@@ -35,7 +35,7 @@ every file of a new version is new.
 # builds its reference kernels from them
 from shelfocc.core.raycast.counting import count_ray_traversals
 from shelfocc.core.raycast.first_hit import cast_first_hit
-from shelfocc.core.raycast.shortcuts import _DEEP, _passes_deep, _star_free  # noqa: F401
+from shelfocc.core.raycast.shortcuts import _DEEP, _cone_classes, _passes_deep  # noqa: F401
 from shelfocc.core.raycast.visibility import camera_visibility
 from shelfocc.core.raycast.walk import (  # noqa: F401
     _BIG,

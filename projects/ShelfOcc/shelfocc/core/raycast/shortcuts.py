@@ -1,7 +1,7 @@
 """Walk-skipping tests of camera visibility, each certain to give the answer of the walk it skips:
-the voxels from which every segment to the camera runs through free voxels only (:func:`_star_free`; it
-contains every box of free voxels around the camera) and a segment that runs deep through a known
-occluder (:func:`_passes_deep`)."""
+the voxels from which every segment to the camera runs through free voxels only, or meets an occupied
+one (:func:`_cone_classes`; the free ones contain every box of free voxels around the camera), and a
+segment that runs deep through a known occluder (:func:`_passes_deep`)."""
 from __future__ import annotations
 
 import numpy as np
@@ -27,20 +27,30 @@ def _axis_order(c, n):
     return out
 
 
+#: :func:`_cone_classes`: a voxel from whose every point every segment to the camera is free, or blocked
+CONE_FREE = 1
+CONE_HIDDEN = 2
+
+
 @njit(cache=True)
-def _star_free(occ, cix, ciy, ciz, out):
-    """Mark in ``out (X, Y, Z) bool`` the voxels from whose every point every segment to any point of the
-    camera's voxel ``c`` crosses only free voxels of ``occ`` (``c`` itself excepted: its own voxel is
-    never checked); ``c`` is marked.
+def _cone_classes(occ, cix, ciy, ciz, out):
+    """Mark in ``out (X, Y, Z) uint8`` (zeros on entry) the voxels from whose every point every segment
+    to any point of the camera's voxel ``c`` crosses only free voxels of ``occ`` (:data:`CONE_FREE`), or
+    crosses an occupied one (:data:`CONE_HIDDEN`); the voxel ``c`` itself is never checked (a segment
+    ending in it is not blocked by it) and is marked free. Neither: 0.
 
     A segment from a point of voxel ``w`` to a point of ``c`` leaves ``w`` towards ``c`` on each axis
-    where they differ and never moves on the others, so it goes on into one of the voxels
-    ``w + (a sx, b sy, c sz)``, ``a, b, c`` in ``{0, 1}`` not all 0, ``s`` the sign of ``c - w`` per axis
-    (the face neighbours and, through an edge or a corner, the others). ``w`` is marked when it is free
-    and its face neighbours towards ``c`` are marked; the edge and corner neighbours then are too (each
-    is a face neighbour towards ``c`` of a face neighbour), so by induction outwards from ``c`` every
-    voxel such a segment crosses after ``w`` is marked, and free. One pass, three reads per voxel, in an
-    order where each voxel comes after its neighbours towards ``c``."""
+    where they differ and never moves on the others, and a walk of it steps from voxel to face
+    neighbour (:mod:`shelfocc.core.raycast.walk`), so the next voxel is one of ``w``'s face neighbours
+    towards ``c``: ``w + sx``, ``w + sy``, ``w + sz``, ``s`` the sign of ``c - w`` on each axis where it is
+    not 0. Hence, by induction outwards from ``c``:
+
+    * free: ``w`` is free and its face neighbours towards ``c`` are marked free (``c`` counts as free);
+    * hidden: each face neighbour towards ``c`` is occupied (and not ``c``) or marked hidden; ``w``'s own
+      state does not matter (a target's voxel is not checked).
+
+    One pass, three reads per voxel, in an order where each voxel comes after its neighbours towards ``c``.
+    """
     nx, ny, nz = occ.shape
     ox = _axis_order(cix, nx)
     oy = _axis_order(ciy, ny)
@@ -53,12 +63,25 @@ def _star_free(occ, cix, ciy, ciz, out):
             sy = 1 if j < ciy else (-1 if j > ciy else 0)
             for c in range(nz):
                 k = oz[c]
-                if occ[i, j, k]:
-                    out[i, j, k] = i == cix and j == ciy and k == ciz
-                    continue
                 sz = 1 if k < ciz else (-1 if k > ciz else 0)
-                out[i, j, k] = ((sx == 0 or out[i + sx, j, k]) and (sy == 0 or out[i, j + sy, k])
-                                and (sz == 0 or out[i, j, k + sz]))
+                if sx == 0 and sy == 0 and sz == 0:
+                    out[i, j, k] = CONE_FREE
+                    continue
+                free = not occ[i, j, k]
+                hidden = True
+                if sx != 0:
+                    m = out[i + sx, j, k]
+                    free = free and m == CONE_FREE
+                    hidden = m == CONE_HIDDEN or (m != CONE_FREE and occ[i + sx, j, k])
+                if sy != 0:
+                    m = out[i, j + sy, k]
+                    free = free and m == CONE_FREE
+                    hidden = hidden and (m == CONE_HIDDEN or (m != CONE_FREE and occ[i, j + sy, k]))
+                if sz != 0:
+                    m = out[i, j, k + sz]
+                    free = free and m == CONE_FREE
+                    hidden = hidden and (m == CONE_HIDDEN or (m != CONE_FREE and occ[i, j, k + sz]))
+                out[i, j, k] = CONE_FREE if free else (CONE_HIDDEN if hidden else 0)
 
 
 @njit(cache=True, fastmath=False)

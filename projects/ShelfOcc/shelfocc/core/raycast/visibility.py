@@ -4,9 +4,11 @@ Each voxel-to-camera segment is walked backwards from the voxel (:func:`_segment
 occluded voxels stop at their occluder after a few steps. A walk is skipped or cut short where its
 answer is certain (:mod:`shelfocc.core.raycast.shortcuts`): the segment runs deep through an occluder
 already met (the same voxel's earlier walks, or a per-camera cache of occluders by image bin), or the
-walk has entered a voxel from which every segment to the camera is free (the camera's star-free
-region, one pass over the grid per camera), so a visible voxel's walk mostly ends after a step or two
-instead of crossing the whole free stretch to the camera. Same answers as walking every segment.
+walk has entered a voxel from which every segment to the camera is free, or the voxel is one from
+which every segment to the camera is blocked (the camera's cone classes, one pass over the grid per
+camera): a visible voxel's walk mostly ends after a step or two instead of crossing the whole free
+stretch to the camera, and the voxels under a road hidden from it need no walk. Same answers as
+walking every segment.
 """
 from __future__ import annotations
 
@@ -17,7 +19,7 @@ from numba import njit, prange
 from shelfocc.core.geometry import check_intrinsics, check_rigid
 from shelfocc.core.grid import VoxelGrid
 from shelfocc.core.raycast.checks import _check_occupancy
-from shelfocc.core.raycast.shortcuts import _passes_deep, _star_free
+from shelfocc.core.raycast.shortcuts import CONE_FREE, CONE_HIDDEN, _cone_classes, _passes_deep
 from shelfocc.core.raycast.threads import _numba_threads, _resolve_threads
 from shelfocc.core.raycast.walk import _INF, _exit_voxel, _flat_start, _setup, _step, _walk_start
 
@@ -25,7 +27,7 @@ _OCC_MAP_BINS = 256  # max image bins per side of the occluder cache
 
 
 @njit(cache=True)
-def _segment_blocked(occ_flat, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_, cy_, cz_, star, cam, lower, vs,
+def _segment_blocked(occ_flat, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_, cy_, cz_, cone, cam, lower, vs,
                      nx, ny, nz):
     """Whether the segment from the camera ``o`` to the point ``p`` inside voxel ``(i, j, k)``
     meets an occupied voxel (``occ_flat``: the occupancy in C order) strictly between the start
@@ -36,15 +38,15 @@ def _segment_blocked(occ_flat, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_,
     and occluded voxels (under the ground, inside or behind objects) meet their occluder after a
     few steps instead of after the whole free stretch in front of the camera.
 
-    ``star[cam] (X * Y * Z,) bool`` (C order): the voxels from whose every point every segment to the
-    camera's voxel crosses free voxels only (:func:`~shelfocc.core.raycast.shortcuts._star_free`; all
-    False for a camera outside the grid): once the walk is in one (or starts in one), the segment is
-    not blocked.
+    ``cone[cam] (X * Y * Z,) uint8`` (C order): :func:`~shelfocc.core.raycast.shortcuts._cone_classes`
+    of the camera (all 0 for a camera outside the grid): once the walk is in a voxel from whose every
+    point every segment to the camera's voxel crosses free voxels only (or starts in one), the segment
+    is not blocked.
 
     Returns ``(blocked, wx, wy, wz)``: the occupied voxel met first (from the target) when blocked
     (``-1`` each when not).
     """
-    if star[cam, np.uint64((i * ny + j) * nz + k)]:
+    if cone[cam, np.uint64((i * ny + j) * nz + k)] == CONE_FREE:
         return False, np.int64(-1), np.int64(-1), np.int64(-1)
     dx = ox - px
     dy = oy - py
@@ -66,22 +68,31 @@ def _segment_blocked(occ_flat, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_,
             wx = f // (ny * nz)
             wy = (f - wx * (ny * nz)) // nz
             return True, wx, wy, f - (wx * ny + wy) * nz
-        if star[cam, np.uint64(f)]:
+        if cone[cam, np.uint64(f)] == CONE_FREE:
             return False, np.int64(-1), np.int64(-1), np.int64(-1)
     return False, np.int64(-1), np.int64(-1), np.int64(-1)
 
 
+@njit(cache=True, parallel=True)
+def _cone_kernel(occ, cam_vox, cam_in, out):
+    """``out[c]``: :func:`~shelfocc.core.raycast.shortcuts._cone_classes` of each camera inside the grid, a
+    thread a camera."""
+    for c in prange(out.shape[0]):
+        if cam_in[c]:
+            _cone_classes(occ, cam_vox[c, 0], cam_vox[c, 1], cam_vox[c, 2], out[c])
+
+
 @njit(cache=True, parallel=True, fastmath=False)
 def _visibility_kernel(occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in, cam2img, image_hw, max_range,
-                       star, occ_map, bin_scale, out):
+                       cone, occ_map, bin_scale, out):
     for i in prange(occ.shape[0]):
         _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in, cam2img, image_hw,
-                          max_range, star, occ_map, bin_scale, out)
+                          max_range, cone, occ_map, bin_scale, out)
 
 
 @njit(cache=True, fastmath=False)
 def _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in, cam2img, image_hw,
-                      max_range, star, occ_map, bin_scale, out):
+                      max_range, cone, occ_map, bin_scale, out):
     """Visibility of the voxels ``out[i]`` (one x slice). ``occ_map (T, C, Hb, Wb, 3) int32``: per
     thread slot and camera, the last occluder found for a target seen in each image bin of
     ``1 / bin_scale`` pixels (-1: none); a thread may read a slot another writes: every use is
@@ -101,7 +112,10 @@ def _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in,
                 col[c, r] = grid2cam[c, r, 0] * cx + grid2cam[c, r, 1] * cy
         for k in range(nz):
             cz = lower[2] + (k + 0.5) * vs
+            fv = np.uint64((i * ny + j) * nz + k)
             for c in range(n_cams):
+                if cone[c, fv] == CONE_HIDDEN:  # every segment from the voxel to this camera is blocked
+                    continue
                 pz = col[c, 2] + grid2cam[c, 2, 2] * cz + grid2cam[c, 2, 3]
                 if not pz > 0.0:
                     continue
@@ -119,7 +133,7 @@ def _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in,
                                                np.int64(occ_map[tid, c, bv, bu, 1]),
                                                np.int64(occ_map[tid, c, bv, bu, 2]), cam_centres[c, 0],
                                                cam_centres[c, 1], cam_centres[c, 2], cam_in[c], cam_vox[c, 0],
-                                               cam_vox[c, 1], cam_vox[c, 2], star, c, cx, cy, cz, i, j, k, lower, vs,
+                                               cam_vox[c, 1], cam_vox[c, 2], cone, c, cx, cy, cz, i, j, k, lower, vs,
                                                nx, ny, nz)
                 if wx >= 0:
                     occ_map[tid, c, bv, bu, 0] = wx
@@ -131,7 +145,7 @@ def _visibility_slice(i, occ, lower, vs, grid2cam, cam_centres, cam_vox, cam_in,
 
 
 @njit(cache=True, fastmath=False)
-def _voxel_seen(occ_flat, kx, ky, kz, ox, oy, oz, cam_inside, cix, ciy, ciz, star, cam, cx, cy, cz, i, j, k, lower, vs,
+def _voxel_seen(occ_flat, kx, ky, kz, ox, oy, oz, cam_inside, cix, ciy, ciz, cone, cam, cx, cy, cz, i, j, k, lower, vs,
                 nx, ny, nz):
     """Whether the camera at ``o`` sees voxel ``(i, j, k)``: the segment to the centre of one of
     the voxel's faces that face the camera (just inside the voxel), or to its centre, crosses no
@@ -185,7 +199,7 @@ def _voxel_seen(occ_flat, kx, ky, kz, ox, oy, oz, cam_inside, cix, ciy, ciz, sta
             if n_occ > 2 and _passes_deep(fx, fy, fz, ivx, ivy, ivz, w2x, w2y, w2z, lower, vs):
                 continue
         blocked, wx, wy, wz = _segment_blocked(occ_flat, fx, fy, fz, i, j, k, ox, oy, oz, cam_inside, cix, ciy, ciz,
-                                               star, cam, lower, vs, nx, ny, nz)
+                                               cone, cam, lower, vs, nx, ny, nz)
         if not blocked:
             return True, w0x, w0y, w0z
         if n_occ == 0:
@@ -235,7 +249,7 @@ def camera_visibility(occupied: np.ndarray, grid: VoxelGrid, cam2grid: np.ndarra
     The answer is that of walking every target segment; walks are skipped only where the result is
     certain (see :func:`_voxel_seen`, :func:`_segment_blocked`). Extra memory: an occluder cache of
     ``12 * C * Hb * Wb`` bytes per thread (image bins of ``max(2, max(H, W) / 256)`` pixels: 1.6 MB
-    for 6 cameras of 400 x 225) and the cameras' star-free regions, ``C * X * Y * Z`` bytes (3.8 MB for
+    for 6 cameras of 400 x 225) and the cameras' cone classes, ``C * X * Y * Z`` bytes (3.8 MB for
     6 cameras on the Occ3D grid).
     """
     occ = _check_occupancy(occupied, grid)
@@ -269,12 +283,10 @@ def camera_visibility(occupied: np.ndarray, grid: VoxelGrid, cam2grid: np.ndarra
     shape_b = (threads, n_cams, int(np.ceil(image_hw[:, 0].max() / bin_px)) if n_cams else 1,
                int(np.ceil(image_hw[:, 1].max() / bin_px)) if n_cams else 1, 3)
     occ_map = np.full(shape_b, -1, dtype=np.int32)
-    star = np.zeros((n_cams,) + grid.shape, dtype=np.bool_)  # all False for a camera outside the grid
-    for c in range(n_cams):
-        if cam_in[c]:
-            _star_free(occ, *cam_vox[c], star[c])
+    cone = np.zeros((n_cams,) + grid.shape, dtype=np.uint8)  # all 0 for a camera outside the grid
     with _numba_threads(threads):
+        _cone_kernel(occ, cam_vox, cam_in, cone)
         _visibility_kernel(occ, grid.lower, grid.voxel_size, np.ascontiguousarray(grid2cam), centres,
                            cam_vox, cam_in, np.ascontiguousarray(ks), image_hw.astype(np.float64), rng,
-                           star.reshape(n_cams, -1), occ_map, 1.0 / bin_px, out)
+                           cone.reshape(n_cams, -1), occ_map, 1.0 / bin_px, out)
     return out
