@@ -330,6 +330,42 @@ def test_lattice_rays_match_the_guarded_walk(band_abs):
         np.testing.assert_array_equal(h, rh)
 
 
+@pytest.mark.parametrize('band_abs', [0.0, 0.3])
+def test_lattice_rays_with_subvoxel_masks_match_the_guarded_walk(band_abs):
+    # the sub-voxel test's unguarded first walk (counting._walk_free_sub) against the guarded walk with the test
+    # (counting._walk_sub), ray by ray, on lattice rays whose ties make the first walk overstep and be undone
+    from shelfocc.core.fusion import subvoxel_masks
+    from shelfocc.core.raycast import counting, walk
+    from shelfocc.core.subvoxel import box_masks
+    grid = VoxelGrid((-8.0, -8.0, -1.2, 8.0, 8.0, 2.4), 0.4)
+    rng = np.random.default_rng(12)
+    origins = np.round(rng.uniform(grid.lower + 0.5, grid.upper - 0.5, (8, 3)) / 0.2) * 0.2
+    ends = (np.round(rng.uniform(grid.lower + 0.2, grid.upper - 0.2, (2000, 3)) / 0.4) * 0.4).astype(np.float32)
+    ids = rng.integers(0, 8, len(ends)).astype(np.int32)
+    sub = subvoxel_masks(rng.uniform(grid.lower, grid.upper, (6000, 3)).astype(np.float32), grid, 4, 0)
+    nx, ny, nz = grid.shape
+    rp, rh = np.zeros(grid.num_voxels, np.int32), np.zeros(grid.num_voxels, np.int64)
+    _, _, oversteps = _guarded_reference(origins, ids, ends, grid, band_abs)
+    assert oversteps > 20  # the fallback is exercised
+    for oid, e in zip(ids, ends.astype(np.float64)):
+        o = origins[oid]
+        (ix, iy, iz), (jx, jy, jz) = (np.floor((p - grid.lower) / grid.voxel_size).astype(np.int64) for p in (o, e))
+        d = e - o
+        stx, sty, stz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz = walk._walk_start(
+            *o, *d, ix, iy, iz, jx, jy, jz, grid.lower, grid.voxel_size)
+        f, mx, my, mz = walk._flat_start(ix, iy, iz, stx, sty, stz, ny, nz)
+        length = float(np.sqrt(d @ d))
+        s_lim = 1.0 - band_abs / length if band_abs > 0 and length > 0 else walk._INF
+        counting._walk_sub(f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz, ix, iy, iz, stx, sty, stz, s_lim,
+                           *o, *d, grid.lower, grid.voxel_size, rp, sub, 4, box_masks(4))
+        rh[(jx * ny + jy) * nz + jz] += 1
+    for threads in (1, 2):
+        p, h = count_ray_traversals(origins, ids, ends, grid, band_abs=band_abs, num_threads=threads, sub_mask=sub)
+        np.testing.assert_array_equal(p.reshape(-1), rp)
+        np.testing.assert_array_equal(h.reshape(-1), rh)
+    assert (p != count_ray_traversals(origins, ids, ends, grid, band_abs=band_abs)[0]).any()  # the masks matter
+
+
 def test_out_accumulates():
     rng = np.random.default_rng(4)
     origins = random_points(rng, ODD, 2, 0.5)

@@ -4,13 +4,16 @@ OctoMap's ``computeRayKeys`` plus the end key, with an optional tolerance band b
 the walk is :mod:`shelfocc.core.raycast.walk`'s. Parallel over interleaved blocks of rays, one pair of count
 buffers per extra thread.
 
-Without the sub-voxel test a ray is first walked *unguarded* (:func:`_walk_free`): the nearest boundary steps,
-with no per-axis step counts. In exact arithmetic that is the guarded walk of :func:`~shelfocc.core.raycast.walk._step`
-(an axis whose steps are used up has its next boundary beyond the segment's end); with rounding, an unguarded walk
-can step an axis once too often near a tie. Each axis only moves one way, so that shows at the walk's last voxel:
-after all ``n`` steps it is the end voxel exactly when no axis stepped too often (per axis, after a band's early
-stop). A walk that fails the check is undone (:func:`_undo_free`) and walked again guarded. The counts are the
-guarded walk's, bit for bit; the unguarded loop skips the step counts' bookkeeping (~10 % more steps per second).
+A ray is first walked *unguarded* (:func:`_walk_free`; :func:`_walk_free_sub` with the sub-voxel test): the
+nearest boundary steps, with no per-axis step counts. In exact arithmetic that is the guarded walk of
+:func:`~shelfocc.core.raycast.walk._step` (an axis whose steps are used up has its next boundary beyond the
+segment's end); with rounding, an unguarded walk can step an axis once too often near a tie. Each axis only moves
+one way, so that shows at the walk's last voxel: after all ``n`` steps it is the end voxel exactly when no axis
+stepped too often (per axis, after a band's early stop). A walk that fails the check is undone (:func:`_undo_free`;
+the same walk with ``delta=-1``) and walked again guarded. The counts are the guarded walk's, bit for bit; the
+unguarded loop skips the step counts' bookkeeping (~10 % more steps per second), and with the sub-voxel test reads
+a byte per voxel (whether it has a mask) rather than its 8-byte mask (~15 % less time on the static rays of a
+40-frame sequence).
 """
 from __future__ import annotations
 
@@ -86,6 +89,65 @@ def _free_walk_ok(f, k, n, f_end, ix, iy, iz, stx, sty, stz, rx, ry, rz, stride_
     return (x - ix) * stx <= rx and (y - iy) * sty <= ry and (z - iz) * stz <= rz
 
 
+@njit(inline='always')
+def _walk_free_sub(cp, f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, n, s_lim, t_in, has_mask, sub_mask, ox, oy, oz,
+                   dx, dy, dz, lower, vs, sub_div, sub_box, stride_x, stride_y, delta):
+    """:func:`_walk_free` with the sub-voxel test of :func:`_walk_sub`: a voxel with a mask (``has_mask``, one
+    byte per voxel: the walk reads the 8-byte masks of the few voxels that have one only) gets its pass only
+    where the chord from ``t_in`` (where the walk entered it) to where it leaves it crosses one of its marks.
+    Adds ``delta`` per pass (-1 takes back the passes of the same walk: the same steps, the same tests).
+    Returns ``(steps taken, last voxel, the parameter where the walk entered it)``."""
+    for k in range(n):
+        if tx < ty:
+            if tx < tz:
+                axis = 0
+                t_out = tx
+            else:
+                axis = 2
+                t_out = tz
+        elif ty < tz:
+            axis = 1
+            t_out = ty
+        else:
+            axis = 2
+            t_out = tz
+        if t_out > s_lim:  # the voxel is left inside the band: no pass, nor for the voxels after it
+            return k, f, t_in
+        passed = True
+        if has_mask[np.uint64(f)]:
+            x = f // stride_x
+            y = (f - x * stride_x) // stride_y
+            passed = chord_crosses_marks(sub_mask[np.uint64(f)], lower[0] + x * vs, lower[1] + y * vs,
+                                         lower[2] + (f - x * stride_x - y * stride_y) * vs, ox, oy, oz, dx, dy, dz,
+                                         t_in, t_out, vs, sub_div, sub_box)
+        if passed:
+            cp[np.uint64(f)] += delta
+        t_in = t_out
+        if axis == 0:
+            f += mx
+            tx += dtx
+        elif axis == 1:
+            f += my
+            ty += dty
+        else:
+            f += mz
+            tz += dtz
+    return n, f, t_in
+
+
+@njit(inline='always')
+def _entry_param(tx, ty, tz, dtx, dty, dtz, stx, sty, stz):
+    """The ray parameter where a walk enters its first voxel (the origin, or the grid's face)."""
+    t_in = 0.0
+    if stx != 0:
+        t_in = max(t_in, tx - dtx)
+    if sty != 0:
+        t_in = max(t_in, ty - dty)
+    if stz != 0:
+        t_in = max(t_in, tz - dtz)
+    return t_in
+
+
 @njit(cache=True, fastmath=False)
 def _walk_sub(f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz, ix, iy, iz, stx, sty, stz, s_lim, ox, oy, oz,
               dx, dy, dz, lower, vs, cp, sub_mask, sub_div, sub_box):
@@ -97,13 +159,7 @@ def _walk_sub(f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz, ix, iy, iz, 
 
     Returns ``(done, f, t_in)``: whether the walk reached its end voxel, the voxel it stopped in, and the
     parameter where it entered that voxel."""
-    t_in = 0.0  # where the walk enters its first voxel (the origin, or the grid's face)
-    if stx != 0:
-        t_in = max(t_in, tx - dtx)
-    if sty != 0:
-        t_in = max(t_in, ty - dty)
-    if stz != 0:
-        t_in = max(t_in, tz - dtz)
+    t_in = _entry_param(tx, ty, tz, dtx, dty, dtz, stx, sty, stz)
     rx0, ry0, rz0 = rx, ry, rz
     for _ in range(rx + ry + rz):
         t_out = min(tx, min(ty, tz))  # the axis _step takes has this parameter (see walk._step)
@@ -123,7 +179,7 @@ def _walk_sub(f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz, ix, iy, iz, 
 @njit(cache=True, fastmath=False)
 def _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_hit, use_hit_mask,
                 band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape, cp, ch, sub_mask, sub_div,
-                sub_box):
+                sub_box, has_mask):
     """Serial work of one part: blocks ``part, part + num_parts, ...`` of ``_BLOCK`` rays.
     ``o_vox``, ``o_in``: ``(M, 3)`` floor voxel indices of the origins and whether they are inside.
     ``sub_div > 0``: a voxel whose ``sub_mask`` is set gets a pass only from rays crossing a set sub-cell."""
@@ -184,10 +240,22 @@ def _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_
             f, mx, my, mz = _flat_start(ix, iy, iz, stx, sty, stz, ny, nz)
             done = True
             n_pass = n
-            if use_sub:  # the walk of the sub-voxel test: a voxel with a mask is passed only through its marks
-                done, f, t_in = _walk_sub(f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz, ix, iy, iz, stx,
-                                          sty, stz, s_lim, ox, oy, oz, dx, dy, dz, lower, vs, cp, sub_mask, sub_div,
-                                          sub_box)
+            if use_sub:  # the sub-voxel test: a voxel with a mask is passed only through its marks; unguarded
+                # first, checked at its end, as below
+                f0 = f
+                t_in = _entry_param(tx, ty, tz, dtx, dty, dtz, stx, sty, stz)
+                k, f, t_in = _walk_free_sub(cp, f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, n, s_lim, t_in, has_mask,
+                                            sub_mask, ox, oy, oz, dx, dy, dz, lower, vs, sub_div, sub_box, stride_x,
+                                            stride_y, 1)
+                done = k == n
+                if not _free_walk_ok(f, k, n, jx * stride_x + jy * stride_y + jz, ix, iy, iz, stx, sty, stz,
+                                     rx, ry, rz, stride_x, stride_y):
+                    _walk_free_sub(cp, f0, mx, my, mz, tx, ty, tz, dtx, dty, dtz, k, _INF,
+                                   _entry_param(tx, ty, tz, dtx, dty, dtz, stx, sty, stz), has_mask, sub_mask, ox, oy,
+                                   oz, dx, dy, dz, lower, vs, sub_div, sub_box, stride_x, stride_y, -1)
+                    done, f, t_in = _walk_sub(f0, mx, my, mz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz, ix, iy, iz, stx,
+                                              sty, stz, s_lim, ox, oy, oz, dx, dy, dz, lower, vs, cp, sub_mask,
+                                              sub_div, sub_box)
             else:  # unguarded first, checked at its end (module docstring)
                 f0 = f
                 if s_lim == _INF:  # no band: the loop needs no test of its own (numba folds the stop test away)
@@ -228,7 +296,7 @@ def _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_
 @njit(cache=True, parallel=True, fastmath=False)
 def _count_kernel(origins, o_vox, o_in, origin_ids, ends, end_is_hit, use_hit_mask, band_abs, band_rel,
                   lower, vs, shape, out_p, out_h, extra, num_parts, ray_band, use_ray_band, sub_mask, sub_div,
-                  sub_box):
+                  sub_box, has_mask):
     """Parallel over parts; part 0 counts into the outputs, part ``p`` into ``extra[p - 1]``.
     (The parallel function is kept tiny: numba's parfor passes compile slowly on big bodies.)"""
     bad = np.zeros(num_parts, dtype=np.int64)
@@ -237,11 +305,11 @@ def _count_kernel(origins, o_vox, o_in, origin_ids, ends, end_is_hit, use_hit_ma
         if part == 0:
             b, n = _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_hit,
                                use_hit_mask, band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape,
-                               out_p, out_h, sub_mask, sub_div, sub_box)
+                               out_p, out_h, sub_mask, sub_div, sub_box, has_mask)
         else:
             b, n = _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_hit,
                                use_hit_mask, band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape,
-                               extra[part - 1, 0], extra[part - 1, 1], sub_mask, sub_div, sub_box)
+                               extra[part - 1, 0], extra[part - 1, 1], sub_mask, sub_div, sub_box, has_mask)
         bad[part] = b
         steps[part] = n
     return bad.sum(), steps.sum()
@@ -346,7 +414,7 @@ def count_ray_traversals(origins: np.ndarray, origin_ids: np.ndarray, ends: np.n
         raise ValueError('ray_band must be finite and >= 0')
 
     if sub_mask is None:
-        sub_arr, sub_div = np.zeros(1, np.uint64), 0
+        sub_arr, sub_div, has_mask = np.zeros(1, np.uint64), 0, np.zeros(1, np.bool_)
     else:
         sub_arr = np.ascontiguousarray(sub_mask, dtype=np.uint64).reshape(-1)
         if sub_arr.shape != (grid.num_voxels,):
@@ -354,6 +422,7 @@ def count_ray_traversals(origins: np.ndarray, origin_ids: np.ndarray, ends: np.n
         sub_div = int(sub_div)
         if not 2 <= sub_div <= 4:
             raise ValueError(f'sub_div must be 2, 3 or 4, got {sub_div}')
+        has_mask = sub_arr != 0
     threads = _resolve_threads(num_threads)
     shape = np.array(grid.shape, dtype=np.int64)
     nvox = grid.num_voxels
@@ -374,7 +443,7 @@ def count_ray_traversals(origins: np.ndarray, origin_ids: np.ndarray, ends: np.n
         n_bad, steps = _count_kernel(origins, o_vox, o_in, origin_ids, ends, hit_mask, use_hit_mask,
                                      band_abs, band_rel, grid.lower, grid.voxel_size, shape, out_p,
                                      out_h, extra, parts, band_arr, use_ray_band, sub_arr, sub_div,
-                                     box_masks(max(sub_div, 2)))
+                                     box_masks(max(sub_div, 2)), has_mask)
         if parts > 1:
             _merge_kernel(out_p, extra, 0)
             _merge_kernel(out_h, extra, 1)
