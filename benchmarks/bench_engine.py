@@ -16,6 +16,13 @@ timed too, and the ratio printed (``--no-baseline`` skips it); ``--opt-in`` also
 handling (``--motion-split --tracking``), the ratio being the default's time over its. ``--repeat N`` (default 3)
 times each configuration N times, the configurations taking turns (default, 0.1.0, default, ...), and gives the medians
 (the ratio: the median of the rounds' ratios), for a machine whose speed drifts.
+
+``--baseline-rev REV [REV ...]`` also times the label tool of earlier git revisions on the same input (the code
+as it was, e.g. the commit before an issue's work, for a "within 1.5x of its time before" criterion), each from a
+git worktree of its own under ``--work-dir``/revs, in turn with the others; ``default_over_this`` is again the
+default's time over its.
+
+    python benchmarks/bench_engine.py --cases 40x225x400 --baseline-rev 3facb69 --results results/bench_engine_revs.json
 """
 import argparse
 import os
@@ -67,9 +74,12 @@ def main():
                    help="do not also time 0.1.0's computation (--release-0.1.0)")
     p.add_argument('--opt-in', action='store_true',
                    help='also time the opt-in dynamic-object handling (--motion-split --tracking)')
+    p.add_argument('--baseline-rev', nargs='+', default=[], metavar='REV',
+                   help="also time these git revisions' label tool (a worktree each under --work-dir/revs)")
     add_arguments(p, 'bench_engine')
     args = p.parse_args()
     recorder = Recorder(args)
+    revs = {f'rev_{sha}': path for sha, path in (worktree(r, args.work_dir) for r in args.baseline_rev)}
     rows = []
     env = dict(os.environ)
     if args.threads:
@@ -89,26 +99,31 @@ def main():
         # (static fusion, configuration): '' the default, else a key of _CONFIGS
         runs = [(f, '') for f in args.static_fusion]
         at = args.static_fusion.index('raycount') + 1 if 'raycount' in args.static_fusion else 0
-        for cfg_key in (['opt_in'] if args.opt_in else []) + ([] if args.no_baseline else ['v010']):
+        for cfg_key in (['opt_in'] if args.opt_in else []) + ([] if args.no_baseline else ['v010']) + list(revs):
             runs.insert(at, ('raycount', cfg_key))
         cmds = {}
         for fusion, cfg_key in runs:
-            tag = ('' if fusion == 'raycount' else f'_{fusion}') + (f'_{cfg_key}' if cfg_key else '')
+            tag = ('' if fusion == 'raycount' else f'_{fusion}') + (f'_{cfg_key}' if cfg_key else '')  # rev_<sha>
             out = os.path.join(args.work_dir, f'labels_{frames}_{h}x{w}{tag}')
             cmd = [sys.executable, os.path.join(REPO, 'tools', 'create_shelfocc_labels.py'), '--data-root', seq,
                    '--info-file', os.path.join(seq, 'infos', 'shelfocc_synthetic_infos.pkl'),
                    '--depth-root', os.path.join(seq, 'depth', 'sim'),
                    '--semantic-root', os.path.join(seq, 'semantics', 'sim'), '--out-dir', out, '--quiet',
                    '--overwrite'] + ([] if fusion == 'raycount' else ['--static-fusion', fusion])
-            cmds[fusion, cfg_key] = (out, cmd + (_CONFIGS[cfg_key][2] if cfg_key else []))
-            run(cmds[fusion, cfg_key][1], env)  # warm numba's cache
+            run_env = env
+            if cfg_key in revs:  # the revision's own tool and package
+                cmd[1] = os.path.join(revs[cfg_key], 'tools', 'create_shelfocc_labels.py')
+                pkg = os.path.join(revs[cfg_key], 'projects', 'ShelfOcc')
+                run_env = dict(env, PYTHONPATH=os.pathsep.join([pkg] + env.get('PYTHONPATH', '').split(os.pathsep)))
+            cmds[fusion, cfg_key] = (out, cmd + (_CONFIGS[cfg_key][2] if cfg_key in _CONFIGS else []), run_env)
+            run(cmds[fusion, cfg_key][1], run_env)  # warm numba's cache
         # the configurations take turns, one timed run each per round: a drift of the machine's speed (a shared
         # host's varies by tens of percent within minutes) then reaches every configuration alike
         times = {key: [] for key in runs}
         for _ in range(max(1, args.repeat)):
             for key in runs:
                 shutil.rmtree(cmds[key][0], ignore_errors=True)
-                times[key].append(run(cmds[key][1], env))
+                times[key].append(run(cmds[key][1], cmds[key][2]))
         default = times.get(('raycount', ''))
         for (fusion, cfg_key), ts in times.items():
             secs, cpu = float(np.median([t[0] for t in ts])), float(np.median([t[1] for t in ts]))
@@ -121,7 +136,7 @@ def main():
             ratio = None
             if cfg_key and default:  # per round, the default over this configuration; their median
                 ratio = float(np.median([a[0] / b[0] for a, b in zip(default, ts)]))
-            short = _CONFIGS[cfg_key][1] if cfg_key else ''
+            short = (_CONFIGS[cfg_key][1] if cfg_key in _CONFIGS else cfg_key[4:]) if cfg_key else ''
             shown_ratio = f'  (default / {short}: {ratio:.2f}x)' if ratio else ''
             print(f'{frames:>6} {h:>4}x{w:<4} {fusion + (" " + short if short else ""):>8} {rays:>9.1f} {secs:>8.2f} '
                   f'{cpu:>8.2f} {peak / 2**20:>15.2f} {shown:>18}{shown_ratio}', flush=True)
@@ -132,13 +147,32 @@ def main():
             if fusion != 'raycount':  # rows of the default keep their old keys
                 row['static_fusion'] = fusion
             if cfg_key:
-                row['config'] = _CONFIGS[cfg_key][0]
+                row['config'] = (_CONFIGS[cfg_key][0] if cfg_key in _CONFIGS
+                                 else f'commit {cfg_key[4:]} (--baseline-rev)')
+                if cfg_key in revs:
+                    row['revision'] = cfg_key[4:]
                 if ratio:
                     row['default_over_this'] = ratio
             rows.append(row)
     import numba
     recorder.save(dict(cameras=6, threads=env.get('NUMBA_NUM_THREADS', 'all'), rows=rows,
                        numba=numba.__version__))
+
+
+def worktree(rev, work_dir):
+    """``(12-digit sha, path)`` of a git worktree of revision ``rev`` of this repository under ``work_dir``/revs
+    (made once, then reused)."""
+    try:
+        sha = subprocess.run(['git', '-C', REPO, 'rev-parse', '--short=12', f'{rev}^{{commit}}'], check=True,
+                             capture_output=True, text=True).stdout.strip()
+    except subprocess.CalledProcessError as e:
+        raise SystemExit(f'--baseline-rev {rev}: not a commit of this repository ({e.stderr.strip()})') from e
+    path = os.path.abspath(os.path.join(work_dir, 'revs', sha))
+    if not os.path.isfile(os.path.join(path, 'tools', 'create_shelfocc_labels.py')):
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        subprocess.run(['git', '-C', REPO, 'worktree', 'add', '--force', '--detach', path, sha], check=True,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return sha, path
 
 
 def octomap_seconds(seq, out):
