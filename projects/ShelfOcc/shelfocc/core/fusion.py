@@ -355,29 +355,31 @@ def dense_voxel_mask(flat_idx: np.ndarray, num_voxels: int, min_points: int) -> 
 
 @nb.njit(cache=True, parallel=True)
 def _grazing_band(d, k_inv, thickness, max_rel, out):
-    """``out[q]``: the band of ``(thickness[q], max_rel[q])`` per pixel (see :func:`grazing_bands`)."""
+    """``out[q]``: the band of ``(thickness[q], max_rel[q])`` per pixel (see :func:`grazing_bands`). Each pixel is
+    unprojected once (``pts``; ``ok`` whether its depth is valid), then its normal taken from its four neighbours."""
     h, w = d.shape
+    pts = np.empty((h, w, 3))
+    ok = np.empty((h, w), np.bool_)
+    for r in nb.prange(h):
+        v = r + 0.5
+        for c in range(w):
+            z = d[r, c]
+            ok[r, c] = z > 0.0 and np.isfinite(z)
+            u = c + 0.5
+            for a in range(3):
+                pts[r, c, a] = (k_inv[a, 0] * u + k_inv[a, 1] * v + k_inv[a, 2]) * z
     for r in nb.prange(1, h - 1):
-        pts = np.empty((5, 3))
         for c in range(1, w - 1):
-            ok = True
-            for m in range(5):
-                rr = r + (0, 0, 0, 1, -1)[m]
-                cc = c + (0, 1, -1, 0, 0)[m]
-                z = d[rr, cc]
-                if not (z > 0.0 and np.isfinite(z)):
-                    ok = False
-                    break
-                u = cc + 0.5
-                v = rr + 0.5
-                for a in range(3):
-                    pts[m, a] = (k_inv[a, 0] * u + k_inv[a, 1] * v + k_inv[a, 2]) * z
-            if not ok:
+            if not (ok[r, c] and ok[r, c + 1] and ok[r, c - 1] and ok[r + 1, c] and ok[r - 1, c]):
                 continue
-            cx, cy, cz = pts[0, 0], pts[0, 1], pts[0, 2]
+            cx, cy, cz = pts[r, c, 0], pts[r, c, 1], pts[r, c, 2]
             rng = np.sqrt(cx * cx + cy * cy + cz * cz)
-            ux, uy, uz = pts[1, 0] - pts[2, 0], pts[1, 1] - pts[2, 1], pts[1, 2] - pts[2, 2]
-            vx, vy, vz = pts[3, 0] - pts[4, 0], pts[3, 1] - pts[4, 1], pts[3, 2] - pts[4, 2]
+            ux = pts[r, c + 1, 0] - pts[r, c - 1, 0]
+            uy = pts[r, c + 1, 1] - pts[r, c - 1, 1]
+            uz = pts[r, c + 1, 2] - pts[r, c - 1, 2]
+            vx = pts[r + 1, c, 0] - pts[r - 1, c, 0]
+            vy = pts[r + 1, c, 1] - pts[r - 1, c, 1]
+            vz = pts[r + 1, c, 2] - pts[r - 1, c, 2]
             lim = (0.25 * rng) ** 2
             if ux * ux + uy * uy + uz * uz >= lim or vx * vx + vy * vy + vz * vz >= lim:
                 continue  # neighbours not continuous: no reliable normal

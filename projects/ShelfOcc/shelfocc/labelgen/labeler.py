@@ -81,7 +81,7 @@ class ViewPoints:
         """The view reduced to what the per-frame stage reads once the static map is built: its dynamic points
         and its ``dynamic.ray_stride`` lattice rays (points and cut rays), in their order, as arrays of their
         own (the full view's, segments of the scene's rays, can then be freed); no ``cos``."""
-        keep = self.dynamic | self.strided
+        keep = np.flatnonzero(self.dynamic | self.strided)  # (indices: ~4x faster than a boolean mask per array)
         kept = {k: getattr(self, k)[keep] for k in ('points', 'labels', 'dynamic', 'strided', 'band', 'instance',
                                                      'tracked') if getattr(self, k) is not None}
         return replace(self, **kept, carve=self.carve[self.carve_strided], cos=None,
