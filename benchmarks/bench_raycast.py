@@ -10,8 +10,9 @@ a global-frame grid covering the whole drive (0.4 m voxels, 16 layers).
     python benchmarks/bench_raycast.py --frames 0 --labels '/tmp/demo40/labels/full/gts/*/*/labels.npz' \
         --infos /tmp/demo40/synthetic/infos/shelfocc_synthetic_infos.pkl   # camera_visibility on real labels
 
-Prints voxel steps/s and rays/s of count_ray_traversals, then camera_visibility on the Occ3D
-grid (200 x 200 x 16, 6 cameras) and cast_first_hit on a RayIoU-sized ray set (14,040 x 8).
+Prints voxel steps/s and rays/s of count_ray_traversals (plain, with a tolerance band, and with the band and the
+sub-voxel test on masks of the rays' end points, as the engine's static filter runs it), then camera_visibility on
+the Occ3D grid (200 x 200 x 16, 6 cameras) and cast_first_hit on a RayIoU-sized ray set (14,040 x 8).
 With ``--labels``/``--infos`` it also times camera_visibility on label frames as the label engine
 calls it: occupancy ``semantics != 17``, the info's cameras (``cam2ego``, ``cam2img`` scaled to
 the half-resolution maps). ``--frames 0`` skips the ray-counting workload. The rows are also
@@ -32,6 +33,7 @@ from shelfocc.core.classes import FREE
 from shelfocc.core.geometry import scale_intrinsics
 from shelfocc.core.grid import OCC3D_GRID, VoxelGrid
 from shelfocc.core.raycast import camera_visibility, cast_first_hit, count_ray_traversals
+from shelfocc.core.subvoxel import subvoxel_masks
 from shelfocc.results import Recorder, add_arguments
 
 H, W = 225, 400
@@ -199,16 +201,20 @@ def main():
     print('| kernel | threads | wall (s) | CPU (s) | rays/s (wall) | voxel steps/s (wall) | steps/s per CPU-s |')
     print('|---|---|---|---|---|---|---|')
     rows = []
-    for band in ((0.0, 0.0), (0.2, 0.02)):
+    # the sub-voxel test as the engine runs it: masks (4^3 sub-cells) of the points the rays end on
+    sub = subvoxel_masks(ends, grid, 4, 0)
+    for band, sub_mask in (((0.0, 0.0), None), ((0.2, 0.02), None), ((0.2, 0.02), sub)):
         for t in threads:
             sec, cpu, (_, _, steps) = timed(lambda: count_ray_traversals(
-                origins, ids, ends, grid, num_threads=t, band_abs=band[0], band_rel=band[1],
-                return_steps=True), args.repeat)
-            name = 'count_ray_traversals' + (f' band {band[0]} m + {band[1]:.0%}' if band[0] else '')
+                origins, ids, ends, grid, num_threads=t, band_abs=band[0], band_rel=band[1], sub_mask=sub_mask,
+                sub_div=4, return_steps=True), args.repeat)
+            name = ('count_ray_traversals' + (f' band {band[0]} m + {band[1]:.0%}' if band[0] else '')
+                    + (' sub-voxel test 4^3' if sub_mask is not None else ''))
             print(f'| {name} | {t} | {sec:.3f} | {cpu:.3f} | {len(ends) / sec / 1e6:.2f} M | '
                   f'{steps / sec / 1e6:.0f} M | {steps / cpu / 1e6:.0f} M ({steps / len(ends):.0f} steps/ray) |')
             rows.append(dict(kernel='count_ray_traversals', band_abs_m=band[0], band_rel=band[1], threads=t,
-                             wall_s=sec, cpu_s=cpu, rays=len(ends), steps=int(steps)))
+                             wall_s=sec, cpu_s=cpu, rays=len(ends), steps=int(steps),
+                             **({'sub_div': 4} if sub_mask is not None else {})))
 
     rng = np.random.default_rng(1)
     occ = occ3d_scene(rng)

@@ -368,7 +368,8 @@ def block_bench_engine(res, up='', key='bench_engine', command='python benchmark
 
 def _kernel_name(r):
     if r['kernel'] == 'count_ray_traversals':
-        return r['kernel'] + (f', band {r["band_abs_m"]:g} m + {r["band_rel"]:.0%}' if r['band_abs_m'] else '')
+        return (r['kernel'] + (f', band {r["band_abs_m"]:g} m + {r["band_rel"]:.0%}' if r['band_abs_m'] else '')
+                + (f', sub-voxel test {r["sub_div"]}^3' if r.get('sub_div') else ''))
     if r['kernel'] == 'camera_visibility':
         g = ' x '.join(str(v) for v in r['grid'])
         return (f'camera_visibility {g}, {r["cameras"]} cams {r["image_hw"][1]} x {r["image_hw"][0]} '
