@@ -232,7 +232,7 @@ def _bin_tiled_batch(points, labels, start, lo, tile, ntx, nty, rots, transs, co
 
 
 def bin_points_batch(tiled: TiledPoints, src2grids: np.ndarray, grid: VoxelGrid,
-                     width: int = NUM_SEMANTIC) -> np.ndarray:
+                     width: int = NUM_SEMANTIC, out: np.ndarray | None = None) -> np.ndarray:
     """:func:`bin_points` of one point set into several frames' grids at once, a thread a frame.
 
     Exact: every point is transformed into every frame whose grid box its tile overlaps.
@@ -242,14 +242,26 @@ def bin_points_batch(tiled: TiledPoints, src2grids: np.ndarray, grid: VoxelGrid,
         src2grids: ``(F, 4, 4)`` source-to-grid transforms, one per frame.
 
         width: ``K``, histogram columns (17 for Occ3D-nuScenes); the labels must lie below it.
+        out: optional C-contiguous ``(F', V, K) int32`` buffer, ``F' >= F``, whose first ``F`` histograms are
+            zeroed and filled (a buffer kept over a scene's batches: a new array of that size costs its page
+            faults again each time, several times the zeroing).
 
     Returns:
-        ``(F, V, K) int32`` histograms (``F * V * 4K`` bytes: batch frames by the thread count).
+        ``(F, V, K) int32`` histograms (``F * V * 4K`` bytes: batch frames by the thread count; ``out[:F]``
+        where given).
     """
     m = np.asarray(src2grids, dtype=np.float64).reshape(-1, 4, 4)
     if len(tiled) and int(tiled.labels.max()) >= width:
         raise ValueError(f'labels must be class ids 0..{width - 1}')
-    hist = np.zeros((len(m), grid.num_voxels, width), dtype=np.int32)
+    if out is None:
+        hist = np.zeros((len(m), grid.num_voxels, width), dtype=np.int32)
+    else:
+        if (out.dtype != np.int32 or out.ndim != 3 or out.shape[0] < len(m) or out.shape[1:] != (grid.num_voxels, width)
+                or not out.flags.c_contiguous):
+            raise ValueError(f'out must be a C-contiguous (>= {len(m)}, {grid.num_voxels}, {width}) int32 array, '
+                             f'got {out.shape} {out.dtype}')
+        hist = out[:len(m)]
+        hist.fill(0)
     if len(tiled) == 0:
         return hist
     lo, hi = grid.lower, grid.upper

@@ -412,6 +412,7 @@ class SceneLabeler:
         t_load = time.perf_counter() - t0
         groups = [list(range(len(frames)))] if self.cfg.temporal else [[i] for i in range(len(frames))]
         batch = max(1, numba.get_num_threads())
+        hist_buf = np.empty((batch, self.grid.num_voxels, self.classes.hist_width), np.int32)  # kept: no page faults
         for group in groups:
             motion_stats = split_motion(self, [frames[i] for i in group], [views[i] for i in group])
             cal_stats, _ = self.calibrate_depth([frames[i] for i in group], [views[i] for i in group])
@@ -433,7 +434,7 @@ class SceneLabeler:
                 ids = group[b:b + batch]
                 t1 = time.perf_counter()
                 g2e = [invert_rigid(frames[i].ego2global) for i in ids]
-                hists = fusion.bin_points_batch(tiled, np.stack(g2e), self.grid, self.classes.hist_width)
+                hists = fusion.bin_points_batch(tiled, np.stack(g2e), self.grid, self.classes.hist_width, hist_buf)
                 t_bin = (time.perf_counter() - t1) / len(ids)
                 for i, hist, m in zip(ids, hists, g2e):
                     if tracked is not None:  # the tracked objects, re-inserted at the frame's pose
