@@ -164,6 +164,11 @@ def test_bin_points_and_batch_match_brute_force():
         np.add.at(ref, (np.ravel_multi_index(idx[ok].T, (200, 200, 16)), lab[ok]), 1)
         assert np.array_equal(hist, ref)
         assert np.array_equal(fusion.bin_points(pts, lab, m, OCC3D_GRID), ref)
+    buf = np.full((4, OCC3D_GRID.num_voxels, NUM_SEMANTIC), 7, np.int32)  # a dirty buffer, one frame too many
+    into = fusion.bin_points_batch(fusion.TiledPoints(pts, lab, tile=3.2), np.stack(mats), OCC3D_GRID, out=buf)
+    assert np.shares_memory(into, buf) and np.array_equal(into, batch) and (buf[3] == 7).all()
+    with pytest.raises(ValueError, match='out must be'):
+        fusion.bin_points_batch(fusion.TiledPoints(pts, lab, tile=3.2), np.stack(mats), OCC3D_GRID, out=buf[:2])
 
 
 def test_flat_voxel_index_matches_grid_rule():
