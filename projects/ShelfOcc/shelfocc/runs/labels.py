@@ -19,6 +19,8 @@ from collections.abc import Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING
 
+from threadpoolctl import threadpool_limits
+
 from shelfocc.core.grid import VoxelGrid
 from shelfocc.fileio import save_labels, write_json, write_pickle
 from shelfocc.fileio.infos import Frame
@@ -68,7 +70,9 @@ def label_scene(engine: EngineConfig, depth_root: str, semantic_root: str, label
     # the next keyframes (at most _WRITES_IN_FLIGHT files queued); each file is written atomically, and an error
     # of either side is raised here once the writes already queued have ended
     pending: deque = deque()
-    with ThreadPoolExecutor(1, thread_name_prefix='shelfocc-write') as writer:
+    # numpy's BLAS serves the engine small products only; its threads, spinning between calls, would take the
+    # cores numba's kernels run on (system time -1.2 s on a 40-frame run, two A/B pairs)
+    with ThreadPoolExecutor(1, thread_name_prefix='shelfocc-write') as writer, threadpool_limits(1, user_api='blas'):
         for frame, labels, frame_stats in labeler.label_scene(frames):
             pending.append(writer.submit(save_labels, label_file(label_dir, scene, frame.token), **labels,
                                          num_classes=labeler.classes.num_classes))
