@@ -591,6 +591,17 @@ def _quality_rows(d: dict, ref: dict | None = None) -> tuple[list, list]:
 _FLOOR_RUNS = {'_floor_count': 'the same count at every map size', '_floor8': 'twice the default'}
 
 
+def _same_base(alt: dict, main: dict) -> bool:
+    """Whether an alternative run's engine configuration is the main run's but for its own overrides."""
+    cfg = json.loads(json.dumps(alt['engine_config']))
+    base = main['engine_config']
+    for sec, kv in alt.get('engine_overrides', {}).items():
+        for key in kv:
+            if sec in base and key in base[sec]:
+                cfg[sec][key] = base[sec][key]
+    return cfg == base
+
+
 def block_bench_label_quality_450x800(res, up=''):
     """The robustness suite at the pipeline's cache resolution, beside full's figures of the default suite run."""
     src = 'bench_label_quality_450x800'
@@ -607,6 +618,13 @@ def block_bench_label_quality_450x800(res, up=''):
              f'last column is full on the same case of the default run above. Scores in %, over the GT camera mask.',
              table(head, rows)]
     alts = [(k, res[src + k]) for k in _FLOOR_RUNS if src + k in res]
+    stale = [k for k, a in alts if not _same_base(a['data'], d)]
+    if stale:  # made on another base configuration: no comparison with this one
+        parts.append('Not compared here: ' + ', '.join(
+            f'[`results/{src}{k}.json`]({up}results/{src}{k}.json) (the configuration of commit '
+            f'{res[src + k]["commit"]}, hash {res[src + k]["data"]["engine_config_hash"]})' for k in stale)
+            + ', run with their overrides on an earlier default than this table\'s; rerun them to compare.')
+        alts = [(k, a) for k, a in alts if k not in stale]
     if alts:
         frows = []
         for case, c in d['cases'].items():
@@ -837,7 +855,7 @@ BLOCKS = {
     'bench_engine': block_bench_engine,
     'bench_engine_opt_in': lambda res, up='': block_bench_engine(
         res, up, 'bench_engine_opt_in', 'python benchmarks/bench_engine.py --cases 40x225x400 --opt-in '
-        '--results results/bench_engine_opt_in.json'),
+        '--baseline-rev 3facb69 3316460 --results results/bench_engine_opt_in.json'),
     'bench_rebin': block_bench_rebin,
     'bench_raycast': block_bench_raycast,
     'bench_rayiou': block_bench_rayiou,
