@@ -11,7 +11,8 @@ a global-frame grid covering the whole drive (0.4 m voxels, 16 layers).
         --infos /tmp/demo40/synthetic/infos/shelfocc_synthetic_infos.pkl   # camera_visibility on real labels
 
 Prints voxel steps/s and rays/s of count_ray_traversals (plain, with a tolerance band, and with the band and the
-sub-voxel test on masks of the rays' end points, as the engine's static filter runs it), then camera_visibility on
+sub-voxel test on masks of the rays' end points: the engine's static filter's path, with more masks than it keeps,
+since it drops those of voxels below its point floor), then camera_visibility on
 the Occ3D grid (200 x 200 x 16, 6 cameras) and cast_first_hit on a RayIoU-sized ray set (14,040 x 8).
 With ``--labels``/``--infos`` it also times camera_visibility on label frames as the label engine
 calls it: occupancy ``semantics != 17``, the info's cameras (``cam2ego``, ``cam2img`` scaled to
@@ -201,7 +202,7 @@ def main():
     print('| kernel | threads | wall (s) | CPU (s) | rays/s (wall) | voxel steps/s (wall) | steps/s per CPU-s |')
     print('|---|---|---|---|---|---|---|')
     rows = []
-    # the sub-voxel test as the engine runs it: masks (4^3 sub-cells) of the points the rays end on
+    # the sub-voxel test's path: masks (4^3 sub-cells) of every voxel a ray ends in (the engine drops the sparse ones)
     sub = subvoxel_masks(ends, grid, 4, 0)
     for band, sub_mask in (((0.0, 0.0), None), ((0.2, 0.02), None), ((0.2, 0.02), sub)):
         for t in threads:
