@@ -17,7 +17,7 @@ and tie rules they share). One module per algorithm:
   handling and input checks of the entry points.
 
 Performance notes (numba, ``cache=True``; the first call in a fresh checkout compiles for ~15 s):
-``count_ray_traversals`` walks ~320 M voxel steps per second per core (bench_raycast), parallel over interleaved
+``count_ray_traversals`` walks ~300 M voxel steps per second per core (bench_raycast), parallel over interleaved
 blocks of rays, one pair of count buffers per extra thread; ``camera_visibility`` walks each
 voxel-to-camera segment backwards from the voxel, so occluded voxels stop at their occluder after a
 few steps, skips the walk of a segment that runs deep through an occluder already met (the same

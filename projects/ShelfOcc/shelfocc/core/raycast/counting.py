@@ -13,7 +13,7 @@ stepped too often (per axis, after a band's early stop). A walk that fails the c
 the same walk with ``delta=-1``) and walked again guarded. The counts are the guarded walk's, bit for bit; the
 unguarded loop skips the step counts' bookkeeping (~10 % more steps per second), and with the sub-voxel test reads
 a byte per voxel (whether it has a mask) rather than its 8-byte mask (~15 % less time on the static rays of a
-40-frame sequence).
+40-frame sequence; inlined, that walk makes the ray loop bigger, and the plain walk runs ~7 % slower for it).
 """
 from __future__ import annotations
 
