@@ -313,15 +313,20 @@ def _guarded_reference(origins, ids, ends, grid, band_abs=0.0):
     return passes.reshape(grid.shape), hits.reshape(grid.shape), oversteps
 
 
+def lattice_rays(rng, n):
+    """``(grid, origins, ids, ends, rng)``: 8 origins on half-voxels and ``n`` ends on voxel boundaries of a 0.4 m
+    grid, where exact and near ties are everywhere."""
+    grid = VoxelGrid((-8.0, -8.0, -1.2, 8.0, 8.0, 2.4), 0.4)
+    origins = np.round(rng.uniform(grid.lower + 0.5, grid.upper - 0.5, (8, 3)) / 0.2) * 0.2
+    ends = (np.round(rng.uniform(grid.lower + 0.2, grid.upper - 0.2, (n, 3)) / 0.4) * 0.4).astype(np.float32)
+    return grid, origins, rng.integers(0, 8, n).astype(np.int32), ends, rng
+
+
 @pytest.mark.parametrize('band_abs', [0.0, 0.3])
 def test_lattice_rays_match_the_guarded_walk(band_abs):
     # origins and ends on voxel boundaries (0.4 m) and half-voxels: exact and near ties everywhere, where the kernel's
     # unguarded first walk (counting.py) oversteps and must be undone and walked again with the step counts
-    grid = VoxelGrid((-8.0, -8.0, -1.2, 8.0, 8.0, 2.4), 0.4)
-    rng = np.random.default_rng(11)
-    origins = np.round(rng.uniform(grid.lower + 0.5, grid.upper - 0.5, (8, 3)) / 0.2) * 0.2
-    ends = (np.round(rng.uniform(grid.lower + 0.2, grid.upper - 0.2, (3000, 3)) / 0.4) * 0.4).astype(np.float32)
-    ids = rng.integers(0, 8, len(ends)).astype(np.int32)
+    grid, origins, ids, ends, _ = lattice_rays(np.random.default_rng(11), 3000)
     rp, rh, oversteps = _guarded_reference(origins, ids, ends, grid, band_abs)
     assert oversteps > 20  # the fallback is exercised
     for threads in (1, 2):
@@ -337,11 +342,7 @@ def test_lattice_rays_with_subvoxel_masks_match_the_guarded_walk(band_abs):
     from shelfocc.core.fusion import subvoxel_masks
     from shelfocc.core.raycast import counting, walk
     from shelfocc.core.subvoxel import box_masks
-    grid = VoxelGrid((-8.0, -8.0, -1.2, 8.0, 8.0, 2.4), 0.4)
-    rng = np.random.default_rng(12)
-    origins = np.round(rng.uniform(grid.lower + 0.5, grid.upper - 0.5, (8, 3)) / 0.2) * 0.2
-    ends = (np.round(rng.uniform(grid.lower + 0.2, grid.upper - 0.2, (2000, 3)) / 0.4) * 0.4).astype(np.float32)
-    ids = rng.integers(0, 8, len(ends)).astype(np.int32)
+    grid, origins, ids, ends, rng = lattice_rays(np.random.default_rng(12), 2000)
     sub = subvoxel_masks(rng.uniform(grid.lower, grid.upper, (6000, 3)).astype(np.float32), grid, 4, 0)
     nx, ny, nz = grid.shape
     rp, rh = np.zeros(grid.num_voxels, np.int32), np.zeros(grid.num_voxels, np.int64)
