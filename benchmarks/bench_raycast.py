@@ -7,6 +7,7 @@ a global-frame grid covering the whole drive (0.4 m voxels, 16 layers).
 
     python benchmarks/bench_raycast.py                 # 10 frames (5.4 M rays), 1 and 2 threads
     python benchmarks/bench_raycast.py --frames 40 --grid-xy 1500 --threads 1 2 4
+    python benchmarks/bench_raycast.py --walk-only         # also the walk loop alone, numba and C (gcc)
     python benchmarks/bench_raycast.py --frames 0 --labels '/tmp/demo40/labels/full/gts/*/*/labels.npz' \
         --infos /tmp/demo40/synthetic/infos/shelfocc_synthetic_infos.pkl   # camera_visibility on real labels
 
@@ -16,8 +17,12 @@ since it drops those of voxels below its point floor), then camera_visibility on
 the Occ3D grid (200 x 200 x 16, 6 cameras) and cast_first_hit on a RayIoU-sized ray set (14,040 x 8).
 With ``--labels``/``--infos`` it also times camera_visibility on label frames as the label engine
 calls it: occupancy ``semantics != 17``, the info's cameras (``cam2ego``, ``cam2img`` scaled to
-the half-resolution maps). ``--frames 0`` skips the ray-counting workload. The rows are also
-written to results/bench_raycast.json (``--results``, ``--no-results``; see shelfocc.results).
+the half-resolution maps). ``--frames 0`` skips the ray-counting workload. ``--walk-only`` adds rows that split
+the plain path's time: its walk loop alone on one thread, over per-ray states set up beforehand (the rays whose
+origin and end are both inside the grid, the kernel's common case), in numba (the kernel's own ``_walk_free``) and
+in C (benchmarks/c/dda_walk.c, the same loop, built with ``gcc -O3 -march=native`` where gcc is found), so that
+the walk and the per-ray set-up (the rest of the plain row's time) can be told apart on the same machine and rays.
+The rows are also written to results/bench_raycast.json (``--results``, ``--no-results``; see shelfocc.results).
 """
 from __future__ import annotations
 
@@ -27,13 +32,22 @@ import os
 import pickle
 import time
 
+import ctypes
+import shutil
+import subprocess
+import tempfile
+
 import numba
 import numpy as np
+from numba import njit
+from threadpoolctl import threadpool_limits
 
 from shelfocc.core.classes import FREE
 from shelfocc.core.geometry import scale_intrinsics
 from shelfocc.core.grid import OCC3D_GRID, VoxelGrid
 from shelfocc.core.raycast import camera_visibility, cast_first_hit, count_ray_traversals
+from shelfocc.core.raycast.counting import _walk_free
+from shelfocc.core.raycast.walk import _INF, _axis_index, _flat_start, _walk_start
 from shelfocc.core.subvoxel import subvoxel_masks
 from shelfocc.results import Recorder, add_arguments
 
@@ -161,6 +175,89 @@ def label_frames(labels_glob, infos_path, n, scale=0.5):
     return frames
 
 
+@njit(cache=True)
+def _walk_states(origins, o_vox, o_in, ids, ends, lower, vs, shape, si, sd):
+    """Per-ray walk states, as count_ray_traversals' plain path sets them up, of the rays whose origin and end
+    are both inside the grid: ``si (m, 5) int64`` (flat start voxel, moves, steps), ``sd (m, 6)`` (tx, ty, tz,
+    dtx, dty, dtz). Returns ``m``."""
+    nx, ny, nz = shape[0], shape[1], shape[2]
+    m = 0
+    for r in range(ends.shape[0]):
+        oid = ids[r]
+        if not o_in[oid]:
+            continue
+        ox, oy, oz = origins[oid, 0], origins[oid, 1], origins[oid, 2]
+        ex, ey, ez = np.float64(ends[r, 0]), np.float64(ends[r, 1]), np.float64(ends[r, 2])
+        jx, in_x = _axis_index(ex, lower[0], vs, nx)
+        jy, in_y = _axis_index(ey, lower[1], vs, ny)
+        jz, in_z = _axis_index(ez, lower[2], vs, nz)
+        if not (in_x and in_y and in_z):
+            continue
+        ix, iy, iz = o_vox[oid, 0], o_vox[oid, 1], o_vox[oid, 2]
+        stx, sty, stz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz = _walk_start(
+            ox, oy, oz, ex - ox, ey - oy, ez - oz, ix, iy, iz, jx, jy, jz, lower, vs)
+        f, mx, my, mz = _flat_start(ix, iy, iz, stx, sty, stz, ny, nz)
+        si[m, 0], si[m, 1], si[m, 2], si[m, 3], si[m, 4] = f, mx, my, mz, rx + ry + rz
+        sd[m, 0], sd[m, 1], sd[m, 2], sd[m, 3], sd[m, 4], sd[m, 5] = tx, ty, tz, dtx, dty, dtz
+        m += 1
+    return m
+
+
+@njit(cache=True)
+def _walk_only(si, sd, passes):
+    """The kernel's unguarded walk (``_walk_free``) over the states of :func:`_walk_states`; returns the steps."""
+    steps = 0
+    for r in range(si.shape[0]):
+        k, _ = _walk_free(passes, si[r, 0], si[r, 1], si[r, 2], si[r, 3], sd[r, 0], sd[r, 1], sd[r, 2], sd[r, 3],
+                          sd[r, 4], sd[r, 5], si[r, 4], _INF)
+        steps += k
+    return steps
+
+
+def c_walk():
+    """``dda_walk(si, sd, m, passes) -> steps`` from benchmarks/c/dda_walk.c built with gcc, or ``None`` (no gcc)."""
+    gcc = shutil.which('gcc')
+    if gcc is None:
+        return None
+    src = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'c', 'dda_walk.c')
+    lib = os.path.join(tempfile.mkdtemp(prefix='bench_raycast_'), 'dda_walk.so')
+    subprocess.run([gcc, '-O3', '-march=native', '-shared', '-fPIC', '-o', lib, src], check=True)
+    fn = ctypes.CDLL(lib).dda_walk
+    fn.restype = ctypes.c_int64
+    fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int64, ctypes.c_void_p]
+    return lambda si, sd, passes: fn(si.ctypes.data, sd.ctypes.data, len(si), passes.ctypes.data)
+
+
+def bench_walk_only(origins, ids, ends, grid, repeat):
+    """Rows of the plain walk loop alone (one thread), numba and C, over the same per-ray states."""
+    o_vox, o_in = grid.points_to_indices(origins)
+    o_vox = np.ascontiguousarray(np.where(o_in[:, None], o_vox, 0))
+    si, sd = np.empty((len(ends), 5), np.int64), np.empty((len(ends), 6))
+    m = _walk_states(origins, o_vox, o_in, ids, ends, grid.lower, grid.voxel_size,
+                     np.array(grid.shape, np.int64), si, sd)
+    si, sd = si[:m].copy(), sd[:m].copy()
+    walks = [('numba (the kernel\'s _walk_free)', lambda p: _walk_only(si, sd, p))]
+    c = c_walk()
+    walks.append(('C (benchmarks/c/dda_walk.c, gcc -O3 -march=native)', (lambda p: c(si, sd, p)) if c else None))
+    rows, counts = [], []
+    for name, fn in walks:
+        if fn is None:
+            print(f'| walk loop alone, {name} | 1 | n/a (gcc not found) | | | | |')
+            continue
+        passes = np.zeros(grid.num_voxels, np.int32)
+        fn(passes)  # compile / warm
+        passes[:] = 0
+        sec, cpu, steps = timed(lambda: fn(passes), repeat)
+        counts.append(passes.copy())
+        print(f'| walk loop alone, {name}: {m / 1e6:.2f} M rays | 1 | {sec:.3f} | {cpu:.3f} | '
+              f'| {steps / sec / 1e6:.0f} M | {steps / cpu / 1e6:.0f} M |')
+        rows.append(dict(kernel='walk_only', walk=name.split(' ')[0], threads=1, wall_s=sec, cpu_s=cpu, rays=int(m),
+                         steps=int(steps)))
+    if len(counts) == 2 and not np.array_equal(counts[0], counts[1]):
+        raise SystemExit('the C walk counted other passes than the numba walk')
+    return rows
+
+
 def timed(fn, repeat=3):
     """Best wall-clock and best process CPU time (s) of ``repeat`` calls, and the last result.
 
@@ -185,6 +282,8 @@ def main():
     parser.add_argument('--labels', help='glob of labels.npz files (.../<token>/labels.npz) for camera_visibility')
     parser.add_argument('--infos', help='info .pkl with the cameras of those labels')
     parser.add_argument('--label-frames', type=int, default=8, help='label frames to time')
+    parser.add_argument('--walk-only', action='store_true',
+                        help='also time the walk loop alone (numba and C) over per-ray states set up beforehand')
     add_arguments(parser, 'bench_raycast')
     args = parser.parse_args()
     recorder = Recorder(args)
@@ -216,6 +315,8 @@ def main():
             rows.append(dict(kernel='count_ray_traversals', band_abs_m=band[0], band_rel=band[1], threads=t,
                              wall_s=sec, cpu_s=cpu, rays=len(ends), steps=int(steps),
                              **({'sub_div': 4} if sub_mask is not None else {})))
+    if args.walk_only:
+        rows += bench_walk_only(origins, ids, ends, grid, args.repeat)
 
     rng = np.random.default_rng(1)
     occ = occ3d_scene(rng)
@@ -261,4 +362,5 @@ def bench_label_visibility(args, threads):
 
 
 if __name__ == '__main__':
-    main()
+    with threadpool_limits(1, user_api='blas'):  # idle BLAS threads spin and would count as this process's CPU
+        main()

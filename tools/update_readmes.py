@@ -370,6 +370,9 @@ def _kernel_name(r):
     if r['kernel'] == 'count_ray_traversals':
         return (r['kernel'] + (f', band {r["band_abs_m"]:g} m + {r["band_rel"]:.0%}' if r['band_abs_m'] else '')
                 + (f', sub-voxel test {r["sub_div"]}^3' if r.get('sub_div') else ''))
+    if r['kernel'] == 'walk_only':  # bench_raycast --walk-only: the plain path's walk loop, states set up before
+        return ('plain walk loop alone, numba (`_walk_free`)' if r['walk'] == 'numba'
+                else 'plain walk loop alone, C (`benchmarks/c/dda_walk.c`, gcc -O3 -march=native)')
     if r['kernel'] == 'camera_visibility':
         g = ' x '.join(str(v) for v in r['grid'])
         return (f'camera_visibility {g}, {r["cameras"]} cams {r["image_hw"][1]} x {r["image_hw"][0]} '
