@@ -21,11 +21,19 @@ Random weights give meaningless boxes, but the cost of a forward pass does not d
 weights: the number of kept boxes (hence SAM decoder passes) is the only data-dependent part, and
 it is the same for both paths.
 
+Precision and compilation (``--precision bf16 fp16``, ``--compile [BACKEND]``): the shared path also runs on
+each timed image under each of these settings (``GroundedSAMConfig.precision`` / ``compile_backend``; the
+compiled model is a second copy, compiled in place, its compilation in the untimed ``--warmup`` images), and
+each is reported with its images/s, its speed-up over the float32 shared path and its agreement with it
+(kept boxes and classes, semantic-map pixels differing). A GPU option: on a CPU without native bfloat16 the
+low precisions are slower, and with random weights the agreement figure says how far rounding moves boxes
+near the thresholds, not how trained models behave.
+
 MapAnything windows: measured only when the ``mapanything`` package imports and a local model
 folder is given (``--mapanything DIR``); otherwise recorded as skipped with the reason.
 
     python benchmarks/bench_foundation.py [--images 2] [--prompts N] [--gd swin-t|swin-b] \\
-        [--sam vit-b|vit-h] [--device auto|cpu|cuda] [--warmup 1]
+        [--sam vit-b|vit-h] [--device auto|cpu|cuda] [--warmup 1] [--precision bf16 fp16] [--compile [BACKEND]]
 
 Prints images/s of both paths and their ratio; writes results/bench_foundation.json (``--results``,
 ``--no-results``; see shelfocc.results).
@@ -102,6 +110,7 @@ class Timer:
     def __init__(self, torch, device: str):
         self.torch, self.cuda = torch, str(device).startswith('cuda')
         self.total = {}
+        self.paused = False  # the extra precision / compiled runs are timed whole, not by parts
 
     def wrap(self, obj, name: str, key: str):
         fn = getattr(obj, name)
@@ -113,7 +122,8 @@ class Timer:
                 return fn(*a, **k)
             finally:
                 self.sync()
-                self.total[key] = self.total.get(key, 0.0) + time.perf_counter() - t
+                if not self.paused:
+                    self.total[key] = self.total.get(key, 0.0) + time.perf_counter() - t
         setattr(obj, name, timed)
 
     def sync(self):
@@ -171,6 +181,10 @@ def main():
     p.add_argument('--threads', type=int, default=0, help='torch CPU threads (0: torch default)')
     p.add_argument('--mapanything', default=None, metavar='DIR', help='local MapAnything model folder')
     p.add_argument('--windows', type=int, nargs='+', default=[6, 12, 36], help='MapAnything window sizes')
+    p.add_argument('--precision', nargs='+', default=[], choices=['fp32', 'bf16', 'fp16'],
+                   help='also run the shared path under these autocast precisions (fp32: only with --compile)')
+    p.add_argument('--compile', nargs='?', const='inductor', default=None, metavar='BACKEND',
+                   help='also run the shared path with the image encoders compiled (torch.compile backend)')
     add_arguments(p, 'bench_foundation')
     args = p.parse_args()
     recorder = Recorder(args)
@@ -195,6 +209,13 @@ def main():
         seg = GroundedSAM(GroundedSAMConfig(grounding_dino=folders['grounding_dino'], sam=folders['sam'],
                                             prompt_batch=args.prompt_batch, device=device, verify_shared=False),
                           vocabulary=vocab)
+        # (precision, compile backend) of the extra shared-path runs; a compiled copy of the models for those
+        variants = [(q, None) for q in dict.fromkeys(args.precision) if q != 'fp32']
+        variants += [(q, args.compile) for q in dict.fromkeys(args.precision or ['fp32'])] if args.compile else []
+        compiled = GroundedSAM(GroundedSAMConfig(grounding_dino=folders['grounding_dino'], sam=folders['sam'],
+                                                 prompt_batch=args.prompt_batch, device=device, verify_shared=False,
+                                                 compile_backend=args.compile),
+                               vocabulary=vocab) if args.compile else None
         print(f'built {args.gd} Grounding DINO + SAM {args.sam} with random weights in '
               f'{time.perf_counter() - t:.0f} s; device {device}; {len(vocab.prompts)} prompts, '
               f'batches of {args.prompt_batch}', flush=True)
@@ -211,21 +232,29 @@ def main():
         t0 = time.perf_counter()
         out = orig_features(*a, **k)
         timer.sync()
-        timer.total['gd_image_features'] = timer.total.get('gd_image_features', 0.0) + time.perf_counter() - t0
+        if not timer.paused:
+            timer.total['gd_image_features'] = timer.total.get('gd_image_features', 0.0) + time.perf_counter() - t0
         return out
     gs_mod.gd_image_features = timed_features
 
-    def run(img, reference: bool):
-        seg.cfg.reference_protocol = reference
+    def run(img, reference: bool, variant=('fp32', None)):
+        model = seg if variant[1] is None else compiled
+        model.cfg.reference_protocol, model.cfg.precision = reference, variant[0]
+        timer.paused = variant != ('fp32', None)
         timer.sync()
         t0 = time.perf_counter()
-        res = seg.segment(img, hw)
-        timer.sync()
+        try:
+            res = model.segment(img, hw)
+        finally:
+            timer.sync()
+            timer.paused = False
         return res, time.perf_counter() - t0
 
     for img in images[:args.warmup]:
         run(img, True)
         run(img, False)
+        for v in variants:
+            run(img, False, v)
     timer.total.clear()
     times = dict(reference=[], shared=[])
     rows = []
@@ -244,6 +273,16 @@ def main():
                          sam_s_shared=timer.total.get('sam', 0.0) - sam_mid,
                          gd_s_reference=gd_times['reference'][-1], gd_s_shared=gd_times['shared'][-1],
                          **agreement(ref, got)))
+        for v in variants:  # the shared path under another precision / compiled, against float32 shared
+            res, t_v = run(img, False, v)
+            a = agreement(got, res)
+            rows[-1].setdefault('variants', []).append(dict(
+                precision=v[0], compile_backend=v[1], shared_s=t_v, kept=a['kept_shared'],
+                same_kept_boxes=a['same_kept_boxes'], max_score_diff=a['max_score_diff'],
+                label_pixels_differing=a['label_pixels_differing']))
+            print(f'image {i}: shared, {v[0]}{f" compiled ({v[1]})" if v[1] else ""}: {t_v:.2f} s '
+                  f'({t_sh / t_v:.2f}x float32 shared); kept boxes {a["kept_shared"]} (float32 {a["kept_ref"]}), '
+                  f'same {a["same_kept_boxes"]}, label pixels differing {a["label_pixels_differing"]}', flush=True)
         print(f'image {i}: reference {t_ref:.2f} s, shared {t_sh:.2f} s ({t_ref / t_sh:.2f}x); '
               f'kept boxes {rows[-1]["kept_ref"]} / {rows[-1]["kept_shared"]}, same {rows[-1]["same_kept_boxes"]}, '
               f'max score diff {rows[-1]["max_score_diff"]}, label pixels differing '
@@ -271,6 +310,16 @@ def main():
                    all_same_kept_boxes=all(r['same_kept_boxes'] for r in rows),
                    max_score_diff=max((r['max_score_diff'] or 0.0) for r in rows),
                    label_pixels_differing=sum(r['label_pixels_differing'] for r in rows))
+    if variants:
+        summary['variants'] = []
+        for j, (q, backend) in enumerate(variants):
+            vr = [r['variants'][j] for r in rows]
+            t_v = sum(r['shared_s'] for r in vr)
+            summary['variants'].append(dict(
+                precision=q, compile_backend=backend, images_per_s=len(vr) / t_v,
+                speedup_over_fp32_shared=sum(times['shared']) / t_v,
+                all_same_kept_boxes=all(r['same_kept_boxes'] for r in vr),
+                label_pixel_share_differing=sum(r['label_pixels_differing'] for r in vr) / (len(vr) * hw[0] * hw[1])))
     if args.prompts:
         # what the whole vocabulary would take, from the parts measured here (a projection, not a run)
         pf = len(full.prompts)
@@ -294,6 +343,11 @@ def main():
         print(f'projected for all {pr["prompts"]} prompts (from the measured parts): reference '
               f'{pr["reference_s"]:.1f} s, shared {pr["shared_s"]:.1f} s per image, {pr["speedup"]:.2f}x '
               f'(Grounding DINO alone {pr["gd_speedup"]:.2f}x)')
+    for v in summary.get('variants', []):
+        compiled_by = f' compiled ({v["compile_backend"]})' if v['compile_backend'] else ''
+        print(f'shared path, {v["precision"]}{compiled_by}: {v["images_per_s"]:.4f} images/s '
+              f'({v["speedup_over_fp32_shared"]:.2f}x float32 shared); same kept boxes on every image: '
+              f'{v["all_same_kept_boxes"]}; label pixels differing {100 * v["label_pixel_share_differing"]:.2f} %')
     mapanything = bench_mapanything(args)
     if 'skipped' in mapanything:
         print(f'MapAnything windows: skipped: {mapanything["skipped"]}')

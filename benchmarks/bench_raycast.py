@@ -27,15 +27,14 @@ The rows are also written to results/bench_raycast.json (``--results``, ``--no-r
 from __future__ import annotations
 
 import argparse
+import ctypes
 import glob
 import os
 import pickle
-import time
-
-import ctypes
 import shutil
 import subprocess
 import tempfile
+import time
 
 import numba
 import numpy as np

@@ -2,7 +2,8 @@
 
     python tools/run_foundation_models.py semantics --data-root D --info-file F --out-root SR \\
         --grounding-dino IDEA-Research/grounding-dino-base --sam facebook/sam-vit-huge \\
-        [--no-sky-grounding] [--reference-protocol] [--device cuda|cpu] [--map-scale 0.5 | --map-size H W]
+        [--no-sky-grounding] [--reference-protocol] [--precision fp32|bf16|fp16] [--compile [BACKEND]] \\
+        [--device cuda|cpu] [--map-scale 0.5 | --map-size H W]
     python tools/run_foundation_models.py depth --data-root D --info-file F --out-root DR \\
         --model mapanything|depth-anything|depth-pro --checkpoint NAME_OR_DIR
     python tools/run_foundation_models.py make-tiny --out-dir T    # random tiny models (smoke tests)
@@ -49,6 +50,11 @@ def parse_args(argv=None):
     s.add_argument('--reference-protocol', action='store_true',
                    help='the whole Grounding DINO per prompt batch, backbone included (the paper\'s protocol; '
                         'default: image features once per image, same boxes)')
+    s.add_argument('--precision', default='fp32', choices=['fp32', 'bf16', 'fp16'],
+                   help='autocast dtype of the model passes (a GPU option; the boxes then differ from float32 by '
+                        'the rounding: benchmarks/bench_foundation.py --precision measures it)')
+    s.add_argument('--compile', nargs='?', const='inductor', default=None, metavar='BACKEND',
+                   help='torch.compile the two image encoders (backend: inductor)')
     d = sub.add_parser('depth', help='metric depth cache (npz per image)')
     _common(d)
     d.add_argument('--model', default='mapanything', choices=['mapanything', 'depth-anything', 'depth-pro'])
@@ -88,7 +94,8 @@ def main(argv=None):
                 grounding_dino=args.grounding_dino, sam=args.sam, vocabulary=args.vocabulary,
                 sky_grounding=not args.no_sky_grounding, box_threshold=args.box_threshold,
                 prompt_batch=args.prompt_batch, device=args.device,
-                reference_protocol=args.reference_protocol))
+                reference_protocol=args.reference_protocol, precision=args.precision,
+                compile_backend=args.compile))
             counts = write_semantic_cache(records, seg, cache)
         else:
             kw = {'window': args.window} if args.window and args.model == 'mapanything' else {}

@@ -485,6 +485,14 @@ def block_bench_foundation(res, up='', name='bench_foundation', command='python 
              f'{s["text_part_s_per_prompt"]:.2f} s per prompt, ' + _sam_part(s, d) + ' Agreement: same kept '
              f'boxes and classes on every image: {"yes" if s["all_same_kept_boxes"] else "**no**"}; largest score '
              f'difference {s["max_score_diff"]:.2g}; semantic-map pixels differing: {s["label_pixels_differing"]}.']
+    if s.get('variants'):  # --precision / --compile: the shared path under other settings
+        parts.append(table(['shared path', 'images / s', 'vs float32 shared', 'same kept boxes',
+                            'semantic-map pixels differing'],
+                           [[v['precision'] + (f', compiled ({v["compile_backend"]})' if v['compile_backend'] else ''),
+                             f'{v["images_per_s"]:.4f}', f'{v["speedup_over_fp32_shared"]:.2f} x',
+                             'yes' if v['all_same_kept_boxes'] else 'no',
+                             f'{100 * v["label_pixel_share_differing"]:.2f} %']
+                            for v in s['variants']]))
     pr = s.get('projected_full_vocabulary')
     if pr:
         parts.append(f'Projected for all {pr["prompts"]} prompts of the vocabulary from the parts measured above '

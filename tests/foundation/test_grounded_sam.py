@@ -394,3 +394,73 @@ def test_sam_path_fails_loudly(tiny_models, small_vocab, image, monkeypatch):
         from types import SimpleNamespace
         sam_boxes.check_sam_layout(SimpleNamespace(prompt_encoder=None, get_image_wide_positional_embeddings=None,
                                                    mask_decoder=SimpleNamespace()))
+
+
+# -- precision (autocast) and compilation -----------------------------------------------------------
+def _linear_dtypes(*modules):
+    """The output dtypes of every ``nn.Linear`` call under ``modules``, one set per module."""
+    import torch
+    seen = [set() for _ in modules]
+    for s, module in zip(seen, modules):
+        for m in module.modules():
+            if isinstance(m, torch.nn.Linear):
+                m.register_forward_hook(lambda mod, a, o, s=s: s.add(o.dtype))
+    return seen
+
+
+@pytest.mark.parametrize('precision', ['bf16', 'fp16'])
+def test_precision_runs_every_model_pass_under_autocast(lively_models, small_vocab, image, precision):
+    import torch
+    want = {'bf16': torch.bfloat16, 'fp16': torch.float16}[precision]
+    for reference in (False, True):
+        seg = _build(lively_models, small_vocab, precision=precision, reference_protocol=reference,
+                     verify_shared=False, sam_batch=2)
+        seen = _linear_dtypes(seg.gd.model.backbone, seg.gd.model.encoder, seg.gd.model.decoder,
+                              seg.sam.vision_encoder, seg.sam.mask_decoder)
+        res = seg.segment(image, (45, 80))
+        assert seen == [{want}] * 5, (reference, seen)      # every pass of both models, both paths
+        assert res.labels.shape == (45, 80) and res.labels.dtype == np.uint8
+        assert set(np.unique(res.labels).tolist()) <= {4, 8, 16, 255} and len(res.box_scores) > 0
+        assert res.scores.dtype == np.float32 and res.box_scores.dtype == np.float32
+        assert seg.describe()['precision'] == precision
+    assert 'precision' not in _build(lively_models, small_vocab).describe()   # fp32: the meta of before
+
+
+def test_precision_keeps_float32_checks(lively_models, small_vocab, image):
+    """Under bf16 the ``verify_shared`` checks (the code paths, not the rounding) still run in float32."""
+    import torch
+    seg = _build(lively_models, small_vocab, precision='bf16', prompt_batch=2)
+    phase, seen = ['run'], {'run': set(), 'verify': set()}
+    for model in (seg.gd, seg.sam):
+        for m in model.modules():
+            if isinstance(m, torch.nn.Linear):
+                m.register_forward_hook(lambda mod, a, o: seen[phase[0]].add(o.dtype))
+    def in_verify(fn):
+        def checked(*a, **k):
+            phase[0] = 'verify'
+            try:
+                return fn(*a, **k)
+            finally:
+                phase[0] = 'run'
+        return checked
+    for name in ('verify_shared_path', 'verify_sam_path'):
+        setattr(seg, name, in_verify(getattr(seg, name)))
+    res = seg.segment(image, (45, 80))
+    assert seg._verified and seg._sam_verified and len(res.box_scores) > 0
+    assert seen == {'run': {torch.bfloat16}, 'verify': {torch.float32}}
+
+
+def test_compile_backend_compiles_the_image_encoders(tiny_models, small_vocab, image):
+    plain = _build(tiny_models, small_vocab).segment(image, (45, 80))
+    seg = _build(tiny_models, small_vocab, compile_backend='eager')     # eager: traced, the same operations
+    got = seg.segment(image, (45, 80))
+    assert seg.gd.model.backbone._compiled_call_impl is not None and seg.sam.vision_encoder._compiled_call_impl
+    np.testing.assert_array_equal(got.labels, plain.labels)
+    np.testing.assert_array_equal(got.box_classes, plain.box_classes)
+    np.testing.assert_allclose(got.box_scores, plain.box_scores, rtol=0, atol=ATOL)
+    assert seg.describe()['compile_backend'] == 'eager'
+
+
+def test_unknown_precision_is_named(tiny_models, small_vocab):
+    with pytest.raises(ValueError, match="precision must be one of fp32, bf16, fp16, got 'fp8'"):
+        _build(tiny_models, small_vocab, precision='fp8')

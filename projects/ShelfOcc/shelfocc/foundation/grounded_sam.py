@@ -35,7 +35,7 @@ from shelfocc.core.classes import IGNORE
 from shelfocc.foundation import sam_boxes
 from shelfocc.foundation.base import SegmentationResult
 from shelfocc.foundation.gd_shared import GD_FOLLOWS_TRANSFORMERS, check_gd_layout, gd_detect_shared, gd_image_features
-from shelfocc.foundation.hf import from_pretrained, require_transformers, resolve_device
+from shelfocc.foundation.hf import autocast, from_pretrained, require_transformers, resolve_device
 from shelfocc.foundation.vocabulary import Vocabulary, load_vocabulary
 
 logger = logging.getLogger(__name__)
@@ -60,7 +60,15 @@ class GroundedSAMConfig:
         verify_shared: on the first image, check the shared-features path against the reference
             protocol on the first prompt batch (one extra pass per run), and the batched SAM decoding
             against the whole mask decoder on the first image with boxes (its first 8 boxes); raise
-            when they differ.
+            when they differ. Checked in float32 whatever ``precision`` (it checks the code paths, not the
+            rounding).
+        precision: ``fp32`` (default), ``bf16`` or ``fp16``: every Grounding DINO and SAM pass runs under
+            ``torch.autocast`` to that dtype (:func:`~shelfocc.foundation.hf.autocast`; a GPU option: on a CPU
+            without native bfloat16 it is slower). Boxes and scores then differ from float32 by the rounding;
+            ``benchmarks/bench_foundation.py --precision`` measures by how much (kept boxes, label pixels).
+        compile_backend: ``torch.compile`` backend (``inductor``; ``eager`` only traces) for the two image
+            encoders (the Swin backbone of Grounding DINO and SAM's ViT), whose inputs keep one shape; None: no
+            compilation. The text-dependent rest sees texts of varying length and stays eager.
     """
 
     grounding_dino: str = 'IDEA-Research/grounding-dino-base'
@@ -73,6 +81,8 @@ class GroundedSAMConfig:
     device: str = 'auto'
     reference_protocol: bool = False
     verify_shared: bool = True
+    precision: str = 'fp32'
+    compile_backend: str | None = None
 
 
 def phrase_spans(input_ids: Sequence[int], dot_id: int, special_ids: Iterable[int]) -> list:
@@ -177,6 +187,7 @@ class GroundedSAM:
         self.cfg = cfg
         self.vocab = vocabulary or load_vocabulary(cfg.vocabulary)
         self.device = resolve_device(cfg.device)
+        autocast(self.device, cfg.precision)  # an unknown precision fails here, before the models load
         self.gd_processor = from_pretrained(tf.AutoProcessor, cfg.grounding_dino)
         self.gd = from_pretrained(tf.GroundingDinoForObjectDetection, cfg.grounding_dino).to(self.device).eval()
         self.sam_processor = from_pretrained(tf.SamProcessor, cfg.sam)
@@ -190,6 +201,13 @@ class GroundedSAM:
         if not cfg.reference_protocol:
             check_gd_layout(self.gd)
             sam_boxes.check_sam_layout(self.sam)
+        if cfg.compile_backend:  # in place: the modules keep their class and attributes (the layout checks)
+            for module in (self.gd.model.backbone, self.sam.vision_encoder):
+                module.compile(backend=cfg.compile_backend)
+
+    def amp(self) -> Any:
+        """The context of every model pass: autocast to ``precision`` (a no-op for ``fp32``)."""
+        return autocast(self.device, self.cfg.precision)
 
     # -- prompts -------------------------------------------------------------------------------
     def build_texts(self) -> list:
@@ -208,6 +226,11 @@ class GroundedSAM:
             raise ValueError(f'prompt text of {enc["input_ids"].shape[1]} tokens exceeds Grounding '
                              f'DINO max_text_len {self.max_text_len}; shorten the vocabulary')
         return dict(enc)
+
+    def image_features(self, pix: dict) -> dict:
+        """:func:`gd_image_features` of one processed image (``pixel_values``, ``pixel_mask``)."""
+        return gd_image_features(self.gd, pix['pixel_values'].to(self.device),
+                                 pix['pixel_mask'].to(self.device) if 'pixel_mask' in pix else None)
 
     def gd_reference(self, pix: dict, enc: dict, full: bool = False) -> Any:
         """The per-prompt protocol: the whole model on ``B`` copies of the image, one per text.
@@ -232,8 +255,11 @@ class GroundedSAM:
     #: agrees to ~1e-6; GPU kernels chosen per batch size, TF32 convolutions included, stay below)
     VERIFY_RTOL = 1e-3
 
-    def verify_shared_path(self, features: dict, pix: dict, enc: dict) -> dict:
+    def verify_shared_path(self, features: dict | None, pix: dict, enc: dict) -> dict:
         """Compare the shared path with the whole model on one prompt batch; RuntimeError if they differ.
+
+        ``features``: the image's shared features (:meth:`image_features` of ``pix``), or None to compute them
+        here (in the caller's precision: float32 outside :meth:`amp`).
 
         Encoder outputs (vision states, two-stage proposal logits) are compared position by
         position. The decoder's queries are the top-``num_queries`` proposals (``torch.topk``):
@@ -243,6 +269,8 @@ class GroundedSAM:
         """
         torch = self.torch
         extras = {}
+        if features is None:
+            features = self.image_features(pix)
         logits, boxes = self.gd_shared(features, enc, extras)
         ref = self.gd_reference(pix, enc, full=True)
         pairs = [('encoder vision states', extras['encoder_last_hidden_state_vision'],
@@ -286,17 +314,16 @@ class GroundedSAM:
         with torch.no_grad():
             features = None
             if not self.cfg.reference_protocol:
-                features = gd_image_features(self.gd, pix['pixel_values'].to(self.device),
-                                             pix['pixel_mask'].to(self.device) if 'pixel_mask' in pix else None)
+                with self.amp():
+                    features = self.image_features(pix)
             for start in range(0, len(self.texts), self.cfg.prompt_batch):
                 chunk = self.texts[start:start + self.cfg.prompt_batch]
                 enc = self.encode_texts(chunk)
-                if features is None:
-                    logits, pred_boxes = self.gd_reference(pix, enc)
-                else:
-                    if self.cfg.verify_shared and not self._verified:
-                        self.verify_shared_path(features, pix, enc)
-                    logits, pred_boxes = self.gd_shared(features, enc)
+                if features is not None and self.cfg.verify_shared and not self._verified:  # in float32
+                    self.verify_shared_path(features if self.cfg.precision == 'fp32' else None, pix, enc)
+                with self.amp():
+                    logits, pred_boxes = (self.gd_reference(pix, enc) if features is None
+                                          else self.gd_shared(features, enc))
                 probs = logits.sigmoid().float().cpu().numpy()          # (B, Q, T)
                 pred = pred_boxes.float().cpu().numpy()                 # (B, Q, 4) cxcywh
                 for j, (_, phrase_classes, bg) in enumerate(chunk):
@@ -321,14 +348,14 @@ class GroundedSAM:
         if len(boxes) == 0:
             return np.zeros((0,) + tuple(out_hw), dtype=bool)
         enc = self.sam_processor(images=image, input_boxes=[boxes.tolist()], return_tensors='pt')
-        with torch.no_grad():
+        with torch.no_grad(), self.amp():
             emb = self.sam.get_image_embeddings(enc['pixel_values'].to(self.device))
             out = []
-            for a in range(0, len(boxes), self.cfg.sam_batch):
-                box_t = enc['input_boxes'][:, a:a + self.cfg.sam_batch].to(self.device, emb.dtype)
+            for a in range(0, len(boxes), self.cfg.sam_batch):  # boxes stay float32 (autocast casts where it may)
+                box_t = enc['input_boxes'][:, a:a + self.cfg.sam_batch].to(self.device, torch.float32)
                 pred = self.sam(image_embeddings=emb, input_boxes=box_t, multimask_output=False).pred_masks
                 m = self.sam_processor.image_processor.post_process_masks(
-                    pred.cpu(), [list(out_hw)], enc['reshaped_input_sizes'].tolist(), mask_threshold=0.0)
+                    pred.float().cpu(), [list(out_hw)], enc['reshaped_input_sizes'].tolist(), mask_threshold=0.0)
                 out.append(m[0][:, 0].numpy().astype(bool))
         return np.concatenate(out)
 
@@ -353,20 +380,22 @@ class GroundedSAM:
         dec = self.sam.mask_decoder
         up = dec.upscale_conv1.stride[0] * dec.upscale_conv2.stride[0]
         with torch.no_grad():
-            emb = self.sam.get_image_embeddings(enc['pixel_values'].to(self.device))
-            pe = self.sam.get_image_wide_positional_embeddings()
+            with self.amp():
+                emb = self.sam.get_image_embeddings(enc['pixel_values'].to(self.device))
+                pe = self.sam.get_image_wide_positional_embeddings()
             low_hw = (up * emb.shape[-2], up * emb.shape[-1])
             crop = [-(-sam_boxes.needed_rows(n, p, r) // up)
                     for n, p, r in zip(low_hw, (pad['height'], pad['width']), (rh, rw))]
-            box_t = enc['input_boxes'].to(self.device, emb.dtype)
-            if self.cfg.verify_shared and not self._sam_verified:
-                self.verify_sam_path(emb, pe, box_t[:, :8])
+            box_t = enc['input_boxes'].to(self.device, torch.float32)  # float32 (autocast casts where it may)
+            if self.cfg.verify_shared and not self._sam_verified:  # in float32, on the embedding as computed
+                self.verify_sam_path(emb.float(), pe.float(), box_t[:, :8])
             best = torch.full((h, w), -np.inf, dtype=torch.float32, device=self.device)
             winner = torch.full((h, w), -1, dtype=torch.long, device=self.device)
             score_t = torch.as_tensor(np.asarray(scores, np.float32), device=self.device)
             for a in range(0, len(boxes), self.cfg.sam_batch):
-                low = sam_boxes.decode_boxes(self.sam, emb, pe, box_t[:, a:a + self.cfg.sam_batch], *crop)
-                masks = sam_boxes.upsample_masks(low, low_hw, (pad['height'], pad['width']), (rh, rw), (h, w))
+                with self.amp():
+                    low = sam_boxes.decode_boxes(self.sam, emb, pe, box_t[:, a:a + self.cfg.sam_batch], *crop)
+                masks = sam_boxes.upsample_masks(low.float(), low_hw, (pad['height'], pad['width']), (rh, rw), (h, w))
                 sam_boxes.composite(best, winner, masks, score_t[a:a + self.cfg.sam_batch], a)
         hit, win = (winner >= 0).cpu().numpy(), winner.clamp(min=0).cpu().numpy()
         labels = np.where(hit, np.asarray(classes)[win], IGNORE).astype(np.uint8)
@@ -409,5 +438,8 @@ class GroundedSAM:
         return dict(kind='grounded_sam', grounding_dino=self.cfg.grounding_dino, sam=self.cfg.sam,
                     sky_grounding=self.cfg.sky_grounding, box_threshold=self.cfg.box_threshold,
                     vocabulary=self.vocab.source, prompts=list(self.vocab.prompts),
+                    # off the defaults only, as the class list below
+                    **({} if self.cfg.precision == 'fp32' else {'precision': self.cfg.precision}),
+                    **({} if not self.cfg.compile_backend else {'compile_backend': self.cfg.compile_backend}),
                     # recorded off the default only: caches written before the presets keep their meta
                     **({} if self.vocab.class_list == 'occ3d-nuscenes' else {'class_list': self.vocab.class_list}))

@@ -33,6 +33,28 @@ def from_pretrained(cls: type, name_or_dir: str, **kwargs: Any) -> Any:
     return cls.from_pretrained(name_or_dir, **kwargs)
 
 
+#: ``precision`` settings of the foundation-model stages: the autocast dtype of each (None: float32, no autocast)
+PRECISIONS = {'fp32': None, 'bf16': 'bfloat16', 'fp16': 'float16'}
+
+
+def autocast(device: str, precision: str) -> Any:
+    """The context a model pass runs in: ``torch.autocast`` of ``device``'s type to ``precision``'s dtype
+    (:data:`PRECISIONS`), or a no-op for ``'fp32'`` (the passes are then exactly the float32 ones).
+
+    Raises ``ValueError`` for an unknown precision or a device type without autocast."""
+    import contextlib
+
+    import torch
+    if precision not in PRECISIONS:
+        raise ValueError(f'precision must be one of {", ".join(PRECISIONS)}, got {precision!r}')
+    if PRECISIONS[precision] is None:
+        return contextlib.nullcontext()
+    device_type = str(device).split(':')[0]
+    if not torch.amp.is_autocast_available(device_type):
+        raise ValueError(f'precision {precision!r}: torch has no autocast for device {device!r}')
+    return torch.autocast(device_type, dtype=getattr(torch, PRECISIONS[precision]))
+
+
 def resolve_device(device: str | None) -> str:
     import torch
     if device in (None, '', 'auto'):
