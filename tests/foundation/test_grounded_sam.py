@@ -458,7 +458,7 @@ def test_compile_backend_compiles_the_image_encoders(tiny_models, small_vocab, i
     np.testing.assert_array_equal(got.labels, plain.labels)
     np.testing.assert_array_equal(got.box_classes, plain.box_classes)
     np.testing.assert_allclose(got.box_scores, plain.box_scores, rtol=0, atol=ATOL)
-    assert seg.describe()['compile_backend'] == 'eager'
+    assert seg.describe() == _build(tiny_models, small_vocab).describe()  # a cache resumes with or without it
 
 
 def test_unknown_precision_is_named(tiny_models, small_vocab):

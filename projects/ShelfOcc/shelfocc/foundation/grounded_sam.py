@@ -438,8 +438,8 @@ class GroundedSAM:
         return dict(kind='grounded_sam', grounding_dino=self.cfg.grounding_dino, sam=self.cfg.sam,
                     sky_grounding=self.cfg.sky_grounding, box_threshold=self.cfg.box_threshold,
                     vocabulary=self.vocab.source, prompts=list(self.vocab.prompts),
-                    # off the defaults only, as the class list below
+                    # off the default only, as the class list below; not compile_backend, nor the device: they
+                    # change the outputs by float rounding, like the host's threads, and a cache may resume with them
                     **({} if self.cfg.precision == 'fp32' else {'precision': self.cfg.precision}),
-                    **({} if not self.cfg.compile_backend else {'compile_backend': self.cfg.compile_backend}),
                     # recorded off the default only: caches written before the presets keep their meta
                     **({} if self.vocab.class_list == 'occ3d-nuscenes' else {'class_list': self.vocab.class_list}))
