@@ -273,6 +273,10 @@ def main():
                          sam_s_shared=timer.total.get('sam', 0.0) - sam_mid,
                          gd_s_reference=gd_times['reference'][-1], gd_s_shared=gd_times['shared'][-1],
                          **agreement(ref, got)))
+        print(f'image {i}: reference {t_ref:.2f} s, shared {t_sh:.2f} s ({t_ref / t_sh:.2f}x); '
+              f'kept boxes {rows[-1]["kept_ref"]} / {rows[-1]["kept_shared"]}, same {rows[-1]["same_kept_boxes"]}, '
+              f'max score diff {rows[-1]["max_score_diff"]}, label pixels differing '
+              f'{rows[-1]["label_pixels_differing"]}', flush=True)
         for v in variants:  # the shared path under another precision / compiled, against float32 shared
             res, t_v = run(img, False, v)
             a = agreement(got, res)
@@ -283,10 +287,6 @@ def main():
             print(f'image {i}: shared, {v[0]}{f" compiled ({v[1]})" if v[1] else ""}: {t_v:.2f} s '
                   f'({t_sh / t_v:.2f}x float32 shared); kept boxes {a["kept_shared"]} (float32 {a["kept_ref"]}), '
                   f'same {a["same_kept_boxes"]}, label pixels differing {a["label_pixels_differing"]}', flush=True)
-        print(f'image {i}: reference {t_ref:.2f} s, shared {t_sh:.2f} s ({t_ref / t_sh:.2f}x); '
-              f'kept boxes {rows[-1]["kept_ref"]} / {rows[-1]["kept_shared"]}, same {rows[-1]["same_kept_boxes"]}, '
-              f'max score diff {rows[-1]["max_score_diff"]}, label pixels differing '
-              f'{rows[-1]["label_pixels_differing"]}', flush=True)
     ips = {k: len(v) / sum(v) for k, v in times.items()}
     n = args.images
     feat_s = timer.total.get('gd_image_features', 0.0) / n

@@ -486,13 +486,15 @@ def block_bench_foundation(res, up='', name='bench_foundation', command='python 
              f'boxes and classes on every image: {"yes" if s["all_same_kept_boxes"] else "**no**"}; largest score '
              f'difference {s["max_score_diff"]:.2g}; semantic-map pixels differing: {s["label_pixels_differing"]}.']
     if s.get('variants'):  # --precision / --compile: the shared path under other settings
-        parts.append(table(['shared path', 'images / s', 'vs float32 shared', 'same kept boxes',
-                            'semantic-map pixels differing'],
+        kept32 = sum(r['kept_shared'] for r in d['rows']) / len(d['rows'])
+        parts.append(table(['shared path', 'images / s', 'vs float32 shared', f'kept boxes (float32: {kept32:.0f})',
+                            'same kept boxes', 'semantic-map pixels differing'],
                            [[v['precision'] + (f', compiled ({v["compile_backend"]})' if v['compile_backend'] else ''),
                              f'{v["images_per_s"]:.4f}', f'{v["speedup_over_fp32_shared"]:.2f} x',
+                             f'{sum(r["variants"][j]["kept"] for r in d["rows"]) / len(d["rows"]):.0f}',
                              'yes' if v['all_same_kept_boxes'] else 'no',
                              f'{100 * v["label_pixel_share_differing"]:.2f} %']
-                            for v in s['variants']]))
+                            for j, v in enumerate(s['variants'])]))
     pr = s.get('projected_full_vocabulary')
     if pr:
         parts.append(f'Projected for all {pr["prompts"]} prompts of the vocabulary from the parts measured above '
@@ -873,6 +875,9 @@ BLOCKS = {
     'bench_octomap': block_bench_octomap,
     'bench_disk': block_bench_disk,
     'bench_foundation': block_bench_foundation,
+    'bench_foundation_precision': lambda res, up='': block_bench_foundation(
+        res, up, 'bench_foundation_precision', 'python benchmarks/bench_foundation.py --images 1 --warmup 0 '
+        '--prompts 1 --precision bf16 fp16 --results results/bench_foundation_precision.json'),
     'bench_foundation_swinb_vith': lambda res, up='': block_bench_foundation(
         res, up, 'bench_foundation_swinb_vith', 'python benchmarks/bench_foundation.py --gd swin-b --sam vit-h '
         '--results results/bench_foundation_swinb_vith.json'),
