@@ -15,7 +15,7 @@ from shelfocc.core.raycast import (
     cast_first_hit,
     count_ray_traversals,
 )
-from shelfocc.core.raycast.shortcuts import CONE_FREE, CONE_HIDDEN, _cone_classes
+from shelfocc.core.raycast.shortcuts import CONE_FREE, CONE_HIDDEN, _cone_classes, _cone_columns, _pack_columns
 
 UNIT = VoxelGrid((0, 0, 0, 6, 5, 4), 1.0)
 ODD = VoxelGrid((-1.3, 0.2, -0.7, 2.2, 3.2, 1.8), 0.5)  # 7 x 6 x 5, not aligned with 0
@@ -824,7 +824,14 @@ def test_passes_deep_means_the_segment_crosses_the_voxel():
     assert n_true > 5
 
 
-def test_cone_classes_decide_every_segment_to_the_camera():
+def _cone_by_columns(occ, cix, ciy, ciz, out):
+    bits = np.zeros(occ.shape[:2], np.uint64)
+    _pack_columns(occ, bits)
+    _cone_columns(bits, occ.shape[2], cix, ciy, ciz, np.zeros_like(bits), np.zeros_like(bits), out)
+
+
+@pytest.mark.parametrize('cone_fn', [_cone_classes, _cone_by_columns], ids=['per_voxel', 'columns'])
+def test_cone_classes_decide_every_segment_to_the_camera(cone_fn):
     # from every point of a voxel marked free (hidden), every segment to a point of the camera's voxel is
     # free (blocked) by the reference walk; a box of free voxels around the camera is marked free; the
     # voxels behind a wall are hidden, and under a ground layer seen from above
@@ -844,7 +851,7 @@ def test_cone_classes_decide_every_segment_to_the_camera():
         occ &= ~box
         occ[tuple(c)] = trial % 2 == 0  # the camera's own voxel may be occupied
         cone = np.zeros(occ.shape, np.uint8)
-        _cone_classes(occ, *c, cone)
+        cone_fn(occ, *c, cone)
         assert cone[tuple(c)] == CONE_FREE and (cone[box] == CONE_FREE).all()
         assert not ((cone == CONE_FREE) & occ & ~at_c).any()
         for w in np.argwhere(cone > 0):
@@ -859,9 +866,26 @@ def test_cone_classes_decide_every_segment_to_the_camera():
     occ[5, :, :] = True  # a wall across x
     occ[:, :, 1] = True  # and a ground layer
     cone = np.zeros(occ.shape, np.uint8)
-    _cone_classes(occ, 1, 3, 3, cone)
+    cone_fn(occ, 1, 3, 3, cone)
     assert (cone[:5, :, 2:] == CONE_FREE).all() and (cone[6:] == CONE_HIDDEN).all()
     assert (cone[:, :, 0] == CONE_HIDDEN).all() and (cone[5, :, 2:] == 0).all()
+
+
+@pytest.mark.parametrize('nz', [1, 2, 16, 33, 63, 64])
+def test_cone_columns_equal_the_per_voxel_rule(nz):
+    # every layer count a column packs (1 .. 64), cameras in the bottom, top and middle layers and at the
+    # grid's edges, sparse to dense occupancy, an occupied camera voxel
+    rng = np.random.default_rng(nz)
+    for trial in range(12):
+        shape = (int(rng.integers(1, 12)), int(rng.integers(1, 12)), nz)
+        occ = rng.random(shape) < (0.05, 0.2, 0.5)[trial % 3]
+        c = [int(rng.integers(0, n)) for n in shape]
+        c[2] = (0, nz - 1, nz // 2, c[2])[trial % 4]
+        occ[tuple(c)] = trial % 2 == 0
+        want, got = np.zeros(shape, np.uint8), np.zeros(shape, np.uint8)
+        _cone_classes(occ, *c, want)
+        _cone_by_columns(occ, *c, got)
+        np.testing.assert_array_equal(got, want, err_msg=f'{shape} camera {c}')
 
 
 # ----------------------------------------------------------------------------- cast_first_hit

@@ -1,7 +1,8 @@
 """Walk-skipping tests of camera visibility, each certain to give the answer of the walk it skips:
 the voxels from which every segment to the camera runs through free voxels only, or meets an occupied
-one (:func:`_cone_classes`; the free ones contain every box of free voxels around the camera), and a
-segment that runs deep through a known occluder (:func:`_passes_deep`)."""
+one (:func:`_cone_classes`; the free ones contain every box of free voxels around the camera; for grids
+of at most 64 layers :func:`_cone_columns` computes the same classes a column of voxels at a time, as bit
+masks), and a segment that runs deep through a known occluder (:func:`_passes_deep`)."""
 from __future__ import annotations
 
 import numpy as np
@@ -82,6 +83,121 @@ def _cone_classes(occ, cix, ciy, ciz, out):
                     free = free and m == CONE_FREE
                     hidden = hidden and (m == CONE_HIDDEN or (m != CONE_FREE and occ[i, j, k + sz]))
                 out[i, j, k] = CONE_FREE if free else (CONE_HIDDEN if hidden else 0)
+
+
+#: layers of a column :func:`_cone_columns` packs into one ``uint64``
+COLUMN_BITS = 64
+_ONE = np.uint64(1)
+_ALL = np.uint64(0xFFFFFFFFFFFFFFFF)
+
+
+@njit(cache=True)
+def _low_bits(n):
+    """``uint64`` with bits ``0 .. n - 1`` set (``0 <= n <= 64``)."""
+    if n >= 64:
+        return _ALL
+    return (_ONE << np.uint64(n)) - _ONE
+
+
+@njit(cache=True)
+def _reverse_bits(x):
+    """``x`` (``uint64``) with bit ``k`` moved to bit ``63 - k``."""
+    for shift, mask in ((1, 0x5555555555555555), (2, 0x3333333333333333), (4, 0x0F0F0F0F0F0F0F0F),
+                        (8, 0x00FF00FF00FF00FF), (16, 0x0000FFFF0000FFFF)):
+        sh, m = np.uint64(shift), np.uint64(mask)
+        x = ((x >> sh) & m) | ((x & m) << sh)
+    return (x >> np.uint64(32)) | (x << np.uint64(32))
+
+
+@njit(cache=True)
+def _runs_with_seed(p, g):
+    """The bits of the runs of ``p`` at or above a bit of ``g`` (``g`` within ``p``) in the same run: the
+    recurrence ``h(k) = p(k) & (g(k) | h(k - 1))`` for all ``k`` at once. Adding ``g`` to ``p`` carries from
+    each seed up through its run (flipping it) and stops at the run's end; a second seed in the run keeps its
+    own bit, hence ``| g``."""
+    return ((p ^ (p + g)) & p) | g
+
+
+@njit(cache=True)
+def _pack_columns(occ, out):
+    """``out[i, j]`` (``uint64``): bit ``k`` set where ``occ[i, j, k]`` (``Z <= 64``)."""
+    nx, ny, nz = occ.shape
+    for i in range(nx):
+        for j in range(ny):
+            m = np.uint64(0)
+            for k in range(nz):
+                if occ[i, j, k]:
+                    m |= _ONE << np.uint64(k)
+            out[i, j] = m
+
+
+@njit(cache=True)
+def _cone_columns(occ_bits, nz, cix, ciy, ciz, free_bits, hidden_bits, out):
+    """:func:`_cone_classes` of camera voxel ``c`` (same ``out``), a column ``(i, j)`` of ``nz <= 64`` voxels at
+    a time: ``occ_bits (X, Y) uint64`` the occupancy packed by :func:`_pack_columns`; ``free_bits``,
+    ``hidden_bits`` ``(X, Y) uint64`` scratch, left holding the classes as bit masks.
+
+    The rule per voxel is :func:`_cone_classes`'s. Its terms along x and y read the neighbour columns towards
+    ``c`` (done before it, in the same outward order), the whole column at once. Along z the rule is a
+    recurrence outward from layer ``ciz``: free is a run of ``~occ & free_xy`` that starts next to ``ciz``
+    (while ``ciz`` itself is free), found with a carry (:func:`_runs_with_seed`'s trailing-ones case) upwards
+    and with the highest break below; hidden, ``h(k) = t_xy(k) & (h(k -/+ 1) | d(k -/+ 1))`` with ``d`` the
+    occupied voxels not free, is :func:`_runs_with_seed` upwards and on the bit-reversed column downwards.
+    """
+    nx, ny = occ_bits.shape
+    ox = _axis_order(cix, nx)
+    oy = _axis_order(ciy, ny)
+    col = _low_bits(nz)
+    zc = np.uint64(ciz)
+    cbit = _ONE << zc
+    above = col & ~_low_bits(ciz + 1)  # layers > ciz
+    below = _low_bits(ciz)             # layers < ciz
+    flip = np.uint64(64 - nz)          # bit-reversed columns shifted down to bits 0 .. nz - 1
+    for a in range(nx):
+        i = ox[a]
+        sx = 1 if i < cix else (-1 if i > cix else 0)
+        for b in range(ny):
+            j = oy[b]
+            sy = 1 if j < ciy else (-1 if j > ciy else 0)
+            occ = occ_bits[i, j]
+            free_xy = col  # the terms of the neighbours towards c along x and y (none: all layers pass)
+            hid_xy = col
+            if sx != 0:
+                n_free = free_bits[i + sx, j]
+                free_xy &= n_free
+                hid_xy &= hidden_bits[i + sx, j] | (~n_free & occ_bits[i + sx, j])
+            if sy != 0:
+                n_free = free_bits[i, j + sy]
+                free_xy &= n_free
+                hid_xy &= hidden_bits[i, j + sy] | (~n_free & occ_bits[i, j + sy])
+            cam_column = sx == 0 and sy == 0
+            cand = ~occ & free_xy
+            free = np.uint64(0)
+            if cam_column or cand & cbit:  # layer ciz (the camera's voxel itself is free), then outward
+                free = cbit
+                if ciz + 1 < 64:
+                    up = (cand & above) >> (zc + _ONE)
+                    free |= ((up & ~(up + _ONE)) << (zc + _ONE)) & above
+                breaks = ~cand & below
+                free |= below & ~_smear_down(breaks) if breaks else below
+            hidden = cbit if (not cam_column and hid_xy & cbit) else np.uint64(0)
+            seed = (~free & occ) | hidden  # d, and h at layer ciz
+            hidden |= _runs_with_seed(hid_xy & above, hid_xy & above & (seed << _ONE)) & above
+            p = _reverse_bits(hid_xy & below) >> flip
+            hidden |= _reverse_bits(_runs_with_seed(p, p & ((_reverse_bits(seed) >> flip) << _ONE)) << flip) & below
+            free_bits[i, j] = free
+            hidden_bits[i, j] = hidden
+            for k in range(nz):
+                bit = _ONE << np.uint64(k)
+                out[i, j, k] = CONE_FREE if free & bit else (CONE_HIDDEN if hidden & bit else 0)
+
+
+@njit(cache=True)
+def _smear_down(x):
+    """``x`` (``uint64``, not 0) with every bit below its highest set bit set too."""
+    for shift in (1, 2, 4, 8, 16, 32):
+        x |= x >> np.uint64(shift)
+    return x
 
 
 @njit(cache=True, fastmath=False)

@@ -19,7 +19,15 @@ from numba import njit, prange
 from shelfocc.core.geometry import check_intrinsics, check_rigid
 from shelfocc.core.grid import VoxelGrid
 from shelfocc.core.raycast.checks import _check_occupancy
-from shelfocc.core.raycast.shortcuts import CONE_FREE, CONE_HIDDEN, _cone_classes, _passes_deep
+from shelfocc.core.raycast.shortcuts import (
+    COLUMN_BITS,
+    CONE_FREE,
+    CONE_HIDDEN,
+    _cone_classes,
+    _cone_columns,
+    _pack_columns,
+    _passes_deep,
+)
 from shelfocc.core.raycast.threads import _numba_threads, _resolve_threads
 from shelfocc.core.raycast.walk import _INF, _exit_voxel, _flat_start, _setup, _step, _walk_start
 
@@ -74,12 +82,19 @@ def _segment_blocked(occ_flat, px, py, pz, i, j, k, ox, oy, oz, cam_inside, cx_,
 
 
 @njit(cache=True, parallel=True)
-def _cone_kernel(occ, cam_vox, cam_in, out):
+def _cone_kernel(occ, occ_bits, cam_vox, cam_in, out):
     """``out[c]``: :func:`~shelfocc.core.raycast.shortcuts._cone_classes` of each camera inside the grid, a
-    thread a camera."""
+    thread a camera; with ``occ_bits`` (the packed columns of a grid of at most 64 layers, else ``(0, 0)``)
+    by :func:`~shelfocc.core.raycast.shortcuts._cone_columns`, ~3x faster."""
+    nx, ny, nz = occ.shape
+    columns = occ_bits.shape[0] > 0
     for c in prange(out.shape[0]):
         if cam_in[c]:
-            _cone_classes(occ, cam_vox[c, 0], cam_vox[c, 1], cam_vox[c, 2], out[c])
+            if columns:
+                _cone_columns(occ_bits, nz, cam_vox[c, 0], cam_vox[c, 1], cam_vox[c, 2],
+                              np.zeros((nx, ny), np.uint64), np.zeros((nx, ny), np.uint64), out[c])
+            else:
+                _cone_classes(occ, cam_vox[c, 0], cam_vox[c, 1], cam_vox[c, 2], out[c])
 
 
 @njit(cache=True, parallel=True, fastmath=False)
@@ -250,7 +265,8 @@ def camera_visibility(occupied: np.ndarray, grid: VoxelGrid, cam2grid: np.ndarra
     certain (see :func:`_voxel_seen`, :func:`_segment_blocked`). Extra memory: an occluder cache of
     ``12 * C * Hb * Wb`` bytes per thread (image bins of ``max(2, max(H, W) / 256)`` pixels: 1.6 MB
     for 6 cameras of 400 x 225) and the cameras' cone classes, ``C * X * Y * Z`` bytes (3.8 MB for
-    6 cameras on the Occ3D grid).
+    6 cameras on the Occ3D grid), with ``8 * X * Y`` bytes of packed occupancy and ``16 * X * Y`` per
+    camera being classed (grids of at most 64 layers).
     """
     occ = _check_occupancy(occupied, grid)
     cam2grid = np.asarray(cam2grid, dtype=np.float64)
@@ -285,7 +301,10 @@ def camera_visibility(occupied: np.ndarray, grid: VoxelGrid, cam2grid: np.ndarra
     occ_map = np.full(shape_b, -1, dtype=np.int32)
     cone = np.zeros((n_cams,) + grid.shape, dtype=np.uint8)  # all 0 for a camera outside the grid
     with _numba_threads(threads):
-        _cone_kernel(occ, cam_vox, cam_in, cone)
+        occ_bits = np.zeros((grid.shape[:2] if grid.shape[2] <= COLUMN_BITS else (0, 0)), np.uint64)
+        if occ_bits.size:
+            _pack_columns(occ, occ_bits)
+        _cone_kernel(occ, occ_bits, cam_vox, cam_in, cone)
         _visibility_kernel(occ, grid.lower, grid.voxel_size, np.ascontiguousarray(grid2cam), centres,
                            cam_vox, cam_in, np.ascontiguousarray(ks), image_hw.astype(np.float64), rng,
                            cone.reshape(n_cams, -1), occ_map, 1.0 / bin_px, out)
