@@ -13,7 +13,9 @@ stepped too often (per axis, after a band's early stop). A walk that fails the c
 the same walk with ``delta=-1``) and walked again guarded. The counts are the guarded walk's, bit for bit; the
 unguarded loop skips the step counts' bookkeeping (~10 % more steps per second), and with the sub-voxel test reads
 a byte per voxel (whether it has a mask) rather than its 8-byte mask (~15 % less time on the static rays of a
-40-frame sequence; inlined, that walk makes the ray loop bigger, and the plain walk runs ~7 % slower for it).
+40-frame sequence; inlined, that walk makes the ray loop bigger, and the plain walk runs ~7 % slower for it), and
+a voxel without a mask takes the plain step (~10 % less again: 7.5 -> 6.6-6.9 CPU-s for the 18.5 M static rays
+of bench_engine's 40-frame input on one thread, one-off A/B).
 """
 from __future__ import annotations
 
@@ -95,43 +97,68 @@ def _walk_free_sub(cp, f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, n, s_lim, t_in,
     """:func:`_walk_free` with the sub-voxel test of :func:`_walk_sub`: a voxel with a mask (``has_mask``, one
     byte per voxel: the walk reads the 8-byte masks of the few voxels that have one only) gets its pass only
     where the chord from ``t_in`` (where the walk entered it) to where it leaves it crosses one of its marks.
+    A voxel without a mask (most: ~2 of the ~40 voxels of a static ray of a 40-frame sequence have one) takes
+    :func:`_walk_free`'s step, which also keeps the parameter where the walk leaves it (the next voxel's
+    ``t_in``), so the test costs the plain walk a byte read per step.
     Adds ``delta`` per pass (-1 takes back the passes of the same walk: the same steps, the same tests).
     Returns ``(steps taken, last voxel, the parameter where the walk entered it)``."""
     for k in range(n):
-        if tx < ty:
-            if tx < tz:
-                axis = 0
-                t_out = tx
+        if has_mask[np.uint64(f)]:
+            if tx < ty:
+                if tx < tz:
+                    axis = 0
+                    t_out = tx
+                else:
+                    axis = 2
+                    t_out = tz
+            elif ty < tz:
+                axis = 1
+                t_out = ty
             else:
                 axis = 2
                 t_out = tz
-        elif ty < tz:
-            axis = 1
-            t_out = ty
-        else:
-            axis = 2
-            t_out = tz
-        if t_out > s_lim:  # the voxel is left inside the band: no pass, nor for the voxels after it
-            return k, f, t_in
-        passed = True
-        if has_mask[np.uint64(f)]:
+            if t_out > s_lim:  # the voxel is left inside the band: no pass, nor for the voxels after it
+                return k, f, t_in
             x = f // stride_x
             y = (f - x * stride_x) // stride_y
-            passed = chord_crosses_marks(sub_mask[np.uint64(f)], lower[0] + x * vs, lower[1] + y * vs,
-                                         lower[2] + (f - x * stride_x - y * stride_y) * vs, ox, oy, oz, dx, dy, dz,
-                                         t_in, t_out, vs, sub_div, sub_box)
-        if passed:
+            if chord_crosses_marks(sub_mask[np.uint64(f)], lower[0] + x * vs, lower[1] + y * vs,
+                                   lower[2] + (f - x * stride_x - y * stride_y) * vs, ox, oy, oz, dx, dy, dz,
+                                   t_in, t_out, vs, sub_div, sub_box):
+                cp[np.uint64(f)] += delta
+            t_in = t_out
+            if axis == 0:
+                f += mx
+                tx += dtx
+            elif axis == 1:
+                f += my
+                ty += dty
+            else:
+                f += mz
+                tz += dtz
+            continue
+        if tx < ty:
+            if tx < tz:
+                if tx > s_lim:
+                    return k, f, t_in
+                cp[np.uint64(f)] += delta
+                f += mx
+                t_in = tx
+                tx += dtx
+                continue
+        elif ty < tz:
+            if ty > s_lim:
+                return k, f, t_in
             cp[np.uint64(f)] += delta
-        t_in = t_out
-        if axis == 0:
-            f += mx
-            tx += dtx
-        elif axis == 1:
             f += my
+            t_in = ty
             ty += dty
-        else:
-            f += mz
-            tz += dtz
+            continue
+        if tz > s_lim:
+            return k, f, t_in
+        cp[np.uint64(f)] += delta
+        f += mz
+        t_in = tz
+        tz += dtz
     return n, f, t_in
 
 
