@@ -110,6 +110,14 @@ def _reverse_bits(x):
 
 
 @njit(cache=True)
+def _smear_down(x):
+    """``x`` (``uint64``, not 0) with every bit below its highest set bit set too."""
+    for shift in (1, 2, 4, 8, 16, 32):
+        x |= x >> np.uint64(shift)
+    return x
+
+
+@njit(cache=True)
 def _runs_with_seed(p, g):
     """The bits of the runs of ``p`` at or above a bit of ``g`` (``g`` within ``p``) in the same run: the
     recurrence ``h(k) = p(k) & (g(k) | h(k - 1))`` for all ``k`` at once. Adding ``g`` to ``p`` carries from
@@ -139,10 +147,11 @@ def _cone_columns(occ_bits, nz, cix, ciy, ciz, free_bits, hidden_bits, out):
 
     The rule per voxel is :func:`_cone_classes`'s. Its terms along x and y read the neighbour columns towards
     ``c`` (done before it, in the same outward order), the whole column at once. Along z the rule is a
-    recurrence outward from layer ``ciz``: free is a run of ``~occ & free_xy`` that starts next to ``ciz``
-    (while ``ciz`` itself is free), found with a carry (:func:`_runs_with_seed`'s trailing-ones case) upwards
-    and with the highest break below; hidden, ``h(k) = t_xy(k) & (h(k -/+ 1) | d(k -/+ 1))`` with ``d`` the
-    occupied voxels not free, is :func:`_runs_with_seed` upwards and on the bit-reversed column downwards.
+    recurrence outward from layer ``ciz``: free is the run of ``~occ & free_xy`` that starts next to ``ciz``
+    (while ``ciz`` itself is free): upwards the trailing ones of the shifted column (``u & ~(u + 1)``, a
+    carry), downwards the layers above the highest break (:func:`_smear_down`); hidden,
+    ``h(k) = t_xy(k) & (h(k -/+ 1) | d(k -/+ 1))`` with ``d`` the occupied voxels not free, is
+    :func:`_runs_with_seed` upwards and on the bit-reversed column downwards.
     """
     nx, ny = occ_bits.shape
     ox = _axis_order(cix, nx)
@@ -190,14 +199,6 @@ def _cone_columns(occ_bits, nz, cix, ciy, ciz, free_bits, hidden_bits, out):
             for k in range(nz):
                 bit = _ONE << np.uint64(k)
                 out[i, j, k] = CONE_FREE if free & bit else (CONE_HIDDEN if hidden & bit else 0)
-
-
-@njit(cache=True)
-def _smear_down(x):
-    """``x`` (``uint64``, not 0) with every bit below its highest set bit set too."""
-    for shift in (1, 2, 4, 8, 16, 32):
-        x |= x >> np.uint64(shift)
-    return x
 
 
 @njit(cache=True, fastmath=False)
