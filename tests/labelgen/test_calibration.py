@@ -52,6 +52,13 @@ def test_scale_errors_are_found_and_exact_depths_kept(tmp_path):
     lab0, frames0 = _labeler(tmp_path / 'exact', None)
     stats0, fac0, _ = _factors(lab0, frames0)
     assert stats0['calib_applied'] == 0 and np.all(fac0 == 1.0)
+    # the rounds converge: the first moves an image by about a voxel (its 6 % at the toy's ranges), each later
+    # round by less than the one before, the last by less than half a voxel; on exact depths every round's
+    # move stays below half a voxel
+    moves = stats['calib_round_moves']
+    assert len(moves) == lab.cfg.calibration.iterations and moves[0] > 0.75, moves
+    assert all(b < a for a, b in zip(moves, moves[1:])) and moves[-1] < 0.5, moves
+    assert max(stats0['calib_round_moves']) < 0.5, stats0['calib_round_moves']
 
 
 def test_calibrated_wall_sits_where_the_exact_one_does(tmp_path):

@@ -80,6 +80,7 @@ def calibrate_views(labeler: SceneLabeler, frames: Sequence[Frame], views: list[
     # the end points of the pilot and of the offsets with each iteration's factors, o + f (p - o)
     e_p, e_q = np.empty((len(pil), 3), np.float32), np.empty((min(len(off), _CHUNK), 3), np.float32)
     q = np.empty(len(off), np.float32)
+    moves = []  # per round, the largest move of an image's median end point (voxels): is it converging?
     for it in range(int(cal.iterations)):
         f32 = total.astype(np.float32)
         rescaled_ends(o32, ids, ends, pil, f32, out=e_p)
@@ -97,6 +98,7 @@ def calibrate_views(labeler: SceneLabeler, frames: Sequence[Frame], views: list[
             m2, n2 = (np.stack(a, axis=1) for a in zip(*(ViewMedians(id_q[h], n_views)(q[h]) for h in (~half, half))))
             both = (n2 >= cal.min_rays // 2).all(axis=1)
             reliable = both & (np.sign(m2[:, 0]) == np.sign(m2[:, 1]))
+        before = total
         total = total * factors
         # the images are calibrated against each other; their common scale stays the depth model's (from
         # forward motion it is barely observable, and left free it drifts)
@@ -104,6 +106,7 @@ def calibrate_views(labeler: SceneLabeler, frames: Sequence[Frame], views: list[
         if est.any():
             total[est] /= np.exp(np.median(np.log(total[est])))
         total = np.clip(total, 1.0 - cal.max_dev, 1.0 + cal.max_dev)
+        moves.append(float(np.max(np.abs(total - before) * np.nan_to_num(med_range), initial=0.0)) / vs)
     del e_p, e_q, pil, off, q
     # a factor that moves the image's median end point by less than half a voxel is below what the grid
     # resolves (and what the estimate's own biases reach): the image keeps its depths
@@ -113,7 +116,8 @@ def calibrate_views(labeler: SceneLabeler, frames: Sequence[Frame], views: list[
         rays.scale_view(i, v, f)
     stats = dict(calib_s=round(time.perf_counter() - t0, 3), calib_images=int((used >= cal.min_rays).sum()),
                  calib_applied=int(applied.sum()), calib_scale_sd=round(float(np.std(total)), 5),
-                 calib_scale_range=[round(float(total.min()), 4), round(float(total.max()), 4)])
+                 calib_scale_range=[round(float(total.min()), 4), round(float(total.max()), 4)],
+                 calib_round_moves=[round(m, 3) for m in moves])
     return stats, total
 
 
