@@ -5,7 +5,13 @@ from collections import deque
 import numpy as np
 import pytest
 
-from shelfocc.core.motion import InstanceEvidence, instance_evidence, stationary_instances, voxel_components
+from shelfocc.core.motion import (
+    InstanceEvidence,
+    frame_votes,
+    instance_evidence,
+    stationary_instances,
+    voxel_components,
+)
 
 
 def _bfs_components(keys, shape):
@@ -111,3 +117,99 @@ def test_decision():
     ev = InstanceEvidence(score=np.array([0.9, 0.9, 0.9, 0.1, np.nan]), evidence=np.array([1, 0.2, 1, 1, 0.]),
                           other_frames=np.array([5, 5, 1, 5, 0]), points=np.ones(5, int))
     assert stationary_instances(ev, 0.2, 0.5, 2).tolist() == [True, False, False, False, False]
+
+
+def _votes_reference(flat, inst, frame, strided, labels, frame_passes, voxels, n_inst, times, min_gap, min_share):
+    """Brute force of frame_votes: per instance and allowed frame, the hits and passes summed over its points;
+    the frame votes where its evidence covers min_share of the instance's points."""
+    score, others, evidence = np.full(n_inst, np.nan), np.zeros(n_inst, int), np.zeros(n_inst)
+    for i in range(n_inst):
+        pts = np.flatnonzero((inst == i) & (flat >= 0))
+        f = frame[pts[0]]
+        ratios, seen = [], np.zeros(len(pts), bool)
+        for g in range(frame_passes.shape[1]):
+            if abs(times[g] - times[f]) < min_gap:
+                continue
+            h = p = 0.0
+            covered = 0
+            for j, n in enumerate(pts):
+                hn = sum(1 for m in range(len(flat)) if frame[m] == g and flat[m] == flat[n] and labels[m] == labels[n]
+                         and strided[m])
+                pn = frame_passes[list(voxels).index(flat[n]), g]
+                h, p = h + hn, p + pn
+                seen[j] |= hn + pn > 0
+                covered += hn + pn > 0
+            if h + p > 0 and covered >= min_share * np.sum(inst == i):
+                ratios.append(h / (h + p))
+            others[i] += h > 0
+        score[i] = np.median(ratios) if ratios else np.nan
+        evidence[i] = seen.sum() / np.sum(inst == i)
+    return score, others, evidence
+
+
+@pytest.mark.parametrize('min_share', [0.0, 0.9])
+def test_frame_votes_match_brute_force(min_share):
+    rng = np.random.default_rng(5)
+    n, n_f, n_inst = 300, 6, 12
+    frame = rng.integers(0, n_f, n)
+    inst = (frame * 2 + rng.integers(0, 2, n)).astype(np.int64)  # two instances per frame
+    flat = rng.integers(0, 25, n).astype(np.int64)
+    flat[rng.random(n) < 0.05] = -1
+    strided, labels = rng.random(n) < 0.7, rng.integers(0, 2, n)
+    voxels = np.arange(25, dtype=np.int64)
+    passes = rng.integers(0, 3, (25, n_f)) * (rng.random((25, n_f)) < 0.3)
+    times = np.arange(n_f) * 0.5
+    ev = frame_votes(flat, inst, frame, strided, passes, voxels, n_inst, labels=labels, frame_times=times, min_gap=1.0,
+                     min_share=min_share)
+    score, others, evidence = _votes_reference(flat, inst, frame, strided, labels, passes, voxels, n_inst, times, 1.0,
+                                               min_share)
+    if min_share:  # the share drops some votes: some scores differ from those of every frame voting
+        ev0 = frame_votes(flat, inst, frame, strided, passes, voxels, n_inst, labels=labels, frame_times=times,
+                          min_gap=1.0)
+        assert not np.allclose(ev.score, ev0.score, equal_nan=True)
+    np.testing.assert_allclose(ev.score, score, equal_nan=True)
+    np.testing.assert_array_equal(ev.other_frames, others)
+    np.testing.assert_allclose(ev.evidence, evidence)
+    with pytest.raises(ValueError, match='voxels'):
+        frame_votes(flat, inst, frame, strided, passes[:, :5], voxels, n_inst, frame_times=times)
+    with pytest.raises(ValueError, match='every voxel'):
+        frame_votes(flat, inst, frame, strided, passes[1:], voxels[1:], n_inst, frame_times=times)
+
+
+def test_frame_votes_tell_a_slow_long_mover_from_a_parked_object():
+    """Hand-made: a 10-voxel object seen in 8 frames 1 s apart, 5 hits per voxel; every frame passes once
+    through each voxel of the track the object does not fill at its time. Moving by 6 voxels a frame, the
+    frames before and after still cover 4 of its voxels each: pooled, a middle frame's object scores
+    (8 * 5 / 11 + 2 * 0) / 10 = 0.36 and looks stationary (> 0.2); by vote, 2 of its 7 other frames see it
+    occupied and the median is 0. Parked, every frame hits it: 1 either way."""
+    n_f, length, step = 8, 10, 6
+    times = np.arange(n_f, dtype=np.float64)
+
+    def scene(moving):
+        flat, frame = [], []
+        for f in range(n_f):
+            start = f * step if moving else 0
+            for v in range(start, start + length):
+                flat += [v] * 5
+                frame += [f] * 5
+        flat, frame = np.array(flat, np.int64), np.array(frame, np.int64)
+        voxels = np.unique(flat)
+        passes = np.ones((len(voxels), n_f), np.int64)
+        for f in range(n_f):
+            passes[np.isin(voxels, flat[frame == f]), f] = 0
+        return flat, frame, passes, voxels
+
+    for moving in (True, False):
+        flat, frame, passes, voxels = scene(moving)
+        strided = np.ones(len(flat), bool)
+        votes = frame_votes(flat, frame, frame, strided, passes, voxels, n_f, frame_times=times, min_gap=1.0)
+        pooled_passes = np.zeros(int(voxels.max()) + 1, np.int64)
+        pooled_passes[voxels] = passes.sum(axis=1)
+        pooled = instance_evidence(flat, frame, frame, strided, pooled_passes, n_f, frame_times=times, min_gap=1.0)
+        if moving:
+            mid = slice(1, n_f - 1)
+            np.testing.assert_allclose(pooled.score[mid], (8 * 5 / 11) / 10)
+            assert np.all(votes.score[mid] == 0.0) and np.all(votes.other_frames[mid] == 2), votes
+        else:
+            assert np.all(votes.score == 1.0) and np.all(pooled.score == 1.0)
+            assert np.all(votes.other_frames == n_f - 1)

@@ -190,6 +190,105 @@ def _near_sums(pair: np.ndarray, pair_hits: np.ndarray, nv: int, times: np.ndarr
     return hits, frames
 
 
+@nb.njit(cache=True)
+def _frame_votes(pair_inst, pair_key, pair_vox, pair_n, hits_kf, passes_uf, inst_frame, times, min_gap,
+                 num_instances):
+    n_f = hits_kf.shape[1]
+    h = np.zeros((num_instances, n_f))
+    p = np.zeros((num_instances, n_f))
+    seen = np.zeros(num_instances)  # points in voxels with evidence from an allowed frame
+    seen_f = np.zeros((num_instances, n_f))  # ... from each frame
+    for q in range(pair_inst.shape[0]):
+        i, k, u, c = pair_inst[q], pair_key[q], pair_vox[q], pair_n[q]
+        t = times[inst_frame[i]]
+        any_ev = False
+        for g in range(n_f):
+            if abs(times[g] - t) < min_gap:
+                continue
+            hg, pg = hits_kf[k, g], passes_uf[u, g]
+            h[i, g] += c * hg
+            p[i, g] += c * pg
+            if hg + pg > 0:
+                any_ev = True
+                seen_f[i, g] += c
+        if any_ev:
+            seen[i] += c
+    return h, p, seen, seen_f
+
+
+def frame_votes(flat: np.ndarray, instance: np.ndarray, frame: np.ndarray, strided: np.ndarray,
+                frame_passes: np.ndarray, voxels: np.ndarray, num_instances: int, labels: np.ndarray | None = None,
+                frame_times: np.ndarray | None = None, min_gap: float = 0.0, min_share: float = 0.0
+                ) -> InstanceEvidence:
+    """Multi-frame evidence of each instance, frame by frame: each other frame votes.
+
+    :func:`instance_evidence` pools the hits and passes of every other frame, so a long object moving slower
+    than its own length per ``min_gap`` (a bus at 8 m/s is 11.5 m long: a frame 1.2 s later still covers a
+    third of its place, with many points) outweighs the frames that see its place free. Here each frame
+    ``g`` at least ``min_gap`` from the instance's gives one ratio ``r_g = H_g / (H_g + P_g)`` (``H_g``: the
+    hits of ``g``'s points of the instance's group in the instance's voxels, ``P_g``: ``g``'s passes there,
+    both summed over the instance's points), and the score is the **median** of ``r_g`` over the frames
+    with evidence (``H_g + P_g > 0``): stationary when most of the frames that saw its place saw it occupied.
+
+    Args:
+        flat, instance, frame, strided, labels, frame_times, min_gap: as :func:`instance_evidence`.
+        frame_passes: ``(U, F) int`` the passes of each frame's lattice rays at each of the voxels ``voxels``.
+        voxels: ``(U,) int64`` sorted global-grid flat indices: every voxel of ``flat`` (>= 0) is one of them.
+        min_share: a frame votes only where its evidence covers at least this share of the instance's points
+            (a frame that saw a sliver of the object's place is not a witness of it).
+        num_instances: number of instances.
+    """
+    flat = np.asarray(flat, np.int64)
+    n = len(flat)
+    if labels is None:
+        labels = np.zeros(n, np.int64)
+    for name, a in (('instance', instance), ('frame', frame), ('strided', strided), ('labels', labels)):
+        if len(a) != n:
+            raise ValueError(f'{name} has {len(a)} entries for {n} points')
+    frame_passes = np.asarray(frame_passes)
+    n_f = frame_passes.shape[1]
+    times = np.arange(n_f, dtype=np.float64) if frame_times is None else np.asarray(frame_times, np.float64)
+    if frame_passes.ndim != 2 or frame_passes.shape[0] != len(voxels) or len(times) != n_f:
+        raise ValueError(f'frame_passes must be (len(voxels), F) with F frame times, got {frame_passes.shape} '
+                         f'for {len(voxels)} voxels and {len(times)} times')
+    ok = flat >= 0
+    f, fl, ins, st = np.asarray(frame, np.int64)[ok], flat[ok], np.asarray(instance, np.int64)[ok], \
+        np.asarray(strided, bool)[ok]
+    u = np.searchsorted(voxels, fl)
+    if len(fl) and (np.any(u >= len(voxels)) or np.any(voxels[np.minimum(u, len(voxels) - 1)] != fl)):
+        raise ValueError('voxels must hold every voxel of flat')
+    key_full = np.asarray(labels, np.int64)[ok] * (int(voxels[-1]) + 1 if len(voxels) else 1) + fl
+    keys, kidx = np.unique(key_full, return_inverse=True)
+    hits_kf = np.zeros((len(keys), n_f))
+    np.add.at(hits_kf, (kidx, f), st.astype(np.float64))
+    # (instance, key) pairs with their point counts; an instance lies in one frame
+    pk = ins * len(keys) + kidx
+    pairs, pinv, pn = np.unique(pk, return_inverse=True, return_counts=True)
+    pair_inst, pair_key = pairs // len(keys), pairs % len(keys)
+    pair_vox = np.zeros(len(pairs), np.int64)
+    pair_vox[pinv] = u
+    inst_frame = np.zeros(num_instances, np.int64)
+    inst_frame[ins] = f
+    h, p, seen, seen_f = _frame_votes(pair_inst, pair_key, pair_vox, pn.astype(np.float64), hits_kf,
+                                      np.ascontiguousarray(frame_passes, np.float64), inst_frame, times,
+                                      float(min_gap), int(num_instances))
+    ev = h + p
+    inst_all = np.asarray(instance, np.int64)
+    full = np.bincount(inst_all[inst_all >= 0], minlength=num_instances)
+    # a frame votes where it has evidence on at least min_share of the instance's points
+    has = (ev > 0) & (seen_f >= min_share * np.maximum(full, 1)[:, None])
+    with np.errstate(invalid='ignore', divide='ignore'):
+        r = np.where(has, h / np.where(ev > 0, ev, 1.0), np.nan)
+    score = np.full(num_instances, np.nan)
+    rows = np.flatnonzero(has.any(axis=1))
+    if len(rows):
+        score[rows] = np.nanmedian(r[rows], axis=1)
+    with np.errstate(invalid='ignore', divide='ignore'):
+        evidence = np.where(full > 0, seen / np.maximum(full, 1), 0.0)
+    return InstanceEvidence(score=score, evidence=evidence, other_frames=(h > 0).sum(axis=1).astype(np.int64),
+                            points=full)
+
+
 def stationary_instances(ev: InstanceEvidence, min_score: float, min_evidence: float, min_frames: int
                          ) -> np.ndarray:
     """``(I,) bool`` instances judged stationary (see the module docstring)."""

@@ -165,6 +165,18 @@ class MotionConfig:
     #: long) still covers part of its place a frame later. Physical, not noise-dependent: the time in which a
     #: moving road user leaves a place the size of itself.
     min_gap_s: float = 1.0
+    #: How the other frames' evidence makes the score. ``'frames'``: each other frame at least ``min_gap_s``
+    #: away whose evidence covers ``min_evidence`` of the object's points votes with its ratio ``H / (H + P)``
+    #: (its hits and passes summed over the object's points), and the score is the median vote
+    #: (:func:`~shelfocc.core.motion.frame_votes`): stationary when most frames that saw its place saw it
+    #: occupied. ``'pooled'`` (the split's score before it): the mean over the object's points of
+    #: ``h / (h + p)`` with every other frame's hits and passes summed
+    #: (:func:`~shelfocc.core.motion.instance_evidence`); there an object moving slower than its length per
+    #: ``min_gap_s`` (the suite's 11.5 m bus at 8 m/s) still covers part of its place in the frames next to
+    #: its own, and their many hits outweigh the frames that see the place free, so it was fused and smeared
+    #: (bus IoU 71 -> 50 on the clean profile); each frame one vote, they cannot. ``'frames'`` traverses the
+    #: lattice rays a frame at a time.
+    vote: str = 'frames'
     #: Hits confirm an object only from points of its own group (a parked car does not confirm the cyclist
     #: riding past it; a car named truck in another frame does); a dynamic class in no group is its own group.
     #: Classes the configured class list lacks are left out.
@@ -321,6 +333,8 @@ class EngineConfig:
             raise ValueError('calibration: need iterations >= 1, pilot_stride >= 1, min_rays >= 1, 0 < max_dev < 1, '
                              '0 <= min_cos <= 1')
         mo = self.motion
+        if mo.vote not in ('pooled', 'frames'):
+            raise ValueError(f'motion.vote must be pooled|frames, got {mo.vote!r}')
         # classes the configured list lacks drop out of the groups (the default names nuScenes' vehicles)
         mo.class_groups = tuple(g for g in (tuple(c for c in g if c in known) for g in mo.class_groups) if g)
         grouped = [c for g in mo.class_groups for c in g]

@@ -18,7 +18,7 @@ from shelfocc.core import fusion, objects
 from shelfocc.core.classes import ClassSet, class_ids
 from shelfocc.core.geometry import invert_rigid
 from shelfocc.core.grid import VoxelGrid
-from shelfocc.core.motion import instance_evidence, stationary_instances, voxel_components
+from shelfocc.core.motion import frame_votes, instance_evidence, stationary_instances, voxel_components
 from shelfocc.core.raycast import count_ray_traversals
 from shelfocc.fileio.infos import Frame
 
@@ -147,17 +147,32 @@ def split_motion(labeler: SceneLabeler, frames: Sequence[Frame], views: list) ->
     if n_inst == 0:
         return dict(stats, motion_stationary=0, motion_points_static=0, motion_s=round(time.perf_counter() - t0, 3))
     origins, ids, ends, hit, bands = lattice_rays(flat_views)
-    passes, _ = count_ray_traversals(origins, ids, ends, ggrid, end_is_hit=hit, band_abs=cf.band_abs,
-                                     band_rel=cf.band_rel, ray_band=bands)
-    del ends, ids, hit, bands
     flat, inst = np.concatenate(flats), np.concatenate(insts)
     group = class_group_table(mc.class_groups, labeler.classes)
     sel = inst >= 0  # points outside the scene grid belong to no instance and stay per frame
-    ev = instance_evidence(flat[sel], inst[sel], np.concatenate(frame_of)[sel], np.concatenate(strided)[sel],
-                           passes.reshape(-1), n_inst, labels=group[np.concatenate(labels)[sel]],
-                           frame_times=frame_times(frames),
-                           min_gap=mc.min_gap_s)
-    del passes
+    args = (flat[sel], inst[sel], np.concatenate(frame_of)[sel], np.concatenate(strided)[sel])
+    kw = dict(labels=group[np.concatenate(labels)[sel]], frame_times=frame_times(frames), min_gap=mc.min_gap_s)
+    if mc.vote == 'frames':  # each frame's passes at the objects' voxels
+        voxels = np.unique(args[0])
+        view_frame = np.concatenate([np.full(len(fv), fi, np.int64) for fi, fv in enumerate(views)])
+        ray_frame = view_frame[ids]
+        frame_passes = np.zeros((len(voxels), len(views)), np.int32)
+        buf = (np.zeros(ggrid.shape, np.int32), np.zeros(ggrid.shape, np.int32))
+        for fi in range(len(views)):
+            r = np.flatnonzero(ray_frame == fi)
+            buf[0].fill(0)
+            buf[1].fill(0)
+            count_ray_traversals(origins, ids[r], ends[r], ggrid, end_is_hit=hit[r], band_abs=cf.band_abs,
+                                 band_rel=cf.band_rel, ray_band=bands[r], out=buf)
+            frame_passes[:, fi] = buf[0].reshape(-1)[voxels]
+        del buf, ends, ids, hit, bands
+        ev = frame_votes(*args, frame_passes, voxels, n_inst, min_share=mc.min_evidence, **kw)
+    else:
+        passes, _ = count_ray_traversals(origins, ids, ends, ggrid, end_is_hit=hit, band_abs=cf.band_abs,
+                                         band_rel=cf.band_rel, ray_band=bands)
+        del ends, ids, hit, bands
+        ev = instance_evidence(*args, passes.reshape(-1), n_inst, **kw)
+        del passes
     stationary = stationary_instances(ev, mc.min_score, mc.min_evidence, mc.min_frames)
     if labeler.stationary_oracle is not None:  # diagnostics: the decisions from elsewhere (annotations)
         decided = np.asarray(labeler.stationary_oracle(frames, ggrid, flat[sel], inst[sel],
