@@ -19,6 +19,12 @@ least ``min_score``, at least ``min_evidence`` of its points have evidence and a
 other frames hit it; otherwise it stays per frame (the paper's handling, the safe side: a moving object
 fused over the sequence would smear along its path).
 
+:func:`frame_votes` (the label engine's default, ``motion.vote='frames'``) scores by the frames instead of the
+points: each other frame (``min_gap`` away) that saw enough of the place gives one ratio of its hits to its
+hits and passes there, and the score is their median. A long object moving slower than its length per
+``min_gap`` still covers part of its place in the frames next to its own, with many hits, which outweigh the
+frames that see the place free in the pooled ratio, but are only one or two votes among many.
+
 Pure numpy / numba, no file I/O; the label engine's adapter is :mod:`shelfocc.labelgen.motion`.
 """
 from __future__ import annotations
