@@ -234,7 +234,8 @@ def frame_votes(flat: np.ndarray, instance: np.ndarray, frame: np.ndarray, strid
     ``g`` at least ``min_gap`` from the instance's gives one ratio ``r_g = H_g / (H_g + P_g)`` (``H_g``: the
     hits of ``g``'s points of the instance's group in the instance's voxels, ``P_g``: ``g``'s passes there,
     both summed over the instance's points), and the score is the **median** of ``r_g`` over the frames
-    with evidence (``H_g + P_g > 0``): stationary when most of the frames that saw its place saw it occupied.
+    with evidence (``H_g + P_g > 0``) on at least ``min_share`` of the instance's points: stationary when most
+    of the frames that saw its place saw it occupied.
 
     Args:
         flat, instance, frame, strided, labels, frame_times, min_gap: as :func:`instance_evidence`.

@@ -154,12 +154,13 @@ def split_motion(labeler: SceneLabeler, frames: Sequence[Frame], views: list) ->
     kw = dict(labels=group[np.concatenate(labels)[sel]], frame_times=frame_times(frames), min_gap=mc.min_gap_s)
     if mc.vote == 'frames':  # each frame's passes at the objects' voxels
         voxels = np.unique(args[0])
+        # the rays come view by view and the views frame by frame: each frame's rays are one slice
         view_frame = np.concatenate([np.full(len(fv), fi, np.int64) for fi, fv in enumerate(views)])
-        ray_frame = view_frame[ids]
+        bounds = np.searchsorted(view_frame[ids], np.arange(len(views) + 1))
         frame_passes = np.zeros((len(voxels), len(views)), np.int32)
         buf = (np.zeros(ggrid.shape, np.int32), np.zeros(ggrid.shape, np.int32))
         for fi in range(len(views)):
-            r = np.flatnonzero(ray_frame == fi)
+            r = slice(bounds[fi], bounds[fi + 1])
             buf[0].fill(0)
             buf[1].fill(0)
             count_ray_traversals(origins, ids[r], ends[r], ggrid, end_is_hit=hit[r], band_abs=cf.band_abs,
