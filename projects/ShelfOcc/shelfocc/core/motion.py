@@ -108,6 +108,22 @@ class InstanceEvidence:
     points: np.ndarray         #: (I,) int64 points of the instance
 
 
+def _points_in_grid(flat, instance, frame, strided, labels) -> tuple:
+    """The per-point arrays of the evidence functions, checked for one length, of the points inside the grid
+    (``flat >= 0``): ``(frame, flat, instance, strided, labels)`` as int64 (strided bool); ``labels`` None
+    is one class."""
+    flat = np.asarray(flat, np.int64)
+    n = len(flat)
+    if labels is None:
+        labels = np.zeros(n, np.int64)
+    for name, a in (('instance', instance), ('frame', frame), ('strided', strided), ('labels', labels)):
+        if len(a) != n:
+            raise ValueError(f'{name} has {len(a)} entries for {n} points')
+    ok = flat >= 0
+    return (np.asarray(frame, np.int64)[ok], flat[ok], np.asarray(instance, np.int64)[ok],
+            np.asarray(strided, bool)[ok], np.asarray(labels, np.int64)[ok])
+
+
 def instance_evidence(flat: np.ndarray, instance: np.ndarray, frame: np.ndarray, strided: np.ndarray,
                       passes: np.ndarray, num_instances: int, labels: np.ndarray | None = None,
                       frame_times: np.ndarray | None = None, min_gap: float = 0.0) -> InstanceEvidence:
@@ -133,18 +149,9 @@ def instance_evidence(flat: np.ndarray, instance: np.ndarray, frame: np.ndarray,
         frame_times: ``(F,) float64`` time of each frame (s); default: the frame index.
         min_gap: hits of frames less than this far in time from the point's frame are not counted.
     """
-    flat = np.asarray(flat, np.int64)
-    n = len(flat)
-    if labels is None:
-        labels = np.zeros(n, np.int64)
-    for name, a in (('instance', instance), ('frame', frame), ('strided', strided), ('labels', labels)):
-        if len(a) != n:
-            raise ValueError(f'{name} has {len(a)} entries for {n} points')
+    f, fl, ins, st, lab = _points_in_grid(flat, instance, frame, strided, labels)
     nv = passes.size
-    ok = flat >= 0
-    f, fl, ins, st = np.asarray(frame, np.int64)[ok], flat[ok], np.asarray(instance, np.int64)[ok], \
-        np.asarray(strided, bool)[ok]
-    key = np.asarray(labels, np.int64)[ok] * nv + fl  # (class, voxel)
+    key = lab * nv + fl  # (class, voxel)
     n_f = int(f.max()) + 1 if len(f) else 0
     times = np.arange(n_f, dtype=np.float64) if frame_times is None else np.asarray(frame_times, np.float64)
     if len(times) < n_f:
@@ -245,26 +252,17 @@ def frame_votes(flat: np.ndarray, instance: np.ndarray, frame: np.ndarray, strid
             (a frame that saw a sliver of the object's place is not a witness of it).
         num_instances: number of instances.
     """
-    flat = np.asarray(flat, np.int64)
-    n = len(flat)
-    if labels is None:
-        labels = np.zeros(n, np.int64)
-    for name, a in (('instance', instance), ('frame', frame), ('strided', strided), ('labels', labels)):
-        if len(a) != n:
-            raise ValueError(f'{name} has {len(a)} entries for {n} points')
+    f, fl, ins, st, lab = _points_in_grid(flat, instance, frame, strided, labels)
     frame_passes = np.asarray(frame_passes)
     n_f = frame_passes.shape[1]
     times = np.arange(n_f, dtype=np.float64) if frame_times is None else np.asarray(frame_times, np.float64)
     if frame_passes.ndim != 2 or frame_passes.shape[0] != len(voxels) or len(times) != n_f:
         raise ValueError(f'frame_passes must be (len(voxels), F) with F frame times, got {frame_passes.shape} '
                          f'for {len(voxels)} voxels and {len(times)} times')
-    ok = flat >= 0
-    f, fl, ins, st = np.asarray(frame, np.int64)[ok], flat[ok], np.asarray(instance, np.int64)[ok], \
-        np.asarray(strided, bool)[ok]
     u = np.searchsorted(voxels, fl)
     if len(fl) and (np.any(u >= len(voxels)) or np.any(voxels[np.minimum(u, len(voxels) - 1)] != fl)):
         raise ValueError('voxels must hold every voxel of flat')
-    key_full = np.asarray(labels, np.int64)[ok] * (int(voxels[-1]) + 1 if len(voxels) else 1) + fl
+    key_full = lab * (int(voxels[-1]) + 1 if len(voxels) else 1) + fl
     keys, kidx = np.unique(key_full, return_inverse=True)
     hits_kf = np.zeros((len(keys), n_f))
     np.add.at(hits_kf, (kidx, f), st.astype(np.float64))
