@@ -203,6 +203,22 @@ def test_confirmed_points_matches_numpy_rule():
     assert np.array_equal(keep, ref) and 0 < keep.sum() < len(keep)
 
 
+def test_confirmed_points_per_class_floor_by_hand():
+    # voxel 0: 2 road points (class 11) and 1 manmade point (15), voxel 1: 3 manmade points, voxel 2: 1 road point;
+    # no passes; floors: road 2, every other class 4. A voxel's count is of its kept points of every class.
+    flat = np.array([0, 0, 0, 1, 1, 1, 2])
+    labels = np.array([11, 11, 15, 15, 15, 15, 11], np.uint8)
+    hits = np.array([3, 3, 1], np.int32)
+    floor = np.full(NUM_SEMANTIC, 4)
+    floor[11] = 2
+    keep = fusion.confirmed_points(flat, labels, np.zeros(3, np.int32), hits, np.ones(NUM_SEMANTIC), floor)
+    assert keep.tolist() == [True, True, False, False, False, False, False]
+    # one floor for every class is the scalar rule
+    same = fusion.confirmed_points(flat, labels, np.zeros(3, np.int32), hits, np.ones(NUM_SEMANTIC),
+                                   np.full(NUM_SEMANTIC, 3))
+    assert same.tolist() == [True, True, True, True, True, True, False]
+
+
 def test_flat_voxel_index_into_int32_out():
     g = VoxelGrid((-2, -2, -1, 2, 2, 1), 0.5)
     pts = np.random.default_rng(3).uniform(-2.5, 2.5, (500, 3)).astype(np.float32)

@@ -244,6 +244,24 @@ def test_sparse_masks_dropped_leave_the_filter_unchanged():
     np.testing.assert_array_equal(drop_sparse_masks(full.copy(), flat, 1), full)   # min_points 1: nothing pruned
     with pytest.raises(ValueError, match='voxels'):
         drop_sparse_masks(full[:10].copy(), flat, 4)
+    # per-class floors (class 0: 1, class 1: 2, class 2: 4): a voxel's mask stays where it holds as many points as
+    # the smallest floor of its points' classes, and the filter keeps the same points
+    class_floor = np.full(NUM_SEMANTIC, 4)
+    class_floor[:2] = (1, 2)
+    pruned = drop_sparse_masks(full.copy(), flat, class_floor[labels])
+    need = {}
+    for f, c in zip(flat, labels):
+        if f >= 0:
+            need[int(f)] = min(need.get(int(f), 99), int(class_floor[c]))
+    ref = np.array([m if counts.get(f, 0) >= need.get(f, 99) else 0 for f, m in enumerate(full)], np.uint64)
+    np.testing.assert_array_equal(pruned, ref)
+    assert np.count_nonzero(ref) < np.count_nonzero(full)
+    keeps = [confirmed_points(flat, labels, *count_ray_traversals(origins, ids, pts, ODD, sub_mask=sub, sub_div=4,
+                                                                  band_abs=0.1), ratio, class_floor)
+             for sub in (full, pruned)]
+    np.testing.assert_array_equal(keeps[0], keeps[1])
+    with pytest.raises(ValueError, match='one threshold per point'):
+        drop_sparse_masks(full.copy(), flat, class_floor[labels][:5])
 
 
 def test_subvoxel_pass_skimming_a_partly_filled_voxel():

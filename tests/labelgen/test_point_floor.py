@@ -63,3 +63,27 @@ def test_dynamic_floor_follows_the_map_size(hw, kept):
     got = [counts[v] for v in np.unique(voxel)]
     assert got == kept
     assert len(pts) == sum(kept) and (labels == 4).all()
+
+
+def test_ground_floor_hash_validation_and_classes():
+    """``conf_filter.ground_min_points``: None (the single floor, as before the option) leaves it out of the hashed
+    configuration, so the labels of such configurations (0.1.0's, the literal rule) keep their hashes; a value is
+    hashed, validated, and is the floor of the ground classes only (``ground.classes``)."""
+    from shelfocc.core.classes import OCC3D_NUSCENES
+    from shelfocc.labelgen.ablations import RELEASE_0_1_0
+    from shelfocc.labelgen.config import hashed_dict
+    default = build_config()
+    single = build_config(None, {'conf_filter': {'ground_min_points': None}})
+    assert 'ground_min_points' not in hashed_dict(single)['conf_filter']
+    assert 'ground_min_points' not in hashed_dict(build_config(None, RELEASE_0_1_0))['conf_filter']
+    assert default.conf_filter.ground_min_points == 2
+    one = build_config(None, {'conf_filter': {'ground_min_points': 1}})
+    assert len({config_hash(c) for c in (default, single, one)}) == 3
+    for bad in (-1, 1.5, True, '2'):
+        with pytest.raises(ValueError, match='ground_min_points'):
+            build_config(None, {'conf_filter': {'ground_min_points': bad}})
+    floor = SceneLabeler(one, '.', '.').point_floor
+    ground = set(OCC3D_NUSCENES.ids(one.ground.classes))
+    assert {int(c) for c in np.flatnonzero(floor == 1)} == ground and len(ground) == 4
+    assert (np.delete(floor, sorted(ground)) == one.conf_filter.min_points).all()
+    assert (SceneLabeler(single, '.', '.').point_floor == single.conf_filter.min_points).all()

@@ -308,7 +308,7 @@ def flat_voxel_index(points: np.ndarray, grid: VoxelGrid, out: np.ndarray | None
 
 
 @nb.njit(cache=True)
-def _confirmed_points(flat, labels, passes, hits, ratio, min_points, keep):
+def _confirmed_points(flat, labels, passes, hits, ratio, floor, keep):
     count = np.zeros(passes.shape[0], dtype=np.int32)
     for i in range(flat.shape[0]):
         f = flat[i]
@@ -318,34 +318,34 @@ def _confirmed_points(flat, labels, passes, hits, ratio, min_points, keep):
         if h > 0 and passes[f] <= ratio[labels[i]] * h:
             keep[i] = True
             count[f] += 1
-    if min_points > 1:
-        for i in range(flat.shape[0]):
-            if keep[i] and count[flat[i]] < min_points:
-                keep[i] = False
+    for i in range(flat.shape[0]):
+        if keep[i] and count[flat[i]] < floor[labels[i]]:
+            keep[i] = False
 
 
 def confirmed_points(flat: np.ndarray, labels: np.ndarray, passes: np.ndarray, hits: np.ndarray,
-                     pass_ratio: np.ndarray, min_points: int) -> np.ndarray:
+                     pass_ratio: np.ndarray, min_points: int | np.ndarray) -> np.ndarray:
     """The confidence filter's keep rule, per point.
 
     A point is kept when its voxel was hit (``hits > 0``) and passed no more than
-    ``pass_ratio[label] * hits`` times, and its voxel holds at least ``min_points`` kept points.
+    ``pass_ratio[label] * hits`` times, and its voxel holds at least ``min_points`` kept points (of any class).
 
     Args:
         flat: ``(N,) int64`` (or int32) flat voxel index of each point, -1 outside the grid (dropped).
         labels: ``(N,) uint8`` class ids; passes, hits: per-voxel counts (any shape, C order).
         pass_ratio: ``(K,)`` per-class ratio (K > every label).
-        min_points: pruning threshold.
+        min_points: pruning threshold: an int, or ``(K,)`` ints, the threshold of a point by its class.
 
     Returns:
         ``(N,) bool``.
     """
     keep = np.zeros(len(flat), dtype=bool)
+    ratio = np.ascontiguousarray(pass_ratio, dtype=np.float64)
+    floor = np.ascontiguousarray(np.broadcast_to(np.asarray(min_points, dtype=np.int64), ratio.shape))
     flat = np.ascontiguousarray(flat, dtype=flat.dtype if flat.dtype in (np.int32, np.int64) else np.int64)
     _confirmed_points(flat, np.ascontiguousarray(labels, dtype=np.uint8),
                       np.ascontiguousarray(passes, dtype=np.int32).reshape(-1),
-                      np.ascontiguousarray(hits, dtype=np.int32).reshape(-1),
-                      np.ascontiguousarray(pass_ratio, dtype=np.float64), int(min_points), keep)
+                      np.ascontiguousarray(hits, dtype=np.int32).reshape(-1), ratio, floor, keep)
     return keep
 
 

@@ -78,7 +78,7 @@ def subvoxel_masks(points: np.ndarray, grid: VoxelGrid, div: int = 4, dilate: in
     return out
 
 
-def drop_sparse_masks(masks: np.ndarray, flat: np.ndarray, min_points: int) -> np.ndarray:
+def drop_sparse_masks(masks: np.ndarray, flat: np.ndarray, min_points: int | np.ndarray) -> np.ndarray:
     """Clear (in place) the masks of the voxels that hold fewer than ``min_points`` of the points.
 
     The confidence filter prunes such voxels whatever their passes (``fusion.confirmed_points`` keeps a
@@ -89,17 +89,31 @@ def drop_sparse_masks(masks: np.ndarray, flat: np.ndarray, min_points: int) -> n
     Args:
         masks: ``(X * Y * Z,) uint64`` sub-voxel masks (:func:`subvoxel_masks`), cleared in place.
         flat: ``(N,)`` integer flat voxel index of each of the points the filter keeps or drops, -1 outside.
-        min_points: the filter's pruning threshold (``<= 1``: nothing to clear).
+        min_points: the filter's pruning threshold (``<= 1``: nothing to clear); or ``(N,)`` integers, each
+            point's own threshold (the floor of its class): a voxel's mask is cleared where it holds fewer
+            points than the smallest threshold of its points.
 
     Returns:
         ``masks``.
     """
-    if min_points > 1 and len(masks):
-        flat = np.asarray(flat)
-        counts = np.bincount(flat[flat >= 0], minlength=len(masks))
-        if len(counts) != len(masks):
-            raise ValueError(f'flat indexes {len(counts)} voxels, the masks have {len(masks)}')
-        masks[counts < min_points] = 0
+    floors = np.asarray(min_points)
+    if floors.max(initial=0) <= 1 or not len(masks):
+        return masks
+    flat = np.asarray(flat)
+    inside = flat >= 0
+    counts = np.bincount(flat[inside], minlength=len(masks))
+    if len(counts) != len(masks):
+        raise ValueError(f'flat indexes {len(counts)} voxels, the masks have {len(masks)}')
+    if floors.ndim == 0:
+        masks[counts < int(floors)] = 0
+        return masks
+    if floors.shape != flat.shape:
+        raise ValueError(f'min_points: need one threshold per point ({flat.shape}), got {floors.shape}')
+    floors = floors[inside]
+    voxel_floor = np.full(len(masks), np.iinfo(np.int64).max)
+    for f in np.unique(floors)[::-1]:  # the smallest threshold of each voxel's points wins
+        voxel_floor[np.bincount(flat[inside][floors == f], minlength=len(masks)) > 0] = f
+    masks[counts < voxel_floor] = 0
     return masks
 
 

@@ -22,10 +22,11 @@ from numpy.typing import ArrayLike
 from shelfocc.core.classes import FREE, NUM_SEMANTIC, OCC3D_NUSCENES, ClassSet
 
 
-def weight_vector(class_weights: dict | None, class_set: ClassSet = OCC3D_NUSCENES) -> np.ndarray:
+def weight_vector(class_weights: dict | None, class_set: ClassSet = OCC3D_NUSCENES, default: float = 1.0
+                  ) -> np.ndarray:
     """``(K,) float64`` weights (``K = class_set.hist_width``, 17 for Occ3D-nuScenes) from a
-    ``{class name: weight}`` dict (others weigh 1); ``KeyError`` on a name not of ``class_set``."""
-    w = np.ones(class_set.hist_width, dtype=np.float64)
+    ``{class name: weight}`` dict (others weigh ``default``); ``KeyError`` on a name not of ``class_set``."""
+    w = np.full(class_set.hist_width, float(default), dtype=np.float64)
     for name, val in (class_weights or {}).items():
         w[class_set.ids([name])[0]] = float(val)
     return w

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 from shelfocc.core.classes import DYNAMIC_CLASSES
 from shelfocc.core.grid import OCC3D_RANGE, OCC3D_VOXEL_SIZE, VoxelGrid
+from shelfocc.labelgen.conf_filter_config import ConfFilterConfig
 from shelfocc.labelgen.input_config import InputConfig
 from shelfocc.labelgen.target import DEFAULT_PRESET, PRESETS, TargetConfig, apply_preset, preset_of
 from shelfocc.labelgen.tracking_config import TrackingConfig
@@ -42,71 +43,6 @@ class DepthEdgeConfig:
     radius: int = 1
     #: Also reject isolated spikes: pixels nearer than every neighbour by more than the threshold.
     spikes: bool = False
-
-
-@dataclass
-class ConfFilterConfig:
-    """Step 4: the ray-counting confidence filter on accumulated static points."""
-    enabled: bool = True
-    #: Tolerance band before each ray's end point (m): ``band = band_abs + band_rel * range``;
-    #: voxels the ray leaves within the band get no pass (protects ground under grazing rays).
-    band_abs: float = 0.4
-    band_rel: float = 0.04
-    #: Grazing band: each ray also gets ``voxel_size / cos(angle to the surface normal)`` of band,
-    #: capped at this fraction of its range (0 disables); normals from the depth map.
-    grazing_max_rel: float = 0.25
-    #: Keep points in voxels with ``passes <= pass_ratio * hits`` (1.0 is the paper's literal rule).
-    pass_ratio: float = 1.0
-    #: Per-class factors on ``pass_ratio`` (others 1): thin or small objects (a cone, a pole) fill
-    #: a fraction of their voxel, so rays that graze past them pass their voxel without ending there.
-    class_pass_ratio: dict = field(default_factory=lambda: {'traffic_cone': 10.0, 'barrier': 3.0})
-    #: Voxels with fewer surviving static points are pruned.
-    min_points: int = 4
-    #: Sub-voxel evidence (0 = off, the paper's voxel-level count): each voxel records which of its
-    #: ``subvoxel_div^3`` sub-cells hold static points (dilated by ``subvoxel_dilate`` sub-cells), and a
-    #: ray passing the voxel counts as a pass only where it crosses one of them. A ray that skims a voxel
-    #: its surface only partly fills (a wall off the grid's axes, the top of a barrier, a kerb) is no
-    #: evidence against that surface; noise points scattered through free space still are. Geometry of
-    #: the grid (a quarter voxel), not a noise level.
-    subvoxel_div: int = 4
-    subvoxel_dilate: int = 0
-    #: Rays of dynamic-class pixels carve free space for the static map (their ends are not hits).
-    dynamic_rays_carve: bool = True
-    #: raycount: also drop static points (not of ``ground.classes``) whose voxel centre lies more than
-    #: ``front_voxels`` voxels in front of the consensus surface of all rays (the along-ray truncated signed
-    #: distance of a pilot fusion of every ``front_stride``-th ray, positive in front): noise that scatters
-    #: points in front of a surface within the band is passed by the rays that end on the surface, but
-    #: the band does not count those passes; the mean distance of the rays does. Half a voxel: the grid's
-    #: resolution, not a noise level.
-    front_test: bool = True
-    front_voxels: float = 0.5
-    front_stride: int = 4
-    #: Where the front test reads the consensus distance: at the ``'voxel'`` centre, or at each ``'point'``
-    #: (trilinear; the voxel centre where the 8 centres around it are not all sampled), so that a true
-    #: surface point is kept wherever the surface sits inside its voxel, and the threshold can be half a
-    #: voxel (a voxel centre lies up to half a voxel and more in front of a surface crossing it).
-    front_at: str = 'point'
-    #: How the accumulated static points are fused (``--static-fusion``): ``'raycount'``, the
-    #: paper's ray-count filter above; ``'tsdf'``, a truncated signed distance fused along every
-    #: pixel ray over the sequence (core/raycast/tsdf.py): points are kept in the voxels the fused
-    #: surface passes through (the nearer side of each zero crossing of the mean distance) that
-    #: rays see through no more than ``pass_ratio`` (x ``class_pass_ratio``) times as often as they
-    #: sample the surface there, with ``min_points``; the bands above are not used.
-    static_fusion: str = 'raycount'
-    #: tsdf: truncation ``mu = voxel + tsdf_sigmas * sigma_rel * range`` along the surface normal,
-    #: ``sigma_rel`` the scene's relative depth noise estimated from the spread of the per-voxel
-    #: SDF samples of a pilot fusion (every ``tsdf_pilot_stride``-th ray), recorded in the stats.
-    tsdf_sigmas: float = 2.0
-    tsdf_pilot_stride: int = 8
-    #: raycount: set the band from the scene's own measured noise instead of ``band_rel``:
-    #: ``band_rel = band_sigmas * sigma_rel``, ``sigma_rel`` the relative depth noise estimated by the
-    #: tsdf noise pilot (every ``tsdf_pilot_stride``-th ray, ``estimate_relative_noise``), recorded in
-    #: the stats as ``band_sigma_rel``. ``band_abs`` stays (one voxel by default: the grid's own extent).
-    band_from_noise: bool = False
-    band_sigmas: float = 2.0
-    #: with ``band_from_noise``: also cap the grazing band at ``grazing_sigmas * sigma_rel`` of the
-    #: range (never above ``grazing_max_rel``); None keeps the constant cap ``grazing_max_rel``.
-    grazing_sigmas: float | None = None
 
 
 @dataclass
@@ -354,6 +290,9 @@ class EngineConfig:
             raise ValueError('inputs: need 0 < min_depth < max_depth')
         if self.conf_filter.min_points < 0 or self.dynamic.min_points < 0:
             raise ValueError('conf_filter.min_points and dynamic.min_points must be >= 0')
+        gmp = self.conf_filter.ground_min_points
+        if gmp is not None and (isinstance(gmp, bool) or not isinstance(gmp, int) or gmp < 0):
+            raise ValueError(f'conf_filter.ground_min_points must be None or an int >= 0, got {gmp!r}')
         self.dynamic.classes = tuple(self.dynamic.classes)
         self.pc_range = tuple(float(v) for v in self.pc_range)
         return self
@@ -371,7 +310,7 @@ _HASH_NEUTRAL = {('conf_filter', 'static_fusion'): 'raycount', ('conf_filter', '
                  ('depth_edges', 'side'): 'both', ('depth_edges', 'radius'): 1, ('depth_edges', 'spikes'): False,
                  ('conf_filter', 'subvoxel_div'): 0,
                  ('conf_filter', 'band_sigmas'): 2.0, ('conf_filter', 'grazing_sigmas'): None,
-                 ('dynamic', 'ray_evidence_subvoxel'): False}
+                 ('dynamic', 'ray_evidence_subvoxel'): False, ('conf_filter', 'ground_min_points'): None}
 _TSDF_ONLY = (('conf_filter', 'tsdf_sigmas'), ('conf_filter', 'tsdf_pilot_stride'))
 _BAND_FROM_NOISE_ONLY = (('conf_filter', 'band_sigmas'), ('conf_filter', 'grazing_sigmas'))
 

@@ -115,6 +115,7 @@ class SceneLabeler:
         self.priority = class_ids(cfg.voting.priority, cs)
         self.pass_ratio = (cfg.conf_filter.pass_ratio
                            * weight_vector(cfg.conf_filter.class_pass_ratio, cs)).astype(np.float32)
+        self.point_floor = cfg.conf_filter.point_floor(cs, cfg.ground.classes)  # the static floor per class
         #: band_rel of the scene (group) being labelled: set by ``static_points`` with ``band_from_noise``
         self._band_rel = float(cfg.conf_filter.band_rel)
 
@@ -255,13 +256,13 @@ class SceneLabeler:
             if sub is not None:
                 fusion.subvoxel_masks(pts, ggrid, cf.subvoxel_div, cf.subvoxel_dilate, out=sub)
         if sub is not None:  # the voxels the filter prunes whatever their passes need no sub-voxel test
-            subvoxel.drop_sparse_masks(sub, flat, cf.min_points)
+            subvoxel.drop_sparse_masks(sub, flat, self.point_floor[labels])
         passes, hits = count_ray_traversals(origins, ids, ends, ggrid, end_is_hit=hit, ray_band=bands, sub_mask=sub,
                                             band_abs=cf.band_abs, band_rel=band_rel, sub_div=cf.subvoxel_div or 4)
         del sub, bands, cos
         stats['ray_count_s'] = round(time.perf_counter() - t0, 3)
         stats['rays'] = int(len(ends))
-        keep = fusion.confirmed_points(flat, labels, passes, hits, self.pass_ratio, cf.min_points)
+        keep = fusion.confirmed_points(flat, labels, passes, hits, self.pass_ratio, self.point_floor)
         del passes, hits
         if cf.front_test:
             keep = self._in_front(ggrid, origins, ids, ends, hit, flat, labels, stats, flat_views, keep)
@@ -337,7 +338,7 @@ class SceneLabeler:
         surf = tsdf_surface(fused['weight'], fused['sdf'])
         samples = np.where(surf, fused['count'], 0).astype(np.int32)
         flat = fusion.flat_voxel_index(points, ggrid)
-        keep = fusion.confirmed_points(flat, labels, fused['free'], samples, self.pass_ratio, cf.min_points)
+        keep = fusion.confirmed_points(flat, labels, fused['free'], samples, self.pass_ratio, self.point_floor)
         del fused, samples, surf
         stats.update(ray_count_s=round(time.perf_counter() - t0, 3), rays=int(len(ends)),
                      static_kept=int(keep.sum()), tsdf_sigma_rel=round(sigma_rel, 5), tsdf_noise_voxels=n_est,
