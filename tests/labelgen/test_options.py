@@ -28,7 +28,8 @@ def test_full_configuration_file_spells_out_the_defaults():
 @pytest.mark.parametrize('opt', ['conf_filter.min_points=3', 'conf_filter.band_rel=1',       # int for a float
                                  'conf_filter.grazing_sigmas=None', 'conf_filter.grazing_sigmas=1.5',
                                  'voting.priority=["car"]', 'pc_range=[-40,-40,-1,40,40,5.4]', 'temporal=false',
-                                 'voting.class_weights={"car": 2.0}', 'mask_lidar=observed'])
+                                 'voting.class_weights={"car": 2.0}', 'mask_lidar=observed',
+                                 'conf_filter.ground_min_points=None', 'conf_filter.ground_min_points=1'])
 def test_valid_values_pass(opt):
     check_engine_values(parse_cfg_options([opt]))
 
@@ -38,6 +39,7 @@ def test_valid_values_pass(opt):
     ('conf_filter.min_points=2.5', 'conf_filter.min_points must be an integer, got 2.5 (float)'),
     ('conf_filter.min_points=true', 'conf_filter.min_points must be an integer, got True (bool)'),
     ('conf_filter.grazing_sigmas=x', "conf_filter.grazing_sigmas must be a number or None, got 'x' (str)"),
+    ('conf_filter.ground_min_points=1.5', 'conf_filter.ground_min_points must be an integer or None, got 1.5 (float)'),
     ('voting.priority=car', "voting.priority must be a list, got 'car' (str)"),
     ('voting=1', 'voting is a section ('),
 ])

@@ -26,11 +26,12 @@ def _expected(default: Any, annotation: str) -> tuple[str, tuple]:
             if name in str(annotation):
                 types += t
         return ('a number or None' if float in types else 'a value or None'), types + (type(None),)
+    optional = 'None' in str(annotation)  # a field that also takes None (``int | None``) whatever its default
     for t in (bool, int, float, str, tuple, list, dict):
         if isinstance(default, t):
             accepted = {bool: (bool,), int: (int,), float: (int, float), str: (str,), tuple: (list, tuple),
                         list: (list, tuple), dict: (dict,)}[t]
-            return _KIND[t], accepted
+            return (_KIND[t] + ' or None', accepted + (type(None),)) if optional else (_KIND[t], accepted)
     return type(default).__name__, (type(default),)
 
 
