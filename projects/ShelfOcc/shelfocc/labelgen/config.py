@@ -110,7 +110,8 @@ class MotionConfig:
     #: (:func:`~shelfocc.core.motion.instance_evidence`); there an object moving slower than its length per
     #: ``min_gap_s`` (the suite's 11.5 m bus at 8 m/s) still covers part of its place in the frames next to
     #: its own, and their many hits outweigh the frames that see the place free, so it was fused and smeared
-    #: (bus IoU 71 -> 50 on the clean profile); each frame one vote, they cannot. ``'frames'`` traverses the
+    #: (the suite's ``motion_split`` column against ``full`` on the clean profile in results/bench_label_quality.json
+    #: of commit a691592); each frame one vote, they cannot. ``'frames'`` traverses the
     #: lattice rays a frame at a time.
     vote: str = 'frames'
     #: Hits confirm an object only from points of its own group (a parked car does not confirm the cyclist
