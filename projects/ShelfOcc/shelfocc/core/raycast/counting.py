@@ -20,7 +20,7 @@ of bench_engine's 40-frame input on one thread, one-off A/B).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import literally, njit, prange
 
 from shelfocc.core.grid import VoxelGrid
 from shelfocc.core.raycast.checks import _check_points
@@ -206,11 +206,13 @@ def _walk_sub(f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz, ix, iy, iz, 
 @njit(cache=True, fastmath=False)
 def _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_hit, use_hit_mask,
                 band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape, cp, ch, sub_mask, sub_div,
-                sub_box, has_mask):
+                sub_box, has_mask, use_sub):
     """Serial work of one part: blocks ``part, part + num_parts, ...`` of ``_BLOCK`` rays.
     ``o_vox``, ``o_in``: ``(M, 3)`` floor voxel indices of the origins and whether they are inside.
-    ``sub_div > 0``: a voxel whose ``sub_mask`` is set gets a pass only from rays crossing a set sub-cell."""
-    use_sub = sub_div > 0
+    ``use_sub`` (``sub_div > 0``): a voxel whose ``sub_mask`` is set gets a pass only from rays crossing a set
+    sub-cell. It is a literal (:func:`_count_kernel` asks for one): each value compiles a loop of its own, without
+    the other path's code (the plain path's loop ran 7-12 % faster for it on bench_raycast's rays, interleaved
+    one-off A/B on one thread; the sub-voxel path's about the same)."""
     need_band = band_abs > 0.0 or band_rel > 0.0 or use_ray_band
     nx, ny, nz = shape[0], shape[1], shape[2]
     stride_x = np.int64(ny) * nz
@@ -323,20 +325,23 @@ def _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_
 @njit(cache=True, parallel=True, fastmath=False)
 def _count_kernel(origins, o_vox, o_in, origin_ids, ends, end_is_hit, use_hit_mask, band_abs, band_rel,
                   lower, vs, shape, out_p, out_h, extra, num_parts, ray_band, use_ray_band, sub_mask, sub_div,
-                  sub_box, has_mask):
-    """Parallel over parts; part 0 counts into the outputs, part ``p`` into ``extra[p - 1]``.
+                  sub_box, has_mask, use_sub):
+    """Parallel over parts; part 0 counts into the outputs, part ``p`` into ``extra[p - 1]``; ``use_sub`` is made a
+    literal (compiled once per value, see :func:`_count_part`).
     (The parallel function is kept tiny: numba's parfor passes compile slowly on big bodies.)"""
+    literally(use_sub)
     bad = np.zeros(num_parts, dtype=np.int64)
     steps = np.zeros(num_parts, dtype=np.int64)
     for part in prange(num_parts):
         if part == 0:
             b, n = _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_hit,
                                use_hit_mask, band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape,
-                               out_p, out_h, sub_mask, sub_div, sub_box, has_mask)
+                               out_p, out_h, sub_mask, sub_div, sub_box, has_mask, use_sub)
         else:
             b, n = _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_hit,
                                use_hit_mask, band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape,
-                               extra[part - 1, 0], extra[part - 1, 1], sub_mask, sub_div, sub_box, has_mask)
+                               extra[part - 1, 0], extra[part - 1, 1], sub_mask, sub_div, sub_box, has_mask,
+                               use_sub)
         bad[part] = b
         steps[part] = n
     return bad.sum(), steps.sum()
@@ -470,7 +475,7 @@ def count_ray_traversals(origins: np.ndarray, origin_ids: np.ndarray, ends: np.n
         n_bad, steps = _count_kernel(origins, o_vox, o_in, origin_ids, ends, hit_mask, use_hit_mask,
                                      band_abs, band_rel, grid.lower, grid.voxel_size, shape, out_p,
                                      out_h, extra, parts, band_arr, use_ray_band, sub_arr, sub_div,
-                                     box_masks(max(sub_div, 2)), has_mask)
+                                     box_masks(max(sub_div, 2)), has_mask, sub_div > 0)
         if parts > 1:
             _merge_kernel(out_p, extra, 0)
             _merge_kernel(out_h, extra, 1)
