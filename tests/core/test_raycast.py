@@ -248,7 +248,7 @@ def test_sparse_masks_dropped_leave_the_filter_unchanged():
     # the smallest floor of its points' classes, and the filter keeps the same points
     class_floor = np.full(NUM_SEMANTIC, 4)
     class_floor[:2] = (1, 2)
-    pruned = drop_sparse_masks(full.copy(), flat, class_floor[labels])
+    pruned = drop_sparse_masks(full.copy(), flat, class_floor, labels)
     need = {}
     for f, c in zip(flat, labels):
         if f >= 0:
@@ -260,8 +260,10 @@ def test_sparse_masks_dropped_leave_the_filter_unchanged():
                                                                   band_abs=0.1), ratio, class_floor)
              for sub in (full, pruned)]
     np.testing.assert_array_equal(keeps[0], keeps[1])
-    with pytest.raises(ValueError, match='one threshold per point'):
-        drop_sparse_masks(full.copy(), flat, class_floor[labels][:5])
+    with pytest.raises(ValueError, match='labels of the'):
+        drop_sparse_masks(full.copy(), flat, class_floor, labels[:5])
+    with pytest.raises(ValueError, match='no threshold'):
+        drop_sparse_masks(full.copy(), flat, class_floor[:2], labels)
 
 
 def test_subvoxel_pass_skimming_a_partly_filled_voxel():

@@ -78,7 +78,29 @@ def subvoxel_masks(points: np.ndarray, grid: VoxelGrid, div: int = 4, dilate: in
     return out
 
 
-def drop_sparse_masks(masks: np.ndarray, flat: np.ndarray, min_points: int | np.ndarray) -> np.ndarray:
+@nb.njit(cache=True)
+def _drop_sparse(masks, flat, labels, class_floor):
+    """Per voxel the points' count and the smallest floor of their classes; the mask cleared where the count is
+    below it. An index past the masks returns its value (the caller raises)."""
+    n = masks.shape[0]
+    count = np.zeros(n, np.int64)
+    need = np.full(n, np.iinfo(np.int64).max)
+    for i in range(flat.shape[0]):
+        f = flat[i]
+        if f < 0:
+            continue
+        if f >= n:
+            return f
+        count[f] += 1
+        need[f] = min(need[f], class_floor[labels[i]])
+    for v in range(n):
+        if count[v] < need[v]:
+            masks[v] = 0
+    return -1
+
+
+def drop_sparse_masks(masks: np.ndarray, flat: np.ndarray, min_points: int | np.ndarray,
+                      labels: np.ndarray | None = None) -> np.ndarray:
     """Clear (in place) the masks of the voxels that hold fewer than ``min_points`` of the points.
 
     The confidence filter prunes such voxels whatever their passes (``fusion.confirmed_points`` keeps a
@@ -89,31 +111,27 @@ def drop_sparse_masks(masks: np.ndarray, flat: np.ndarray, min_points: int | np.
     Args:
         masks: ``(X * Y * Z,) uint64`` sub-voxel masks (:func:`subvoxel_masks`), cleared in place.
         flat: ``(N,)`` integer flat voxel index of each of the points the filter keeps or drops, -1 outside.
-        min_points: the filter's pruning threshold (``<= 1``: nothing to clear); or ``(N,)`` integers, each
-            point's own threshold (the floor of its class): a voxel's mask is cleared where it holds fewer
-            points than the smallest threshold of its points.
+        min_points: the filter's pruning threshold (``<= 1``: nothing to clear); or ``(K,)`` integers, the
+            threshold of each class (``fusion.confirmed_points``' per-class floor), with ``labels``: a voxel's
+            mask is cleared where it holds fewer points than the smallest threshold of its points' classes.
+        labels: ``(N,)`` class ids of the points (needed with per-class thresholds).
 
     Returns:
         ``masks``.
     """
-    floors = np.asarray(min_points)
-    if floors.max(initial=0) <= 1 or not len(masks):
+    floor = np.atleast_1d(np.asarray(min_points, dtype=np.int64))
+    if floor.max(initial=0) <= 1 or not len(masks):
         return masks
     flat = np.asarray(flat)
-    inside = flat >= 0
-    counts = np.bincount(flat[inside], minlength=len(masks))
-    if len(counts) != len(masks):
-        raise ValueError(f'flat indexes {len(counts)} voxels, the masks have {len(masks)}')
-    if floors.ndim == 0:
-        masks[counts < int(floors)] = 0
-        return masks
-    if floors.shape != flat.shape:
-        raise ValueError(f'min_points: need one threshold per point ({flat.shape}), got {floors.shape}')
-    floors = floors[inside]
-    voxel_floor = np.full(len(masks), np.iinfo(np.int64).max)
-    for f in np.unique(floors)[::-1]:  # the smallest threshold of each voxel's points wins
-        voxel_floor[np.bincount(flat[inside][floors == f], minlength=len(masks)) > 0] = f
-    masks[counts < voxel_floor] = 0
+    if len(floor) > 1 and (labels is None or len(labels) != len(flat)):
+        raise ValueError(f'per-class thresholds need the labels of the {len(flat)} points')
+    labels = np.zeros(len(flat), np.uint8) if len(floor) == 1 else np.ascontiguousarray(labels, np.uint8)
+    if len(labels) and int(labels.max()) >= len(floor):
+        raise ValueError(f'labels: class {int(labels.max())} has no threshold (min_points has {len(floor)})')
+    flat = np.ascontiguousarray(flat, dtype=flat.dtype if flat.dtype in (np.int32, np.int64) else np.int64)
+    bad = _drop_sparse(masks, flat, labels, floor)
+    if bad >= 0:
+        raise ValueError(f'flat indexes voxel {bad}; the masks have {len(masks)} voxels')
     return masks
 
 

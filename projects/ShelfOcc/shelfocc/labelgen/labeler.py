@@ -256,7 +256,7 @@ class SceneLabeler:
             if sub is not None:
                 fusion.subvoxel_masks(pts, ggrid, cf.subvoxel_div, cf.subvoxel_dilate, out=sub)
         if sub is not None:  # the voxels the filter prunes whatever their passes need no sub-voxel test
-            subvoxel.drop_sparse_masks(sub, flat, self.point_floor[labels])
+            subvoxel.drop_sparse_masks(sub, flat, self.point_floor, labels)
         passes, hits = count_ray_traversals(origins, ids, ends, ggrid, end_is_hit=hit, ray_band=bands, sub_mask=sub,
                                             band_abs=cf.band_abs, band_rel=band_rel, sub_div=cf.subvoxel_div or 4)
         del sub, bands, cos
