@@ -31,9 +31,10 @@ class ConfFilterConfig:
     min_points: int = 4
     #: The floor for the points of the ground classes (``ground.classes``); None: ``min_points`` (the paper's
     #: single floor, 0.1.0's). Geometry, not noise: far ground seen at grazing angles holds a point or two per
-    #: voxel (a 0.4 m road voxel 25 m from a 225 x 400 camera 1.5 m high covers about one pixel per frame), so
-    #: the floor of 4 pruned most ground beyond ~25 m on clean input; ground points still face the ray counts,
-    #: and the ground prior snaps them. Two: two observations agree. The suite's sweep is in the README.
+    #: voxel (a 0.4 m road voxel 25 m from a 225 x 400 camera of 70 degrees 1.5 m high covers about one pixel
+    #: per frame), so the single floor of 4 pruned far ground that the rays confirm; ground points still face
+    #: the ray counts, and the ground prior snaps them. Two: two observations agree. The suite's sweep is in
+    #: the README (``bench_param_robustness.py``).
     ground_min_points: int | None = 2
     #: Sub-voxel evidence (0 = off, the paper's voxel-level count): each voxel records which of its
     #: ``subvoxel_div^3`` sub-cells hold static points (dilated by ``subvoxel_dilate`` sub-cells), and a
