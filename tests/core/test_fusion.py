@@ -217,6 +217,8 @@ def test_confirmed_points_per_class_floor_by_hand():
     same = fusion.confirmed_points(flat, labels, np.zeros(3, np.int32), hits, np.ones(NUM_SEMANTIC),
                                    np.full(NUM_SEMANTIC, 3))
     assert same.tolist() == [True, True, True, True, True, True, False]
+    with pytest.raises(ValueError, match='one floor per class'):
+        fusion.confirmed_points(flat, labels, np.zeros(3, np.int32), hits, np.ones(NUM_SEMANTIC), floor[:5])
 
 
 def test_flat_voxel_index_into_int32_out():

@@ -341,7 +341,10 @@ def confirmed_points(flat: np.ndarray, labels: np.ndarray, passes: np.ndarray, h
     """
     keep = np.zeros(len(flat), dtype=bool)
     ratio = np.ascontiguousarray(pass_ratio, dtype=np.float64)
-    floor = np.ascontiguousarray(np.broadcast_to(np.asarray(min_points, dtype=np.int64), ratio.shape))
+    floor = np.asarray(min_points, dtype=np.int64)
+    if floor.ndim and floor.shape != ratio.shape:
+        raise ValueError(f'min_points: need one floor per class like pass_ratio {ratio.shape}, got {floor.shape}')
+    floor = np.ascontiguousarray(np.broadcast_to(floor, ratio.shape))
     flat = np.ascontiguousarray(flat, dtype=flat.dtype if flat.dtype in (np.int32, np.int64) else np.int64)
     _confirmed_points(flat, np.ascontiguousarray(labels, dtype=np.uint8),
                       np.ascontiguousarray(passes, dtype=np.int32).reshape(-1),

@@ -27,7 +27,7 @@ class ConfFilterConfig:
     #: Per-class factors on ``pass_ratio`` (others 1): thin or small objects (a cone, a pole) fill
     #: a fraction of their voxel, so rays that graze past them pass their voxel without ending there.
     class_pass_ratio: dict = field(default_factory=lambda: {'traffic_cone': 10.0, 'barrier': 3.0})
-    #: Voxels with fewer surviving static points are pruned.
+    #: Voxels with fewer surviving static points are pruned (the points of the ground classes: ``ground_min_points``).
     min_points: int = 4
     #: The floor for the points of the ground classes (``ground.classes``); None: ``min_points`` (the paper's
     #: single floor, 0.1.0's). Geometry, not noise: far ground seen at grazing angles holds a point or two per
