@@ -36,7 +36,7 @@ SWEEPS = {
     'conf_filter.class_pass_ratio': ({'traffic_cone': 10.0, 'barrier': 3.0},
                                      ({'traffic_cone': 1.0, 'barrier': 1.0}, {'traffic_cone': 10.0, 'barrier': 3.0},
                                       {'traffic_cone': 30.0, 'barrier': 9.0})),
-    'conf_filter.min_points': (4, (2, 4, 8)),
+    'conf_filter.min_points': (8, (4, 8, 16)),
     'conf_filter.ground_min_points': (2, (1, 2, 4)),
     'conf_filter.subvoxel_div': (4, (0, 2, 4)),
     'conf_filter.front_voxels': (0.5, (0.25, 0.5, 1.0)),

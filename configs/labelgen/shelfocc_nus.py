@@ -14,7 +14,7 @@ inputs = dict(img_prefix='samples/{cam}', min_depth=0.5, max_depth=60.0, carve_b
               min_conf=0.0)
 depth_edges = dict(rel_threshold=0.1, apply_to='dynamic', side='far', radius=1, spikes=False)
 conf_filter = dict(enabled=True, band_abs=0.4, band_rel=0.04, grazing_max_rel=0.25, pass_ratio=1.0,
-                   class_pass_ratio=dict(traffic_cone=10.0, barrier=3.0), min_points=4, ground_min_points=2,
+                   class_pass_ratio=dict(traffic_cone=10.0, barrier=3.0), min_points=8, ground_min_points=2,
                    subvoxel_div=4, subvoxel_dilate=0, dynamic_rays_carve=True, front_test=True, front_voxels=0.5,
                    front_stride=4, front_at='point', static_fusion='raycount', tsdf_sigmas=2.0, tsdf_pilot_stride=8,
                    band_from_noise=False, band_sigmas=2.0, grazing_sigmas=None)

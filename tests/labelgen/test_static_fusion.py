@@ -45,7 +45,7 @@ def test_tsdf_removes_floating_outliers(tmp_path):
 
 #: 0.1.0's default configuration, written out by hand: what changed by default since, back as it was
 V010 = {'calibration': {'depth_scale': False}, 'ground': {'snap': False},
-        'conf_filter': {'front_test': False, 'subvoxel_div': 0, 'ground_min_points': None},
+        'conf_filter': {'front_test': False, 'subvoxel_div': 0, 'min_points': 4, 'ground_min_points': None},
         'depth_edges': {'side': 'both'},
         'dynamic': {'erode_px': 1, 'ray_evidence': False, 'ray_evidence_subvoxel': False, 'pass_ratio': 3.0},
         'inputs': {'point_floor_reference_px': 0}}

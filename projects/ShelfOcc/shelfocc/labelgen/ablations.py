@@ -10,11 +10,11 @@ from shelfocc.core.classes import DYNAMIC_CLASSES, FREE, class_ids
 
 #: The overrides of today's defaults that give shelfocc 0.1.0's computation (config hash
 #: ``901fb170ef86``): no self-calibration, ground prior, front test, sub-voxel evidence, ground point floor or motion
-#: split, both sides of depth jumps dropped, dynamic pixels eroded by one pixel and not tested against the frame's
-#: rays, the dynamic point floor the same count at every map size.
+#: split, the paper's static point floor of 4, both sides of depth jumps dropped, dynamic pixels eroded by one pixel
+#: and not tested against the frame's rays, the dynamic point floor the same count at every map size.
 RELEASE_0_1_0 = {
     'calibration': {'depth_scale': False}, 'ground': {'snap': False},
-    'conf_filter': {'front_test': False, 'subvoxel_div': 0, 'ground_min_points': None},
+    'conf_filter': {'front_test': False, 'subvoxel_div': 0, 'min_points': 4, 'ground_min_points': None},
     'depth_edges': {'side': 'both'},
     'dynamic': {'erode_px': 1, 'ray_evidence': False, 'ray_evidence_subvoxel': False, 'pass_ratio': 3.0},
     'motion': {'enabled': False},
@@ -42,7 +42,7 @@ VARIANTS = {
     'literal_rule': ("the paper's literal rule: voxel-level filter without tolerance band, dynamic points per frame "
                      "untested against the rays, no self-calibration, no ground prior",
                      {'conf_filter': {'band_abs': 0.0, 'band_rel': 0.0, 'grazing_max_rel': 0.0, 'front_test': False,
-                                      'subvoxel_div': 0, 'ground_min_points': None},
+                                      'subvoxel_div': 0, 'min_points': 4, 'ground_min_points': None},
                       'dynamic': {'ray_evidence': False}, 'calibration': {'depth_scale': False},
                       'ground': {'snap': False}, 'motion': {'enabled': False}}),
     'naive': ('naive: per frame, no filter, plain majority', {

@@ -28,11 +28,15 @@ class ConfFilterConfig:
     #: a fraction of their voxel, so rays that graze past them pass their voxel without ending there.
     class_pass_ratio: dict = field(default_factory=lambda: {'traffic_cone': 10.0, 'barrier': 3.0})
     #: Voxels with fewer surviving static points are pruned (the points of the ground classes: ``ground_min_points``).
-    min_points: int = 4
+    #: The paper's floor is 4 (0.1.0's and the literal rule's); 8 is the suite's choice: with the ground on its own
+    #: floor, the points a wall or a pole holds grow with the frames that see it, while the noise that survives
+    #: the ray counts (a point scattered behind a surface, a speck of bled label) meets in one voxel far less
+    #: often. The suite's sweep is in the README (``bench_param_robustness.py``).
+    min_points: int = 8
     #: The floor for the points of the ground classes (``ground.classes``); None: ``min_points`` (the paper's
     #: single floor, 0.1.0's). Geometry, not noise: far ground seen at grazing angles holds a point or two per
     #: voxel (a 0.4 m road voxel 25 m from a 225 x 400 camera of 70 degrees 1.5 m high covers about one pixel
-    #: per frame), so the single floor of 4 pruned far ground that the rays confirm; ground points still face
+    #: per frame), so a single floor (the paper's 4) pruned far ground that the rays confirm; ground points still face
     #: the ray counts, and the ground prior snaps them. Two: two observations agree. The suite's sweep is in
     #: the README (``bench_param_robustness.py``).
     ground_min_points: int | None = 2
