@@ -20,7 +20,7 @@ of bench_engine's 40-frame input on one thread, one-off A/B).
 from __future__ import annotations
 
 import numpy as np
-from numba import literally, njit, prange
+from numba import njit, prange
 
 from shelfocc.core.grid import VoxelGrid
 from shelfocc.core.raycast.checks import _check_points
@@ -210,8 +210,8 @@ def _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_
     """Serial work of one part: blocks ``part, part + num_parts, ...`` of ``_BLOCK`` rays.
     ``o_vox``, ``o_in``: ``(M, 3)`` floor voxel indices of the origins and whether they are inside.
     ``use_sub`` (``sub_div > 0``): a voxel whose ``sub_mask`` is set gets a pass only from rays crossing a set
-    sub-cell. It is a literal (:func:`_count_kernel` asks for one): each value compiles a loop of its own, without
-    the other path's code (the plain path's loop ran 7-12 % faster for it on bench_raycast's rays, interleaved
+    sub-cell. It is a compile-time constant (:func:`_make_count_kernel`): each value compiles a loop of its own,
+    without the other path's code (the plain path's loop ran 7-12 % faster for it on bench_raycast's rays, interleaved
     one-off A/B on one thread; the sub-voxel path's about the same)."""
     need_band = band_abs > 0.0 or band_rel > 0.0 or use_ray_band
     nx, ny, nz = shape[0], shape[1], shape[2]
@@ -322,29 +322,39 @@ def _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_
     return n_bad, n_steps
 
 
-@njit(cache=True, parallel=True, fastmath=False)
-def _count_kernel(origins, o_vox, o_in, origin_ids, ends, end_is_hit, use_hit_mask, band_abs, band_rel,
-                  lower, vs, shape, out_p, out_h, extra, num_parts, ray_band, use_ray_band, sub_mask, sub_div,
-                  sub_box, has_mask, use_sub):
-    """Parallel over parts; part 0 counts into the outputs, part ``p`` into ``extra[p - 1]``; ``use_sub`` is made a
-    literal (compiled once per value, see :func:`_count_part`).
-    (The parallel function is kept tiny: numba's parfor passes compile slowly on big bodies.)"""
-    literally(use_sub)
-    bad = np.zeros(num_parts, dtype=np.int64)
-    steps = np.zeros(num_parts, dtype=np.int64)
-    for part in prange(num_parts):
-        if part == 0:
-            b, n = _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_hit,
-                               use_hit_mask, band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape,
-                               out_p, out_h, sub_mask, sub_div, sub_box, has_mask, use_sub)
-        else:
-            b, n = _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_hit,
-                               use_hit_mask, band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape,
-                               extra[part - 1, 0], extra[part - 1, 1], sub_mask, sub_div, sub_box, has_mask,
-                               use_sub)
-        bad[part] = b
-        steps[part] = n
-    return bad.sum(), steps.sum()
+def _make_count_kernel(use_sub: bool):
+    """The parallel counting kernel with the sub-voxel switch ``use_sub`` fixed at compile time: numba freezes a
+    closure's variables as constants, so each value compiles a ray loop of its own without the other path's code
+    (:func:`_count_part`), and its cache entry is its own (numba keys a closure's cache on its variables). A
+    fixed value, unlike a ``literally`` argument, costs no re-dispatch per call (~50 ms each)."""
+
+    @njit(cache=True, parallel=True, fastmath=False)
+    def count_kernel(origins, o_vox, o_in, origin_ids, ends, end_is_hit, use_hit_mask, band_abs, band_rel,
+                     lower, vs, shape, out_p, out_h, extra, num_parts, ray_band, use_ray_band, sub_mask, sub_div,
+                     sub_box, has_mask):
+        """Parallel over parts; part 0 counts into the outputs, part ``p`` into ``extra[p - 1]``.
+        (The parallel function is kept tiny: numba's parfor passes compile slowly on big bodies.)"""
+        bad = np.zeros(num_parts, dtype=np.int64)
+        steps = np.zeros(num_parts, dtype=np.int64)
+        for part in prange(num_parts):
+            if part == 0:
+                b, n = _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_hit,
+                                   use_hit_mask, band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape,
+                                   out_p, out_h, sub_mask, sub_div, sub_box, has_mask, use_sub)
+            else:
+                b, n = _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_hit,
+                                   use_hit_mask, band_abs, band_rel, ray_band, use_ray_band, lower, vs, shape,
+                                   extra[part - 1, 0], extra[part - 1, 1], sub_mask, sub_div, sub_box, has_mask,
+                                   use_sub)
+            bad[part] = b
+            steps[part] = n
+        return bad.sum(), steps.sum()
+
+    return count_kernel
+
+
+#: the counting kernel of each value of the sub-voxel switch
+_COUNT_KERNELS = {False: _make_count_kernel(False), True: _make_count_kernel(True)}
 
 
 @njit(cache=True, parallel=True, fastmath=False)
@@ -472,10 +482,10 @@ def count_ray_traversals(origins: np.ndarray, origin_ids: np.ndarray, ends: np.n
     o_vox, o_in = grid.points_to_indices(origins)  # same floor() as the kernel's end voxels
     o_vox = np.ascontiguousarray(np.where(o_in[:, None], o_vox, 0))
     with _numba_threads(threads):
-        n_bad, steps = _count_kernel(origins, o_vox, o_in, origin_ids, ends, hit_mask, use_hit_mask,
-                                     band_abs, band_rel, grid.lower, grid.voxel_size, shape, out_p,
-                                     out_h, extra, parts, band_arr, use_ray_band, sub_arr, sub_div,
-                                     box_masks(max(sub_div, 2)), has_mask, sub_div > 0)
+        n_bad, steps = _COUNT_KERNELS[sub_div > 0](origins, o_vox, o_in, origin_ids, ends, hit_mask, use_hit_mask,
+                                                   band_abs, band_rel, grid.lower, grid.voxel_size, shape, out_p,
+                                                   out_h, extra, parts, band_arr, use_ray_band, sub_arr, sub_div,
+                                                   box_masks(max(sub_div, 2)), has_mask)
         if parts > 1:
             _merge_kernel(out_p, extra, 0)
             _merge_kernel(out_h, extra, 1)
