@@ -965,3 +965,26 @@ def test_subvoxel_masks_accumulate_over_parts():
     assert np.array_equal(out, subvoxel_masks(pts, ODD, 4, 1))
     with pytest.raises(ValueError, match='out must be'):
         subvoxel_masks(pts, ODD, 4, 1, out=np.zeros(ODD.num_voxels, np.int64))
+
+
+@pytest.mark.parametrize('sub', [False, True])
+def test_count_ray_traversals_dispatch_is_direct(monkeypatch, sub):
+    """A warm call goes straight to the compiled kernel: numba's compile path (``_compile_for_args``, entered
+    when no compiled signature matches the call, as a ``literally`` argument makes every call do) is not
+    entered again for the same argument types (it cost ~50 ms a call: 41 calls of a 40-frame label run)."""
+    from numba.core.dispatcher import Dispatcher
+    rng = np.random.default_rng(3)
+    ends = rng.uniform(0, 4, (50, 3)).astype(np.float32)
+    kw = dict(sub_mask=np.zeros(UNIT.num_voxels, np.uint64)) if sub else {}
+    count_ray_traversals(np.array([[0.5, 0.5, 0.5]]), np.zeros(50, np.int32), ends, UNIT, **kw)  # warm
+    entered = []
+    original = Dispatcher._compile_for_args
+
+    def counting(self, *args, **kws):
+        entered.append(self.py_func.__name__)
+        return original(self, *args, **kws)
+
+    monkeypatch.setattr(Dispatcher, '_compile_for_args', counting)
+    for _ in range(2):
+        count_ray_traversals(np.array([[0.5, 0.5, 0.5]]), np.zeros(50, np.int32), ends, UNIT, **kw)
+    assert entered == []
