@@ -971,7 +971,7 @@ def test_subvoxel_masks_accumulate_over_parts():
 def test_count_ray_traversals_dispatch_is_direct(monkeypatch, sub):
     """A warm call goes straight to the compiled kernel: numba's compile path (``_compile_for_args``, entered
     when no compiled signature matches the call, as a ``literally`` argument makes every call do) is not
-    entered again for the same argument types (it cost ~50 ms a call: 41 calls of a 40-frame label run)."""
+    entered again for the same argument types (the label run calls it once per frame and once per scene)."""
     from numba.core.dispatcher import Dispatcher
     rng = np.random.default_rng(3)
     ends = rng.uniform(0, 4, (50, 3)).astype(np.float32)

@@ -325,8 +325,9 @@ def _count_part(part, num_parts, origins, o_vox, o_in, origin_ids, ends, end_is_
 def _make_count_kernel(use_sub: bool):
     """The parallel counting kernel with the sub-voxel switch ``use_sub`` fixed at compile time: numba freezes a
     closure's variables as constants, so each value compiles a ray loop of its own without the other path's code
-    (:func:`_count_part`), and its cache entry is its own (numba keys a closure's cache on its variables). A
-    fixed value, unlike a ``literally`` argument, costs no re-dispatch per call (~50 ms each)."""
+    (:func:`_count_part`), and its cache entry is its own (numba keys a closure's cache on its variables). Unlike a
+    ``literally`` argument, a fixed value sends no call through numba's compile path once the kernel is loaded
+    (``tests/core/test_raycast.py::test_count_ray_traversals_dispatch_is_direct``)."""
 
     @njit(cache=True, parallel=True, fastmath=False)
     def count_kernel(origins, o_vox, o_in, origin_ids, ends, end_is_hit, use_hit_mask, band_abs, band_rel,
