@@ -4,18 +4,18 @@ OctoMap's ``computeRayKeys`` plus the end key, with an optional tolerance band b
 the walk is :mod:`shelfocc.core.raycast.walk`'s. Parallel over interleaved blocks of rays, one pair of count
 buffers per extra thread.
 
-A ray is first walked *unguarded* (:func:`_walk_free`; :func:`_walk_free_sub` with the sub-voxel test): the
-nearest boundary steps, with no per-axis step counts. In exact arithmetic that is the guarded walk of
-:func:`~shelfocc.core.raycast.walk._step` (an axis whose steps are used up has its next boundary beyond the
-segment's end); with rounding, an unguarded walk can step an axis once too often near a tie. Each axis only moves
-one way, so that shows at the walk's last voxel: after all ``n`` steps it is the end voxel exactly when no axis
-stepped too often (per axis, after a band's early stop). A walk that fails the check is undone (:func:`_undo_free`;
-the same walk with ``delta=-1``) and walked again guarded. The counts are the guarded walk's, bit for bit; the
-unguarded loop skips the step counts' bookkeeping (~10 % more steps per second), and with the sub-voxel test reads
-a byte per voxel (whether it has a mask) rather than its 8-byte mask (~15 % less time on the static rays of a
-40-frame sequence; inlined, that walk makes the ray loop bigger, and the plain walk runs ~7 % slower for it), and
-a voxel without a mask takes the plain step (~10 % less again: 7.5 -> 6.6-6.9 CPU-s for the 18.5 M static rays
-of bench_engine's 40-frame input on one thread, one-off A/B).
+A ray is first walked *unguarded* (:func:`_walk_free`; with the sub-voxel test
+:func:`~shelfocc.core.raycast.sub_walk._walk_free_sub`): the nearest boundary steps, with no per-axis step counts.
+In exact arithmetic that is the guarded walk of :func:`~shelfocc.core.raycast.walk._step` (an axis whose steps are
+used up has its next boundary beyond the segment's end); with rounding, an unguarded walk can step an axis once too
+often near a tie. Each axis only moves one way, so that shows at the walk's last voxel: after all ``n`` steps it is
+the end voxel exactly when no axis stepped too often (per axis, after a band's early stop). A walk that fails the
+check is undone (:func:`_undo_free`; the same walk with ``delta=-1``) and walked again guarded. The counts are the
+guarded walk's, bit for bit; the unguarded loop skips the step counts' bookkeeping (~10 % more steps per second),
+and with the sub-voxel test reads a byte per voxel (whether it has a mask) rather than its 8-byte mask (~15 % less
+time on the static rays of a 40-frame sequence; inlined, that walk makes the ray loop bigger, and the plain walk
+runs ~7 % slower for it), and a voxel without a mask takes the plain step (~10 % less again: 7.5 -> 6.6-6.9 CPU-s
+for the 18.5 M static rays of bench_engine's 40-frame input on one thread, one-off A/B).
 """
 from __future__ import annotations
 
@@ -24,6 +24,7 @@ from numba import njit, prange
 
 from shelfocc.core.grid import VoxelGrid
 from shelfocc.core.raycast.checks import _check_points
+from shelfocc.core.raycast.sub_walk import _entry_param, _walk_free_sub, _walk_sub
 from shelfocc.core.raycast.threads import _numba_threads, _resolve_threads
 from shelfocc.core.raycast.walk import _INF, _axis_index, _exit_voxel, _flat_start, _setup, _step, _walk_start
 from shelfocc.core.subvoxel import box_masks, chord_crosses_marks
@@ -35,28 +36,36 @@ _BLOCK = 2048  # rays per work block
 def _walk_free(cp, f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, n, s_lim):
     """The unguarded walk (module docstring) of up to ``n`` steps from voxel ``f``, a pass into ``cp`` for each
     voxel it leaves; it stops where the voxel is left beyond ``s_lim`` (``_INF``: never; numba folds the test
-    away). Same tie rule as :func:`~shelfocc.core.raycast.walk._step`. Returns ``(steps taken, last voxel)``."""
-    for k in range(n):
+    away). Same tie rule as :func:`~shelfocc.core.raycast.walk._step`. Returns ``(steps taken, last voxel)``.
+
+    A count-down ``while`` loop rather than ``for k in range(n)``: LLVM unrolls the latter by four with a remainder
+    loop, which walks of a few dozen steps pay for (plain path 6-9 % more steps per CPU-s on bench_raycast's rays,
+    one thread, interleaved one-off A/B with the same counts; with a band about the same)."""
+    rem = n
+    while rem > 0:
         if tx < ty:
             if tx < tz:
                 if tx > s_lim:
-                    return k, f
+                    return n - rem, f
                 cp[np.uint64(f)] += 1
                 f += mx
                 tx += dtx
+                rem -= 1
                 continue
         elif ty < tz:
             if ty > s_lim:
-                return k, f
+                return n - rem, f
             cp[np.uint64(f)] += 1
             f += my
             ty += dty
+            rem -= 1
             continue
         if tz > s_lim:
-            return k, f
+            return n - rem, f
         cp[np.uint64(f)] += 1
         f += mz
         tz += dtz
+        rem -= 1
     return n, f
 
 
@@ -89,118 +98,6 @@ def _free_walk_ok(f, k, n, f_end, ix, iy, iz, stx, sty, stz, rx, ry, rz, stride_
     y = (f - x * stride_x) // stride_y
     z = f - x * stride_x - y * stride_y
     return (x - ix) * stx <= rx and (y - iy) * sty <= ry and (z - iz) * stz <= rz
-
-
-@njit(inline='always')
-def _walk_free_sub(cp, f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, n, s_lim, t_in, has_mask, sub_mask, ox, oy, oz,
-                   dx, dy, dz, lower, vs, sub_div, sub_box, stride_x, stride_y, delta):
-    """:func:`_walk_free` with the sub-voxel test of :func:`_walk_sub`: a voxel with a mask (``has_mask``, one
-    byte per voxel: the walk reads the 8-byte masks of the few voxels that have one only) gets its pass only
-    where the chord from ``t_in`` (where the walk entered it) to where it leaves it crosses one of its marks.
-    A voxel without a mask (most: ~2 of the ~40 voxels of a static ray of a 40-frame sequence have one) takes
-    :func:`_walk_free`'s step, which also keeps the parameter where the walk leaves it (the next voxel's
-    ``t_in``), so the test costs the plain walk a byte read per step.
-    Adds ``delta`` per pass (-1 takes back the passes of the same walk: the same steps, the same tests).
-    Returns ``(steps taken, last voxel, the parameter where the walk entered it)``."""
-    for k in range(n):
-        if has_mask[np.uint64(f)]:
-            if tx < ty:
-                if tx < tz:
-                    axis = 0
-                    t_out = tx
-                else:
-                    axis = 2
-                    t_out = tz
-            elif ty < tz:
-                axis = 1
-                t_out = ty
-            else:
-                axis = 2
-                t_out = tz
-            if t_out > s_lim:  # the voxel is left inside the band: no pass, nor for the voxels after it
-                return k, f, t_in
-            x = f // stride_x
-            y = (f - x * stride_x) // stride_y
-            if chord_crosses_marks(sub_mask[np.uint64(f)], lower[0] + x * vs, lower[1] + y * vs,
-                                   lower[2] + (f - x * stride_x - y * stride_y) * vs, ox, oy, oz, dx, dy, dz,
-                                   t_in, t_out, vs, sub_div, sub_box):
-                cp[np.uint64(f)] += delta
-            t_in = t_out
-            if axis == 0:
-                f += mx
-                tx += dtx
-            elif axis == 1:
-                f += my
-                ty += dty
-            else:
-                f += mz
-                tz += dtz
-            continue
-        if tx < ty:
-            if tx < tz:
-                if tx > s_lim:
-                    return k, f, t_in
-                cp[np.uint64(f)] += delta
-                f += mx
-                t_in = tx
-                tx += dtx
-                continue
-        elif ty < tz:
-            if ty > s_lim:
-                return k, f, t_in
-            cp[np.uint64(f)] += delta
-            f += my
-            t_in = ty
-            ty += dty
-            continue
-        if tz > s_lim:
-            return k, f, t_in
-        cp[np.uint64(f)] += delta
-        f += mz
-        t_in = tz
-        tz += dtz
-    return n, f, t_in
-
-
-@njit(inline='always')
-def _entry_param(tx, ty, tz, dtx, dty, dtz, stx, sty, stz):
-    """The ray parameter where a walk enters its first voxel (the origin, or the grid's face)."""
-    t_in = 0.0
-    if stx != 0:
-        t_in = max(t_in, tx - dtx)
-    if sty != 0:
-        t_in = max(t_in, ty - dty)
-    if stz != 0:
-        t_in = max(t_in, tz - dtz)
-    return t_in
-
-
-@njit(cache=True, fastmath=False)
-def _walk_sub(f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz, ix, iy, iz, stx, sty, stz, s_lim, ox, oy, oz,
-              dx, dy, dz, lower, vs, cp, sub_mask, sub_div, sub_box):
-    """The walk of one ray with the sub-voxel test: like the plain walk (a pass per voxel left before the
-    band), but a voxel with a mask gets its pass only where the chord crosses one of its marks
-    (:func:`~shelfocc.core.subvoxel.chord_crosses_marks`, on the chord from where the walk enters the voxel
-    to where it leaves it). The voxel's indices are the start's plus the steps taken per axis
-    (``i + st * (r0 - r)``), so no division of the flat index is needed.
-
-    Returns ``(done, f, t_in)``: whether the walk reached its end voxel, the voxel it stopped in, and the
-    parameter where it entered that voxel."""
-    t_in = _entry_param(tx, ty, tz, dtx, dty, dtz, stx, sty, stz)
-    rx0, ry0, rz0 = rx, ry, rz
-    for _ in range(rx + ry + rz):
-        t_out = min(tx, min(ty, tz))  # the axis _step takes has this parameter (see walk._step)
-        if t_out > s_lim:  # the voxel is left inside the band: no pass, nor for the voxels after it
-            return False, f, t_in
-        m = sub_mask[np.uint64(f)]
-        if m == 0 or chord_crosses_marks(m, lower[0] + (ix + stx * (rx0 - rx)) * vs,
-                                         lower[1] + (iy + sty * (ry0 - ry)) * vs,
-                                         lower[2] + (iz + stz * (rz0 - rz)) * vs,
-                                         ox, oy, oz, dx, dy, dz, t_in, t_out, vs, sub_div, sub_box):
-            cp[np.uint64(f)] += 1
-        t_in = t_out
-        _, f, tx, ty, tz, rx, ry, rz = _step(f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, rx, ry, rz, _INF)
-    return True, f, t_in
 
 
 @njit(cache=True, fastmath=False)
