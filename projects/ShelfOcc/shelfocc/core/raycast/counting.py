@@ -39,8 +39,9 @@ def _walk_free(cp, f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, n, s_lim):
     away). Same tie rule as :func:`~shelfocc.core.raycast.walk._step`. Returns ``(steps taken, last voxel)``.
 
     A count-down ``while`` loop rather than ``for k in range(n)``: LLVM unrolls the latter by four with a remainder
-    loop, which walks of a few dozen steps pay for (plain path 6-9 % more steps per CPU-s on bench_raycast's rays,
-    one thread, interleaved one-off A/B with the same counts; with a band about the same)."""
+    loop, which walks of a few dozen steps pay for (plain path 6-9 % more steps per CPU-s on bench_raycast's rays in
+    three of four interleaved one-off A/Bs on one thread, none in the fourth, the same counts; with a band about the
+    same)."""
     rem = n
     while rem > 0:
         if tx < ty:
