@@ -25,6 +25,7 @@ suite, cached under ``--work-dir``.
 import argparse
 import dataclasses
 import glob
+import hashlib
 import os
 import time
 
@@ -102,8 +103,10 @@ def main(argv=None):
         scores = {}
         for name, (depth, sem, cal) in inputs.items():
             cfg = cfgs[cal]
-            out = os.path.join(args.work_dir, 'oracles', case.name.replace('/', '__'),
-                               f'{name.replace(" ", "_")}-{config_hash(cfg)}')
+            # keyed by the inputs and the config: a changed profile gets new labels, and the inputs two cases
+            # share (every profile's 'both true') are labelled once
+            key = hashlib.sha1('\n'.join(os.path.relpath(r, args.work_dir) for r in (depth, sem)).encode())
+            out = os.path.join(args.work_dir, 'oracles', f'{case.layout}-{key.hexdigest()[:10]}-{config_hash(cfg)}')
             run_engine(dataclasses.replace(case, depth_root=depth, semantic_root=sem), cfg, out)
             s = score_labels(out, case.gt_root)
             scores[name] = {k: s[k] for k in ('miou_15', 'iou', 'occ_precision', 'occ_recall', 'dyn_in_free')}
