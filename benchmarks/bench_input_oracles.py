@@ -17,7 +17,9 @@ to gain from the calibration, ``true depth`` what the rest of the depth error co
 the segmenter's errors cost (the table's last column: true scale - as simulated, true depth - true scale, true
 semantics - as simulated). Prints the table (mIoU15 / IoU over the GT camera mask) and writes
 results/bench_input_oracles.json (``--results``; see shelfocc.results). Sequences and caches are those of the
-suite, cached under ``--work-dir``.
+suite, cached under ``--work-dir``. The complement of :mod:`shelfocc.robustness.fm_ablation`, which turns one
+corruption on at a time from the perfect caches: here one kind of error is taken out of a whole profile and the
+others stay as they were drawn (re-simulating with ``scale_sigma=0`` instead would draw every other error anew).
 
     python benchmarks/bench_input_oracles.py                      # the default layout, every noisy profile
     python benchmarks/bench_input_oracles.py --layouts default dense_right_turn --profiles default harsh

@@ -24,6 +24,8 @@ def _walk_free_sub(cp, f, mx, my, mz, tx, ty, tz, dtx, dty, dtz, n, s_lim, t_in,
     ``t_in``), so the test costs the plain walk a byte read per step. Adds ``delta`` per pass (-1 takes back the
     passes of the same walk: the same steps, the same tests). Returns ``(steps taken, last voxel, the parameter
     where the walk entered it)``."""
+    # the axis branches are spelled out (here and below) as in counting._walk_free: one inlined step per axis, the
+    # walk's hot loop, rather than a helper that returns the whole walk state
     rem = n
     while rem > 0:
         if has_mask[np.uint64(f)]:
