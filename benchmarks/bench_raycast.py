@@ -11,6 +11,9 @@ a global-frame grid covering the whole drive (0.4 m voxels, 16 layers).
     python benchmarks/bench_raycast.py --frames 0 --labels '/tmp/demo40/labels/full/gts/*/*/labels.npz' \
         --infos /tmp/demo40/synthetic/infos/shelfocc_synthetic_infos.pkl   # camera_visibility on real labels
 
+Each ray-counting configuration runs ``--repeat`` rounds in which the thread counts take turns; its rows give the
+best call, and the rows of more than one thread the median over the rounds of each round's speed-up (its wall time
+on one thread over its time on theirs), so that the machine's speed drifting between calls is not read as scaling.
 Prints voxel steps/s and rays/s of count_ray_traversals (plain, with a tolerance band, and with the band and the
 sub-voxel test on masks of the rays' end points: the engine's static filter's path, with more masks than it keeps,
 since it drops those of voxels below its point floor), then camera_visibility on
@@ -271,13 +274,28 @@ def timed(fn, repeat=3):
     return best, cpu, out
 
 
+def interleaved(fns: dict, rounds: int) -> dict:
+    """Call every ``fns[key]()`` once per round, the keys taking turns: ``{key: (wall s per round, process CPU s
+    per round, last result)}``."""
+    out = {k: ([], [], None) for k in fns}
+    for _ in range(rounds):
+        for k, fn in fns.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            res = fn()
+            walls, cpus, _ = out[k]
+            walls.append(time.perf_counter() - t0)
+            cpus.append(time.process_time() - c0)
+            out[k] = (walls, cpus, res)
+    return out
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--frames', type=int, default=10, help='frames of 6 x 400 x 225 rays')
     parser.add_argument('--grid-xy', type=int, default=None,
                         help='force an N x N x 16 global grid (e.g. 1500) instead of the drive\'s bounding box')
     parser.add_argument('--threads', type=int, nargs='+', default=[1, 2])
-    parser.add_argument('--repeat', type=int, default=3)
+    parser.add_argument('--repeat', type=int, default=5, help='calls (rounds) per configuration')
     parser.add_argument('--labels', help='glob of labels.npz files (.../<token>/labels.npz) for camera_visibility')
     parser.add_argument('--infos', help='info .pkl with the cameras of those labels')
     parser.add_argument('--label-frames', type=int, default=8, help='label frames to time')
@@ -297,23 +315,34 @@ def main():
     print(f'workload: {args.frames} frames, {len(ends) / 1e6:.2f} M rays, global grid {grid.shape} '
           f'({grid.num_voxels / 1e6:.1f} M voxels), numba threads available {numba.config.NUMBA_NUM_THREADS}')
     count_ray_traversals(origins[:1], ids[:10], ends[:10], grid, num_threads=1)  # compile / load cache
-    print('| kernel | threads | wall (s) | CPU (s) | rays/s (wall) | voxel steps/s (wall) | steps/s per CPU-s |')
-    print('|---|---|---|---|---|---|---|')
+    print('| kernel | threads | wall (s) | CPU (s) | rays/s (wall) | voxel steps/s (wall) | steps/s per CPU-s | '
+          'speed-up over 1 thread (median of rounds) |')
+    print('|---|---|---|---|---|---|---|---|')
     rows = []
     # the sub-voxel test's path: masks (4^3 sub-cells) of every voxel a ray ends in (the engine drops the sparse ones)
     sub = subvoxel_masks(ends, grid, 4, 0)
     for band, sub_mask in (((0.0, 0.0), None), ((0.2, 0.02), None), ((0.2, 0.02), sub)):
+        # the thread counts take turns, round by round, so that a drift of the machine's speed between them does
+        # not pass for a change of scaling: each round's wall time on one thread over its time on t threads
+        # is that round's speed-up, and the row gives the median over the rounds
+        def call(t):
+            return count_ray_traversals(origins, ids, ends, grid, num_threads=t, band_abs=band[0],
+                                        band_rel=band[1], sub_mask=sub_mask, sub_div=4, return_steps=True)
+        per = interleaved({t: (lambda t=t: call(t)) for t in threads}, args.repeat)
+        name = ('count_ray_traversals' + (f' band {band[0]} m + {band[1]:.0%}' if band[0] else '')
+                + (' sub-voxel test 4^3' if sub_mask is not None else ''))
         for t in threads:
-            sec, cpu, (_, _, steps) = timed(lambda: count_ray_traversals(
-                origins, ids, ends, grid, num_threads=t, band_abs=band[0], band_rel=band[1], sub_mask=sub_mask,
-                sub_div=4, return_steps=True), args.repeat)
-            name = ('count_ray_traversals' + (f' band {band[0]} m + {band[1]:.0%}' if band[0] else '')
-                    + (' sub-voxel test 4^3' if sub_mask is not None else ''))
+            walls, cpus, (_, _, steps) = per[t]
+            sec, cpu = min(walls), min(cpus)
+            speedup = (float(np.median([a / b for a, b in zip(per[threads[0]][0], walls)]))
+                       if threads[0] == 1 and t != 1 else None)
             print(f'| {name} | {t} | {sec:.3f} | {cpu:.3f} | {len(ends) / sec / 1e6:.2f} M | '
-                  f'{steps / sec / 1e6:.0f} M | {steps / cpu / 1e6:.0f} M ({steps / len(ends):.0f} steps/ray) |')
+                  f'{steps / sec / 1e6:.0f} M | {steps / cpu / 1e6:.0f} M ({steps / len(ends):.0f} steps/ray) |'
+                  + (f' {speedup:.2f}x' if speedup is not None else ''))
             rows.append(dict(kernel='count_ray_traversals', band_abs_m=band[0], band_rel=band[1], threads=t,
                              wall_s=sec, cpu_s=cpu, rays=len(ends), steps=int(steps),
-                             **({'sub_div': 4} if sub_mask is not None else {})))
+                             **({'sub_div': 4} if sub_mask is not None else {}),
+                             **({'speedup_median': speedup, 'rounds': len(walls)} if speedup is not None else {})))
     if args.walk_only:
         rows += bench_walk_only(origins, ids, ends, grid, args.repeat)
 

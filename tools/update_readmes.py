@@ -393,11 +393,14 @@ def block_bench_raycast(res, up=''):
             rays = r.get('rays') if r['kernel'] != 'camera_visibility' else None
             rows.append([_kernel_name(r), r['threads'], num(r['wall_s'], 3), num(r['cpu_s'], 3),
                          mega(rays / r['cpu_s']) if rays else '', mega(steps / r['cpu_s'], 0) if steps else '',
-                         f'{steps / r["rays"]:.0f}' if steps else ''])
+                         f'{steps / r["rays"]:.0f}' if steps else '',
+                         f'{r["speedup_median"]:.2f}x' if r.get('speedup_median') else ''])
         parts.append(f'Ray counting: {d["frames"]} frames, {d["rays"] / 1e6:.2f} M rays into a '
-                     f'{" x ".join(str(v) for v in d["grid"])} grid.')
+                     f'{" x ".join(str(v) for v in d["grid"])} grid. Speed-up: per round, the wall time on one thread '
+                     'over the time on the row\'s threads, the thread counts taking turns round by round; the '
+                     'median over the rounds (rows written before the rounds took turns have none).')
         parts.append(table(['kernel', 'threads', 'wall (s)', 'CPU (s)', 'rays / CPU-s', 'voxel steps / CPU-s',
-                            'steps / ray'], rows))
+                            'steps / ray', 'speed-up over 1 thread'], rows))
     if d.get('label_frames'):
         rows = [[f'camera_visibility, {r["frames"]} label frames', r['threads'], num(r['wall_s_per_frame'], 3),
                  num(r['cpu_s_per_frame'], 3), pct(r['visible_share'], 1)] for r in d['label_frames']]

@@ -295,6 +295,57 @@ def test_threads_and_dtypes_agree():
     assert h1.sum() == np.count_nonzero(grid.points_to_indices(ends)[1])
 
 
+def test_kept_thread_counts_start_at_zero(monkeypatch):
+    """The per-thread count buffer kept between calls (threads.thread_counts) is zeroed for every call: counts
+    after a call on a bigger grid, on the same grid and from concurrent Python threads equal a one-thread call's."""
+    import threading
+
+    from shelfocc.core.raycast import threads
+    from shelfocc.core.raycast.threads import release_thread_counts, thread_counts
+    with thread_counts(1, 50) as buf:
+        assert buf.shape == (1, 2, 50) and not buf.any()
+        buf[:] = 7  # dirty it: the next holder must get zeros
+    with thread_counts(1, 30) as buf:
+        assert buf.shape == (1, 2, 30) and not buf.any()
+    with thread_counts(1, 50) as a:
+        with thread_counts(1, 50) as b:  # held: another buffer
+            assert a is not b and not b.any()
+            b[:] = 3
+    with thread_counts(1, 50) as c:
+        assert not c.any()
+    with thread_counts(1, 50) as kept:
+        kept[:] = 1
+    monkeypatch.setattr(threads, 'SCRATCH_MAX_BYTES', 400)  # 50 voxels fit (400 B), 51 do not
+    with thread_counts(1, 51) as big:  # larger than the kept one and than the cap: not kept
+        assert big.shape == (1, 2, 51) and not big.any()
+    assert threads._scratch[0] is None
+    monkeypatch.undo()
+    release_thread_counts()
+    rng = np.random.default_rng(5)
+    big_grid, small_grid = VoxelGrid((0, 0, 0, 12, 10, 4), 0.5), VoxelGrid((0, 0, 0, 8, 8, 4), 0.5)
+    rays = {}
+    for g in (big_grid, small_grid):
+        o = random_points(rng, g, 4, 1.0)
+        e = random_points(rng, g, 9000, 1.0).astype(np.float32)
+        rays[g] = (o, rng.integers(0, 4, 9000).astype(np.int32), e)
+    ref = {g: count_ray_traversals(*rays[g], g, num_threads=1) for g in rays}
+    for g in (big_grid, small_grid, small_grid, big_grid):
+        for a, b in zip(count_ray_traversals(*rays[g], g, num_threads=2), ref[g]):
+            np.testing.assert_array_equal(a, b)
+    got = {}
+
+    def run(g):
+        got[g] = count_ray_traversals(*rays[g], g, num_threads=2)
+    workers = [threading.Thread(target=run, args=(g,)) for g in rays]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join()
+    for g in rays:
+        for a, b in zip(got[g], ref[g]):
+            np.testing.assert_array_equal(a, b)
+
+
 def _guarded_reference(origins, ids, ends, grid, band_abs=0.0):
     """Per-voxel passes and hits of the documented walk (walk.py: per-axis step counts, nearest boundary,
     ties to the higher axis), run step by step in Python for rays whose ends lie inside ``grid``; and the

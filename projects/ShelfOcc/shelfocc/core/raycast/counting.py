@@ -25,7 +25,7 @@ from numba import njit, prange
 from shelfocc.core.grid import VoxelGrid
 from shelfocc.core.raycast.checks import _check_points
 from shelfocc.core.raycast.sub_walk import _entry_param, _walk_free_sub, _walk_sub
-from shelfocc.core.raycast.threads import _numba_threads, _resolve_threads
+from shelfocc.core.raycast.threads import _numba_threads, _resolve_threads, thread_counts
 from shelfocc.core.raycast.walk import _INF, _axis_index, _exit_voxel, _flat_start, _setup, _step, _walk_start
 from shelfocc.core.subvoxel import box_masks, chord_crosses_marks
 
@@ -377,10 +377,9 @@ def count_ray_traversals(origins: np.ndarray, origin_ids: np.ndarray, ends: np.n
             raise ValueError(f'out must be two C-contiguous int32 arrays of shape {grid.shape}')
     out_p = out[0].reshape(-1)  # views: the kernels add into the caller's arrays
     out_h = out[1].reshape(-1)
-    extra = np.zeros((parts - 1, 2, nvox), dtype=np.int32)
     o_vox, o_in = grid.points_to_indices(origins)  # same floor() as the kernel's end voxels
     o_vox = np.ascontiguousarray(np.where(o_in[:, None], o_vox, 0))
-    with _numba_threads(threads):
+    with _numba_threads(threads), thread_counts(parts - 1, nvox) as extra:
         n_bad, steps = _COUNT_KERNELS[sub_div > 0](origins, o_vox, o_in, origin_ids, ends, hit_mask, use_hit_mask,
                                                    band_abs, band_rel, grid.lower, grid.voxel_size, shape, out_p,
                                                    out_h, extra, parts, band_arr, use_ray_band, sub_arr, sub_div,
