@@ -301,7 +301,8 @@ def test_kept_thread_counts_start_at_zero(monkeypatch):
     import threading
 
     from shelfocc.core.raycast import threads
-    from shelfocc.core.raycast.threads import release_thread_counts, thread_counts
+    from shelfocc.core.raycast.threads import release_scratch, thread_counts
+    release_scratch()  # what earlier calls kept
     with thread_counts(1, 50) as buf:
         assert buf.shape == (1, 2, 50) and not buf.any()
         buf[:] = 7  # dirty it: the next holder must get zeros
@@ -318,9 +319,9 @@ def test_kept_thread_counts_start_at_zero(monkeypatch):
     monkeypatch.setattr(threads, 'SCRATCH_MAX_BYTES', 400)  # 50 voxels fit (400 B), 51 do not
     with thread_counts(1, 51) as big:  # larger than the kept one and than the cap: not kept
         assert big.shape == (1, 2, 51) and not big.any()
-    assert threads._scratch[0] is None
+    assert threads._scratch.get('counts') is None
     monkeypatch.undo()
-    release_thread_counts()
+    release_scratch()
     rng = np.random.default_rng(5)
     big_grid, small_grid = VoxelGrid((0, 0, 0, 12, 10, 4), 0.5), VoxelGrid((0, 0, 0, 8, 8, 4), 0.5)
     rays = {}

@@ -34,7 +34,7 @@ from shelfocc.core.classes import IGNORE, class_ids, class_mask
 from shelfocc.core.frame_rays import frame_ray_keep
 from shelfocc.core.geometry import cam2grid, invert_rigid, scale_intrinsics, transform_points, unproject_depth
 from shelfocc.core.grid import VoxelGrid, covering_grid
-from shelfocc.core.raycast import camera_visibility, count_ray_traversals
+from shelfocc.core.raycast import camera_visibility, count_ray_traversals, release_scratch
 from shelfocc.core.raycast.tsdf import estimate_relative_noise, fuse_tsdf, tsdf_surface
 from shelfocc.core.selfcal import field_at, mean_field
 from shelfocc.core.voting import vote, weight_vector
@@ -54,8 +54,6 @@ logger = logging.getLogger(__name__)
 MAX_GLOBAL_VOXELS = 400_000_000
 #: static points sampled together by the front test (bounds its temporaries, ~40 B a point)
 _FRONT_CHUNK = 4_000_000
-#: truncation of the tsdf pilots (noise, front test, calibration)
-_PILOT_MU_REL = PILOT_MU_REL
 
 
 @dataclass
@@ -282,7 +280,7 @@ class SceneLabeler:
         t0 = time.perf_counter()
         sub = slice(None, None, self.pilot_stride(cf.front_stride, len(ends), len(origins)))
         pilot = mean_field(fuse_tsdf(origins, ids[sub], ends[sub], ggrid, is_hit=hit[sub], mu_abs=ggrid.voxel_size,
-                                     mu_rel=_PILOT_MU_REL, free=False), ggrid)
+                                     mu_rel=PILOT_MU_REL, free=False), ggrid)
         ground = class_mask(self.cfg.ground.classes, self.classes)
         front = np.zeros(len(flat), bool)
         for a, pts in _static_segments(flat_views, min_chunk=_FRONT_CHUNK):
@@ -351,7 +349,7 @@ class SceneLabeler:
         t0 = time.perf_counter()
         sub = slice(None, None, self.pilot_stride(self.cfg.conf_filter.tsdf_pilot_stride, len(ends), len(origins)))
         pilot = fuse_tsdf(origins, ids[sub], ends[sub], ggrid, is_hit=hit[sub], cosines=cos[sub],
-                          mu_abs=ggrid.voxel_size, mu_rel=_PILOT_MU_REL, free=False, stats=True)
+                          mu_abs=ggrid.voxel_size, mu_rel=PILOT_MU_REL, free=False, stats=True)
         sigma_rel, n_est = estimate_relative_noise(pilot)
         del pilot
         return sigma_rel, n_est, time.perf_counter() - t0
@@ -420,6 +418,7 @@ class SceneLabeler:
             sp, sl, stats = self.static_points([frames[i] for i in group], [views[i] for i in group])
             track_stats, tracked = track_objects(self, [frames[i] for i in group], [views[i] for i in group])
             sp, sl, fused, clips = fused_objects(self, sp, sl, [views[i] for i in group], stats)
+            release_scratch()  # the static stage's per-thread sums (core/raycast/threads.py) are not needed after it
             for i in group:  # the rest reads only the dynamic points and lattice rays of each view
                 views[i] = [v.frame_stage() for v in views[i]]
             stats.update(cal_stats)

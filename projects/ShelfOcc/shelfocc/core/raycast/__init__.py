@@ -14,7 +14,8 @@ and tie rules they share). One module per algorithm:
 * :mod:`~shelfocc.core.raycast.tsdf`: :func:`~shelfocc.core.raycast.tsdf.fuse_tsdf`, a truncated
   signed distance fused along every ray (the ``tsdf`` static fusion), its surface and noise estimate.
 * :mod:`~shelfocc.core.raycast.threads`, :mod:`~shelfocc.core.raycast.checks`: numba thread
-  handling and input checks of the entry points.
+  handling (and the per-thread sums kept between calls, :func:`release_scratch` lets go of them) and
+  input checks of the entry points.
 
 Performance notes (numba, ``cache=True``; the first call in a fresh checkout compiles for ~15 s):
 ``count_ray_traversals`` walks ~300 M voxel steps per second per core (bench_raycast), parallel over interleaved
@@ -36,6 +37,7 @@ every file of a new version is new.
 from shelfocc.core.raycast.counting import count_ray_traversals
 from shelfocc.core.raycast.first_hit import cast_first_hit
 from shelfocc.core.raycast.shortcuts import _DEEP, _cone_classes, _passes_deep  # noqa: F401
+from shelfocc.core.raycast.threads import release_scratch
 from shelfocc.core.raycast.visibility import camera_visibility
 from shelfocc.core.raycast.walk import (  # noqa: F401
     _BIG,
@@ -48,4 +50,4 @@ from shelfocc.core.raycast.walk import (  # noqa: F401
     _walk_start,
 )
 
-__all__ = ['camera_visibility', 'cast_first_hit', 'count_ray_traversals']
+__all__ = ['camera_visibility', 'cast_first_hit', 'count_ray_traversals', 'release_scratch']

@@ -9,10 +9,11 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-#: the largest per-thread count buffer kept between calls (bytes); larger ones are allocated per call
+#: the largest scratch buffer kept between calls, per use (bytes); larger ones are allocated per call
 SCRATCH_MAX_BYTES = 128 << 20
-_scratch_lock = threading.Lock()
-_scratch: list = [None]  # the kept buffer (flat int32), or None
+_scratch_locks: dict = {}  # use -> lock
+_scratch: dict = {}  # use -> the kept buffer (flat), absent or None when none is kept
+_registry_lock = threading.Lock()
 
 
 def _resolve_threads(num_threads: int | None) -> int:
@@ -45,36 +46,44 @@ def _zero(buf):
 
 
 @contextlib.contextmanager
-def thread_counts(parts: int, n: int) -> Iterator[np.ndarray]:
-    """A zeroed ``(parts, 2, n) int32`` buffer for the block: the count buffers of a kernel's extra threads.
+def kept_zeros(use: str, shape: tuple, dtype) -> Iterator[np.ndarray]:
+    """A zeroed array of ``shape`` and ``dtype`` for the block: a kernel's per-thread sums (``use`` names them).
 
-    The last such buffer of at most :data:`SCRATCH_MAX_BYTES` is kept for the next call and zeroed in place
-    (in parallel): a fresh one is a first write to memory the process has just been given, page by page, and
-    those page faults fall on the thread that counts into it (~15 ms for the 23 MB of a 2.9 M-voxel grid
-    here, 3-6 % of a two-thread count of 5.4 M rays). A call while another holds the kept buffer (another
-    Python thread) gets a fresh one."""
-    need = int(parts) * 2 * int(n)
-    if need == 0:
-        yield np.zeros((int(parts), 2, int(n)), np.int32)
-        return
-    if not _scratch_lock.acquire(blocking=False):
-        yield np.zeros((int(parts), 2, int(n)), np.int32)
+    The last buffer of each ``use`` of at most :data:`SCRATCH_MAX_BYTES` is kept for the next call and zeroed in
+    place (in parallel): a fresh one is a first write to memory the process has just been given, page by page,
+    and those page faults fall on the threads that add into it (~15 ms for the 23 MB of a two-thread count on a
+    2.9 M-voxel grid here, 3-6 % of that call). A call while another holds the ``use``'s buffer (another Python
+    thread) gets a fresh one. The array is only valid inside the block."""
+    dtype = np.dtype(dtype)
+    shape = tuple(int(v) for v in shape)
+    need = int(np.prod(shape, dtype=np.int64))
+    with _registry_lock:
+        lock = _scratch_locks.setdefault(use, threading.Lock())
+    if need == 0 or not lock.acquire(blocking=False):
+        yield np.zeros(shape, dtype)
         return
     try:
-        buf = _scratch[0]
-        if buf is None or buf.size < need:
-            _scratch[0] = None  # let go of the smaller one first
-            buf = np.empty(need, np.int32)
+        buf = _scratch.get(use)
+        if buf is None or buf.dtype != dtype or buf.size < need:
+            _scratch[use] = None  # let go of the smaller one first
+            buf = np.empty(need, dtype)
             if buf.nbytes <= SCRATCH_MAX_BYTES:
-                _scratch[0] = buf
+                _scratch[use] = buf
         view = buf[:need]
         _zero(view)
-        yield view.reshape(int(parts), 2, int(n))
+        yield view.reshape(shape)
     finally:
-        _scratch_lock.release()
+        lock.release()
 
 
-def release_thread_counts() -> None:
-    """Let go of the kept count buffer (:func:`thread_counts`)."""
-    with _scratch_lock:
-        _scratch[0] = None
+def thread_counts(parts: int, n: int):
+    """``kept_zeros`` of the ``(parts, 2, n) int32`` pass and hit counts of a counting kernel's extra threads."""
+    return kept_zeros('counts', (parts, 2, n), np.int32)
+
+
+def release_scratch() -> None:
+    """Let go of every kept scratch buffer (:func:`kept_zeros`)."""
+    with _registry_lock:
+        for use in list(_scratch):
+            with _scratch_locks[use]:
+                _scratch[use] = None

@@ -32,7 +32,7 @@ from numba import njit, prange
 
 from shelfocc.core.grid import VoxelGrid
 from shelfocc.core.raycast.checks import _check_points
-from shelfocc.core.raycast.threads import _numba_threads, _resolve_threads
+from shelfocc.core.raycast.threads import _numba_threads, _resolve_threads, kept_zeros
 from shelfocc.core.raycast.walk import _INF, _axis_index, _exit_voxel, _flat_start, _setup, _step, _walk_start
 
 _BLOCK = 2048
@@ -247,24 +247,25 @@ def fuse_tsdf(origins: np.ndarray, origin_ids: np.ndarray, ends: np.ndarray, gri
     # with fewer rays than that the weights are not summed in the walk but taken from the counts
     want_w = n >= 2 ** 24
     w = np.zeros((parts, nvox) if want_w else (1, 1), np.float32)
-    sd = np.zeros((parts, nvox), np.int64)  # SDF sums in SDF_QUANTUM units
-    cn = np.zeros((parts, nvox), np.int32)
-    fr = np.zeros((parts, nvox if free else 1), np.int32)  # without free the kernel never counts one
     ns = parts if stats else 1
     sv = nvox if stats else 1
     nr, r1, r2, g1 = (np.zeros((ns, sv), np.float64) for _ in range(4))
     shape = np.array(grid.shape, dtype=np.int64)
-    with _numba_threads(threads):
+    weight, sdf = np.empty(nvox, np.float32), np.empty(nvox, np.float32)
+    count, free_n = np.empty(nvox, np.int32), np.zeros(nvox, np.int32)
+    # the per-part sums (kept between calls: threads.kept_zeros); SDF sums in SDF_QUANTUM units; without free the
+    # kernel never counts one
+    with _numba_threads(threads), kept_zeros('tsdf_sdf', (parts, nvox), np.int64) as sd, \
+            kept_zeros('tsdf_count', (parts, nvox), np.int32) as cn, \
+            kept_zeros('tsdf_free', (parts, nvox if free else 1), np.int32) as fr:
         n_bad = _tsdf_kernel(origins, origin_ids, ends, hit, cos, float(mu_abs), float(mu_rel), float(h_max_rel),
                              grid.lower, grid.voxel_size, shape, w, sd, cn, fr, bool(free), bool(stats), nr, r1, r2,
                              g1, parts, want_w)
+        if not n_bad:
+            _merge_kernel(w, sd, cn, fr, want_w, bool(free), weight, sdf, count, free_n)
     if n_bad:
         raise ValueError(f'ends: {n_bad} of {n} rays have non-finite coordinates')
-    weight, sdf = np.empty(nvox, np.float32), np.empty(nvox, np.float32)
-    count, free_n = np.empty(nvox, np.int32), np.zeros(nvox, np.int32)
-    with _numba_threads(threads):
-        _merge_kernel(w, sd, cn, fr, want_w, bool(free), weight, sdf, count, free_n)
-    del w, sd, cn, fr
+    del w
     out = {'weight': weight.reshape(grid.shape), 'sdf': sdf.reshape(grid.shape), 'count': count.reshape(grid.shape),
            'free': free_n.reshape(grid.shape)}
     if stats:
