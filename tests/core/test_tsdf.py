@@ -93,8 +93,8 @@ def test_tsdf_surface_of_a_diagonal_plane_is_closed():
 
 def test_tsdf_fields_do_not_depend_on_the_thread_count():
     """The fused fields are bit for bit the same on one thread and on several (the SDF samples are summed in
-    fixed point, exactly, in any order), after a call on a bigger grid, and additive: the rays fused camera by camera sum to the whole
-    (to the float32 rounding of each camera's field)."""
+    fixed point, exactly, in any order), after a call on a bigger grid, and additive: the rays fused camera by
+    camera sum to the whole (to the float32 rounding of each camera's field)."""
     from shelfocc.core.raycast.tsdf import SDF_QUANTUM
     grid, origins, ids, ends, cos, _behind = _wall_scene(n_rays=40000, n_behind=3000)
     # a bigger grid first: its per-part sums, kept between calls (threads.kept_zeros), serve the calls below
