@@ -46,7 +46,7 @@ def _zero(buf):
 
 
 @contextlib.contextmanager
-def kept_zeros(use: str, shape: tuple, dtype) -> Iterator[np.ndarray]:
+def kept_zeros(use: str, shape: tuple, dtype: np.dtype | type) -> Iterator[np.ndarray]:
     """A zeroed array of ``shape`` and ``dtype`` for the block: a kernel's per-thread sums (``use`` names them).
 
     The last buffer of each ``use`` of at most :data:`SCRATCH_MAX_BYTES` is kept for the next call and zeroed in
@@ -76,7 +76,7 @@ def kept_zeros(use: str, shape: tuple, dtype) -> Iterator[np.ndarray]:
         lock.release()
 
 
-def thread_counts(parts: int, n: int):
+def thread_counts(parts: int, n: int) -> contextlib.AbstractContextManager[np.ndarray]:
     """``kept_zeros`` of the ``(parts, 2, n) int32`` pass and hit counts of a counting kernel's extra threads."""
     return kept_zeros('counts', (parts, 2, n), np.int32)
 
