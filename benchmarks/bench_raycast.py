@@ -264,14 +264,8 @@ def timed(fn, repeat=3):
     """Best wall-clock and best process CPU time (s) of ``repeat`` calls, and the last result.
 
     On a shared, loaded machine the CPU time is the better measure of one core's throughput."""
-    best = cpu = np.inf
-    out = None
-    for _ in range(repeat):
-        t0, c0 = time.perf_counter(), time.process_time()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-        cpu = min(cpu, time.process_time() - c0)
-    return best, cpu, out
+    walls, cpus, out = interleaved({0: fn}, repeat)[0]
+    return min(walls), min(cpus), out
 
 
 def interleaved(fns: dict, rounds: int) -> dict:

@@ -1,4 +1,4 @@
-"""Numba thread handling of the ray kernels' Python entry points, and the per-thread count buffers they add into."""
+"""Numba thread handling of the ray kernels' Python entry points, and the per-thread sums they add into."""
 from __future__ import annotations
 
 import contextlib
@@ -12,7 +12,7 @@ from numba import njit, prange
 #: the largest scratch buffer kept between calls, per use (bytes); larger ones are allocated per call
 SCRATCH_MAX_BYTES = 128 << 20
 _scratch_locks: dict = {}  # use -> lock
-_scratch: dict = {}  # use -> the kept buffer (flat), absent or None when none is kept
+_scratch: dict = {}  # use -> the kept buffer (flat), absent when none is kept
 _registry_lock = threading.Lock()
 
 
@@ -65,7 +65,7 @@ def kept_zeros(use: str, shape: tuple, dtype: np.dtype | type) -> Iterator[np.nd
     try:
         buf = _scratch.get(use)
         if buf is None or buf.dtype != dtype or buf.size < need:
-            _scratch[use] = None  # let go of the smaller one first
+            _scratch.pop(use, None)  # let go of the smaller one first
             buf = np.empty(need, dtype)
             if buf.nbytes <= SCRATCH_MAX_BYTES:
                 _scratch[use] = buf
@@ -84,6 +84,6 @@ def thread_counts(parts: int, n: int) -> contextlib.AbstractContextManager[np.nd
 def release_scratch() -> None:
     """Let go of every kept scratch buffer (:func:`kept_zeros`)."""
     with _registry_lock:
-        for use in list(_scratch):
-            with _scratch_locks[use]:
-                _scratch[use] = None
+        for use, lock in _scratch_locks.items():
+            with lock:
+                _scratch.pop(use, None)
